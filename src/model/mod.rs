@@ -1,0 +1,1 @@
+//! Pure vehicle physics.
