@@ -5,4 +5,5 @@
 //! outputs go back through the codec to the transport.
 #![deny(missing_docs)]
 
+pub mod can;
 pub mod model;

@@ -1,0 +1,5 @@
+//! The CAN side of the plant: frames, the DBC codec, logs and transports.
+
+mod frame;
+
+pub use frame::{Frame, FrameError};
