@@ -6,4 +6,6 @@
 #![deny(missing_docs)]
 
 pub mod can;
+pub mod maneuver;
 pub mod model;
+pub mod sim;

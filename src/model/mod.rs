@@ -1,1 +1,24 @@
-//! Pure vehicle physics.
+//! Pure vehicle physics: state, inputs and parameters in, derivatives and outputs out.
+//!
+//! No clock, no I/O and no allocation: the real-time loop and the offline simulator own time.
+//! Units are SI and angles radians throughout. Axes follow ISO 8855 (x forward, y left, z up);
+//! roll is positive with the left side up, so a left turn (positive lateral acceleration) rolls
+//! the body positive and unloads the left wheels.
+
+mod integrator;
+mod io;
+mod params;
+mod stabilizer_bar;
+mod state;
+pub mod tire;
+mod vehicle;
+
+pub use integrator::{NonFiniteState, rk4_step};
+pub use io::{BarMode, Drive, Inputs, Outputs};
+pub use params::{
+    ActiveBarParams, AxleParams, BarParams, BarTravel, BodyParams, PAPER_VEHICLE_TOML,
+    SpeedHoldParams, TireParams, VehicleParams,
+};
+pub use stabilizer_bar::StabilizerBar;
+pub use state::{State, WHEEL_NAMES};
+pub use vehicle::Vehicle;

@@ -1,0 +1,7 @@
+//! The offline simulator: a steering rule played into the model faster than real time.
+
+mod run;
+mod summary;
+
+pub use run::{Sample, SimSettings, simulate};
+pub use summary::{Summary, WheelMin};

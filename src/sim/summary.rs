@@ -1,0 +1,86 @@
+//! The figures a run is judged by.
+
+use super::run::Sample;
+use crate::model::WHEEL_NAMES;
+use serde::Serialize;
+
+/// The lowest vertical load any wheel saw in a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WheelMin {
+    /// Which wheel (FL, FR, RL, RR).
+    pub wheel: &'static str,
+    /// Its load, N.
+    pub load_n: f64,
+    /// When, s.
+    pub time_s: f64,
+}
+
+/// Summary of a run, in the units a bench engineer reads (degrees, N, m/s^2).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Largest |roll angle|, deg.
+    pub max_roll_deg: f64,
+    /// When it happened, s.
+    pub max_roll_time_s: f64,
+    /// Lowest wheel load.
+    pub min_wheel_load: WheelMin,
+    /// Lowest load per wheel (FL, FR, RL, RR), N.
+    pub min_load_per_wheel_n: [f64; 4],
+    /// Largest |lateral acceleration|, m/s^2.
+    pub max_lateral_accel_mps2: f64,
+    /// Largest |load transfer ratio| per axle (front, rear).
+    pub max_load_transfer_ratio: [f64; 2],
+    /// Whether any wheel left the road.
+    pub wheel_lift_off: bool,
+    /// Final ground position X, Y, m.
+    pub final_position_m: [f64; 2],
+    /// Final speed, km/h.
+    pub final_speed_kmh: f64,
+}
+
+impl Summary {
+    /// Summarises a run's samples (at least one).
+    pub fn of(samples: &[Sample]) -> Self {
+        let mut max_roll = (0.0, 0.0);
+        let mut min_wheel = [f64::INFINITY; 4];
+        let mut min_at = WheelMin {
+            wheel: WHEEL_NAMES[0],
+            load_n: f64::INFINITY,
+            time_s: 0.0,
+        };
+        let mut max_ay: f64 = 0.0;
+        let mut max_ltr = [0.0f64; 2];
+        for s in samples {
+            let o = &s.out;
+            if o.roll.abs() > max_roll.0 {
+                max_roll = (o.roll.abs(), s.time);
+            }
+            for (k, &load) in o.wheel_load.iter().enumerate() {
+                min_wheel[k] = min_wheel[k].min(load);
+                if load < min_at.load_n {
+                    min_at = WheelMin {
+                        wheel: WHEEL_NAMES[k],
+                        load_n: load,
+                        time_s: s.time,
+                    };
+                }
+            }
+            max_ay = max_ay.max(o.lateral_accel.abs());
+            for i in 0..2 {
+                max_ltr[i] = max_ltr[i].max(o.load_transfer_ratio[i].abs());
+            }
+        }
+        let last = &samples.last().expect("a run has samples").out;
+        Self {
+            max_roll_deg: max_roll.0.to_degrees(),
+            max_roll_time_s: max_roll.1,
+            min_wheel_load: min_at,
+            min_load_per_wheel_n: min_wheel,
+            max_lateral_accel_mps2: max_ay,
+            max_load_transfer_ratio: max_ltr,
+            wheel_lift_off: min_at.load_n <= 0.0,
+            final_position_m: [last.x, last.y],
+            final_speed_kmh: last.speed * 3.6,
+        }
+    }
+}
