@@ -6,6 +6,8 @@
 #![deny(missing_docs)]
 
 pub mod can;
+pub mod config;
 pub mod maneuver;
 pub mod model;
+pub mod report;
 pub mod sim;

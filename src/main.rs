@@ -1,1 +1,200 @@
-fn main() {}
+//! The rollplant command line: parses arguments, wires the rooms together, nothing else.
+
+use anyhow::{Context, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+use rollplant::maneuver::SteeringRule;
+use rollplant::model::{BarMode, Vehicle, VehicleParams};
+use rollplant::report;
+use rollplant::sim::{SimSettings, Summary, simulate};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "rollplant",
+    version,
+    about = "Real-time HIL vehicle plant: roll, wheel loads and stabilizer bars"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a steering rule offline, faster than real time, and summarise it.
+    Simulate(SimulateArgs),
+    /// The paper's four cases beside its figures, with plots like its Figures 6-11.
+    Reproduce(ReproduceArgs),
+}
+
+/// Bar setting on the command line.
+#[derive(Clone, Copy, ValueEnum)]
+enum BarArg {
+    None,
+    Passive,
+    Active,
+}
+
+impl From<BarArg> for BarMode {
+    fn from(b: BarArg) -> Self {
+        match b {
+            BarArg::None => BarMode::None,
+            BarArg::Passive => BarMode::Passive,
+            BarArg::Active => BarMode::Active,
+        }
+    }
+}
+
+#[derive(clap::Args)]
+struct ModelArgs {
+    /// Vehicle parameter file (default: the shipped hil-config/vehicle.toml).
+    #[arg(long, value_name = "FILE")]
+    vehicle: Option<String>,
+    /// Integration step, s.
+    #[arg(long, default_value_t = 0.001, value_name = "S")]
+    dt: f64,
+}
+
+impl ModelArgs {
+    fn vehicle(&self) -> anyhow::Result<Vehicle> {
+        if !(1e-5..=0.01).contains(&self.dt) {
+            bail!("--dt {} s is outside [0.00001, 0.01] s", self.dt);
+        }
+        let params = match &self.vehicle {
+            Some(path) => rollplant::config::load_vehicle(path)?,
+            None => VehicleParams::paper(),
+        };
+        Ok(Vehicle::new(params))
+    }
+}
+
+#[derive(clap::Args)]
+struct SimulateArgs {
+    /// A named steering rule (paper-fig5, step-steer, slowly-increasing-steer, sine-with-dwell,
+    /// fishhook, j-turn) or a CSV file `time_s,road_wheel_angle_deg`.
+    #[arg(long, value_name = "NAME|FILE")]
+    maneuver: String,
+    /// Speed, km/h (default: the rule's, else 60).
+    #[arg(long, value_name = "V")]
+    speed_kmh: Option<f64>,
+    /// Stabilizer bar.
+    #[arg(long, value_enum, default_value = "passive")]
+    bar: BarArg,
+    /// Simulated time, s (default: the rule's).
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+    /// Let the car coast instead of holding its speed.
+    #[arg(long)]
+    coast: bool,
+    /// Write the time series as CSV.
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// Write plots (.svg or .png).
+    #[arg(long, value_name = "FILE")]
+    plot: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    model: ModelArgs,
+}
+
+#[derive(clap::Args)]
+struct ReproduceArgs {
+    /// Folder for the figures, the table and the JSON.
+    #[arg(long, default_value = "out/reproduce", value_name = "DIR")]
+    out: PathBuf,
+    /// Print the cases as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Simulated time per case, s.
+    #[arg(long, default_value_t = 8.0, value_name = "S")]
+    duration: f64,
+    #[command(flatten)]
+    model: ModelArgs,
+}
+
+fn main() -> anyhow::Result<()> {
+    match Cli::parse().command {
+        Command::Simulate(a) => simulate_cmd(a),
+        Command::Reproduce(a) => reproduce_cmd(a),
+    }
+}
+
+fn check_duration(d: f64) -> anyhow::Result<f64> {
+    if !(d > 0.0 && d <= 3600.0) {
+        bail!("--duration {d} s is outside (0, 3600] s");
+    }
+    Ok(d)
+}
+
+fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
+    let vehicle = a.model.vehicle()?;
+    let rule = SteeringRule::load(&a.maneuver)?;
+    let speed_kmh = a.speed_kmh.or(rule.speed_kmh).unwrap_or(60.0);
+    if !(1.0..=250.0).contains(&speed_kmh) {
+        bail!("--speed-kmh {speed_kmh} is outside [1, 250] km/h");
+    }
+    let settings = SimSettings {
+        speed: speed_kmh / 3.6,
+        bar_mode: a.bar.into(),
+        hold_speed: !a.coast,
+        dt: a.model.dt,
+        duration: check_duration(a.duration.unwrap_or(rule.duration_s))?,
+    };
+    let started = std::time::Instant::now();
+    let (samples, _) = simulate(&vehicle, &rule, &settings)?;
+    let wall = started.elapsed().as_secs_f64();
+    let summary = Summary::of(&samples);
+    if let Some(path) = &a.csv {
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        report::write_csv(&mut std::io::BufWriter::new(file), &samples)?;
+    }
+    if let Some(path) = &a.plot {
+        report::plot_panels(path, &report::run_panels(&[(rule.name.as_str(), &samples)]))?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        println!(
+            "{} at {speed_kmh} km/h, {:?} bar, {} s: {}",
+            rule.name, settings.bar_mode, settings.duration, rule.label
+        );
+        print!("{}", report::summary_text(&summary));
+        println!(
+            "ran {:.0}x faster than real time",
+            settings.duration / wall.max(1e-9)
+        );
+    }
+    Ok(())
+}
+
+fn reproduce_cmd(a: ReproduceArgs) -> anyhow::Result<()> {
+    let vehicle = a.model.vehicle()?;
+    let rule = SteeringRule::load("paper-fig5")?;
+    let cases = report::reproduce(&vehicle, &rule, a.model.dt, check_duration(a.duration)?)?;
+    let files = report::write_figures(&cases, &a.out)?;
+    let table = report::reproduce_table(&cases);
+    let json = serde_json::to_string_pretty(&serde_json::json!({ "cases": cases }))?;
+    std::fs::write(a.out.join("reproduce.md"), &table)?;
+    std::fs::write(a.out.join("reproduce.json"), &json)?;
+    if a.json {
+        println!("{json}");
+    } else {
+        println!("Steering: {}\n", rule.label);
+        print!("{table}");
+        println!(
+            "\nThe 75 km/h loads follow the abstract (the bar raises the minimum load); the results text swaps them once."
+        );
+        println!(
+            "Figures 6-11 and the table: {}",
+            files
+                .iter()
+                .map(|f| f.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    Ok(())
+}

@@ -11,6 +11,10 @@ use super::tire;
 /// +1 for a left wheel, -1 for a right one: the paper's (-1)^(j-1).
 const SIDE: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
 
+/// Below this longitudinal speed, m/s, the speed hold stops solving for |v| (it would divide by
+/// v_x) and drives along x.
+const MIN_HOLD_VX: f64 = 0.5;
+
 /// The vehicle model: validated parameters plus the constants derived from them once.
 #[derive(Debug, Clone)]
 pub struct Vehicle {
@@ -108,8 +112,13 @@ impl Vehicle {
                 let speed = x.vx.hypot(x.vy);
                 let accel = ((setpoint - speed) / hold.time_constant_s)
                     .clamp(-hold.max_accel_mps2, hold.max_accel_mps2);
-                // d|v|/dt = (v_x dv_x + v_y dv_y) / |v| = accel
-                (speed * accel - x.vy * vy_dot) / x.vx
+                // d|v|/dt = (v_x dv_x + v_y dv_y) / |v| = accel, solved for dv_x; near a
+                // standstill (or spun round) the drive just accelerates along x.
+                if x.vx > MIN_HOLD_VX {
+                    (speed * accel - x.vy * vy_dot) / x.vx
+                } else {
+                    accel
+                }
             }
         };
         let lateral_accel = vy_dot + x.yaw_rate * x.vx;

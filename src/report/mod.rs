@@ -1,0 +1,12 @@
+//! What a run gives back to people: summaries, the time series as CSV, plots, and the paper
+//! reproduction table.
+
+mod csv;
+mod plot;
+mod reproduce;
+mod text;
+
+pub use csv::write_csv;
+pub use plot::{Panel, Series, plot_panels, run_panels};
+pub use reproduce::{PAPER_CASES, PaperCase, ReproducedCase, reproduce, write_figures};
+pub use text::{reproduce_table, summary_text};
