@@ -1,0 +1,73 @@
+//! Speed of the model: one 1 ms RK4 step, and a whole 10 s manoeuvre with steering.
+//!
+//! Criterion's throughput is in steps per second; the real-time factor at a 1 ms step is that
+//! figure divided by 1000. Anchor (LFDM on this kind of machine, one core): 18-DOF double track
+//! about 600 ns per step with steering. rollplant's floor is under 600 ns, its goal 167 ns
+//! (6,000x real time).
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use rollplant::maneuver;
+use rollplant::model::{BarMode, Inputs, State, Vehicle, VehicleParams, rk4_step};
+use rollplant::sim::{SimSettings, simulate};
+use std::hint::black_box;
+
+const DT: f64 = 1e-3;
+
+fn one_step(c: &mut Criterion) {
+    let vehicle = Vehicle::new(VehicleParams::paper());
+    let mut g = c.benchmark_group("model_step_1ms");
+    g.throughput(Throughput::Elements(1));
+    // A mid-corner state: steering held, body rolled, loads transferred.
+    let rule = maneuver::named("paper-fig5").unwrap();
+    let s = SimSettings {
+        speed: 75.0 / 3.6,
+        bar_mode: BarMode::Passive,
+        hold_speed: true,
+        dt: DT,
+        duration: 3.0,
+    };
+    let (_, cornering) = simulate(&vehicle, &rule, &s).unwrap();
+    let mut steer = Inputs::new(BarMode::Passive, 75.0 / 3.6);
+    steer.road_wheel_angle = rule.angle_at(3.0);
+    for (name, start, inputs) in [
+        (
+            "straight",
+            State::straight(75.0 / 3.6),
+            Inputs::new(BarMode::Passive, 75.0 / 3.6),
+        ),
+        ("cornering", cornering, steer),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let mut x = black_box(start);
+                rk4_step(&vehicle, &mut x, black_box(&inputs), DT, 0.0).unwrap();
+                x
+            })
+        });
+    }
+    g.finish();
+}
+
+fn manoeuvre_10s(c: &mut Criterion) {
+    let vehicle = Vehicle::new(VehicleParams::paper());
+    let rule = maneuver::named("paper-fig5").unwrap();
+    let mut g = c.benchmark_group("manoeuvre_10s");
+    g.throughput(Throughput::Elements(10_000));
+    g.sample_size(20);
+    g.bench_function("paper-fig5_75kmh_passive", |b| {
+        b.iter(|| {
+            let mut x = State::straight(75.0 / 3.6);
+            let mut u = Inputs::new(BarMode::Passive, 75.0 / 3.6);
+            for k in 0..10_000u32 {
+                let t = f64::from(k) * DT;
+                u.road_wheel_angle = rule.angle_at(t);
+                black_box(rk4_step(&vehicle, &mut x, &u, DT, t).unwrap());
+            }
+            x
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, one_step, manoeuvre_10s);
+criterion_main!(benches);
