@@ -115,6 +115,9 @@ struct ReproduceArgs {
 }
 
 fn main() -> anyhow::Result<()> {
+    // Die quietly on a closed pipe (`rollplant ... | head`), as command-line tools do.
+    // SAFETY: setting a signal disposition at start-up, before any thread exists.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     match Cli::parse().command {
         Command::Simulate(a) => simulate_cmd(a),
         Command::Reproduce(a) => reproduce_cmd(a),
