@@ -4,6 +4,8 @@
 //! into a command, the loop ([`rt`]) hands the command to the model ([`model`]), and the model's
 //! outputs go back through the codec to the transport.
 #![deny(missing_docs)]
+// Per-wheel and per-axle physics reads most clearly with the paper's indices.
+#![allow(clippy::needless_range_loop)]
 
 pub mod can;
 pub mod config;

@@ -15,7 +15,13 @@ const GOLDEN: u64 = 0xa570ef37794a2231;
 fn final_state() -> State {
     let v = Vehicle::new(VehicleParams::paper());
     let rule = maneuver::named("paper-fig5").unwrap();
-    let s = SimSettings { speed: 75.0 / 3.6, bar_mode: BarMode::Passive, hold_speed: true, dt: 1e-3, duration: 8.0 };
+    let s = SimSettings {
+        speed: 75.0 / 3.6,
+        bar_mode: BarMode::Passive,
+        hold_speed: true,
+        dt: 1e-3,
+        duration: 8.0,
+    };
     simulate(&v, &rule, &s).unwrap().1
 }
 
@@ -32,7 +38,10 @@ fn fnv1a(state: &State) -> u64 {
 
 #[test]
 fn the_same_run_gives_the_same_bits() {
-    assert_eq!(final_state().named_values().map(|(_, v)| v.to_bits()), final_state().named_values().map(|(_, v)| v.to_bits()));
+    assert_eq!(
+        final_state().named_values().map(|(_, v)| v.to_bits()),
+        final_state().named_values().map(|(_, v)| v.to_bits())
+    );
 }
 
 #[test]
@@ -41,5 +50,8 @@ fn final_state_matches_the_golden_hash() {
     if std::env::var_os("ROLLPLANT_PRINT_GOLDEN").is_some() {
         println!("const GOLDEN: u64 = 0x{hash:016x};");
     }
-    assert_eq!(hash, GOLDEN, "golden hash changed: got 0x{hash:016x} (see this file's header to regenerate)");
+    assert_eq!(
+        hash, GOLDEN,
+        "golden hash changed: got 0x{hash:016x} (see this file's header to regenerate)"
+    );
 }

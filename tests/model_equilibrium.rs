@@ -9,7 +9,11 @@ fn vehicle() -> Vehicle {
 }
 
 fn hold(deg: f64) -> SteeringRule {
-    SteeringRule::parse("hold", &format!("time_s,road_wheel_angle_deg\n0,0\n0.5,{deg}\n")).unwrap()
+    SteeringRule::parse(
+        "hold",
+        &format!("time_s,road_wheel_angle_deg\n0,0\n0.5,{deg}\n"),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -31,7 +35,11 @@ fn straight_driving_stays_at_static_equilibrium() {
         assert_eq!(x.roll, 0.0, "{bar:?}");
         assert_eq!(x.heave, 0.0);
         for (k, expected) in [5514.0, 5514.0, 4542.0, 4542.0].into_iter().enumerate() {
-            assert!((out.wheel_load[k] - expected).abs() < 1.0, "{bar:?} wheel {k}: {}", out.wheel_load[k]);
+            assert!(
+                (out.wheel_load[k] - expected).abs() < 1.0,
+                "{bar:?} wheel {k}: {}",
+                out.wheel_load[k]
+            );
         }
         assert!((x.vx - 60.0 / 3.6).abs() < 1e-12 && x.y == 0.0 && x.yaw == 0.0);
     }
@@ -41,11 +49,22 @@ fn straight_driving_stays_at_static_equilibrium() {
 fn steady_cornering_is_physically_consistent() {
     let v = vehicle();
     let p = v.params().clone();
-    let s = SimSettings { speed: 60.0 / 3.6, bar_mode: BarMode::Passive, hold_speed: true, dt: 1e-3, duration: 12.0 };
+    let s = SimSettings {
+        speed: 60.0 / 3.6,
+        bar_mode: BarMode::Passive,
+        hold_speed: true,
+        dt: 1e-3,
+        duration: 12.0,
+    };
     let (samples, end) = simulate(&v, &hold(2.0), &s).unwrap();
     let o = samples.last().unwrap().out;
     // Steady state: lateral acceleration equals yaw rate times speed.
-    assert!((o.lateral_accel - o.yaw_rate * o.speed).abs() < 0.02, "{} vs {}", o.lateral_accel, o.yaw_rate * o.speed);
+    assert!(
+        (o.lateral_accel - o.yaw_rate * o.speed).abs() < 0.02,
+        "{} vs {}",
+        o.lateral_accel,
+        o.yaw_rate * o.speed
+    );
     // A left turn rolls the body left side up and moves load to the right wheels.
     assert!(o.lateral_accel > 2.0 && o.roll > 0.0);
     assert!(o.wheel_load[1] > o.wheel_load[0] && o.wheel_load[3] > o.wheel_load[2]);
@@ -62,13 +81,27 @@ fn steady_cornering_is_physically_consistent() {
 #[test]
 fn mirrored_steering_gives_mirrored_motion() {
     let v = vehicle();
-    let s = SimSettings { speed: 75.0 / 3.6, bar_mode: BarMode::Passive, hold_speed: true, dt: 1e-3, duration: 4.0 };
+    let s = SimSettings {
+        speed: 75.0 / 3.6,
+        bar_mode: BarMode::Passive,
+        hold_speed: true,
+        dt: 1e-3,
+        duration: 4.0,
+    };
     let (left, _) = simulate(&v, &hold(3.0), &s).unwrap();
     let (right, _) = simulate(&v, &hold(-3.0), &s).unwrap();
     for (l, r) in left.iter().zip(&right).step_by(100) {
         let (l, r) = (l.out, r.out);
-        assert!((l.roll + r.roll).abs() < 1e-12 && (l.y + r.y).abs() < 1e-9, "t roll {} {}", l.roll, r.roll);
-        assert!((l.wheel_load[0] - r.wheel_load[1]).abs() < 1e-6 && (l.wheel_load[2] - r.wheel_load[3]).abs() < 1e-6);
+        assert!(
+            (l.roll + r.roll).abs() < 1e-12 && (l.y + r.y).abs() < 1e-9,
+            "t roll {} {}",
+            l.roll,
+            r.roll
+        );
+        assert!(
+            (l.wheel_load[0] - r.wheel_load[1]).abs() < 1e-6
+                && (l.wheel_load[2] - r.wheel_load[3]).abs() < 1e-6
+        );
     }
 }
 
@@ -76,7 +109,13 @@ fn mirrored_steering_gives_mirrored_motion() {
 fn the_bar_cuts_load_transfer_and_roll() {
     let v = vehicle();
     let run = |bar| {
-        let s = SimSettings { speed: 60.0 / 3.6, bar_mode: bar, hold_speed: true, dt: 1e-3, duration: 10.0 };
+        let s = SimSettings {
+            speed: 60.0 / 3.6,
+            bar_mode: bar,
+            hold_speed: true,
+            dt: 1e-3,
+            duration: 10.0,
+        };
         simulate(&v, &hold(2.0), &s).unwrap().0.last().unwrap().out
     };
     let (none, passive) = (run(BarMode::None), run(BarMode::Passive));

@@ -6,7 +6,11 @@ use rollplant::model::{BarMode, BarTravel, Inputs, State, Vehicle, VehicleParams
 use rollplant::sim::{SimSettings, Summary, simulate};
 
 fn hold(deg: f64) -> SteeringRule {
-    SteeringRule::parse("hold", &format!("time_s,road_wheel_angle_deg\n0,0\n0.3,{deg}\n")).unwrap()
+    SteeringRule::parse(
+        "hold",
+        &format!("time_s,road_wheel_angle_deg\n0,0\n0.3,{deg}\n"),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -18,7 +22,10 @@ fn a_non_finite_state_is_an_error_and_the_state_is_kept() {
     let e = rk4_step(&v, &mut x, &Inputs::new(BarMode::Passive, 20.0), 1e-3, 1.25).unwrap_err();
     assert_eq!(e.time_s, 1.25);
     assert!(e.to_string().contains("non-finite state"), "{e}");
-    assert_eq!(x.named_values().map(|(_, v)| v.to_bits()), before.named_values().map(|(_, v)| v.to_bits()));
+    assert_eq!(
+        x.named_values().map(|(_, v)| v.to_bits()),
+        before.named_values().map(|(_, v)| v.to_bits())
+    );
 
     let mut y = State::straight(20.0);
     let mut u = Inputs::new(BarMode::Passive, 20.0);
@@ -30,13 +37,28 @@ fn a_non_finite_state_is_an_error_and_the_state_is_kept() {
 fn wheels_lift_off_but_never_pull() {
     // 30 deg of road-wheel angle at 120 km/h with no bar: far past the limit.
     let v = Vehicle::new(VehicleParams::paper());
-    let s = SimSettings { speed: 120.0 / 3.6, bar_mode: BarMode::None, hold_speed: true, dt: 1e-3, duration: 3.0 };
+    let s = SimSettings {
+        speed: 120.0 / 3.6,
+        bar_mode: BarMode::None,
+        hold_speed: true,
+        dt: 1e-3,
+        duration: 3.0,
+    };
     match simulate(&v, &hold(30.0), &s) {
         Ok((samples, _)) => {
             let summary = Summary::of(&samples);
-            assert!(samples.iter().all(|s| s.out.wheel_load.iter().all(|&f| f >= 0.0)));
+            assert!(
+                samples
+                    .iter()
+                    .all(|s| s.out.wheel_load.iter().all(|&f| f >= 0.0))
+            );
             assert!(summary.wheel_lift_off, "{summary:?}");
-            assert!(summary.max_load_transfer_ratio.iter().any(|&r| (r - 1.0).abs() < 1e-12));
+            assert!(
+                summary
+                    .max_load_transfer_ratio
+                    .iter()
+                    .any(|&r| (r - 1.0).abs() < 1e-12)
+            );
         }
         // Diverging is allowed only as a reported error, never as a NaN in the outputs.
         Err(e) => assert!(e.to_string().contains("non-finite")),
@@ -56,7 +78,11 @@ fn the_active_bar_is_limited_and_lags() {
     }
     // One time constant: 63 % of the (limited) target.
     let reached = 1.0 - (-1.0f64).exp();
-    assert!((x.bar_torque[0] / -act.torque_limit_nm - reached).abs() < 0.01, "{:?}", x.bar_torque);
+    assert!(
+        (x.bar_torque[0] / -act.torque_limit_nm - reached).abs() < 0.01,
+        "{:?}",
+        x.bar_torque
+    );
     assert!((x.bar_torque[1] / (0.5 * act.torque_limit_nm) - reached).abs() < 0.01);
     for k in 0..2000 {
         rk4_step(&v, &mut x, &u, 1e-3, k as f64 * 1e-3).unwrap();
@@ -67,7 +93,11 @@ fn the_active_bar_is_limited_and_lags() {
     for k in 0..2000 {
         rk4_step(&v, &mut x, &u, 1e-3, k as f64 * 1e-3).unwrap();
     }
-    assert!(x.bar_torque.iter().all(|t| t.abs() < 1e-6), "{:?}", x.bar_torque);
+    assert!(
+        x.bar_torque.iter().all(|t| t.abs() < 1e-6),
+        "{:?}",
+        x.bar_torque
+    );
 }
 
 #[test]
@@ -93,9 +123,23 @@ fn the_per_wheel_reading_of_eq_3_feeds_roll() {
     let diff = Vehicle::new(p.clone());
     p.stabilizer_bar.travel = BarTravel::PerWheel;
     let per_wheel = Vehicle::new(p);
-    let s = SimSettings { speed: 60.0 / 3.6, bar_mode: BarMode::Passive, hold_speed: true, dt: 1e-3, duration: 6.0 };
-    let none = SimSettings { bar_mode: BarMode::None, ..s };
-    let roll = |v: &Vehicle, s: &SimSettings| Summary::of(&simulate(v, &hold(2.0), s).unwrap().0).max_roll_deg;
+    let s = SimSettings {
+        speed: 60.0 / 3.6,
+        bar_mode: BarMode::Passive,
+        hold_speed: true,
+        dt: 1e-3,
+        duration: 6.0,
+    };
+    let none = SimSettings {
+        bar_mode: BarMode::None,
+        ..s
+    };
+    let roll = |v: &Vehicle, s: &SimSettings| {
+        Summary::of(&simulate(v, &hold(2.0), s).unwrap().0).max_roll_deg
+    };
     let (r_none, r_diff, r_per_wheel) = (roll(&diff, &none), roll(&diff, &s), roll(&per_wheel, &s));
-    assert!(r_diff < r_none && r_per_wheel > r_none, "{r_none} {r_diff} {r_per_wheel}");
+    assert!(
+        r_diff < r_none && r_per_wheel > r_none,
+        "{r_none} {r_diff} {r_per_wheel}"
+    );
 }

@@ -171,13 +171,13 @@ impl SteeringRule {
             if t < 0.0 {
                 return Err(err(n, format!("time {t} s is negative")));
             }
-            if let Some(&last) = times.last() {
-                if t <= last {
-                    return Err(err(
-                        n,
-                        format!("time {t} s does not increase (previous row {last} s)"),
-                    ));
-                }
+            if let Some(&last) = times.last()
+                && t <= last
+            {
+                return Err(err(
+                    n,
+                    format!("time {t} s does not increase (previous row {last} s)"),
+                ));
             }
             if a.abs() > MAX_ROAD_WHEEL_ANGLE_DEG {
                 return Err(err(
