@@ -125,7 +125,7 @@ impl ReproducedCase {
 }
 
 /// Writes the paper's Figures 6-11 (roll, wheel loads, trajectory at 60 and 75 km/h, both bar
-/// settings on each) into `dir` as SVG; returns the files written.
+/// settings on each) into `dir` as SVG and PNG; returns the files written.
 pub fn write_figures(
     cases: &[ReproducedCase],
     dir: &Path,
@@ -147,9 +147,11 @@ pub fn write_figures(
             let fig = first_figure + k;
             let mut p: Panel = panel.clone();
             p.title = format!("Figure {fig} ({speed:.0} km/h): {}", p.title);
-            let path = dir.join(format!("fig{fig}-{name}-{speed:.0}kmh.svg"));
-            plot_panels(&path, &[p])?;
-            written.push(path);
+            for ext in ["svg", "png"] {
+                let path = dir.join(format!("fig{fig}-{name}-{speed:.0}kmh.{ext}"));
+                plot_panels(&path, std::slice::from_ref(&p))?;
+                written.push(path);
+            }
         }
     }
     Ok(written)
