@@ -26,7 +26,7 @@ impl SignalLayout {
         (factor, offset): (f64, f64),
         (min, max): (f64, f64),
     ) -> Option<Self> {
-        let fits = bits >= 1 && bits <= 64 && u16::from(start_bit) + u16::from(bits) <= 64;
+        let fits = (1..=64).contains(&bits) && u16::from(start_bit) + u16::from(bits) <= 64;
         let scale_ok = factor.is_finite() && factor != 0.0 && offset.is_finite();
         (fits && scale_ok && min.is_finite() && max.is_finite()).then_some(Self {
             start_bit,
