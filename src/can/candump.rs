@@ -3,9 +3,9 @@
 //!
 //! Only what the plant's [`Frame`] can hold is read: classic data frames with 3-digit (11-bit)
 //! identifiers. Extended and error frames (8-digit identifiers), remote frames (`#R`), CAN FD
-//! (`##`) and the `candump -x` direction field are reported as errors naming the line, never
-//! skipped in silence; a caller that wants to skip them can, since each line is its own result.
-//! Blank lines are skipped.
+//! (`##`) are reported as errors naming the line, never skipped in silence; a caller that wants
+//! to skip them can, since each line is its own result. The optional direction field that
+//! `candump -x` and python-can's writer append (` R` or ` T`) is kept. Blank lines are skipped.
 //!
 //! Writing formats text, so it belongs off the real-time thread (hand it frames over a channel).
 
@@ -13,6 +13,15 @@ use std::fmt;
 use std::io::{self, BufRead, Write};
 
 use super::frame::Frame;
+
+/// Which way a frame went on the logging interface (`candump -x`, python-can).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// Received (`R`).
+    Received,
+    /// Transmitted (`T`).
+    Transmitted,
+}
 
 /// One line of a candump log.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -23,6 +32,8 @@ pub struct LogRecord {
     pub interface: String,
     /// The frame.
     pub frame: Frame,
+    /// The direction field, if the line has one.
+    pub direction: Option<Direction>,
 }
 
 /// What is wrong with a line.
@@ -52,7 +63,7 @@ pub enum LineError {
     /// The data is not pairs of hex digits, or is longer than 8 bytes.
     #[error("data {0:?} is not 0 to 8 bytes of hex digit pairs")]
     BadData(String),
-    /// Text after the frame (for example `candump -x`'s direction field).
+    /// Text after the frame other than one direction field.
     #[error("unexpected text after the frame: {0:?}")]
     Trailing(String),
 }
@@ -123,6 +134,12 @@ pub fn parse_line(line: &str) -> Result<LogRecord, LineError> {
         .ok_or(LineError::BadTimestamp)?;
     let interface = tokens.next().ok_or(LineError::MissingInterface)?.to_owned();
     let frame = parse_frame(tokens.next().ok_or(LineError::MissingFrame)?)?;
+    let direction = match tokens.next() {
+        None => None,
+        Some("R" | "r") => Some(Direction::Received),
+        Some("T" | "t") => Some(Direction::Transmitted),
+        Some(other) => return Err(LineError::Trailing(other.to_owned())),
+    };
     let rest: Vec<&str> = tokens.collect();
     if !rest.is_empty() {
         return Err(LineError::Trailing(rest.join(" ")));
@@ -131,14 +148,16 @@ pub fn parse_line(line: &str) -> Result<LogRecord, LineError> {
         timestamp_ns,
         interface,
         frame,
+        direction,
     })
 }
 
-/// One line as candump writes it: microseconds (truncated), interface, `ID#DATA`.
+/// One line as candump writes it: microseconds (truncated), interface, `ID#DATA`, direction.
 struct Line<'a> {
     timestamp_ns: u64,
     interface: &'a str,
     frame: &'a Frame,
+    direction: Option<Direction>,
 }
 
 impl fmt::Display for Line<'_> {
@@ -151,18 +170,26 @@ impl fmt::Display for Line<'_> {
             us % 1_000_000,
             self.interface,
             self.frame
-        )
+        )?;
+        match self.direction {
+            None => Ok(()),
+            Some(Direction::Received) => f.write_str(" R"),
+            Some(Direction::Transmitted) => f.write_str(" T"),
+        }
     }
 }
 
-/// Formats one line, without the newline.
-pub fn format_line(timestamp_ns: u64, interface: &str, frame: &Frame) -> String {
-    Line {
-        timestamp_ns,
-        interface,
-        frame,
+impl LogRecord {
+    /// The record as one log line, without the newline.
+    pub fn to_line(&self) -> String {
+        Line {
+            timestamp_ns: self.timestamp_ns,
+            interface: &self.interface,
+            frame: &self.frame,
+            direction: self.direction,
+        }
+        .to_string()
     }
-    .to_string()
 }
 
 /// Reads a candump log line by line.
@@ -227,6 +254,18 @@ impl<W: Write> CandumpWriter<W> {
             timestamp_ns,
             interface,
             frame,
+            direction: None,
+        };
+        writeln!(self.out, "{line}")
+    }
+
+    /// Writes one record, with its direction field if it has one.
+    pub fn write_record(&mut self, record: &LogRecord) -> io::Result<()> {
+        let line = Line {
+            timestamp_ns: record.timestamp_ns,
+            interface: &record.interface,
+            frame: &record.frame,
+            direction: record.direction,
         };
         writeln!(self.out, "{line}")
     }
@@ -283,8 +322,18 @@ mod tests {
         for (((t, f), r), line) in frames.iter().zip(&back).zip(text.lines()) {
             assert_eq!(r.frame, *f);
             assert_eq!(r.timestamp_ns, t / 1000 * 1000);
-            assert_eq!(format_line(r.timestamp_ns, &r.interface, &r.frame), line);
+            assert_eq!(r.to_line(), line);
         }
+    }
+
+    #[test]
+    fn direction_field_round_trips() {
+        let r = parse_line("(1.000002) vcan0 100#01 T").unwrap();
+        assert_eq!(r.direction, Some(Direction::Transmitted));
+        assert_eq!(r.to_line(), "(1.000002) vcan0 100#01 T");
+        let mut w = CandumpWriter::new(Vec::new());
+        w.write_record(&r).unwrap();
+        assert_eq!(w.into_inner().unwrap(), b"(1.000002) vcan0 100#01 T\n");
     }
 
     #[test]
@@ -320,7 +369,8 @@ mod tests {
                 LineError::BadData("001122334455667788".into()),
             ),
             ("(1.0) vcan0 100#zz", LineError::BadData("zz".into())),
-            ("(1.0) vcan0 100#00 R", LineError::Trailing("R".into())),
+            ("(1.0) vcan0 100#00 X", LineError::Trailing("X".into())),
+            ("(1.0) vcan0 100#00 R x", LineError::Trailing("x".into())),
             (
                 "(99999999999999999999.0) vcan0 100#00",
                 LineError::BadTimestamp,

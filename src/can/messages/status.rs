@@ -102,7 +102,7 @@ impl PlantStatusLayout {
         self.tick.write_raw(&mut d, m.tick_counter as i64);
         self.overruns.write(&mut d, f64::from(m.overrun_count));
         self.lateness_us
-            .write(&mut d, m.worst_lateness.as_secs_f64() * 1e6);
+            .write(&mut d, m.worst_lateness.as_nanos() as f64 / 1e3);
         self.mode.write_raw(&mut d, m.mode.raw());
         for (bit, sig) in &self.faults {
             sig.write_raw(&mut d, i64::from(m.faults.contains(*bit)));
@@ -124,7 +124,8 @@ impl PlantStatusLayout {
         Ok(PlantStatus {
             tick_counter: self.tick.layout().get_raw(&d) as u64,
             overrun_count: self.overruns.read(Self::NAME, &d)? as u32,
-            worst_lateness: Duration::try_from_secs_f64(lateness_us * 1e-6).unwrap_or_default(),
+            // Range-checked above, so finite; `as` saturates should a DBC allow negatives.
+            worst_lateness: Duration::from_nanos((lateness_us * 1e3).round() as u64),
             mode,
             faults,
         })

@@ -1,0 +1,212 @@
+//! rollplant's candump logs are read the same by `socketcan::dump::Reader`, python-can and the
+//! `cantools decode` command, and rollplant reads what python-can writes.
+//!
+//! The python-can and cantools parts need `.venv` from `scripts/python-env.sh` (or
+//! `ROLLPLANT_PYTHON`) and fail with that instruction without it.
+
+mod common;
+
+use std::fs;
+use std::path::PathBuf;
+
+use rollplant::can::candump::{CandumpWriter, Direction, LogRecord, read_log};
+use rollplant::can::{
+    AbarCmd, BarMode, BarState, Codec, FaultBits, Frame, Motion, PlantCtrl, PlantMode, PlantStatus,
+    Position, RollState, RunCommand, SteerCmd, WheelLoads,
+};
+use serde_json::{Value, json};
+use socketcan::EmbeddedFrame;
+
+/// One frame of every message of the DBC, 1.5 ms apart from an epoch-like start.
+fn sample(codec: &Codec) -> Vec<(u64, Frame)> {
+    let frames = [
+        codec.encode(&SteerCmd {
+            road_wheel_angle: 10f64.to_radians(),
+            counter: 1,
+        }),
+        codec.encode(&AbarCmd {
+            bar_torque_front: 1200.0,
+            bar_torque_rear: -800.25,
+            counter: 9,
+        }),
+        codec.encode(&PlantCtrl {
+            run: RunCommand::Run,
+            speed_setpoint: 80.0 / 3.6,
+            bar_mode: BarMode::Active,
+        }),
+        codec.encode(&RollState {
+            roll_angle: 2.5f64.to_radians(),
+            roll_rate: -4.0f64.to_radians(),
+            lateral_accel: 5.5,
+            counter: 15,
+        }),
+        codec.encode(&WheelLoads {
+            front_left: 3500.0,
+            front_right: 5100.5,
+            rear_left: 0.0,
+            rear_right: 4400.0,
+        }),
+        codec.encode(&Motion {
+            speed: 22.0,
+            sideslip: 0.01,
+            yaw_rate: -0.2,
+            pitch: 0.004,
+        }),
+        codec.encode(&Position {
+            x: 1234.567,
+            y: -89.001,
+        }),
+        codec.encode(&BarState {
+            force_front: 2100.0,
+            force_rear: -1500.0,
+            load_transfer_front: 0.42,
+            load_transfer_rear: -0.9999,
+        }),
+        codec.encode(&PlantStatus {
+            tick_counter: 123_456,
+            overrun_count: 2,
+            worst_lateness: std::time::Duration::from_micros(345),
+            mode: PlantMode::Running,
+            faults: FaultBits::WHEEL_LIFT_OFF,
+        }),
+    ];
+    frames
+        .into_iter()
+        .enumerate()
+        .map(|(i, f)| (1_700_000_000_000_100_000 + i as u64 * 1_500_000, f))
+        .collect()
+}
+
+fn temp(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name)
+}
+
+fn write_sample(name: &str) -> (PathBuf, Vec<(u64, Frame)>) {
+    let codec = Codec::embedded().unwrap();
+    let frames = sample(&codec);
+    let path = temp(name);
+    let mut w = CandumpWriter::new(fs::File::create(&path).unwrap());
+    for (t, f) in &frames {
+        w.write(*t, "vcan0", f).unwrap();
+    }
+    w.into_inner().unwrap();
+    (path, frames)
+}
+
+fn hex(data: &[u8]) -> String {
+    data.iter().map(|b| format!("{b:02X}")).collect()
+}
+
+#[test]
+fn socketcan_dump_reader_agrees() {
+    let (path, frames) = write_sample("socketcan.log");
+    let theirs: Vec<_> = socketcan::dump::Reader::from_file(&path)
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    assert_eq!(theirs.len(), frames.len());
+    let ours = read_log(fs::read(&path).unwrap().as_slice()).unwrap();
+    for (((t, f), r), mine) in frames.iter().zip(&theirs).zip(&ours) {
+        assert_eq!(r.t_us, t / 1000);
+        assert_eq!(r.device, "vcan0");
+        let socketcan::CanAnyFrame::Normal(df) = &r.frame else {
+            panic!("not a data frame: {r}");
+        };
+        assert_eq!(
+            df.id(),
+            socketcan::Id::Standard(socketcan::StandardId::new(f.id()).unwrap())
+        );
+        assert_eq!(df.data(), f.data());
+        // socketcan's rendering of the record parses back to ours.
+        let line = r.to_string();
+        assert_eq!(rollplant::can::candump::parse_line(&line).unwrap(), *mine);
+    }
+}
+
+#[test]
+fn python_can_reads_rollplant_logs() {
+    let (path, frames) = write_sample("python-can-read.log");
+    let reply = common::run_json(
+        "candump_python_can.py",
+        &["read", path.to_str().unwrap()],
+        &json!(null),
+    );
+    let theirs = reply.as_array().unwrap();
+    assert_eq!(theirs.len(), frames.len());
+    for ((t, f), r) in frames.iter().zip(theirs) {
+        assert_eq!(r["timestamp_us"], t / 1000, "{r}");
+        assert_eq!(r["channel"], "vcan0");
+        assert_eq!(r["id"], u64::from(f.id()));
+        assert_eq!(r["extended"], false);
+        assert_eq!(r["data"], hex(f.data()));
+    }
+}
+
+#[test]
+fn rollplant_reads_python_can_logs() {
+    let codec = Codec::embedded().unwrap();
+    let frames = sample(&codec);
+    let path = temp("python-can-written.log");
+    let request: Vec<Value> = frames
+        .iter()
+        .map(|(t, f)| {
+            json!({"timestamp_us": t / 1000, "channel": "vcan0", "id": f.id(), "data": hex(f.data())})
+        })
+        .collect();
+    common::run_json(
+        "candump_python_can.py",
+        &["write", path.to_str().unwrap()],
+        &json!(request),
+    );
+    let ours = read_log(fs::read(&path).unwrap().as_slice()).unwrap();
+    assert_eq!(ours.len(), frames.len());
+    for ((t, f), r) in frames.iter().zip(&ours) {
+        assert_eq!(
+            *r,
+            LogRecord {
+                timestamp_ns: t / 1000 * 1000,
+                interface: "vcan0".into(),
+                frame: *f,
+                // python-can 4.6 appends the direction of every frame.
+                direction: Some(Direction::Transmitted),
+            }
+        );
+    }
+}
+
+#[test]
+fn cantools_decode_reads_rollplant_logs() {
+    let (path, frames) = write_sample("cantools-decode.log");
+    let log = fs::read_to_string(&path).unwrap();
+    let dbc = common::dbc_path();
+    let out = common::run(
+        &[
+            "-m",
+            "cantools",
+            "decode",
+            "--single-line",
+            dbc.to_str().unwrap(),
+        ],
+        &log,
+    );
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), frames.len(), "{out}");
+    let expected = [
+        "STEER_CMD(RoadWheelAngle: 10.0 deg, Counter: 1, Checksum: 73)",
+        "ABAR_CMD(BarTorqueFront: 1200.0 N m, BarTorqueRear: -800.25 N m, Counter: 9",
+        "PLANT_CTRL(RunCommand: Run, BarMode: Active, SpeedSetpoint: 80.0 km/h)",
+        "ROLL_STATE(RollAngle: 2.5 deg, RollRate: -4.0 deg/s, LateralAccel: 5.5 m/s2, Counter: 15",
+        "WHEEL_LOADS(WheelLoadFL: 3500.0 N, WheelLoadFR: 5100.5 N, WheelLoadRL: 0.0 N",
+        "MOTION(Speed: 79.2 km/h",
+        "POSITION(PositionX: 1234.567 m, PositionY: -89.001 m)",
+        "BAR_STATE(BarForceFront: 2100 N, BarForceRear: -1500 N, LoadTransferFront: 0.42",
+        "PLANT_STATUS(TickCounter: 123456, OverrunCount: 2, WorstLatenessUs: 345 us, Mode: Running",
+    ];
+    for (line, want) in lines.iter().zip(expected) {
+        assert!(
+            line.contains(want),
+            "cantools decode printed\n  {line}\nexpected it to contain\n  {want}"
+        );
+    }
+    assert!(lines[8].contains("WheelLiftOff: 1") && lines[8].contains("Rollover: 0"));
+}

@@ -1,0 +1,74 @@
+//! Finding and running the project's Python checkers (cantools, python-can) for tests.
+//!
+//! The interpreter is `$ROLLPLANT_PYTHON` if set, else `.venv/bin/python` at the repo root as
+//! `scripts/python-env.sh` creates it. A missing interpreter or package fails the test with
+//! instructions: these are the suite's independent checkers and must not be skipped silently.
+
+#![allow(dead_code)]
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+pub fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn dbc_path() -> PathBuf {
+    repo().join("dbc/rollplant.dbc")
+}
+
+/// The Python interpreter that has cantools and python-can; panics with instructions if none.
+pub fn python() -> PathBuf {
+    let python = std::env::var_os("ROLLPLANT_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo().join(".venv/bin/python"));
+    let ok = Command::new(&python)
+        .args(["-c", "import cantools, can"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        ok,
+        "no Python with cantools and python-can at {}: run scripts/python-env.sh (it creates \
+         .venv with the pinned versions), or set ROLLPLANT_PYTHON to an interpreter that has them",
+        python.display()
+    );
+    python
+}
+
+/// Runs `python args...` with `stdin` as input; returns stdout, panicking with stderr on failure.
+pub fn run(args: &[&str], stdin: &str) -> String {
+    let mut child = Command::new(python())
+        .args(args)
+        .current_dir(repo())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn python");
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(stdin.as_bytes())
+        .expect("write to python");
+    let out = child.wait_with_output().expect("wait for python");
+    assert!(
+        out.status.success(),
+        "python {args:?} failed ({}):\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).expect("python output is UTF-8")
+}
+
+/// Runs one of the scripts in tests/python with JSON in and out.
+pub fn run_json(script: &str, args: &[&str], input: &serde_json::Value) -> serde_json::Value {
+    let script = repo().join("tests/python").join(script);
+    let mut all = vec![script.to_str().expect("UTF-8 path")];
+    all.extend_from_slice(args);
+    let out = run(&all, &input.to_string());
+    serde_json::from_str(&out).unwrap_or_else(|e| panic!("bad JSON from {all:?}: {e}\n{out}"))
+}
