@@ -81,8 +81,8 @@ impl Sig {
         })
     }
 
-    /// Like [`load`](Self::load), and also requires a 1-bit-or-wider unsigned integer of exactly
-    /// `bits` bits with factor 1 and offset 0 (counters, checksums, enums, flags).
+    /// Like [`load`](Self::load), and also requires an unsigned integer of exactly `bits` bits
+    /// with factor 1 and offset 0 (counters, checksums, enums, flags).
     pub(crate) fn load_integer(
         message: &MessageDef,
         name: &'static str,
