@@ -1,0 +1,152 @@
+//! What a transport counts, and error frames by kind.
+
+/// Kinds of bus error, as the class bits of a SocketCAN error frame's ID (linux/can/error.h).
+///
+/// python-can carries the same bits in the `arbitration_id` of an error frame, so the
+/// `udp_multicast` transport reports them the same way.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ErrorKind {
+    /// TX timeout (by netdevice driver).
+    TxTimeout,
+    /// Lost arbitration.
+    LostArbitration,
+    /// Controller problems (error warning or passive, RX/TX overflow).
+    Controller,
+    /// Protocol violations (bit, form, stuff errors).
+    Protocol,
+    /// Transceiver status (wiring faults).
+    Transceiver,
+    /// No acknowledge on transmission.
+    NoAck,
+    /// The controller went bus-off.
+    BusOff,
+    /// Bus error (may flood).
+    BusError,
+    /// The controller restarted.
+    Restarted,
+    /// An error frame with none of the known class bits set.
+    Other,
+}
+
+impl ErrorKind {
+    /// Number of kinds, the length of [`Counters::error_kinds`].
+    pub const COUNT: usize = 10;
+
+    /// All kinds, in the order of [`Counters::error_kinds`].
+    pub const ALL: [ErrorKind; ErrorKind::COUNT] = [
+        ErrorKind::TxTimeout,
+        ErrorKind::LostArbitration,
+        ErrorKind::Controller,
+        ErrorKind::Protocol,
+        ErrorKind::Transceiver,
+        ErrorKind::NoAck,
+        ErrorKind::BusOff,
+        ErrorKind::BusError,
+        ErrorKind::Restarted,
+        ErrorKind::Other,
+    ];
+
+    /// The class bit in the error frame's ID (`CAN_ERR_*`); 0 for [`ErrorKind::Other`].
+    pub fn class_bit(self) -> u32 {
+        match self {
+            ErrorKind::Other => 0,
+            k => 1 << (k as u32),
+        }
+    }
+}
+
+/// An error frame: the class bits of its ID and its 8 data bytes (details per class).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BusError {
+    /// `can_id & CAN_ERR_MASK`: which classes of error this frame reports.
+    pub class: u32,
+    /// Class-specific details (controller state, protocol error location, ...).
+    pub data: [u8; 8],
+}
+
+impl BusError {
+    /// Whether this error frame reports `kind`.
+    pub fn is(&self, kind: ErrorKind) -> bool {
+        match kind {
+            ErrorKind::Other => self.class & KNOWN_CLASSES == 0,
+            k => self.class & k.class_bit() != 0,
+        }
+    }
+}
+
+const KNOWN_CLASSES: u32 = 0x1FF;
+
+/// What went in and out of a transport; plain numbers, copied out by [`super::Transport::counters`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Data frames handed to the caller.
+    pub frames_in: u64,
+    /// Frames accepted for sending.
+    pub frames_out: u64,
+    /// Error frames received (each counted once, whatever its kinds).
+    pub error_frames: u64,
+    /// Error frames by [`ErrorKind`], indexed like [`ErrorKind::ALL`]; one frame can count in
+    /// several kinds.
+    pub error_kinds: [u64; ErrorKind::COUNT],
+    /// Frames dropped on send because the queue was full (ENOBUFS or EAGAIN from the kernel).
+    pub queue_full_drops: u64,
+    /// Frames lost before this endpoint read them because its receive queue was full
+    /// (the virtual bus; the kernels drop such frames without telling this socket).
+    pub rx_overruns: u64,
+    /// Input not for the plant: IDs outside the filter, extended-ID, remote or CAN FD frames.
+    pub ignored: u64,
+    /// Our own datagrams coming back (udp_multicast loops them back to the sender).
+    pub own_echoes: u64,
+    /// Input that could not be decoded (bad msgpack, DLC not matching the data, ...).
+    pub malformed: u64,
+    /// Receive or send calls that failed for another reason (interface down, ...).
+    pub io_errors: u64,
+}
+
+impl Counters {
+    /// Error frames of one kind.
+    pub fn errors_of(&self, kind: ErrorKind) -> u64 {
+        self.error_kinds[kind as usize]
+    }
+
+    pub(crate) fn count_error(&mut self, e: &BusError) {
+        self.error_frames += 1;
+        for k in ErrorKind::ALL {
+            if e.is(k) {
+                self.error_kinds[k as usize] += 1;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn class_bits_match_linux_can_error_h() {
+        assert_eq!(ErrorKind::TxTimeout.class_bit(), 0x001);
+        assert_eq!(ErrorKind::Controller.class_bit(), 0x004);
+        assert_eq!(ErrorKind::NoAck.class_bit(), 0x020);
+        assert_eq!(ErrorKind::BusOff.class_bit(), 0x040);
+        assert_eq!(ErrorKind::Restarted.class_bit(), 0x100);
+    }
+
+    #[test]
+    fn one_frame_counts_in_each_of_its_kinds() {
+        let mut c = Counters::default();
+        c.count_error(&BusError {
+            class: 0x004 | 0x040,
+            data: [0; 8],
+        });
+        c.count_error(&BusError {
+            class: 0x1000_0000,
+            data: [0; 8],
+        });
+        assert_eq!(c.error_frames, 2);
+        assert_eq!(c.errors_of(ErrorKind::Controller), 1);
+        assert_eq!(c.errors_of(ErrorKind::BusOff), 1);
+        assert_eq!(c.errors_of(ErrorKind::Other), 1);
+        assert_eq!(c.errors_of(ErrorKind::NoAck), 0);
+    }
+}

@@ -1,0 +1,74 @@
+//! Errors of the transports.
+
+use std::io;
+
+use super::Interface;
+
+/// Why a transport could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// Not one of python-can's names that rollplant implements.
+    #[error("unknown CAN interface {0:?}: expected one of socketcan, udp_multicast, virtual")]
+    UnknownInterface(String),
+    /// The interface needs a `--channel`.
+    #[error("--interface {0} needs a --channel (for example --channel vcan0)")]
+    ChannelRequired(Interface),
+    /// No SocketCAN here: the kernel has no CAN (EAFNOSUPPORT, errno 97) or there is no such CAN
+    /// interface (ENODEV, errno 19).
+    #[error(
+        "no CAN here: {}. On a Linux bench create a virtual bus with `sudo modprobe vcan && sudo ip link add dev {channel} type vcan && sudo ip link set {channel} up`; on a machine without kernel CAN run the SocketCAN tests in a VM with scripts/vm/kernel-can-tests.sh, or use --interface udp_multicast",
+        no_can_reason(*.kernel_has_can, channel, *.errno)
+    )]
+    NoCan {
+        /// The interface asked for.
+        channel: String,
+        /// The errno that said so (19 or 97).
+        errno: i32,
+        /// Whether `socket(AF_CAN)` works at all on this kernel.
+        kernel_has_can: bool,
+    },
+    /// The `udp_multicast` channel is not a multicast group address.
+    #[error(
+        "udp_multicast channel {0:?} is not a multicast group: expected an IPv4 address in 224.0.0.0/4 (python-can's 239.74.163.2) or an IPv6 address in ff00::/8, optionally with :port"
+    )]
+    BadChannel(String),
+    /// Any other failure of the operating system while opening.
+    #[error("cannot open {interface} channel {channel:?}: {source}")]
+    Io {
+        /// The interface being opened.
+        interface: Interface,
+        /// Its channel.
+        channel: String,
+        /// What the OS said.
+        #[source]
+        source: io::Error,
+    },
+}
+
+fn no_can_reason(kernel_has_can: bool, channel: &str, errno: i32) -> String {
+    if kernel_has_can {
+        format!(
+            "there is no CAN interface {channel:?} (ENODEV, errno {errno}: it does not exist or is not a CAN device)"
+        )
+    } else {
+        format!(
+            "this kernel has no SocketCAN (socket(AF_CAN) fails with EAFNOSUPPORT, errno 97), so there is no interface {channel:?} (errno {errno})"
+        )
+    }
+}
+
+/// Why a frame was not sent. Both kinds are also counted in the transport's counters.
+#[derive(Debug, thiserror::Error)]
+pub enum SendError {
+    /// The transmit queue is full (ENOBUFS, EAGAIN): the frame was dropped, nothing waited.
+    #[error("transmit queue full: frame dropped")]
+    QueueFull,
+    /// Another failure (interface down, ...): the frame was dropped.
+    #[error("send failed: {0}")]
+    Io(#[source] io::Error),
+}
+
+/// A receive call failed for a reason other than "nothing waiting" or bad input.
+#[derive(Debug, thiserror::Error)]
+#[error("receive failed: {0}")]
+pub struct RecvError(#[from] pub io::Error);

@@ -1,0 +1,205 @@
+//! Transports: how frames reach the plant and leave it.
+//!
+//! One small, object-safe interface ([`Transport`]) with three implementations named as python-can
+//! names them: `socketcan` (the kernel's SocketCAN), `udp_multicast` (python-can's wire format, for
+//! machines without kernel CAN) and `virtual` (in-process). The loop polls [`Transport::recv`]
+//! until it returns `Ok(None)` and calls [`Transport::send`] for each frame it publishes; neither
+//! blocks, and neither allocates after [`open`].
+
+mod counters;
+mod error;
+mod filter;
+mod socketcan;
+mod udp_multicast;
+mod udp_wire;
+mod virtual_bus;
+
+use std::fmt;
+use std::str::FromStr;
+use std::time::SystemTime;
+
+use crate::can::Frame;
+
+pub use self::counters::{BusError, Counters, ErrorKind};
+pub use self::error::{OpenError, RecvError, SendError};
+pub use self::filter::IdFilter;
+pub use self::socketcan::SocketCan;
+pub use self::udp_multicast::{DEFAULT_GROUP_V4, DEFAULT_GROUP_V6, DEFAULT_PORT, UdpMulticast};
+pub use self::virtual_bus::{DEFAULT_QUEUE_LEN, VirtualBus};
+
+/// The transports, by python-can's interface names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum)]
+pub enum Interface {
+    /// The kernel's SocketCAN (`can0`, `vcan0`, ...).
+    #[value(name = "socketcan")]
+    Socketcan,
+    /// python-can's `udp_multicast` wire format: one msgpack datagram per frame.
+    #[value(name = "udp_multicast")]
+    UdpMulticast,
+    /// An in-process bus: endpoints on the same channel name hear each other.
+    #[value(name = "virtual")]
+    Virtual,
+}
+
+impl Interface {
+    /// All interfaces, in the order the CLI lists them.
+    pub const ALL: [Interface; 3] = [
+        Interface::Socketcan,
+        Interface::UdpMulticast,
+        Interface::Virtual,
+    ];
+
+    /// python-can's name for the interface.
+    pub fn name(self) -> &'static str {
+        match self {
+            Interface::Socketcan => "socketcan",
+            Interface::UdpMulticast => "udp_multicast",
+            Interface::Virtual => "virtual",
+        }
+    }
+}
+
+impl fmt::Display for Interface {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Interface {
+    type Err = OpenError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Interface::ALL
+            .into_iter()
+            .find(|i| i.name() == s)
+            .ok_or_else(|| OpenError::UnknownInterface(s.to_owned()))
+    }
+}
+
+/// What arrived on the bus.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Event {
+    /// A classic data frame with an 11-bit ID that passed the ID filter.
+    Frame(Frame),
+    /// An error frame: the controller or the bus reported a problem.
+    Error(BusError),
+}
+
+/// One received item with its receive time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Received {
+    /// The frame or error notification.
+    pub event: Event,
+    /// When it was received (the kernel's socket timestamp, `CLOCK_REALTIME`), if known.
+    pub timestamp: Option<SystemTime>,
+}
+
+/// A CAN bus endpoint the real-time loop can poll.
+///
+/// Contract for every implementation: no call blocks, and no call allocates after the transport
+/// was opened. Input that is not for the plant (other IDs, extended or remote frames, our own
+/// datagrams) or that is malformed is counted in [`Counters`] and skipped, never returned as an
+/// error.
+pub trait Transport: Send {
+    /// Returns the next received frame or error notification, or `Ok(None)` when nothing is
+    /// waiting. Skips at most a bounded number of ignored or malformed inputs per call, so a flood
+    /// of junk cannot hold the loop; the rest is read on the next call.
+    fn recv(&mut self) -> Result<Option<Received>, RecvError>;
+
+    /// Queues a frame for sending. A full queue drops the frame, counts it in
+    /// [`Counters::queue_full_drops`] and returns [`SendError::QueueFull`] at once.
+    fn send(&mut self, frame: &Frame) -> Result<(), SendError>;
+
+    /// What went in and out so far.
+    fn counters(&self) -> Counters;
+
+    /// Which kind of transport this is.
+    fn interface(&self) -> Interface;
+}
+
+/// Most ignored or malformed inputs one `recv` call skips before it yields to the loop.
+pub const MAX_SKIPPED_PER_RECV: usize = 64;
+
+/// Opens a transport by python-can's interface name and channel.
+///
+/// - `socketcan`: the channel is the interface name (`can0`, `vcan0`); required.
+/// - `udp_multicast`: the channel is a multicast group (`239.74.163.2`, an `ff00::/8` address,
+///   optionally with `:port`); none means python-can's default IPv6 group, port 43113.
+/// - `virtual`: the channel is a bus name; none means the default bus.
+///
+/// `filter` says which IDs the plant reads; the others are dropped (by the kernel for socketcan).
+pub fn open(
+    interface: Interface,
+    channel: Option<&str>,
+    filter: &IdFilter,
+) -> Result<Box<dyn Transport>, OpenError> {
+    Ok(match interface {
+        Interface::Socketcan => {
+            let channel = channel.ok_or(OpenError::ChannelRequired(interface))?;
+            Box::new(SocketCan::open(channel, filter)?)
+        }
+        Interface::UdpMulticast => Box::new(UdpMulticast::open_channel(channel, filter)?),
+        Interface::Virtual => Box::new(VirtualBus::open(channel, filter)),
+    })
+}
+
+/// The `--interface` / `--channel` options, as python-can's tools spell them.
+#[derive(Clone, Debug, PartialEq, Eq, clap::Args)]
+pub struct TransportArgs {
+    /// CAN interface, by python-can's names.
+    #[arg(long, value_enum, default_value_t = Interface::Virtual)]
+    pub interface: Interface,
+    /// Channel: SocketCAN interface (vcan0), multicast group (239.74.163.2) or virtual bus name.
+    #[arg(long)]
+    pub channel: Option<String>,
+}
+
+impl TransportArgs {
+    /// Opens the transport these options name.
+    pub fn open(&self, filter: &IdFilter) -> Result<Box<dyn Transport>, OpenError> {
+        open(self.interface, self.channel.as_deref(), filter)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_python_can_names_and_rejects_others() {
+        for i in Interface::ALL {
+            assert_eq!(i.name().parse::<Interface>().unwrap(), i);
+            assert_eq!(i.to_string(), i.name());
+        }
+        let err = "udp-multicast"
+            .parse::<Interface>()
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("socketcan, udp_multicast, virtual"), "{err}");
+    }
+
+    #[test]
+    fn clap_accepts_the_python_can_spelling() {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            t: TransportArgs,
+        }
+        let cli = Cli::try_parse_from(["x", "--interface", "udp_multicast"]).unwrap();
+        assert_eq!(cli.t.interface, Interface::UdpMulticast);
+        assert_eq!(cli.t.channel, None);
+        let cli = Cli::try_parse_from(["x", "--interface", "socketcan", "--channel", "vcan0"]);
+        assert_eq!(cli.unwrap().t.channel.as_deref(), Some("vcan0"));
+        assert!(Cli::try_parse_from(["x", "--interface", "slcan"]).is_err());
+    }
+
+    #[test]
+    fn socketcan_needs_a_channel() {
+        let err = open(Interface::Socketcan, None, &IdFilter::all())
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("--channel"), "{err}");
+    }
+}

@@ -1,0 +1,185 @@
+//! The `udp_multicast` transport between endpoints of this process, on python-can's groups.
+//! Each test runs in its own network namespace (see common/netns.rs).
+
+mod common;
+
+use std::net::UdpSocket;
+use std::time::{Duration, Instant};
+
+use common::netns;
+use rollplant::can::Frame;
+use rollplant::can::transport::{
+    ErrorKind, Event, IdFilter, Interface, Received, Transport, UdpMulticast, open,
+};
+
+fn frame(id: u32, data: &[u8]) -> Frame {
+    Frame::new(id, data).unwrap()
+}
+
+/// Polls until `n` items arrived or 5 s passed (a liveness bound, not a timing check).
+fn recv_n(t: &mut dyn Transport, n: usize) -> Vec<Received> {
+    let mut out = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while out.len() < n && Instant::now() < deadline {
+        match t.recv().unwrap() {
+            Some(r) => out.push(r),
+            None => std::thread::sleep(Duration::from_millis(1)),
+        }
+    }
+    out
+}
+
+/// Reads whatever is waiting after a short settle time.
+fn drain(t: &mut dyn Transport) -> Vec<Received> {
+    std::thread::sleep(Duration::from_millis(50));
+    let mut out = Vec::new();
+    while let Some(r) = t.recv().unwrap() {
+        out.push(r);
+    }
+    out
+}
+
+fn frames(rs: &[Received]) -> Vec<Frame> {
+    rs.iter()
+        .map(|r| match r.event {
+            Event::Frame(f) => f,
+            Event::Error(e) => panic!("unexpected error frame {e:?}"),
+        })
+        .collect()
+}
+
+fn three_endpoints(channel: Option<&str>) {
+    let all = IdFilter::all();
+    let mut a = open(Interface::UdpMulticast, channel, &all).unwrap();
+    let mut b = open(Interface::UdpMulticast, channel, &all).unwrap();
+    let mut c = open(Interface::UdpMulticast, channel, &all).unwrap();
+    let sent = [
+        frame(0x100, &[1, 2, 3]),
+        frame(0x7FF, &[0xFF; 8]),
+        frame(0, &[]),
+    ];
+    for f in &sent {
+        a.send(f).unwrap();
+    }
+    let at_b = recv_n(b.as_mut(), 3);
+    let at_c = recv_n(c.as_mut(), 3);
+    assert_eq!(frames(&at_b), sent);
+    assert_eq!(frames(&at_c), sent);
+    assert!(
+        at_b.iter().all(|r| r.timestamp.is_some()),
+        "kernel timestamps"
+    );
+    // The sender hears its own datagrams and drops them.
+    assert!(drain(a.as_mut()).is_empty());
+    assert_eq!(a.counters().own_echoes, 3);
+    assert_eq!(a.counters().frames_out, 3);
+    assert_eq!(b.counters().frames_in, 3);
+    assert_eq!(b.counters().own_echoes, 0);
+
+    b.send(&frame(0x321, &[9])).unwrap();
+    assert_eq!(frames(&recv_n(a.as_mut(), 1)), [frame(0x321, &[9])]);
+    assert_eq!(frames(&recv_n(c.as_mut(), 1)), [frame(0x321, &[9])]);
+    assert!(drain(b.as_mut()).is_empty());
+    assert_eq!(b.counters().own_echoes, 1);
+}
+
+#[test]
+fn default_ipv6_group_three_endpoints() {
+    if netns::enter("default_ipv6_group_three_endpoints") {
+        three_endpoints(None);
+    }
+}
+
+#[test]
+fn python_can_ipv4_group_three_endpoints() {
+    if netns::enter("python_can_ipv4_group_three_endpoints") {
+        three_endpoints(Some("239.74.163.2"));
+    }
+}
+
+/// A python-can message as msgpack, built by hand with the keys python-can writes.
+fn python_msg(id: u32, extended: bool, error: bool, data: &[u8]) -> Vec<u8> {
+    use rmp::encode::*;
+    let mut v = Vec::new();
+    write_map_len(&mut v, 6).unwrap();
+    write_str(&mut v, "arbitration_id").unwrap();
+    write_uint(&mut v, u64::from(id)).unwrap();
+    write_str(&mut v, "is_extended_id").unwrap();
+    write_bool(&mut v, extended).unwrap();
+    write_str(&mut v, "is_error_frame").unwrap();
+    write_bool(&mut v, error).unwrap();
+    write_str(&mut v, "channel").unwrap();
+    write_str(&mut v, "can0").unwrap();
+    write_str(&mut v, "dlc").unwrap();
+    write_uint(&mut v, data.len() as u64).unwrap();
+    write_str(&mut v, "data").unwrap();
+    write_bin(&mut v, data).unwrap();
+    v
+}
+
+#[test]
+fn foreign_and_malformed_datagrams_are_counted_not_returned() {
+    if !netns::enter("foreign_and_malformed_datagrams_are_counted_not_returned") {
+        return;
+    }
+    let mut plant =
+        UdpMulticast::open_channel(Some("239.74.163.2"), &IdFilter::only(&[0x100]).unwrap())
+            .unwrap();
+    let other = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let to = plant.group();
+    let send = |bytes: &[u8]| {
+        other.send_to(bytes, to).unwrap();
+    };
+    send(b"not msgpack at all");
+    send(&python_msg(0x100, false, false, &[1, 2, 3])[..20]); // cut short
+    send(&python_msg(0x200, false, false, &[5])); // not read by the plant
+    send(&python_msg(0x100, true, false, &[5])); // extended ID
+    send(&python_msg(
+        0x020 | 0x004,
+        false,
+        true,
+        &[0, 0x10, 0, 0, 0, 0, 0, 0],
+    ));
+    send(&python_msg(0x100, false, false, &[7, 7]));
+    let got = recv_n(&mut plant, 2);
+    assert_eq!(got.len(), 2, "{got:?}");
+    let Event::Error(e) = got[0].event else {
+        panic!("{got:?}")
+    };
+    assert!(e.is(ErrorKind::NoAck) && e.is(ErrorKind::Controller));
+    assert_eq!(e.data[1], 0x10);
+    assert_eq!(got[1].event, Event::Frame(frame(0x100, &[7, 7])));
+    let c = plant.counters();
+    assert_eq!(
+        (c.malformed, c.ignored, c.error_frames, c.frames_in),
+        (2, 2, 1, 1)
+    );
+    assert_eq!(c.errors_of(ErrorKind::NoAck), 1);
+    assert_eq!(c.errors_of(ErrorKind::Controller), 1);
+    assert_eq!(c.errors_of(ErrorKind::BusOff), 0);
+}
+
+#[test]
+fn a_flood_of_junk_cannot_hold_one_recv_call() {
+    if !netns::enter("a_flood_of_junk_cannot_hold_one_recv_call") {
+        return;
+    }
+    let mut plant = UdpMulticast::open_channel(Some("239.74.163.2"), &IdFilter::all()).unwrap();
+    let other = UdpSocket::bind("127.0.0.1:0").unwrap();
+    for _ in 0..200 {
+        other.send_to(&[0xc1; 40], plant.group()).unwrap();
+    }
+    other
+        .send_to(&python_msg(0x55, false, false, &[1]), plant.group())
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    // One call skips a bounded number of bad datagrams, then yields to the loop.
+    assert!(plant.recv().unwrap().is_none());
+    assert_eq!(
+        plant.counters().malformed,
+        rollplant::can::transport::MAX_SKIPPED_PER_RECV as u64
+    );
+    let got = recv_n(&mut plant, 1);
+    assert_eq!(frames(&got), [frame(0x55, &[1])]);
+    assert_eq!(plant.counters().malformed, 200);
+}
