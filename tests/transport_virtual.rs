@@ -89,12 +89,9 @@ fn a_closed_endpoint_leaves_the_bus() {
 fn endpoints_work_across_threads() {
     let mut plant = VirtualBus::open(Some("vt-threads"), &IdFilter::all());
     let sender = std::thread::spawn(|| {
-        let mut ecu = VirtualBus::open(Some("vt-threads-ready"), &IdFilter::all());
-        let mut ecu_main = VirtualBus::open(Some("vt-threads"), &IdFilter::all());
-        ecu.send(&frame(0, &[])).unwrap();
+        let mut ecu = VirtualBus::open(Some("vt-threads"), &IdFilter::all());
         for i in 0..500u16 {
-            ecu_main
-                .send(&frame(u32::from(i % 0x800), &i.to_le_bytes()))
+            ecu.send(&frame(u32::from(i % 0x800), &i.to_le_bytes()))
                 .unwrap();
         }
     });

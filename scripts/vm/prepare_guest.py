@@ -17,11 +17,12 @@ import os
 import pathlib
 import sys
 
-# What the tests need; dependencies (can-dev for vcan in 6.x, 9pnet, netfs, virtio...) come from
+# What the tests need (sch_tbf: a slow "wire" on vcan to fill the TX queue for ENOBUFS); dependencies (can-dev for vcan in 6.x, 9pnet, netfs, virtio...) come from
 # the modules' own modinfo, so a new kernel release that reshuffles them still works.
 WANTED = [
     "can", "can_raw", "can_dev", "vcan",
     "sja1000", "kvaser_pci",
+    "sch_tbf",
     "virtio_pci", "9pnet_virtio", "9p",
 ]
 

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Runs one command (a test binary and its arguments) inside a QEMU VM with a real Linux kernel
-# that has SocketCAN, vcan0, and an emulated Kvaser PCI (SJA1000) controller as can0.
+# that has SocketCAN, vcan0, and two emulated Kvaser PCI (SJA1000) controllers, can0 and can1,
+# on one emulated CAN bus.
 # Usable as a cargo target runner:
 #   CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER=scripts/vm/runner.sh cargo test --test kernel_can
 # The guest sees the host's root read-only and the repository read-write at the same path, runs
@@ -33,7 +34,7 @@ timeout "${ROLLPLANT_VM_TIMEOUT:-900}" qemu-system-x86_64 \
     -append "console=ttyS0 quiet loglevel=1 panic=-1 rollplant.share=$repo rollplant.cmd=$run/cmd.sh" \
     -virtfs local,path=/,mount_tag=hostroot,security_model=none,readonly=on,multidevs=remap,id=hostroot \
     -virtfs "local,path=$repo,mount_tag=share,security_model=none,id=share" \
-    -object can-bus,id=canbus0 -device kvaser_pci,canbus=canbus0 \
+    -object can-bus,id=canbus0 -device kvaser_pci,canbus=canbus0 -device kvaser_pci,canbus=canbus0 \
     </dev/null 2>&1 | tr -d '\r' | tee "$run/console.log" | grep -avE '^ROLLPLANT_EXIT=|^\[ *[0-9.]+\] reboot: Power down$' || true
 end=$(date +%s.%N)
 

@@ -13,19 +13,19 @@ pub enum OpenError {
     /// The interface needs a `--channel`.
     #[error("--interface {0} needs a --channel (for example --channel vcan0)")]
     ChannelRequired(Interface),
-    /// No SocketCAN here: the kernel has no CAN (EAFNOSUPPORT, errno 97) or there is no such CAN
+    /// No SocketCAN here: the kernel has no CAN (EAFNOSUPPORT, errno 97), or there is no such CAN
     /// interface (ENODEV, errno 19).
     #[error(
-        "no CAN here: {}. On a Linux bench create a virtual bus with `sudo modprobe vcan && sudo ip link add dev {channel} type vcan && sudo ip link set {channel} up`; on a machine without kernel CAN run the SocketCAN tests in a VM with scripts/vm/kernel-can-tests.sh, or use --interface udp_multicast",
-        no_can_reason(*.kernel_has_can, channel, *.errno)
+        "no CAN here: {}. On a Linux bench create a virtual bus with `sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 up` and use --channel vcan0; on a machine without kernel CAN run the SocketCAN tests in a VM with scripts/vm/kernel-can-tests.sh, or use --interface udp_multicast",
+        no_can_reason(*.reason, channel, *.errno)
     )]
     NoCan {
         /// The interface asked for.
         channel: String,
         /// The errno that said so (19 or 97).
         errno: i32,
-        /// Whether `socket(AF_CAN)` works at all on this kernel.
-        kernel_has_can: bool,
+        /// What is missing.
+        reason: NoCanReason,
     },
     /// The `udp_multicast` channel is not a multicast group address.
     #[error(
@@ -45,15 +45,28 @@ pub enum OpenError {
     },
 }
 
-fn no_can_reason(kernel_has_can: bool, channel: &str, errno: i32) -> String {
-    if kernel_has_can {
-        format!(
-            "there is no CAN interface {channel:?} (ENODEV, errno {errno}: it does not exist or is not a CAN device)"
-        )
-    } else {
-        format!(
-            "this kernel has no SocketCAN (socket(AF_CAN) fails with EAFNOSUPPORT, errno 97), so there is no interface {channel:?} (errno {errno})"
-        )
+/// What is missing when SocketCAN cannot be opened.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NoCanReason {
+    /// The kernel has no SocketCAN at all (`socket(AF_CAN)` fails with EAFNOSUPPORT).
+    NoKernelCan,
+    /// The kernel has CAN but there is no interface of that name.
+    NoSuchInterface,
+    /// The interface exists but is not a CAN device (`lo`, `eth0`).
+    NotCan,
+}
+
+fn no_can_reason(reason: NoCanReason, channel: &str, errno: i32) -> String {
+    match reason {
+        NoCanReason::NoKernelCan => format!(
+            "this kernel has no SocketCAN (socket(AF_CAN) fails with EAFNOSUPPORT, errno 97), so there is no CAN interface {channel:?} (errno {errno})"
+        ),
+        NoCanReason::NoSuchInterface => {
+            format!("there is no CAN interface {channel:?} (ENODEV, errno {errno})")
+        }
+        NoCanReason::NotCan => format!(
+            "interface {channel:?} exists but is not a CAN device (ENODEV, errno {errno}); `ip link show type vcan` and `ip link show type can` list the CAN ones"
+        ),
     }
 }
 

@@ -21,7 +21,7 @@ use std::time::SystemTime;
 use crate::can::Frame;
 
 pub use self::counters::{BusError, Counters, ErrorKind};
-pub use self::error::{OpenError, RecvError, SendError};
+pub use self::error::{NoCanReason, OpenError, RecvError, SendError};
 pub use self::filter::IdFilter;
 pub use self::socketcan::SocketCan;
 pub use self::udp_multicast::{DEFAULT_GROUP_V4, DEFAULT_GROUP_V6, DEFAULT_PORT, UdpMulticast};

@@ -8,8 +8,8 @@ use socketcan::{
 };
 
 use super::{
-    BusError, Counters, Event, IdFilter, Interface, MAX_SKIPPED_PER_RECV, OpenError, Received,
-    RecvError, SendError, Transport,
+    BusError, Counters, Event, IdFilter, Interface, MAX_SKIPPED_PER_RECV, NoCanReason, OpenError,
+    Received, RecvError, SendError, Transport,
 };
 use crate::can::Frame;
 
@@ -38,7 +38,7 @@ impl SocketCan {
             Some(errno @ (libc::ENODEV | libc::EAFNOSUPPORT)) => OpenError::NoCan {
                 channel: channel.to_owned(),
                 errno,
-                kernel_has_can: kernel_has_can(),
+                reason: no_can_reason(channel),
             },
             _ => io_err(e),
         })?;
@@ -64,16 +64,28 @@ impl SocketCan {
     }
 }
 
-/// Whether this kernel has SocketCAN at all, to tell "no such interface" from "no CAN".
-fn kernel_has_can() -> bool {
+/// Tells "no CAN in this kernel" from "no such interface" from "not a CAN interface": the
+/// crate reports ENODEV for the last two, and for the first too when the name does not exist.
+fn no_can_reason(channel: &str) -> NoCanReason {
     // SAFETY: plain socket(2) call; the descriptor is closed right away.
     let fd = unsafe { libc::socket(libc::AF_CAN, libc::SOCK_RAW, libc::CAN_RAW) };
     if fd < 0 {
-        return io::Error::last_os_error().raw_os_error() != Some(libc::EAFNOSUPPORT);
+        if io::Error::last_os_error().raw_os_error() == Some(libc::EAFNOSUPPORT) {
+            return NoCanReason::NoKernelCan;
+        }
+    } else {
+        // SAFETY: fd is a descriptor we own.
+        unsafe { libc::close(fd) };
     }
-    // SAFETY: fd is a descriptor we own.
-    unsafe { libc::close(fd) };
-    true
+    let exists = !channel.contains('/')
+        && std::path::Path::new("/sys/class/net")
+            .join(channel)
+            .exists();
+    if exists {
+        NoCanReason::NotCan
+    } else {
+        NoCanReason::NoSuchInterface
+    }
 }
 
 impl Transport for SocketCan {
@@ -177,20 +189,25 @@ mod tests {
     #[test]
     fn missing_interface_gives_the_no_can_error() {
         let err = SocketCan::open("rpnocan7", &IdFilter::all()).unwrap_err();
-        let OpenError::NoCan {
-            errno,
-            kernel_has_can,
-            ..
-        } = &err
-        else {
+        let OpenError::NoCan { errno, reason, .. } = &err else {
             panic!("expected NoCan, got {err:?}");
         };
         assert!(*errno == libc::ENODEV || *errno == libc::EAFNOSUPPORT);
         let msg = err.to_string();
         assert!(msg.starts_with("no CAN here: "), "{msg}");
-        assert!(msg.contains("ip link add dev rpnocan7 type vcan"), "{msg}");
+        assert!(msg.contains("ip link add dev vcan0 type vcan"), "{msg}");
         assert!(msg.contains("scripts/vm/kernel-can-tests.sh"), "{msg}");
-        if !kernel_has_can {
+        // SAFETY: plain socket(2); a descriptor we get is closed at once.
+        let fd = unsafe { libc::socket(libc::AF_CAN, libc::SOCK_RAW, libc::CAN_RAW) };
+        let kernel_has_can = fd >= 0;
+        if kernel_has_can {
+            // SAFETY: fd is ours.
+            unsafe { libc::close(fd) };
+        }
+        if kernel_has_can {
+            assert_eq!(*reason, NoCanReason::NoSuchInterface, "{msg}");
+        } else {
+            assert_eq!(*reason, NoCanReason::NoKernelCan, "{msg}");
             assert!(msg.contains("EAFNOSUPPORT, errno 97"), "{msg}");
         }
     }

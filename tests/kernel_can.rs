@@ -1,0 +1,376 @@
+//! The `socketcan` transport on a real Linux kernel, checked with can-utils.
+//!
+//! Needs kernel CAN and a `vcan0` that is up: run `scripts/vm/kernel-can-tests.sh`, which runs
+//! this binary inside a QEMU VM (or directly where vcan0 exists). Without kernel CAN each test
+//! prints `NOT RUN ...` to stderr and passes, so the default `cargo test` says what it skipped;
+//! with ROLLPLANT_REQUIRE_KERNEL_CAN=1 (set by the VM runner) a missing kernel CAN fails instead.
+//! The tests share vcan0, so they take turns (one lock).
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::sync::{Mutex, MutexGuard, mpsc};
+use std::time::{Duration, Instant};
+
+use rollplant::can::Frame;
+use rollplant::can::transport::{
+    ErrorKind, Event, IdFilter, NoCanReason, OpenError, Received, SendError, SocketCan, Transport,
+};
+
+const VCAN: &str = "vcan0";
+
+/// Why kernel CAN cannot be used here, if it cannot.
+fn missing_kernel_can() -> Option<String> {
+    // SAFETY: plain socket(2); closed right away.
+    let fd = unsafe { libc::socket(libc::AF_CAN, libc::SOCK_RAW, libc::CAN_RAW) };
+    if fd < 0 {
+        let e = std::io::Error::last_os_error();
+        return Some(format!(
+            "no kernel CAN here (socket(AF_CAN) -> errno {})",
+            e.raw_os_error().unwrap_or(0)
+        ));
+    }
+    // SAFETY: fd is ours.
+    unsafe { libc::close(fd) };
+    let ty = std::fs::read_to_string(format!("/sys/class/net/{VCAN}/type")).unwrap_or_default();
+    if ty.trim() != "280" {
+        return Some(format!(
+            "kernel CAN works but there is no {VCAN} (sudo ip link add dev {VCAN} type vcan && sudo ip link set {VCAN} up)"
+        ));
+    }
+    None
+}
+
+/// The lock on vcan0 when kernel CAN is here; otherwise prints NOT RUN (or fails when required).
+fn kernel_can(test: &str) -> Option<MutexGuard<'static, ()>> {
+    static VCAN_LOCK: Mutex<()> = Mutex::new(());
+    if let Some(why) = missing_kernel_can() {
+        assert!(
+            std::env::var("ROLLPLANT_REQUIRE_KERNEL_CAN").as_deref() != Ok("1"),
+            "ROLLPLANT_REQUIRE_KERNEL_CAN=1 but {why}"
+        );
+        not_run(test, &why);
+        return None;
+    }
+    Some(VCAN_LOCK.lock().unwrap_or_else(|p| p.into_inner()))
+}
+
+/// Written straight to stderr, past the test harness's capture, so the skip shows in a plain
+/// `cargo test`.
+fn not_run(test: &str, why: &str) {
+    let _ = writeln!(
+        std::io::stderr(),
+        "NOT RUN kernel_can::{test}: {why}; run scripts/vm/kernel-can-tests.sh"
+    );
+}
+
+fn in_vm() -> bool {
+    std::env::var("ROLLPLANT_IN_VM").as_deref() == Ok("1")
+}
+
+fn frame(id: u32, data: &[u8]) -> Frame {
+    Frame::new(id, data).unwrap()
+}
+
+fn run(cmd: &str, args: &[&str]) {
+    let status = Command::new(cmd)
+        .args(args)
+        .status()
+        .unwrap_or_else(|e| panic!("cannot run {cmd}: {e} (install can-utils / iproute2)"));
+    assert!(status.success(), "{cmd} {args:?}: {status}");
+}
+
+/// Polls until `n` items arrived or 10 s passed (a liveness bound, not a timing check).
+fn recv_n(t: &mut dyn Transport, n: usize) -> Vec<Received> {
+    let mut out = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while out.len() < n && Instant::now() < deadline {
+        match t.recv().unwrap() {
+            Some(r) => out.push(r),
+            None => std::thread::sleep(Duration::from_millis(1)),
+        }
+    }
+    out
+}
+
+fn frames(rs: &[Received]) -> Vec<Frame> {
+    rs.iter()
+        .map(|r| match r.event {
+            Event::Frame(f) => f,
+            Event::Error(e) => panic!("unexpected error frame {e:?}"),
+        })
+        .collect()
+}
+
+/// Where candump logs go for the host-side `cantools decode` step.
+fn log_dir() -> PathBuf {
+    let dir = std::env::var_os("ROLLPLANT_CANDUMP_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("kernel-can"));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn reads_cansend_frames_through_the_kernel_id_filter() {
+    let Some(_vcan) = kernel_can("reads_cansend_frames_through_the_kernel_id_filter") else {
+        return;
+    };
+    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[0x100, 0x101]).unwrap()).unwrap();
+    for f in [
+        "100#0102030405060708",
+        "555#AA",      // an ID the plant does not read
+        "00000100#BB", // extended ID 0x100
+        "101#R",       // remote frame
+        "101#",
+        "100#FF",
+    ] {
+        run("cansend", &[VCAN, f]);
+    }
+    let got = recv_n(&mut plant, 3);
+    assert_eq!(
+        frames(&got),
+        [
+            frame(0x100, &[1, 2, 3, 4, 5, 6, 7, 8]),
+            frame(0x101, &[]),
+            frame(0x100, &[0xFF])
+        ]
+    );
+    assert!(
+        got.iter().all(|r| r.timestamp.is_some()),
+        "kernel timestamps"
+    );
+    std::thread::sleep(Duration::from_millis(50));
+    assert!(plant.recv().unwrap().is_none());
+    let c = plant.counters();
+    // The kernel filter dropped 0x555, the extended and the remote frame: none reached us.
+    assert_eq!((c.frames_in, c.ignored, c.malformed), (3, 0, 0));
+}
+
+#[test]
+fn candump_sees_what_we_send() {
+    let Some(_vcan) = kernel_can("candump_sees_what_we_send") else {
+        return;
+    };
+    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[]).unwrap()).unwrap();
+    let mut dump = Command::new("candump")
+        .args(["-L", VCAN])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("candump (can-utils)");
+    let (tx, lines) = mpsc::channel();
+    let out = dump.stdout.take().unwrap();
+    std::thread::spawn(move || {
+        for l in BufReader::new(out).lines().map_while(Result::ok) {
+            let _ = tx.send(l);
+        }
+    });
+    // candump gives no ready signal: send a probe until it shows one.
+    let probe = frame(0x7F0, &[0xAA]);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut probes = 0;
+    loop {
+        assert!(Instant::now() < deadline, "candump never printed the probe");
+        plant.send(&probe).unwrap();
+        probes += 1;
+        if let Ok(l) = lines.recv_timeout(Duration::from_millis(50))
+            && l.ends_with("7F0#AA")
+        {
+            break;
+        }
+    }
+    let sent: Vec<Frame> = (0..16u8)
+        .map(|i| {
+            frame(
+                0x200 + u32::from(i),
+                &[i, 0x10, 0x20, 0x30, 0x40, 0x50, 0x60, i ^ 0xFF],
+            )
+        })
+        .chain([frame(0x123, &[]), frame(0x7FF, &[0xFF; 8])])
+        .collect();
+    for f in &sent {
+        plant.send(f).unwrap();
+    }
+    let mut logged = Vec::new();
+    while logged.len() < sent.len() {
+        let l = lines
+            .recv_timeout(Duration::from_secs(10))
+            .expect("candump output");
+        if !l.ends_with("7F0#AA") {
+            logged.push(l);
+        }
+    }
+    let _ = dump.kill();
+    let _ = dump.wait();
+    // (1700000000.000100) vcan0 200#00102030405060FF
+    for (l, f) in logged.iter().zip(&sent) {
+        let parts: Vec<&str> = l.split_whitespace().collect();
+        assert_eq!(parts.len(), 3, "{l}");
+        assert!(parts[0].starts_with('(') && parts[0].ends_with(')'), "{l}");
+        assert_eq!(parts[1], VCAN);
+        assert_eq!(parts[2], f.to_string());
+    }
+    let path = log_dir().join("candump-vcan0.log");
+    std::fs::write(&path, logged.join("\n") + "\n").unwrap();
+    println!("candump log of {} frames: {}", logged.len(), path.display());
+    assert_eq!(plant.counters().frames_out, (sent.len() + probes) as u64);
+}
+
+#[test]
+fn error_frames_are_reported_and_counted_by_kind() {
+    let Some(_vcan) = kernel_can("error_frames_are_reported_and_counted_by_kind") else {
+        return;
+    };
+    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[0x100]).unwrap()).unwrap();
+    // vcan has no controller that could report errors; a frame with CAN_ERR_FLAG (0x20000000)
+    // sent by another socket reaches error-filter subscribers as a kernel error frame would.
+    // Class: CAN_ERR_CRTL (0x004) | CAN_ERR_BUSOFF (0x040); data[1] = CAN_ERR_CRTL_RX_PASSIVE.
+    run("cansend", &[VCAN, "20000044#0010000000000000"]);
+    run("cansend", &[VCAN, "100#01"]);
+    let got = recv_n(&mut plant, 2);
+    assert_eq!(got.len(), 2, "{got:?}");
+    let Event::Error(e) = got[0].event else {
+        panic!("expected an error frame first: {got:?}")
+    };
+    assert_eq!(e.class, 0x44);
+    assert_eq!(e.data[1], 0x10);
+    assert!(e.is(ErrorKind::Controller) && e.is(ErrorKind::BusOff) && !e.is(ErrorKind::NoAck));
+    assert_eq!(got[1].event, Event::Frame(frame(0x100, &[1])));
+    let c = plant.counters();
+    assert_eq!(c.error_frames, 1);
+    assert_eq!(c.errors_of(ErrorKind::Controller), 1);
+    assert_eq!(c.errors_of(ErrorKind::BusOff), 1);
+    assert_eq!(c.errors_of(ErrorKind::Protocol), 0);
+}
+
+#[test]
+fn missing_or_non_can_interface_is_a_clear_error() {
+    let Some(_vcan) = kernel_can("missing_or_non_can_interface_is_a_clear_error") else {
+        return;
+    };
+    for (name, reason, says) in [
+        (
+            "rpnocan0",
+            NoCanReason::NoSuchInterface,
+            "no CAN here: there is no CAN interface \"rpnocan0\" (ENODEV, errno 19)",
+        ),
+        (
+            "lo",
+            NoCanReason::NotCan,
+            "no CAN here: interface \"lo\" exists but is not a CAN device (ENODEV, errno 19)",
+        ),
+    ] {
+        let err = SocketCan::open(name, &IdFilter::all()).unwrap_err();
+        let OpenError::NoCan {
+            errno, reason: r, ..
+        } = &err
+        else {
+            panic!("{name}: expected NoCan, got {err:?}");
+        };
+        assert_eq!((*errno, *r), (libc::ENODEV, reason), "{name}");
+        let msg = err.to_string();
+        println!("{name}: {msg}");
+        assert!(msg.starts_with(says), "{msg}");
+        assert!(msg.contains("ip link add dev vcan0 type vcan"), "{msg}");
+    }
+}
+
+/// A vcan of our own, deleted on drop.
+struct OwnVcan(&'static str);
+
+impl Drop for OwnVcan {
+    fn drop(&mut self) {
+        if let Ok(i) = socketcan::CanInterface::open(self.0) {
+            let _ = i.delete();
+        }
+    }
+}
+
+#[test]
+fn full_tx_queue_counts_enobufs_and_does_not_stall() {
+    let test = "full_tx_queue_counts_enobufs_and_does_not_stall";
+    let Some(_vcan) = kernel_can(test) else {
+        return;
+    };
+    // vcan and QEMU's SJA1000 both finish a transmission inside the send call, so their TX queue
+    // never fills (measured: 5000 of 5000 sends accepted on each). A token-bucket qdisc gives the
+    // vcan a slow "wire" (500 frames/s) behind a 10-frame queue, as a busy bus does to a real
+    // controller; a full queue then drops with ENOBUFS through the same kernel path.
+    const IF: &str = "rpslow0";
+    let _ = socketcan::CanInterface::open(IF).map(|i| i.delete());
+    let iface = match socketcan::CanInterface::create_vcan(IF, None) {
+        Ok(i) => i,
+        Err(e) => {
+            assert!(!in_vm(), "cannot create {IF}: {e}");
+            return not_run(test, &format!("cannot create a vcan ({e}; needs root)"));
+        }
+    };
+    let _own = OwnVcan(IF);
+    iface.bring_up().unwrap();
+    run(
+        "tc",
+        &[
+            "qdisc", "replace", "dev", IF, "root", "tbf", "rate", "64kbit", "burst", "32", "limit",
+            "160",
+        ],
+    );
+    let mut reader = SocketCan::open(IF, &IdFilter::all()).unwrap();
+    let mut plant = SocketCan::open(IF, &IdFilter::only(&[]).unwrap()).unwrap();
+    const N: u64 = 2000;
+    let (mut sent, mut dropped) = (0u64, 0u64);
+    for i in 0..N {
+        match plant.send(&frame(0x300, &(i as u16).to_le_bytes())) {
+            Ok(()) => sent += 1,
+            Err(SendError::QueueFull) => dropped += 1,
+            Err(e) => panic!("send {i}: {e}"),
+        }
+    }
+    let c = plant.counters();
+    println!("{N} sends into a 10-frame queue: {sent} accepted, {dropped} dropped with ENOBUFS");
+    assert!(dropped > 0, "the flood never filled the queue");
+    assert_eq!(c.queue_full_drops, dropped);
+    assert_eq!(c.frames_out, sent);
+    assert_eq!(sent + dropped, N);
+    // Exactly the accepted frames reach the bus; the dropped ones do not.
+    let got = recv_n(&mut reader, sent as usize);
+    assert_eq!(got.len() as u64, sent);
+    std::thread::sleep(Duration::from_millis(100));
+    assert!(reader.recv().unwrap().is_none());
+    // Once the queue drained, sending works again.
+    plant.send(&frame(0x301, &[1])).unwrap();
+    assert_eq!(frames(&recv_n(&mut reader, 1)), [frame(0x301, &[1])]);
+}
+
+#[test]
+fn two_sja1000_controllers_on_an_emulated_bus() {
+    let test = "two_sja1000_controllers_on_an_emulated_bus";
+    let Some(_vcan) = kernel_can(test) else {
+        return;
+    };
+    // Only in the VM: on a bench can0/can1 may be a real bus that must not be reconfigured.
+    if !in_vm() {
+        return not_run(
+            test,
+            "runs only in the VM (its can0/can1 are QEMU's Kvaser PCI)",
+        );
+    }
+    for name in ["can0", "can1"] {
+        let i = socketcan::CanInterface::open(name).unwrap();
+        let _ = i.bring_down();
+        i.set_bitrate(500_000, None).unwrap();
+        i.bring_up().unwrap();
+    }
+    let mut plant = SocketCan::open("can0", &IdFilter::only(&[0x100]).unwrap()).unwrap();
+    let mut ecu = SocketCan::open("can1", &IdFilter::only(&[0x200]).unwrap()).unwrap();
+    // Ping-pong: each frame crosses the emulated bus before the next is sent. (A flood is not
+    // tested here: under TCG the emulated controllers accept a burst of 2000 without ENOBUFS and
+    // lose most of it on the receiving side, differently from run to run; the ENOBUFS path is
+    // checked deterministically on a vcan with a slow qdisc above.)
+    for i in 0..50u8 {
+        ecu.send(&frame(0x100, &[i; 8])).unwrap();
+        assert_eq!(frames(&recv_n(&mut plant, 1)), [frame(0x100, &[i; 8])]);
+        plant.send(&frame(0x200, &[i])).unwrap();
+        assert_eq!(frames(&recv_n(&mut ecu, 1)), [frame(0x200, &[i])]);
+    }
+    println!("can0 <-> can1 over QEMU's CAN bus: 50/50 ping-pong frames each way");
+}
