@@ -17,6 +17,12 @@ use rollplant::can::transport::{
     ErrorKind, Event, IdFilter, NoCanReason, OpenError, Received, SendError, SocketCan, Transport,
 };
 
+#[path = "common/alloc_count.rs"]
+mod alloc_count;
+
+#[global_allocator]
+static ALLOC: alloc_count::Counting = alloc_count::Counting;
+
 const VCAN: &str = "vcan0";
 
 /// Why kernel CAN cannot be used here, if it cannot.
@@ -145,6 +151,30 @@ fn reads_cansend_frames_through_the_kernel_id_filter() {
     let c = plant.counters();
     // The kernel filter dropped 0x555, the extended and the remote frame: none reached us.
     assert_eq!((c.frames_in, c.ignored, c.malformed), (3, 0, 0));
+}
+
+#[test]
+fn socketcan_paths_do_not_allocate() {
+    let Some(_vcan) = kernel_can("socketcan_paths_do_not_allocate") else {
+        return;
+    };
+    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[0x100]).unwrap()).unwrap();
+    let mut ecu = SocketCan::open(VCAN, &IdFilter::only(&[0x200]).unwrap()).unwrap();
+    let mut got = 0;
+    let allocs = alloc_count::allocations_in(|| {
+        for i in 0..500u16 {
+            ecu.send(&frame(0x100, &i.to_le_bytes())).unwrap();
+            plant.send(&frame(0x200, &i.to_le_bytes())).unwrap();
+            while let Some(_r) = plant.recv().unwrap() {
+                got += 1;
+            }
+            while let Some(_r) = ecu.recv().unwrap() {
+                got += 1;
+            }
+        }
+    });
+    assert_eq!(got, 1000);
+    assert_eq!(allocs, 0);
 }
 
 #[test]

@@ -32,14 +32,15 @@ fi
 kdir="$cache/$kpkg"
 if [ ! -f "$kdir/initrd.gz" ] || [ ! -f "$kdir/vmlinux" ] || [ "$repo/scripts/vm/prepare_guest.py" -nt "$kdir/initrd.gz" ]; then
     mkdir -p "$kdir"
-    if [ ! -d "$kdir/root/boot" ]; then
+    # Keep the .deb (about 70 MB) so a rebuild needs no download; the unpacked tree (about
+    # 400 MB) is only needed while building.
+    if ! ls "$kdir"/*.deb >/dev/null 2>&1; then
         echo "prepare: downloading $kpkg" >&2
-        ( cd "$kdir" && rm -f ./*.deb && apt-get download -qq "$kpkg" >&2 2>/dev/null || apt-get download "$kpkg" >&2 )
-        rm -rf "$kdir/root.tmp"
-        dpkg-deb -x "$kdir"/*.deb "$kdir/root.tmp"
-        mv "$kdir/root.tmp" "$kdir/root"
-        rm -f "$kdir"/*.deb
+        ( cd "$kdir" && apt-get download "$kpkg" >&2 )
     fi
+    rm -rf "$kdir/root"
+    dpkg-deb -x "$kdir"/*.deb "$kdir/root"
     python3 "$repo/scripts/vm/prepare_guest.py" --root "$kdir/root" --out "$kdir" >&2
+    rm -rf "$kdir/root"
 fi
 echo "$kdir"

@@ -17,8 +17,10 @@ import os
 import pathlib
 import sys
 
-# What the tests need (sch_tbf: a slow "wire" on vcan to fill the TX queue for ENOBUFS); dependencies (can-dev for vcan in 6.x, 9pnet, netfs, virtio...) come from
-# the modules' own modinfo, so a new kernel release that reshuffles them still works.
+# What the tests need: CAN, vcan, the SJA1000 driver of QEMU's emulated Kvaser PCI, sch_tbf (a
+# slow "wire" on a vcan, to fill its TX queue for ENOBUFS) and 9p over virtio. Dependencies
+# (can-dev for vcan in 6.x, 9pnet, netfs, virtio...) come from the modules' own modinfo, so a new
+# kernel release that reshuffles them still works.
 WANTED = [
     "can", "can_raw", "can_dev", "vcan",
     "sja1000", "kvaser_pci",

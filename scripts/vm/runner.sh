@@ -22,10 +22,13 @@ trap 'rm -rf "$run"' EXIT
     for v in RUST_BACKTRACE RUST_LOG ROLLPLANT_CANDUMP_DIR; do
         [ -n "${!v:-}" ] && echo "export $v=$(printf %q "${!v}")"
     done
-    printf 'exec'; printf ' %q' "$@"; echo
+    # Through a pipe, so the program does not take the serial console for a terminal (colour
+    # codes); the exit code goes around the pipe (dash has no pipefail).
+    printf '{'; printf ' %q' "$@"; echo '; echo $? > /tmp/rollplant-rc; } 2>&1 | cat'
+    echo 'exit "$(cat /tmp/rollplant-rc)"'
 } > "$run/cmd.sh"
 
-start=$(date +%s.%N)
+start=$(date +%s%N)
 # TCG only: KVM exists on these machines but a guest hardly boots with it (see can.md).
 timeout "${ROLLPLANT_VM_TIMEOUT:-900}" qemu-system-x86_64 \
     -accel tcg -cpu max -m 1024 -smp 2 \
@@ -36,10 +39,11 @@ timeout "${ROLLPLANT_VM_TIMEOUT:-900}" qemu-system-x86_64 \
     -virtfs "local,path=$repo,mount_tag=share,security_model=none,id=share" \
     -object can-bus,id=canbus0 -device kvaser_pci,canbus=canbus0 -device kvaser_pci,canbus=canbus0 \
     </dev/null 2>&1 | tr -d '\r' | tee "$run/console.log" | grep -avE '^ROLLPLANT_EXIT=|^\[ *[0-9.]+\] reboot: Power down$' || true
-end=$(date +%s.%N)
+end=$(date +%s%N)
 
 rc="$(grep -a '^ROLLPLANT_EXIT=' "$run/console.log" | tail -1 | cut -d= -f2 || true)"
-echo "vm-runner: QEMU start to power-off $(echo "$end - $start" | bc -l 2>/dev/null || python3 -c "print(round($end-$start,1))") s, guest exit code ${rc:-none}" >&2
+ms=$(( (end - start) / 1000000 ))
+echo "vm-runner: QEMU start to power-off $((ms / 1000)).$(printf %03d $((ms % 1000))) s, guest exit code ${rc:-none}" >&2
 if [ -z "$rc" ]; then
     echo "vm-runner: the guest did not report an exit code (boot failure or timeout); console above" >&2
     exit 125

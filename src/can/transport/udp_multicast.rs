@@ -13,6 +13,13 @@
 //! that someone else sent, and it beats filtering by ID, which breaks as soon as two endpoints
 //! use the same IDs. python-can's own bus sends from its bound port, so it cannot tell its
 //! datagrams apart and does not try.
+//!
+//! Where multicast works (Linux, measured on the build machines): the groups follow the routing
+//! table, so on a normal host they go over the default interface (eth0 here, TTL 1: onto the
+//! LAN). IPv4 multicast also works over `lo` once `224.0.0.0/4` is routed there; IPv6 multicast
+//! over `lo` does not (the datagram is sent but never delivered, Udp6InDatagrams stays 0), so an
+//! IPv6 group needs a multicast-capable interface (eth0, a veth). The tests run in a private
+//! network namespace with IPv4 on `lo` and IPv6 on a veth pair (tests/common/netns.rs).
 
 use std::io;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
