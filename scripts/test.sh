@@ -1,10 +1,29 @@
 #!/usr/bin/env bash
-# The whole test suite on a fresh machine: installs what the tests need, runs them all, and says
-# plainly what could not run here and why.
+# The whole test suite on a fresh machine: installs what the tests need (apt packages, the Python
+# checkers in .venv, the QEMU VM for kernel CAN), runs every test, and says plainly at the end what
+# could not run here and why.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+not_run=()
+
 scripts/install-deps.sh --test
+scripts/python-env.sh >/dev/null
 
 echo "== cargo test (release: the model tests simulate whole manoeuvres)"
 cargo test --release --locked --all-targets
 cargo test --release --locked --doc
+
+echo "== kernel CAN: tests/kernel_can.rs on a real kernel (this host's vcan0, else a QEMU VM)"
+if prepare_log=$(scripts/vm/prepare.sh 2>&1 >/dev/null); then
+  scripts/vm/kernel-can-tests.sh --release --locked
+else
+  echo "$prepare_log" >&2
+  not_run+=("kernel CAN tests: the VM could not be prepared (see scripts/vm/prepare.sh output above)")
+fi
+
+echo "== summary"
+if ((${#not_run[@]})); then
+  printf 'NOT RUN: %s\n' "${not_run[@]}"
+else
+  echo "every test ran (kernel CAN ones in $( [ -e /sys/class/net/vcan0 ] && echo "this host's vcan0" || echo "the QEMU VM"))"
+fi

@@ -9,6 +9,7 @@ mod frame;
 mod messages;
 mod signal;
 pub mod supervision;
+pub mod transport;
 
 pub use codec::{CanMessage, Codec, DecodeError, MessageLayout};
 pub use faults::FaultBits;

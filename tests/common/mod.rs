@@ -6,6 +6,8 @@
 
 #![allow(dead_code)]
 
+pub mod netns;
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -18,20 +20,21 @@ pub fn dbc_path() -> PathBuf {
     repo().join("dbc/rollplant.dbc")
 }
 
-/// The Python interpreter that has cantools and python-can; panics with instructions if none.
+/// The Python interpreter that has cantools, python-can and msgpack (python-can's udp_multicast
+/// needs it); panics with instructions if none.
 pub fn python() -> PathBuf {
     let python = std::env::var_os("ROLLPLANT_PYTHON")
         .map(PathBuf::from)
         .unwrap_or_else(|| repo().join(".venv/bin/python"));
     let ok = Command::new(&python)
-        .args(["-c", "import cantools, can"])
+        .args(["-c", "import cantools, can, msgpack"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .status()
         .is_ok_and(|s| s.success());
     assert!(
         ok,
-        "no Python with cantools and python-can at {}: run scripts/python-env.sh (it creates \
+        "no Python with cantools, python-can and msgpack at {}: run scripts/python-env.sh (it creates \
          .venv with the pinned versions), or set ROLLPLANT_PYTHON to an interpreter that has them",
         python.display()
     );
