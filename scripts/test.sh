@@ -14,7 +14,7 @@ cargo test --release --locked --all-targets
 cargo test --release --locked --doc
 
 echo "== kernel CAN: tests/kernel_can.rs on a real kernel (this host's vcan0, else a QEMU VM)"
-if prepare_log=$(scripts/vm/prepare.sh 2>&1 >/dev/null); then
+if [ -e /sys/class/net/vcan0 ] || prepare_log=$(scripts/vm/prepare.sh 2>&1 >/dev/null); then
   scripts/vm/kernel-can-tests.sh --release --locked
 else
   echo "$prepare_log" >&2
