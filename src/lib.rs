@@ -11,5 +11,6 @@ pub mod can;
 pub mod config;
 pub mod maneuver;
 pub mod model;
+pub mod plant;
 pub mod report;
 pub mod sim;

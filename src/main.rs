@@ -92,6 +92,10 @@ struct SimulateArgs {
     /// Write plots (.svg or .png).
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    /// Write the frames the plant would have published, as a candump log (interface vcan0,
+    /// times from 0 s).
+    #[arg(long, value_name = "FILE")]
+    candump: Option<PathBuf>,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -157,6 +161,9 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
     if let Some(path) = &a.plot {
         report::plot_panels(path, &report::run_panels(&[(rule.name.as_str(), &samples)]))?;
     }
+    if let Some(path) = &a.candump {
+        write_candump(path, &samples, settings.dt)?;
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
@@ -170,6 +177,22 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
             settings.duration / wall.max(1e-9)
         );
     }
+    Ok(())
+}
+
+fn write_candump(
+    path: &std::path::Path,
+    samples: &[rollplant::sim::Sample],
+    dt: f64,
+) -> anyhow::Result<()> {
+    let codec = rollplant::can::Codec::embedded()?;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut w = rollplant::can::candump::CandumpWriter::new(std::io::BufWriter::new(file));
+    for (t, frame) in rollplant::plant::offline_frames(&codec, samples, dt) {
+        w.write(t, "vcan0", &frame)?;
+    }
+    w.into_inner()?;
     Ok(())
 }
 

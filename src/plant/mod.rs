@@ -1,0 +1,15 @@
+//! The plant as the bus sees it: commands in, model steps, state frames out.
+//!
+//! [`Plant`] is deterministic and owns no clock: the caller gives it the received frames and
+//! the time of each tick, so the same code serves the real-time loop, lockstep replays and the
+//! offline simulator's candump output. Per tick: take the frames that arrived
+//! ([`Plant::receive`]), then [`Plant::tick`] applies the valid commands, advances the model one
+//! step and publishes each message whose period (the DBC's `GenMsgCycleTime`) is due.
+
+mod core;
+mod publish;
+mod settings;
+
+pub use core::{Plant, PlantCounters, TickRecord, TickTiming};
+pub use publish::{OUTPUT_NAMES, Publisher, offline_frames};
+pub use settings::{PlantSettings, SteerFallback};
