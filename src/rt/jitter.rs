@@ -74,6 +74,9 @@ pub struct JitterArgs {
     /// Sleep until this many microseconds before each deadline, then spin (0: sleep all the way).
     #[arg(long, default_value_t = 0)]
     pub spin_us: u64,
+    /// Do not send a per-tick record to the logging thread (to see what logging costs).
+    #[arg(long)]
+    pub no_log: bool,
     /// Print one JSON object instead of the text report.
     #[arg(long)]
     pub json: bool,
@@ -242,13 +245,16 @@ pub struct JitterReport {
 
 struct JitterHandler {
     workload: Workload,
+    log_ticks: bool,
 }
 
 impl TickHandler<TickInfo> for JitterHandler {
     fn tick(&mut self, tick: &TickInfo, log: &mut LogSink<TickInfo>) -> Flow {
         (self.workload)(tick);
         // The per-tick record goes down the same non-blocking path as the plant's logs.
-        log.send(*tick);
+        if self.log_ticks {
+            log.send(*tick);
+        }
         Flow::Continue
     }
 }
@@ -276,7 +282,10 @@ fn run_loop_once(
         ..LoopConfig::default()
     };
     let clock = MonotonicClock::with_spin_margin(args.spin_us * 1_000);
-    let handler = JitterHandler { workload };
+    let handler = JitterHandler {
+        workload,
+        log_ticks: !args.no_log,
+    };
     let (setup, handle) = spawn_loop(
         args.rt_options(),
         clock,
