@@ -6,7 +6,7 @@ use std::process::Command;
 use hdrhistogram::Histogram;
 
 use super::RtError;
-use super::stats::fixed_histogram;
+use super::stats::{HISTOGRAM_MAX_NS, fixed_histogram};
 
 /// A cyclictest run matched to a loop run: same interval, length, priority, CPU, memory lock and
 /// cpu_dma_latency setting. One measurement thread (`-t 1`) using `clock_nanosleep(TIMER_ABSTIME)`
@@ -154,7 +154,8 @@ impl CyclictestRun {
                  overflows cannot be classed"
             )));
         }
-        let mut lateness = fixed_histogram(max_us.max(histogram_top + 1).max(1) * 1_000 + 1_000)?;
+        let mut lateness =
+            fixed_histogram(HISTOGRAM_MAX_NS.max((max_us.max(histogram_top) + 1) * 1_000))?;
         for &(bucket, count) in &buckets {
             if count > 0 {
                 lateness.saturating_record_n(bucket * 1_000 + 500, count);

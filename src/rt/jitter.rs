@@ -18,6 +18,9 @@ use super::{
     MonotonicClock, Percentiles, RtOptions, SetupReport, TickHandler, TickInfo, ascii_histogram,
     spawn_logger, spawn_loop, write_svg_histograms,
 };
+use crate::rt::RtError;
+use crate::rt::stats::{HISTOGRAM_MAX_NS, fixed_histogram};
+use hdrhistogram::Histogram;
 
 /// The work done on every tick of the measured loop.
 pub type Workload = Box<dyn FnMut(&TickInfo) + Send>;
@@ -306,6 +309,17 @@ fn run_loop_once(
     })
 }
 
+/// All runs' latencies in one histogram.
+fn pool_lateness(runs: &[CyclictestRun]) -> Result<Histogram<u64>, RtError> {
+    let mut pooled = fixed_histogram(HISTOGRAM_MAX_NS)?;
+    for run in runs {
+        for v in run.lateness.iter_recorded() {
+            pooled.saturating_record_n(v.value_iterated_to(), v.count_at_value());
+        }
+    }
+    Ok(pooled)
+}
+
 /// Measures the loop running `workload` on every tick, prints the report (text, or JSON with
 /// `--json`) and returns it. `stop` (e.g. from [`super::stop_on_ctrl_c`]) ends the measurement at
 /// the next tick boundary.
@@ -345,11 +359,8 @@ pub fn run(
                 let run = run_loop_once(args, releases, workload, &stop)?;
                 if setup.is_none() {
                     eprint!("{}", run.setup);
-                    if options.cpu != CpuPin::None && options.cpu.resolve().is_none() {
-                        eprintln!("rt setup: could not find the CPU to pin to");
-                    }
+                    setup = Some(run.setup.clone());
                 }
-                setup.get_or_insert_with(|| run.setup.clone());
                 workload = run.workload;
                 loop_run = Some((run.stats, run.log_dropped));
             } else if let Some(settings) = &cyclictest {
@@ -395,13 +406,8 @@ pub fn run(
     };
 
     let comparison = match (&cyclictest, ct_runs.first()) {
-        (Some(settings), Some(first)) => {
-            let mut ct_hist = first.lateness.clone();
-            for run in &ct_runs[1..] {
-                for v in run.lateness.iter_recorded() {
-                    ct_hist.saturating_record_n(v.value_iterated_to(), v.count_at_value());
-                }
-            }
+        (Some(settings), Some(_)) => {
+            let ct_hist = pool_lateness(&ct_runs)?;
             let late: u64 = ct_runs.iter().map(|r| r.late_wakeups).sum();
             let samples: u64 = ct_runs.iter().map(|r| r.samples).sum();
             let cp = Percentiles::of(&ct_hist);
@@ -614,6 +620,22 @@ mod tests {
             serde_json::to_string(&s).unwrap(),
             r#"{"ticks":10,"overruns":1,"lateness_us":{"p50":1.0,"p99":2.0,"p999":3.0,"max":4.0},"period_jitter_us":{"p50":1.0,"p99":2.0,"p999":3.0,"max":4.0},"step_us":{"p50":1.0,"p99":2.0,"p999":3.0,"max":4.0}}"#
         );
+    }
+
+    fn cyclictest_output(bucket_us: u64, max_us: u64) -> String {
+        format!(
+            "{bucket_us:06} 000010\n019999 000000\n# Total: 000000010\n# Max Latencies: {max_us:05}\n# Histogram Overflows: 00001\n"
+        )
+    }
+
+    #[test]
+    fn pooled_cyclictest_keeps_the_largest_maximum() {
+        let a = CyclictestRun::parse(&cyclictest_output(1_500, 5_000), 1_000).unwrap();
+        let b = CyclictestRun::parse(&cyclictest_output(30, 90_000), 1_000).unwrap();
+        let pooled = pool_lateness(&[a, b]).unwrap();
+        assert_eq!(pooled.len(), 22);
+        let max_us = Percentiles::of(&pooled).max;
+        assert!((max_us - 90_000.0).abs() < 100.0, "max {max_us}");
     }
 
     #[test]

@@ -4,6 +4,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 
+use super::stats::HISTOGRAM_MAX_NS;
 use super::{
     Clock, LogSink, LoopStats, RtError, RtOptions, Schedule, SetupReport, TickInfo, apply_rt_setup,
 };
@@ -54,7 +55,7 @@ impl Default for LoopConfig {
         Self {
             period_ns: 1_000_000,
             releases: None,
-            histogram_max_ns: 10_000_000_000,
+            histogram_max_ns: HISTOGRAM_MAX_NS,
             start_delay_ns: 1_000_000,
         }
     }

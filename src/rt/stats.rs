@@ -57,6 +57,9 @@ impl Percentiles {
     }
 }
 
+/// The default histogram range: 10 s, far beyond any stall worth telling apart.
+pub(crate) const HISTOGRAM_MAX_NS: u64 = 10_000_000_000;
+
 /// A nanosecond histogram from 1 ns to `highest_ns` that never resizes.
 pub(crate) fn fixed_histogram(highest_ns: u64) -> Result<Histogram<u64>, RtError> {
     Histogram::new_with_bounds(1, highest_ns.max(2), SIGNIFICANT_DIGITS).map_err(|e| {
