@@ -13,4 +13,5 @@ pub mod maneuver;
 pub mod model;
 pub mod plant;
 pub mod report;
+pub mod rt;
 pub mod sim;

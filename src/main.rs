@@ -1,7 +1,7 @@
 //! The rollplant command line: parses arguments, wires the rooms together, nothing else.
 
 use anyhow::{Context, bail};
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use rollplant::maneuver::SteeringRule;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
 use rollplant::report;
@@ -25,24 +25,10 @@ enum Command {
     Simulate(SimulateArgs),
     /// The paper's four cases beside its figures, with plots like its Figures 6-11.
     Reproduce(ReproduceArgs),
-}
-
-/// Bar setting on the command line.
-#[derive(Clone, Copy, ValueEnum)]
-enum BarArg {
-    None,
-    Passive,
-    Active,
-}
-
-impl From<BarArg> for BarMode {
-    fn from(b: BarArg) -> Self {
-        match b {
-            BarArg::None => BarMode::None,
-            BarArg::Passive => BarMode::Passive,
-            BarArg::Active => BarMode::Active,
-        }
-    }
+    /// Run the plant against a CAN bus in real time (Ctrl-C stops it at a tick boundary).
+    Run(rollplant::plant::RunArgs),
+    /// Measure the real-time loop (model and virtual bus) against cyclictest.
+    Jitter(rollplant::rt::jitter::JitterArgs),
 }
 
 #[derive(clap::Args)]
@@ -79,7 +65,7 @@ struct SimulateArgs {
     speed_kmh: Option<f64>,
     /// Stabilizer bar.
     #[arg(long, value_enum, default_value = "passive")]
-    bar: BarArg,
+    bar: BarMode,
     /// Simulated time, s (default: the rule's).
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
@@ -125,6 +111,12 @@ fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Simulate(a) => simulate_cmd(a),
         Command::Reproduce(a) => reproduce_cmd(a),
+        Command::Run(a) => run_cmd(a),
+        Command::Jitter(a) => {
+            let stop = rollplant::rt::stop_on_ctrl_c()?;
+            rollplant::rt::jitter::run(&a, rollplant::plant::virtual_bench_workload()?, stop)?;
+            Ok(())
+        }
     }
 }
 
@@ -144,7 +136,7 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
     }
     let settings = SimSettings {
         speed: speed_kmh / 3.6,
-        bar_mode: a.bar.into(),
+        bar_mode: a.bar,
         hold_speed: !a.coast,
         dt: a.model.dt,
         duration: check_duration(a.duration.unwrap_or(rule.duration_s))?,
@@ -176,6 +168,20 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
             "ran {:.0}x faster than real time",
             settings.duration / wall.max(1e-9)
         );
+    }
+    Ok(())
+}
+
+fn run_cmd(a: rollplant::plant::RunArgs) -> anyhow::Result<()> {
+    let stop = rollplant::rt::stop_on_ctrl_c()?;
+    let json = a.json;
+    let summary = rollplant::plant::run(&a, stop, |setup| {
+        eprintln!("{setup}\nrunning; Ctrl-C stops")
+    })?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print!("{}", summary.text());
     }
     Ok(())
 }

@@ -50,11 +50,14 @@ ip link set lo up
 ip link add dev vcan0 type vcan && ip link set vcan0 up
 rc=0
 mount -t 9p -o trans=virtio,version=9p2000.L,ro,msize=512000 hostroot /host || rc=120
-mount -t 9p -o trans=virtio,version=9p2000.L,msize=512000,cache=none share "/host$share" || rc=121
 mount -t proc proc /host/proc
 mount -t sysfs sysfs /host/sys
 mount -t devtmpfs devtmpfs /host/dev
+# The guest's /tmp goes in before the share: a repository under /tmp (a CI clone) must stay on
+# top of it, with its mount point made in the fresh tmpfs.
 mount -t tmpfs tmpfs /host/tmp
+mkdir -p "/host$share" 2>/dev/null
+mount -t 9p -o trans=virtio,version=9p2000.L,msize=512000,cache=none share "/host$share" || rc=121
 if [ "$rc" = 0 ]; then
     chroot /host /bin/sh "$cmd"
     rc=$?

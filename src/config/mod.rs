@@ -2,8 +2,10 @@
 //!
 //! Errors name the file, the key and the allowed range.
 
+mod plant;
 mod vehicle;
 
+pub use plant::{PLANT_TOML, load_plant, parse_plant};
 pub use vehicle::{load_vehicle, parse_vehicle, validate_vehicle};
 
 /// A configuration file that cannot be used.

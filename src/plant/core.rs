@@ -114,6 +114,11 @@ impl Plant {
         &self.codec
     }
 
+    /// The settings the plant runs with.
+    pub fn settings(&self) -> &PlantSettings {
+        &self.settings
+    }
+
     /// The model state now.
     pub fn state(&self) -> &State {
         &self.state

@@ -6,10 +6,14 @@
 //! ([`Plant::receive`]), then [`Plant::tick`] applies the valid commands, advances the model one
 //! step and publishes each message whose period (the DBC's `GenMsgCycleTime`) is due.
 
+mod bus_loop;
 mod core;
 mod publish;
+mod run;
 mod settings;
 
+pub use bus_loop::{BusErrors, LogRecord, MAX_FRAMES_PER_TICK, PlantOnBus, virtual_bench_workload};
 pub use core::{Plant, PlantCounters, TickRecord, TickTiming};
 pub use publish::{OUTPUT_NAMES, Publisher, offline_frames};
+pub use run::{RunArgs, RunSummary, command_filter, plant_from, run};
 pub use settings::{PlantSettings, SteerFallback};

@@ -1,0 +1,126 @@
+//! `hil-config/plant.toml`: how the plant runs.
+
+use super::ConfigError;
+use crate::model::BarMode;
+use crate::plant::{PlantSettings, SteerFallback};
+use serde::Deserialize;
+
+/// The plant settings file shipped with rollplant.
+pub const PLANT_TOML: &str = include_str!("../../hil-config/plant.toml");
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    #[serde(rename = "loop")]
+    loop_: Loop,
+    start: Start,
+    commands: Commands,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Loop {
+    period_s: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Start {
+    speed_kmh: f64,
+    bar: BarMode,
+    hold_speed: bool,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Commands {
+    timeout_s: f64,
+    fallback: SteerFallback,
+}
+
+/// Reads and validates a plant settings file; `None` reads the shipped one.
+pub fn load_plant(path: Option<&str>) -> Result<PlantSettings, ConfigError> {
+    match path {
+        None => parse_plant("hil-config/plant.toml", PLANT_TOML),
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+                file: path.to_string(),
+                source,
+            })?;
+            parse_plant(path, &text)
+        }
+    }
+}
+
+/// Parses and validates plant settings; `file` names the source in errors.
+pub fn parse_plant(file: &str, text: &str) -> Result<PlantSettings, ConfigError> {
+    let f: File = toml::from_str(text).map_err(|source| ConfigError::Parse {
+        file: file.to_string(),
+        source,
+    })?;
+    let check = |key: &str, value: f64, min: f64, max: f64, unit: &'static str| {
+        if value.is_finite() && (min..=max).contains(&value) {
+            Ok(value)
+        } else {
+            Err(ConfigError::Range {
+                file: file.to_string(),
+                key: key.to_string(),
+                value,
+                min,
+                max,
+                unit,
+            })
+        }
+    };
+    let dt = check("loop.period_s", f.loop_.period_s, 1e-4, 0.01, "s")?;
+    let speed_kmh = check("start.speed_kmh", f.start.speed_kmh, 1.0, 200.0, "km/h")?;
+    let timeout = check(
+        "commands.timeout_s",
+        f.commands.timeout_s,
+        2.0 * dt,
+        10.0,
+        "s",
+    )?;
+    if let SteerFallback::RampToZero { rate_dps } = f.commands.fallback {
+        check("commands.fallback.rate_dps", rate_dps, 0.1, 1000.0, "deg/s")?;
+    }
+    Ok(PlantSettings {
+        dt,
+        speed: speed_kmh / 3.6,
+        bar_mode: f.start.bar,
+        hold_speed: f.start.hold_speed,
+        command_timeout_s: timeout,
+        steer_fallback: f.commands.fallback,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_file_is_valid() {
+        let s = load_plant(None).unwrap();
+        assert_eq!(s.dt, 0.001);
+        assert_eq!(
+            s.steer_fallback,
+            SteerFallback::RampToZero { rate_dps: 20.0 }
+        );
+        assert_eq!(s.bar_mode, BarMode::Passive);
+    }
+
+    #[test]
+    fn out_of_range_values_name_the_key() {
+        let text = PLANT_TOML.replace("timeout_s = 0.05", "timeout_s = 0.0");
+        let e = parse_plant("p.toml", &text).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "p.toml: `commands.timeout_s` = 0 is outside the allowed range [0.002, 10] s"
+        );
+        let text = PLANT_TOML.replace("rate_dps = 20.0", "rate_dps = -1.0");
+        let e = parse_plant("p.toml", &text).unwrap_err().to_string();
+        assert!(e.contains("commands.fallback.rate_dps"), "{e}");
+        let text = PLANT_TOML.replace("bar = \"passive\"", "bar = \"soft\"");
+        assert!(parse_plant("p.toml", &text).is_err());
+    }
+}

@@ -1,0 +1,382 @@
+//! `rollplant run`: the plant against a bus in real time, until Ctrl-C or a set duration.
+
+use super::bus_loop::{BusErrors, LogRecord, PlantOnBus};
+use super::core::{Plant, PlantCounters};
+use crate::can::candump::{CandumpWriter, Direction, LogRecord as CandumpRecord};
+use crate::can::supervision::{CommandKind, RejectKind};
+use crate::can::transport::{Counters, IdFilter, TransportArgs};
+use crate::can::{AbarCmd, Codec, PlantCtrl, SteerCmd};
+use crate::model::{BarMode, Vehicle, VehicleParams};
+use crate::report::{csv_header, write_csv_row};
+use crate::rt::{self, LoopConfig, LoopStats, Percentiles, RtArgs};
+use crate::sim::Sample;
+use anyhow::{Context, bail};
+use serde::Serialize;
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+/// Records the logging channel holds: about 4 s of a busy 1 kHz loop.
+const LOG_CAPACITY: usize = 32_768;
+
+/// Options of `rollplant run`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// The bus.
+    #[command(flatten)]
+    pub transport: TransportArgs,
+    /// Plant settings file (default: the shipped hil-config/plant.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<String>,
+    /// Vehicle parameter file (default: the shipped hil-config/vehicle.toml).
+    #[arg(long, value_name = "FILE")]
+    pub vehicle: Option<String>,
+    /// Start speed, km/h (default: the config's).
+    #[arg(long, value_name = "V")]
+    pub speed_kmh: Option<f64>,
+    /// Bar mode at start (default: the config's).
+    #[arg(long, value_enum)]
+    pub bar: Option<BarMode>,
+    /// Stop after this many seconds (default: run until Ctrl-C).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Write the state of every tick as CSV.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Write every frame in (R) and out (T) as a candump log.
+    #[arg(long, value_name = "FILE")]
+    pub candump: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Real-time set-up.
+    #[command(flatten)]
+    pub rt: RtArgs,
+}
+
+/// A timing figure's percentiles, us.
+pub type TimingUs = Percentiles;
+
+/// What `rollplant run` reports when it stops.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    /// Ticks executed.
+    pub ticks: u64,
+    /// Ticks that started more than a period late.
+    pub overruns: u64,
+    /// Releases skipped after overruns.
+    pub skipped_releases: u64,
+    /// Release lateness, us.
+    pub lateness_us: TimingUs,
+    /// Period jitter, us.
+    pub period_jitter_us: TimingUs,
+    /// Tick execution time, us.
+    pub step_us: TimingUs,
+    /// Frames accepted per command message.
+    pub frames_in: Vec<(&'static str, u64)>,
+    /// Frames rejected per kind.
+    pub rejected: Vec<(&'static str, u64)>,
+    /// Frames published per output message.
+    pub frames_out: Vec<(&'static str, u64)>,
+    /// Error frames reported by the bus.
+    pub error_frames: u64,
+    /// STEER_CMD / ABAR_CMD / PLANT_CTRL timeouts.
+    pub timeouts: Vec<(&'static str, u64)>,
+    /// Every fault raised.
+    pub faults_seen: String,
+    /// Transport counters.
+    #[serde(skip)]
+    pub transport: Counters,
+    /// Transport call errors.
+    #[serde(skip)]
+    pub bus_errors: BusErrors,
+    /// Log records dropped because the logging thread fell behind.
+    pub log_dropped: u64,
+}
+
+impl RunSummary {
+    fn new(
+        stats: &LoopStats,
+        c: &PlantCounters,
+        transport: Counters,
+        bus_errors: BusErrors,
+        log_dropped: u64,
+    ) -> Self {
+        let kinds = [
+            (CommandKind::Steer, "STEER_CMD"),
+            (CommandKind::Abar, "ABAR_CMD"),
+            (CommandKind::Ctrl, "PLANT_CTRL"),
+        ];
+        Self {
+            ticks: stats.ticks,
+            overruns: stats.overruns,
+            skipped_releases: stats.skipped,
+            lateness_us: Percentiles::of(&stats.lateness),
+            period_jitter_us: Percentiles::of(&stats.period_jitter),
+            step_us: Percentiles::of(&stats.step),
+            frames_in: kinds.iter().map(|&(k, n)| (n, c.rx.accepted(k))).collect(),
+            rejected: RejectKind::ALL
+                .iter()
+                .map(|&k| (reject_name(k), c.rx.rejected(k)))
+                .collect(),
+            frames_out: c.sent.to_vec(),
+            error_frames: c.rx.error_frames(),
+            timeouts: kinds.iter().map(|&(k, n)| (n, c.rx.timeouts(k))).collect(),
+            faults_seen: format!("{:?}", c.faults_seen),
+            transport,
+            bus_errors,
+            log_dropped,
+        }
+    }
+
+    /// The summary as text.
+    pub fn text(&self) -> String {
+        let p = |t: &TimingUs| {
+            format!(
+                "p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us",
+                t.p50, t.p99, t.p999, t.max
+            )
+        };
+        let list = |v: &[(&str, u64)]| {
+            v.iter()
+                .map(|(n, c)| format!("{n} {c}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let t = &self.transport;
+        format!(
+            "ticks {} (overruns {}, skipped releases {})\nlateness      {}\nperiod jitter {}\nstep time     {}\n\
+             frames in     {} (bus: {} in, {} ignored, {} malformed)\nrejected      {}\nframes out    {} (bus: {} out, {} queue-full drops, {} send errors)\n\
+             error frames  {}\ntimeouts      {}\nfaults seen   {}\nlog records dropped {}\n",
+            self.ticks,
+            self.overruns,
+            self.skipped_releases,
+            p(&self.lateness_us),
+            p(&self.period_jitter_us),
+            p(&self.step_us),
+            list(&self.frames_in),
+            t.frames_in,
+            t.ignored,
+            t.malformed,
+            list(&self.rejected),
+            list(&self.frames_out),
+            t.frames_out,
+            t.queue_full_drops,
+            self.bus_errors.send,
+            self.error_frames,
+            list(&self.timeouts),
+            self.faults_seen,
+            self.log_dropped,
+        )
+    }
+}
+
+fn reject_name(k: RejectKind) -> &'static str {
+    match k {
+        RejectKind::UnknownId => "unknown id",
+        RejectKind::Flood => "flood",
+        RejectKind::WrongDlc => "wrong dlc",
+        RejectKind::BadChecksum => "bad checksum",
+        RejectKind::CounterJump => "counter jump",
+        RejectKind::CounterFrozen => "counter frozen",
+        RejectKind::OutOfRange => "out of range",
+    }
+}
+
+/// Builds the plant the options describe.
+pub fn plant_from(
+    config: Option<&str>,
+    vehicle: Option<&str>,
+    speed_kmh: Option<f64>,
+    bar: Option<BarMode>,
+) -> anyhow::Result<Plant> {
+    let mut settings = crate::config::load_plant(config)?;
+    if let Some(v) = speed_kmh {
+        if !(1.0..=200.0).contains(&v) {
+            bail!("--speed-kmh {v} is outside [1, 200] km/h");
+        }
+        settings.speed = v / 3.6;
+    }
+    if let Some(b) = bar {
+        settings.bar_mode = b;
+    }
+    let params = match vehicle {
+        Some(path) => crate::config::load_vehicle(path)?,
+        None => VehicleParams::paper(),
+    };
+    Ok(Plant::new(
+        Vehicle::new(params),
+        Codec::embedded()?,
+        settings,
+    ))
+}
+
+/// The IDs the plant reads.
+pub fn command_filter(codec: &Codec) -> IdFilter {
+    IdFilter::only(&[
+        codec.layout::<SteerCmd>().id(),
+        codec.layout::<AbarCmd>().id(),
+        codec.layout::<PlantCtrl>().id(),
+    ])
+    .expect("DBC command IDs are 11-bit")
+}
+
+/// Writes what the loop logs: CSV of the state, candump of the frames. Runs on the logging thread.
+struct Recorder {
+    csv: Option<std::io::BufWriter<std::fs::File>>,
+    candump: Option<CandumpWriter<std::io::BufWriter<std::fs::File>>>,
+    interface: String,
+    /// CLOCK_REALTIME minus CLOCK_MONOTONIC at start, ns: candump logs carry wall-clock times.
+    realtime_offset_ns: i128,
+    failed: Option<String>,
+}
+
+fn create(path: &PathBuf) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
+    Ok(std::io::BufWriter::new(
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
+    ))
+}
+
+impl Recorder {
+    fn consume(&mut self, record: LogRecord) {
+        let result = match record {
+            LogRecord::Tick(t) => match &mut self.csv {
+                Some(w) => write_csv_row(
+                    w,
+                    &Sample {
+                        time: t.model_time_s,
+                        out: t.out,
+                    },
+                ),
+                None => Ok(()),
+            },
+            LogRecord::FrameIn(ns, frame) | LogRecord::FrameOut(ns, frame) => {
+                match &mut self.candump {
+                    Some(w) => {
+                        let direction = if matches!(record, LogRecord::FrameIn(..)) {
+                            Direction::Received
+                        } else {
+                            Direction::Transmitted
+                        };
+                        let timestamp_ns = (i128::from(ns) + self.realtime_offset_ns).max(0) as u64;
+                        w.write_record(&CandumpRecord {
+                            timestamp_ns,
+                            interface: self.interface.clone(),
+                            frame,
+                            direction: Some(direction),
+                        })
+                    }
+                    None => Ok(()),
+                }
+            }
+        };
+        if let Err(e) = result
+            && self.failed.is_none()
+        {
+            self.failed = Some(e.to_string());
+        }
+    }
+}
+
+fn clock_ns(clock: libc::clockid_t) -> i128 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec we pass; both clocks always exist on Linux.
+    unsafe { libc::clock_gettime(clock, &mut ts) };
+    i128::from(ts.tv_sec) * 1_000_000_000 + i128::from(ts.tv_nsec)
+}
+
+/// Runs the plant on the bus in real time until `stop` is set or the duration has passed.
+/// `on_setup` gets the real-time set-up report (and the bus name) before the first tick.
+pub fn run(
+    args: &RunArgs,
+    stop: Arc<AtomicBool>,
+    on_setup: impl FnOnce(&str),
+) -> anyhow::Result<RunSummary> {
+    let plant = plant_from(
+        args.config.as_deref(),
+        args.vehicle.as_deref(),
+        args.speed_kmh,
+        args.bar,
+    )?;
+    let period_ns = (plant_period(&plant) * 1e9).round() as u64;
+    let releases = match args.duration {
+        Some(d) if d.is_finite() && d > 0.0 => Some((d * 1e9 / period_ns as f64).round() as u64),
+        Some(d) => bail!("--duration {d} s must be a positive number of seconds"),
+        None => None,
+    };
+    let bus = args.transport.open(&command_filter(plant.codec()))?;
+    let interface = args
+        .transport
+        .channel
+        .clone()
+        .unwrap_or_else(|| args.transport.interface.to_string());
+    let mut recorder = Recorder {
+        csv: args.csv.as_ref().map(create).transpose()?,
+        candump: args
+            .candump
+            .as_ref()
+            .map(create)
+            .transpose()?
+            .map(CandumpWriter::new),
+        interface: interface.clone(),
+        realtime_offset_ns: clock_ns(libc::CLOCK_REALTIME) - clock_ns(libc::CLOCK_MONOTONIC),
+        failed: None,
+    };
+    if let Some(w) = &mut recorder.csv {
+        writeln!(w, "{}", csv_header())?;
+    }
+    let recorder = Arc::new(std::sync::Mutex::new(recorder));
+    let sink_recorder = Arc::clone(&recorder);
+    let (sink, log_thread) = rt::spawn_logger(LOG_CAPACITY, Duration::from_millis(2), move |r| {
+        sink_recorder.lock().expect("recorder lock").consume(r)
+    })?;
+    let config = LoopConfig {
+        period_ns,
+        releases,
+        ..LoopConfig::default()
+    };
+    let handler = PlantOnBus::new(plant, bus);
+    let (setup, join) = rt::spawn_loop(
+        args.rt.options(),
+        args.rt.clock(),
+        config,
+        handler,
+        sink,
+        stop,
+    )?;
+    on_setup(&format!(
+        "{setup}bus: {} {interface}",
+        args.transport.interface
+    ));
+    let outcome = join
+        .join()
+        .map_err(|_| anyhow::anyhow!("the loop thread panicked"))??;
+    log_thread.join()?;
+    let mut rec = recorder.lock().expect("recorder lock");
+    if let Some(e) = rec.failed.take() {
+        bail!("writing the logs failed: {e}");
+    }
+    if let Some(w) = rec.csv.as_mut() {
+        w.flush()?;
+    }
+    if let Some(w) = rec.candump.take() {
+        w.into_inner()?.flush()?;
+    }
+    let h = &outcome.handler;
+    Ok(RunSummary::new(
+        &outcome.stats,
+        &h.plant.counters(),
+        h.bus.counters(),
+        h.errors,
+        outcome.log_dropped,
+    ))
+}
+
+fn plant_period(plant: &Plant) -> f64 {
+    plant.settings().dt
+}
