@@ -8,6 +8,7 @@ not_run=()
 
 scripts/install-deps.sh --test
 scripts/python-env.sh >/dev/null
+bash scripts/rt-tests.sh            # cyclictest, for the jitter comparison tests
 
 echo "== cargo test (release: the model tests simulate whole manoeuvres)"
 cargo test --release --locked --all-targets
