@@ -27,6 +27,8 @@ enum Command {
     Reproduce(ReproduceArgs),
     /// Run the plant against a CAN bus in real time (Ctrl-C stops it at a tick boundary).
     Run(rollplant::plant::RunArgs),
+    /// Replay a log recorded by `run --candump` in lockstep and check the outputs, bit for bit.
+    Replay(ReplayArgs),
     /// Measure the real-time loop (model and virtual bus) against cyclictest.
     Jitter(rollplant::rt::jitter::JitterArgs),
 }
@@ -104,6 +106,25 @@ struct ReproduceArgs {
     model: ModelArgs,
 }
 
+#[derive(clap::Args)]
+struct ReplayArgs {
+    /// The candump log (from `rollplant run --candump`).
+    #[arg(long, value_name = "FILE")]
+    log: PathBuf,
+    /// Plant settings file the run used (default: the shipped one).
+    #[arg(long, value_name = "FILE")]
+    config: Option<String>,
+    /// Vehicle parameter file the run used (default: the shipped one).
+    #[arg(long, value_name = "FILE")]
+    vehicle: Option<String>,
+    /// Start speed the run used, km/h.
+    #[arg(long, value_name = "V")]
+    speed_kmh: Option<f64>,
+    /// Bar mode the run started with.
+    #[arg(long, value_enum)]
+    bar: Option<BarMode>,
+}
+
 fn main() -> anyhow::Result<()> {
     // Die quietly on a closed pipe (`rollplant ... | head`), as command-line tools do.
     // SAFETY: setting a signal disposition at start-up, before any thread exists.
@@ -112,6 +133,7 @@ fn main() -> anyhow::Result<()> {
         Command::Simulate(a) => simulate_cmd(a),
         Command::Reproduce(a) => reproduce_cmd(a),
         Command::Run(a) => run_cmd(a),
+        Command::Replay(a) => replay_cmd(a),
         Command::Jitter(a) => {
             let stop = rollplant::rt::stop_on_ctrl_c()?;
             rollplant::rt::jitter::run(&a, rollplant::plant::virtual_bench_workload()?, stop)?;
@@ -182,6 +204,30 @@ fn run_cmd(a: rollplant::plant::RunArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print!("{}", summary.text());
+    }
+    Ok(())
+}
+
+fn replay_cmd(a: ReplayArgs) -> anyhow::Result<()> {
+    let mut plant = rollplant::plant::plant_from(
+        a.config.as_deref(),
+        a.vehicle.as_deref(),
+        a.speed_kmh,
+        a.bar,
+    )?;
+    let file =
+        std::fs::File::open(&a.log).with_context(|| format!("cannot open {}", a.log.display()))?;
+    let log = rollplant::can::candump::read_log(std::io::BufReader::new(file))?;
+    let r = rollplant::plant::replay(&mut plant, &log)?;
+    println!(
+        "replayed {} ticks, {} input frames; {} output frames compared, {} differ",
+        r.ticks, r.inputs, r.compared, r.mismatch_count
+    );
+    for (tick, recorded, replayed) in &r.mismatches {
+        println!("  tick {tick}: recorded {recorded:?}, replayed {replayed:?}");
+    }
+    if r.mismatch_count > 0 {
+        bail!("the replay does not reproduce the recorded outputs");
     }
     Ok(())
 }

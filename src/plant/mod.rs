@@ -9,11 +9,13 @@
 mod bus_loop;
 mod core;
 mod publish;
+mod replay;
 mod run;
 mod settings;
 
 pub use bus_loop::{BusErrors, LogRecord, MAX_FRAMES_PER_TICK, PlantOnBus, virtual_bench_workload};
 pub use core::{Plant, PlantCounters, TickRecord, TickTiming};
 pub use publish::{OUTPUT_NAMES, Publisher, offline_frames};
+pub use replay::{ReplayError, ReplayReport, replay};
 pub use run::{RunArgs, RunSummary, command_filter, plant_from, run};
 pub use settings::{PlantSettings, SteerFallback};

@@ -1,0 +1,90 @@
+//! `rollplant run` end to end on the in-process virtual bus, with an ECU thread steering it, then
+//! a lockstep replay of the recorded candump log: the same inputs by tick give the same outputs.
+
+use clap::Parser;
+use rollplant::can::transport::{IdFilter, Transport, VirtualBus};
+use rollplant::can::{Codec, RollState, SteerCmd, e2e};
+use rollplant::plant::{RunArgs, plant_from, replay, run};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+struct Cli {
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[test]
+fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
+    let dir = std::env::temp_dir().join(format!("rollplant-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("run.log");
+    let channel = format!("replay-test-{}", std::process::id());
+    let args = Cli::parse_from([
+        "run",
+        "--interface",
+        "virtual",
+        "--channel",
+        &channel,
+        "--duration",
+        "1.5",
+        "--speed-kmh",
+        "75",
+        "--candump",
+        log.to_str().unwrap(),
+        // No real-time set-up: tests share the machine and may run unprivileged.
+        "--no-fifo",
+        "--no-mlock",
+        "--no-affinity",
+        "--no-dma-latency",
+    ])
+    .run;
+    let done = Arc::new(AtomicBool::new(false));
+    let ecu_done = Arc::clone(&done);
+    let ecu_channel = channel.clone();
+    let ecu = std::thread::spawn(move || {
+        let mut bus = VirtualBus::open(Some(&ecu_channel), &IdFilter::all());
+        let codec = Codec::embedded().unwrap();
+        let rule = rollplant::maneuver::named("paper-fig5").unwrap();
+        let (start, mut counter, mut rolls) = (Instant::now(), 0u8, 0u64);
+        while !ecu_done.load(Ordering::Acquire) {
+            counter = e2e::next_counter(counter);
+            let t = start.elapsed().as_secs_f64();
+            let _ = bus.send(&codec.encode(&SteerCmd {
+                road_wheel_angle: rule.angle_at(t),
+                counter,
+            }));
+            while let Ok(Some(r)) = bus.recv() {
+                if let rollplant::can::transport::Event::Frame(f) = r.event {
+                    rolls += u64::from(codec.decode::<RollState>(&f).is_ok());
+                }
+            }
+            std::thread::sleep(Duration::from_micros(900));
+        }
+        rolls
+    });
+    let summary = run(&args, Arc::new(AtomicBool::new(false)), |_| {}).unwrap();
+    done.store(true, Ordering::Release);
+    let rolls = ecu.join().unwrap();
+    assert!(summary.ticks > 500, "{}", summary.text());
+    assert!(rolls > 500, "the ECU saw {rolls} ROLL_STATE frames");
+    let steer_in = summary.frames_in[0].1;
+    assert!(steer_in > 500, "{}", summary.text());
+
+    let records = rollplant::can::candump::read_log(std::io::BufReader::new(
+        std::fs::File::open(&log).unwrap(),
+    ))
+    .unwrap();
+    let mut plant = plant_from(None, None, Some(75.0), None).unwrap();
+    let report = replay(&mut plant, &records).unwrap();
+    assert_eq!(report.ticks, summary.ticks);
+    assert!(report.inputs >= steer_in);
+    assert_eq!(report.mismatch_count, 0, "{:?}", report.mismatches);
+    assert!(plant.state().roll > 0.0, "the replayed car turned");
+
+    // A replay with other settings does not match: the check can fail.
+    let mut other = plant_from(None, None, Some(60.0), None).unwrap();
+    assert!(replay(&mut other, &records).unwrap().mismatch_count > 0);
+    std::fs::remove_dir_all(&dir).ok();
+}
