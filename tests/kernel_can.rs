@@ -209,15 +209,22 @@ fn candump_sees_what_we_send() {
             break;
         }
     }
-    let sent: Vec<Frame> = (0..16u8)
-        .map(|i| {
-            frame(
-                0x200 + u32::from(i),
-                &[i, 0x10, 0x20, 0x30, 0x40, 0x50, 0x60, i ^ 0xFF],
-            )
-        })
-        .chain([frame(0x123, &[]), frame(0x7FF, &[0xFF; 8])])
-        .collect();
+    // What the plant publishes in its first 10 ms of paper-fig5 (all six output messages), so
+    // that the host can check the dump with `cantools decode dbc/rollplant.dbc` afterwards.
+    let sent: Vec<Frame> = {
+        let vehicle = rollplant::model::Vehicle::new(rollplant::model::VehicleParams::paper());
+        let rule = rollplant::maneuver::named("paper-fig5").unwrap();
+        let settings = rollplant::sim::SimSettings {
+            speed: 75.0 / 3.6,
+            bar_mode: rollplant::model::BarMode::Passive,
+            hold_speed: true,
+            dt: 1e-3,
+            duration: 0.01,
+        };
+        let (samples, _) = rollplant::sim::simulate(&vehicle, &rule, &settings).unwrap();
+        let codec = rollplant::can::Codec::embedded().unwrap();
+        rollplant::plant::offline_frames(&codec, &samples, 1e-3).into_iter().map(|(_, f)| f).collect()
+    };
     for f in &sent {
         plant.send(f).unwrap();
     }
@@ -232,7 +239,7 @@ fn candump_sees_what_we_send() {
     }
     let _ = dump.kill();
     let _ = dump.wait();
-    // (1700000000.000100) vcan0 200#00102030405060FF
+    // (1700000000.000100) vcan0 200#000000000000000A
     for (l, f) in logged.iter().zip(&sent) {
         let parts: Vec<&str> = l.split_whitespace().collect();
         assert_eq!(parts.len(), 3, "{l}");
