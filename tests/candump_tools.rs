@@ -39,6 +39,7 @@ fn sample(codec: &Codec) -> Vec<(u64, Frame)> {
             roll_rate: -4.0f64.to_radians(),
             lateral_accel: 5.5,
             counter: 15,
+            steer_echo: 7,
         }),
         codec.encode(&WheelLoads {
             front_left: 3500.0,
@@ -195,7 +196,7 @@ fn cantools_decode_reads_rollplant_logs() {
         "STEER_CMD(RoadWheelAngle: 10.0 deg, Counter: 1, Checksum: 73)",
         "ABAR_CMD(BarTorqueFront: 1200.0 N m, BarTorqueRear: -800.25 N m, Counter: 9",
         "PLANT_CTRL(RunCommand: Run, BarMode: Active, SpeedSetpoint: 80.0 km/h)",
-        "ROLL_STATE(RollAngle: 2.5 deg, RollRate: -4.0 deg/s, LateralAccel: 5.5 m/s2, Counter: 15",
+        "ROLL_STATE(RollAngle: 2.5 deg, RollRate: -4.0 deg/s, LateralAccel: 5.5 m/s2, Counter: 15, SteerCounterEcho: 7",
         "WHEEL_LOADS(WheelLoadFL: 3500.0 N, WheelLoadFR: 5100.5 N, WheelLoadRL: 0.0 N",
         "MOTION(Speed: 79.2 km/h",
         "POSITION(PositionX: 1234.567 m, PositionY: -89.001 m)",

@@ -28,7 +28,13 @@ const KMH: f64 = 3.6;
 fn is_coded(signal: &str) -> bool {
     matches!(
         signal,
-        "Counter" | "RunCommand" | "BarMode" | "Mode" | "TickCounter" | "OverrunCount"
+        "Counter"
+            | "SteerCounterEcho"
+            | "RunCommand"
+            | "BarMode"
+            | "Mode"
+            | "TickCounter"
+            | "OverrunCount"
     ) || FaultBits::NAMED.iter().any(|(_, n)| *n == signal)
 }
 
@@ -80,6 +86,7 @@ fn encode_typed(c: &Codec, name: &str, v: &Values) -> Option<Frame> {
             roll_rate: deg("RollRate"),
             lateral_accel: g("LateralAccel"),
             counter: g("Counter") as u8,
+            steer_echo: g("SteerCounterEcho") as u8,
         }),
         "WHEEL_LOADS" => c.encode(&WheelLoads {
             front_left: g("WheelLoadFL"),
@@ -153,6 +160,7 @@ fn decode_typed(c: &Codec, name: &str, f: &Frame) -> Result<Values, DecodeError>
             put("RollRate", m.roll_rate.to_degrees());
             put("LateralAccel", m.lateral_accel);
             put("Counter", f64::from(m.counter));
+            put("SteerCounterEcho", f64::from(m.steer_echo));
         }
         "WHEEL_LOADS" => {
             let m: WheelLoads = c.decode(f)?;

@@ -85,6 +85,7 @@ fn tick(codec: &Codec, sup: &mut RxSupervisor, i: u64) -> u64 {
             roll_rate: 0.2,
             lateral_accel: 3.0,
             counter: c,
+            steer_echo: c,
         }),
         codec.encode(&WheelLoads {
             front_left: 4000.0,

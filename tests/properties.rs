@@ -163,9 +163,10 @@ proptest! {
         counter in any::<u8>(),
     ) {
         let c = codec();
-        let f = c.encode(&RollState { roll_angle: angle, roll_rate: rate, lateral_accel: accel, counter });
+        let f = c.encode(&RollState { roll_angle: angle, roll_rate: rate, lateral_accel: accel, counter, steer_echo: counter.wrapping_add(3) });
         let back: RollState = c.decode(&f).unwrap();
         prop_assert_eq!(back.counter, counter % 16);
+        prop_assert_eq!(back.steer_echo, counter.wrapping_add(3) % 16);
         prop_assert!((back.roll_rate - rate).abs() <= 0.005f64.to_radians() + 1e-12);
         let deg = back.roll_angle.to_degrees();
         prop_assert!((-163.84 - 1e-9..=163.835 + 1e-9).contains(&deg));

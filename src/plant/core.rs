@@ -56,6 +56,8 @@ pub struct Plant {
     inputs: Inputs,
     /// The last accepted road-wheel angle, rad.
     steer_target: f64,
+    /// Counter of the last accepted STEER_CMD, echoed in ROLL_STATE.
+    steer_echo: u8,
     mode: PlantMode,
     tick: u64,
     model_tick: u64,
@@ -64,6 +66,10 @@ pub struct Plant {
     window_faults: FaultBits,
     faults_seen: FaultBits,
 }
+
+/// The STEER_CMD counter echoed in ROLL_STATE before any STEER_CMD was accepted: the value
+/// before 0, so that an ECU counting from 0 sees the echo step on from it.
+pub const NO_STEER_YET: u8 = 15;
 
 fn model_bar(mode: can::BarMode) -> BarMode {
     match mode {
@@ -94,6 +100,7 @@ impl Plant {
             state: State::straight(settings.speed),
             inputs: Inputs::new(settings.bar_mode, settings.speed),
             steer_target: 0.0,
+            steer_echo: NO_STEER_YET,
             mode: PlantMode::Running,
             tick: 0,
             model_tick: 0,
@@ -164,7 +171,10 @@ impl Plant {
             return;
         };
         match command {
-            Command::Steer(s) => self.steer_target = s.road_wheel_angle,
+            Command::Steer(s) => {
+                self.steer_target = s.road_wheel_angle;
+                self.steer_echo = s.counter;
+            }
             Command::Abar(a) => {
                 self.inputs.bar_torque_cmd = [a.bar_torque_front, a.bar_torque_rear]
             }
@@ -264,7 +274,7 @@ impl Plant {
             faults,
         };
         self.publisher
-            .publish(&self.codec, tick, &out, &status, send);
+            .publish(&self.codec, tick, &out, &status, self.steer_echo, send);
         if status_due {
             self.faults_seen |= faults;
             self.window_overruns = 0;

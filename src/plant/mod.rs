@@ -14,7 +14,7 @@ mod run;
 mod settings;
 
 pub use bus_loop::{BusErrors, LogRecord, MAX_FRAMES_PER_TICK, PlantOnBus, virtual_bench_workload};
-pub use core::{Plant, PlantCounters, TickRecord, TickTiming};
+pub use core::{NO_STEER_YET, Plant, PlantCounters, TickRecord, TickTiming};
 pub use publish::{OUTPUT_NAMES, Publisher, offline_frames};
 pub use replay::{ReplayError, ReplayReport, replay};
 pub use run::{RunArgs, RunSummary, command_filter, plant_from, run};

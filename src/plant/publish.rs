@@ -59,12 +59,15 @@ impl Publisher {
     }
 
     /// Encodes every message due at `tick` and hands each frame to `send`, in ID order.
+    /// `steer_echo` is the counter of the last STEER_CMD applied in this tick (ROLL_STATE's
+    /// `SteerCounterEcho`).
     pub fn publish(
         &mut self,
         codec: &Codec,
         tick: u64,
         out: &Outputs,
         status: &PlantStatus,
+        steer_echo: u8,
         send: &mut impl FnMut(&Frame),
     ) {
         let period = self.period_ticks;
@@ -81,6 +84,7 @@ impl Publisher {
                 roll_rate: out.roll_rate,
                 lateral_accel: out.lateral_accel,
                 counter: self.roll_counter,
+                steer_echo,
             }));
         }
         if due(1) {
@@ -119,7 +123,7 @@ impl Publisher {
 
 /// The frames the plant would have published during an offline run, with their times (ns from
 /// the start of the run): the same schedule and encoding as the real-time loop, a fault-free
-/// running status.
+/// running status, and no STEER_CMD read (the steering came from the rule, not the bus).
 pub fn offline_frames(codec: &Codec, samples: &[crate::sim::Sample], dt: f64) -> Vec<(u64, Frame)> {
     let mut publisher = Publisher::new(codec, dt);
     let mut frames = Vec::new();
@@ -139,7 +143,8 @@ pub fn offline_frames(codec: &Codec, samples: &[crate::sim::Sample], dt: f64) ->
             faults,
         };
         let time_ns = (s.time * 1e9).round() as u64;
-        publisher.publish(codec, tick as u64, &s.out, &status, &mut |f| {
+        let echo = super::core::NO_STEER_YET;
+        publisher.publish(codec, tick as u64, &s.out, &status, echo, &mut |f| {
             frames.push((time_ns, *f))
         });
     }

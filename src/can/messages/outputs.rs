@@ -16,6 +16,10 @@ pub struct RollState {
     pub lateral_accel: f64,
     /// Alive counter; only the low 4 bits go on the wire.
     pub counter: u8,
+    /// Counter of the last STEER_CMD the plant had accepted when it computed this frame (DBC:
+    /// `SteerCounterEcho`); only the low 4 bits go on the wire. An ECU matches it against the
+    /// counters it sent to time the round trip.
+    pub steer_echo: u8,
 }
 
 /// `WHEEL_LOADS`: vertical tyre loads, N (every 2 ms).
@@ -72,6 +76,7 @@ pub(crate) struct RollStateLayout {
     angle: Sig,
     rate: Sig,
     accel: Sig,
+    echo: Sig,
 }
 
 impl RollStateLayout {
@@ -84,6 +89,7 @@ impl RollStateLayout {
             angle: Sig::load(def, "RollAngle")?,
             rate: Sig::load(def, "RollRate")?,
             accel: Sig::load(def, "LateralAccel")?,
+            echo: Sig::load_integer(def, "SteerCounterEcho", 4)?,
         })
     }
 
@@ -92,6 +98,7 @@ impl RollStateLayout {
         self.angle.write(&mut d, m.roll_angle.to_degrees());
         self.rate.write(&mut d, m.roll_rate.to_degrees());
         self.accel.write(&mut d, m.lateral_accel);
+        self.echo.write_raw(&mut d, i64::from(m.steer_echo & 0x0F));
         self.msg.seal(d, m.counter)
     }
 
@@ -102,6 +109,7 @@ impl RollStateLayout {
             roll_rate: self.rate.read(Self::NAME, &d)?.to_radians(),
             lateral_accel: self.accel.read(Self::NAME, &d)?,
             counter: self.msg.counter_of(&d),
+            steer_echo: self.echo.layout().get_raw(&d) as u8,
         })
     }
 }
@@ -289,12 +297,14 @@ mod tests {
             roll_rate: -12.3f64.to_radians(),
             lateral_accel: 6.543,
             counter: 15,
+            steer_echo: 9,
         };
         let back: RollState = c.decode(&c.encode(&roll)).unwrap();
         assert!((back.roll_angle - roll.roll_angle).abs() <= 0.0025f64.to_radians());
         assert!((back.roll_rate - roll.roll_rate).abs() <= 0.005f64.to_radians());
         assert!((back.lateral_accel - roll.lateral_accel).abs() <= 0.0005);
         assert_eq!(back.counter, 15);
+        assert_eq!(back.steer_echo, 9);
 
         let motion = Motion {
             speed: 27.0,

@@ -1,0 +1,99 @@
+//! What a ROLL_STATE "reflects": its `SteerCounterEcho` names the last STEER_CMD the plant had
+//! accepted when it computed the frame, and that frame is the first whose content depends on the
+//! command (LateralAccel at once; RollAngle from the next frame on). The bench's round-trip
+//! latency rests on this definition (src/bench/latency.rs).
+
+use rollplant::can::{Codec, Frame, RollState, SteerCmd, e2e};
+use rollplant::model::{BarMode, Vehicle, VehicleParams};
+use rollplant::plant::{NO_STEER_YET, Plant, PlantSettings, SteerFallback, TickTiming};
+
+const MS: u64 = 1_000_000;
+
+fn plant() -> Plant {
+    Plant::new(
+        Vehicle::new(VehicleParams::paper()),
+        Codec::embedded().unwrap(),
+        PlantSettings {
+            dt: 1e-3,
+            speed: 75.0 / 3.6,
+            bar_mode: BarMode::Passive,
+            hold_speed: true,
+            command_timeout_s: 0.05,
+            steer_fallback: SteerFallback::HoldLast,
+        },
+    )
+}
+
+/// Runs 40 ticks with a STEER_CMD each tick: 0 deg, except `step_deg` from tick `step_at` on
+/// (when given). Returns each tick's ROLL_STATE.
+fn roll_states(step: Option<(u64, f64)>) -> Vec<RollState> {
+    let codec = Codec::embedded().unwrap();
+    let mut p = plant();
+    let mut counter = NO_STEER_YET;
+    let mut out = Vec::new();
+    for k in 0..40u64 {
+        counter = e2e::next_counter(counter);
+        let deg = match step {
+            Some((at, deg)) if k >= at => deg,
+            _ => 0.0,
+        };
+        let cmd = codec.encode(&SteerCmd {
+            road_wheel_angle: deg.to_radians(),
+            counter,
+        });
+        p.receive(&cmd, k * MS);
+        let mut sent: Vec<Frame> = Vec::new();
+        p.tick(k * MS, TickTiming::default(), &mut |f| sent.push(*f));
+        let roll = sent
+            .iter()
+            .find_map(|f| codec.decode::<RollState>(f).ok())
+            .expect("ROLL_STATE every tick");
+        out.push(roll);
+    }
+    out
+}
+
+#[test]
+fn the_frame_that_echoes_a_command_is_the_first_to_depend_on_it() {
+    const AT: u64 = 20;
+    let base = roll_states(None);
+    let stepped = roll_states(Some((AT, 3.0)));
+    for (k, (a, b)) in base.iter().zip(&stepped).enumerate() {
+        // Tick k read the k-th command (counters 0, 1, 2, ...) before stepping.
+        assert_eq!(b.steer_echo, k as u8 % 16, "tick {k}");
+        if (k as u64) < AT {
+            assert_eq!(a, b, "tick {k}: before the step the frames are identical");
+        }
+    }
+    let (a, b) = (&base[AT as usize], &stepped[AT as usize]);
+    assert!(
+        (b.lateral_accel - a.lateral_accel).abs() > 0.1,
+        "the echoing frame's LateralAccel moves at once: {} -> {}",
+        a.lateral_accel,
+        b.lateral_accel
+    );
+    assert_eq!(
+        a.roll_angle, b.roll_angle,
+        "RollAngle is the state at the start of the step"
+    );
+    let later = (AT as usize + 1..40)
+        .find(|&k| stepped[k].roll_angle != base[k].roll_angle)
+        .expect("the roll angle follows");
+    println!(
+        "STEER_CMD step at tick {AT}: LateralAccel changed in tick {AT}, RollAngle (0.005 deg steps) in tick {later}"
+    );
+}
+
+#[test]
+fn before_any_command_the_echo_is_the_value_before_zero() {
+    let codec = Codec::embedded().unwrap();
+    let mut p = plant();
+    let mut sent = Vec::new();
+    p.tick(0, TickTiming::default(), &mut |f| sent.push(*f));
+    let roll = sent
+        .iter()
+        .find_map(|f| codec.decode::<RollState>(f).ok())
+        .unwrap();
+    assert_eq!(roll.steer_echo, NO_STEER_YET);
+    assert_eq!(e2e::next_counter(NO_STEER_YET), 0);
+}
