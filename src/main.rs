@@ -31,6 +31,11 @@ enum Command {
     Replay(ReplayArgs),
     /// Measure the real-time loop (model and virtual bus) against cyclictest.
     Jitter(rollplant::rt::jitter::JitterArgs),
+    /// Play the ECU against a running plant: PLANT_CTRL, STEER_CMD along a rule, optionally the
+    /// active-bar PID; report the run, the round-trip latency and the loop's timing.
+    Ecu(rollplant::bench::EcuArgs),
+    /// Plant and ECU together (vcan0 if it exists, else the in-process virtual bus).
+    Bench(rollplant::bench::BenchArgs),
 }
 
 #[derive(clap::Args)]
@@ -137,6 +142,28 @@ fn main() -> anyhow::Result<()> {
         Command::Jitter(a) => {
             let stop = rollplant::rt::stop_on_ctrl_c()?;
             rollplant::rt::jitter::run(&a, rollplant::plant::virtual_bench_workload()?, stop)?;
+            Ok(())
+        }
+        Command::Ecu(a) => {
+            let stop = rollplant::rt::stop_on_ctrl_c()?;
+            let r = rollplant::bench::run_ecu(&a, stop, |s| eprintln!("{s}"))?;
+            r.print(a.play.json)?;
+            if !r.complete {
+                bail!("the run did not reach its duration");
+            }
+            Ok(())
+        }
+        Command::Bench(a) => {
+            let stop = rollplant::rt::stop_on_ctrl_c()?;
+            let r = rollplant::bench::run_bench(&a, stop, |s| eprintln!("{s}"))?;
+            if a.play.json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                print!("{}", r.text());
+            }
+            if !r.ecu.complete {
+                bail!("the run did not reach its duration");
+            }
             Ok(())
         }
     }

@@ -2,9 +2,11 @@
 //!
 //! Errors name the file, the key and the allowed range.
 
+mod ecu;
 mod plant;
 mod vehicle;
 
+pub use ecu::{ECU_TOML, load_ecu, parse_ecu};
 pub use plant::{PLANT_TOML, load_plant, parse_plant};
 pub use vehicle::{load_vehicle, parse_vehicle, validate_vehicle};
 

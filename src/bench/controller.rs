@@ -1,0 +1,123 @@
+//! The active stabilizer bar ECU's control law: counter-roll torque from the roll angle and rate
+//! the plant reports, split between the axles.
+//!
+//! PID on the roll angle with the derivative taken from the measured roll rate (no
+//! differentiation of a quantised signal), the total limited so that neither axle exceeds its
+//! torque limit, and conditional integration as anti-windup: the integral only grows while the
+//! output is not saturated. Positive roll (left side up) asks for negative torque (the model's
+//! and the DBC's sign: positive bar torque lifts the left side).
+
+/// Which control law the ECU runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Controller {
+    /// Steering only; with the active bar, ABAR_CMD carries zero torque (the actuator locked).
+    #[default]
+    None,
+    /// The active-bar PID of `hil-config/ecu.toml`.
+    Pid,
+}
+
+/// Gains and limits of the active-bar PID (see `hil-config/ecu.toml`), in SI units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PidSettings {
+    /// Proportional gain on the roll angle, N m/rad.
+    pub kp: f64,
+    /// Integral gain on the roll angle, N m/(rad s).
+    pub ki: f64,
+    /// Derivative gain on the roll rate, N m s/rad.
+    pub kd: f64,
+    /// Largest torque command per axle, N m.
+    pub torque_limit_nm: f64,
+    /// Share of the total counter-roll torque put on the front axle, 0..1.
+    pub front_share: f64,
+}
+
+/// The PID's state: the integral of the roll angle, rad s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActiveBarPid {
+    settings: PidSettings,
+    integral: f64,
+}
+
+impl ActiveBarPid {
+    /// A controller at rest.
+    pub fn new(settings: PidSettings) -> Self {
+        Self {
+            settings,
+            integral: 0.0,
+        }
+    }
+
+    /// The largest total torque that keeps each axle within its limit, N m.
+    pub fn total_limit(&self) -> f64 {
+        let s = &self.settings;
+        s.torque_limit_nm / s.front_share.max(1.0 - s.front_share)
+    }
+
+    /// One update `dt` seconds after the last, from roll angle (rad) and rate (rad/s): the torque
+    /// command per axle (front, rear), N m. Non-finite inputs give zero torque and leave the
+    /// integral alone.
+    pub fn update(&mut self, roll: f64, roll_rate: f64, dt: f64) -> [f64; 2] {
+        if !(roll.is_finite() && roll_rate.is_finite() && dt.is_finite() && dt > 0.0) {
+            return [0.0; 2];
+        }
+        let s = self.settings;
+        let limit = self.total_limit();
+        let integral = self.integral + roll * dt;
+        let wanted = -(s.kp * roll + s.ki * integral + s.kd * roll_rate);
+        let total = wanted.clamp(-limit, limit);
+        if total == wanted {
+            self.integral = integral;
+        }
+        [total * s.front_share, total * (1.0 - s.front_share)]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pid() -> ActiveBarPid {
+        ActiveBarPid::new(PidSettings {
+            kp: 20_000.0,
+            ki: 10_000.0,
+            kd: 1_000.0,
+            torque_limit_nm: 3000.0,
+            front_share: 0.6,
+        })
+    }
+
+    #[test]
+    fn counter_rolls_and_splits_by_the_share() {
+        let mut c = pid();
+        let [f, r] = c.update(0.05, 0.0, 0.005);
+        let total = -(20_000.0 * 0.05 + 10_000.0 * 0.05 * 0.005);
+        assert!((f - 0.6 * total).abs() < 1e-9 && (r - 0.4 * total).abs() < 1e-9);
+        assert!(f < 0.0, "left side up asks for negative torque");
+        let [f, _] = c.update(0.0, 0.1, 0.005);
+        assert!(f < 0.0, "roll rate alone is damped");
+    }
+
+    #[test]
+    fn saturates_per_axle_and_does_not_wind_up() {
+        let mut c = pid();
+        assert!((c.total_limit() - 5000.0).abs() < 1e-9);
+        for _ in 0..1000 {
+            let [f, r] = c.update(1.0, 0.0, 0.005);
+            assert!((f + 3000.0).abs() < 1e-9, "front at its limit: {f}");
+            assert!(r.abs() <= 3000.0);
+        }
+        // Saturated all along, so the integral did not grow: back at zero roll the torque is
+        // zero, not the integral of 5 s at 1 rad (which would hold the bar at its limit).
+        assert_eq!(c.update(0.0, 0.0, 0.005), [0.0; 2]);
+    }
+
+    #[test]
+    fn non_finite_input_gives_zero_torque() {
+        let mut c = pid();
+        assert_eq!(c.update(f64::NAN, 0.0, 0.005), [0.0; 2]);
+        assert_eq!(c.update(0.1, f64::INFINITY, 0.005), [0.0; 2]);
+        assert_eq!(c.update(0.1, 0.0, 0.0), [0.0; 2]);
+    }
+}

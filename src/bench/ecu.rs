@@ -1,0 +1,448 @@
+//! `rollplant ecu`: play the ECU against a plant on a bus, in real time, and report what came
+//! back: the run's summary (as `simulate` prints it, from the decoded frames), the round-trip
+//! latency and the ECU loop's timing.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use serde::Serialize;
+
+use super::controller::Controller;
+use super::ecu_on_bus::{ECU_MESSAGES, EcuLog, EcuOnBus, EcuPlan, PLANT_MESSAGES};
+use super::latency::LatencyCounts;
+use crate::can::candump::{CandumpWriter, Direction, LogRecord};
+use crate::can::transport::{Transport, TransportArgs};
+use crate::can::{self, Codec};
+use crate::maneuver::SteeringRule;
+use crate::model::BarMode;
+use crate::report::summary_text;
+use crate::rt::{self, LoopConfig, Percentiles, RtArgs, RtOptions};
+use crate::sim::{Sample, Summary};
+
+/// Frames the ECU's logging channel holds: about 4 s of both directions at the DBC's rates.
+const LOG_CAPACITY: usize = 32_768;
+
+/// What the ECU plays and records; shared by `rollplant ecu` and `rollplant bench`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlayArgs {
+    /// Stabilizer bar asked for in PLANT_CTRL (default: passive; active with --controller pid).
+    #[arg(long, value_enum)]
+    pub bar: Option<BarMode>,
+    /// ECU control law: none (steering only) or pid (active stabilizer bar from ROLL_STATE).
+    #[arg(long, value_enum, default_value = "none")]
+    pub controller: Controller,
+    /// ECU settings file with the PID gains (default: the shipped hil-config/ecu.toml).
+    #[arg(long, value_name = "FILE")]
+    pub ecu_config: Option<String>,
+    /// Model time of the run, s (default: the rule's).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// How long to wait for the plant, s.
+    #[arg(long, default_value_t = 5.0, value_name = "S")]
+    pub connect_timeout: f64,
+    /// Record every frame the ECU sent (T) and received (R) as a candump log.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Options of `rollplant ecu`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EcuArgs {
+    /// The bus.
+    #[command(flatten)]
+    pub transport: TransportArgs,
+    /// A named steering rule (paper-fig5, step-steer, ...) or a CSV file
+    /// `time_s,road_wheel_angle_deg`.
+    #[arg(long, value_name = "NAME|FILE")]
+    pub maneuver: String,
+    /// Speed set-point, km/h (default: the rule's, else 60).
+    #[arg(long, value_name = "V")]
+    pub speed_kmh: Option<f64>,
+    /// What to play.
+    #[command(flatten)]
+    pub play: PlayArgs,
+    /// Real-time set-up of the ECU loop.
+    #[command(flatten)]
+    pub rt: RtArgs,
+}
+
+/// The case a session plays, in edge units, for the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Case {
+    /// The rule's name.
+    pub maneuver: String,
+    /// Speed, km/h.
+    pub speed_kmh: f64,
+    /// Bar mode.
+    pub bar: BarMode,
+    /// Control law.
+    pub controller: Controller,
+    /// Model time of the run, s.
+    pub duration_s: f64,
+}
+
+/// Builds the plan and the case from the options.
+pub fn plan_from(
+    maneuver: &str,
+    speed_kmh: Option<f64>,
+    play: &PlayArgs,
+) -> anyhow::Result<(EcuPlan, Case)> {
+    let rule = SteeringRule::load(maneuver)?;
+    let speed_kmh = speed_kmh.or(rule.speed_kmh).unwrap_or(60.0);
+    if !(1.0..=200.0).contains(&speed_kmh) {
+        bail!("--speed-kmh {speed_kmh} is outside [1, 200] km/h");
+    }
+    let bar = match (play.controller, play.bar) {
+        (Controller::Pid, None | Some(BarMode::Active)) => BarMode::Active,
+        (Controller::Pid, Some(b)) => {
+            bail!("--controller pid drives the active bar; it cannot run with --bar {b:?}")
+        }
+        (Controller::None, b) => b.unwrap_or(BarMode::Passive),
+    };
+    let duration_s = play.duration.unwrap_or(rule.duration_s);
+    if !(duration_s > 0.0 && duration_s <= 3600.0) {
+        bail!("--duration {duration_s} s is outside (0, 3600] s");
+    }
+    if !(play.connect_timeout > 0.0 && play.connect_timeout <= 600.0) {
+        bail!(
+            "--connect-timeout {} s is outside (0, 600] s",
+            play.connect_timeout
+        );
+    }
+    let pid = match play.controller {
+        Controller::Pid => Some(crate::config::load_ecu(play.ecu_config.as_deref())?),
+        Controller::None => None,
+    };
+    let case = Case {
+        maneuver: rule.name.clone(),
+        speed_kmh,
+        bar,
+        controller: play.controller,
+        duration_s,
+    };
+    let plan = EcuPlan {
+        rule,
+        speed: speed_kmh / 3.6,
+        bar: match bar {
+            BarMode::None => can::BarMode::None,
+            BarMode::Passive => can::BarMode::Passive,
+            BarMode::Active => can::BarMode::Active,
+        },
+        pid,
+        duration_s,
+        connect_timeout_s: play.connect_timeout,
+    };
+    Ok((plan, case))
+}
+
+/// Loop timing of one side of the bench.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopTiming {
+    /// Ticks executed.
+    pub ticks: u64,
+    /// Ticks that started more than a period late.
+    pub overruns: u64,
+    /// Release lateness, us.
+    pub lateness_us: Percentiles,
+    /// Period jitter, us.
+    pub period_jitter_us: Percentiles,
+    /// Tick execution time, us.
+    pub step_us: Percentiles,
+}
+
+impl LoopTiming {
+    fn of(stats: &rt::LoopStats) -> Self {
+        Self {
+            ticks: stats.ticks,
+            overruns: stats.overruns,
+            lateness_us: Percentiles::of(&stats.lateness),
+            period_jitter_us: Percentiles::of(&stats.period_jitter),
+            step_us: Percentiles::of(&stats.step),
+        }
+    }
+
+    /// One line: ticks, overruns and lateness percentiles.
+    pub fn line(&self) -> String {
+        let l = &self.lateness_us;
+        format!(
+            "{} ticks, {} overruns; lateness p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; step p99 {:.1} us",
+            self.ticks, self.overruns, l.p50, l.p99, l.p999, l.max, self.step_us.p99
+        )
+    }
+}
+
+/// What an ECU session reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct EcuReport {
+    /// What was played.
+    pub case: Case,
+    /// The bus, as `interface channel`.
+    pub bus: String,
+    /// The run's summary from the decoded frames; `None` if no sample arrived.
+    pub summary: Option<Summary>,
+    /// Samples received (one per plant tick of the run).
+    pub samples: usize,
+    /// Samples a complete run has.
+    pub expected_samples: u64,
+    /// Whether the run reached its duration.
+    pub complete: bool,
+    /// ROLL_STATE frames lost during the run (Counter gaps).
+    pub lost_roll_frames: u64,
+    /// Round-trip latency, us: STEER_CMD sent to the first ROLL_STATE that reflects it.
+    pub latency_us: Percentiles,
+    /// How the STEER_CMD round trips ended.
+    pub latency_counts: LatencyCounts,
+    /// Frames sent per command message.
+    pub frames_sent: Vec<(&'static str, u64)>,
+    /// Frames received per plant message.
+    pub frames_received: Vec<(&'static str, u64)>,
+    /// Frames that did not decode.
+    pub bad_frames: u64,
+    /// Failed sends and receives.
+    pub bus_errors: u64,
+    /// Error frames reported by the bus.
+    pub error_frames: u64,
+    /// Fault bits the plant reported during the run.
+    pub plant_faults: String,
+    /// Overruns the plant reported during the run.
+    pub plant_overruns: u64,
+    /// The ECU loop's timing.
+    pub ecu_loop: LoopTiming,
+    /// Log records dropped because the recording thread fell behind.
+    pub log_dropped: u64,
+    /// The samples themselves.
+    #[serde(skip)]
+    pub run: Vec<Sample>,
+}
+
+impl EcuReport {
+    /// The report as text: the `simulate` summary, then latency, counts and timing.
+    pub fn text(&self) -> String {
+        let c = &self.case;
+        let mut t = format!(
+            "ECU: {} at {} km/h, {:?} bar, controller {:?}, {} s, on {}\n",
+            c.maneuver, c.speed_kmh, c.bar, c.controller, c.duration_s, self.bus
+        );
+        match &self.summary {
+            Some(s) => t += &summary_text(s),
+            None => t += "no samples: the plant never answered the run's steering\n",
+        }
+        let p = &self.latency_us;
+        let n = &self.latency_counts;
+        let list = |v: &[(&str, u64)]| {
+            v.iter()
+                .map(|(n, c)| format!("{n} {c}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        t += &format!(
+            "samples               {} of {}{}, {} ROLL_STATE frames lost\n\
+             round trip            p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us over {} STEER_CMD \
+             ({} echoed, {} read in one tick with a newer one, {} unanswered)\n\
+             \x20                     (STEER_CMD sent -> receipt of the first ROLL_STATE the plant computed after reading it)\n\
+             plant during the run  faults {}, overruns reported {}\n\
+             ECU sent              {}\n\
+             ECU received          {} ({} bad, {} bus errors, {} error frames)\n\
+             ECU loop              {}\n",
+            self.samples,
+            self.expected_samples,
+            if self.complete { "" } else { " (INCOMPLETE)" },
+            self.lost_roll_frames,
+            p.p50,
+            p.p99,
+            p.p999,
+            p.max,
+            n.echoed + n.overtaken,
+            n.echoed,
+            n.overtaken,
+            n.unanswered,
+            self.plant_faults,
+            self.plant_overruns,
+            list(&self.frames_sent),
+            list(&self.frames_received),
+            self.bad_frames,
+            self.bus_errors,
+            self.error_frames,
+            self.ecu_loop.line(),
+        );
+        if self.log_dropped > 0 {
+            t += &format!("record: {} frames dropped\n", self.log_dropped);
+        }
+        t
+    }
+}
+
+/// Writes the ECU's frames as candump lines on the logging thread.
+struct Recorder {
+    writer: Option<CandumpWriter<std::io::BufWriter<std::fs::File>>>,
+    interface: String,
+    failed: Option<String>,
+}
+
+impl Recorder {
+    fn consume(&mut self, record: EcuLog) {
+        let (timestamp_ns, frame, direction) = match record {
+            EcuLog::In(t, f) => (t, f, Direction::Received),
+            EcuLog::Out(t, f) => (t, f, Direction::Transmitted),
+        };
+        let Some(writer) = &mut self.writer else {
+            return;
+        };
+        let r = writer.write_record(&LogRecord {
+            timestamp_ns,
+            interface: self.interface.clone(),
+            frame,
+            direction: Some(direction),
+        });
+        if let Err(e) = r
+            && self.failed.is_none()
+        {
+            self.failed = Some(e.to_string());
+        }
+    }
+}
+
+/// Runs one ECU session on an open bus: `bus_name` names it in the report, `interface` in the
+/// record. `on_setup` gets the loop's real-time set-up report before the first tick.
+#[allow(clippy::too_many_arguments)]
+pub fn run_session(
+    plan: EcuPlan,
+    case: Case,
+    bus: Box<dyn Transport>,
+    bus_name: &str,
+    interface: &str,
+    record: Option<&PathBuf>,
+    rt: RtOptions,
+    stop: Arc<AtomicBool>,
+    on_setup: impl FnOnce(&str),
+) -> anyhow::Result<EcuReport> {
+    let codec = Codec::embedded()?;
+    let period_ns = u64::try_from(codec.layout::<can::SteerCmd>().period().as_nanos())?;
+    let recorder = match record {
+        Some(path) => {
+            let file = std::fs::File::create(path)
+                .with_context(|| format!("cannot create {}", path.display()))?;
+            Some(Arc::new(Mutex::new(Recorder {
+                writer: Some(CandumpWriter::new(std::io::BufWriter::new(file))),
+                interface: interface.to_owned(),
+                failed: None,
+            })))
+        }
+        None => None,
+    };
+    let recording = recorder.is_some();
+    let (sink, log_thread) = match &recorder {
+        Some(r) => {
+            let r = Arc::clone(r);
+            let (sink, thread) =
+                rt::spawn_logger(LOG_CAPACITY, Duration::from_millis(2), move |rec| {
+                    r.lock().expect("recorder lock").consume(rec)
+                })?;
+            (sink, Some(thread))
+        }
+        None => (rt::LogSink::none(), None),
+    };
+    let handler = EcuOnBus::new(plan, codec, bus);
+    let config = LoopConfig {
+        period_ns,
+        ..LoopConfig::default()
+    };
+    let (setup, join) = rt::spawn_loop(rt, rt::MonotonicClock::new(), config, handler, sink, stop)?;
+    on_setup(&format!("{setup}bus: {bus_name}"));
+    let outcome = join
+        .join()
+        .map_err(|_| anyhow::anyhow!("the ECU loop thread panicked"))??;
+    if let Some(t) = log_thread {
+        t.join()?;
+    }
+    if let Some(r) = recorder {
+        let mut r = r.lock().expect("recorder lock");
+        if let Some(e) = r.failed.take() {
+            bail!("writing the record failed: {e}");
+        }
+        if let Some(w) = r.writer.take() {
+            w.into_inner()?.flush()?;
+        }
+    }
+    let ecu = outcome.handler;
+    if let Some(e) = ecu.error() {
+        return Err(e.into());
+    }
+    let counters = ecu.counters();
+    let latency = ecu.latency();
+    let (latency_us, latency_counts) = (latency.percentiles(), latency.counts());
+    let expected_samples = ecu.expected_samples();
+    let complete = ecu.is_complete();
+    let lost_roll_frames = ecu.lost_roll_frames();
+    let run = ecu.into_samples();
+    Ok(EcuReport {
+        case,
+        bus: bus_name.to_owned(),
+        summary: (!run.is_empty()).then(|| Summary::of(&run)),
+        samples: run.len(),
+        expected_samples,
+        complete,
+        lost_roll_frames,
+        latency_us,
+        latency_counts,
+        frames_sent: ECU_MESSAGES.into_iter().zip(counters.sent).collect(),
+        frames_received: PLANT_MESSAGES.into_iter().zip(counters.received).collect(),
+        bad_frames: counters.bad_frames,
+        bus_errors: counters.send_errors + counters.recv_errors,
+        error_frames: counters.error_frames,
+        plant_faults: format!("{:?}", counters.plant_faults),
+        plant_overruns: counters.plant_overruns,
+        ecu_loop: LoopTiming::of(&outcome.stats),
+        // Without a record the sink has no consumer and counts every record as dropped.
+        log_dropped: if recording { outcome.log_dropped } else { 0 },
+        run,
+    })
+}
+
+/// `rollplant ecu`: opens the bus and runs a session until the run is complete (or `stop`).
+pub fn run_ecu(
+    args: &EcuArgs,
+    stop: Arc<AtomicBool>,
+    on_setup: impl FnOnce(&str),
+) -> anyhow::Result<EcuReport> {
+    let (plan, case) = plan_from(&args.maneuver, args.speed_kmh, &args.play)?;
+    let codec = Codec::embedded()?;
+    let bus = args.transport.open(&EcuOnBus::filter(&codec))?;
+    let channel = args
+        .transport
+        .channel
+        .clone()
+        .unwrap_or_else(|| args.transport.interface.to_string());
+    let name = format!("{} {channel}", args.transport.interface);
+    run_session(
+        plan,
+        case,
+        bus,
+        &name,
+        &channel,
+        args.play.record.as_ref(),
+        args.rt.options(),
+        stop,
+        on_setup,
+    )
+}
+
+impl EcuReport {
+    /// Prints the report (text or JSON) to stdout.
+    pub fn print(&self, json: bool) -> anyhow::Result<()> {
+        let mut out = std::io::stdout().lock();
+        if json {
+            writeln!(out, "{}", serde_json::to_string_pretty(self)?)?;
+        } else {
+            write!(out, "{}", self.text())?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,22 @@
+//! The ECU side of the bench: a steering-rule player and an active stabilizer bar controller
+//! that talk to the plant over CAN exactly as an ECU would (`rollplant ecu`), and the plant and
+//! that ECU together in one process (`rollplant bench`).
+//!
+//! The round-trip latency, a STEER_CMD to the first ROLL_STATE that reflects it, is defined in
+//! [`latency`](LatencyMeter) by ROLL_STATE's `SteerCounterEcho`.
+
+mod controller;
+mod ecu;
+mod ecu_on_bus;
+mod latency;
+mod observer;
+mod pair;
+
+pub use controller::{ActiveBarPid, Controller, PidSettings};
+pub use ecu::{Case, EcuArgs, EcuReport, LoopTiming, PlayArgs, plan_from, run_ecu, run_session};
+pub use ecu_on_bus::{
+    ECU_MESSAGES, EcuCounters, EcuError, EcuLog, EcuOnBus, EcuPlan, PLANT_MESSAGES,
+};
+pub use latency::{Applied, LatencyCounts, LatencyMeter};
+pub use observer::Observer;
+pub use pair::{BENCH_VCAN, BenchArgs, BenchReport, choose_bus, run_bench};

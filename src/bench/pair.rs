@@ -1,0 +1,261 @@
+//! `rollplant bench`: the plant (`rollplant run`) and the ECU (`rollplant ecu`) together in one
+//! process, each in its own real-time loop, over vcan0 when it exists and otherwise over the
+//! in-process virtual bus; the run's summary beside the offline `simulate` of the same case, the
+//! round-trip latency and both loops' timing.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::Context;
+use serde::Serialize;
+
+use super::controller::Controller;
+use super::ecu::{EcuReport, PlayArgs, plan_from, run_session};
+use super::ecu_on_bus::EcuOnBus;
+use crate::can::Codec;
+use crate::can::transport::{
+    IdFilter, Interface, NoCanReason, OpenError, SocketCan, TransportArgs,
+};
+use crate::maneuver::SteeringRule;
+use crate::model::{Vehicle, VehicleParams};
+use crate::plant::{RunArgs, RunSummary};
+use crate::rt::{CpuPin, RtArgs};
+use crate::sim::{SimSettings, Summary, simulate};
+
+/// The SocketCAN interface the bench uses when it exists.
+pub const BENCH_VCAN: &str = "vcan0";
+
+/// Options of `rollplant bench`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct BenchArgs {
+    /// CAN interface (default: socketcan on vcan0 when it exists, else the in-process virtual bus).
+    #[arg(long, value_enum)]
+    pub interface: Option<Interface>,
+    /// Channel for --interface (vcan0, a multicast group, a virtual bus name).
+    #[arg(long, requires = "interface")]
+    pub channel: Option<String>,
+    /// A named steering rule or a CSV file `time_s,road_wheel_angle_deg`.
+    #[arg(long, default_value = "paper-fig5", value_name = "NAME|FILE")]
+    pub maneuver: String,
+    /// Speed, km/h.
+    #[arg(long, default_value_t = 75.0, value_name = "V")]
+    pub speed_kmh: f64,
+    /// What the ECU plays.
+    #[command(flatten)]
+    pub play: PlayArgs,
+    /// Plant settings file (default: the shipped hil-config/plant.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<String>,
+    /// Vehicle parameter file (default: the shipped hil-config/vehicle.toml).
+    #[arg(long, value_name = "FILE")]
+    pub vehicle: Option<String>,
+    /// Write every frame the plant read (R) and sent (T) as a candump log.
+    #[arg(long, value_name = "FILE")]
+    pub plant_candump: Option<PathBuf>,
+    /// Real-time set-up of the plant loop (the ECU loop gets the same, on --ecu-cpu).
+    #[command(flatten)]
+    pub rt: RtArgs,
+    /// CPU for the ECU loop (default: CPU 0 when the plant is pinned elsewhere).
+    #[arg(long, value_name = "N")]
+    pub ecu_cpu: Option<usize>,
+}
+
+/// What `rollplant bench` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    /// The bus, and why it was chosen.
+    pub bus: String,
+    /// The ECU's view of the run.
+    pub ecu: EcuReport,
+    /// The same case offline (`simulate`, no ECU and no controller).
+    pub offline: Summary,
+    /// The plant's summary: its loop timing, frames and faults.
+    pub plant: RunSummary,
+}
+
+impl BenchReport {
+    /// The report as text.
+    pub fn text(&self) -> String {
+        let mut t = format!("bus: {}\n\n{}", self.bus, self.ecu.text());
+        if let Some(s) = &self.ecu.summary {
+            let o = &self.offline;
+            let offline = if self.ecu.case.controller == Controller::None {
+                "simulate"
+            } else {
+                "simulate, no controller"
+            };
+            t += &format!(
+                "\n                      {:>12}   {offline}\n\
+                 max |roll|            {:>8.3} deg   {:.3} deg\n\
+                 min wheel load        {:>8.1} N     {:.1} N ({} / {})\n",
+                "bench",
+                s.max_roll_deg,
+                o.max_roll_deg,
+                s.min_wheel_load.load_n,
+                o.min_wheel_load.load_n,
+                s.min_wheel_load.wheel,
+                o.min_wheel_load.wheel,
+            );
+        }
+        t += &format!("\nplant loop\n{}", self.plant.text());
+        t
+    }
+}
+
+/// The bus the bench uses, and a note on why.
+pub fn choose_bus(args: &BenchArgs) -> (TransportArgs, String) {
+    if let Some(interface) = args.interface {
+        let t = TransportArgs {
+            interface,
+            channel: args.channel.clone(),
+        };
+        return (t, "as asked".into());
+    }
+    let probe = IdFilter::only(&[]).expect("an empty filter is valid");
+    match SocketCan::open(BENCH_VCAN, &probe) {
+        Ok(_) => (
+            TransportArgs {
+                interface: Interface::Socketcan,
+                channel: Some(BENCH_VCAN.into()),
+            },
+            format!("{BENCH_VCAN} exists"),
+        ),
+        Err(e) => {
+            let why = match e {
+                OpenError::NoCan {
+                    reason: NoCanReason::NoKernelCan,
+                    ..
+                } => "this kernel has no SocketCAN, errno 97".to_owned(),
+                OpenError::NoCan {
+                    reason: NoCanReason::NoSuchInterface,
+                    ..
+                } => format!("no interface {BENCH_VCAN}, errno 19"),
+                other => other.to_string(),
+            };
+            (
+                TransportArgs {
+                    interface: Interface::Virtual,
+                    channel: Some(format!("rollplant-bench-{}", std::process::id())),
+                },
+                format!("no {BENCH_VCAN} ({why}): the in-process virtual bus instead"),
+            )
+        }
+    }
+}
+
+fn ecu_cpu(args: &BenchArgs) -> CpuPin {
+    if let Some(cpu) = args.ecu_cpu {
+        return CpuPin::Cpu(cpu);
+    }
+    match args.rt.options().cpu.resolve() {
+        None => CpuPin::None,
+        Some(0) => CpuPin::Last,
+        Some(_) => CpuPin::Cpu(0),
+    }
+}
+
+/// Runs the plant and the ECU together until the run is complete (or `stop`). `on_setup` gets
+/// each loop's set-up report.
+pub fn run_bench(
+    args: &BenchArgs,
+    stop: Arc<AtomicBool>,
+    mut on_setup: impl FnMut(&str),
+) -> anyhow::Result<BenchReport> {
+    let (plan, case) = plan_from(&args.maneuver, Some(args.speed_kmh), &args.play)?;
+    let (transport, why) = choose_bus(args);
+    let channel = transport
+        .channel
+        .clone()
+        .unwrap_or_else(|| transport.interface.to_string());
+    let bus_name = format!("{} {channel}", transport.interface);
+    let offline = offline(args, &case, plan.rule.clone())?;
+
+    let run_args = RunArgs {
+        transport: transport.clone(),
+        config: args.config.clone(),
+        vehicle: args.vehicle.clone(),
+        speed_kmh: Some(case.speed_kmh),
+        bar: Some(case.bar),
+        duration: None,
+        csv: None,
+        candump: args.plant_candump.clone(),
+        json: false,
+        rt: args.rt.clone(),
+    };
+    let plant_stop = Arc::new(AtomicBool::new(false));
+    let (setup_tx, setup_rx) = crossbeam_channel::bounded::<String>(1);
+    let plant = {
+        let stop = Arc::clone(&plant_stop);
+        std::thread::Builder::new()
+            .name("bench-plant".into())
+            .spawn(move || {
+                crate::plant::run(&run_args, stop, |s| {
+                    let _ = setup_tx.send(s.to_owned());
+                })
+            })
+            .context("cannot start the plant thread")?
+    };
+    // The plant's loop is running once its set-up report arrives; if the thread ends first, it
+    // failed to start and its error says why.
+    let Ok(setup) = setup_rx.recv() else {
+        let e = plant
+            .join()
+            .map_err(|_| anyhow::anyhow!("the plant thread panicked"))?
+            .err()
+            .unwrap_or_else(|| anyhow::anyhow!("the plant ended before it started"));
+        return Err(e.context("the plant did not start"));
+    };
+    on_setup(&format!("plant:\n{setup}"));
+
+    let codec = Codec::embedded()?;
+    let ecu_bus = transport.open(&EcuOnBus::filter(&codec));
+    let mut ecu_rt = args.rt.options();
+    ecu_rt.cpu = ecu_cpu(args);
+    let ecu = ecu_bus.map_err(anyhow::Error::from).and_then(|bus| {
+        run_session(
+            plan,
+            case,
+            bus,
+            &bus_name,
+            &channel,
+            args.play.record.as_ref(),
+            ecu_rt,
+            stop,
+            |s| on_setup(&format!("ECU:\n{s}")),
+        )
+    });
+    plant_stop.store(true, Ordering::Release);
+    let plant = plant
+        .join()
+        .map_err(|_| anyhow::anyhow!("the plant thread panicked"))?;
+    let ecu = ecu?;
+    Ok(BenchReport {
+        bus: format!("{bus_name} ({why})"),
+        ecu,
+        offline,
+        plant: plant?,
+    })
+}
+
+/// The same case offline, as `rollplant simulate` runs it.
+fn offline(
+    args: &BenchArgs,
+    case: &super::ecu::Case,
+    rule: SteeringRule,
+) -> anyhow::Result<Summary> {
+    let settings = crate::config::load_plant(args.config.as_deref())?;
+    let params = match &args.vehicle {
+        Some(path) => crate::config::load_vehicle(path)?,
+        None => VehicleParams::paper(),
+    };
+    let sim = SimSettings {
+        speed: case.speed_kmh / 3.6,
+        bar_mode: case.bar,
+        hold_speed: settings.hold_speed,
+        dt: settings.dt,
+        duration: case.duration_s,
+    };
+    let (samples, _) = simulate(&Vehicle::new(params), &rule, &sim)?;
+    Ok(Summary::of(&samples))
+}
