@@ -43,6 +43,7 @@ struct Lockstep {
     lost: u64,
     abar_sent: u64,
     timed: u64,
+    lag: Option<(i64, i64)>,
 }
 
 fn lockstep(rule: &str, controller: Controller) -> Lockstep {
@@ -83,6 +84,7 @@ fn lockstep(rule: &str, controller: Controller) -> Lockstep {
         lost: ecu.lost_roll_frames(),
         abar_sent: ecu.counters().sent[1],
         timed: ecu.latency().timed(),
+        lag: ecu.steer_lag_ticks(),
         samples: ecu.into_samples(),
     }
 }
@@ -119,6 +121,11 @@ fn in_lockstep_the_ecu_sees_the_simulated_run_within_half_a_signal_step() {
     let samples = run.samples;
     assert_eq!(samples.len() as u64, run.expected_samples);
     assert_eq!(run.lost, 0);
+    assert_eq!(
+        run.lag,
+        Some((0, 0)),
+        "each command applied in the tick it was sent"
+    );
     let rule = SteeringRule::load("paper-fig5").unwrap();
     // The plant applies the steering at 0.001 deg resolution; against a simulation with that
     // same steering the decoded values may differ only by the output signals' rounding: half a

@@ -149,6 +149,8 @@ pub struct LoopTiming {
     pub ticks: u64,
     /// Ticks that started more than a period late.
     pub overruns: u64,
+    /// Releases skipped after overruns.
+    pub skipped_releases: u64,
     /// Release lateness, us.
     pub lateness_us: Percentiles,
     /// Period jitter, us.
@@ -162,6 +164,7 @@ impl LoopTiming {
         Self {
             ticks: stats.ticks,
             overruns: stats.overruns,
+            skipped_releases: stats.skipped,
             lateness_us: Percentiles::of(&stats.lateness),
             period_jitter_us: Percentiles::of(&stats.period_jitter),
             step_us: Percentiles::of(&stats.step),
@@ -172,8 +175,15 @@ impl LoopTiming {
     pub fn line(&self) -> String {
         let l = &self.lateness_us;
         format!(
-            "{} ticks, {} overruns; lateness p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; step p99 {:.1} us",
-            self.ticks, self.overruns, l.p50, l.p99, l.p999, l.max, self.step_us.p99
+            "{} ticks, {} overruns ({} releases skipped); lateness p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; step p99 {:.1} us",
+            self.ticks,
+            self.overruns,
+            self.skipped_releases,
+            l.p50,
+            l.p99,
+            l.p999,
+            l.max,
+            self.step_us.p99
         )
     }
 }
@@ -195,6 +205,9 @@ pub struct EcuReport {
     pub complete: bool,
     /// ROLL_STATE frames lost during the run (Counter gaps).
     pub lost_roll_frames: u64,
+    /// The least and the most ticks by which a sample's steering lagged its rule time (the
+    /// sample's tick minus the rule tick of the command the plant had applied).
+    pub steer_lag_ticks: Option<(i64, i64)>,
     /// Round-trip latency, us: STEER_CMD sent to the first ROLL_STATE that reflects it.
     pub latency_us: Percentiles,
     /// How the STEER_CMD round trips ended.
@@ -244,6 +257,7 @@ impl EcuReport {
         };
         t += &format!(
             "samples               {} of {}{}, {} ROLL_STATE frames lost\n\
+             steering lag          {}\n\
              round trip            p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us over {} STEER_CMD \
              ({} echoed, {} read in one tick with a newer one, {} unanswered)\n\
              \x20                     (STEER_CMD sent -> receipt of the first ROLL_STATE the plant computed after reading it)\n\
@@ -255,6 +269,12 @@ impl EcuReport {
             self.expected_samples,
             if self.complete { "" } else { " (INCOMPLETE)" },
             self.lost_roll_frames,
+            match self.steer_lag_ticks {
+                Some((lo, hi)) => format!(
+                    "{lo} to {hi} ticks (plant tick of each sample minus the rule tick of the command it applied)"
+                ),
+                None => "-".into(),
+            },
             p.p50,
             p.p99,
             p.p999,
@@ -381,6 +401,7 @@ pub fn run_session(
     let expected_samples = ecu.expected_samples();
     let complete = ecu.is_complete();
     let lost_roll_frames = ecu.lost_roll_frames();
+    let steer_lag_ticks = ecu.steer_lag_ticks();
     let run = ecu.into_samples();
     Ok(EcuReport {
         case,
@@ -390,6 +411,7 @@ pub fn run_session(
         expected_samples,
         complete,
         lost_roll_frames,
+        steer_lag_ticks,
         latency_us,
         latency_counts,
         frames_sent: ECU_MESSAGES.into_iter().zip(counters.sent).collect(),

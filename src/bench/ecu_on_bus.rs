@@ -264,6 +264,11 @@ impl EcuOnBus {
         self.observer.last_index() + 1
     }
 
+    /// The least and the most ticks by which the steering lagged the rule during the run.
+    pub fn steer_lag_ticks(&self) -> Option<(i64, i64)> {
+        self.observer.steer_lag_ticks()
+    }
+
     /// ROLL_STATE frames lost during the run.
     pub fn lost_roll_frames(&self) -> u64 {
         self.observer.lost()
@@ -366,7 +371,7 @@ impl EcuOnBus {
         if let (Some(run), Some(applied)) = (self.run_seq, self.applied)
             && applied.seq >= run
         {
-            self.observer.roll(m, applied.angle);
+            self.observer.roll(m, &applied);
         }
     }
 
@@ -396,7 +401,11 @@ impl EcuOnBus {
         ts
     }
 
-    fn send_steer(&mut self, angle: f64, log: &mut LogSink<EcuLog>) -> u64 {
+    fn send_steer(&mut self, rule_tick: u64, log: &mut LogSink<EcuLog>) -> u64 {
+        let angle = self
+            .plan
+            .rule
+            .angle_at(rule_tick as f64 * self.periods.tick_s);
         self.steer_counter = e2e::next_counter(self.steer_counter);
         let frame = self.codec.encode(&SteerCmd {
             road_wheel_angle: angle,
@@ -404,7 +413,8 @@ impl EcuOnBus {
         });
         let ts = self.send(&frame, 0, log);
         let seq = self.seq;
-        self.latency.sent(seq, self.steer_counter, ts, angle);
+        self.latency
+            .sent(seq, self.steer_counter, ts, angle, rule_tick);
         self.seq += 1;
         seq
     }
@@ -468,7 +478,7 @@ impl EcuOnBus {
                 return Flow::Stop;
             } else {
                 if self.last_echo.is_some() {
-                    self.send_steer(self.plan.rule.angle_at(0.0), log);
+                    self.send_steer(0, log);
                 }
                 return Flow::Continue;
             }
@@ -479,8 +489,7 @@ impl EcuOnBus {
                 self.send_ctrl(RunCommand::Run, log);
                 self.next_ctrl = release + self.periods.ctrl;
                 self.next_abar = release;
-                let angle = self.plan.rule.angle_at(0.0);
-                self.run_seq = Some(self.send_steer(angle, log));
+                self.run_seq = Some(self.send_steer(0, log));
                 self.send_abar(release, log);
                 return Flow::Continue;
             }
@@ -496,7 +505,7 @@ impl EcuOnBus {
                 };
                 self.next_ctrl = release + self.periods.ctrl;
             }
-            self.send_steer(self.plan.rule.angle_at(0.0), log);
+            self.send_steer(0, log);
             self.send_abar(release, log);
             return Flow::Continue;
         }
@@ -519,8 +528,7 @@ impl EcuOnBus {
                 self.send_ctrl(RunCommand::Run, log);
                 self.next_ctrl = release + self.periods.ctrl;
             }
-            let t = elapsed as f64 * self.periods.tick_s;
-            self.send_steer(self.plan.rule.angle_at(t), log);
+            self.send_steer(elapsed, log);
             self.send_abar(release, log);
             return Flow::Continue;
         }

@@ -42,6 +42,7 @@ struct Pending {
     counter: u8,
     sent_ns: u64,
     angle: f64,
+    rule_tick: u64,
 }
 
 /// A command the plant has applied, as a ROLL_STATE's echo revealed it.
@@ -51,6 +52,8 @@ pub struct Applied {
     pub seq: u64,
     /// Its road-wheel angle, rad.
     pub angle: f64,
+    /// The tick of the steering rule it played (0 before the run).
+    pub rule_tick: u64,
 }
 
 /// How the commands' round trips ended.
@@ -92,8 +95,8 @@ impl LatencyMeter {
     }
 
     /// Notes a STEER_CMD: the ECU's sequence number, its counter, the CLOCK_REALTIME time just
-    /// before it was sent (ns) and its road-wheel angle (rad).
-    pub fn sent(&mut self, seq: u64, counter: u8, sent_ns: u64, angle: f64) {
+    /// before it was sent (ns), its road-wheel angle (rad) and the rule tick it played.
+    pub fn sent(&mut self, seq: u64, counter: u8, sent_ns: u64, angle: f64, rule_tick: u64) {
         if self.len == PENDING {
             self.head = (self.head + 1) % PENDING;
             self.len -= 1;
@@ -104,6 +107,7 @@ impl LatencyMeter {
             counter: counter & 0x0F,
             sent_ns,
             angle,
+            rule_tick,
         };
         self.len += 1;
     }
@@ -130,6 +134,7 @@ impl LatencyMeter {
         Some(Applied {
             seq: newest.seq,
             angle: newest.angle,
+            rule_tick: newest.rule_tick,
         })
     }
 
@@ -167,7 +172,7 @@ mod tests {
     #[test]
     fn times_each_command_to_its_echo() {
         let mut m = LatencyMeter::new();
-        m.sent(0, 0, 1_000 * US, 0.1);
+        m.sent(0, 0, 1_000 * US, 0.1, 0);
         assert_eq!(
             m.echo(15, 1_100 * US),
             None,
@@ -187,8 +192,8 @@ mod tests {
     #[test]
     fn an_overtaken_command_is_timed_by_the_newer_echo() {
         let mut m = LatencyMeter::new();
-        m.sent(0, 3, 1_000 * US, 0.0);
-        m.sent(1, 4, 1_900 * US, 0.0);
+        m.sent(0, 3, 1_000 * US, 0.0, 0);
+        m.sent(1, 4, 1_900 * US, 0.0, 0);
         let a = m.echo(4, 2_100 * US).unwrap();
         assert_eq!(a.seq, 1);
         let c = m.counts();
@@ -200,7 +205,7 @@ mod tests {
     #[test]
     fn a_frame_received_before_the_send_matches_nothing() {
         let mut m = LatencyMeter::new();
-        m.sent(0, 5, 2_000 * US, 0.0);
+        m.sent(0, 5, 2_000 * US, 0.0, 0);
         assert_eq!(m.echo(5, 1_999 * US), None);
         assert_eq!(m.counts().pending, 1);
     }
@@ -210,7 +215,7 @@ mod tests {
         let mut m = LatencyMeter::new();
         // The plant stalls for 20 commands, then reads them all at once.
         for seq in 0..20u64 {
-            m.sent(seq, (seq % 16) as u8, seq * 1_000 * US, seq as f64);
+            m.sent(seq, (seq % 16) as u8, seq * 1_000 * US, seq as f64, 0);
         }
         let a = m.echo(19 % 16, 20_500 * US).unwrap();
         assert_eq!(a.seq, 19);
@@ -226,7 +231,7 @@ mod tests {
     fn unanswered_commands_fall_out_of_the_ring() {
         let mut m = LatencyMeter::new();
         for seq in 0..(PENDING as u64 + 10) {
-            m.sent(seq, (seq % 16) as u8, seq, 0.0);
+            m.sent(seq, (seq % 16) as u8, seq, 0.0, 0);
         }
         let c = m.counts();
         assert_eq!((c.unanswered, c.pending), (10, PENDING as u64));

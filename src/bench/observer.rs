@@ -12,6 +12,7 @@
 //! What the bus does not carry stays zero: yaw angle, longitudinal acceleration and the
 //! delivered bar torque. The road-wheel angle is the command the frame's echo names.
 
+use super::latency::Applied;
 use crate::can::{BarState, Motion, Position, RollState, WheelLoads};
 use crate::model::Outputs;
 use crate::sim::Sample;
@@ -29,6 +30,7 @@ pub struct Observer {
     next_counter: Option<u8>,
     lost: u64,
     overflow: u64,
+    lag: Option<(i64, i64)>,
 }
 
 impl Observer {
@@ -46,6 +48,7 @@ impl Observer {
             next_counter: None,
             lost: 0,
             overflow: 0,
+            lag: None,
         }
     }
 
@@ -76,9 +79,9 @@ impl Observer {
         }
     }
 
-    /// A ROLL_STATE of the run, computed with road-wheel angle `angle` (rad): closes the
-    /// previous tick's sample and opens this tick's. Ignored once the run is complete.
-    pub fn roll(&mut self, m: &RollState, angle: f64) {
+    /// A ROLL_STATE of the run, computed with the command `applied`: closes the previous tick's
+    /// sample and opens this tick's. Ignored once the run is complete.
+    pub fn roll(&mut self, m: &RollState, applied: &Applied) {
         if self.is_complete() {
             return;
         }
@@ -96,11 +99,16 @@ impl Observer {
         if index > self.last_index {
             return;
         }
+        let lag = index as i64 - applied.rule_tick as i64;
+        self.lag = Some(
+            self.lag
+                .map_or((lag, lag), |(lo, hi)| (lo.min(lag), hi.max(lag))),
+        );
         let out = Outputs {
             roll: m.roll_angle,
             roll_rate: m.roll_rate,
             lateral_accel: m.lateral_accel,
-            road_wheel_angle: angle,
+            road_wheel_angle: applied.angle,
             ..Outputs::default()
         };
         self.open = Some((index, out));
@@ -146,6 +154,13 @@ impl Observer {
         self.last_index
     }
 
+    /// The least and the most ticks by which a sample's steering lagged its rule time: the
+    /// sample's tick minus the rule tick of the command the plant had applied. Each value is
+    /// the delay of the steering at one sample; their spread is how unevenly it was delayed.
+    pub fn steer_lag_ticks(&self) -> Option<(i64, i64)> {
+        self.lag
+    }
+
     /// ROLL_STATE frames missed (Counter gaps) during the run.
     pub fn lost(&self) -> u64 {
         self.lost
@@ -172,6 +187,12 @@ mod tests {
         }
     }
 
+    const A: Applied = Applied {
+        seq: 0,
+        angle: 0.0,
+        rule_tick: 0,
+    };
+
     fn loads(n: f64) -> WheelLoads {
         WheelLoads {
             front_left: n,
@@ -185,14 +206,14 @@ mod tests {
     fn frames_after_a_roll_state_belong_to_its_tick() {
         let mut o = Observer::new(1e-3, 3);
         o.wheel_loads(&loads(100.0));
-        o.roll(&roll(1.0, 7), 0.0);
+        o.roll(&roll(1.0, 7), &A);
         o.wheel_loads(&loads(200.0));
-        o.roll(&roll(2.0, 8), 0.0);
-        o.roll(&roll(3.0, 9), 0.0);
+        o.roll(&roll(2.0, 8), &A);
+        o.roll(&roll(3.0, 9), &A);
         o.wheel_loads(&loads(300.0));
         assert!(!o.is_complete());
-        o.roll(&roll(4.0, 10), 0.0);
-        o.roll(&roll(5.0, 11), 0.0);
+        o.roll(&roll(4.0, 10), &A);
+        o.roll(&roll(5.0, 11), &A);
         assert!(o.is_complete());
         let s = o.finish();
         assert_eq!(s.len(), 4);
@@ -205,22 +226,32 @@ mod tests {
     #[test]
     fn a_counter_gap_counts_lost_frames_and_keeps_time() {
         let mut o = Observer::new(1e-3, 10);
-        o.roll(&roll(0.0, 14), 0.0);
-        o.roll(&roll(0.0, 15), 0.0);
-        o.roll(&roll(0.0, 2), 0.0); // 0 and 1 lost
+        o.roll(&roll(0.0, 14), &A);
+        o.roll(&roll(0.0, 15), &A);
+        o.roll(&roll(0.0, 2), &A); // 0 and 1 lost
         let s = o.finish();
         let times: Vec<u64> = s.iter().map(|s| (s.time * 1e3).round() as u64).collect();
         assert_eq!(times, [0, 1, 4]);
     }
 
     #[test]
+    fn tracks_how_late_the_steering_was_applied() {
+        let mut o = Observer::new(1e-3, 10);
+        for (k, rule_tick) in [0u64, 0, 1, 3, 3, 4].into_iter().enumerate() {
+            let a = Applied { rule_tick, ..A };
+            o.roll(&roll(0.0, k as u8), &a);
+        }
+        assert_eq!(o.steer_lag_ticks(), Some((0, 1)));
+    }
+
+    #[test]
     fn a_gap_over_the_end_completes_the_run() {
         let mut o = Observer::new(1e-3, 3);
-        o.roll(&roll(0.0, 0), 0.0);
-        o.roll(&roll(0.0, 1), 0.0);
-        o.roll(&roll(0.0, 6), 0.0);
+        o.roll(&roll(0.0, 0), &A);
+        o.roll(&roll(0.0, 1), &A);
+        o.roll(&roll(0.0, 6), &A);
         assert!(o.is_complete());
-        o.roll(&roll(9.0, 7), 0.0);
+        o.roll(&roll(9.0, 7), &A);
         let s = o.finish();
         assert_eq!(s.len(), 2);
         assert!(s.iter().all(|s| s.out.roll == 0.0));
@@ -230,7 +261,7 @@ mod tests {
     fn never_keeps_more_than_the_run() {
         let mut o = Observer::new(1e-3, 2);
         for k in 0..10u8 {
-            o.roll(&roll(0.0, k), 0.0);
+            o.roll(&roll(0.0, k), &A);
         }
         assert_eq!(o.lost(), 0);
         assert_eq!(o.finish().len(), 3);

@@ -1,0 +1,55 @@
+//! `rollplant bench` over udp_multicast (python-can's wire format through the kernel's UDP
+//! stack), in its own network namespace (see common/netns.rs): the run completes, every frame
+//! decodes, every steering round trip is accounted for; the latency is printed, not asserted
+//! (timing is the machine's).
+
+mod common;
+
+use clap::Parser;
+use common::netns;
+use rollplant::bench::{BenchArgs, run_bench};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+#[derive(Parser)]
+struct Cli {
+    #[command(flatten)]
+    bench: BenchArgs,
+}
+
+#[test]
+fn bench_over_udp_multicast() {
+    if !netns::enter("bench_over_udp_multicast") {
+        return;
+    }
+    let args = Cli::parse_from([
+        "bench",
+        "--interface",
+        "udp_multicast",
+        "--channel",
+        "239.74.163.2",
+        "--duration",
+        "3",
+    ])
+    .bench;
+    let r = run_bench(&args, Arc::new(AtomicBool::new(false)), |s| {
+        eprintln!("{s}")
+    })
+    .unwrap();
+    println!("{}", r.text());
+    assert!(r.ecu.complete);
+    assert_eq!((r.ecu.lost_roll_frames, r.ecu.bad_frames), (0, 0));
+    let n = &r.ecu.latency_counts;
+    assert_eq!(
+        n.echoed + n.overtaken + n.unanswered + n.pending,
+        r.ecu.frames_sent[0].1
+    );
+    assert_eq!(n.unanswered, 0);
+    let rejected: u64 = r.plant.rejected.iter().map(|(_, n)| n).sum();
+    assert_eq!(rejected, 0);
+    let l = &r.ecu.latency_us;
+    println!(
+        "round trip over udp_multicast: p50 {:.1} us, p99 {:.1} us, max {:.1} us (target p99 <= 1200 us)",
+        l.p50, l.p99, l.max
+    );
+}

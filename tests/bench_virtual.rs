@@ -1,0 +1,165 @@
+//! `rollplant bench` in real time on the in-process virtual bus: the plant loop and the ECU loop
+//! on their own threads, as the README's main command runs them.
+//! - The bench's max roll and minimum wheel load agree with `simulate` within the CAN signals'
+//!   resolution plus one tick of delay (more when a skipped release made the delay uneven).
+//! - The active-bar PID lowers the max roll against the passive bar alone.
+//! - Every STEER_CMD's round trip is accounted for.
+//! Runs take turns (one lock): two benches at once would share the two CPUs.
+
+use clap::Parser;
+use rollplant::bench::{BenchArgs, BenchReport, run_bench};
+use rollplant::maneuver::SteeringRule;
+use rollplant::model::{BarMode, Vehicle, VehicleParams};
+use rollplant::sim::{SimSettings, simulate};
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex, OnceLock};
+
+/// 3 s of paper-fig5 hold its max roll (2.17 s) and its minimum wheel load (2.13 s).
+const DURATION: &str = "3";
+
+#[derive(Parser)]
+struct Cli {
+    #[command(flatten)]
+    bench: BenchArgs,
+}
+
+fn bench(controller: &str) -> BenchReport {
+    static TURN: Mutex<()> = Mutex::new(());
+    let _turn = TURN.lock().unwrap_or_else(|p| p.into_inner());
+    let channel = format!("bench-test-{}-{controller}", std::process::id());
+    let args = Cli::parse_from([
+        "bench",
+        "--interface",
+        "virtual",
+        "--channel",
+        &channel,
+        "--duration",
+        DURATION,
+        "--controller",
+        controller,
+    ])
+    .bench;
+    let report = run_bench(&args, Arc::new(AtomicBool::new(false)), |s| {
+        eprintln!("{s}")
+    })
+    .unwrap();
+    println!("{}", report.text());
+    assert!(report.ecu.complete, "the run reached its duration");
+    assert_eq!(report.ecu.lost_roll_frames, 0);
+    assert_eq!(report.ecu.bad_frames, 0);
+    let rejected: u64 = report.plant.rejected.iter().map(|(_, n)| n).sum();
+    assert_eq!(rejected, 0, "the plant rejected none of the ECU's frames");
+    report
+}
+
+fn passive() -> &'static BenchReport {
+    static RUN: OnceLock<BenchReport> = OnceLock::new();
+    RUN.get_or_init(|| bench("none"))
+}
+
+#[test]
+fn max_roll_and_min_wheel_load_agree_with_simulate() {
+    let r = passive();
+    let s = r.ecu.summary.as_ref().expect("samples");
+    let rule = SteeringRule::load("paper-fig5").unwrap();
+    let sim = SimSettings {
+        speed: 75.0 / 3.6,
+        bar_mode: BarMode::Passive,
+        hold_speed: true,
+        dt: 1e-3,
+        duration: 3.0,
+    };
+    let (samples, _) = simulate(&Vehicle::new(VehicleParams::paper()), &rule, &sim).unwrap();
+    let o = rollplant::sim::Summary::of(&samples);
+    // One tick of delay moves a sampled signal by at most its largest change in one tick.
+    let step = |f: &dyn Fn(&rollplant::sim::Sample) -> f64| {
+        samples
+            .windows(2)
+            .map(|w| (f(&w[1]) - f(&w[0])).abs())
+            .fold(0.0, f64::max)
+    };
+    let roll_tick = step(&|s| s.out.roll.to_degrees());
+    let load_tick = (0..4)
+        .map(|w| step(&|s| s.out.wheel_load[w]))
+        .fold(0.0, f64::max);
+    // The bench reports, per sample, how many ticks the applied steering lagged the rule. A
+    // uniform lag only shifts the run in time, which leaves its max and min as they are; what
+    // changes them is an uneven lag, by at most its spread in ticks (one tick when the plant's
+    // tick falls now just before, now just after the ECU's send; more after a skipped release).
+    let (lo, hi) = r.ecu.steer_lag_ticks.expect("samples");
+    let ticks = ((hi - lo) as f64).max(1.0);
+    // Resolution: half a step of RollAngle (0.005 deg) and of WheelLoad (0.5 N). WHEEL_LOADS
+    // comes every 2 ms, so the bench sees every other tick's loads: one more tick there.
+    let roll_tol = 0.0025 + ticks * roll_tick;
+    let load_tol = 0.25 + (ticks + 1.0) * load_tick;
+    let droll = (s.max_roll_deg - o.max_roll_deg).abs();
+    let dload = (s.min_wheel_load.load_n - o.min_wheel_load.load_n).abs();
+    println!(
+        "max roll: bench {:.4} deg, simulate {:.4} deg, |diff| {droll:.4} <= {roll_tol:.4} deg \
+         (0.0025 + {ticks} x {roll_tick:.4} deg per tick)",
+        s.max_roll_deg, o.max_roll_deg
+    );
+    println!(
+        "min wheel load: bench {:.2} N, simulate {:.2} N, |diff| {dload:.2} <= {load_tol:.2} N \
+         (0.25 + {} x {load_tick:.2} N per tick); steering lag {lo} to {hi} ticks, {} + {} releases skipped",
+        s.min_wheel_load.load_n,
+        o.min_wheel_load.load_n,
+        ticks + 1.0,
+        r.plant.skipped_releases,
+        r.ecu.ecu_loop.skipped_releases
+    );
+    assert!(droll <= roll_tol, "max roll differs by {droll} deg");
+    assert!(dload <= load_tol, "min wheel load differs by {dload} N");
+    assert_eq!(s.min_wheel_load.wheel, o.min_wheel_load.wheel);
+}
+
+#[test]
+fn the_active_bar_pid_rolls_less_than_the_passive_bar() {
+    let passive = passive();
+    let pid = bench("pid");
+    let (p, a) = (
+        passive.ecu.summary.as_ref().unwrap(),
+        pid.ecu.summary.as_ref().unwrap(),
+    );
+    println!("paper-fig5 at 75 km/h over the virtual bus, {DURATION} s:");
+    println!("                     passive bar   active bar + PID");
+    println!(
+        "max |roll|           {:>8.3} deg   {:>8.3} deg",
+        p.max_roll_deg, a.max_roll_deg
+    );
+    println!(
+        "min wheel load       {:>8.1} N     {:>8.1} N",
+        p.min_wheel_load.load_n, a.min_wheel_load.load_n
+    );
+    println!(
+        "max |lateral accel|  {:>8.3} m/s2  {:>8.3} m/s2",
+        p.max_lateral_accel_mps2, a.max_lateral_accel_mps2
+    );
+    assert!(pid.ecu.frames_sent[1].1 > 0, "the PID sent ABAR_CMD");
+    assert!(
+        a.max_roll_deg < p.max_roll_deg,
+        "PID {} deg vs passive {} deg",
+        a.max_roll_deg,
+        p.max_roll_deg
+    );
+}
+
+#[test]
+fn every_steering_round_trip_is_accounted_for() {
+    let r = passive();
+    let n = &r.ecu.latency_counts;
+    let sent = r.ecu.frames_sent[0].1;
+    assert_eq!(n.echoed + n.overtaken + n.unanswered + n.pending, sent);
+    assert_eq!(n.unanswered, 0);
+    assert!(
+        n.pending <= 2,
+        "at most the last tick's commands wait: {n:?}"
+    );
+    let l = &r.ecu.latency_us;
+    assert!(0.0 < l.p50 && l.p50 <= l.p99 && l.p99 <= l.max, "{l:?}");
+    println!(
+        "round trip on the virtual bus: p50 {:.1} us, p99 {:.1} us, max {:.1} us \
+         (target p99 <= 1200 us: one 1 ms period plus 200 us; not asserted, timing is the machine's)",
+        l.p50, l.p99, l.max
+    );
+}

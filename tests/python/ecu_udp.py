@@ -1,0 +1,305 @@
+#!/usr/bin/env python3
+"""A python-can ECU for rollplant, written only from dbc/rollplant.dbc and its comments (driven by
+tests/python_ecu_udp.rs): it drives a running `rollplant run --interface udp_multicast` through a
+steering rule and checks the roll angles it decodes against the offline run.
+
+The ECU, over python-can's own `udp_multicast` bus, with cantools encoding and decoding:
+1. waits for the plant's ROLL_STATE and continues the STEER_CMD counter from its SteerCounterEcho;
+2. PLANT_CTRL Reset (speed, bar) every 100 ms, STEER_CMD at the rule's first angle every 1 ms,
+   until PLANT_STATUS reports Idle;
+3. PLANT_CTRL Run, then STEER_CMD along the rule every 1 ms (Counter +1, CRC-8/SAE-J1850 in
+   byte 7), PLANT_CTRL Run every 100 ms, until the run's duration is covered; then Pause.
+
+The run's samples are the ROLL_STATE frames from the first one whose SteerCounterEcho names the
+run's first STEER_CMD (or a later one), one per plant tick (1 ms); the echo also names, for every
+sample, which command the plant had applied. Two checks:
+
+- Exact: `rollplant simulate` of the steering the plant applied (each sample's echoed command,
+  at the 0.001 deg the plant decoded) must give the decoded RollAngle at every sample within half
+  its 0.005 deg step (plus the 1e-5 deg of the CSV's rounding), and LateralAccel within half its
+  0.001 m/s2 step. Python's timing does not enter here: whatever it sent, the plant's outputs must
+  be the model's for those inputs.
+- Against the offline run of the rule itself: the max |roll| within half a RollAngle step plus
+  the spread of the steering lag (sample tick minus the rule tick of the applied command; at
+  least one tick) times the largest change of the offline roll in one tick. A uniform lag only
+  shifts the run in time and leaves its maximum alone; an uneven one (Python's sleep jitter, a
+  stall) changes it by at most that much.
+
+Prints one JSON object with the figures; exits 1 (with the reason on stderr) if a check fails.
+"""
+
+import argparse
+import csv
+import json
+import os
+import subprocess
+import sys
+import time
+
+import can
+import cantools
+
+
+def crc8_sae_j1850(data: bytes) -> int:
+    crc = 0xFF
+    for b in data:
+        crc ^= b
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
+def load_rule(path: str):
+    times, angles = [], []
+    for line in open(path):
+        line = line.strip()
+        if not line or line.startswith("#") or line.startswith("time_s"):
+            continue
+        t, a = line.split(",")
+        times.append(float(t))
+        angles.append(float(a))
+
+    def angle_at(t: float) -> float:
+        if t <= times[0]:
+            return angles[0]
+        for k in range(1, len(times)):
+            if t < times[k]:
+                t0, t1, a0, a1 = times[k - 1], times[k], angles[k - 1], angles[k]
+                return a0 + (a1 - a0) * (t - t0) / (t1 - t0)
+        return angles[-1]
+
+    return angle_at
+
+
+class Ecu:
+    def __init__(self, bus, db):
+        self.bus, self.db = bus, db
+        self.ids = {m.name: m.frame_id for m in db.messages}
+        self.plant_ids = {self.ids[n]: n for n in
+                          ("ROLL_STATE", "WHEEL_LOADS", "MOTION", "POSITION", "BAR_STATE", "PLANT_STATUS")}
+        self.events = []  # in loop order: ("tx", seq, counter, rule_tick, deg) / ("roll", ...) / ("status", ...)
+        self.counter = 15
+        self.seq = 0
+        self.bad = 0
+
+    def send(self, name, signals):
+        data = bytearray(self.db.encode_message(name, signals, scaling=True, strict=True))
+        if name == "STEER_CMD":
+            data[7] = crc8_sae_j1850(bytes(data[:7]))
+        self.bus.send(can.Message(arbitration_id=self.ids[name], data=bytes(data), is_extended_id=False))
+        return bytes(data)
+
+    def steer(self, deg, rule_tick):
+        self.counter = (self.counter + 1) % 16
+        data = self.send("STEER_CMD", {"RoadWheelAngle": deg, "Counter": self.counter, "Checksum": 0})
+        # The value the plant decodes, as cantools reads it back from the bytes.
+        applied = self.db.decode_message("STEER_CMD", data)["RoadWheelAngle"]
+        self.events.append(("tx", self.seq, self.counter, rule_tick, applied))
+        self.seq += 1
+        return self.seq - 1
+
+    def ctrl(self, run, speed_kmh, bar):
+        self.send("PLANT_CTRL", {"RunCommand": run, "BarMode": bar, "SpeedSetpoint": speed_kmh})
+
+    def drain(self):
+        """Reads everything waiting; returns the names of the plant messages seen."""
+        seen = set()
+        while True:
+            msg = self.bus.recv(timeout=0)
+            if msg is None:
+                return seen
+            name = self.plant_ids.get(msg.arbitration_id)
+            if name is None or msg.is_extended_id or msg.is_error_frame:
+                continue  # our own frames come back to us: python-can does not filter them
+            try:
+                v = self.db.decode_message(msg.arbitration_id, msg.data, decode_choices=False)
+            except Exception:
+                self.bad += 1
+                continue
+            if name == "ROLL_STATE":
+                if crc8_sae_j1850(bytes(msg.data[:7])) != msg.data[7]:
+                    self.bad += 1
+                    continue
+                self.events.append(("roll", v["Counter"], v["SteerCounterEcho"], v["RollAngle"],
+                                    v["LateralAccel"]))
+            elif name == "PLANT_STATUS":
+                self.events.append(("status", v["Mode"], v["CommandTimeout"], v["BadChecksum"],
+                                    v["CounterJump"], v["CounterFrozen"]))
+            seen.add(name)
+
+
+def samples_of(events, run_seq, last_index):
+    """The run's samples from the event log: (index, roll_deg, ay, applied_deg, rule_tick)."""
+    pending, applied, out, lost = [], None, [], 0
+    index, next_counter = None, None
+    for e in events:
+        if e[0] == "tx":
+            pending.append(e)
+        elif e[0] == "roll":
+            _, counter, echo, roll, ay = e
+            hit = next((k for k in range(len(pending) - 1, -1, -1) if pending[k][2] == echo), None)
+            if hit is not None:
+                applied = pending[hit]
+                del pending[: hit + 1]
+            if applied is None or applied[1] < run_seq:
+                continue
+            if index is None:
+                index = 0
+            else:
+                gap = (counter - next_counter) % 16
+                lost += gap
+                index += 1 + gap
+            next_counter = (counter + 1) % 16
+            if index > last_index:
+                break
+            out.append((index, roll, ay, applied[4], applied[3]))
+    return out, lost
+
+
+def simulate(rollplant, rule, speed, duration, csv_path):
+    subprocess.run([rollplant, "simulate", "--maneuver", rule, "--speed-kmh", str(speed),
+                    "--bar", "passive", "--duration", str(duration), "--csv", csv_path],
+                   check=True, stdout=subprocess.DEVNULL)
+    with open(csv_path) as f:
+        return [(float(r["time_s"]), float(r["roll_deg"]), float(r["lateral_accel_mps2"]))
+                for r in csv.DictReader(f)]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--channel", required=True)
+    ap.add_argument("--dbc", required=True)
+    ap.add_argument("--rule", required=True, help="the rule's CSV file")
+    ap.add_argument("--rule-name", required=True, help="its name for `rollplant simulate`")
+    ap.add_argument("--speed-kmh", type=float, required=True)
+    ap.add_argument("--duration", type=float, required=True)
+    ap.add_argument("--rollplant", required=True, help="the rollplant binary, for the offline runs")
+    ap.add_argument("--out", required=True, help="folder for the CSV files")
+    args = ap.parse_args()
+
+    db = cantools.database.load_file(args.dbc)
+    angle_at = load_rule(args.rule)
+    bus = can.Bus(interface="udp_multicast", channel=args.channel)
+    ecu = Ecu(bus, db)
+    period = 0.001
+    last_index = round(args.duration / period)
+    fail = []
+
+    # 1. The plant is there once its ROLL_STATE arrives.
+    t_end = time.monotonic() + 10
+    echo = None
+    while echo is None and time.monotonic() < t_end:
+        ecu.drain()
+        echo = next((e[2] for e in reversed(ecu.events) if e[0] == "roll"), None)
+        time.sleep(0.001)
+    if echo is None:
+        print("no ROLL_STATE from the plant within 10 s", file=sys.stderr)
+        return 1
+    ecu.counter = echo
+
+    # 2. Reset until the plant reports Idle; 3. run. One loop at 1 ms on absolute deadlines.
+    start = time.perf_counter()
+    tick, phase, run_tick, run_seq, reset_at = 0, "reset", None, None, None
+    late = 0
+    while True:
+        deadline = start + tick * period
+        delay = deadline - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        elif delay < -period:
+            late += 1
+        ecu.drain()
+        if phase == "reset":
+            # Only a status received after our first Reset counts (a bus is FIFO per sender).
+            if reset_at is not None and any(
+                    e[0] == "status" and e[1] == 0 for e in ecu.events[reset_at:]):
+                phase, run_tick = "run", tick
+                ecu.ctrl(1, args.speed_kmh, 1)
+                run_seq = ecu.steer(angle_at(0.0), 0)
+            else:
+                if tick % 100 == 0:
+                    ecu.ctrl(2, args.speed_kmh, 1)
+                    if reset_at is None:
+                        reset_at = len(ecu.events)
+                ecu.steer(angle_at(0.0), 0)
+                if tick > 3000:
+                    print("the plant did not report Idle within 3 s of PLANT_CTRL Reset", file=sys.stderr)
+                    return 1
+        else:
+            rule_tick = tick - run_tick
+            if rule_tick % 100 == 0:
+                ecu.ctrl(1, args.speed_kmh, 1)
+            ecu.steer(angle_at(rule_tick * period), rule_tick)
+            # 300 ms past the end: the plant has long published the last sample's ROLL_STATE.
+            if rule_tick >= last_index + 300:
+                break
+        # Wall-clock ticks: a late Python tick skips rule time, as the plant runs on meanwhile.
+        tick = max(tick + 1, int((time.perf_counter() - start) / period))
+    ecu.ctrl(0, args.speed_kmh, 1)
+    bus.shutdown()
+
+    samples, lost = samples_of(ecu.events, run_seq, last_index)
+    if not samples or samples[-1][0] < last_index:
+        fail.append(f"the run did not reach {args.duration} s ({len(samples)} samples)")
+    run_at = next(k for k, e in enumerate(ecu.events) if e[0] == "tx" and e[1] == run_seq)
+    statuses = [e for e in ecu.events[run_at:] if e[0] == "status"]
+    faults = {name: sum(s[k] for s in statuses) for k, name in
+              ((2, "CommandTimeout"), (3, "BadChecksum"), (4, "CounterJump"), (5, "CounterFrozen"))}
+    if any(faults.values()):
+        fail.append(f"the plant raised faults during the run: {faults}")
+
+    # Exact check: the model driven by the steering the plant applied.
+    os.makedirs(args.out, exist_ok=True)
+    applied_rule = os.path.join(args.out, "applied-steering.csv")
+    with open(applied_rule, "w") as f:
+        f.write("# label: the steering the plant applied, per tick, from the ROLL_STATE echo\n")
+        f.write("time_s,road_wheel_angle_deg\n")
+        by_index = {s[0]: s for s in samples}
+        prev = samples[0][3]
+        for k in range(last_index + 1):
+            prev = by_index[k][3] if k in by_index else prev
+            f.write(f"{k * period:.3f},{prev!r}\n")
+    exact = simulate(args.rollplant, applied_rule, args.speed_kmh, args.duration,
+                     os.path.join(args.out, "offline-applied.csv"))
+    worst_roll = max(abs(roll - exact[k][1]) for k, roll, _, _, _ in samples)
+    worst_ay = max(abs(ay - exact[k][2]) for k, _, ay, _, _ in samples)
+    if worst_roll > 0.0025 + 1e-5:
+        fail.append(f"RollAngle differs from the model with the applied steering by {worst_roll} deg")
+    if worst_ay > 0.0005 + 1e-5:
+        fail.append(f"LateralAccel differs from the model with the applied steering by {worst_ay} m/s2")
+
+    # Against the offline run of the rule itself.
+    nominal = simulate(args.rollplant, args.rule_name, args.speed_kmh, args.duration,
+                       os.path.join(args.out, "offline-nominal.csv"))
+    lags = [k - rule_tick for k, _, _, _, rule_tick in samples]
+    spread = max(1, max(lags) - min(lags))
+    roll_tick = max(abs(nominal[k + 1][1] - nominal[k][1]) for k in range(len(nominal) - 1))
+    max_bench = max(abs(s[1]) for s in samples)
+    max_offline = max(abs(r[1]) for r in nominal)
+    tolerance = 0.0025 + spread * roll_tick
+    if abs(max_bench - max_offline) > tolerance:
+        fail.append(f"max roll {max_bench} deg vs offline {max_offline} deg: beyond {tolerance} deg")
+
+    print(json.dumps({
+        "samples": len(samples),
+        "expected_samples": last_index + 1,
+        "lost_roll_frames": lost,
+        "bad_frames": ecu.bad,
+        "steer_cmd_sent": ecu.seq,
+        "python_late_ticks": late,
+        "worst_roll_vs_applied_deg": worst_roll,
+        "worst_lateral_accel_vs_applied_mps2": worst_ay,
+        "steer_lag_ticks": [min(lags), max(lags)],
+        "max_roll_deg": max_bench,
+        "max_roll_offline_deg": max_offline,
+        "max_roll_tolerance_deg": tolerance,
+        "faults": faults,
+        "failures": fail,
+    }))
+    for f in fail:
+        print(f"FAIL: {f}", file=sys.stderr)
+    return 1 if fail else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,92 @@
+//! A python-can ECU (tests/python/ecu_udp.py: python-can's `udp_multicast` bus, cantools with
+//! dbc/rollplant.dbc) drives the `rollplant run` binary over udp_multicast through paper-fig5 and
+//! checks the roll angles it decodes against the offline run (the script states the tolerances
+//! and why). Runs in its own network namespace (see common/netns.rs).
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::netns;
+
+const GROUP: &str = "239.74.163.2";
+
+#[test]
+fn python_can_ecu_drives_rollplant_run_through_paper_fig5() {
+    if !netns::enter("python_can_ecu_drives_rollplant_run_through_paper_fig5") {
+        return;
+    }
+    let py = common::python();
+    let bin = env!("CARGO_BIN_EXE_rollplant");
+    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("python-ecu");
+    std::fs::create_dir_all(&out).unwrap();
+    let mut plant = Command::new(bin)
+        .args(["run", "--interface", "udp_multicast", "--channel", GROUP])
+        .args(["--speed-kmh", "75", "--bar", "passive", "--json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start rollplant run");
+    let repo = common::repo();
+    let ecu = Command::new(&py)
+        .arg(repo.join("tests/python/ecu_udp.py"))
+        .args(["--channel", GROUP])
+        .arg("--dbc")
+        .arg(common::dbc_path())
+        .arg("--rule")
+        .arg(repo.join("hil-config/maneuvers/paper-fig5.csv"))
+        .args([
+            "--rule-name",
+            "paper-fig5",
+            "--speed-kmh",
+            "75",
+            "--duration",
+            "3",
+        ])
+        .args(["--rollplant", bin])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("run the python ECU");
+    // Ctrl-C, as a user stops the plant: it ends at a tick boundary and prints its summary.
+    // SAFETY: kill(2) on the pid of a child we started and have not reaped.
+    unsafe { libc::kill(plant.id() as libc::pid_t, libc::SIGINT) };
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while plant.try_wait().unwrap().is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    if plant.try_wait().unwrap().is_none() {
+        let _ = plant.kill();
+    }
+    let plant = plant.wait_with_output().unwrap();
+    let report = String::from_utf8_lossy(&ecu.stdout);
+    eprint!("{}", String::from_utf8_lossy(&ecu.stderr));
+    println!("python ECU: {report}");
+    assert!(
+        plant.status.success(),
+        "rollplant run: {}\n{}",
+        plant.status,
+        String::from_utf8_lossy(&plant.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&plant.stdout).expect("run --json");
+    println!(
+        "plant: {} ticks, {} overruns, frames in {}, rejected {}",
+        summary["ticks"], summary["overruns"], summary["frames_in"], summary["rejected"]
+    );
+    assert!(
+        ecu.status.success(),
+        "the python ECU's checks failed: {report}"
+    );
+    let r: serde_json::Value = serde_json::from_str(report.trim()).expect("JSON from the ECU");
+    assert_eq!(r["samples"], r["expected_samples"]);
+    assert_eq!(r["bad_frames"], 0);
+    let rejected: u64 = summary["rejected"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|kv| kv[1].as_u64().unwrap())
+        .sum();
+    assert_eq!(rejected, 0, "the plant rejected frames python-can sent");
+}
