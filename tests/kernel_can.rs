@@ -414,3 +414,234 @@ fn two_sja1000_controllers_on_an_emulated_bus() {
     }
     println!("can0 <-> can1 over QEMU's CAN bus: 50/50 ping-pong frames each way");
 }
+
+/// `candump -L` on an interface, read on a thread; started once a probe frame shows it listens.
+struct Capture {
+    child: std::process::Child,
+    lines: mpsc::Receiver<String>,
+}
+
+const PROBE: &str = "7F0#AA";
+
+impl Capture {
+    fn start(iface: &str) -> Self {
+        let mut child = Command::new("candump")
+            .args(["-L", iface])
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("candump (can-utils)");
+        let (tx, lines) = mpsc::channel();
+        let out = child.stdout.take().unwrap();
+        std::thread::spawn(move || {
+            for l in BufReader::new(out).lines().map_while(Result::ok) {
+                let _ = tx.send(l);
+            }
+        });
+        let mut probe = SocketCan::open(iface, &IdFilter::only(&[]).unwrap()).unwrap();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            assert!(Instant::now() < deadline, "candump never printed the probe");
+            probe.send(&frame(0x7F0, &[0xAA])).unwrap();
+            if let Ok(l) = lines.recv_timeout(Duration::from_millis(100))
+                && l.ends_with(PROBE)
+            {
+                break;
+            }
+        }
+        Self { child, lines }
+    }
+
+    /// Stops candump; returns what it logged, probes left out.
+    fn stop(mut self) -> Vec<String> {
+        // Whatever is still in flight on vcan0 reaches candump first.
+        std::thread::sleep(Duration::from_millis(200));
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        self.lines
+            .try_iter()
+            .filter(|l| !l.ends_with(PROBE))
+            .collect()
+    }
+}
+
+/// Starts `rollplant run` on vcan0 (no real-time set-up: the emulated VM cannot keep time anyway).
+fn start_plant(extra: &[&str]) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_rollplant"))
+        .args(["run", "--interface", "socketcan", "--channel", VCAN])
+        .args(["--speed-kmh", "75", "--bar", "passive", "--json"])
+        .args(["--no-fifo", "--no-mlock", "--no-dma-latency"])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start rollplant run")
+}
+
+/// Stops the plant as a user does (Ctrl-C) and returns its JSON summary.
+fn stop_plant(plant: std::process::Child) -> serde_json::Value {
+    // SAFETY: kill(2) on the pid of a child we started and have not reaped.
+    unsafe { libc::kill(plant.id() as libc::pid_t, libc::SIGINT) };
+    let out = plant.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "rollplant run: {}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("rollplant run --json")
+}
+
+/// Count of `name` in a `[[name, count], ...]` list of a summary.
+fn count(list: &serde_json::Value, name: &str) -> u64 {
+    list.as_array()
+        .unwrap()
+        .iter()
+        .find(|kv| kv[0] == name)
+        .and_then(|kv| kv[1].as_u64())
+        .unwrap_or_else(|| panic!("{name} in {list}"))
+}
+
+fn rejected(summary: &serde_json::Value) -> u64 {
+    summary["rejected"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|kv| kv[1].as_u64().unwrap())
+        .sum()
+}
+
+/// Frames of a candump log by identifier (`(ts) vcan0 ID#DATA`, optionally ` R`/` T`).
+fn ids(lines: &[String]) -> std::collections::BTreeMap<u16, u64> {
+    let mut by_id = std::collections::BTreeMap::new();
+    for l in lines {
+        let frame = l.split_whitespace().nth(2).unwrap_or_else(|| panic!("{l}"));
+        let id = u16::from_str_radix(frame.split('#').next().unwrap(), 16).unwrap();
+        *by_id.entry(id).or_insert(0) += 1;
+    }
+    by_id
+}
+
+#[test]
+fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
+    let test = "plant_on_vcan0_against_rollplant_ecu_then_canplayer";
+    let Some(_vcan) = kernel_can(test) else {
+        return;
+    };
+    let dir = log_dir();
+    let codec = rollplant::can::Codec::embedded().unwrap();
+
+    // 1. `rollplant run` against `rollplant ecu`, candump watching the bus.
+    let capture = Capture::start(VCAN);
+    let plant = start_plant(&[]);
+    let record = dir.join("ecu-record.log");
+    let ecu = Command::new(env!("CARGO_BIN_EXE_rollplant"))
+        .args(["ecu", "--interface", "socketcan", "--channel", VCAN])
+        .args([
+            "--maneuver",
+            "paper-fig5",
+            "--speed-kmh",
+            "75",
+            "--duration",
+            "1.5",
+        ])
+        .args(["--connect-timeout", "30", "--json"])
+        .args(["--no-fifo", "--no-mlock", "--no-dma-latency"])
+        .arg("--record")
+        .arg(&record)
+        .output()
+        .expect("run rollplant ecu");
+    let summary = stop_plant(plant);
+    let bus = capture.stop();
+    assert!(
+        ecu.status.success(),
+        "rollplant ecu: {}\n{}{}",
+        ecu.status,
+        String::from_utf8_lossy(&ecu.stdout),
+        String::from_utf8_lossy(&ecu.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&ecu.stdout).unwrap();
+    std::fs::write(dir.join("bench-vcan0.log"), bus.join("\n") + "\n").unwrap();
+    let seen = ids(&bus);
+    println!(
+        "rollplant ecu on vcan0: {} of {} samples, max roll {} deg, plant ticks {} (overruns {}); \
+         candump saw {} frames: {seen:?}",
+        report["samples"],
+        report["expected_samples"],
+        report["summary"]["max_roll_deg"],
+        summary["ticks"],
+        summary["overruns"],
+        bus.len()
+    );
+    assert_eq!(report["complete"], true);
+    assert_eq!(report["bad_frames"], 0);
+    assert_eq!(rejected(&summary), 0, "{summary}");
+    let steer_sent = count(&report["frames_sent"], "STEER_CMD");
+    assert_eq!(count(&summary["frames_in"], "STEER_CMD"), steer_sent);
+    // candump saw every frame both sides sent.
+    assert_eq!(seen.get(&0x100).copied(), Some(steer_sent));
+    assert_eq!(
+        seen.get(&0x102).copied(),
+        Some(count(&report["frames_sent"], "PLANT_CTRL"))
+    );
+    assert_eq!(
+        seen.get(&0x200).copied(),
+        Some(count(&summary["frames_out"], "ROLL_STATE"))
+    );
+    assert_eq!(seen.len(), 8, "every message but ABAR_CMD (passive bar)");
+
+    // 2. canplayer replays the steering the ECU recorded (its T lines) into a fresh plant.
+    let recorded = std::fs::read_to_string(&record).unwrap();
+    let steering: Vec<&str> = recorded
+        .lines()
+        .filter_map(|l| l.strip_suffix(" T"))
+        .collect();
+    let steering_log = dir.join("steering.log");
+    std::fs::write(&steering_log, steering.join("\n") + "\n").unwrap();
+    let steer_lines = steering.iter().filter(|l| l.contains(" 100#")).count() as u64;
+    assert_eq!(steer_lines, steer_sent, "the record holds every STEER_CMD");
+    let capture = Capture::start(VCAN);
+    let plant_log = dir.join("plant-canplayer.log");
+    let plant = start_plant(&["--candump", plant_log.to_str().unwrap()]);
+    // The plant is up once its frames show on the bus.
+    let mut watch = SocketCan::open(VCAN, &IdFilter::only(&[0x200]).unwrap()).unwrap();
+    assert_eq!(recv_n(&mut watch, 1).len(), 1, "the plant publishes");
+    run("canplayer", &["-I", steering_log.to_str().unwrap()]);
+    let summary = stop_plant(plant);
+    let bus = capture.stop();
+    std::fs::write(dir.join("canplayer-vcan0.log"), bus.join("\n") + "\n").unwrap();
+    let played = ids(&bus);
+    let plant_records = rollplant::can::candump::read_log(std::io::BufReader::new(
+        std::fs::File::open(&plant_log).unwrap(),
+    ))
+    .unwrap();
+    let max_roll = plant_records
+        .iter()
+        .filter_map(|r| codec.decode::<rollplant::can::RollState>(&r.frame).ok())
+        .map(|r| r.roll_angle.to_degrees().abs())
+        .fold(0.0, f64::max);
+    println!(
+        "canplayer replayed {} frames ({steer_lines} STEER_CMD) into rollplant run: accepted {}, \
+         rejected {}, max roll {max_roll:.3} deg; candump saw {played:?}",
+        steering.len(),
+        summary["frames_in"],
+        rejected(&summary)
+    );
+    assert_eq!(played.get(&0x100).copied(), Some(steer_lines));
+    // canplayer keeps the recorded gaps, but under emulation it falls behind and then sends what
+    // is due in a burst: beyond the flood limit the plant drops frames, and the frame after a
+    // dropped one is rejected once for its counter jump. Every frame is accounted for, and no
+    // other rejection is allowed.
+    println!("rejected by kind: {}", summary["rejected"]);
+    let accepted = count(&summary["frames_in"], "STEER_CMD");
+    let burst = count(&summary["rejected"], "flood") + count(&summary["rejected"], "counter jump");
+    assert_eq!(accepted + rejected(&summary), steer_lines);
+    assert_eq!(rejected(&summary), burst, "{summary}");
+    assert!(
+        accepted * 10 > steer_lines * 9,
+        "most of the steering was applied"
+    );
+    assert!(
+        max_roll > 1.0,
+        "the replayed steering turned the car: {max_roll} deg"
+    );
+}

@@ -20,7 +20,9 @@
 //!    PLANT_CTRL and STEER_CMD sends of release `R`: then the samples start one step late (the
 //!    rule's first angle is sent in both phases, so the physics is the same; only the time
 //!    labels shift by one tick). Once the sample at the run's duration is closed, PLANT_CTRL
-//!    Pause freezes the plant and the loop stops.
+//!    Pause freezes the plant and the loop stops. A plant that runs behind (its loop skipped
+//!    releases) gets the steering held at the rule's last angle until its last sample arrives;
+//!    one that sends no new sample for the connect timeout ends the run incomplete.
 //!
 //! No allocation on the loop path: samples go into memory reserved by [`super::Observer`], the
 //! latency meter is a fixed ring and histogram, and frames for the record go to the logging
@@ -176,6 +178,8 @@ pub struct EcuOnBus {
     next_abar: u64,
     last_abar: Option<u64>,
     roll: (f64, f64),
+    /// The latest sample index of the run and the release it arrived at.
+    progress: (Option<u64>, u64),
 }
 
 impl EcuOnBus {
@@ -220,6 +224,7 @@ impl EcuOnBus {
             next_abar: 0,
             last_abar: None,
             roll: (0.0, 0.0),
+            progress: (None, 0),
         }
     }
 
@@ -486,6 +491,7 @@ impl EcuOnBus {
         if let Phase::Resetting { since, reset_ns } = self.phase {
             if self.idle_seen {
                 self.phase = Phase::Running { start: release };
+                self.progress = (None, release);
                 self.send_ctrl(RunCommand::Run, log);
                 self.next_ctrl = release + self.periods.ctrl;
                 self.next_abar = release;
@@ -516,10 +522,14 @@ impl EcuOnBus {
                 return Flow::Stop;
             }
             let elapsed = release - start;
-            // The plant's steps lag the ECU's releases when the plant loop skips; give it a
-            // second past the end before giving up on the last samples.
-            let wanted = (self.plan.duration_s / self.periods.tick_s).round() as u64;
-            if elapsed > wanted + (1.0 / self.periods.tick_s).round() as u64 {
+            // A plant whose loop skips releases runs behind the ECU's wall-clock releases, so
+            // the end is when the last sample arrives, however late; only a plant that stops
+            // answering ends the run early.
+            let index = self.observer.latest_index();
+            if index != self.progress.0 {
+                self.progress = (index, release);
+            }
+            if self.timed_out(self.progress.1, release) {
                 self.send_ctrl(RunCommand::Pause, log);
                 self.phase = Phase::Finished;
                 return Flow::Stop;

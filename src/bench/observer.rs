@@ -144,6 +144,11 @@ impl Observer {
         self.index.is_some_and(|i| i > self.last_index)
     }
 
+    /// The index of the latest ROLL_STATE of the run, if one has arrived.
+    pub fn latest_index(&self) -> Option<u64> {
+        self.index
+    }
+
     /// Whether the first sample has been opened.
     pub fn has_started(&self) -> bool {
         self.index.is_some()
