@@ -4,6 +4,7 @@
 //!   resolution plus one tick of delay (more when a skipped release made the delay uneven).
 //! - The active-bar PID lowers the max roll against the passive bar alone.
 //! - Every STEER_CMD's round trip is accounted for.
+//!
 //! Runs take turns (one lock): two benches at once would share the two CPUs.
 
 use clap::Parser;
