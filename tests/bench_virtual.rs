@@ -146,6 +146,39 @@ fn the_active_bar_pid_rolls_less_than_the_passive_bar() {
 }
 
 #[test]
+fn an_ecu_with_no_plant_on_its_bus_says_so() {
+    #[derive(Parser)]
+    struct EcuCli {
+        #[command(flatten)]
+        ecu: rollplant::bench::EcuArgs,
+    }
+    let channel = format!("bench-test-{}-empty", std::process::id());
+    let args = EcuCli::parse_from([
+        "ecu",
+        "--interface",
+        "virtual",
+        "--channel",
+        &channel,
+        "--maneuver",
+        "paper-fig5",
+        "--connect-timeout",
+        "0.2",
+        "--no-fifo",
+        "--no-mlock",
+        "--no-affinity",
+        "--no-dma-latency",
+    ])
+    .ecu;
+    let e = rollplant::bench::run_ecu(&args, Arc::new(AtomicBool::new(false)), |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("no plant on the bus") && e.contains("within 200 ms"),
+        "{e}"
+    );
+}
+
+#[test]
 fn every_steering_round_trip_is_accounted_for() {
     let r = passive();
     let n = &r.ecu.latency_counts;

@@ -239,9 +239,15 @@ impl EcuReport {
     /// The report as text: the `simulate` summary, then latency, counts and timing.
     pub fn text(&self) -> String {
         let c = &self.case;
+        let lower = |d: &dyn std::fmt::Debug| format!("{d:?}").to_lowercase();
         let mut t = format!(
-            "ECU: {} at {} km/h, {:?} bar, controller {:?}, {} s, on {}\n",
-            c.maneuver, c.speed_kmh, c.bar, c.controller, c.duration_s, self.bus
+            "ECU: {} at {} km/h, {} bar, controller {}, {} s, on {}\n",
+            c.maneuver,
+            c.speed_kmh,
+            lower(&c.bar),
+            lower(&c.controller),
+            c.duration_s,
+            self.bus
         );
         match &self.summary {
             Some(s) => t += &summary_text(s),
@@ -419,7 +425,10 @@ pub fn run_session(
         bad_frames: counters.bad_frames,
         bus_errors: counters.send_errors + counters.recv_errors,
         error_frames: counters.error_frames,
-        plant_faults: format!("{:?}", counters.plant_faults),
+        plant_faults: match counters.plant_faults {
+            f if f == crate::can::FaultBits::NONE => "none".to_owned(),
+            f => format!("{f:?}"),
+        },
         plant_overruns: counters.plant_overruns,
         ecu_loop: LoopTiming::of(&outcome.stats),
         // Without a record the sink has no consumer and counts every record as dropped.
@@ -466,5 +475,58 @@ impl EcuReport {
             write!(out, "{}", self.text())?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        ecu: EcuArgs,
+    }
+
+    fn args(extra: &[&str]) -> EcuArgs {
+        let mut all = vec!["ecu", "--maneuver", "paper-fig5"];
+        all.extend_from_slice(extra);
+        Cli::try_parse_from(all).unwrap().ecu
+    }
+
+    fn plan(extra: &[&str]) -> anyhow::Result<(EcuPlan, Case)> {
+        let a = args(extra);
+        plan_from(&a.maneuver, a.speed_kmh, &a.play)
+    }
+
+    #[test]
+    fn the_pid_drives_the_active_bar() {
+        let (p, c) = plan(&["--controller", "pid"]).unwrap();
+        assert_eq!((p.bar, c.bar), (can::BarMode::Active, BarMode::Active));
+        assert!(p.pid.is_some());
+        let e = plan(&["--controller", "pid", "--bar", "passive"]).unwrap_err();
+        assert!(e.to_string().contains("--controller pid"), "{e}");
+        let (p, _) = plan(&[]).unwrap();
+        assert_eq!((p.bar, p.pid.is_none()), (can::BarMode::Passive, true));
+        assert_eq!(p.duration_s, 8.0, "the rule's duration");
+    }
+
+    #[test]
+    fn bad_options_are_clear_errors() {
+        for (extra, says) in [
+            (&["--speed-kmh", "250"][..], "--speed-kmh"),
+            (&["--duration", "0"][..], "--duration"),
+            (&["--connect-timeout", "0"][..], "--connect-timeout"),
+            (
+                &["--controller", "pid", "--ecu-config", "/nonexistent.toml"][..],
+                "nonexistent",
+            ),
+        ] {
+            let e = plan(extra).unwrap_err().to_string();
+            assert!(e.contains(says), "{extra:?}: {e}");
+        }
+        let e = plan_from("no-such-rule", None, &args(&[]).play).unwrap_err();
+        assert!(e.to_string().contains("unknown manoeuvre"), "{e}");
     }
 }
