@@ -645,3 +645,36 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
         "the replayed steering turned the car: {max_roll} deg"
     );
 }
+
+#[test]
+fn bench_runs_over_vcan0_when_it_exists() {
+    let Some(_vcan) = kernel_can("bench_runs_over_vcan0_when_it_exists") else {
+        return;
+    };
+    let out = Command::new(env!("CARGO_BIN_EXE_rollplant"))
+        .args([
+            "bench",
+            "--duration",
+            "0.5",
+            "--connect-timeout",
+            "30",
+            "--json",
+        ])
+        .args(["--no-fifo", "--no-mlock", "--no-dma-latency"])
+        .output()
+        .expect("run rollplant bench");
+    assert!(
+        out.status.success(),
+        "rollplant bench: {}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    println!(
+        "rollplant bench: {}; {} of {} samples",
+        r["bus"], r["ecu"]["samples"], r["ecu"]["expected_samples"]
+    );
+    assert_eq!(r["bus"], "socketcan vcan0 (vcan0 exists)");
+    assert_eq!(r["ecu"]["complete"], true);
+    assert_eq!(rejected(&r["plant"]), 0);
+}

@@ -335,15 +335,22 @@ impl Recorder {
     }
 }
 
-/// Runs one ECU session on an open bus: `bus_name` names it in the report, `interface` in the
-/// record. `on_setup` gets the loop's real-time set-up report before the first tick.
-#[allow(clippy::too_many_arguments)]
+/// An open bus for an ECU session, with its names.
+pub struct SessionBus {
+    /// The transport.
+    pub transport: Box<dyn Transport>,
+    /// The bus as the report names it, e.g. `socketcan vcan0`.
+    pub name: String,
+    /// The interface name on the record's lines, e.g. `vcan0`.
+    pub interface: String,
+}
+
+/// Runs one ECU session on an open bus, recording to `record` if given. `on_setup` gets the
+/// loop's real-time set-up report before the first tick.
 pub fn run_session(
     plan: EcuPlan,
     case: Case,
-    bus: Box<dyn Transport>,
-    bus_name: &str,
-    interface: &str,
+    bus: SessionBus,
     record: Option<&PathBuf>,
     rt: RtOptions,
     stop: Arc<AtomicBool>,
@@ -357,7 +364,7 @@ pub fn run_session(
                 .with_context(|| format!("cannot create {}", path.display()))?;
             Some(Arc::new(Mutex::new(Recorder {
                 writer: Some(CandumpWriter::new(std::io::BufWriter::new(file))),
-                interface: interface.to_owned(),
+                interface: bus.interface.clone(),
                 failed: None,
             })))
         }
@@ -375,13 +382,13 @@ pub fn run_session(
         }
         None => (rt::LogSink::none(), None),
     };
-    let handler = EcuOnBus::new(plan, codec, bus);
+    let handler = EcuOnBus::new(plan, codec, bus.transport);
     let config = LoopConfig {
         period_ns,
         ..LoopConfig::default()
     };
     let (setup, join) = rt::spawn_loop(rt, rt::MonotonicClock::new(), config, handler, sink, stop)?;
-    on_setup(&format!("{setup}bus: {bus_name}"));
+    on_setup(&format!("{setup}bus: {}", bus.name));
     let outcome = join
         .join()
         .map_err(|_| anyhow::anyhow!("the ECU loop thread panicked"))??;
@@ -411,7 +418,7 @@ pub fn run_session(
     let run = ecu.into_samples();
     Ok(EcuReport {
         case,
-        bus: bus_name.to_owned(),
+        bus: bus.name,
         summary: (!run.is_empty()).then(|| Summary::of(&run)),
         samples: run.len(),
         expected_samples,
@@ -445,19 +452,20 @@ pub fn run_ecu(
 ) -> anyhow::Result<EcuReport> {
     let (plan, case) = plan_from(&args.maneuver, args.speed_kmh, &args.play)?;
     let codec = Codec::embedded()?;
-    let bus = args.transport.open(&EcuOnBus::filter(&codec))?;
     let channel = args
         .transport
         .channel
         .clone()
         .unwrap_or_else(|| args.transport.interface.to_string());
-    let name = format!("{} {channel}", args.transport.interface);
+    let bus = SessionBus {
+        transport: args.transport.open(&EcuOnBus::filter(&codec))?,
+        name: format!("{} {channel}", args.transport.interface),
+        interface: channel,
+    };
     run_session(
         plan,
         case,
         bus,
-        &name,
-        &channel,
         args.play.record.as_ref(),
         args.rt.options(),
         stop,

@@ -1,32 +1,5 @@
 //! The ECU on a bus, as the real-time loop's tick handler (the counterpart of
 //! [`crate::plant::PlantOnBus`]).
-//!
-//! Each tick (the STEER_CMD period): read what arrived, then send what is due. The session runs
-//! in three phases:
-//! 1. *Listening* until every plant output message has arrived once (the plant is there and its
-//!    held values are known). From the first ROLL_STATE on, STEER_CMD goes out every tick at the
-//!    rule's first angle, its counter continuing from the plant's echo, so that the plant sees
-//!    one unbroken counter sequence and its steering does not time out while the ECU waits.
-//! 2. *Resetting*: PLANT_CTRL Reset with the speed and bar mode (every 100 ms), STEER_CMD at the
-//!    rule's first angle (every tick), ABAR_CMD at zero torque when the bar is active, until a
-//!    PLANT_STATUS received after the first Reset reports Idle. A bus is FIFO per sender, so the
-//!    plant read the Reset before anything sent later.
-//! 3. *Running* from release `R`: PLANT_CTRL Run, then STEER_CMD with `angle_at((r - R) * T)` at
-//!    release `r` (wall-clock releases, so a stall of the ECU loop does not put the steering
-//!    behind the plant, which runs on in real time), ABAR_CMD every 5 ms with the controller's
-//!    torque, PLANT_CTRL Run every 100 ms. The run's samples start with the first ROLL_STATE
-//!    that reflects the first STEER_CMD of the run (see [`super::latency`]), which is the plant's
-//!    first model step after the Reset, except when the plant's tick falls between the ECU's
-//!    PLANT_CTRL and STEER_CMD sends of release `R`: then the samples start one step late (the
-//!    rule's first angle is sent in both phases, so the physics is the same; only the time
-//!    labels shift by one tick). Once the sample at the run's duration is closed, PLANT_CTRL
-//!    Pause freezes the plant and the loop stops. A plant that runs behind (its loop skipped
-//!    releases) gets the steering held at the rule's last angle until its last sample arrives;
-//!    one that sends no new sample for the connect timeout ends the run incomplete.
-//!
-//! No allocation on the loop path: samples go into memory reserved by [`super::Observer`], the
-//! latency meter is a fixed ring and histogram, and frames for the record go to the logging
-//! thread through the bounded [`LogSink`].
 
 use std::time::{SystemTime, UNIX_EPOCH};
 
@@ -153,6 +126,33 @@ fn realtime_ns(t: SystemTime) -> u64 {
 }
 
 /// The ECU and its bus.
+///
+/// Each tick (the STEER_CMD period): read what arrived, then send what is due. The session runs
+/// in three phases:
+/// 1. *Listening* until every plant output message has arrived once (the plant is there and its
+///    held values are known). From the first ROLL_STATE on, STEER_CMD goes out every tick at the
+///    rule's first angle, its counter continuing from the plant's echo, so that the plant sees
+///    one unbroken counter sequence and its steering does not time out while the ECU waits.
+/// 2. *Resetting*: PLANT_CTRL Reset with the speed and bar mode (every 100 ms), STEER_CMD at the
+///    rule's first angle (every tick), ABAR_CMD at zero torque when the bar is active, until a
+///    PLANT_STATUS received after the first Reset reports Idle. A bus is FIFO per sender, so the
+///    plant read the Reset before anything sent later.
+/// 3. *Running* from release `R`: PLANT_CTRL Run, then STEER_CMD with `angle_at((r - R) * T)` at
+///    release `r` (wall-clock releases, so a stall of the ECU loop does not put the steering
+///    behind the plant, which runs on in real time), ABAR_CMD every 5 ms with the controller's
+///    torque, PLANT_CTRL Run every 100 ms. The run's samples start with the first ROLL_STATE
+///    that reflects the first STEER_CMD of the run (see [`LatencyMeter`]), which is the plant's
+///    first model step after the Reset, except when the plant's tick falls between the ECU's
+///    PLANT_CTRL and STEER_CMD sends of release `R`: then the samples start one step late (the
+///    rule's first angle is sent in both phases, so the physics is the same; only the time
+///    labels shift by one tick). Once the sample at the run's duration is closed, PLANT_CTRL
+///    Pause freezes the plant and the loop stops. A plant that runs behind (its loop skipped
+///    releases) gets the steering held at the rule's last angle until its last sample arrives;
+///    one that sends no new sample for the connect timeout ends the run incomplete.
+///
+/// No allocation on the loop path: samples go into memory reserved by [`Observer`], the
+/// latency meter is a fixed ring and histogram, and frames for the record go to the logging
+/// thread through the bounded [`LogSink`].
 pub struct EcuOnBus {
     plan: EcuPlan,
     codec: Codec,

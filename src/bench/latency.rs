@@ -1,30 +1,4 @@
 //! Round-trip latency of the steering: a STEER_CMD to the first ROLL_STATE that reflects it.
-//!
-//! # Definition
-//! A ROLL_STATE *reflects* a STEER_CMD when the plant computed it in a tick that had already
-//! accepted that command or a newer one. Its `SteerCounterEcho` says which: the counter of the
-//! last STEER_CMD the plant accepted before the tick's model step. That tick applied the command's
-//! road-wheel angle before stepping, so the frame is the first whose content depends on it: its
-//! LateralAccel at once (the tyres have no relaxation length), its RollAngle and RollRate from the
-//! next frame on (they are the integrated state at the start of the step; at 0.005 deg
-//! resolution the angle of a 3 deg steering step shows about 7 ms later, tests/steer_echo.rs).
-//!
-//! The latency of a command is the receive time of the first ROLL_STATE whose echo is that
-//! command or a newer one, minus the time just before the command was sent. Both are
-//! CLOCK_REALTIME: the transport's receive timestamp (the kernel's for socketcan and
-//! udp_multicast, the sender's clock for the in-process bus), so the ECU's own polling period is
-//! not in the figure. It contains the wait for the plant's next tick (up to one period, set by
-//! the phase between the two loops), the plant's wake-up lateness, its step up to the
-//! ROLL_STATE and the transport both ways.
-//!
-//! A command is *overtaken* when the plant read it and a newer one in the same tick: the echo
-//! skips it, and it is timed by the ROLL_STATE that echoes the newer one (that frame was also
-//! computed after the plant read it). A command still unanswered when 64 newer ones have been
-//! sent is dropped as unanswered (the plant would long have timed STEER_CMD out).
-//!
-//! Matching an echo: the newest pending command with that counter sent before the frame was
-//! received. Counters repeat every 16 commands, so this is unambiguous unless a ROLL_STATE
-//! arrives more than 16 periods after the plant computed it.
 
 use hdrhistogram::Histogram;
 
@@ -71,6 +45,32 @@ pub struct LatencyCounts {
 
 /// Times STEER_CMD round trips by the echo in ROLL_STATE. Fixed memory: nothing allocates after
 /// [`LatencyMeter::new`].
+///
+/// # Definition
+/// A ROLL_STATE *reflects* a STEER_CMD when the plant computed it in a tick that had already
+/// accepted that command or a newer one. Its `SteerCounterEcho` says which: the counter of the
+/// last STEER_CMD the plant accepted before the tick's model step. That tick applied the command's
+/// road-wheel angle before stepping, so the frame is the first whose content depends on it: its
+/// LateralAccel at once (the tyres have no relaxation length), its RollAngle and RollRate from the
+/// next frame on (they are the integrated state at the start of the step; at 0.005 deg
+/// resolution the angle of a 3 deg steering step shows about 7 ms later, tests/steer_echo.rs).
+///
+/// The latency of a command is the receive time of the first ROLL_STATE whose echo is that
+/// command or a newer one, minus the time just before the command was sent. Both are
+/// CLOCK_REALTIME: the transport's receive timestamp (the kernel's for socketcan and
+/// udp_multicast, the sender's clock for the in-process bus), so the ECU's own polling period is
+/// not in the figure. It contains the wait for the plant's next tick (up to one period, set by
+/// the phase between the two loops), the plant's wake-up lateness, its step up to the
+/// ROLL_STATE and the transport both ways.
+///
+/// A command is *overtaken* when the plant read it and a newer one in the same tick: the echo
+/// skips it, and it is timed by the ROLL_STATE that echoes the newer one (that frame was also
+/// computed after the plant read it). A command still unanswered when 64 newer ones have been
+/// sent is dropped as unanswered (the plant would long have timed STEER_CMD out).
+///
+/// Matching an echo: the newest pending command with that counter sent before the frame was
+/// received. Counters repeat every 16 commands, so this is unambiguous unless a ROLL_STATE
+/// arrives more than 16 periods after the plant computed it.
 #[derive(Debug, Clone)]
 pub struct LatencyMeter {
     ring: [Pending; PENDING],

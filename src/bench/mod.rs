@@ -2,8 +2,9 @@
 //! that talk to the plant over CAN exactly as an ECU would (`rollplant ecu`), and the plant and
 //! that ECU together in one process (`rollplant bench`).
 //!
-//! The round-trip latency, a STEER_CMD to the first ROLL_STATE that reflects it, is defined in
-//! [`latency`](LatencyMeter) by ROLL_STATE's `SteerCounterEcho`.
+//! The round-trip latency, a STEER_CMD to the first ROLL_STATE that reflects it, is defined at
+//! [`LatencyMeter`] by ROLL_STATE's `SteerCounterEcho`; the ECU's session (listen, reset, run) at
+//! [`EcuOnBus`].
 
 mod controller;
 mod ecu;
@@ -13,7 +14,9 @@ mod observer;
 mod pair;
 
 pub use controller::{ActiveBarPid, Controller, PidSettings};
-pub use ecu::{Case, EcuArgs, EcuReport, LoopTiming, PlayArgs, plan_from, run_ecu, run_session};
+pub use ecu::{
+    Case, EcuArgs, EcuReport, LoopTiming, PlayArgs, SessionBus, plan_from, run_ecu, run_session,
+};
 pub use ecu_on_bus::{
     ECU_MESSAGES, EcuCounters, EcuError, EcuLog, EcuOnBus, EcuPlan, PLANT_MESSAGES,
 };

@@ -11,7 +11,7 @@ use anyhow::Context;
 use serde::Serialize;
 
 use super::controller::Controller;
-use super::ecu::{EcuReport, PlayArgs, plan_from, run_session};
+use super::ecu::{EcuReport, PlayArgs, SessionBus, plan_from, run_session};
 use super::ecu_on_bus::EcuOnBus;
 use crate::can::Codec;
 use crate::can::transport::{
@@ -212,13 +212,16 @@ pub fn run_bench(
     let ecu_bus = transport.open(&EcuOnBus::filter(&codec));
     let mut ecu_rt = args.rt.options();
     ecu_rt.cpu = ecu_cpu(args);
-    let ecu = ecu_bus.map_err(anyhow::Error::from).and_then(|bus| {
+    let ecu = ecu_bus.map_err(anyhow::Error::from).and_then(|transport| {
+        let bus = SessionBus {
+            transport,
+            name: bus_name.clone(),
+            interface: channel.clone(),
+        };
         run_session(
             plan,
             case,
             bus,
-            &bus_name,
-            &channel,
             args.play.record.as_ref(),
             ecu_rt,
             stop,
