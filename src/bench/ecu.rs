@@ -459,10 +459,13 @@ pub fn run_ecu(
         .unwrap_or_else(|| args.transport.interface.to_string());
     let bus = SessionBus {
         transport: args.transport.open(&EcuOnBus::filter(&codec))?,
-        name: format!("{} {channel}", args.transport.interface),
+        name: match &args.transport.channel {
+            Some(c) => format!("{} {c}", args.transport.interface),
+            None => format!("{} (default channel)", args.transport.interface),
+        },
         interface: channel,
     };
-    run_session(
+    let report = run_session(
         plan,
         case,
         bus,
@@ -470,7 +473,15 @@ pub fn run_ecu(
         args.rt.options(),
         stop,
         on_setup,
-    )
+    );
+    if args.transport.interface == crate::can::transport::Interface::Virtual {
+        // The in-process bus cannot reach a plant in another process.
+        return report.context(
+            "the virtual bus is in-process: run plant and ECU together with `rollplant bench`, \
+             or give both --interface udp_multicast (or socketcan --channel vcan0)",
+        );
+    }
+    report
 }
 
 impl EcuReport {
