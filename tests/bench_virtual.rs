@@ -169,12 +169,15 @@ fn an_ecu_with_no_plant_on_its_bus_says_so() {
         "--no-dma-latency",
     ])
     .ecu;
-    let e = rollplant::bench::run_ecu(&args, Arc::new(AtomicBool::new(false)), |_| {})
-        .unwrap_err()
-        .to_string();
+    let e = rollplant::bench::run_ecu(&args, Arc::new(AtomicBool::new(false)), |_| {}).unwrap_err();
+    let e = format!("{e:#}");
     assert!(
-        e.starts_with("no plant on the bus") && e.contains("within 200 ms"),
+        e.contains("no plant on the bus") && e.contains("within 200 ms"),
         "{e}"
+    );
+    assert!(
+        e.contains("`rollplant bench`"),
+        "the in-process bus hint: {e}"
     );
 }
 
