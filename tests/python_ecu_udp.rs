@@ -81,12 +81,29 @@ fn python_can_ecu_drives_rollplant_run_through_paper_fig5() {
     );
     let r: serde_json::Value = serde_json::from_str(report.trim()).expect("JSON from the ECU");
     assert_eq!(r["samples"], r["expected_samples"]);
+    if r["attempts"] != 1 {
+        println!("NOTE: runs discarded for plant stalls: {}", r["discarded"]);
+    }
     assert_eq!(r["bad_frames"], 0);
-    let rejected: u64 = summary["rejected"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|kv| kv[1].as_u64().unwrap())
-        .sum();
-    assert_eq!(rejected, 0, "the plant rejected frames python-can sent");
+    let rejected = |kind: Option<&str>| -> u64 {
+        summary["rejected"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|kv| kind.is_none_or(|k| kv[0] == k))
+            .map(|kv| kv[1].as_u64().unwrap())
+            .sum()
+    };
+    if r["attempts"] == 1 {
+        assert_eq!(
+            rejected(None),
+            0,
+            "the plant rejected frames python-can sent"
+        );
+    } else {
+        // A discarded attempt's stall: the plant's flood limit dropped part of the backlog and
+        // rejected the frame after it once for its counter jump; nothing else.
+        let stall = rejected(Some("flood")) + rejected(Some("counter jump"));
+        assert_eq!(rejected(None), stall, "{}", summary["rejected"]);
+    }
 }

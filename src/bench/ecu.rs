@@ -208,6 +208,9 @@ pub struct EcuReport {
     /// The least and the most ticks by which a sample's steering lagged its rule time (the
     /// sample's tick minus the rule tick of the command the plant had applied).
     pub steer_lag_ticks: Option<(i64, i64)>,
+    /// Samples whose applied command came from an ambiguous echo (the plant read 16 or more
+    /// commands in one tick); their steering and lag assume it applied the newest.
+    pub ambiguous_samples: u64,
     /// Round-trip latency, us: STEER_CMD sent to the first ROLL_STATE that reflects it.
     pub latency_us: Percentiles,
     /// How the STEER_CMD round trips ended.
@@ -277,7 +280,13 @@ impl EcuReport {
             self.lost_roll_frames,
             match self.steer_lag_ticks {
                 Some((lo, hi)) => format!(
-                    "{lo} to {hi} ticks (plant tick of each sample minus the rule tick of the command it applied)"
+                    "{lo} to {hi} ticks (plant tick of each sample minus the rule tick of the command it applied){}",
+                    match self.ambiguous_samples {
+                        0 => String::new(),
+                        n => format!(
+                            "; {n} samples after a stall of 16+ ticks assume the newest command"
+                        ),
+                    }
                 ),
                 None => "-".into(),
             },
@@ -415,6 +424,7 @@ pub fn run_session(
     let complete = ecu.is_complete();
     let lost_roll_frames = ecu.lost_roll_frames();
     let steer_lag_ticks = ecu.steer_lag_ticks();
+    let ambiguous_samples = ecu.ambiguous_samples();
     let run = ecu.into_samples();
     Ok(EcuReport {
         case,
@@ -425,6 +435,7 @@ pub fn run_session(
         complete,
         lost_roll_frames,
         steer_lag_ticks,
+        ambiguous_samples,
         latency_us,
         latency_counts,
         frames_sent: ECU_MESSAGES.into_iter().zip(counters.sent).collect(),

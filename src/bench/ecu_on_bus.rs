@@ -274,6 +274,11 @@ impl EcuOnBus {
         self.observer.steer_lag_ticks()
     }
 
+    /// Samples whose applied command came from an ambiguous echo.
+    pub fn ambiguous_samples(&self) -> u64 {
+        self.observer.ambiguous()
+    }
+
     /// ROLL_STATE frames lost during the run.
     pub fn lost_roll_frames(&self) -> u64 {
         self.observer.lost()

@@ -28,6 +28,8 @@ pub struct Applied {
     pub angle: f64,
     /// The tick of the steering rule it played (0 before the run).
     pub rule_tick: u64,
+    /// Other pending commands carried the same counter (see [`LatencyMeter`]).
+    pub ambiguous: bool,
 }
 
 /// How the commands' round trips ended.
@@ -41,6 +43,8 @@ pub struct LatencyCounts {
     pub unanswered: u64,
     /// Commands still waiting at the end.
     pub pending: u64,
+    /// Echoes that matched more than one pending command (see [`LatencyMeter`]).
+    pub ambiguous: u64,
 }
 
 /// Times STEER_CMD round trips by the echo in ROLL_STATE. Fixed memory: nothing allocates after
@@ -69,8 +73,13 @@ pub struct LatencyCounts {
 /// sent is dropped as unanswered (the plant would long have timed STEER_CMD out).
 ///
 /// Matching an echo: the newest pending command with that counter sent before the frame was
-/// received. Counters repeat every 16 commands, so this is unambiguous unless a ROLL_STATE
-/// arrives more than 16 periods after the plant computed it.
+/// received. Counters repeat every 16 commands, so when 16 or more commands were pending (the
+/// plant read none for 16 periods or more: a stall) several carry the echoed counter. The newest
+/// is then still right if the plant accepted every command it read, as it applies the last; but
+/// a plant that dropped part of such a backlog (rollplant's flood limit does, past about 30
+/// commands) applied an older one, which the 4-bit echo cannot name. Such echoes are counted as
+/// *ambiguous*, and the [`Applied`] they return says so; the latencies they record are right
+/// either way, as every command they time was read before the frame was computed.
 #[derive(Debug, Clone)]
 pub struct LatencyMeter {
     ring: [Pending; PENDING],
@@ -126,8 +135,10 @@ impl LatencyMeter {
             self.histogram
                 .saturating_record(rx_ns.saturating_sub(p.sent_ns).max(1));
         }
+        let ambiguous = (0..hit).any(|k| self.ring[(self.head + k) % PENDING].counter == echo);
         self.counts.echoed += 1;
         self.counts.overtaken += hit as u64;
+        self.counts.ambiguous += u64::from(ambiguous);
         let newest = self.ring[(self.head + hit) % PENDING];
         self.head = (self.head + hit + 1) % PENDING;
         self.len -= hit + 1;
@@ -135,6 +146,7 @@ impl LatencyMeter {
             seq: newest.seq,
             angle: newest.angle,
             rule_tick: newest.rule_tick,
+            ambiguous,
         })
     }
 
@@ -179,7 +191,7 @@ mod tests {
             "a stale echo reflects nothing"
         );
         let a = m.echo(0, 1_300 * US).unwrap();
-        assert_eq!((a.seq, a.angle), (0, 0.1));
+        assert_eq!((a.seq, a.angle, a.ambiguous), (0, 0.1, false));
         assert_eq!(
             m.echo(0, 1_400 * US),
             None,
@@ -218,9 +230,12 @@ mod tests {
             m.sent(seq, (seq % 16) as u8, seq * 1_000 * US, seq as f64, 0);
         }
         let a = m.echo(19 % 16, 20_500 * US).unwrap();
-        assert_eq!(a.seq, 19);
+        assert_eq!((a.seq, a.ambiguous), (19, true));
         let c = m.counts();
-        assert_eq!((c.echoed, c.overtaken, c.pending), (1, 19, 0));
+        assert_eq!(
+            (c.echoed, c.overtaken, c.pending, c.ambiguous),
+            (1, 19, 0, 1)
+        );
         assert!(
             (m.percentiles().max - 20_500.0).abs() < 20.0,
             "the stall is in the figures"

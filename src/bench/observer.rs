@@ -31,6 +31,7 @@ pub struct Observer {
     lost: u64,
     overflow: u64,
     lag: Option<(i64, i64)>,
+    ambiguous: u64,
 }
 
 impl Observer {
@@ -49,6 +50,7 @@ impl Observer {
             lost: 0,
             overflow: 0,
             lag: None,
+            ambiguous: 0,
         }
     }
 
@@ -99,6 +101,7 @@ impl Observer {
         if index > self.last_index {
             return;
         }
+        self.ambiguous += u64::from(applied.ambiguous);
         let lag = index as i64 - applied.rule_tick as i64;
         self.lag = Some(
             self.lag
@@ -166,6 +169,13 @@ impl Observer {
         self.lag
     }
 
+    /// Samples whose applied command came from an ambiguous echo (see
+    /// [`super::LatencyMeter`]): their steering and lag may name a newer command than the one
+    /// the plant applied.
+    pub fn ambiguous(&self) -> u64 {
+        self.ambiguous
+    }
+
     /// ROLL_STATE frames missed (Counter gaps) during the run.
     pub fn lost(&self) -> u64 {
         self.lost
@@ -196,6 +206,7 @@ mod tests {
         seq: 0,
         angle: 0.0,
         rule_tick: 0,
+        ambiguous: false,
     };
 
     fn loads(n: f64) -> WheelLoads {

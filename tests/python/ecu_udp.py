@@ -25,6 +25,11 @@ sample, which command the plant had applied. Two checks:
   shifts the run in time and leaves its maximum alone; an uneven one (Python's sleep jitter, a
   stall) changes it by at most that much.
 
+A run in which the plant read 16 or more commands in one tick (its loop stalled for 16 ms or
+more; in the test's user namespace it runs without SCHED_FIFO) is discarded and the manoeuvre
+played again, up to 4 attempts, each discarded one reported: the 4-bit echo cannot say which of
+those commands the plant applied, and past about 30 of them the plant's flood limit drops some.
+
 Prints one JSON object with the figures; exits 1 (with the reason on stderr) if a check fails.
 """
 
@@ -124,23 +129,24 @@ class Ecu:
                                     v["LateralAccel"]))
             elif name == "PLANT_STATUS":
                 self.events.append(("status", v["Mode"], v["CommandTimeout"], v["BadChecksum"],
-                                    v["CounterJump"], v["CounterFrozen"]))
+                                    v["CounterJump"], v["CounterFrozen"], v["Flood"]))
             seen.add(name)
 
 
 def samples_of(events, run_seq, last_index):
-    """The run's samples from the event log: (index, roll_deg, ay, applied_deg, rule_tick)."""
-    pending, applied, out, lost = [], None, [], 0
+    """The run's samples from the event log: (index, roll_deg, ay, applied_deg, rule_tick), the
+    ROLL_STATE frames lost, and the index of the first sample whose echo was ambiguous (None)."""
+    pending, applied, out, lost, ambiguous = [], None, [], 0, None
     index, next_counter = None, None
     for e in events:
         if e[0] == "tx":
             pending.append(e)
         elif e[0] == "roll":
             _, counter, echo, roll, ay = e
-            hit = next((k for k in range(len(pending) - 1, -1, -1) if pending[k][2] == echo), None)
-            if hit is not None:
-                applied = pending[hit]
-                del pending[: hit + 1]
+            hits = [k for k in range(len(pending)) if pending[k][2] == echo]
+            if hits:
+                applied = pending[hits[-1]]
+                del pending[: hits[-1] + 1]
             if applied is None or applied[1] < run_seq:
                 continue
             if index is None:
@@ -152,8 +158,10 @@ def samples_of(events, run_seq, last_index):
             next_counter = (counter + 1) % 16
             if index > last_index:
                 break
+            if len(hits) > 1 and ambiguous is None:
+                ambiguous = index
             out.append((index, roll, ay, applied[4], applied[3]))
-    return out, lost
+    return out, lost, ambiguous
 
 
 def simulate(rollplant, rule, speed, duration, csv_path):
@@ -163,6 +171,53 @@ def simulate(rollplant, rule, speed, duration, csv_path):
     with open(csv_path) as f:
         return [(float(r["time_s"]), float(r["roll_deg"]), float(r["lateral_accel_mps2"]))
                 for r in csv.DictReader(f)]
+
+
+ATTEMPTS = 4
+
+
+def run_once(ecu, angle_at, speed_kmh, last_index, period):
+    """Resets the plant, then plays the rule until 300 ms past its end, on a 1 ms loop with
+    absolute deadlines. Returns the run's first STEER_CMD sequence number (None if the plant
+    never reported Idle) and the count of ticks Python was more than a period late."""
+    start = time.perf_counter()
+    tick, phase, run_tick, run_seq, reset_at = 0, "reset", None, None, None
+    late = 0
+    while True:
+        deadline = start + tick * period
+        delay = deadline - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        elif delay < -period:
+            late += 1
+        ecu.drain()
+        if phase == "reset":
+            # Only a status received after our first Reset counts (a bus is FIFO per sender).
+            if reset_at is not None and any(
+                    e[0] == "status" and e[1] == 0 for e in ecu.events[reset_at:]):
+                phase, run_tick = "run", tick
+                ecu.ctrl(1, speed_kmh, 1)
+                run_seq = ecu.steer(angle_at(0.0), 0)
+            else:
+                if tick % 100 == 0:
+                    ecu.ctrl(2, speed_kmh, 1)
+                    if reset_at is None:
+                        reset_at = len(ecu.events)
+                ecu.steer(angle_at(0.0), 0)
+                if tick > 3000:
+                    print("the plant did not report Idle within 3 s of PLANT_CTRL Reset",
+                          file=sys.stderr)
+                    return None, late
+        else:
+            rule_tick = tick - run_tick
+            if rule_tick % 100 == 0:
+                ecu.ctrl(1, speed_kmh, 1)
+            ecu.steer(angle_at(rule_tick * period), rule_tick)
+            # 300 ms past the end: the plant has long published the last sample's ROLL_STATE.
+            if rule_tick >= last_index + 300:
+                return run_seq, late
+        # Wall-clock ticks: a late Python tick skips rule time, as the plant runs on meanwhile.
+        tick = max(tick + 1, int((time.perf_counter() - start) / period))
 
 
 def main() -> int:
@@ -197,54 +252,35 @@ def main() -> int:
         return 1
     ecu.counter = echo
 
-    # 2. Reset until the plant reports Idle; 3. run. One loop at 1 ms on absolute deadlines.
-    start = time.perf_counter()
-    tick, phase, run_tick, run_seq, reset_at = 0, "reset", None, None, None
-    late = 0
-    while True:
-        deadline = start + tick * period
-        delay = deadline - time.perf_counter()
-        if delay > 0:
-            time.sleep(delay)
-        elif delay < -period:
-            late += 1
-        ecu.drain()
-        if phase == "reset":
-            # Only a status received after our first Reset counts (a bus is FIFO per sender).
-            if reset_at is not None and any(
-                    e[0] == "status" and e[1] == 0 for e in ecu.events[reset_at:]):
-                phase, run_tick = "run", tick
-                ecu.ctrl(1, args.speed_kmh, 1)
-                run_seq = ecu.steer(angle_at(0.0), 0)
-            else:
-                if tick % 100 == 0:
-                    ecu.ctrl(2, args.speed_kmh, 1)
-                    if reset_at is None:
-                        reset_at = len(ecu.events)
-                ecu.steer(angle_at(0.0), 0)
-                if tick > 3000:
-                    print("the plant did not report Idle within 3 s of PLANT_CTRL Reset", file=sys.stderr)
-                    return 1
-        else:
-            rule_tick = tick - run_tick
-            if rule_tick % 100 == 0:
-                ecu.ctrl(1, args.speed_kmh, 1)
-            ecu.steer(angle_at(rule_tick * period), rule_tick)
-            # 300 ms past the end: the plant has long published the last sample's ROLL_STATE.
-            if rule_tick >= last_index + 300:
-                break
-        # Wall-clock ticks: a late Python tick skips rule time, as the plant runs on meanwhile.
-        tick = max(tick + 1, int((time.perf_counter() - start) / period))
+    # 2. Reset until the plant reports Idle; 3. run. A run in which the plant read 16 or more
+    # commands in one tick (a stall of its loop, which in the test's user namespace runs without
+    # SCHED_FIFO) cannot be checked exactly: the 4-bit echo does not say which of them it applied,
+    # and past about 30 its flood limit drops some. Such a run is reported and run again.
+    discarded = []
+    for attempt in range(1, ATTEMPTS + 1):
+        first_event = len(ecu.events)
+        run_seq, late = run_once(ecu, angle_at, args.speed_kmh, last_index, period)
+        if run_seq is None:
+            return 1
+        events = ecu.events[first_event:]
+        samples, lost, ambiguous = samples_of(events, run_seq, last_index)
+        if ambiguous is None:
+            break
+        discarded.append(f"attempt {attempt}: the plant read 16+ STEER_CMD in one tick at "
+                         f"{ambiguous * period:.3f} s (a stall of its loop)")
+        print(f"NOTE: {discarded[-1]}; running the manoeuvre again", file=sys.stderr)
+    else:
+        fail.append(f"every attempt had a plant stall: {discarded}")
     ecu.ctrl(0, args.speed_kmh, 1)
     bus.shutdown()
 
-    samples, lost = samples_of(ecu.events, run_seq, last_index)
     if not samples or samples[-1][0] < last_index:
         fail.append(f"the run did not reach {args.duration} s ({len(samples)} samples)")
-    run_at = next(k for k, e in enumerate(ecu.events) if e[0] == "tx" and e[1] == run_seq)
-    statuses = [e for e in ecu.events[run_at:] if e[0] == "status"]
+    run_at = next(k for k, e in enumerate(events) if e[0] == "tx" and e[1] == run_seq)
+    statuses = [e for e in events[run_at:] if e[0] == "status"]
     faults = {name: sum(s[k] for s in statuses) for k, name in
-              ((2, "CommandTimeout"), (3, "BadChecksum"), (4, "CounterJump"), (5, "CounterFrozen"))}
+              ((2, "CommandTimeout"), (3, "BadChecksum"), (4, "CounterJump"), (5, "CounterFrozen"),
+               (6, "Flood"))}
     if any(faults.values()):
         fail.append(f"the plant raised faults during the run: {faults}")
 
@@ -287,6 +323,8 @@ def main() -> int:
         "bad_frames": ecu.bad,
         "steer_cmd_sent": ecu.seq,
         "python_late_ticks": late,
+        "attempts": len(discarded) + 1,
+        "discarded": discarded,
         "worst_roll_vs_applied_deg": worst_roll,
         "worst_lateral_accel_vs_applied_mps2": worst_ay,
         "steer_lag_ticks": [min(lags), max(lags)],
