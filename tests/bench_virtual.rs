@@ -49,7 +49,12 @@ fn bench(controller: &str) -> BenchReport {
     assert_eq!(report.ecu.lost_roll_frames, 0);
     assert_eq!(report.ecu.bad_frames, 0);
     let rejected: u64 = report.plant.rejected.iter().map(|(_, n)| n).sum();
-    assert_eq!(rejected, 0, "the plant rejected none of the ECU's frames");
+    assert_eq!(
+        rejected, 0,
+        "the plant rejected some of the ECU's frames: {:?} (a plant loop stall of 30 ms or more \
+         makes its flood limit drop the STEER_CMD backlog)",
+        report.plant.rejected
+    );
     report
 }
 
