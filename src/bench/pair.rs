@@ -11,8 +11,9 @@ use anyhow::Context;
 use serde::Serialize;
 
 use super::controller::Controller;
-use super::ecu::{EcuReport, PlayArgs, SessionBus, plan_from, run_session};
+use super::ecu::{PlayArgs, SessionBus, plan_from, run_session};
 use super::ecu_on_bus::EcuOnBus;
+use super::ecu_report::{Case, EcuReport};
 use crate::can::Codec;
 use crate::can::transport::{
     IdFilter, Interface, NoCanReason, OpenError, SocketCan, TransportArgs,
@@ -242,11 +243,7 @@ pub fn run_bench(
 }
 
 /// The same case offline, as `rollplant simulate` runs it.
-fn offline(
-    args: &BenchArgs,
-    case: &super::ecu::Case,
-    rule: SteeringRule,
-) -> anyhow::Result<Summary> {
+fn offline(args: &BenchArgs, case: &Case, rule: SteeringRule) -> anyhow::Result<Summary> {
     let settings = crate::config::load_plant(args.config.as_deref())?;
     let params = match &args.vehicle {
         Some(path) => crate::config::load_vehicle(path)?,

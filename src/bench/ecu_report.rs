@@ -1,0 +1,213 @@
+//! What an ECU session reports: the case, the run's summary from the decoded frames, the
+//! round-trip latency, the counts and the loop's timing, as text or JSON.
+
+use std::io::Write;
+
+use serde::Serialize;
+
+use super::controller::Controller;
+use super::latency::LatencyCounts;
+use crate::model::BarMode;
+use crate::report::summary_text;
+use crate::rt::{self, Percentiles};
+use crate::sim::{Sample, Summary};
+
+/// The case a session plays, in edge units, for the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Case {
+    /// The rule's name.
+    pub maneuver: String,
+    /// Speed, km/h.
+    pub speed_kmh: f64,
+    /// Bar mode.
+    pub bar: BarMode,
+    /// Control law.
+    pub controller: Controller,
+    /// Model time of the run, s.
+    pub duration_s: f64,
+}
+
+/// Loop timing of one side of the bench.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopTiming {
+    /// Ticks executed.
+    pub ticks: u64,
+    /// Ticks that started more than a period late.
+    pub overruns: u64,
+    /// Releases skipped after overruns.
+    pub skipped_releases: u64,
+    /// Release lateness, us.
+    pub lateness_us: Percentiles,
+    /// Period jitter, us.
+    pub period_jitter_us: Percentiles,
+    /// Tick execution time, us.
+    pub step_us: Percentiles,
+}
+
+impl LoopTiming {
+    pub(crate) fn of(stats: &rt::LoopStats) -> Self {
+        Self {
+            ticks: stats.ticks,
+            overruns: stats.overruns,
+            skipped_releases: stats.skipped,
+            lateness_us: Percentiles::of(&stats.lateness),
+            period_jitter_us: Percentiles::of(&stats.period_jitter),
+            step_us: Percentiles::of(&stats.step),
+        }
+    }
+
+    /// One line: ticks, overruns and lateness percentiles.
+    pub fn line(&self) -> String {
+        let l = &self.lateness_us;
+        format!(
+            "{} ticks, {} overruns ({} releases skipped); lateness p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; step p99 {:.1} us",
+            self.ticks,
+            self.overruns,
+            self.skipped_releases,
+            l.p50,
+            l.p99,
+            l.p999,
+            l.max,
+            self.step_us.p99
+        )
+    }
+}
+
+/// What an ECU session reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct EcuReport {
+    /// What was played.
+    pub case: Case,
+    /// The bus, as `interface channel`.
+    pub bus: String,
+    /// The run's summary from the decoded frames; `None` if no sample arrived.
+    pub summary: Option<Summary>,
+    /// Samples received (one per plant tick of the run).
+    pub samples: usize,
+    /// Samples a complete run has.
+    pub expected_samples: u64,
+    /// Whether the run reached its duration.
+    pub complete: bool,
+    /// ROLL_STATE frames lost during the run (Counter gaps).
+    pub lost_roll_frames: u64,
+    /// The least and the most ticks by which a sample's steering lagged its rule time (the
+    /// sample's tick minus the rule tick of the command the plant had applied).
+    pub steer_lag_ticks: Option<(i64, i64)>,
+    /// Samples whose applied command came from an ambiguous echo (the plant read 16 or more
+    /// commands in one tick); their steering and lag assume it applied the newest.
+    pub ambiguous_samples: u64,
+    /// Round-trip latency, us: STEER_CMD sent to the first ROLL_STATE that reflects it.
+    pub latency_us: Percentiles,
+    /// How the STEER_CMD round trips ended.
+    pub latency_counts: LatencyCounts,
+    /// Frames sent per command message.
+    pub frames_sent: Vec<(&'static str, u64)>,
+    /// Frames received per plant message.
+    pub frames_received: Vec<(&'static str, u64)>,
+    /// Frames that did not decode.
+    pub bad_frames: u64,
+    /// Failed sends and receives.
+    pub bus_errors: u64,
+    /// Error frames reported by the bus.
+    pub error_frames: u64,
+    /// Fault bits the plant reported during the run.
+    pub plant_faults: String,
+    /// Overruns the plant reported during the run.
+    pub plant_overruns: u64,
+    /// The ECU loop's timing.
+    pub ecu_loop: LoopTiming,
+    /// Log records dropped because the recording thread fell behind.
+    pub log_dropped: u64,
+    /// The samples themselves.
+    #[serde(skip)]
+    pub run: Vec<Sample>,
+}
+
+impl EcuReport {
+    /// The report as text: the `simulate` summary, then latency, counts and timing.
+    pub fn text(&self) -> String {
+        let c = &self.case;
+        let lower = |d: &dyn std::fmt::Debug| format!("{d:?}").to_lowercase();
+        let mut t = format!(
+            "ECU: {} at {} km/h, {} bar, controller {}, {} s, on {}\n",
+            c.maneuver,
+            c.speed_kmh,
+            lower(&c.bar),
+            lower(&c.controller),
+            c.duration_s,
+            self.bus
+        );
+        match &self.summary {
+            Some(s) => t += &summary_text(s),
+            None => t += "no samples: the plant never answered the run's steering\n",
+        }
+        let p = &self.latency_us;
+        let n = &self.latency_counts;
+        let list = |v: &[(&str, u64)]| {
+            v.iter()
+                .map(|(n, c)| format!("{n} {c}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        t += &format!(
+            "samples               {} of {}{}, {} ROLL_STATE frames lost\n\
+             steering lag          {}\n\
+             round trip            p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us over {} STEER_CMD \
+             ({} echoed, {} read in one tick with a newer one, {} unanswered)\n\
+             \x20                     (STEER_CMD sent -> receipt of the first ROLL_STATE the plant computed after reading it)\n\
+             plant during the run  faults {}, overruns reported {}\n\
+             ECU sent              {}\n\
+             ECU received          {} ({} bad, {} bus errors, {} error frames)\n\
+             ECU loop              {}\n",
+            self.samples,
+            self.expected_samples,
+            if self.complete { "" } else { " (INCOMPLETE)" },
+            self.lost_roll_frames,
+            match self.steer_lag_ticks {
+                Some((lo, hi)) => format!(
+                    "{lo} to {hi} ticks (plant tick of each sample minus the rule tick of the command it applied){}",
+                    match self.ambiguous_samples {
+                        0 => String::new(),
+                        n => format!(
+                            "; {n} samples after a stall of 16+ ticks assume the newest command"
+                        ),
+                    }
+                ),
+                None => "-".into(),
+            },
+            p.p50,
+            p.p99,
+            p.p999,
+            p.max,
+            n.echoed + n.overtaken,
+            n.echoed,
+            n.overtaken,
+            n.unanswered,
+            self.plant_faults,
+            self.plant_overruns,
+            list(&self.frames_sent),
+            list(&self.frames_received),
+            self.bad_frames,
+            self.bus_errors,
+            self.error_frames,
+            self.ecu_loop.line(),
+        );
+        if self.log_dropped > 0 {
+            t += &format!("record: {} frames dropped\n", self.log_dropped);
+        }
+        t
+    }
+}
+
+impl EcuReport {
+    /// Prints the report (text or JSON) to stdout.
+    pub fn print(&self, json: bool) -> anyhow::Result<()> {
+        let mut out = std::io::stdout().lock();
+        if json {
+            writeln!(out, "{}", serde_json::to_string_pretty(self)?)?;
+        } else {
+            write!(out, "{}", self.text())?;
+        }
+        Ok(())
+    }
+}
