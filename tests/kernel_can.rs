@@ -223,7 +223,10 @@ fn candump_sees_what_we_send() {
         };
         let (samples, _) = rollplant::sim::simulate(&vehicle, &rule, &settings).unwrap();
         let codec = rollplant::can::Codec::embedded().unwrap();
-        rollplant::plant::offline_frames(&codec, &samples, 1e-3).into_iter().map(|(_, f)| f).collect()
+        rollplant::plant::offline_frames(&codec, &samples, 1e-3)
+            .into_iter()
+            .map(|(_, f)| f)
+            .collect()
     };
     for f in &sent {
         plant.send(f).unwrap();

@@ -44,3 +44,25 @@ pub enum ConfigError {
         unit: &'static str,
     },
 }
+
+/// `value` if it is finite and within `[min, max]`, else the error naming file, key and range.
+pub(crate) fn check_range(
+    file: &str,
+    key: &str,
+    value: f64,
+    (min, max): (f64, f64),
+    unit: &'static str,
+) -> Result<f64, ConfigError> {
+    if value.is_finite() && (min..=max).contains(&value) {
+        Ok(value)
+    } else {
+        Err(ConfigError::Range {
+            file: file.to_string(),
+            key: key.to_string(),
+            value,
+            min,
+            max,
+            unit,
+        })
+    }
+}

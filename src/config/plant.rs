@@ -1,6 +1,6 @@
 //! `hil-config/plant.toml`: how the plant runs.
 
-use super::ConfigError;
+use super::{ConfigError, check_range};
 use crate::model::BarMode;
 use crate::plant::{PlantSettings, SteerFallback};
 use serde::Deserialize;
@@ -59,18 +59,7 @@ pub fn parse_plant(file: &str, text: &str) -> Result<PlantSettings, ConfigError>
         source,
     })?;
     let check = |key: &str, value: f64, min: f64, max: f64, unit: &'static str| {
-        if value.is_finite() && (min..=max).contains(&value) {
-            Ok(value)
-        } else {
-            Err(ConfigError::Range {
-                file: file.to_string(),
-                key: key.to_string(),
-                value,
-                min,
-                max,
-                unit,
-            })
-        }
+        check_range(file, key, value, (min, max), unit)
     };
     let dt = check("loop.period_s", f.loop_.period_s, 1e-4, 0.01, "s")?;
     let speed_kmh = check("start.speed_kmh", f.start.speed_kmh, 1.0, 200.0, "km/h")?;

@@ -1,6 +1,6 @@
 //! `hil-config/vehicle.toml`: the vehicle parameters.
 
-use super::ConfigError;
+use super::{ConfigError, check_range};
 use crate::model::{AxleParams, VehicleParams};
 
 /// Reads, parses and validates a vehicle parameter file.
@@ -25,18 +25,7 @@ pub fn parse_vehicle(file: &str, text: &str) -> Result<VehicleParams, ConfigErro
 /// Checks every value against its physically sensible range.
 pub fn validate_vehicle(file: &str, p: &VehicleParams) -> Result<(), ConfigError> {
     let check = |key: &str, value: f64, min: f64, max: f64, unit: &'static str| {
-        if value.is_finite() && (min..=max).contains(&value) {
-            Ok(())
-        } else {
-            Err(ConfigError::Range {
-                file: file.to_string(),
-                key: key.to_string(),
-                value,
-                min,
-                max,
-                unit,
-            })
-        }
+        check_range(file, key, value, (min, max), unit).map(|_| ())
     };
     let b = &p.body;
     check(

@@ -104,6 +104,32 @@ pub struct Counters {
 }
 
 impl Counters {
+    /// Counts the outcome of one send call: sent, dropped on a full queue (ENOBUFS, which is
+    /// what a full SocketCAN TX queue gives and `should_retry()` does not cover, or EAGAIN, a
+    /// full socket buffer: either way drop and count, never spin in the loop), or failed.
+    pub(crate) fn count_send<T>(
+        &mut self,
+        result: std::io::Result<T>,
+    ) -> Result<(), super::SendError> {
+        match result {
+            Ok(_) => {
+                self.frames_out += 1;
+                Ok(())
+            }
+            Err(e)
+                if e.raw_os_error() == Some(libc::ENOBUFS)
+                    || e.kind() == std::io::ErrorKind::WouldBlock =>
+            {
+                self.queue_full_drops += 1;
+                Err(super::SendError::QueueFull)
+            }
+            Err(e) => {
+                self.io_errors += 1;
+                Err(super::SendError::Io(e))
+            }
+        }
+    }
+
     /// Error frames of one kind.
     pub fn errors_of(&self, kind: ErrorKind) -> u64 {
         self.error_kinds[kind as usize]

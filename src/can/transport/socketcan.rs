@@ -150,25 +150,8 @@ impl Transport for SocketCan {
             self.counters.malformed += 1;
             return Err(SendError::Io(io::ErrorKind::InvalidInput.into()));
         };
-        match self.sock.write_frame(&data) {
-            Ok(()) => {
-                self.counters.frames_out += 1;
-                Ok(())
-            }
-            // ENOBUFS is what a full TX queue gives (should_retry() does not cover it); EAGAIN is
-            // a full socket send buffer. Either way: drop and count, never spin in the loop.
-            Err(e)
-                if e.raw_os_error() == Some(libc::ENOBUFS)
-                    || e.kind() == io::ErrorKind::WouldBlock =>
-            {
-                self.counters.queue_full_drops += 1;
-                Err(SendError::QueueFull)
-            }
-            Err(e) => {
-                self.counters.io_errors += 1;
-                Err(SendError::Io(e))
-            }
-        }
+        let result = self.sock.write_frame(&data);
+        self.counters.count_send(result)
     }
 
     fn counters(&self) -> Counters {

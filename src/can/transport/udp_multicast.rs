@@ -303,23 +303,8 @@ impl Transport for UdpMulticast {
 
     fn send(&mut self, frame: &Frame) -> Result<(), SendError> {
         let n = udp_wire::encode(frame, SystemTime::now(), &mut self.tx_buf);
-        match self.tx.send(&self.tx_buf[..n]) {
-            Ok(_) => {
-                self.counters.frames_out += 1;
-                Ok(())
-            }
-            Err(e)
-                if e.kind() == io::ErrorKind::WouldBlock
-                    || e.raw_os_error() == Some(libc::ENOBUFS) =>
-            {
-                self.counters.queue_full_drops += 1;
-                Err(SendError::QueueFull)
-            }
-            Err(e) => {
-                self.counters.io_errors += 1;
-                Err(SendError::Io(e))
-            }
-        }
+        let result = self.tx.send(&self.tx_buf[..n]);
+        self.counters.count_send(result)
     }
 
     fn counters(&self) -> Counters {
