@@ -2,7 +2,7 @@
 
 use super::io::{Inputs, Outputs};
 use super::state::State;
-use super::vehicle::Vehicle;
+use super::vehicle::{Intermediate, Vehicle};
 
 /// The state became NaN or infinite: the step is refused and the state left as it was.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -28,21 +28,32 @@ pub fn rk4_step(
     dt: f64,
     time_s: f64,
 ) -> Result<Outputs, NonFiniteState> {
-    let (k1, out) = vehicle.derivative(state, inputs);
-    let (k2, _) = vehicle.derivative(&state.add_scaled(0.5 * dt, &k1), inputs);
-    let (k3, _) = vehicle.derivative(&state.add_scaled(0.5 * dt, &k2), inputs);
-    let (k4, _) = vehicle.derivative(&state.add_scaled(dt, &k3), inputs);
-    let sum = k1
-        .add_scaled(2.0, &k2)
-        .add_scaled(2.0, &k3)
-        .add_scaled(1.0, &k4);
-    let next = state.add_scaled(dt / 6.0, &sum);
-    if let Some(name) = next.first_non_finite() {
-        let value = next
+    #[cfg(target_arch = "x86_64")]
+    let (next, out) = if vehicle.uses_avx2() {
+        // SAFETY: the vehicle reports AVX2 only when the CPU has it (`Vehicle::new`).
+        unsafe { stages_avx2(vehicle, state, inputs, dt) }
+    } else {
+        stages(
+            state,
+            dt,
+            |x| vehicle.rates_baseline(x, inputs),
+            |x, m| vehicle.outputs(x, inputs, m),
+        )
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let (next, out) = stages(
+        state,
+        dt,
+        |x| vehicle.rates_baseline(x, inputs),
+        |x, m| vehicle.outputs(x, inputs, m),
+    );
+    // The quick check on every step; the names only when it fails.
+    if !next.is_finite() {
+        let (name, value) = next
             .named_values()
             .into_iter()
-            .find(|(n, _)| *n == name)
-            .map_or(f64::NAN, |(_, v)| v);
+            .find(|(_, v)| !v.is_finite())
+            .unwrap_or(("?", f64::NAN));
         return Err(NonFiniteState {
             state: name,
             value,
@@ -51,4 +62,37 @@ pub fn rk4_step(
     }
     *state = next;
     Ok(out)
+}
+
+/// The four stages and the weighted sum, on a right-hand side `rates`; the outputs (`outputs`)
+/// come from the first stage.
+#[inline(always)]
+fn stages(
+    state: &State,
+    dt: f64,
+    rates: impl Fn(&State) -> (State, Intermediate),
+    outputs: impl Fn(&State, &Intermediate) -> Outputs,
+) -> (State, Outputs) {
+    let (k1, mid) = rates(state);
+    let out = outputs(state, &mid);
+    let k2 = rates(&state.add_scaled(0.5 * dt, &k1)).0;
+    let k3 = rates(&state.add_scaled(0.5 * dt, &k2)).0;
+    let k4 = rates(&state.add_scaled(dt, &k3)).0;
+    let sum = k1
+        .add_scaled(2.0, &k2)
+        .add_scaled(2.0, &k3)
+        .add_scaled(1.0, &k4);
+    (state.add_scaled(dt / 6.0, &sum), out)
+}
+
+/// [`stages`] compiled for AVX2 (the state arithmetic too), calling the AVX2 right-hand side.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn stages_avx2(vehicle: &Vehicle, state: &State, inputs: &Inputs, dt: f64) -> (State, Outputs) {
+    stages(
+        state,
+        dt,
+        |x| vehicle.rates_avx2(x, inputs),
+        |x, m| vehicle.outputs(x, inputs, m),
+    )
 }

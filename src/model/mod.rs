@@ -5,12 +5,14 @@
 //! roll is positive with the left side up, so a left turn (positive lateral acceleration) rolls
 //! the body positive and unloads the left wheels.
 
+mod fastmath;
 mod integrator;
 mod io;
 mod params;
 mod stabilizer_bar;
 mod state;
 pub mod tire;
+mod tire_table;
 mod vehicle;
 
 pub use integrator::{NonFiniteState, rk4_step};

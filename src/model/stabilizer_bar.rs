@@ -5,7 +5,11 @@
 //! The model needs the inverse, the force for a deflection: the relation is odd and strictly
 //! increasing, so Newton's method from the linearised estimate converges monotonically. `tan`
 //! is singular when the twist `F c (a+b) / GJp` reaches pi/2; the force is clamped just before.
+//!
+//! Newton costs a few `tan` per call; the model's step uses [`ForceTable`] instead, a cubic
+//! Hermite table of this inverse built once (exact Newton at the nodes).
 
+use super::fastmath;
 use super::params::BarParams;
 
 /// Fraction of the singular twist (pi/2) at which the bar force saturates.
@@ -49,7 +53,7 @@ impl StabilizerBar {
     /// saturation force).
     pub fn end_deflection(&self, force: f64) -> f64 {
         let f = force.clamp(-self.max_force, self.max_force);
-        self.bending * f + self.lever * (self.twist_per_force * f).tan()
+        self.bending * f + self.lever * fastmath::tan(self.twist_per_force * f)
     }
 
     /// Inverse of eq. (3): the end force, N, that gives an end deflection `deflection`, m.
@@ -61,7 +65,7 @@ impl StabilizerBar {
         // From the linear estimate, which lies above the root since tan(x) >= x.
         let mut f = (z / self.linear_compliance()).min(self.max_force);
         for _ in 0..50 {
-            let t = (self.twist_per_force * f).tan();
+            let t = fastmath::tan(self.twist_per_force * f);
             let residual = self.bending * f + self.lever * t - z;
             let slope = self.bending + self.lever * self.twist_per_force * (1.0 + t * t);
             let step = residual / slope;
@@ -92,6 +96,119 @@ impl StabilizerBar {
     /// The largest end force, N, before the clamp (just short of tan's singularity).
     pub fn max_force(&self) -> f64 {
         self.max_force
+    }
+
+    /// dF/dz of the inverse at end force `force`: one over the slope of eq. (3).
+    fn inverse_slope(&self, force: f64) -> f64 {
+        let t = fastmath::tan(self.twist_per_force * force);
+        1.0 / (self.bending + self.lever * self.twist_per_force * (1.0 + t * t))
+    }
+}
+
+/// Fraction of the saturation force up to which [`ForceTable`] interpolates. Beyond it (a twist
+/// of 0.495 pi/2, about 16 kN and 0.3 m of end deflection for the paper's bar, far past any
+/// suspension travel) it falls back to Newton.
+const TABLE_FORCE_SHARE: f64 = 0.5;
+
+/// Intervals of [`ForceTable`]; the tests bound its error at this resolution.
+const TABLE_INTERVALS: usize = 512;
+
+/// The inverse of eq. (3) as a cubic Hermite table over the end deflection, built once: the
+/// exact inverse ([`StabilizerBar::end_force`]) and its analytic slope at uniformly spaced
+/// nodes. The inverse is smooth, odd and increasing, so the interpolant is monotone at this
+/// spacing; its relative error is below 1e-12 (tested; 3.4e-13 at worst, near zero where the
+/// fifth-order term of the inverse is what the cubic misses), the tolerance of the Newton
+/// iteration itself. Outside the table the exact inverse (and its clamp) is used.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct ForceTable {
+    bar: StabilizerBar,
+    /// Intervals per metre of end deflection.
+    inv_spacing: f64,
+    /// End deflection covered, m: [0, `covered`).
+    covered: f64,
+    /// Per interval, the cubic in the local coordinate t in [0, 1), lowest power first.
+    cubics: Box<[[f64; 4]]>,
+}
+
+impl ForceTable {
+    /// Tabulates `bar`'s inverse (allocates; done once, in `Vehicle::new`).
+    pub(super) fn new(bar: &StabilizerBar) -> Self {
+        let covered = bar.end_deflection(TABLE_FORCE_SHARE * bar.max_force);
+        let spacing = covered / TABLE_INTERVALS as f64;
+        let node = |i: usize| {
+            let f = bar.end_force(i as f64 * spacing);
+            (f, spacing * bar.inverse_slope(f))
+        };
+        let cubics = (0..TABLE_INTERVALS)
+            .map(|i| {
+                let ((f0, d0), (f1, d1)) = (node(i), node(i + 1));
+                [
+                    f0,
+                    d0,
+                    3.0 * (f1 - f0) - 2.0 * d0 - d1,
+                    2.0 * (f0 - f1) + d0 + d1,
+                ]
+            })
+            .collect();
+        Self {
+            bar: *bar,
+            inv_spacing: TABLE_INTERVALS as f64 / covered,
+            covered,
+            cubics,
+        }
+    }
+
+    /// [`StabilizerBar::end_force`], from the table.
+    #[inline]
+    pub(super) fn end_force(&self, deflection: f64) -> f64 {
+        let z = deflection.abs();
+        if z >= self.covered || z.is_nan() {
+            // Past the table, or NaN (which the exact inverse passes on).
+            return self.bar.end_force(deflection);
+        }
+        let s = z * self.inv_spacing;
+        // SAFETY: 0 <= z < covered (NaN excluded above), so s is finite and in
+        // [0, TABLE_INTERVALS), within i32. The plain `as` would add saturation code.
+        let i = unsafe { s.to_int_unchecked::<i32>() } as usize;
+        // min() keeps the index in bounds regardless (and lets the compiler drop the check).
+        let i = i.min(TABLE_INTERVALS - 1);
+        let t = s - i as f64;
+        let [c0, c1, c2, c3] = self.cubics[i];
+        (c0 + t * (c1 + t * (c2 + t * c3))).copysign(deflection)
+    }
+
+    /// [`StabilizerBar::wheel_force`], from the table.
+    #[inline]
+    pub(super) fn wheel_force(&self, travel: f64) -> f64 {
+        let m = self.bar.motion_ratio;
+        m * self.end_force(m * travel)
+    }
+}
+
+/// The inverse as first written, Newton on `std`'s tan: the reference for the tests.
+#[cfg(test)]
+impl StabilizerBar {
+    pub(super) fn end_force_reference(&self, deflection: f64) -> f64 {
+        let z = deflection.abs();
+        if z >= self.max_deflection {
+            return self.max_force.copysign(deflection);
+        }
+        let mut f = (z / self.linear_compliance()).min(self.max_force);
+        for _ in 0..50 {
+            let t = (self.twist_per_force * f).tan();
+            let residual = self.bending * f + self.lever * t - z;
+            let slope = self.bending + self.lever * self.twist_per_force * (1.0 + t * t);
+            let step = residual / slope;
+            f -= step;
+            if step.abs() <= 1e-12 * f.abs().max(1.0) {
+                break;
+            }
+        }
+        f.copysign(deflection)
+    }
+
+    pub(super) fn wheel_force_reference(&self, travel: f64) -> f64 {
+        self.motion_ratio * self.end_force_reference(self.motion_ratio * travel)
     }
 }
 
@@ -142,6 +259,79 @@ mod tests {
                 (back - force).abs() < 1e-6 * force.abs().max(1.0),
                 "{force} -> {back}"
             );
+        }
+    }
+
+    /// Deflections from zero to past the clamp, densest where the car drives.
+    fn deflections() -> impl Iterator<Item = f64> {
+        let b = bar();
+        let dense = (0..=200_000).map(|k| k as f64 * 5e-7); // 0..0.1 m
+        let wide = (0..=200_000).map(move |k| k as f64 / 200_000.0 * 1.2 * b.max_deflection);
+        dense.chain(wide).flat_map(|z| [z, -z])
+    }
+
+    #[test]
+    fn exact_inverse_agrees_with_the_std_reference() {
+        let b = bar();
+        for z in deflections() {
+            let (got, want) = (b.end_force(z), b.end_force_reference(z));
+            assert!(
+                (got - want).abs() <= 1e-13 * want.abs().max(1.0),
+                "z = {z}: {got} vs {want}"
+            );
+        }
+    }
+
+    #[test]
+    fn table_agrees_with_the_exact_inverse_to_1e_12() {
+        let b = bar();
+        let table = ForceTable::new(&b);
+        let mut worst = (0.0f64, 0.0);
+        for z in deflections() {
+            let (got, want) = (table.end_force(z), b.end_force(z));
+            let e = (got - want).abs() / want.abs().max(1.0);
+            if e > worst.0 {
+                worst = (e, z);
+            }
+            // Still an inverse: eq. (3) of the table's force gives back the deflection.
+            if z.abs() < b.max_deflection {
+                let back = b.end_deflection(got);
+                assert!(
+                    (back - z).abs() <= 1e-12 * z.abs().max(1e-9),
+                    "{z} -> {back}"
+                );
+            }
+        }
+        assert!(
+            worst.0 < 1e-12,
+            "table error {} at z = {}",
+            worst.0,
+            worst.1
+        );
+        assert_eq!(table.end_force(0.0), 0.0);
+        assert_eq!(table.end_force(1e9), b.max_force());
+        assert_eq!(table.end_force(-1e9), -b.max_force());
+        assert!(table.end_force(f64::NAN).is_nan());
+        assert_eq!(
+            table.wheel_force(0.01),
+            b.motion_ratio * table.end_force(0.01 * b.motion_ratio)
+        );
+    }
+
+    #[test]
+    fn table_is_monotone_and_odd() {
+        let b = bar();
+        let table = ForceTable::new(&b);
+        let mut last = f64::NEG_INFINITY;
+        for k in -400_000..=400_000 {
+            let z = k as f64 * 1e-6;
+            let f = table.end_force(z);
+            assert!(
+                f > last || (f == last && f.abs() == b.max_force()),
+                "at {z}"
+            );
+            assert_eq!(f, -table.end_force(-z));
+            last = f;
         }
     }
 

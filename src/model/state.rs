@@ -6,8 +6,38 @@
 /// Wheel order in every per-wheel array: front-left, front-right, rear-left, rear-right.
 pub const WHEEL_NAMES: [&str; 4] = ["FL", "FR", "RL", "RR"];
 
+/// The names of [`State::named_values`], in order.
+const STATE_NAMES: [&str; 22] = [
+    "heave",
+    "heave_rate",
+    "roll",
+    "roll_rate",
+    "pitch",
+    "pitch_rate",
+    "wheel_heave_fl",
+    "wheel_heave_fr",
+    "wheel_heave_rl",
+    "wheel_heave_rr",
+    "wheel_heave_rate_fl",
+    "wheel_heave_rate_fr",
+    "wheel_heave_rate_rl",
+    "wheel_heave_rate_rr",
+    "vx",
+    "vy",
+    "yaw_rate",
+    "yaw",
+    "x",
+    "y",
+    "bar_torque_front",
+    "bar_torque_rear",
+];
+
 /// The 22 states of the vehicle: 7-DOF ride, 3-DOF planar motion, position, active-bar torque.
+///
+/// `repr(C)`: the 22 values lie in declaration order, the order of [`State::named_values`], so
+/// that the integrator's element-wise work compiles to a few vector operations.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
 pub struct State {
     /// Body heave z at the CG, m, positive up.
     pub heave: f64,
@@ -54,56 +84,77 @@ impl State {
     /// `self + h * rate`, field by field (the integrator's only operation on states).
     #[inline]
     pub fn add_scaled(&self, h: f64, rate: &State) -> State {
-        let arr4 = |a: [f64; 4], b: [f64; 4]| std::array::from_fn(|k| a[k] + h * b[k]);
+        let (a, b) = (self.values(), rate.values());
+        let mut sum = [0.0; 22];
+        for k in 0..22 {
+            sum[k] = a[k] + h * b[k];
+        }
+        Self::from_values(sum)
+    }
+
+    /// Whether every value is finite (the integrator's check after each step; on failure,
+    /// [`State::first_non_finite`] names the value).
+    #[inline]
+    pub fn is_finite(&self) -> bool {
+        self.values().iter().fold(true, |ok, v| ok & v.is_finite())
+    }
+
+    /// The values in the order of [`State::named_values`].
+    #[inline(always)]
+    fn values(&self) -> [f64; 22] {
+        let (w, r) = (self.wheel_heave, self.wheel_heave_rate);
+        [
+            self.heave,
+            self.heave_rate,
+            self.roll,
+            self.roll_rate,
+            self.pitch,
+            self.pitch_rate,
+            w[0],
+            w[1],
+            w[2],
+            w[3],
+            r[0],
+            r[1],
+            r[2],
+            r[3],
+            self.vx,
+            self.vy,
+            self.yaw_rate,
+            self.yaw,
+            self.x,
+            self.y,
+            self.bar_torque[0],
+            self.bar_torque[1],
+        ]
+    }
+
+    /// The inverse of [`State::values`].
+    #[inline(always)]
+    fn from_values(v: [f64; 22]) -> Self {
         State {
-            heave: self.heave + h * rate.heave,
-            heave_rate: self.heave_rate + h * rate.heave_rate,
-            roll: self.roll + h * rate.roll,
-            roll_rate: self.roll_rate + h * rate.roll_rate,
-            pitch: self.pitch + h * rate.pitch,
-            pitch_rate: self.pitch_rate + h * rate.pitch_rate,
-            wheel_heave: arr4(self.wheel_heave, rate.wheel_heave),
-            wheel_heave_rate: arr4(self.wheel_heave_rate, rate.wheel_heave_rate),
-            vx: self.vx + h * rate.vx,
-            vy: self.vy + h * rate.vy,
-            yaw_rate: self.yaw_rate + h * rate.yaw_rate,
-            yaw: self.yaw + h * rate.yaw,
-            x: self.x + h * rate.x,
-            y: self.y + h * rate.y,
-            bar_torque: [
-                self.bar_torque[0] + h * rate.bar_torque[0],
-                self.bar_torque[1] + h * rate.bar_torque[1],
-            ],
+            heave: v[0],
+            heave_rate: v[1],
+            roll: v[2],
+            roll_rate: v[3],
+            pitch: v[4],
+            pitch_rate: v[5],
+            wheel_heave: [v[6], v[7], v[8], v[9]],
+            wheel_heave_rate: [v[10], v[11], v[12], v[13]],
+            vx: v[14],
+            vy: v[15],
+            yaw_rate: v[16],
+            yaw: v[17],
+            x: v[18],
+            y: v[19],
+            bar_torque: [v[20], v[21]],
         }
     }
 
     /// Every state value with its name, in a fixed order (for finiteness checks and hashing).
     pub fn named_values(&self) -> [(&'static str, f64); 22] {
-        let (w, r) = (self.wheel_heave, self.wheel_heave_rate);
-        [
-            ("heave", self.heave),
-            ("heave_rate", self.heave_rate),
-            ("roll", self.roll),
-            ("roll_rate", self.roll_rate),
-            ("pitch", self.pitch),
-            ("pitch_rate", self.pitch_rate),
-            ("wheel_heave_fl", w[0]),
-            ("wheel_heave_fr", w[1]),
-            ("wheel_heave_rl", w[2]),
-            ("wheel_heave_rr", w[3]),
-            ("wheel_heave_rate_fl", r[0]),
-            ("wheel_heave_rate_fr", r[1]),
-            ("wheel_heave_rate_rl", r[2]),
-            ("wheel_heave_rate_rr", r[3]),
-            ("vx", self.vx),
-            ("vy", self.vy),
-            ("yaw_rate", self.yaw_rate),
-            ("yaw", self.yaw),
-            ("x", self.x),
-            ("y", self.y),
-            ("bar_torque_front", self.bar_torque[0]),
-            ("bar_torque_rear", self.bar_torque[1]),
-        ]
+        let v = self.values();
+        std::array::from_fn(|k| (STATE_NAMES[k], v[k]))
     }
 
     /// The name of the first state that is NaN or infinite, if any.

@@ -6,7 +6,9 @@
 //! pneumatic trail, a negative (restoring) aligning moment. The coefficients work in kN and
 //! degrees; the functions here take and return SI units.
 
+use super::fastmath;
 use super::params::TireParams;
+use std::f64::consts::FRAC_PI_2;
 
 /// One Magic Formula curve: `D sin(C atan(B x - E (B x - atan(B x))))`.
 #[derive(Debug, Clone, Copy)]
@@ -19,6 +21,7 @@ struct Curve {
 
 impl Curve {
     /// Builds the curve from its peak `d`, shape `c`, slope at the origin `bcd` and curvature `e`.
+    #[inline(always)]
     fn new(bcd: f64, c: f64, d: f64, e: f64) -> Self {
         Self {
             b: bcd / (c * d),
@@ -28,10 +31,33 @@ impl Curve {
         }
     }
 
-    fn eval(&self, x: f64) -> f64 {
+    /// The curve at `x`. The sine's argument is below |C| pi/2: with `BOUNDED` (|C| <= 3, which
+    /// `config` ensures) the short [`fastmath::sin_bounded`] holds; otherwise the general
+    /// reduction (|C| <= 6e5).
+    #[inline(always)]
+    fn eval<const BOUNDED: bool>(&self, x: f64) -> f64 {
         let bx = self.b * x;
-        self.d * (self.c * (bx - self.e * (bx - bx.atan())).atan()).sin()
+        let phi = bx - self.e * (bx - fastmath::atan(bx));
+        let arg = self.c * fastmath::atan(phi);
+        self.d * sine::<BOUNDED>(arg)
     }
+}
+
+/// The sine of an argument bounded by 3 pi/2 (`BOUNDED`) or by 1e6.
+#[inline(always)]
+fn sine<const BOUNDED: bool>(x: f64) -> f64 {
+    if BOUNDED {
+        fastmath::sin_bounded(x)
+    } else {
+        fastmath::sin_cos_small(x).0
+    }
+}
+
+/// Whether every sine argument of the lateral curves stays within [`fastmath::sin_bounded`]'s
+/// range: |C| pi/2 and |a4| pi/2 at most 3 pi/2.
+pub(super) fn lateral_sines_bounded(p: &TireParams) -> bool {
+    let within = |factor: f64| factor.abs() * FRAC_PI_2 <= fastmath::SIN_BOUNDED_MAX_ARG;
+    within(p.lateral_c) && within(p.aligning_c) && within(p.lateral_a[3])
 }
 
 /// Lateral force and aligning moment of one tire.
@@ -47,29 +73,98 @@ pub struct LateralForces {
 ///
 /// A tire with no load (`fz <= 0`, lifted off) transmits nothing.
 pub fn lateral(p: &TireParams, fz: f64, alpha: f64) -> LateralForces {
-    if fz <= 0.0 {
-        return LateralForces::default();
+    if lateral_sines_bounded(p) {
+        lateral_lane::<true>(p, fz, alpha)
+    } else {
+        lateral_lane::<false>(p, fz, alpha)
     }
-    let fz_kn = fz * 1e-3;
-    let alpha_deg = alpha.to_degrees();
+}
+
+/// [`lateral`] for the four tires at once, bit for bit the same as four calls; written lane by
+/// lane without branches so that it vectorises.
+#[inline(always)]
+pub(super) fn lateral4(p: &TireParams, fz: [f64; 4], alpha: [f64; 4]) -> [LateralForces; 4] {
+    // A plain loop: `array::from_fn` and `map` go through closures that LLVM does not always
+    // inline, which would leave four scalar calls.
+    let mut out = [LateralForces::default(); 4];
+    if lateral_sines_bounded(p) {
+        for k in 0..4 {
+            out[k] = lateral_lane::<true>(p, fz[k], alpha[k]);
+        }
+    } else {
+        for k in 0..4 {
+            out[k] = lateral_lane::<false>(p, fz[k], alpha[k]);
+        }
+    }
+    out
+}
+
+/// The two lateral curves at one load: everything that depends on F_z only.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct LoadCurves {
+    fy: Curve,
+    mz: Curve,
+}
+
+/// The slopes at the origin BCD of F_y and M_z at load `fz_kn`, kN: the only load-dependent
+/// factors that need transcendentals (`super::tire_table` tabulates them).
+#[inline(always)]
+pub(super) fn origin_slopes<const BOUNDED: bool>(p: &TireParams, fz_kn: f64) -> (f64, f64) {
     let a = &p.lateral_a;
-    let fy = Curve::new(
-        a[2] * (a[3] * (a[4] * fz_kn).atan()).sin(),
-        p.lateral_c,
-        (a[0] * fz_kn + a[1]) * fz_kn,
-        (a[5] * fz_kn + a[6]) * fz_kn + a[7],
-    );
     let c = &p.aligning_c_coeffs;
-    let mz = Curve::new(
-        (c[2] * fz_kn + c[3]) * fz_kn * (-c[4] * fz_kn).exp(),
-        p.aligning_c,
-        (c[0] * fz_kn + c[1]) * fz_kn,
-        (c[5] * fz_kn + c[6]) * fz_kn + c[7],
-    );
-    LateralForces {
-        fy: fy.eval(alpha_deg),
-        mz: mz.eval(alpha_deg),
+    // The load's sine argument a4 atan(a5 Fz) is below |a4| pi/2.
+    (
+        a[2] * sine::<BOUNDED>(a[3] * fastmath::atan(a[4] * fz_kn)),
+        (c[2] * fz_kn + c[3]) * fz_kn * fastmath::exp_saturating(-c[4] * fz_kn),
+    )
+}
+
+/// The curves at load `fz_kn`, kN, from their slopes at the origin `bcd` (F_y, M_z).
+#[inline(always)]
+pub(super) fn load_curves(p: &TireParams, fz_kn: f64, bcd: (f64, f64)) -> LoadCurves {
+    let a = &p.lateral_a;
+    let c = &p.aligning_c_coeffs;
+    LoadCurves {
+        fy: Curve::new(
+            bcd.0,
+            p.lateral_c,
+            (a[0] * fz_kn + a[1]) * fz_kn,
+            (a[5] * fz_kn + a[6]) * fz_kn + a[7],
+        ),
+        mz: Curve::new(
+            bcd.1,
+            p.aligning_c,
+            (c[0] * fz_kn + c[1]) * fz_kn,
+            (c[5] * fz_kn + c[6]) * fz_kn + c[7],
+        ),
     }
+}
+
+/// Forces from the load's curves at load `fz` (N, for the lift-off test) and slip `alpha` (rad).
+#[inline(always)]
+pub(super) fn forces<const BOUNDED: bool>(
+    curves: &LoadCurves,
+    fz: f64,
+    alpha: f64,
+) -> LateralForces {
+    let alpha_deg = alpha.to_degrees();
+    let (fy, mz) = (
+        curves.fy.eval::<BOUNDED>(alpha_deg),
+        curves.mz.eval::<BOUNDED>(alpha_deg),
+    );
+    // A lifted tire's curves are 0/0 (D = 0); the select discards them without a branch.
+    let lifted = fz <= 0.0;
+    LateralForces {
+        fy: if lifted { 0.0 } else { fy },
+        mz: if lifted { 0.0 } else { mz },
+    }
+}
+
+#[inline(always)]
+fn lateral_lane<const BOUNDED: bool>(p: &TireParams, fz: f64, alpha: f64) -> LateralForces {
+    let fz_kn = fz * 1e-3;
+    let curves = load_curves(p, fz_kn, origin_slopes::<BOUNDED>(p, fz_kn));
+    forces::<BOUNDED>(&curves, fz, alpha)
 }
 
 /// Longitudinal force F_x, N, at vertical load `fz` (N) and longitudinal slip ratio `slip`
@@ -84,12 +179,84 @@ pub fn longitudinal(p: &TireParams, fz: f64, slip: f64) -> f64 {
     let fz_kn = fz * 1e-3;
     let b = &p.longitudinal_b;
     Curve::new(
-        (b[2] * fz_kn + b[3]) * fz_kn * (-b[4] * fz_kn).exp(),
+        (b[2] * fz_kn + b[3]) * fz_kn * fastmath::exp_saturating(-b[4] * fz_kn),
         p.longitudinal_c,
         (b[0] * fz_kn + b[1]) * fz_kn,
         (b[5] * fz_kn + b[6]) * fz_kn + b[7],
     )
-    .eval(slip * 100.0)
+    .eval::<false>(slip * 100.0)
+}
+
+/// The tire as first written, on `std`'s libm: the reference the fast path is tested against.
+#[cfg(test)]
+pub(super) mod reference {
+    use super::{LateralForces, TireParams};
+
+    struct Curve {
+        b: f64,
+        c: f64,
+        d: f64,
+        e: f64,
+    }
+
+    impl Curve {
+        fn new(bcd: f64, c: f64, d: f64, e: f64) -> Self {
+            Self {
+                b: bcd / (c * d),
+                c,
+                d,
+                e,
+            }
+        }
+
+        fn eval(&self, x: f64) -> f64 {
+            let bx = self.b * x;
+            self.d * (self.c * (bx - self.e * (bx - bx.atan())).atan()).sin()
+        }
+    }
+
+    /// [`super::lateral`] with `std`'s atan, sin and exp.
+    pub fn lateral(p: &TireParams, fz: f64, alpha: f64) -> LateralForces {
+        if fz <= 0.0 {
+            return LateralForces::default();
+        }
+        let fz_kn = fz * 1e-3;
+        let alpha_deg = alpha.to_degrees();
+        let a = &p.lateral_a;
+        let fy = Curve::new(
+            a[2] * (a[3] * (a[4] * fz_kn).atan()).sin(),
+            p.lateral_c,
+            (a[0] * fz_kn + a[1]) * fz_kn,
+            (a[5] * fz_kn + a[6]) * fz_kn + a[7],
+        );
+        let c = &p.aligning_c_coeffs;
+        let mz = Curve::new(
+            (c[2] * fz_kn + c[3]) * fz_kn * (-c[4] * fz_kn).exp(),
+            p.aligning_c,
+            (c[0] * fz_kn + c[1]) * fz_kn,
+            (c[5] * fz_kn + c[6]) * fz_kn + c[7],
+        );
+        LateralForces {
+            fy: fy.eval(alpha_deg),
+            mz: mz.eval(alpha_deg),
+        }
+    }
+
+    /// [`super::longitudinal`] with `std`'s libm.
+    pub fn longitudinal(p: &TireParams, fz: f64, slip: f64) -> f64 {
+        if fz <= 0.0 {
+            return 0.0;
+        }
+        let fz_kn = fz * 1e-3;
+        let b = &p.longitudinal_b;
+        Curve::new(
+            (b[2] * fz_kn + b[3]) * fz_kn * (-b[4] * fz_kn).exp(),
+            p.longitudinal_c,
+            (b[0] * fz_kn + b[1]) * fz_kn,
+            (b[5] * fz_kn + b[6]) * fz_kn + b[7],
+        )
+        .eval(slip * 100.0)
+    }
 }
 
 #[cfg(test)]
@@ -149,6 +316,40 @@ mod tests {
         assert_eq!(lateral(&p, 0.0, 0.1), LateralForces::default());
         assert_eq!(lateral(&p, -5.0, 0.1), LateralForces::default());
         assert_eq!(longitudinal(&p, 0.0, 0.1), 0.0);
+    }
+
+    #[test]
+    fn the_fast_functions_agree_with_the_std_reference() {
+        // Per call, within 1e-12 of the force or of 1 % of the peak D (near a zero crossing an
+        // ulp in the sine's argument is an absolute error of about 1e-15 D).
+        let p = tire();
+        let (a, c, b) = (&p.lateral_a, &p.aligning_c_coeffs, &p.longitudinal_b);
+        for i in 0..=300 {
+            let fz = i as f64 * 100.0;
+            let kn = fz * 1e-3;
+            let peak = |k: &[f64]| ((k[0] * kn + k[1]) * kn).abs();
+            let close = |got: f64, want: f64, d: f64| {
+                (got - want).abs() <= 1e-12 * want.abs().max(1e-2 * d).max(1e-300)
+            };
+            for j in -200..=200 {
+                let alpha = f64::to_radians(j as f64 * 0.3);
+                let (got, want) = (lateral(&p, fz, alpha), reference::lateral(&p, fz, alpha));
+                assert!(
+                    close(got.fy, want.fy, peak(a)),
+                    "{fz} N {alpha}: {got:?} {want:?}"
+                );
+                assert!(
+                    close(got.mz, want.mz, peak(c)),
+                    "{fz} N {alpha}: {got:?} {want:?}"
+                );
+                let slip = j as f64 * 0.002;
+                let (got, want) = (
+                    longitudinal(&p, fz, slip),
+                    reference::longitudinal(&p, fz, slip),
+                );
+                assert!(close(got, want, peak(b)), "{fz} N {slip}: {got} {want}");
+            }
+        }
     }
 
     #[test]

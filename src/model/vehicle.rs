@@ -2,11 +2,16 @@
 //! (eq. 6), the stabilizer bar (eq. 3) and the active-bar actuator, as one pure function of
 //! state, inputs and parameters.
 
+use super::fastmath;
 use super::io::{BarMode, Drive, Inputs, Outputs};
 use super::params::{BarTravel, VehicleParams};
-use super::stabilizer_bar::StabilizerBar;
+use super::stabilizer_bar::{ForceTable, StabilizerBar};
 use super::state::State;
-use super::tire;
+use super::tire_table::TireTable;
+
+#[cfg(test)]
+#[path = "vehicle_reference.rs"]
+mod reference;
 
 /// +1 for a left wheel, -1 for a right one: the paper's (-1)^(j-1).
 const SIDE: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
@@ -26,7 +31,57 @@ pub struct Vehicle {
     wheel_x: [f64; 4],
     /// Lateral position of each wheel from the CG, m (+t_w left).
     wheel_y: [f64; 4],
+    /// Eq. (3)'s inverse as a table, for the step.
+    bar_table: ForceTable,
+    /// The tire's load-dependent slopes as a table, for the step.
+    tire_table: TireTable,
+    /// Per-wheel copies of the axle values, so that the corner loops index arrays.
+    tire_vertical: [f64; 4],
+    spring: [f64; 4],
+    damper: [f64; 4],
+    /// Reciprocals of the constant divisors of the right-hand side: a multiply instead of a
+    /// divide (the divider is the step's scarcest unit), at the cost of half an ulp.
+    inv: Reciprocals,
+    /// The CPU has AVX2, found once here: the step then runs the same code compiled for it
+    /// (four lanes per instruction, three-operand forms). Without FMA, so the results are the
+    /// same bits as the baseline SSE2 code's.
+    avx2: bool,
+}
+
+/// One over each constant the right-hand side divides by.
+#[derive(Debug, Clone, Copy)]
+struct Reciprocals {
     total_mass: f64,
+    sprung_mass: f64,
+    /// Roll and pitch inertia about the roll and pitch axes (parallel-axis term added).
+    roll_inertia: f64,
+    pitch_inertia: f64,
+    yaw_inertia: f64,
+    unsprung_mass: [f64; 4],
+    /// The track width of each axle (the active bar's couple arm).
+    track: [f64; 2],
+    actuator_time_constant: f64,
+    hold_time_constant: f64,
+}
+
+/// True when the CPU (and OS) support AVX2; false off x86_64.
+fn detect_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// What the right-hand side computes on the way and the outputs also need.
+pub(super) struct Intermediate {
+    wheel_load: [f64; 4],
+    lateral_accel: f64,
+    longitudinal_accel: f64,
+    bar_force: [f64; 2],
 }
 
 impl Vehicle {
@@ -35,8 +90,30 @@ impl Vehicle {
     pub fn new(params: VehicleParams) -> Self {
         let b = &params.body;
         let per_wheel = |f: &dyn Fn(usize) -> f64| std::array::from_fn(|k| f(k / 2));
+        let bar = StabilizerBar::new(&params.stabilizer_bar);
+        let ms = b.sprung_mass_kg;
         Self {
-            bar: StabilizerBar::new(&params.stabilizer_bar),
+            bar,
+            bar_table: ForceTable::new(&bar),
+            tire_table: TireTable::new(
+                &params.tire,
+                params.static_wheel_load(0).max(params.static_wheel_load(1)),
+            ),
+            tire_vertical: per_wheel(&|i| params.axle(i).tire_vertical_npm),
+            spring: per_wheel(&|i| params.axle(i).spring_npm),
+            damper: per_wheel(&|i| params.axle(i).damper_nspm),
+            inv: Reciprocals {
+                total_mass: 1.0 / params.total_mass(),
+                sprung_mass: 1.0 / ms,
+                roll_inertia: 1.0 / (b.roll_inertia_kgm2 + ms * b.cg_to_roll_axis_m.powi(2)),
+                pitch_inertia: 1.0 / (b.pitch_inertia_kgm2 + ms * b.cg_to_pitch_axis_m.powi(2)),
+                yaw_inertia: 1.0 / b.yaw_inertia_kgm2,
+                unsprung_mass: per_wheel(&|i| 1.0 / params.axle(i).unsprung_mass_kg),
+                track: [0, 1].map(|i| 1.0 / (2.0 * params.axle(i).half_track_m)),
+                actuator_time_constant: 1.0 / params.active_bar.time_constant_s,
+                hold_time_constant: 1.0 / params.speed_hold.time_constant_s,
+            },
+            avx2: detect_avx2(),
             static_load: per_wheel(&|i| params.static_wheel_load(i)),
             wheel_x: per_wheel(&|i| {
                 if i == 0 {
@@ -46,7 +123,6 @@ impl Vehicle {
                 }
             }),
             wheel_y: std::array::from_fn(|k| SIDE[k] * params.axle(k / 2).half_track_m),
-            total_mass: params.total_mass(),
             params,
         }
     }
@@ -66,51 +142,107 @@ impl Vehicle {
         self.static_load
     }
 
+    /// The same model on the baseline x86_64 code path (SSE2) even where the CPU has AVX2. The
+    /// results are the same bits either way; this is for benchmarks and for checking that.
+    pub fn with_baseline_simd(mut self) -> Self {
+        self.avx2 = false;
+        self
+    }
+
+    /// Whether the step runs the AVX2 build of the right-hand side (detected in [`Vehicle::new`]).
+    pub fn uses_avx2(&self) -> bool {
+        self.avx2
+    }
+
     /// The time derivative of `x` under inputs `u`, and the outputs at that instant.
     pub fn derivative(&self, x: &State, u: &Inputs) -> (State, Outputs) {
+        #[cfg(target_arch = "x86_64")]
+        let (rate, mid) = if self.avx2 {
+            // SAFETY: `avx2` is only set when the CPU reported AVX2 (`detect_avx2`).
+            unsafe { self.rates_avx2(x, u) }
+        } else {
+            self.rates_baseline(x, u)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let (rate, mid) = self.rates_baseline(x, u);
+        (rate, self.outputs(x, u, &mid))
+    }
+
+    /// [`Vehicle::rates`] on the baseline target (SSE2 on x86_64).
+    #[inline(never)]
+    pub(super) fn rates_baseline(&self, x: &State, u: &Inputs) -> (State, Intermediate) {
+        self.rates(x, u)
+    }
+
+    /// [`Vehicle::rates`] compiled for AVX2. FMA is deliberately not enabled: fused
+    /// multiply-adds round differently and would make the bits depend on the CPU.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline(never)]
+    pub(super) fn rates_avx2(&self, x: &State, u: &Inputs) -> (State, Intermediate) {
+        self.rates(x, u)
+    }
+
+    /// The right-hand side. The transcendental functions are the model's own (`fastmath`, a few
+    /// ulp from libm's) and eq. (3)'s inverse comes from a table; otherwise the arithmetic is
+    /// the reference's (`vehicle_reference.rs`) operation for operation.
+    #[inline(always)]
+    fn rates(&self, x: &State, u: &Inputs) -> (State, Intermediate) {
         let p = &self.params;
         let body = &p.body;
-        let axle = [&p.front, &p.rear];
+        let delta = u.road_wheel_angle;
+        // The three angles' sines and cosines in one vectorised call (the last lane is idle).
+        let (sin, cos) = fastmath::sin_cos4([delta, x.roll, x.yaw, 0.0]);
+        let (sin_d, cos_d) = (sin[0], cos[0]);
+        let (sin_phi, cos_phi) = (sin[1], cos[1]);
+        let (sin_psi, cos_psi) = (sin[2], cos[2]);
 
         // Tires: vertical load from the tire spring, which cannot pull (lift-off).
         let mut wheel_load = [0.0; 4];
         let mut tire_force = [0.0; 4]; // change from static, on the unsprung mass, N
         for k in 0..4 {
-            let load = self.static_load[k] - axle[k / 2].tire_vertical_npm * x.wheel_heave[k];
+            let load = self.static_load[k] - self.tire_vertical[k] * x.wheel_heave[k];
             wheel_load[k] = load.max(0.0);
             tire_force[k] = wheel_load[k] - self.static_load[k];
         }
 
         // Planar motion, eq. (4)-(5); the longitudinal tire slip is zero (no wheel spin DOF).
-        let delta = u.road_wheel_angle;
-        let (sin_d, cos_d) = delta.sin_cos();
+        // Slip angles and tire forces of the four wheels as lanes of one vector computation.
+        let steer = [delta, delta, 0.0, 0.0];
+        let sin_s = [sin_d, sin_d, 0.0, 0.0];
+        let cos_s = [cos_d, cos_d, 1.0, 1.0];
+        let mut alpha = [0.0; 4];
+        for k in 0..4 {
+            let vcx = x.vx - x.yaw_rate * self.wheel_y[k];
+            let vcy = x.vy + x.yaw_rate * self.wheel_x[k];
+            alpha[k] = steer[k] - fastmath::atan2(vcy, vcx);
+        }
+        let f = self.tire_table.lateral4(&p.tire, wheel_load, alpha);
+        // The per-wheel terms as vectors, then the sums in wheel order.
+        let (mut fx, mut fy, mut moment) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        for k in 0..4 {
+            fx[k] = -f[k].fy * sin_s[k]; // body axes
+            fy[k] = f[k].fy * cos_s[k];
+            moment[k] = self.wheel_x[k] * fy[k] - self.wheel_y[k] * fx[k] + f[k].mz;
+        }
         let mut force_x = 0.0;
         let mut force_y = 0.0;
         let mut yaw_moment = 0.0;
         for k in 0..4 {
-            let (steer, sin_s, cos_s) = if k < 2 {
-                (delta, sin_d, cos_d)
-            } else {
-                (0.0, 0.0, 1.0)
-            };
-            let vcx = x.vx - x.yaw_rate * self.wheel_y[k];
-            let vcy = x.vy + x.yaw_rate * self.wheel_x[k];
-            let alpha = steer - vcy.atan2(vcx);
-            let f = tire::lateral(&p.tire, wheel_load[k], alpha);
-            let fx = -f.fy * sin_s; // body axes
-            let fy = f.fy * cos_s;
-            force_x += fx;
-            force_y += fy;
-            yaw_moment += self.wheel_x[k] * fy - self.wheel_y[k] * fx + f.mz;
+            force_x += fx[k];
+            force_y += fy[k];
+            yaw_moment += moment[k];
         }
-        let m = self.total_mass;
-        let vy_dot = force_y / m - x.yaw_rate * x.vx;
+        let inv = &self.inv;
+        let vy_dot = force_y * inv.total_mass - x.yaw_rate * x.vx;
         let vx_dot = match u.drive {
-            Drive::Coast => force_x / m + x.yaw_rate * x.vy,
+            Drive::Coast => force_x * inv.total_mass + x.yaw_rate * x.vy,
             Drive::Hold(setpoint) => {
                 let hold = &p.speed_hold;
-                let speed = x.vx.hypot(x.vy);
-                let accel = ((setpoint - speed) / hold.time_constant_s)
+                // sqrt rather than hypot: within an ulp of it, and no libm call; hypot's
+                // overflow guard only matters above 1e150 m/s.
+                let speed = (x.vx * x.vx + x.vy * x.vy).sqrt();
+                let accel = ((setpoint - speed) * inv.hold_time_constant)
                     .clamp(-hold.max_accel_mps2, hold.max_accel_mps2);
                 // d|v|/dt = (v_x dv_x + v_y dv_y) / |v| = accel, solved for dv_x; near a
                 // standstill (or spun round) the drive just accelerates along x.
@@ -128,19 +260,21 @@ impl Vehicle {
         let mut wheel_bar = [0.0; 4];
         let mut bar_force = [0.0; 2];
         if u.bar_mode != BarMode::None {
-            for i in 0..2 {
+            for (i, axle_force) in bar_force.iter_mut().enumerate() {
                 let (l, r) = (2 * i, 2 * i + 1);
                 match p.stabilizer_bar.travel {
                     BarTravel::LeftRightDifference => {
-                        let f = self.bar.wheel_force(x.wheel_heave[l] - x.wheel_heave[r]);
+                        let f = self
+                            .bar_table
+                            .wheel_force(x.wheel_heave[l] - x.wheel_heave[r]);
                         wheel_bar[l] = -f;
                         wheel_bar[r] = f;
-                        bar_force[i] = f;
+                        *axle_force = f;
                     }
                     BarTravel::PerWheel => {
-                        wheel_bar[l] = -self.bar.wheel_force(x.wheel_heave[l]);
-                        wheel_bar[r] = self.bar.wheel_force(x.wheel_heave[r]);
-                        bar_force[i] = 0.5 * (wheel_bar[r] - wheel_bar[l]);
+                        wheel_bar[l] = -self.bar_table.wheel_force(x.wheel_heave[l]);
+                        wheel_bar[r] = self.bar_table.wheel_force(x.wheel_heave[r]);
+                        *axle_force = 0.5 * (wheel_bar[r] - wheel_bar[l]);
                     }
                 }
             }
@@ -156,8 +290,8 @@ impl Vehicle {
             } else {
                 0.0
             };
-            torque_rate[i] = (target - x.bar_torque[i]) / act.time_constant_s;
-            let couple = x.bar_torque[i] / (2.0 * axle[i].half_track_m);
+            torque_rate[i] = (target - x.bar_torque[i]) * inv.actuator_time_constant;
+            let couple = x.bar_torque[i] * inv.track[i];
             wheel_bar[2 * i] -= couple;
             wheel_bar[2 * i + 1] += couple;
         }
@@ -168,66 +302,73 @@ impl Vehicle {
         let mut pitch_moment = 0.0;
         let mut wheel_accel = [0.0; 4];
         for k in 0..4 {
-            let a = axle[k / 2];
             let lever_x = self.wheel_x[k];
             let corner = x.heave + self.wheel_y[k] * x.roll + lever_x * x.pitch;
             let corner_rate = x.heave_rate + self.wheel_y[k] * x.roll_rate + lever_x * x.pitch_rate;
-            let suspension = a.spring_npm * (x.wheel_heave[k] - corner)
-                + a.damper_nspm * (x.wheel_heave_rate[k] - corner_rate);
+            let suspension = self.spring[k] * (x.wheel_heave[k] - corner)
+                + self.damper[k] * (x.wheel_heave_rate[k] - corner_rate);
             heave_force += suspension;
             roll_moment += self.wheel_y[k] * suspension;
             pitch_moment += lever_x * suspension;
-            wheel_accel[k] = (tire_force[k] - suspension + wheel_bar[k]) / a.unsprung_mass_kg;
+            wheel_accel[k] = (tire_force[k] - suspension + wheel_bar[k]) * inv.unsprung_mass[k];
         }
         let ms = body.sprung_mass_kg;
-        let (sin_phi, cos_phi) = x.roll.sin_cos();
         let roll_accel_input = body.gravity_mps2 * sin_phi + lateral_accel * cos_phi;
         roll_moment +=
             ms * body.cg_to_roll_axis_m * roll_accel_input + x.bar_torque[0] + x.bar_torque[1];
         pitch_moment += ms * body.cg_to_pitch_axis_m * longitudinal_accel;
-        let roll_inertia = body.roll_inertia_kgm2 + ms * body.cg_to_roll_axis_m.powi(2);
-        let pitch_inertia = body.pitch_inertia_kgm2 + ms * body.cg_to_pitch_axis_m.powi(2);
 
-        let (sin_psi, cos_psi) = x.yaw.sin_cos();
         let rate = State {
             heave: x.heave_rate,
-            heave_rate: heave_force / ms,
+            heave_rate: heave_force * inv.sprung_mass,
             roll: x.roll_rate,
-            roll_rate: roll_moment / roll_inertia,
+            roll_rate: roll_moment * inv.roll_inertia,
             pitch: x.pitch_rate,
-            pitch_rate: pitch_moment / pitch_inertia,
+            pitch_rate: pitch_moment * inv.pitch_inertia,
             wheel_heave: x.wheel_heave_rate,
             wheel_heave_rate: wheel_accel,
             vx: vx_dot,
             vy: vy_dot,
-            yaw_rate: yaw_moment / body.yaw_inertia_kgm2,
+            yaw_rate: yaw_moment * inv.yaw_inertia,
             yaw: x.yaw_rate,
             x: x.vx * cos_psi - x.vy * sin_psi,
             y: x.vx * sin_psi + x.vy * cos_psi,
             bar_torque: torque_rate,
         };
+        let mid = Intermediate {
+            wheel_load,
+            lateral_accel,
+            longitudinal_accel,
+            bar_force,
+        };
+        (rate, mid)
+    }
+
+    /// The outputs at state `x` (once per step).
+    #[inline(always)]
+    pub(super) fn outputs(&self, x: &State, u: &Inputs, mid: &Intermediate) -> Outputs {
+        let wheel_load = mid.wheel_load;
         let ltr = |i: usize| {
             let (l, r) = (wheel_load[2 * i], wheel_load[2 * i + 1]);
             if l + r > 0.0 { (r - l) / (l + r) } else { 0.0 }
         };
-        let out = Outputs {
+        Outputs {
             roll: x.roll,
             roll_rate: x.roll_rate,
             pitch: x.pitch,
-            lateral_accel,
-            longitudinal_accel,
-            speed: x.vx.hypot(x.vy),
-            sideslip: x.vy.atan2(x.vx),
+            lateral_accel: mid.lateral_accel,
+            longitudinal_accel: mid.longitudinal_accel,
+            speed: (x.vx * x.vx + x.vy * x.vy).sqrt(),
+            sideslip: fastmath::atan2(x.vy, x.vx),
             yaw_rate: x.yaw_rate,
             yaw: x.yaw,
             x: x.x,
             y: x.y,
             wheel_load,
             load_transfer_ratio: [ltr(0), ltr(1)],
-            bar_force,
+            bar_force: mid.bar_force,
             bar_torque: x.bar_torque,
-            road_wheel_angle: delta,
-        };
-        (rate, out)
+            road_wheel_angle: u.road_wheel_angle,
+        }
     }
 }
