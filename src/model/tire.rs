@@ -81,22 +81,49 @@ pub fn lateral(p: &TireParams, fz: f64, alpha: f64) -> LateralForces {
 }
 
 /// [`lateral`] for the four tires at once, bit for bit the same as four calls; written lane by
-/// lane without branches so that it vectorises.
+/// lane without branches so that it vectorises. The lateral forces and the aligning moments
+/// come back as separate arrays (the caller works on them as vectors).
 #[inline(always)]
-pub(super) fn lateral4(p: &TireParams, fz: [f64; 4], alpha: [f64; 4]) -> [LateralForces; 4] {
-    // A plain loop: `array::from_fn` and `map` go through closures that LLVM does not always
+pub(super) fn lateral4(p: &TireParams, fz: [f64; 4], alpha: [f64; 4]) -> Forces4 {
+    // Plain loops: `array::from_fn` and `map` go through closures that LLVM does not always
     // inline, which would leave four scalar calls.
-    let mut out = [LateralForces::default(); 4];
+    let mut out = Forces4::default();
     if lateral_sines_bounded(p) {
         for k in 0..4 {
-            out[k] = lateral_lane::<true>(p, fz[k], alpha[k]);
+            out.set(k, lateral_lane::<true>(p, fz[k], alpha[k]));
         }
     } else {
         for k in 0..4 {
-            out[k] = lateral_lane::<false>(p, fz[k], alpha[k]);
+            out.set(k, lateral_lane::<false>(p, fz[k], alpha[k]));
         }
     }
     out
+}
+
+/// The forces of four tires, as arrays.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(super) struct Forces4 {
+    /// Lateral forces F_y, N.
+    pub fy: [f64; 4],
+    /// Aligning moments M_z, N m.
+    pub mz: [f64; 4],
+}
+
+impl Forces4 {
+    #[inline(always)]
+    pub(super) fn set(&mut self, k: usize, f: LateralForces) {
+        self.fy[k] = f.fy;
+        self.mz[k] = f.mz;
+    }
+
+    /// Tire `k`'s forces.
+    #[cfg(test)]
+    pub(super) fn get(&self, k: usize) -> LateralForces {
+        LateralForces {
+            fy: self.fy[k],
+            mz: self.mz[k],
+        }
+    }
 }
 
 /// The two lateral curves at one load: everything that depends on F_z only.

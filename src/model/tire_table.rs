@@ -20,7 +20,9 @@
 
 use super::fastmath;
 use super::params::TireParams;
-use super::tire::{self, LateralForces};
+#[cfg(test)]
+use super::tire::LateralForces;
+use super::tire::{self, Forces4};
 
 /// Polynomial coefficients per interval (degree 7).
 const TERMS: usize = 8;
@@ -108,12 +110,7 @@ impl TireTable {
 
     /// [`tire::lateral`] for four tires, with BCD from the table when every load is in it.
     #[inline(always)]
-    pub(super) fn lateral4(
-        &self,
-        p: &TireParams,
-        fz: [f64; 4],
-        alpha: [f64; 4],
-    ) -> [LateralForces; 4] {
+    pub(super) fn lateral4(&self, p: &TireParams, fz: [f64; 4], alpha: [f64; 4]) -> Forces4 {
         let in_table = fz
             .iter()
             .fold(true, |ok, &f| ok & (f >= 0.0) & (f < self.covered));
@@ -128,12 +125,7 @@ impl TireTable {
     }
 
     #[inline(always)]
-    fn lanes<const BOUNDED: bool>(
-        &self,
-        p: &TireParams,
-        fz: [f64; 4],
-        alpha: [f64; 4],
-    ) -> [LateralForces; 4] {
+    fn lanes<const BOUNDED: bool>(&self, p: &TireParams, fz: [f64; 4], alpha: [f64; 4]) -> Forces4 {
         // Three passes: the interval of each tire, its coefficients gathered lane-wise (so that
         // the polynomials are evaluated for the four tires at once), then the curves, the same
         // lane arithmetic as `tire::lateral4`.
@@ -157,12 +149,12 @@ impl TireTable {
             }
         }
         let (per_kn_y, per_kn_z) = (eval4(&lanes[0], t), eval4(&lanes[1], t));
-        let mut out = [LateralForces::default(); 4];
+        let mut out = Forces4::default();
         for k in 0..4 {
             let kn = fz[k] * 1e-3;
             let bcd = (per_kn_y[k] * kn, per_kn_z[k] * kn);
             let curves = tire::load_curves(p, kn, bcd);
-            out[k] = tire::forces::<BOUNDED>(&curves, fz[k], alpha[k]);
+            out.set(k, tire::forces::<BOUNDED>(&curves, fz[k], alpha[k]));
         }
         out
     }
@@ -289,7 +281,7 @@ mod tests {
             ];
             for j in -300..=300 {
                 let alpha = f64::to_radians(j as f64 * 0.2);
-                let got = t.lateral4(&p, [fz; 4], [alpha; 4])[0];
+                let got = t.lateral4(&p, [fz; 4], [alpha; 4]).get(0);
                 let want = tire::reference::lateral(&p, fz, alpha);
                 let pairs = [(got.fy, want.fy), (got.mz, want.mz)];
                 for (k, (w, (a, b))) in worst.iter_mut().zip(pairs).enumerate() {
@@ -313,8 +305,8 @@ mod tests {
         let past = [1000.0, 2000.0, 3000.0, 2.0 * t.covered()];
         assert_eq!(t.lateral4(&p, past, alpha), tire::lateral4(&p, past, alpha));
         let nan = t.lateral4(&p, [1000.0, f64::NAN, 0.0, 0.0], alpha);
-        assert!(nan[1].fy.is_nan());
-        assert_eq!(nan[2], LateralForces::default());
+        assert!(nan.fy[1].is_nan());
+        assert_eq!(nan.get(2), LateralForces::default());
     }
 
     #[test]

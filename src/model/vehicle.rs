@@ -221,9 +221,9 @@ impl Vehicle {
         // The per-wheel terms as vectors, then the sums in wheel order.
         let (mut fx, mut fy, mut moment) = ([0.0; 4], [0.0; 4], [0.0; 4]);
         for k in 0..4 {
-            fx[k] = -f[k].fy * sin_s[k]; // body axes
-            fy[k] = f[k].fy * cos_s[k];
-            moment[k] = self.wheel_x[k] * fy[k] - self.wheel_y[k] * fx[k] + f[k].mz;
+            fx[k] = -f.fy[k] * sin_s[k]; // body axes
+            fy[k] = f.fy[k] * cos_s[k];
+            moment[k] = self.wheel_x[k] * fy[k] - self.wheel_y[k] * fx[k] + f.mz[k];
         }
         let mut force_x = 0.0;
         let mut force_y = 0.0;
