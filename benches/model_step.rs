@@ -4,6 +4,10 @@
 //! figure divided by 1000. Anchor (LFDM on this kind of machine, one core): 18-DOF double track
 //! about 600 ns per step with steering. rollplant's floor is under 600 ns, its goal 167 ns
 //! (6,000x real time).
+//!
+//! Each case runs twice: as shipped (the AVX2 build of the right-hand side where the CPU has
+//! it) and forced onto the baseline x86_64 path (SSE2), which every x86_64 runs. Both give the
+//! same bits.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rollplant::maneuver;
@@ -29,21 +33,23 @@ fn one_step(c: &mut Criterion) {
     let (_, cornering) = simulate(&vehicle, &rule, &s).unwrap();
     let mut steer = Inputs::new(BarMode::Passive, 75.0 / 3.6);
     steer.road_wheel_angle = rule.angle_at(3.0);
-    for (name, start, inputs) in [
-        (
-            "straight",
-            State::straight(75.0 / 3.6),
-            Inputs::new(BarMode::Passive, 75.0 / 3.6),
-        ),
-        ("cornering", cornering, steer),
-    ] {
-        g.bench_function(name, |b| {
-            b.iter(|| {
-                let mut x = black_box(start);
-                rk4_step(&vehicle, &mut x, black_box(&inputs), DT, 0.0).unwrap();
-                x
-            })
-        });
+    for (path, v) in paths(&vehicle) {
+        for (name, start, inputs) in [
+            (
+                "straight",
+                State::straight(75.0 / 3.6),
+                Inputs::new(BarMode::Passive, 75.0 / 3.6),
+            ),
+            ("cornering", cornering, steer),
+        ] {
+            g.bench_function(format!("{name}{path}"), |b| {
+                b.iter(|| {
+                    let mut x = black_box(start);
+                    rk4_step(&v, &mut x, black_box(&inputs), DT, 0.0).unwrap();
+                    x
+                })
+            });
+        }
     }
     g.finish();
 }
@@ -54,19 +60,32 @@ fn manoeuvre_10s(c: &mut Criterion) {
     let mut g = c.benchmark_group("manoeuvre_10s");
     g.throughput(Throughput::Elements(10_000));
     g.sample_size(20);
-    g.bench_function("paper-fig5_75kmh_passive", |b| {
-        b.iter(|| {
-            let mut x = State::straight(75.0 / 3.6);
-            let mut u = Inputs::new(BarMode::Passive, 75.0 / 3.6);
-            for k in 0..10_000u32 {
-                let t = f64::from(k) * DT;
-                u.road_wheel_angle = rule.angle_at(t);
-                black_box(rk4_step(&vehicle, &mut x, &u, DT, t).unwrap());
-            }
-            x
-        })
-    });
+    for (path, v) in paths(&vehicle) {
+        g.bench_function(format!("paper-fig5_75kmh_passive{path}"), |b| {
+            b.iter(|| {
+                let mut x = State::straight(75.0 / 3.6);
+                let mut u = Inputs::new(BarMode::Passive, 75.0 / 3.6);
+                for k in 0..10_000u32 {
+                    let t = f64::from(k) * DT;
+                    u.road_wheel_angle = rule.angle_at(t);
+                    black_box(rk4_step(&v, &mut x, &u, DT, t).unwrap());
+                }
+                x
+            })
+        });
+    }
     g.finish();
+}
+
+/// The model as shipped, and (where that is the AVX2 path) forced onto the baseline path.
+fn paths(vehicle: &Vehicle) -> Vec<(&'static str, Vehicle)> {
+    let mut paths = vec![("", vehicle.clone())];
+    if vehicle.uses_avx2() {
+        paths.push(("_baseline_sse2", vehicle.clone().with_baseline_simd()));
+    } else {
+        println!("no AVX2 on this CPU: the shipped path is the baseline one");
+    }
+    paths
 }
 
 criterion_group!(benches, one_step, manoeuvre_10s);

@@ -1,6 +1,7 @@
 //! Pure vehicle physics: state, inputs and parameters in, derivatives and outputs out.
 //!
-//! No clock, no I/O and no allocation: the real-time loop and the offline simulator own time.
+//! No clock, no I/O and no allocation in the step (`Vehicle::new` builds its lookup tables once):
+//! the real-time loop and the offline simulator own time.
 //! Units are SI and angles radians throughout. Axes follow ISO 8855 (x forward, y left, z up);
 //! roll is positive with the left side up, so a left turn (positive lateral acceleration) rolls
 //! the body positive and unloads the left wheels.

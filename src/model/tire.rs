@@ -5,6 +5,9 @@
 //! its contact-point velocity) gives a positive (leftward) lateral force and, through the
 //! pneumatic trail, a negative (restoring) aligning moment. The coefficients work in kN and
 //! degrees; the functions here take and return SI units.
+//!
+//! The atan, sine and exponential are the model's own (`super::fastmath`, within 2 ulp of
+//! libm's, vectorisable); `reference` (test builds) keeps the tire as first written on libm.
 
 use super::fastmath;
 use super::params::TireParams;

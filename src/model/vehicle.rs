@@ -40,7 +40,7 @@ pub struct Vehicle {
     spring: [f64; 4],
     damper: [f64; 4],
     /// Reciprocals of the constant divisors of the right-hand side: a multiply instead of a
-    /// divide (the divider is the step's scarcest unit), at the cost of half an ulp.
+    /// divide (several times slower, and not pipelined as well), at the cost of half an ulp.
     inv: Reciprocals,
     /// The CPU has AVX2, found once here: the step then runs the same code compiled for it
     /// (four lanes per instruction, three-operand forms). Without FMA, so the results are the
@@ -183,9 +183,12 @@ impl Vehicle {
         self.rates(x, u)
     }
 
-    /// The right-hand side. The transcendental functions are the model's own (`fastmath`, a few
-    /// ulp from libm's) and eq. (3)'s inverse comes from a table; otherwise the arithmetic is
-    /// the reference's (`vehicle_reference.rs`) operation for operation.
+    /// The right-hand side. The physics is the reference's (`vehicle_reference.rs`, the code as
+    /// first written); what differs is rounding: the transcendental functions are the model's
+    /// own (`fastmath`, within 2 ulp of libm's), eq. (3)'s inverse and the tire's load slopes
+    /// come from tables (within 1e-12 and 1e-13), constant divisors are multiplied by their
+    /// reciprocals and |v| is a square root instead of hypot (half an ulp each). The tests hold
+    /// every rate to 1e-10 of the reference along the paper's runs.
     #[inline(always)]
     fn rates(&self, x: &State, u: &Inputs) -> (State, Intermediate) {
         let p = &self.params;

@@ -338,6 +338,53 @@ mod tests {
     }
 
     #[test]
+    fn the_avx2_path_gives_the_baseline_bits() {
+        let avx2 = Vehicle::new(VehicleParams::paper());
+        if !avx2.uses_avx2() {
+            println!(
+                "this CPU has no AVX2: only the baseline path exists here, nothing to compare"
+            );
+            return;
+        }
+        let baseline = avx2.clone().with_baseline_simd();
+        assert!(!baseline.uses_avx2());
+        let rule = paper_fig5();
+        let mut per_wheel = VehicleParams::paper();
+        per_wheel.stabilizer_bar.travel = BarTravel::PerWheel;
+        let per_wheel = Vehicle::new(per_wheel);
+        let cases = [
+            (&avx2, &baseline, BarMode::Passive, 75.0),
+            (&avx2, &baseline, BarMode::None, 60.0),
+            (
+                &per_wheel,
+                &per_wheel.clone().with_baseline_simd(),
+                BarMode::Passive,
+                60.0,
+            ),
+        ];
+        for (fast, base, bar, kmh) in cases {
+            let (mut a, mut b) = (State::straight(kmh / 3.6), State::straight(kmh / 3.6));
+            let mut u = Inputs::new(bar, kmh / 3.6);
+            for k in 0..4000u32 {
+                let t = f64::from(k) * DT;
+                u.road_wheel_angle = rule.angle_at(t);
+                let (oa, ob) = (
+                    rk4_step(fast, &mut a, &u, DT, t).unwrap(),
+                    rk4_step(base, &mut b, &u, DT, t).unwrap(),
+                );
+                assert_eq!(
+                    a.named_values().map(|(_, v)| v.to_bits()),
+                    b.named_values().map(|(_, v)| v.to_bits()),
+                    "{bar:?} {kmh} km/h, step {k}"
+                );
+                assert_eq!(oa, ob);
+                let (da, db) = (fast.derivative(&a, &u), base.derivative(&b, &u));
+                assert_eq!(da.0.named_values(), db.0.named_values());
+            }
+        }
+    }
+
+    #[test]
     fn straight_driving_gives_the_reference_bits() {
         // No steering: every slip angle is zero and the fast functions are exact there.
         let v = Vehicle::new(VehicleParams::paper());
