@@ -270,6 +270,59 @@ pub fn sin_cos4(x: [f64; 4]) -> ([f64; 4], [f64; 4]) {
     (sin, cos)
 }
 
+/// Largest step |x - base| for which [`SinCos4::near`] uses the angle-addition formulas.
+pub(super) const NEAR_STEP: f64 = 1.0 / 64.0;
+
+/// Four angles with their sines and cosines, kept so that those of nearby angles come cheaply.
+///
+/// The integrator's stages move the road-wheel angle, roll and yaw by rate x dt, a few
+/// milliradians: sin(b + d) = sin b cos d + cos b sin d with d that small needs two short
+/// polynomials instead of a full reduction and both kernels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct SinCos4 {
+    /// The angles, rad.
+    pub at: [f64; 4],
+    /// Their sines.
+    pub sin: [f64; 4],
+    /// Their cosines.
+    pub cos: [f64; 4],
+}
+
+impl SinCos4 {
+    /// The sines and cosines of `at`, directly ([`sin_cos4`]).
+    #[inline(always)]
+    pub(super) fn new(at: [f64; 4]) -> Self {
+        let (sin, cos) = sin_cos4(at);
+        Self { at, sin, cos }
+    }
+
+    /// The sines and cosines of `at`: from these by the angle-addition formulas when every
+    /// angle is within [`NEAR_STEP`] of its base, else directly (NaN steps fail the test). The
+    /// error is at most 3 ulp of the larger of the result and the step (tested): near a zero
+    /// of the sine or cosine the formula's two products cancel, leaving an absolute error of
+    /// an ulp of the step, below 4e-18.
+    #[inline(always)]
+    pub(super) fn near(&self, at: [f64; 4]) -> Self {
+        let mut d = [0.0; 4];
+        for k in 0..4 {
+            d[k] = at[k] - self.at[k];
+        }
+        if !d.iter().fold(true, |ok, v| ok & (v.abs() <= NEAR_STEP)) {
+            return Self::new(at);
+        }
+        let (mut sin, mut cos) = ([0.0; 4], [0.0; 4]);
+        for k in 0..4 {
+            // Taylor to d^7 and d^6: the next terms are below 1e-19 for |d| <= 1/64.
+            let z = d[k] * d[k];
+            let sin_d = d[k] + d[k] * z * (-1.0 / 6.0 + z * (1.0 / 120.0 - z * (1.0 / 5040.0)));
+            let cos_d = 1.0 - 0.5 * z + z * z * (1.0 / 24.0 - z * (1.0 / 720.0));
+            sin[k] = self.sin[k] * cos_d + self.cos[k] * sin_d;
+            cos[k] = self.cos[k] * cos_d - self.sin[k] * sin_d;
+        }
+        Self { at, sin, cos }
+    }
+}
+
 /// Sine and cosine of one angle, rad (at most 2 ulp; `std` beyond [`TRIG_MAX_ARG`]).
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
@@ -503,6 +556,39 @@ mod tests {
         }
         assert_eq!(sin_bounded(-0.0).to_bits(), (-0.0f64).to_bits());
         assert!(sin_bounded(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn nearby_angles_by_addition_are_within_3_ulp_of_result_or_step() {
+        let mut worst = (0.0f64, 0.0, 0.0);
+        for base in grid(-40.0, 40.0, 20_000) {
+            let b = SinCos4::new([base; 4]);
+            for step in [1e-9, -3e-6, 1e-4, -2e-3, 0.01, -NEAR_STEP] {
+                let x = base + step;
+                let n = b.near([x; 4]);
+                for (got, want) in [(n.sin[0], x.sin()), (n.cos[0], x.cos())] {
+                    // Relative to the result, or to the step where the two products of the
+                    // formula cancel (near a zero): there the error is absolute, below 1e-17.
+                    let e = (got - want).abs() / (f64::EPSILON * want.abs().max(step.abs()));
+                    if e > worst.0 {
+                        worst = (e, base, step);
+                    }
+                }
+            }
+        }
+        assert!(
+            worst.0 <= 3.0,
+            "{} ulp at {} + {}",
+            worst.0,
+            worst.1,
+            worst.2
+        );
+        // No step: the base itself, bit for bit; a long step: computed directly.
+        let b = SinCos4::new([0.3, -1.2, 7.0, 0.0]);
+        assert_eq!(b.near(b.at), b);
+        let far = [0.3 + 0.1, -1.2, 7.0, 0.0];
+        assert_eq!(b.near(far), SinCos4::new(far));
+        assert!(b.near([f64::NAN, 0.0, 0.0, 0.0]).sin[0].is_nan());
     }
 
     #[test]

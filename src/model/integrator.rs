@@ -1,5 +1,6 @@
 //! Fixed-step integration, outside the model: classic fourth-order Runge-Kutta.
 
+use super::fastmath::SinCos4;
 use super::io::{Inputs, Outputs};
 use super::state::State;
 use super::vehicle::{Intermediate, Vehicle};
@@ -35,16 +36,18 @@ pub fn rk4_step(
     } else {
         stages(
             state,
+            inputs,
             dt,
-            |x| vehicle.rates_baseline(x, inputs),
+            |x, trig| vehicle.rates_baseline(x, inputs, trig),
             |x, m| vehicle.outputs(x, inputs, m),
         )
     };
     #[cfg(not(target_arch = "x86_64"))]
     let (next, out) = stages(
         state,
+        inputs,
         dt,
-        |x| vehicle.rates_baseline(x, inputs),
+        |x, trig| vehicle.rates_baseline(x, inputs, trig),
         |x, m| vehicle.outputs(x, inputs, m),
     );
     // The quick check on every step; the names only when it fails.
@@ -66,18 +69,25 @@ pub fn rk4_step(
 
 /// The four stages and the weighted sum, on a right-hand side `rates`; the outputs (`outputs`)
 /// come from the first stage.
+///
+/// The sines and cosines of the angles are computed once, at the first stage; the others
+/// derive theirs from it (the stages move the angles by a few milliradians, see
+/// [`SinCos4::near`]).
 #[inline(always)]
 fn stages(
     state: &State,
+    inputs: &Inputs,
     dt: f64,
-    rates: impl Fn(&State) -> (State, Intermediate),
+    rates: impl Fn(&State, &SinCos4) -> (State, Intermediate),
     outputs: impl Fn(&State, &Intermediate) -> Outputs,
 ) -> (State, Outputs) {
-    let (k1, mid) = rates(state);
+    let base = SinCos4::new(Vehicle::angles(state, inputs));
+    let stage = |x: &State| rates(x, &base.near(Vehicle::angles(x, inputs))).0;
+    let (k1, mid) = rates(state, &base);
     let out = outputs(state, &mid);
-    let k2 = rates(&state.add_scaled(0.5 * dt, &k1)).0;
-    let k3 = rates(&state.add_scaled(0.5 * dt, &k2)).0;
-    let k4 = rates(&state.add_scaled(dt, &k3)).0;
+    let k2 = stage(&state.add_scaled(0.5 * dt, &k1));
+    let k3 = stage(&state.add_scaled(0.5 * dt, &k2));
+    let k4 = stage(&state.add_scaled(dt, &k3));
     let sum = k1
         .add_scaled(2.0, &k2)
         .add_scaled(2.0, &k3)
@@ -91,8 +101,9 @@ fn stages(
 fn stages_avx2(vehicle: &Vehicle, state: &State, inputs: &Inputs, dt: f64) -> (State, Outputs) {
     stages(
         state,
+        inputs,
         dt,
-        |x| vehicle.rates_avx2(x, inputs),
+        |x, trig| vehicle.rates_avx2(x, inputs, trig),
         |x, m| vehicle.outputs(x, inputs, m),
     )
 }

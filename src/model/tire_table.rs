@@ -5,8 +5,11 @@
 //! BCD_y = a3 sin(a4 atan(a5 F_z)), BCD_z = (c3 F_z^2 + c4 F_z) exp(-c5 F_z)), and the chain
 //! sits on the step's critical path ahead of the curves. Both are smooth on the real axis
 //! (BCD_z is entire; BCD_y's nearest singularities are at F_z = +-i/a5, +-4.8i kN for the paper's
-//! tire), so a piecewise polynomial reproduces them to rounding: degree 7 on 250 N intervals,
-//! interpolated at each interval's Chebyshev points. What is tabulated is BCD / F_z (both vanish
+//! tire), so a piecewise polynomial reproduces them to rounding: degree 5 on 100 N intervals
+//! (221 intervals, 21 KB, for the paper's car), interpolated at each interval's Chebyshev points;
+//! the largest error over a dense grid is 3.3e-14, near zero load. (Degree 4 on 50 N intervals
+//! misses the bound near zero load; degree 7 on 250 N meets it with more coefficients to load
+//! per tire.) What is tabulated is BCD / F_z (both vanish
 //! at zero load; the quotient does not, so the relative error stays bounded down to zero load),
 //! and B = BCD / (C D) is then formed exactly as without the table. (Tabulating B itself would
 //! not do: B_z has a pole where D_z vanishes, at -0.84 kN for the paper's tire, too close to
@@ -24,11 +27,11 @@ use super::params::TireParams;
 use super::tire::LateralForces;
 use super::tire::{self, Forces4};
 
-/// Polynomial coefficients per interval (degree 7).
-const TERMS: usize = 8;
+/// Polynomial coefficients per interval (degree 5).
+const TERMS: usize = 6;
 
 /// Width of one interval, N.
-const WIDTH: f64 = 250.0;
+const WIDTH: f64 = 100.0;
 
 /// The table covers loads up to this many times the largest static wheel load.
 const LOAD_SPAN: f64 = 4.0;
@@ -49,9 +52,9 @@ pub(super) struct TireTable {
     covered: f64,
     /// Whether the curves may use the short sine (`tire::lateral_sines_bounded`).
     bounded: bool,
-    /// Per interval: the monomial coefficients of BCD_y / F_z, then of BCD_z / F_z, lowest power
-    /// first.
-    coeffs: Box<[[[f64; TERMS]; 2]]>,
+    /// Per interval and power of t (lowest first), the coefficient of BCD_y / F_z and of
+    /// BCD_z / F_z side by side: one tire's two polynomials evaluate as one 2-wide vector.
+    coeffs: Box<[[[f64; 2]; TERMS]]>,
 }
 
 impl TireTable {
@@ -75,19 +78,17 @@ impl TireTable {
             let (lo, hi) = (i as f64 * WIDTH, (i + 1) as f64 * WIDTH);
             let values: [(f64, f64); TERMS] =
                 chebyshev_nodes().map(|t| exact(lo + (t + 1.0) * 0.5 * (hi - lo)));
-            let fitted = [
+            let (y, z) = (
                 monomials(&values.map(|v| v.0)),
                 monomials(&values.map(|v| v.1)),
-            ];
+            );
+            let fitted: [[f64; 2]; TERMS] = std::array::from_fn(|j| [y[j], z[j]]);
             // Interior points (the quotient is 0/0 at zero load itself).
             let good = (0..CHECKS).all(|j| {
                 let t = -1.0 + 2.0 * (j as f64 + 0.5) / CHECKS as f64;
                 let (by, bz) = exact(lo + (t + 1.0) * 0.5 * (hi - lo));
-                let close = |c: &[f64; TERMS], want: f64| {
-                    let got = eval(c, t);
-                    (got - want).abs() <= TOLERANCE * want.abs()
-                };
-                close(&fitted[0], by) && close(&fitted[1], bz)
+                let [gy, gz] = eval(&fitted, t);
+                (gy - by).abs() <= TOLERANCE * by.abs() && (gz - bz).abs() <= TOLERANCE * bz.abs()
             });
             if !good {
                 break;
@@ -126,29 +127,22 @@ impl TireTable {
 
     #[inline(always)]
     fn lanes<const BOUNDED: bool>(&self, p: &TireParams, fz: [f64; 4], alpha: [f64; 4]) -> Forces4 {
-        // Three passes: the interval of each tire, its coefficients gathered lane-wise (so that
-        // the polynomials are evaluated for the four tires at once), then the curves, the same
-        // lane arithmetic as `tire::lateral4`.
+        // Two passes: each tire's two slopes from its interval (a 2-wide evaluation over
+        // coefficients that sit together), then the curves, the same lane arithmetic as
+        // `tire::lateral4`. (Evaluating across the four tires instead would gather 16
+        // scattered coefficients per tire.)
         let last = self.coeffs.len() - 1;
-        let (mut interval, mut t) = ([0usize; 4], [0.0; 4]);
+        let (mut per_kn_y, mut per_kn_z) = ([0.0; 4], [0.0; 4]);
         for k in 0..4 {
             let s = fz[k] * self.inv_width;
             // SAFETY: 0 <= fz < covered (checked above, NaN excluded), so s is finite and in
             // [0, intervals), within i32. The plain `as` would add saturation code per lane.
             let i = unsafe { s.to_int_unchecked::<i32>() } as usize;
             // min() keeps the index in bounds regardless (and lets the compiler drop the check).
-            interval[k] = i.min(last);
-            t[k] = 2.0 * (s - interval[k] as f64) - 1.0;
+            let i = i.min(last);
+            let t = 2.0 * (s - i as f64) - 1.0;
+            [per_kn_y[k], per_kn_z[k]] = eval(&self.coeffs[i], t);
         }
-        let mut lanes = [[[0.0; 4]; TERMS]; 2];
-        for (f, lane) in lanes.iter_mut().enumerate() {
-            for (j, c) in lane.iter_mut().enumerate() {
-                for k in 0..4 {
-                    c[k] = self.coeffs[interval[k]][f][j];
-                }
-            }
-        }
-        let (per_kn_y, per_kn_z) = (eval4(&lanes[0], t), eval4(&lanes[1], t));
         let mut out = Forces4::default();
         for k in 0..4 {
             let kn = fz[k] * 1e-3;
@@ -202,25 +196,16 @@ fn monomials(values: &[f64; TERMS]) -> [f64; TERMS] {
     out
 }
 
-/// The polynomial at t by Estrin's scheme (latency: three levels instead of seven).
+/// The two polynomials at t by Estrin's scheme (latency: three levels instead of five).
 #[inline(always)]
-fn eval(c: &[f64; TERMS], t: f64) -> f64 {
+fn eval(c: &[[f64; 2]; TERMS], t: f64) -> [f64; 2] {
     let t2 = t * t;
     let t4 = t2 * t2;
-    let low = (c[0] + c[1] * t) + t2 * (c[2] + c[3] * t);
-    let high = (c[4] + c[5] * t) + t2 * (c[6] + c[7] * t);
-    low + t4 * high
-}
-
-/// [`eval`] for four lanes, the same operations: `c[j][k]` is coefficient j of lane k.
-#[inline(always)]
-fn eval4(c: &[[f64; 4]; TERMS], t: [f64; 4]) -> [f64; 4] {
-    let mut out = [0.0; 4];
-    for k in 0..4 {
-        let (t, t2) = (t[k], t[k] * t[k]);
-        let low = (c[0][k] + c[1][k] * t) + t2 * (c[2][k] + c[3][k] * t);
-        let high = (c[4][k] + c[5][k] * t) + t2 * (c[6][k] + c[7][k] * t);
-        out[k] = low + (t2 * t2) * high;
+    let mut out = [0.0; 2];
+    for f in 0..2 {
+        let low = (c[0][f] + c[1][f] * t) + t2 * (c[2][f] + c[3][f] * t);
+        let high = c[4][f] + c[5][f] * t;
+        out[f] = low + t4 * high;
     }
     out
 }
@@ -253,7 +238,7 @@ mod tests {
             let u = 2.0 * (s - i as f64) - 1.0;
             let kn = fz * 1e-3;
             let (by, bz) = tire::origin_slopes::<true>(&p, kn);
-            let (ty, tz) = (eval(&t.coeffs[i][0], u) * kn, eval(&t.coeffs[i][1], u) * kn);
+            let [ty, tz] = eval(&t.coeffs[i], u).map(|v| v * kn);
             for (got, want) in [(ty, by), (tz, bz)] {
                 let e = (got - want).abs() / want.abs();
                 if e > worst.0 {

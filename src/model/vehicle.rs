@@ -2,7 +2,7 @@
 //! (eq. 6), the stabilizer bar (eq. 3) and the active-bar actuator, as one pure function of
 //! state, inputs and parameters.
 
-use super::fastmath;
+use super::fastmath::{self, SinCos4};
 use super::io::{BarMode, Drive, Inputs, Outputs};
 use super::params::{BarTravel, VehicleParams};
 use super::stabilizer_bar::{ForceTable, StabilizerBar};
@@ -156,22 +156,35 @@ impl Vehicle {
 
     /// The time derivative of `x` under inputs `u`, and the outputs at that instant.
     pub fn derivative(&self, x: &State, u: &Inputs) -> (State, Outputs) {
+        let trig = SinCos4::new(Self::angles(x, u));
         #[cfg(target_arch = "x86_64")]
         let (rate, mid) = if self.avx2 {
             // SAFETY: `avx2` is only set when the CPU reported AVX2 (`detect_avx2`).
-            unsafe { self.rates_avx2(x, u) }
+            unsafe { self.rates_avx2(x, u, &trig) }
         } else {
-            self.rates_baseline(x, u)
+            self.rates_baseline(x, u, &trig)
         };
         #[cfg(not(target_arch = "x86_64"))]
-        let (rate, mid) = self.rates_baseline(x, u);
+        let (rate, mid) = self.rates_baseline(x, u, &trig);
         (rate, self.outputs(x, u, &mid))
+    }
+
+    /// The angles whose sines and cosines the right-hand side needs: road-wheel angle, roll and
+    /// yaw (the fourth lane repeats the first, unused).
+    #[inline(always)]
+    pub(super) fn angles(x: &State, u: &Inputs) -> [f64; 4] {
+        [u.road_wheel_angle, x.roll, x.yaw, u.road_wheel_angle]
     }
 
     /// [`Vehicle::rates`] on the baseline target (SSE2 on x86_64).
     #[inline(never)]
-    pub(super) fn rates_baseline(&self, x: &State, u: &Inputs) -> (State, Intermediate) {
-        self.rates(x, u)
+    pub(super) fn rates_baseline(
+        &self,
+        x: &State,
+        u: &Inputs,
+        trig: &SinCos4,
+    ) -> (State, Intermediate) {
+        self.rates(x, u, trig)
     }
 
     /// [`Vehicle::rates`] compiled for AVX2. FMA is deliberately not enabled: fused
@@ -179,8 +192,13 @@ impl Vehicle {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline(never)]
-    pub(super) fn rates_avx2(&self, x: &State, u: &Inputs) -> (State, Intermediate) {
-        self.rates(x, u)
+    pub(super) fn rates_avx2(
+        &self,
+        x: &State,
+        u: &Inputs,
+        trig: &SinCos4,
+    ) -> (State, Intermediate) {
+        self.rates(x, u, trig)
     }
 
     /// The right-hand side. The physics is the reference's (`vehicle_reference.rs`, the code as
@@ -189,13 +207,15 @@ impl Vehicle {
     /// come from tables (within 1e-12 and 1e-13), constant divisors are multiplied by their
     /// reciprocals and |v| is a square root instead of hypot (half an ulp each). The tests hold
     /// every rate to 1e-10 of the reference along the paper's runs.
+    ///
+    /// `trig` holds the sines and cosines of [`Vehicle::angles`] at `x` (the integrator derives
+    /// them from the first stage's).
     #[inline(always)]
-    fn rates(&self, x: &State, u: &Inputs) -> (State, Intermediate) {
+    fn rates(&self, x: &State, u: &Inputs, trig: &SinCos4) -> (State, Intermediate) {
         let p = &self.params;
         let body = &p.body;
         let delta = u.road_wheel_angle;
-        // The three angles' sines and cosines in one vectorised call (the last lane is idle).
-        let (sin, cos) = fastmath::sin_cos4([delta, x.roll, x.yaw, 0.0]);
+        let (sin, cos) = (trig.sin, trig.cos);
         let (sin_d, cos_d) = (sin[0], cos[0]);
         let (sin_phi, cos_phi) = (sin[1], cos[1]);
         let (sin_psi, cos_psi) = (sin[2], cos[2]);
