@@ -30,26 +30,47 @@ pub fn rk4_step(
     time_s: f64,
 ) -> Result<Outputs, NonFiniteState> {
     #[cfg(target_arch = "x86_64")]
-    let (next, out) = if vehicle.uses_avx2() {
+    if vehicle.uses_avx2() {
         // SAFETY: the vehicle reports AVX2 only when the CPU has it (`Vehicle::new`).
-        unsafe { stages_avx2(vehicle, state, inputs, dt) }
-    } else {
-        stages(
-            state,
-            inputs,
-            dt,
-            |x, trig| vehicle.rates_baseline(x, inputs, trig),
-            |x, m| vehicle.outputs(x, inputs, m),
-        )
-    };
-    #[cfg(not(target_arch = "x86_64"))]
-    let (next, out) = stages(
+        return unsafe { step_avx2(vehicle, state, inputs, dt, time_s) };
+    }
+    step(
         state,
         inputs,
         dt,
+        time_s,
         |x, trig| vehicle.rates_baseline(x, inputs, trig),
         |x, m| vehicle.outputs(x, inputs, m),
-    );
+    )
+}
+
+/// [`rk4_step`] on a right-hand side `rates`; the outputs (`outputs`) come from the first
+/// stage.
+///
+/// The sines and cosines of the angles are computed once, at the first stage; the others
+/// derive theirs from it (the stages move the angles by a few milliradians, see
+/// [`SinCos4::near`]).
+#[inline(always)]
+fn step(
+    state: &mut State,
+    inputs: &Inputs,
+    dt: f64,
+    time_s: f64,
+    rates: impl Fn(&State, &SinCos4) -> (State, Intermediate),
+    outputs: impl Fn(&State, &Intermediate) -> Outputs,
+) -> Result<Outputs, NonFiniteState> {
+    let base = SinCos4::new(Vehicle::angles(state, inputs));
+    let stage = |x: &State| rates(x, &base.near(Vehicle::angles(x, inputs))).0;
+    let (k1, mid) = rates(state, &base);
+    let out = outputs(state, &mid);
+    let k2 = stage(&state.add_scaled(0.5 * dt, &k1));
+    let k3 = stage(&state.add_scaled(0.5 * dt, &k2));
+    let k4 = stage(&state.add_scaled(dt, &k3));
+    let sum = k1
+        .add_scaled(2.0, &k2)
+        .add_scaled(2.0, &k3)
+        .add_scaled(1.0, &k4);
+    let next = state.add_scaled(dt / 6.0, &sum);
     // The quick check on every step; the names only when it fails.
     if !next.is_finite() {
         let (name, value) = next
@@ -67,42 +88,21 @@ pub fn rk4_step(
     Ok(out)
 }
 
-/// The four stages and the weighted sum, on a right-hand side `rates`; the outputs (`outputs`)
-/// come from the first stage.
-///
-/// The sines and cosines of the angles are computed once, at the first stage; the others
-/// derive theirs from it (the stages move the angles by a few milliradians, see
-/// [`SinCos4::near`]).
-#[inline(always)]
-fn stages(
-    state: &State,
-    inputs: &Inputs,
-    dt: f64,
-    rates: impl Fn(&State, &SinCos4) -> (State, Intermediate),
-    outputs: impl Fn(&State, &Intermediate) -> Outputs,
-) -> (State, Outputs) {
-    let base = SinCos4::new(Vehicle::angles(state, inputs));
-    let stage = |x: &State| rates(x, &base.near(Vehicle::angles(x, inputs))).0;
-    let (k1, mid) = rates(state, &base);
-    let out = outputs(state, &mid);
-    let k2 = stage(&state.add_scaled(0.5 * dt, &k1));
-    let k3 = stage(&state.add_scaled(0.5 * dt, &k2));
-    let k4 = stage(&state.add_scaled(dt, &k3));
-    let sum = k1
-        .add_scaled(2.0, &k2)
-        .add_scaled(2.0, &k3)
-        .add_scaled(1.0, &k4);
-    (state.add_scaled(dt / 6.0, &sum), out)
-}
-
-/// [`stages`] compiled for AVX2 (the state arithmetic too), calling the AVX2 right-hand side.
+/// [`step`] compiled for AVX2 (the state arithmetic too), calling the AVX2 right-hand side.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn stages_avx2(vehicle: &Vehicle, state: &State, inputs: &Inputs, dt: f64) -> (State, Outputs) {
-    stages(
+fn step_avx2(
+    vehicle: &Vehicle,
+    state: &mut State,
+    inputs: &Inputs,
+    dt: f64,
+    time_s: f64,
+) -> Result<Outputs, NonFiniteState> {
+    step(
         state,
         inputs,
         dt,
+        time_s,
         |x, trig| vehicle.rates_avx2(x, inputs, trig),
         |x, m| vehicle.outputs(x, inputs, m),
     )

@@ -64,6 +64,13 @@ struct Reciprocals {
     hold_time_constant: f64,
 }
 
+/// The sum of the four wheels' terms, pairwise (front axle plus rear axle): three additions
+/// that vectorise, where a running sum needs each lane extracted in turn.
+#[inline(always)]
+fn sum4(v: [f64; 4]) -> f64 {
+    (v[0] + v[1]) + (v[2] + v[3])
+}
+
 /// True when the CPU (and OS) support AVX2; false off x86_64.
 fn detect_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -241,21 +248,14 @@ impl Vehicle {
             alpha[k] = steer[k] - fastmath::atan2(vcy, vcx);
         }
         let f = self.tire_table.lateral4(&p.tire, wheel_load, alpha);
-        // The per-wheel terms as vectors, then the sums in wheel order.
+        // The per-wheel terms as vectors, then their sums.
         let (mut fx, mut fy, mut moment) = ([0.0; 4], [0.0; 4], [0.0; 4]);
         for k in 0..4 {
             fx[k] = -f.fy[k] * sin_s[k]; // body axes
             fy[k] = f.fy[k] * cos_s[k];
             moment[k] = self.wheel_x[k] * fy[k] - self.wheel_y[k] * fx[k] + f.mz[k];
         }
-        let mut force_x = 0.0;
-        let mut force_y = 0.0;
-        let mut yaw_moment = 0.0;
-        for k in 0..4 {
-            force_x += fx[k];
-            force_y += fy[k];
-            yaw_moment += moment[k];
-        }
+        let (force_x, force_y, yaw_moment) = (sum4(fx), sum4(fy), sum4(moment));
         let inv = &self.inv;
         let vy_dot = force_y * inv.total_mass - x.yaw_rate * x.vx;
         let vx_dot = match u.drive {
@@ -320,21 +320,22 @@ impl Vehicle {
         }
 
         // Ride, eq. (1)-(2): suspension forces on the body at each corner.
-        let mut heave_force = 0.0;
-        let mut roll_moment = 0.0;
-        let mut pitch_moment = 0.0;
+        let mut suspension = [0.0; 4];
+        let (mut roll_arm, mut pitch_arm) = ([0.0; 4], [0.0; 4]);
         let mut wheel_accel = [0.0; 4];
         for k in 0..4 {
             let lever_x = self.wheel_x[k];
             let corner = x.heave + self.wheel_y[k] * x.roll + lever_x * x.pitch;
             let corner_rate = x.heave_rate + self.wheel_y[k] * x.roll_rate + lever_x * x.pitch_rate;
-            let suspension = self.spring[k] * (x.wheel_heave[k] - corner)
+            suspension[k] = self.spring[k] * (x.wheel_heave[k] - corner)
                 + self.damper[k] * (x.wheel_heave_rate[k] - corner_rate);
-            heave_force += suspension;
-            roll_moment += self.wheel_y[k] * suspension;
-            pitch_moment += lever_x * suspension;
-            wheel_accel[k] = (tire_force[k] - suspension + wheel_bar[k]) * inv.unsprung_mass[k];
+            roll_arm[k] = self.wheel_y[k] * suspension[k];
+            pitch_arm[k] = lever_x * suspension[k];
+            wheel_accel[k] = (tire_force[k] - suspension[k] + wheel_bar[k]) * inv.unsprung_mass[k];
         }
+        let heave_force = sum4(suspension);
+        let mut roll_moment = sum4(roll_arm);
+        let mut pitch_moment = sum4(pitch_arm);
         let ms = body.sprung_mass_kg;
         let roll_accel_input = body.gravity_mps2 * sin_phi + lateral_accel * cos_phi;
         roll_moment +=
