@@ -7,10 +7,12 @@
 //! results on every x86_64 (no FMA contraction: Rust never fuses `a * b + c`), which also keeps
 //! the determinism hash independent of the host's libm.
 //!
-//! Accuracy (checked against `std` over dense grids in the tests below): at most 2 ulp for
-//! `atan`, `atan2`, `sin`, `cos` and `exp`, at most 4 ulp for `tan` (it divides sin by cos). The
-//! argument ranges where the fast reduction holds are documented per function; outside them the
-//! array forms fall back to `std` (rare, and only for states that are physically absurd).
+//! Accuracy, against `std` (itself within an ulp of the true value) over dense grids in the
+//! tests below: at most 2 ulp for `atan`, `atan2`, `sin`, `cos` and `exp` (1 ulp measured for
+//! all but `atan2`), 3 ulp for the short `sin_bounded`, 4 ulp for `tan` (sine over cosine; 3
+//! measured). The argument ranges where the fast reduction holds are documented per function;
+//! outside them the checked forms fall back to `std` (only for states that are physically
+//! absurd).
 //!
 //! Sources: the sine, cosine and exponential kernels are those of fdlibm (Sun Microsystems,
 //! 1993, as carried by musl); the arctangent polynomial was fitted here (Chebyshev, 60 digits,
@@ -187,7 +189,7 @@ const SIN_Q: [f64; 8] = [
 /// for a shape factor |C| <= 3 (the range `config` allows).
 pub(super) const SIN_BOUNDED_MAX_ARG: f64 = 3.0 * std::f64::consts::FRAC_PI_2;
 
-/// Sine of |x| <= [`SIN_BOUNDED_MAX_ARG`], at most 2 ulp (absolute error below 1e-16 near +-pi).
+/// Sine of |x| <= [`SIN_BOUNDED_MAX_ARG`], at most 3 ulp (absolute error below 1e-16 near +-pi).
 ///
 /// One reflection, sin(x) = sin(pi - x), brings |x| to |r| <= pi/2, where one polynomial holds:
 /// no quadrant logic and no cosine, so a shorter chain than [`sin_cos_small`]. Beyond the range
@@ -382,13 +384,14 @@ mod tests {
         exp_saturating(x)
     }
 
-    /// Distance in units in the last place between two doubles of the same sign; 0 for equal.
+    /// |a - b| in units in the last place of the reference b (the gap from |b| to the next
+    /// double up); 0 for equal.
     fn ulps(a: f64, b: f64) -> f64 {
         if a == b {
             return 0.0;
         }
-        let ulp = b.abs().max(f64::MIN_POSITIVE) * f64::EPSILON;
-        (a - b).abs() / ulp
+        let m = b.abs().max(f64::MIN_POSITIVE);
+        (a - b).abs() / (m.next_up() - m)
     }
 
     /// A dense, deterministic grid over [lo, hi] with a pseudo-random jitter (so that it is not
@@ -516,7 +519,7 @@ mod tests {
     }
 
     #[test]
-    fn bounded_sine_is_within_2_ulp_of_std() {
+    fn bounded_sine_is_within_3_ulp_of_std() {
         let m = SIN_BOUNDED_MAX_ARG;
         let mut worst = (0.0f64, 0.0);
         for x in grid(-m, m, 2_000_000) {
@@ -531,7 +534,7 @@ mod tests {
             }
         }
         assert!(
-            worst.0 <= 2.0,
+            worst.0 <= 3.0,
             "sin_bounded: {} ulp at {}",
             worst.0,
             worst.1

@@ -6,7 +6,7 @@
 //! pneumatic trail, a negative (restoring) aligning moment. The coefficients work in kN and
 //! degrees; the functions here take and return SI units.
 //!
-//! The atan, sine and exponential are the model's own (`super::fastmath`, within 2 ulp of
+//! The atan, sine and exponential are the model's own (`super::fastmath`, within 3 ulp of
 //! libm's, vectorisable); `reference` (test builds) keeps the tire as first written on libm.
 
 use super::fastmath;

@@ -210,7 +210,7 @@ impl Vehicle {
 
     /// The right-hand side. The physics is the reference's (`vehicle_reference.rs`, the code as
     /// first written); what differs is rounding: the transcendental functions are the model's
-    /// own (`fastmath`, within 2 ulp of libm's), eq. (3)'s inverse and the tire's load slopes
+    /// own (`fastmath`, within 3 ulp of libm's), eq. (3)'s inverse and the tire's load slopes
     /// come from tables (within 1e-12 and 1e-13), constant divisors are multiplied by their
     /// reciprocals and |v| is a square root instead of hypot (half an ulp each). The tests hold
     /// every rate to 1e-10 of the reference along the paper's runs.
