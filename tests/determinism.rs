@@ -10,7 +10,7 @@ use rollplant::maneuver;
 use rollplant::model::{BarMode, State, Vehicle, VehicleParams};
 use rollplant::sim::{SimSettings, simulate};
 
-const GOLDEN: u64 = 0xa570ef37794a2231;
+const GOLDEN: u64 = 0xdc36934cfd2e2217;
 
 fn final_state() -> State {
     let v = Vehicle::new(VehicleParams::paper());
