@@ -18,6 +18,7 @@ echo "== kernel CAN: tests/kernel_can.rs on a real kernel (this host's vcan0, el
 if [ -e /sys/class/net/vcan0 ] || prepare_log=$(scripts/vm/prepare.sh 2>&1 >/dev/null); then
   scripts/vm/kernel-can-tests.sh --release --locked
   .venv/bin/python tests/python/check_vm_candump.py dbc/rollplant.dbc target/kernel-can/candump-vcan0.log
+  .venv/bin/python tests/python/check_vm_bench.py dbc/rollplant.dbc target/kernel-can
 else
   echo "$prepare_log" >&2
   not_run+=("kernel CAN tests: the VM could not be prepared (see scripts/vm/prepare.sh output above)")
