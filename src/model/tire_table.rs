@@ -3,17 +3,18 @@
 //! Of the Magic Formula's load-dependent factors, D and E are quadratics in F_z, but BCD costs
 //! an atan, a sine and an exponential per tire per evaluation (Bakker 1987:
 //! BCD_y = a3 sin(a4 atan(a5 F_z)), BCD_z = (c3 F_z^2 + c4 F_z) exp(-c5 F_z)), and the chain
-//! sits on the step's critical path ahead of the curves. Both are smooth on the real axis
-//! (BCD_z is entire; BCD_y's nearest singularities are at F_z = +-i/a5, +-4.8i kN for the paper's
-//! tire), so a piecewise polynomial reproduces them to rounding: degree 5 on 100 N intervals
-//! (221 intervals, 21 KB, for the paper's car), interpolated at each interval's Chebyshev points;
-//! the largest error over a dense grid is 3.3e-14, near zero load. (Degree 4 on 50 N intervals
-//! misses the bound near zero load; degree 7 on 250 N meets it with more coefficients to load
-//! per tire.) What is tabulated is BCD / F_z (both vanish
-//! at zero load; the quotient does not, so the relative error stays bounded down to zero load),
-//! and B = BCD / (C D) is then formed exactly as without the table. (Tabulating B itself would
-//! not do: B_z has a pole where D_z vanishes, at -0.84 kN for the paper's tire, too close to
-//! zero load for a short polynomial.)
+//! sits on the step's critical path ahead of the curves. What is tabulated is BCD / F_z (both
+//! BCD vanish at zero load, the quotients do not, so the relative error stays bounded down to
+//! zero load); B = BCD / (C D) is then formed exactly as without the table. (Tabulating B
+//! itself would not do: B_z has a pole where D_z vanishes, at -0.84 kN for the paper's tire, too
+//! close to zero load for a short polynomial.)
+//!
+//! Both quotients are smooth on the real axis (BCD_z / F_z is entire; BCD_y's nearest
+//! singularities are at F_z = +-i/a5, +-4.8i kN for the paper's tire), so a piecewise polynomial
+//! reproduces them to rounding: degree 5 on 100 N intervals (221 intervals, 21 KB, for the
+//! paper's car), interpolated at each interval's Chebyshev points. The largest error over a
+//! dense grid is 3.3e-14, near zero load. (Degree 4 on 50 N misses the bound near zero load;
+//! degree 7 on 250 N meets it with more coefficients to load per tire.)
 //!
 //! Range: 0 to 4 times the largest static wheel load (22 kN for the paper's car); a step with a
 //! load outside it (or NaN) computes BCD exactly for all four tires. Error: every interval is
@@ -53,7 +54,7 @@ pub(super) struct TireTable {
     /// Whether the curves may use the short sine (`tire::lateral_sines_bounded`).
     bounded: bool,
     /// Per interval and power of t (lowest first), the coefficient of BCD_y / F_z and of
-    /// BCD_z / F_z side by side: one tire's two polynomials evaluate as one 2-wide vector.
+    /// BCD_z / F_z side by side (one tire's twelve coefficients in 96 contiguous bytes).
     coeffs: Box<[[[f64; 2]; TERMS]]>,
 }
 
@@ -127,10 +128,9 @@ impl TireTable {
 
     #[inline(always)]
     fn lanes<const BOUNDED: bool>(&self, p: &TireParams, fz: [f64; 4], alpha: [f64; 4]) -> Forces4 {
-        // Two passes: each tire's two slopes from its interval (a 2-wide evaluation over
-        // coefficients that sit together), then the curves, the same lane arithmetic as
-        // `tire::lateral4`. (Evaluating across the four tires instead would gather 16
-        // scattered coefficients per tire.)
+        // Two passes: each tire's two slopes from its interval, then the curves, the same lane
+        // arithmetic as `tire::lateral4`. (The compiler evaluates the polynomials across the
+        // four tires, gathering the coefficients: 12 loads per tire, most of this table's cost.)
         let last = self.coeffs.len() - 1;
         let (mut per_kn_y, mut per_kn_z) = ([0.0; 4], [0.0; 4]);
         for k in 0..4 {
