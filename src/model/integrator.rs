@@ -1,8 +1,9 @@
 //! Fixed-step integration, outside the model: classic fourth-order Runge-Kutta.
 
+use super::fastmath::SinCos4;
 use super::io::{Inputs, Outputs};
 use super::state::State;
-use super::vehicle::Vehicle;
+use super::vehicle::{Intermediate, Vehicle};
 
 /// The state became NaN or infinite: the step is refused and the state left as it was.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -28,21 +29,55 @@ pub fn rk4_step(
     dt: f64,
     time_s: f64,
 ) -> Result<Outputs, NonFiniteState> {
-    let (k1, out) = vehicle.derivative(state, inputs);
-    let (k2, _) = vehicle.derivative(&state.add_scaled(0.5 * dt, &k1), inputs);
-    let (k3, _) = vehicle.derivative(&state.add_scaled(0.5 * dt, &k2), inputs);
-    let (k4, _) = vehicle.derivative(&state.add_scaled(dt, &k3), inputs);
+    #[cfg(target_arch = "x86_64")]
+    if vehicle.uses_avx2() {
+        // SAFETY: the vehicle reports AVX2 only when the CPU has it (`Vehicle::new`).
+        return unsafe { step_avx2(vehicle, state, inputs, dt, time_s) };
+    }
+    step(
+        state,
+        inputs,
+        dt,
+        time_s,
+        |x, trig| vehicle.rates_baseline(x, inputs, trig),
+        |x, m| vehicle.outputs(x, inputs, m),
+    )
+}
+
+/// [`rk4_step`] on a right-hand side `rates`; the outputs (`outputs`) come from the first
+/// stage.
+///
+/// The sines and cosines of the angles are computed once, at the first stage; the others
+/// derive theirs from it (the stages move the angles by a few milliradians, see
+/// [`SinCos4::near`]).
+#[inline(always)]
+fn step(
+    state: &mut State,
+    inputs: &Inputs,
+    dt: f64,
+    time_s: f64,
+    rates: impl Fn(&State, &SinCos4) -> (State, Intermediate),
+    outputs: impl Fn(&State, &Intermediate) -> Outputs,
+) -> Result<Outputs, NonFiniteState> {
+    let base = SinCos4::new(Vehicle::angles(state, inputs));
+    let stage = |x: &State| rates(x, &base.near(Vehicle::angles(x, inputs))).0;
+    let (k1, mid) = rates(state, &base);
+    let out = outputs(state, &mid);
+    let k2 = stage(&state.add_scaled(0.5 * dt, &k1));
+    let k3 = stage(&state.add_scaled(0.5 * dt, &k2));
+    let k4 = stage(&state.add_scaled(dt, &k3));
     let sum = k1
         .add_scaled(2.0, &k2)
         .add_scaled(2.0, &k3)
         .add_scaled(1.0, &k4);
     let next = state.add_scaled(dt / 6.0, &sum);
-    if let Some(name) = next.first_non_finite() {
-        let value = next
+    // The quick check on every step; the names only when it fails.
+    if !next.is_finite() {
+        let (name, value) = next
             .named_values()
             .into_iter()
-            .find(|(n, _)| *n == name)
-            .map_or(f64::NAN, |(_, v)| v);
+            .find(|(_, v)| !v.is_finite())
+            .unwrap_or(("?", f64::NAN));
         return Err(NonFiniteState {
             state: name,
             value,
@@ -51,4 +86,24 @@ pub fn rk4_step(
     }
     *state = next;
     Ok(out)
+}
+
+/// [`step`] compiled for AVX2 (the state arithmetic too), calling the AVX2 right-hand side.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn step_avx2(
+    vehicle: &Vehicle,
+    state: &mut State,
+    inputs: &Inputs,
+    dt: f64,
+    time_s: f64,
+) -> Result<Outputs, NonFiniteState> {
+    step(
+        state,
+        inputs,
+        dt,
+        time_s,
+        |x, trig| vehicle.rates_avx2(x, inputs, trig),
+        |x, m| vehicle.outputs(x, inputs, m),
+    )
 }
