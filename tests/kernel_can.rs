@@ -425,8 +425,11 @@ const PROBE: &str = "7F0#AA";
 
 impl Capture {
     fn start(iface: &str) -> Self {
+        // A large receive buffer (candump -r; root in the guest may force it past rmem_max): under
+        // emulation candump is not always scheduled in time, and a default-sized buffer loses
+        // frames of a 1 kHz bus.
         let mut child = Command::new("candump")
-            .args(["-L", iface])
+            .args(["-L", "-r", "16777216", iface])
             .stdout(Stdio::piped())
             .spawn()
             .expect("candump (can-utils)");
