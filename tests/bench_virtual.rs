@@ -111,7 +111,7 @@ fn max_roll_and_min_wheel_load_agree_with_simulate() {
         s.min_wheel_load.load_n,
         o.min_wheel_load.load_n,
         ticks + 1.0,
-        r.plant.skipped_releases,
+        r.plant.timing.skipped_releases,
         r.ecu.ecu_loop.skipped_releases
     );
     assert!(droll <= roll_tol, "max roll differs by {droll} deg");

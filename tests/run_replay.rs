@@ -67,7 +67,7 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
     let summary = run(&args, Arc::new(AtomicBool::new(false)), |_| {}).unwrap();
     done.store(true, Ordering::Release);
     let rolls = ecu.join().unwrap();
-    assert!(summary.ticks > 500, "{}", summary.text());
+    assert!(summary.timing.ticks > 500, "{}", summary.text());
     assert!(rolls > 500, "the ECU saw {rolls} ROLL_STATE frames");
     let steer_in = summary.frames_in[0].1;
     assert!(steer_in > 500, "{}", summary.text());
@@ -78,7 +78,7 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
     .unwrap();
     let mut plant = plant_from(None, None, Some(75.0), None).unwrap();
     let report = replay(&mut plant, &records).unwrap();
-    assert_eq!(report.ticks, summary.ticks);
+    assert_eq!(report.ticks, summary.timing.ticks);
     assert!(report.inputs >= steer_in);
     assert_eq!(report.mismatch_count, 0, "{:?}", report.mismatches);
     assert!(plant.state().roll > 0.0, "the replayed car turned");

@@ -12,12 +12,13 @@ use anyhow::{Context, bail};
 
 use super::controller::Controller;
 use super::ecu_on_bus::{ECU_MESSAGES, EcuLog, EcuOnBus, EcuPlan, PLANT_MESSAGES};
-use super::ecu_report::{Case, EcuReport, LoopTiming};
+use super::ecu_report::{Case, EcuReport};
 use crate::can::candump::{CandumpWriter, Direction, LogRecord};
 use crate::can::transport::{Transport, TransportArgs};
 use crate::can::{self, Codec};
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
+use crate::rt::LoopTiming;
 use crate::rt::{self, LoopConfig, RtArgs, RtOptions};
 use crate::sim::Summary;
 

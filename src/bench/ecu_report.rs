@@ -9,7 +9,7 @@ use super::controller::Controller;
 use super::latency::LatencyCounts;
 use crate::model::BarMode;
 use crate::report::summary_text;
-use crate::rt::{self, Percentiles};
+use crate::rt::{LoopTiming, Percentiles};
 use crate::sim::{Sample, Summary};
 
 /// The case a session plays, in edge units, for the report.
@@ -25,52 +25,6 @@ pub struct Case {
     pub controller: Controller,
     /// Model time of the run, s.
     pub duration_s: f64,
-}
-
-/// Loop timing of one side of the bench.
-#[derive(Debug, Clone, Serialize)]
-pub struct LoopTiming {
-    /// Ticks executed.
-    pub ticks: u64,
-    /// Ticks that started more than a period late.
-    pub overruns: u64,
-    /// Releases skipped after overruns.
-    pub skipped_releases: u64,
-    /// Release lateness, us.
-    pub lateness_us: Percentiles,
-    /// Period jitter, us.
-    pub period_jitter_us: Percentiles,
-    /// Tick execution time, us.
-    pub step_us: Percentiles,
-}
-
-impl LoopTiming {
-    pub(crate) fn of(stats: &rt::LoopStats) -> Self {
-        Self {
-            ticks: stats.ticks,
-            overruns: stats.overruns,
-            skipped_releases: stats.skipped,
-            lateness_us: Percentiles::of(&stats.lateness),
-            period_jitter_us: Percentiles::of(&stats.period_jitter),
-            step_us: Percentiles::of(&stats.step),
-        }
-    }
-
-    /// One line: ticks, overruns and lateness percentiles.
-    pub fn line(&self) -> String {
-        let l = &self.lateness_us;
-        format!(
-            "{} ticks, {} overruns ({} releases skipped); lateness p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; step p99 {:.1} us",
-            self.ticks,
-            self.overruns,
-            self.skipped_releases,
-            l.p50,
-            l.p99,
-            l.p999,
-            l.max,
-            self.step_us.p99
-        )
-    }
 }
 
 /// What an ECU session reports.

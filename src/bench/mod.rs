@@ -19,7 +19,7 @@ pub use ecu::{EcuArgs, PlayArgs, SessionBus, plan_from, run_ecu, run_session};
 pub use ecu_on_bus::{
     ECU_MESSAGES, EcuCounters, EcuError, EcuLog, EcuOnBus, EcuPlan, PLANT_MESSAGES,
 };
-pub use ecu_report::{Case, EcuReport, LoopTiming};
+pub use ecu_report::{Case, EcuReport};
 pub use latency::{Applied, LatencyCounts, LatencyMeter};
 pub use observer::Observer;
 pub use pair::{BENCH_VCAN, BenchArgs, BenchReport, choose_bus, run_bench};

@@ -1,6 +1,6 @@
 //! `hil-config/ecu.toml`: the active stabilizer bar ECU's gains, limit and axle split.
 
-use super::ConfigError;
+use super::{ConfigError, check_range};
 use crate::bench::PidSettings;
 use serde::Deserialize;
 
@@ -56,18 +56,7 @@ pub fn parse_ecu(file: &str, text: &str) -> Result<PidSettings, ConfigError> {
         source,
     })?;
     let check = |key: &str, value: f64, min: f64, max: f64, unit: &'static str| {
-        if value.is_finite() && (min..=max).contains(&value) {
-            Ok(value)
-        } else {
-            Err(ConfigError::Range {
-                file: file.to_string(),
-                key: key.to_string(),
-                value,
-                min,
-                max,
-                unit,
-            })
-        }
+        check_range(file, key, value, (min, max), unit)
     };
     let per_deg = 180.0 / std::f64::consts::PI;
     let p = &f.pid;

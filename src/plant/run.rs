@@ -8,7 +8,7 @@ use crate::can::transport::{Counters, IdFilter, TransportArgs};
 use crate::can::{AbarCmd, Codec, PlantCtrl, SteerCmd};
 use crate::model::{BarMode, Vehicle, VehicleParams};
 use crate::report::{csv_header, write_csv_row};
-use crate::rt::{self, LoopConfig, LoopStats, Percentiles, RtArgs};
+use crate::rt::{self, LoopConfig, LoopStats, LoopTiming, Percentiles, RtArgs};
 use crate::sim::Sample;
 use anyhow::{Context, bail};
 use serde::Serialize;
@@ -56,24 +56,12 @@ pub struct RunArgs {
     pub rt: RtArgs,
 }
 
-/// A timing figure's percentiles, us.
-pub type TimingUs = Percentiles;
-
 /// What `rollplant run` reports when it stops.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
-    /// Ticks executed.
-    pub ticks: u64,
-    /// Ticks that started more than a period late.
-    pub overruns: u64,
-    /// Releases skipped after overruns.
-    pub skipped_releases: u64,
-    /// Release lateness, us.
-    pub lateness_us: TimingUs,
-    /// Period jitter, us.
-    pub period_jitter_us: TimingUs,
-    /// Tick execution time, us.
-    pub step_us: TimingUs,
+    /// The loop's timing (its fields sit at the top level of the JSON).
+    #[serde(flatten)]
+    pub timing: LoopTiming,
     /// Frames accepted per command message.
     pub frames_in: Vec<(&'static str, u64)>,
     /// Frames rejected per kind.
@@ -110,12 +98,7 @@ impl RunSummary {
             (CommandKind::Ctrl, "PLANT_CTRL"),
         ];
         Self {
-            ticks: stats.ticks,
-            overruns: stats.overruns,
-            skipped_releases: stats.skipped,
-            lateness_us: Percentiles::of(&stats.lateness),
-            period_jitter_us: Percentiles::of(&stats.period_jitter),
-            step_us: Percentiles::of(&stats.step),
+            timing: LoopTiming::of(stats),
             frames_in: kinds.iter().map(|&(k, n)| (n, c.rx.accepted(k))).collect(),
             rejected: RejectKind::ALL
                 .iter()
@@ -133,7 +116,7 @@ impl RunSummary {
 
     /// The summary as text.
     pub fn text(&self) -> String {
-        let p = |t: &TimingUs| {
+        let p = |t: &Percentiles| {
             format!(
                 "p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us",
                 t.p50, t.p99, t.p999, t.max
@@ -150,12 +133,12 @@ impl RunSummary {
             "ticks {} (overruns {}, skipped releases {})\nlateness      {}\nperiod jitter {}\nstep time     {}\n\
              frames in     {} (bus: {} in, {} ignored, {} malformed)\nrejected      {}\nframes out    {} (bus: {} out, {} queue-full drops, {} send errors)\n\
              error frames  {}\ntimeouts      {}\nfaults seen   {}\nlog records dropped {}\n",
-            self.ticks,
-            self.overruns,
-            self.skipped_releases,
-            p(&self.lateness_us),
-            p(&self.period_jitter_us),
-            p(&self.step_us),
+            self.timing.ticks,
+            self.timing.overruns,
+            self.timing.skipped_releases,
+            p(&self.timing.lateness_us),
+            p(&self.timing.period_jitter_us),
+            p(&self.timing.step_us),
             list(&self.frames_in),
             t.frames_in,
             t.ignored,

@@ -45,6 +45,6 @@ pub use runner::{
     Flow, LoopConfig, LoopJoin, LoopOutcome, Runner, StopReason, TickHandler, spawn_loop,
 };
 pub use schedule::{Schedule, TickInfo, due_between, is_due};
-pub use stats::{LoopStats, Percentiles, ascii_histogram};
+pub use stats::{LoopStats, LoopTiming, Percentiles, ascii_histogram};
 pub use stop::stop_on_ctrl_c;
 pub use svg::write_svg_histograms;

@@ -57,6 +57,53 @@ impl Percentiles {
     }
 }
 
+/// A loop's timing in summary: counts and percentiles (us), for reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopTiming {
+    /// Ticks executed.
+    pub ticks: u64,
+    /// Ticks that started more than a period late.
+    pub overruns: u64,
+    /// Releases skipped after overruns.
+    pub skipped_releases: u64,
+    /// Release lateness, us.
+    pub lateness_us: Percentiles,
+    /// Period jitter, us.
+    pub period_jitter_us: Percentiles,
+    /// Tick execution time, us.
+    pub step_us: Percentiles,
+}
+
+impl LoopTiming {
+    /// The summary of `stats`.
+    pub fn of(stats: &LoopStats) -> Self {
+        Self {
+            ticks: stats.ticks,
+            overruns: stats.overruns,
+            skipped_releases: stats.skipped,
+            lateness_us: Percentiles::of(&stats.lateness),
+            period_jitter_us: Percentiles::of(&stats.period_jitter),
+            step_us: Percentiles::of(&stats.step),
+        }
+    }
+
+    /// One line: ticks, overruns and lateness percentiles.
+    pub fn line(&self) -> String {
+        let l = &self.lateness_us;
+        format!(
+            "{} ticks, {} overruns ({} releases skipped); lateness p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; step p99 {:.1} us",
+            self.ticks,
+            self.overruns,
+            self.skipped_releases,
+            l.p50,
+            l.p99,
+            l.p999,
+            l.max,
+            self.step_us.p99
+        )
+    }
+}
+
 /// The default histogram range: 10 s, far beyond any stall worth telling apart.
 pub(crate) const HISTOGRAM_MAX_NS: u64 = 10_000_000_000;
 
