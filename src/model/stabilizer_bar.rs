@@ -58,6 +58,11 @@ impl StabilizerBar {
 
     /// Inverse of eq. (3): the end force, N, that gives an end deflection `deflection`, m.
     pub fn end_force(&self, deflection: f64) -> f64 {
+        self.newton_force(deflection, fastmath::tan)
+    }
+
+    /// Newton's method on eq. (3) for the end force at `deflection`, with the tangent `tan`.
+    fn newton_force(&self, deflection: f64, tan: impl Fn(f64) -> f64) -> f64 {
         let z = deflection.abs();
         if z >= self.max_deflection {
             return self.max_force.copysign(deflection);
@@ -65,7 +70,7 @@ impl StabilizerBar {
         // From the linear estimate, which lies above the root since tan(x) >= x.
         let mut f = (z / self.linear_compliance()).min(self.max_force);
         for _ in 0..50 {
-            let t = fastmath::tan(self.twist_per_force * f);
+            let t = tan(self.twist_per_force * f);
             let residual = self.bending * f + self.lever * t - z;
             let slope = self.bending + self.lever * self.twist_per_force * (1.0 + t * t);
             let step = residual / slope;
@@ -189,22 +194,7 @@ impl ForceTable {
 #[cfg(test)]
 impl StabilizerBar {
     pub(super) fn end_force_reference(&self, deflection: f64) -> f64 {
-        let z = deflection.abs();
-        if z >= self.max_deflection {
-            return self.max_force.copysign(deflection);
-        }
-        let mut f = (z / self.linear_compliance()).min(self.max_force);
-        for _ in 0..50 {
-            let t = (self.twist_per_force * f).tan();
-            let residual = self.bending * f + self.lever * t - z;
-            let slope = self.bending + self.lever * self.twist_per_force * (1.0 + t * t);
-            let step = residual / slope;
-            f -= step;
-            if step.abs() <= 1e-12 * f.abs().max(1.0) {
-                break;
-            }
-        }
-        f.copysign(deflection)
+        self.newton_force(deflection, f64::tan)
     }
 
     pub(super) fn wheel_force_reference(&self, travel: f64) -> f64 {
