@@ -484,7 +484,7 @@ fn rollplant_decodes_what_cantools_encodes() {
         for s in m.signals() {
             let l = s.layout();
             let mut data = [0u8; 8];
-            data[..frame.dlc()].copy_from_slice(frame.data());
+            data[..frame.len()].copy_from_slice(frame.data());
             assert_eq!(
                 l.get(&data).to_bits(),
                 theirs[s.name()].to_bits(),
@@ -502,7 +502,7 @@ fn rollplant_decodes_what_cantools_encodes() {
             e2e::protect(&mut ours);
         }
         assert_eq!(
-            &ours[..frame.dlc()],
+            &ours[..frame.len()],
             frame.data(),
             "{}: rollplant and cantools encode {:?} differently",
             case.message,

@@ -332,7 +332,7 @@ impl EcuOnBus {
             ids.status,
         ]
         .iter()
-        .position(|&i| i == id);
+        .position(|&i| u32::from(i) == id);
         let ok = match slot {
             Some(0) => self
                 .codec

@@ -290,7 +290,7 @@ mod tests {
         assert_eq!(r.frame.data(), &[0xF6, 0xD7, 0x04, 0xE2, 0, 0, 0, 0]);
         let empty = parse_line("(0.5) can1 7FF#").unwrap();
         assert_eq!(empty.timestamp_ns, 500_000_000);
-        assert_eq!(empty.frame.dlc(), 0);
+        assert_eq!(empty.frame.len(), 0);
         assert_eq!(parse_line("(1.000001) c 1a2#ab").unwrap().frame.id(), 0x1A2);
     }
 

@@ -249,11 +249,11 @@ impl MessageLayout {
 
     /// Checks identifier, DLC and (if protected) checksum; returns the padded data bytes.
     pub(crate) fn open(&self, frame: &Frame) -> Result<[u8; 8], DecodeError> {
-        if frame.id() != self.id {
+        if frame.id() != u32::from(self.id) {
             return Err(DecodeError::WrongId {
                 message: self.name,
                 expected: self.id,
-                found: frame.id(),
+                found: frame.id() as u16,
             });
         }
         let data = self.open_payload(frame)?;
@@ -269,15 +269,15 @@ impl MessageLayout {
 
     /// DLC check only, for callers that have matched the identifier themselves.
     pub(crate) fn open_payload(&self, frame: &Frame) -> Result<[u8; 8], DecodeError> {
-        if frame.dlc() != usize::from(self.dlc) {
+        if frame.len() != usize::from(self.dlc) {
             return Err(DecodeError::WrongDlc {
                 message: self.name,
                 expected: self.dlc,
-                found: frame.dlc() as u8,
+                found: frame.len() as u8,
             });
         }
         let mut data = [0u8; 8];
-        data[..frame.dlc()].copy_from_slice(frame.data());
+        data[..frame.len()].copy_from_slice(frame.data());
         Ok(data)
     }
 

@@ -375,9 +375,9 @@ impl RxSupervisor {
         let id = frame.id();
         let Some(command) = CommandKind::ALL
             .into_iter()
-            .find(|k| self.channels[k.index()].id == id)
+            .find(|k| u32::from(self.channels[k.index()].id) == id)
         else {
-            return Err(Rejection::UnknownId { id });
+            return Err(Rejection::UnknownId { id: id as u16 });
         };
         let ch = &mut self.channels[command.index()];
         if !ch.conforms(now_ns) {
@@ -390,7 +390,7 @@ impl RxSupervisor {
         };
         let data = msg.open_payload(frame).map_err(|_| Rejection::WrongDlc {
             command,
-            dlc: frame.dlc() as u8,
+            dlc: frame.len() as u8,
         })?;
         if msg.is_protected() {
             e2e::verify(&data).map_err(|(expected, found)| Rejection::BadChecksum {

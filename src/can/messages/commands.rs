@@ -245,7 +245,7 @@ mod tests {
         };
         let f = c.encode(&m);
         assert_eq!(f.id(), 0x100);
-        assert_eq!(f.dlc(), 8);
+        assert_eq!(f.len(), 8);
         // 10 deg / 0.001 = 10000 = 0x02710, counter 1 in byte 6.
         assert_eq!(&f.data()[..7], &[0x10, 0x27, 0x00, 0, 0, 0, 0x01]);
         assert_eq!(f.data()[7], crate::can::e2e::crc8_sae_j1850(&f.data()[..7]));
@@ -291,7 +291,7 @@ mod tests {
             bar_mode: BarMode::Active,
         };
         let f = c.encode(&m);
-        assert_eq!(f.dlc(), 3);
+        assert_eq!(f.len(), 3);
         // 100 km/h / 0.01 = 10000 = 0x2710.
         assert_eq!(f.data(), &[0x22, 0x10, 0x27]);
         let back: PlantCtrl = c.decode(&f).unwrap();

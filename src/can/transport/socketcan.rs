@@ -143,7 +143,8 @@ impl Transport for SocketCan {
     }
 
     fn send(&mut self, frame: &Frame) -> Result<(), SendError> {
-        let data = StandardId::new(frame.id()).and_then(|id| CanDataFrame::new(id, frame.data()));
+        let data =
+            StandardId::new(frame.id() as u16).and_then(|id| CanDataFrame::new(id, frame.data()));
         let Some(data) = data else {
             // Frame guarantees an 11-bit ID and at most 8 bytes, so this is unreachable; still
             // no panic on the loop path.

@@ -64,7 +64,7 @@ fn write_all(w: &mut &mut [u8], frame: &Frame, ts: f64) -> Option<()> {
     encode::write_str(w, "channel").ok()?;
     encode::write_nil(w).ok()?;
     encode::write_str(w, "dlc").ok()?;
-    encode::write_uint(w, frame.dlc() as u64).ok()?;
+    encode::write_uint(w, frame.len() as u64).ok()?;
     encode::write_str(w, "data").ok()?;
     encode::write_bin(w, frame.data()).ok()?;
     for key in ["is_fd", "bitrate_switch", "error_state_indicator"] {
