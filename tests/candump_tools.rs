@@ -115,7 +115,7 @@ fn socketcan_dump_reader_agrees() {
         };
         assert_eq!(
             df.id(),
-            socketcan::Id::Standard(socketcan::StandardId::new(f.id()).unwrap())
+            socketcan::Id::Standard(socketcan::StandardId::new(f.id() as u16).unwrap())
         );
         assert_eq!(df.data(), f.data());
         // socketcan's rendering of the record parses back to ours.
