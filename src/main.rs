@@ -36,6 +36,19 @@ enum Command {
     Ecu(rollplant::bench::EcuArgs),
     /// Plant and ECU together (vcan0 if it exists, else the in-process virtual bus).
     Bench(rollplant::bench::BenchArgs),
+    /// Bus profiles: check how a profile maps the plant onto its DBC.
+    #[command(subcommand)]
+    Bus(BusCommand),
+}
+
+#[derive(Subcommand)]
+enum BusCommand {
+    /// Load a bus profile and its DBC and print, for each mapped quantity, message, ID,
+    /// signal, byte order, range, resolution and period; fail on what a run would trip over.
+    Check {
+        /// The profile (TOML), e.g. hil-config/bus/rollplant.toml.
+        profile: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]
@@ -94,6 +107,9 @@ struct SimulateArgs {
     json: bool,
     #[command(flatten)]
     model: ModelArgs,
+    /// The bus profile for --candump.
+    #[command(flatten)]
+    bus: rollplant::can::profile::BusArgs,
 }
 
 #[derive(clap::Args)]
@@ -128,6 +144,9 @@ struct ReplayArgs {
     /// Bar mode the run started with.
     #[arg(long, value_enum)]
     bar: Option<BarMode>,
+    /// The bus profile the run used.
+    #[command(flatten)]
+    bus: rollplant::can::profile::BusArgs,
 }
 
 fn main() -> std::process::ExitCode {
@@ -173,6 +192,11 @@ fn run_cli() -> anyhow::Result<()> {
             if !r.complete {
                 bail!("the run did not reach its duration");
             }
+            Ok(())
+        }
+        Command::Bus(BusCommand::Check { profile }) => {
+            let p = rollplant::can::BusProfile::load(Some(&profile))?;
+            print!("{}", p.report());
             Ok(())
         }
         Command::Bench(a) => {
@@ -225,7 +249,7 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
         report::plot_panels(path, &report::run_panels(&[(rule.name.as_str(), &samples)]))?;
     }
     if let Some(path) = &a.candump {
-        write_candump(path, &samples, settings.dt)?;
+        write_candump(path, &vehicle, &a.bus.load()?, &samples, settings.dt)?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
@@ -259,6 +283,7 @@ fn run_cmd(a: rollplant::plant::RunArgs) -> anyhow::Result<()> {
 
 fn replay_cmd(a: ReplayArgs) -> anyhow::Result<()> {
     let mut plant = rollplant::plant::plant_from(
+        std::sync::Arc::new(a.bus.load()?),
         a.config.as_deref(),
         a.vehicle.as_deref(),
         a.speed_kmh,
@@ -283,14 +308,15 @@ fn replay_cmd(a: ReplayArgs) -> anyhow::Result<()> {
 
 fn write_candump(
     path: &std::path::Path,
+    vehicle: &Vehicle,
+    profile: &rollplant::can::BusProfile,
     samples: &[rollplant::sim::Sample],
     dt: f64,
 ) -> anyhow::Result<()> {
-    let codec = rollplant::can::Codec::embedded()?;
     let file =
         std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = rollplant::can::candump::CandumpWriter::new(std::io::BufWriter::new(file));
-    for (t, frame) in rollplant::plant::offline_frames(&codec, samples, dt) {
+    for (t, frame) in rollplant::plant::offline_frames(vehicle, profile, samples, dt) {
         w.write(t, "vcan0", &frame)?;
     }
     w.into_inner()?;

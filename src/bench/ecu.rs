@@ -11,11 +11,12 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 
 use super::controller::Controller;
-use super::ecu_on_bus::{ECU_MESSAGES, EcuLog, EcuOnBus, EcuPlan, PLANT_MESSAGES};
+use super::ecu_on_bus::{EcuLog, EcuOnBus, EcuPlan};
 use super::ecu_report::{Case, EcuReport};
 use crate::can::candump::{CandumpWriter, Direction, LogRecord};
 use crate::can::transport::{Transport, TransportArgs};
-use crate::can::{self, Codec};
+use crate::can::BusProfile;
+use crate::can::profile::BusArgs;
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
 use crate::rt::LoopTiming;
@@ -57,6 +58,9 @@ pub struct EcuArgs {
     /// The bus.
     #[command(flatten)]
     pub transport: TransportArgs,
+    /// The bus profile.
+    #[command(flatten)]
+    pub bus: BusArgs,
     /// A named steering rule (paper-fig5, step-steer, ...) or a CSV file
     /// `time_s,road_wheel_angle_deg`.
     #[arg(long, value_name = "NAME|FILE")]
@@ -114,11 +118,7 @@ pub fn plan_from(
     let plan = EcuPlan {
         rule,
         speed: speed_kmh / 3.6,
-        bar: match bar {
-            BarMode::None => can::BarMode::None,
-            BarMode::Passive => can::BarMode::Passive,
-            BarMode::Active => can::BarMode::Active,
-        },
+        bar,
         pid,
         duration_s,
         connect_timeout_s: play.connect_timeout,
@@ -171,14 +171,15 @@ pub struct SessionBus {
 pub fn run_session(
     plan: EcuPlan,
     case: Case,
+    profile: Arc<BusProfile>,
     bus: SessionBus,
     record: Option<&PathBuf>,
     rt: RtOptions,
     stop: Arc<AtomicBool>,
     on_setup: impl FnOnce(&str),
 ) -> anyhow::Result<EcuReport> {
-    let codec = Codec::embedded()?;
-    let period_ns = u64::try_from(codec.layout::<can::SteerCmd>().period().as_nanos())?;
+    let handler = EcuOnBus::new(plan, profile, bus.transport)?;
+    let period_ns = (handler.tick_s() * 1e9).round() as u64;
     let recorder = match record {
         Some(path) => {
             let file = std::fs::File::create(path)
@@ -203,7 +204,6 @@ pub fn run_session(
         }
         None => (rt::LogSink::none(), None),
     };
-    let handler = EcuOnBus::new(plan, codec, bus.transport);
     let config = LoopConfig {
         period_ns,
         ..LoopConfig::default()
@@ -237,6 +237,8 @@ pub fn run_session(
     let lost_roll_frames = ecu.lost_roll_frames();
     let steer_lag_ticks = ecu.steer_lag_ticks();
     let ambiguous_samples = ecu.ambiguous_samples();
+    let frames_sent = names(ecu.profile().inputs(), &counters.sent);
+    let frames_received = names(ecu.profile().outputs(), &counters.received);
     let run = ecu.into_samples();
     Ok(EcuReport {
         case,
@@ -250,8 +252,8 @@ pub fn run_session(
         ambiguous_samples,
         latency_us,
         latency_counts,
-        frames_sent: ECU_MESSAGES.into_iter().zip(counters.sent).collect(),
-        frames_received: PLANT_MESSAGES.into_iter().zip(counters.received).collect(),
+        frames_sent,
+        frames_received,
         bad_frames: counters.bad_frames,
         bus_errors: counters.send_errors + counters.recv_errors,
         error_frames: counters.error_frames,
@@ -267,6 +269,13 @@ pub fn run_session(
     })
 }
 
+fn names(maps: &[crate::can::MessageMap], counts: &[u64]) -> Vec<(String, u64)> {
+    maps.iter()
+        .zip(counts)
+        .map(|(m, n)| (m.name().to_owned(), *n))
+        .collect()
+}
+
 /// `rollplant ecu`: opens the bus and runs a session until the run is complete (or `stop`).
 pub fn run_ecu(
     args: &EcuArgs,
@@ -274,14 +283,14 @@ pub fn run_ecu(
     on_setup: impl FnOnce(&str),
 ) -> anyhow::Result<EcuReport> {
     let (plan, case) = plan_from(&args.maneuver, args.speed_kmh, &args.play)?;
-    let codec = Codec::embedded()?;
+    let profile = Arc::new(args.bus.load()?);
     let channel = args
         .transport
         .channel
         .clone()
         .unwrap_or_else(|| args.transport.interface.to_string());
     let bus = SessionBus {
-        transport: args.transport.open(&EcuOnBus::filter(&codec))?,
+        transport: args.transport.open(&EcuOnBus::filter(&profile))?,
         name: match &args.transport.channel {
             Some(c) => format!("{} {c}", args.transport.interface),
             None => format!("{} (default channel)", args.transport.interface),
@@ -291,6 +300,7 @@ pub fn run_ecu(
     let report = run_session(
         plan,
         case,
+        profile,
         bus,
         args.play.record.as_ref(),
         args.rt.options(),
@@ -332,12 +342,12 @@ mod tests {
     #[test]
     fn the_pid_drives_the_active_bar() {
         let (p, c) = plan(&["--controller", "pid"]).unwrap();
-        assert_eq!((p.bar, c.bar), (can::BarMode::Active, BarMode::Active));
+        assert_eq!((p.bar, c.bar), (BarMode::Active, BarMode::Active));
         assert!(p.pid.is_some());
         let e = plan(&["--controller", "pid", "--bar", "passive"]).unwrap_err();
         assert!(e.to_string().contains("--controller pid"), "{e}");
         let (p, _) = plan(&[]).unwrap();
-        assert_eq!((p.bar, p.pid.is_none()), (can::BarMode::Passive, true));
+        assert_eq!((p.bar, p.pid.is_none()), (BarMode::Passive, true));
         assert_eq!(p.duration_s, 8.0, "the rule's duration");
     }
 

@@ -1,18 +1,20 @@
 //! The ECU on a bus, as the real-time loop's tick handler (the counterpart of
 //! [`crate::plant::PlantOnBus`]).
 
+use std::sync::Arc;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use super::controller::{ActiveBarPid, PidSettings};
 use super::latency::{Applied, LatencyMeter};
 use super::observer::Observer;
+use crate::can::quantity::{Input, InputValues, Output, OutputValues};
 use crate::can::transport::{Event, IdFilter, Transport};
-use crate::can::{
-    AbarCmd, BarMode, BarState, CanMessage, Codec, FaultBits, Frame, Motion, PlantCtrl, PlantMode,
-    PlantStatus, Position, RollState, RunCommand, SteerCmd, WheelLoads, e2e,
-};
+use crate::can::{BusProfile, FaultBits, Frame};
 use crate::maneuver::SteeringRule;
-use crate::plant::{MAX_FRAMES_PER_TICK, NO_STEER_YET};
+use crate::model::BarMode;
+use crate::plant::{
+    MAX_FRAMES_PER_TICK, NO_STEER_YET, PlantMode, bar_mode_code, faults_from_values, run_command,
+};
 use crate::rt::{Flow, LogSink, TickHandler, TickInfo};
 
 /// What the ECU plays.
@@ -20,9 +22,9 @@ use crate::rt::{Flow, LogSink, TickHandler, TickInfo};
 pub struct EcuPlan {
     /// The steering rule.
     pub rule: SteeringRule,
-    /// Speed set-point sent in PLANT_CTRL, m/s.
+    /// Speed set-point sent to the plant, m/s.
     pub speed: f64,
-    /// Bar mode sent in PLANT_CTRL; ABAR_CMD is sent when it is `Active`.
+    /// Bar mode sent to the plant; the bar torques are sent when it is `Active`.
     pub bar: BarMode,
     /// The active-bar controller, if any (needs `bar` Active).
     pub pid: Option<PidSettings>,
@@ -37,13 +39,13 @@ pub struct EcuPlan {
 pub enum EcuError {
     /// Not every output message of the plant arrived.
     #[error(
-        "no plant on the bus: not every plant message (ROLL_STATE, WHEEL_LOADS, MOTION, POSITION, \
-         BAR_STATE, PLANT_STATUS) arrived within {0} ms; is `rollplant run` running on this bus?"
+        "no plant on the bus: not every output message of the bus profile arrived within {0} ms; \
+         is `rollplant run` running on this bus with the same profile?"
     )]
     NoPlant(u64),
-    /// The plant did not report Idle after PLANT_CTRL Reset.
+    /// The plant did not report Idle after a Reset command.
     #[error(
-        "the plant did not report Idle within {0} ms of PLANT_CTRL Reset (is another ECU driving it?)"
+        "the plant did not report Idle within {0} ms of the Reset command (is another ECU driving it?)"
     )]
     NoReset(u64),
 }
@@ -57,27 +59,14 @@ pub enum EcuLog {
     Out(u64, Frame),
 }
 
-/// The plant messages the ECU reads, in identifier order.
-pub const PLANT_MESSAGES: [&str; 6] = [
-    "ROLL_STATE",
-    "WHEEL_LOADS",
-    "MOTION",
-    "POSITION",
-    "BAR_STATE",
-    "PLANT_STATUS",
-];
-
-/// The command messages the ECU sends.
-pub const ECU_MESSAGES: [&str; 3] = ["STEER_CMD", "ABAR_CMD", "PLANT_CTRL"];
-
 /// Frame and fault counts of a session.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct EcuCounters {
-    /// Frames sent per [`ECU_MESSAGES`].
-    pub sent: [u64; 3],
-    /// Frames received and decoded per [`PLANT_MESSAGES`].
-    pub received: [u64; 6],
-    /// Frames that did not decode (bad checksum, DLC, range) or had an unknown identifier.
+    /// Frames sent per input message of the profile.
+    pub sent: Vec<u64>,
+    /// Frames received and decoded per output message of the profile.
+    pub received: Vec<u64>,
+    /// Frames that did not decode (bad checksum, length, range) or had an unknown identifier.
     pub bad_frames: u64,
     /// `send` calls that failed (a full queue among them).
     pub send_errors: u64,
@@ -85,9 +74,9 @@ pub struct EcuCounters {
     pub recv_errors: u64,
     /// Error frames the bus reported.
     pub error_frames: u64,
-    /// Fault bits in the PLANT_STATUS frames received during the run.
+    /// Fault bits in the status frames received during the run.
     pub plant_faults: FaultBits,
-    /// Overruns the plant reported in PLANT_STATUS during the run.
+    /// Overruns the plant reported in its status frames during the run.
     pub plant_overruns: u64,
 }
 
@@ -100,24 +89,13 @@ enum Phase {
     Failed(EcuError),
 }
 
-struct Ids {
-    roll: u16,
-    loads: u16,
-    motion: u16,
-    position: u16,
-    bar: u16,
-    status: u16,
-}
-
-/// Periods in ECU ticks, from the DBC.
-struct Periods {
-    tick_s: f64,
-    ctrl: u64,
-    abar: u64,
-}
-
-fn ticks<M: CanMessage>(codec: &Codec, tick_s: f64) -> u64 {
-    ((codec.layout::<M>().period().as_secs_f64() / tick_s).round() as u64).max(1)
+/// What each input message carries, and its schedule in ECU ticks.
+#[derive(Debug, Clone, Copy)]
+struct Sender {
+    ctrl: bool,
+    bar: bool,
+    period_ticks: u64,
+    counter: u64,
 }
 
 fn realtime_ns(t: SystemTime) -> u64 {
@@ -127,8 +105,11 @@ fn realtime_ns(t: SystemTime) -> u64 {
 
 /// The ECU and its bus.
 ///
-/// Each tick (the STEER_CMD period): read what arrived, then send what is due. The session runs
-/// in three phases:
+/// Each tick (the period of the steering message, STEER_CMD on the default bus): read what
+/// arrived, then send what is due. Message names below are the default bus's; with another
+/// profile they are the messages that carry the same quantities (the clock message is the one
+/// with `roll_angle_deg`, the status message the one with `mode`). The session runs in three
+/// phases:
 /// 1. *Listening* until every plant output message has arrived once (the plant is there and its
 ///    held values are known). From the first ROLL_STATE on, STEER_CMD goes out every tick at the
 ///    rule's first angle, its counter continuing from the plant's echo, so that the plant sees
@@ -155,25 +136,26 @@ fn realtime_ns(t: SystemTime) -> u64 {
 /// thread through the bounded [`LogSink`].
 pub struct EcuOnBus {
     plan: EcuPlan,
-    codec: Codec,
+    profile: Arc<BusProfile>,
     bus: Box<dyn Transport>,
-    ids: Ids,
-    periods: Periods,
+    tick_s: f64,
+    steer: usize,
+    clock: usize,
+    senders: Vec<Sender>,
+    command: InputValues,
     phase: Phase,
     pid: Option<ActiveBarPid>,
     latency: LatencyMeter,
     observer: Observer,
     counters: EcuCounters,
-    /// Bit k: [`PLANT_MESSAGES`]`[k]` has arrived.
-    seen: u8,
+    /// Output message k has arrived.
+    seen: Vec<bool>,
     last_echo: Option<u8>,
     idle_seen: bool,
     applied: Option<Applied>,
-    /// Sequence number of the run's first STEER_CMD.
+    /// Sequence number of the run's first steering command.
     run_seq: Option<u64>,
     seq: u64,
-    steer_counter: u8,
-    abar_counter: u8,
     next_ctrl: u64,
     next_abar: u64,
     last_abar: Option<u64>,
@@ -183,62 +165,100 @@ pub struct EcuOnBus {
 }
 
 impl EcuOnBus {
-    /// The ECU for `plan` on `bus`. Reserves the memory of the whole run here.
-    pub fn new(plan: EcuPlan, codec: Codec, bus: Box<dyn Transport>) -> Self {
-        let tick_s = codec.layout::<SteerCmd>().period().as_secs_f64();
-        let sample_dt = codec.layout::<RollState>().period().as_secs_f64();
+    /// The ECU for `plan` on `bus`, speaking `profile`. Reserves the memory of the whole run
+    /// here. The profile must map the road-wheel angle (the ECU steers) and the roll angle
+    /// (its frames are the run's clock).
+    pub fn new(
+        plan: EcuPlan,
+        profile: Arc<BusProfile>,
+        bus: Box<dyn Transport>,
+    ) -> anyhow::Result<Self> {
+        let need = |what: &str| {
+            anyhow::anyhow!(
+                "the bus profile {} maps no {what}: the ECU needs it",
+                profile.file()
+            )
+        };
+        let steer = profile
+            .input_message(Input::RoadWheelAngle)
+            .ok_or_else(|| need("road_wheel_angle_deg input"))?;
+        let clock = profile
+            .output_message(Output::RollAngle)
+            .ok_or_else(|| need("roll_angle_deg output"))?;
+        let tick_s = profile.inputs()[steer].period().as_secs_f64();
+        let sample_dt = profile.outputs()[clock].period().as_secs_f64();
         let last_index = (plan.duration_s / sample_dt).round() as u64;
-        let ids = Ids {
-            roll: codec.layout::<RollState>().id(),
-            loads: codec.layout::<WheelLoads>().id(),
-            motion: codec.layout::<Motion>().id(),
-            position: codec.layout::<Position>().id(),
-            bar: codec.layout::<BarState>().id(),
-            status: codec.layout::<PlantStatus>().id(),
-        };
-        let periods = Periods {
-            tick_s,
-            ctrl: ticks::<PlantCtrl>(&codec, tick_s),
-            abar: ticks::<AbarCmd>(&codec, tick_s),
-        };
-        Self {
+        let senders = profile
+            .inputs()
+            .iter()
+            .map(|m| {
+                let carries = |q: Input| m.carries(q.index());
+                Sender {
+                    ctrl: carries(Input::RunCommand)
+                        || carries(Input::SpeedSetpoint)
+                        || carries(Input::BarMode),
+                    bar: carries(Input::BarTorqueFront) || carries(Input::BarTorqueRear),
+                    period_ticks: ((m.period().as_secs_f64() / tick_s).round() as u64).max(1),
+                    // The first frame carries counter 0.
+                    counter: u64::MAX,
+                }
+            })
+            .collect::<Vec<_>>();
+        let mut command = InputValues::default();
+        command.set(Input::SpeedSetpoint, plan.speed * 3.6);
+        command.set(Input::BarMode, bar_mode_code(plan.bar));
+        command.set(Input::BarTorqueFront, 0.0);
+        command.set(Input::BarTorqueRear, 0.0);
+        command.set(Input::RunCommand, run_command::RESET);
+        let mut senders = senders;
+        senders[steer].counter = u64::from(NO_STEER_YET);
+        let (n_in, n_out) = (profile.inputs().len(), profile.outputs().len());
+        Ok(Self {
             pid: plan.pid.map(ActiveBarPid::new),
             plan,
-            codec,
             bus,
-            ids,
-            periods,
+            tick_s,
+            steer,
+            clock,
+            senders,
+            command,
             phase: Phase::Listening,
             latency: LatencyMeter::new(),
             observer: Observer::new(sample_dt, last_index),
-            counters: EcuCounters::default(),
-            seen: 0,
+            counters: EcuCounters {
+                sent: vec![0; n_in],
+                received: vec![0; n_out],
+                ..EcuCounters::default()
+            },
+            seen: vec![false; n_out],
+            profile,
             last_echo: None,
             idle_seen: false,
             applied: None,
             run_seq: None,
             seq: 0,
-            steer_counter: NO_STEER_YET,
-            abar_counter: NO_STEER_YET,
             next_ctrl: 0,
             next_abar: 0,
             last_abar: None,
             roll: (0.0, 0.0),
             progress: (None, 0),
-        }
+        })
     }
 
-    /// The IDs the ECU reads.
-    pub fn filter(codec: &Codec) -> IdFilter {
-        IdFilter::only(&[
-            codec.layout::<RollState>().id(),
-            codec.layout::<WheelLoads>().id(),
-            codec.layout::<Motion>().id(),
-            codec.layout::<Position>().id(),
-            codec.layout::<BarState>().id(),
-            codec.layout::<PlantStatus>().id(),
-        ])
-        .expect("DBC output IDs are 11-bit")
+    /// The IDs the ECU reads: the profile's output messages.
+    pub fn filter(profile: &BusProfile) -> IdFilter {
+        let ids: Vec<_> = profile.outputs().iter().map(|m| m.id()).collect();
+        IdFilter::only(&ids)
+    }
+
+    /// The ECU's tick, s: the period of the steering message.
+    pub fn tick_s(&self) -> f64 {
+        self.tick_s
+    }
+
+    /// The bus profile.
+    pub fn profile(&self) -> &BusProfile {
+        &self.profile
     }
 
     /// Why the session failed, if it did.
@@ -261,7 +281,7 @@ impl EcuOnBus {
 
     /// Frame and fault counts.
     pub fn counters(&self) -> EcuCounters {
-        self.counters
+        self.counters.clone()
     }
 
     /// Samples a complete run has (one per plant tick from 0 to the duration).
@@ -279,7 +299,7 @@ impl EcuOnBus {
         self.observer.ambiguous()
     }
 
-    /// ROLL_STATE frames lost during the run.
+    /// Clock frames (ROLL_STATE) lost during the run.
     pub fn lost_roll_frames(&self) -> u64 {
         self.observer.lost()
     }
@@ -321,149 +341,155 @@ impl EcuOnBus {
     }
 
     fn read(&mut self, frame: &Frame, ts: u64) {
-        let id = frame.id();
-        let ids = &self.ids;
-        let slot = [
-            ids.roll,
-            ids.loads,
-            ids.motion,
-            ids.position,
-            ids.bar,
-            ids.status,
-        ]
-        .iter()
-        .position(|&i| u32::from(i) == id);
-        let ok = match slot {
-            Some(0) => self
-                .codec
-                .decode::<RollState>(frame)
-                .map(|m| self.on_roll(&m, ts)),
-            Some(1) => self
-                .codec
-                .decode::<WheelLoads>(frame)
-                .map(|m| self.observer.wheel_loads(&m)),
-            Some(2) => self
-                .codec
-                .decode::<Motion>(frame)
-                .map(|m| self.observer.motion(&m)),
-            Some(3) => self
-                .codec
-                .decode::<Position>(frame)
-                .map(|m| self.observer.position(&m)),
-            Some(4) => self
-                .codec
-                .decode::<BarState>(frame)
-                .map(|m| self.observer.bar_state(&m)),
-            Some(5) => self
-                .codec
-                .decode::<PlantStatus>(frame)
-                .map(|m| self.on_status(&m, ts)),
-            _ => {
-                self.counters.bad_frames += 1;
-                return;
-            }
+        let id = frame.can_id();
+        let Some(k) = self.profile.outputs().iter().position(|m| m.id() == id) else {
+            self.counters.bad_frames += 1;
+            return;
         };
-        match (ok, slot) {
-            (Ok(()), Some(k)) => {
-                self.seen |= 1 << k;
-                self.counters.received[k] += 1;
-            }
-            _ => self.counters.bad_frames += 1,
+        let mut values = OutputValues::default();
+        let profile = Arc::clone(&self.profile);
+        let map = &profile.outputs()[k];
+        if map.decode(frame, &mut values.0).is_err() {
+            self.counters.bad_frames += 1;
+            return;
+        }
+        self.seen[k] = true;
+        self.counters.received[k] += 1;
+        if map.carries(Output::Mode.index()) {
+            self.on_status(&values, ts);
+        }
+        if k == self.clock {
+            let counter = map
+                .protected()
+                .map(|p| (map.counter_of(frame).unwrap_or(0), p.modulo));
+            self.on_roll(&values, counter, ts);
+        } else {
+            self.observer.hold(&values);
         }
     }
 
-    fn on_roll(&mut self, m: &RollState, ts: u64) {
-        self.last_echo = Some(m.steer_echo);
-        self.roll = (m.roll_angle, m.roll_rate);
-        if let Some(a) = self.latency.echo(m.steer_echo, ts) {
-            self.applied = Some(a);
+    fn on_roll(&mut self, v: &OutputValues, counter: Option<(u64, u64)>, ts: u64) {
+        let echo = v.get(Output::SteerCounterEcho);
+        self.roll = (
+            v.get(Output::RollAngle).to_radians(),
+            v.get(Output::RollRate).to_radians(),
+        );
+        if self.roll.1.is_nan() {
+            self.roll.1 = 0.0;
+        }
+        if !echo.is_nan() {
+            let echo = echo as u64 as u8;
+            self.last_echo = Some(echo);
+            if let Some(a) = self.latency.echo(echo, ts) {
+                self.applied = Some(a);
+            }
         }
         if let (Some(run), Some(applied)) = (self.run_seq, self.applied)
             && applied.seq >= run
         {
-            self.observer.roll(m, &applied);
+            self.observer.clock(v, counter, &applied);
         }
     }
 
-    fn on_status(&mut self, m: &PlantStatus, ts: u64) {
+    fn on_status(&mut self, v: &OutputValues, ts: u64) {
         if let Phase::Resetting {
             reset_ns: Some(reset_ns),
             ..
         } = self.phase
-            && m.mode == PlantMode::Idle
+            && PlantMode::from_code(v.get(Output::Mode)) == Some(PlantMode::Idle)
             && ts >= reset_ns
         {
             self.idle_seen = true;
         }
         if self.observer.has_started() && !self.observer.is_complete() {
-            self.counters.plant_faults |= m.faults;
-            self.counters.plant_overruns += u64::from(m.overrun_count);
+            self.counters.plant_faults |= faults_from_values(v);
+            let overruns = v.get(Output::OverrunCount);
+            if overruns.is_finite() && overruns > 0.0 {
+                self.counters.plant_overruns += overruns as u64;
+            }
         }
     }
 
-    fn send(&mut self, frame: &Frame, slot: usize, log: &mut LogSink<EcuLog>) -> u64 {
+    fn send(&mut self, k: usize, log: &mut LogSink<EcuLog>) -> u64 {
+        let s = &mut self.senders[k];
+        s.counter = s.counter.wrapping_add(1);
+        let frame = self.profile.inputs()[k].encode(&self.command.0, s.counter, 0);
         let ts = realtime_ns(SystemTime::now());
-        if self.bus.send(frame).is_err() {
+        if self.bus.send(&frame).is_err() {
             self.counters.send_errors += 1;
         }
-        self.counters.sent[slot] += 1;
-        log.send(EcuLog::Out(ts, *frame));
+        self.counters.sent[k] += 1;
+        log.send(EcuLog::Out(ts, frame));
         ts
     }
 
     fn send_steer(&mut self, rule_tick: u64, log: &mut LogSink<EcuLog>) -> u64 {
-        let angle = self
-            .plan
-            .rule
-            .angle_at(rule_tick as f64 * self.periods.tick_s);
-        self.steer_counter = e2e::next_counter(self.steer_counter);
-        let frame = self.codec.encode(&SteerCmd {
-            road_wheel_angle: angle,
-            counter: self.steer_counter,
-        });
-        let ts = self.send(&frame, 0, log);
+        let angle = self.plan.rule.angle_at(rule_tick as f64 * self.tick_s);
+        self.command.set(Input::RoadWheelAngle, angle.to_degrees());
+        let ts = self.send(self.steer, log);
+        let map = &self.profile.inputs()[self.steer];
+        let counter = self.senders[self.steer].counter % map.protected().map_or(16, |p| p.modulo);
         let seq = self.seq;
-        self.latency
-            .sent(seq, self.steer_counter, ts, angle, rule_tick);
+        self.latency.sent(seq, counter as u8, ts, angle, rule_tick);
         self.seq += 1;
         seq
     }
 
-    fn send_ctrl(&mut self, run: RunCommand, log: &mut LogSink<EcuLog>) -> u64 {
-        let frame = self.codec.encode(&PlantCtrl {
-            run,
-            speed_setpoint: self.plan.speed,
-            bar_mode: self.plan.bar,
-        });
-        self.send(&frame, 2, log)
+    /// Sends every control message (run command, speed, bar mode) with `run`; returns the time
+    /// of the last send.
+    fn send_ctrl(&mut self, run: f64, log: &mut LogSink<EcuLog>) -> u64 {
+        self.command.set(Input::RunCommand, run);
+        let mut ts = realtime_ns(SystemTime::now());
+        for k in 0..self.senders.len() {
+            if self.senders[k].ctrl && k != self.steer {
+                ts = self.send(k, log);
+            }
+        }
+        ts
     }
 
     fn send_abar(&mut self, release: u64, log: &mut LogSink<EcuLog>) {
         if self.plan.bar != BarMode::Active || release < self.next_abar {
             return;
         }
+        let period = self
+            .senders
+            .iter()
+            .enumerate()
+            .filter(|(k, s)| s.bar && *k != self.steer)
+            .map(|(_, s)| s.period_ticks)
+            .min();
+        let Some(period) = period else {
+            return;
+        };
         let running = matches!(self.phase, Phase::Running { .. });
-        let dt = self
-            .last_abar
-            .map_or(self.periods.abar, |last| release - last) as f64
-            * self.periods.tick_s;
+        let dt = self.last_abar.map_or(period, |last| release - last) as f64 * self.tick_s;
         let torque = match (&mut self.pid, running) {
             (Some(pid), true) => pid.update(self.roll.0, self.roll.1, dt),
             _ => [0.0; 2],
         };
-        self.abar_counter = e2e::next_counter(self.abar_counter);
-        let frame = self.codec.encode(&AbarCmd {
-            bar_torque_front: torque[0],
-            bar_torque_rear: torque[1],
-            counter: self.abar_counter,
-        });
-        self.send(&frame, 1, log);
+        self.command.set(Input::BarTorqueFront, torque[0]);
+        self.command.set(Input::BarTorqueRear, torque[1]);
+        for k in 0..self.senders.len() {
+            if self.senders[k].bar && k != self.steer {
+                self.send(k, log);
+            }
+        }
         self.last_abar = Some(release);
-        self.next_abar = release + self.periods.abar;
+        self.next_abar = release + period;
+    }
+
+    fn ctrl_period(&self) -> u64 {
+        self.senders
+            .iter()
+            .filter(|s| s.ctrl)
+            .map(|s| s.period_ticks)
+            .min()
+            .unwrap_or(100)
     }
 
     fn timed_out(&self, since: u64, release: u64) -> bool {
-        (release - since) as f64 * self.periods.tick_s > self.plan.connect_timeout_s
+        (release - since) as f64 * self.tick_s > self.plan.connect_timeout_s
     }
 
     fn timeout_ms(&self) -> u64 {
@@ -473,9 +499,9 @@ impl EcuOnBus {
     fn step(&mut self, release: u64, log: &mut LogSink<EcuLog>) -> Flow {
         if self.phase == Phase::Listening {
             if let (Some(echo), 0) = (self.last_echo, self.seq) {
-                self.steer_counter = echo;
+                self.senders[self.steer].counter = u64::from(echo);
             }
-            if self.seen == (1 << PLANT_MESSAGES.len()) - 1 {
+            if self.seen.iter().all(|&s| s) {
                 // Resetting sends this tick's frames.
                 self.phase = Phase::Resetting {
                     since: release,
@@ -497,8 +523,8 @@ impl EcuOnBus {
             if self.idle_seen {
                 self.phase = Phase::Running { start: release };
                 self.progress = (None, release);
-                self.send_ctrl(RunCommand::Run, log);
-                self.next_ctrl = release + self.periods.ctrl;
+                self.send_ctrl(run_command::RUN, log);
+                self.next_ctrl = release + self.ctrl_period();
                 self.next_abar = release;
                 self.run_seq = Some(self.send_steer(0, log));
                 self.send_abar(release, log);
@@ -509,12 +535,12 @@ impl EcuOnBus {
                 return Flow::Stop;
             }
             if release >= self.next_ctrl {
-                let ts = self.send_ctrl(RunCommand::Reset, log);
+                let ts = self.send_ctrl(run_command::RESET, log);
                 self.phase = Phase::Resetting {
                     since,
                     reset_ns: reset_ns.or(Some(ts)),
                 };
-                self.next_ctrl = release + self.periods.ctrl;
+                self.next_ctrl = release + self.ctrl_period();
             }
             self.send_steer(0, log);
             self.send_abar(release, log);
@@ -522,7 +548,7 @@ impl EcuOnBus {
         }
         if let Phase::Running { start } = self.phase {
             if self.observer.is_complete() {
-                self.send_ctrl(RunCommand::Pause, log);
+                self.send_ctrl(run_command::PAUSE, log);
                 self.phase = Phase::Finished;
                 return Flow::Stop;
             }
@@ -535,13 +561,13 @@ impl EcuOnBus {
                 self.progress = (index, release);
             }
             if self.timed_out(self.progress.1, release) {
-                self.send_ctrl(RunCommand::Pause, log);
+                self.send_ctrl(run_command::PAUSE, log);
                 self.phase = Phase::Finished;
                 return Flow::Stop;
             }
             if release >= self.next_ctrl {
-                self.send_ctrl(RunCommand::Run, log);
-                self.next_ctrl = release + self.periods.ctrl;
+                self.send_ctrl(run_command::RUN, log);
+                self.next_ctrl = release + self.ctrl_period();
             }
             self.send_steer(elapsed, log);
             self.send_abar(release, log);

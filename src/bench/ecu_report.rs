@@ -55,9 +55,9 @@ pub struct EcuReport {
     /// How the STEER_CMD round trips ended.
     pub latency_counts: LatencyCounts,
     /// Frames sent per command message.
-    pub frames_sent: Vec<(&'static str, u64)>,
+    pub frames_sent: Vec<(String, u64)>,
     /// Frames received per plant message.
-    pub frames_received: Vec<(&'static str, u64)>,
+    pub frames_received: Vec<(String, u64)>,
     /// Frames that did not decode.
     pub bad_frames: u64,
     /// Failed sends and receives.
@@ -97,7 +97,7 @@ impl EcuReport {
         }
         let p = &self.latency_us;
         let n = &self.latency_counts;
-        let list = |v: &[(&str, u64)]| {
+        let list = |v: &[(String, u64)]| {
             v.iter()
                 .map(|(n, c)| format!("{n} {c}"))
                 .collect::<Vec<_>>()

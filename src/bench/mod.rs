@@ -16,9 +16,7 @@ mod pair;
 
 pub use controller::{ActiveBarPid, Controller, PidSettings};
 pub use ecu::{EcuArgs, PlayArgs, SessionBus, plan_from, run_ecu, run_session};
-pub use ecu_on_bus::{
-    ECU_MESSAGES, EcuCounters, EcuError, EcuLog, EcuOnBus, EcuPlan, PLANT_MESSAGES,
-};
+pub use ecu_on_bus::{EcuCounters, EcuError, EcuLog, EcuOnBus, EcuPlan};
 pub use ecu_report::{Case, EcuReport};
 pub use latency::{Applied, LatencyCounts, LatencyMeter};
 pub use observer::Observer;

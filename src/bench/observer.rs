@@ -1,20 +1,21 @@
-//! The run as the ECU sees it on the bus: one [`Sample`] per ROLL_STATE, the form `simulate`
-//! summarises, rebuilt from the decoded frames.
+//! The run as the ECU sees it on the bus: one [`Sample`] per frame of the clock message (the
+//! output message that carries `roll_angle_deg`: ROLL_STATE on the default bus), the form
+//! `simulate` summarises, rebuilt from the decoded frames.
 //!
-//! The plant publishes once per tick in identifier order, ROLL_STATE first, and each tick is one
-//! model step. So a ROLL_STATE opens the sample of its tick and the WHEEL_LOADS, MOTION, POSITION
-//! and BAR_STATE frames after it belong to the same tick; a message that is not due in that tick
-//! (WHEEL_LOADS every 2 ms, the others every 10 ms) keeps its last value, as a bus receiver
-//! holds it. A sample is complete when the next ROLL_STATE arrives. Its time is the count of
-//! ticks since the first sample times the ROLL_STATE period; a gap in ROLL_STATE's Counter is
-//! counted as lost frames and advances the time by the frames missed.
+//! The plant publishes once per tick in identifier order and each tick is one model step. So a
+//! clock frame opens the sample of its tick and the frames after it belong to the same tick; a
+//! message that is not due in that tick keeps its last value, as a bus receiver holds it. A
+//! sample is complete when the next clock frame arrives. Its time is the count of ticks since
+//! the first sample times the clock message's period; a gap in the clock message's counter
+//! (when it has one) is counted as lost frames and advances the time by the frames missed.
 //!
-//! What the bus does not carry stays zero: yaw angle, longitudinal acceleration and the
-//! delivered bar torque. The road-wheel angle is the command the frame's echo names.
+//! What the bus does not carry stays zero. The road-wheel angle is the command the frame's
+//! echo names.
 
 use super::latency::Applied;
-use crate::can::{BarState, Motion, Position, RollState, WheelLoads};
+use crate::can::quantity::OutputValues;
 use crate::model::Outputs;
+use crate::plant::outputs_from_values;
 use crate::sim::Sample;
 
 /// Builds samples from decoded frames into memory reserved up front.
@@ -23,11 +24,12 @@ pub struct Observer {
     dt: f64,
     last_index: u64,
     samples: Vec<Sample>,
-    held: Outputs,
-    open: Option<(u64, Outputs)>,
-    /// Index of the latest ROLL_STATE of the run.
+    held: OutputValues,
+    open: Option<(u64, OutputValues, f64)>,
+    /// Index of the latest clock frame of the run.
     index: Option<u64>,
-    next_counter: Option<u8>,
+    /// The counter expected next, and the counter's modulo.
+    next_counter: Option<(u64, u64)>,
     lost: u64,
     overflow: u64,
     lag: Option<(i64, i64)>,
@@ -43,7 +45,7 @@ impl Observer {
             dt,
             last_index,
             samples: Vec::with_capacity(capacity),
-            held: Outputs::default(),
+            held: OutputValues::default(),
             open: None,
             index: None,
             next_counter: None,
@@ -55,20 +57,11 @@ impl Observer {
     }
 
     fn close(&mut self) {
-        if let Some((index, mut out)) = self.open.take() {
-            let roll = (
-                out.roll,
-                out.roll_rate,
-                out.lateral_accel,
-                out.road_wheel_angle,
-            );
-            out = self.held;
-            (
-                out.roll,
-                out.roll_rate,
-                out.lateral_accel,
-                out.road_wheel_angle,
-            ) = roll;
+        if let Some((index, clock, angle)) = self.open.take() {
+            let mut out = Outputs::default();
+            outputs_from_values(&self.held, &mut out);
+            outputs_from_values(&clock, &mut out);
+            out.road_wheel_angle = angle;
             // Pushing within the reserved capacity never reallocates.
             if self.samples.len() < self.samples.capacity() {
                 self.samples.push(Sample {
@@ -81,23 +74,25 @@ impl Observer {
         }
     }
 
-    /// A ROLL_STATE of the run, computed with the command `applied`: closes the previous tick's
-    /// sample and opens this tick's. Ignored once the run is complete.
-    pub fn roll(&mut self, m: &RollState, applied: &Applied) {
+    /// A clock frame of the run with its decoded values and its counter (with the counter's
+    /// modulo), computed with the command `applied`: closes the previous tick's sample and
+    /// opens this tick's. Ignored once the run is complete.
+    pub fn clock(&mut self, values: &OutputValues, counter: Option<(u64, u64)>, applied: &Applied) {
         if self.is_complete() {
             return;
         }
-        let index = match (self.index, self.next_counter) {
-            (Some(previous), Some(expected)) => {
-                let gap = u64::from(m.counter.wrapping_sub(expected) & 0x0F);
+        let index = match (self.index, self.next_counter, counter) {
+            (Some(previous), Some((expected, m)), Some((c, _))) => {
+                let gap = (c % m + m - expected % m) % m;
                 self.lost += gap;
                 previous + 1 + gap
             }
+            (Some(previous), _, _) => previous + 1,
             _ => 0,
         };
         self.close();
         self.index = Some(index);
-        self.next_counter = Some(crate::can::e2e::next_counter(m.counter));
+        self.next_counter = counter.map(|(c, m)| ((c + 1) % m.max(1), m.max(1)));
         if index > self.last_index {
             return;
         }
@@ -107,47 +102,25 @@ impl Observer {
             self.lag
                 .map_or((lag, lag), |(lo, hi)| (lo.min(lag), hi.max(lag))),
         );
-        let out = Outputs {
-            roll: m.roll_angle,
-            roll_rate: m.roll_rate,
-            lateral_accel: m.lateral_accel,
-            road_wheel_angle: applied.angle,
-            ..Outputs::default()
-        };
-        self.open = Some((index, out));
+        self.open = Some((index, *values, applied.angle));
     }
 
-    /// WHEEL_LOADS (FL, FR, RL, RR).
-    pub fn wheel_loads(&mut self, m: &WheelLoads) {
-        self.held.wheel_load = [m.front_left, m.front_right, m.rear_left, m.rear_right];
+    /// Any other output frame's decoded values (NaN where the frame carries nothing): held
+    /// until a newer frame replaces them.
+    pub fn hold(&mut self, values: &OutputValues) {
+        for (h, v) in self.held.0.iter_mut().zip(values.0) {
+            if !v.is_nan() {
+                *h = v;
+            }
+        }
     }
 
-    /// MOTION.
-    pub fn motion(&mut self, m: &Motion) {
-        self.held.speed = m.speed;
-        self.held.sideslip = m.sideslip;
-        self.held.yaw_rate = m.yaw_rate;
-        self.held.pitch = m.pitch;
-    }
-
-    /// POSITION.
-    pub fn position(&mut self, m: &Position) {
-        self.held.x = m.x;
-        self.held.y = m.y;
-    }
-
-    /// BAR_STATE.
-    pub fn bar_state(&mut self, m: &BarState) {
-        self.held.bar_force = [m.force_front, m.force_rear];
-        self.held.load_transfer_ratio = [m.load_transfer_front, m.load_transfer_rear];
-    }
-
-    /// Whether the run is over: a ROLL_STATE after the one at `last_index` has closed it.
+    /// Whether the run is over: a clock frame after the one at `last_index` has closed it.
     pub fn is_complete(&self) -> bool {
         self.index.is_some_and(|i| i > self.last_index)
     }
 
-    /// The index of the latest ROLL_STATE of the run, if one has arrived.
+    /// The index of the latest clock frame of the run, if one has arrived.
     pub fn latest_index(&self) -> Option<u64> {
         self.index
     }
@@ -176,7 +149,7 @@ impl Observer {
         self.ambiguous
     }
 
-    /// ROLL_STATE frames missed (Counter gaps) during the run.
+    /// Clock frames missed (counter gaps) during the run.
     pub fn lost(&self) -> u64 {
         self.lost
     }
@@ -191,15 +164,12 @@ impl Observer {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::can::quantity::Output;
 
-    fn roll(deg: f64, counter: u8) -> RollState {
-        RollState {
-            roll_angle: deg.to_radians(),
-            roll_rate: 0.0,
-            lateral_accel: 0.0,
-            counter,
-            steer_echo: 0,
-        }
+    fn roll(deg: f64) -> OutputValues {
+        let mut v = OutputValues::default();
+        v.set(Output::RollAngle, deg);
+        v
     }
 
     const A: Applied = Applied {
@@ -209,27 +179,30 @@ mod tests {
         ambiguous: false,
     };
 
-    fn loads(n: f64) -> WheelLoads {
-        WheelLoads {
-            front_left: n,
-            front_right: n + 1.0,
-            rear_left: n + 2.0,
-            rear_right: n + 3.0,
+    fn c(counter: u64) -> Option<(u64, u64)> {
+        Some((counter, 16))
+    }
+
+    fn loads(n: f64) -> OutputValues {
+        let mut v = OutputValues::default();
+        for (k, q) in Output::WHEEL_LOADS.into_iter().enumerate() {
+            v.set(q, n + k as f64);
         }
+        v
     }
 
     #[test]
-    fn frames_after_a_roll_state_belong_to_its_tick() {
+    fn frames_after_a_clock_frame_belong_to_its_tick() {
         let mut o = Observer::new(1e-3, 3);
-        o.wheel_loads(&loads(100.0));
-        o.roll(&roll(1.0, 7), &A);
-        o.wheel_loads(&loads(200.0));
-        o.roll(&roll(2.0, 8), &A);
-        o.roll(&roll(3.0, 9), &A);
-        o.wheel_loads(&loads(300.0));
+        o.hold(&loads(100.0));
+        o.clock(&roll(1.0), c(7), &A);
+        o.hold(&loads(200.0));
+        o.clock(&roll(2.0), c(8), &A);
+        o.clock(&roll(3.0), c(9), &A);
+        o.hold(&loads(300.0));
         assert!(!o.is_complete());
-        o.roll(&roll(4.0, 10), &A);
-        o.roll(&roll(5.0, 11), &A);
+        o.clock(&roll(4.0), c(10), &A);
+        o.clock(&roll(5.0), c(11), &A);
         assert!(o.is_complete());
         let s = o.finish();
         assert_eq!(s.len(), 4);
@@ -242,12 +215,18 @@ mod tests {
     #[test]
     fn a_counter_gap_counts_lost_frames_and_keeps_time() {
         let mut o = Observer::new(1e-3, 10);
-        o.roll(&roll(0.0, 14), &A);
-        o.roll(&roll(0.0, 15), &A);
-        o.roll(&roll(0.0, 2), &A); // 0 and 1 lost
+        o.clock(&roll(0.0), c(14), &A);
+        o.clock(&roll(0.0), c(15), &A);
+        o.clock(&roll(0.0), c(2), &A); // 0 and 1 lost
         let s = o.finish();
         let times: Vec<u64> = s.iter().map(|s| (s.time * 1e3).round() as u64).collect();
         assert_eq!(times, [0, 1, 4]);
+        // Without a counter each frame is the next tick.
+        let mut o = Observer::new(1e-3, 10);
+        for _ in 0..3 {
+            o.clock(&roll(0.0), None, &A);
+        }
+        assert_eq!(o.finish().len(), 3);
     }
 
     #[test]
@@ -255,7 +234,7 @@ mod tests {
         let mut o = Observer::new(1e-3, 10);
         for (k, rule_tick) in [0u64, 0, 1, 3, 3, 4].into_iter().enumerate() {
             let a = Applied { rule_tick, ..A };
-            o.roll(&roll(0.0, k as u8), &a);
+            o.clock(&roll(0.0), c(k as u64), &a);
         }
         assert_eq!(o.steer_lag_ticks(), Some((0, 1)));
     }
@@ -263,11 +242,11 @@ mod tests {
     #[test]
     fn a_gap_over_the_end_completes_the_run() {
         let mut o = Observer::new(1e-3, 3);
-        o.roll(&roll(0.0, 0), &A);
-        o.roll(&roll(0.0, 1), &A);
-        o.roll(&roll(0.0, 6), &A);
+        o.clock(&roll(0.0), c(0), &A);
+        o.clock(&roll(0.0), c(1), &A);
+        o.clock(&roll(0.0), c(6), &A);
         assert!(o.is_complete());
-        o.roll(&roll(9.0, 7), &A);
+        o.clock(&roll(9.0), c(7), &A);
         let s = o.finish();
         assert_eq!(s.len(), 2);
         assert!(s.iter().all(|s| s.out.roll == 0.0));
@@ -276,8 +255,8 @@ mod tests {
     #[test]
     fn never_keeps_more_than_the_run() {
         let mut o = Observer::new(1e-3, 2);
-        for k in 0..10u8 {
-            o.roll(&roll(0.0, k), &A);
+        for k in 0..10 {
+            o.clock(&roll(0.0), c(k), &A);
         }
         assert_eq!(o.lost(), 0);
         assert_eq!(o.finish().len(), 3);

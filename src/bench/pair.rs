@@ -14,7 +14,6 @@ use super::controller::Controller;
 use super::ecu::{PlayArgs, SessionBus, plan_from, run_session};
 use super::ecu_on_bus::EcuOnBus;
 use super::ecu_report::{Case, EcuReport};
-use crate::can::Codec;
 use crate::can::transport::{
     IdFilter, Interface, NoCanReason, OpenError, SocketCan, TransportArgs,
 };
@@ -36,6 +35,9 @@ pub struct BenchArgs {
     /// Channel for --interface (vcan0, a multicast group, a virtual bus name).
     #[arg(long, requires = "interface")]
     pub channel: Option<String>,
+    /// The bus profile (plant and ECU speak the same one).
+    #[command(flatten)]
+    pub bus: crate::can::profile::BusArgs,
     /// A named steering rule or a CSV file `time_s,road_wheel_angle_deg`.
     #[arg(long, default_value = "paper-fig5", value_name = "NAME|FILE")]
     pub maneuver: String,
@@ -113,7 +115,7 @@ pub fn choose_bus(args: &BenchArgs) -> (TransportArgs, String) {
         };
         return (t, "as asked".into());
     }
-    let probe = IdFilter::only(&[]).expect("an empty filter is valid");
+    let probe = IdFilter::only(&[]);
     match SocketCan::open(BENCH_VCAN, &probe) {
         Ok(_) => (
             TransportArgs {
@@ -174,6 +176,7 @@ pub fn run_bench(
 
     let run_args = RunArgs {
         transport: transport.clone(),
+        bus: args.bus.clone(),
         config: args.config.clone(),
         vehicle: args.vehicle.clone(),
         speed_kmh: Some(case.speed_kmh),
@@ -209,8 +212,8 @@ pub fn run_bench(
     };
     on_setup(&format!("plant:\n{setup}"));
 
-    let codec = Codec::embedded()?;
-    let ecu_bus = transport.open(&EcuOnBus::filter(&codec));
+    let profile = Arc::new(args.bus.load()?);
+    let ecu_bus = transport.open(&EcuOnBus::filter(&profile));
     let mut ecu_rt = args.rt.options();
     ecu_rt.cpu = ecu_cpu(args);
     let ecu = ecu_bus.map_err(anyhow::Error::from).and_then(|transport| {
@@ -222,6 +225,7 @@ pub fn run_bench(
         run_session(
             plan,
             case,
+            profile,
             bus,
             args.play.record.as_ref(),
             ecu_rt,

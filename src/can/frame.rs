@@ -199,6 +199,13 @@ impl Frame {
     }
 }
 
+/// An empty classic frame with identifier 0.
+impl Default for Frame {
+    fn default() -> Self {
+        Self::build(CanId { raw: 0, extended: false }, false, false, &[])
+    }
+}
+
 impl fmt::Debug for Frame {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         fmt::Display::fmt(self, f)

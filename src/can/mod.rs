@@ -1,4 +1,9 @@
-//! The CAN side of the plant: frames, the DBC codec, logs and transports.
+//! The CAN side of the plant: frames, DBC databases, bus profiles, the codec, logs and
+//! transports.
+//!
+//! A bus profile ([`profile::BusProfile`]) names a DBC and maps plant quantities
+//! ([`quantity`]) onto its signals; the codec ([`MessageMap`]) encodes and decodes the mapped
+//! messages with no allocation, and [`supervision`] judges every received command.
 
 pub mod candump;
 mod codec;
@@ -6,16 +11,14 @@ pub mod dbc;
 pub mod e2e;
 mod faults;
 mod frame;
-mod messages;
+pub mod profile;
+pub mod quantity;
 mod signal;
 pub mod supervision;
 pub mod transport;
 
-pub use codec::{CanMessage, Codec, DecodeError, MessageLayout};
+pub use codec::{DecodeError, MessageMap, Protected};
 pub use faults::FaultBits;
-pub use frame::{Frame, FrameError};
-pub use messages::{
-    AbarCmd, BarMode, BarState, Motion, PlantCtrl, PlantMode, PlantStatus, Position, RollState,
-    RunCommand, SteerCmd, WheelLoads,
-};
-pub use signal::SignalLayout;
+pub use frame::{CanId, FD_LENGTHS, Frame, FrameError, MAX_EXTENDED_ID, MAX_STANDARD_ID};
+pub use profile::BusProfile;
+pub use signal::{ByteOrder, LayoutError, SignalLayout, ValueKind};

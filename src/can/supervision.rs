@@ -1,68 +1,33 @@
 //! Receive supervision of the ECU's commands: every frame that reaches the plant is either
-//! turned into a [`Command`] or rejected with a reason, counted by kind, and raised as a fault
-//! bit for the next `PLANT_STATUS`.
+//! decoded into input values or rejected with a reason, counted by kind, and raised as a fault
+//! bit for the next status frame.
 //!
 //! Pure: time comes in as `now_ns` (any monotonic nanosecond clock; pass the frame's receive
-//! timestamp when the transport has one, else the time it was read). Fixed-size state, no
-//! allocation, no panics on any frame or any sequence of times (time going backwards included).
+//! timestamp when the transport has one, else the time it was read). State is sized when the
+//! supervisor is built; after that no allocation and no panics on any frame or any sequence of
+//! times (time going backwards included).
 //!
 //! Checks, in order, each ending the frame's journey when it fails:
-//! 1. identifier: one of STEER_CMD, ABAR_CMD, PLANT_CTRL, else `UnknownId`;
-//! 2. rate: at most `flood_rate_factor` times the nominal rate, with a burst allowance of
-//!    `flood_burst` frames (a generic cell-rate algorithm, so a loop stall that delivers a few
+//! 1. identifier: one of the profile's input messages, else `UnknownId`;
+//! 2. rate: at most `flood_rate_factor` times the message's nominal rate, with a burst allowance
+//!    of `flood_burst` frames (a generic cell-rate algorithm, so a loop stall that delivers a few
 //!    queued frames at once is not a flood but a sender at 10x is, within a few ms), else
 //!    `Flood`; the excess is dropped before any other work;
-//! 3. DLC as in the DBC, else `WrongDlc`;
-//! 4. protected messages: CRC-8/SAE-J1850 in byte 7, else `BadChecksum`; then the counter must
-//!    step by one: a repeat is `CounterFrozen`, another step `CounterJump` (the next frame is
-//!    judged against the jumped-to value, so one lost frame costs one rejection, not all);
-//! 5. every signal within its DBC `[min|max]` (and enums naming a known value), else
-//!    `OutOfRange`.
+//! 3. length (and classic/FD format) as in the DBC, else `WrongDlc`;
+//! 4. protected messages: the checksum of the message's E2E profile, else `BadChecksum`; then
+//!    the counter must step by one: a repeat is `CounterFrozen`, another step `CounterJump` (the
+//!    next frame is judged against the jumped-to value, so one lost frame costs one rejection);
+//! 5. every mapped signal within its DBC `[min|max]`, and every code (run command, bar mode) a
+//!    value the plant knows, else `OutOfRange`.
 //!
-//! The first frame of a command, and the first after a timeout, is accepted with any counter.
+//! The first frame of a message, and the first after a timeout, is accepted with any counter.
 
-use super::codec::{Codec, DecodeError, MessageLayout};
+use super::codec::{DecodeError, MessageMap};
 use super::e2e::{self, CounterStep};
 use super::faults::FaultBits;
-use super::frame::Frame;
-use super::messages::{
-    AbarCmd, AbarCmdLayout, PlantCtrl, PlantCtrlLayout, SteerCmd, SteerCmdLayout,
-};
-
-/// An accepted command.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Command {
-    /// A road-wheel angle.
-    Steer(SteerCmd),
-    /// Active bar torques.
-    Abar(AbarCmd),
-    /// Run state, speed set-point, bar mode.
-    Ctrl(PlantCtrl),
-}
-
-/// Which command message.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum CommandKind {
-    /// STEER_CMD.
-    Steer,
-    /// ABAR_CMD.
-    Abar,
-    /// PLANT_CTRL.
-    Ctrl,
-}
-
-impl CommandKind {
-    /// All command kinds.
-    pub const ALL: [Self; 3] = [Self::Steer, Self::Abar, Self::Ctrl];
-
-    fn index(self) -> usize {
-        match self {
-            Self::Steer => 0,
-            Self::Abar => 1,
-            Self::Ctrl => 2,
-        }
-    }
-}
+use super::frame::{CanId, Frame};
+use super::profile::BusProfile;
+use super::quantity::{Input, InputValues, Kind};
 
 /// The kind of a rejection, for counting.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -95,7 +60,7 @@ impl RejectKind {
         Self::OutOfRange,
     ];
 
-    /// The `PLANT_STATUS` fault bit this kind raises.
+    /// The status fault bit this kind raises.
     pub fn fault(self) -> FaultBits {
         match self {
             Self::UnknownId => FaultBits::UNKNOWN_ID,
@@ -108,78 +73,84 @@ impl RejectKind {
         }
     }
 
-    fn index(self) -> usize {
+    /// A short name for reports.
+    pub fn name(self) -> &'static str {
         match self {
-            Self::UnknownId => 0,
-            Self::Flood => 1,
-            Self::WrongDlc => 2,
-            Self::BadChecksum => 3,
-            Self::CounterJump => 4,
-            Self::CounterFrozen => 5,
-            Self::OutOfRange => 6,
+            Self::UnknownId => "UnknownId",
+            Self::Flood => "Flood",
+            Self::WrongDlc => "WrongDlc",
+            Self::BadChecksum => "BadChecksum",
+            Self::CounterJump => "CounterJump",
+            Self::CounterFrozen => "CounterFrozen",
+            Self::OutOfRange => "OutOfRange",
         }
+    }
+
+    fn index(self) -> usize {
+        self as usize
     }
 }
 
-/// Why a frame was not accepted (plain data; format it off the loop thread).
+/// Why a frame was not accepted (plain data; format it off the loop thread). `message` is an
+/// index into the profile's input messages.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum Rejection {
     /// Not an identifier the plant reads.
-    #[error("unknown CAN ID 0x{id:03X}")]
+    #[error("unknown CAN ID {id}")]
     UnknownId {
         /// The frame's identifier.
-        id: u16,
+        id: CanId,
     },
     /// Arrived faster than the flood limit; dropped unread.
-    #[error("{command:?} flood: dropped")]
+    #[error("input message #{message} flood: dropped")]
     Flood {
-        /// Which command.
-        command: CommandKind,
+        /// Which message.
+        message: usize,
     },
     /// Wrong number of data bytes.
-    #[error("{command:?} with {dlc} data bytes")]
+    #[error("input message #{message} with {len} data bytes")]
     WrongDlc {
-        /// Which command.
-        command: CommandKind,
-        /// The frame's DLC.
-        dlc: u8,
+        /// Which message.
+        message: usize,
+        /// The frame's length.
+        len: u8,
     },
     /// Checksum mismatch.
-    #[error("{command:?} checksum 0x{found:02X}, expected 0x{expected:02X}")]
+    #[error("input message #{message} checksum 0x{found:02X}, expected 0x{expected:02X}")]
     BadChecksum {
-        /// Which command.
-        command: CommandKind,
-        /// CRC of bytes 0-6.
+        /// Which message.
+        message: usize,
+        /// The checksum of the other bytes.
         expected: u8,
-        /// Byte 7.
+        /// The checksum byte.
         found: u8,
     },
     /// Counter stepped by more than one.
-    #[error("{command:?} counter jumped from {previous} to {counter}")]
+    #[error("input message #{message} counter jumped from {previous} to {counter}")]
     CounterJump {
-        /// Which command.
-        command: CommandKind,
+        /// Which message.
+        message: usize,
         /// The counter of the previous good frame.
-        previous: u8,
+        previous: u64,
         /// This frame's counter.
-        counter: u8,
+        counter: u64,
     },
     /// Counter repeated.
-    #[error("{command:?} counter frozen at {counter}")]
+    #[error("input message #{message} counter frozen at {counter}")]
     CounterFrozen {
-        /// Which command.
-        command: CommandKind,
+        /// Which message.
+        message: usize,
         /// The repeated counter.
-        counter: u8,
+        counter: u64,
     },
-    /// A value outside its DBC range.
-    #[error("{command:?} {signal} = {value} out of range")]
+    /// A value outside its DBC range, or a code the plant does not know.
+    #[error("input message #{message} signal #{signal} = {value} out of range")]
     OutOfRange {
-        /// Which command.
-        command: CommandKind,
-        /// DBC signal name.
-        signal: &'static str,
-        /// Physical value in DBC units.
+        /// Which message.
+        message: usize,
+        /// Index of the signal in its DBC message.
+        signal: usize,
+        /// Physical value in DBC units (or the decoded code).
         value: f64,
     },
 }
@@ -202,14 +173,11 @@ impl Rejection {
 /// Limits of the supervision.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RxConfig {
-    /// A command may arrive at up to this many times its nominal rate (default 3).
+    /// A message may arrive at up to this many times its nominal rate (default 3).
     pub flood_rate_factor: u32,
-    /// Frames a command may arrive back-to-back beyond that rate (default 30: a 30 ms loop
-    /// stall on STEER_CMD's 1 ms period still passes, as stalls of that size happen on a
-    /// non-RT kernel).
+    /// Frames a message may arrive back-to-back beyond that rate (default 30: a 30 ms loop
+    /// stall on a 1 ms message still passes, as stalls of that size happen on a non-RT kernel).
     pub flood_burst: u32,
-    /// A command times out after this many of its periods with no accepted frame (default 10).
-    pub timeout_periods: u32,
 }
 
 impl Default for RxConfig {
@@ -217,24 +185,23 @@ impl Default for RxConfig {
         Self {
             flood_rate_factor: 3,
             flood_burst: 30,
-            timeout_periods: 10,
         }
     }
 }
 
-/// Cumulative counts since start.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// Cumulative counts since start; per-message counts are indexed like the profile's inputs.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct RxCounts {
-    accepted: [u64; 3],
+    accepted: Vec<u64>,
+    timeouts: Vec<u64>,
     rejected: [u64; 7],
     error_frames: u64,
-    timeouts: [u64; 3],
 }
 
 impl RxCounts {
-    /// Frames of `kind` accepted.
-    pub fn accepted(&self, kind: CommandKind) -> u64 {
-        self.accepted[kind.index()]
+    /// Frames of input message `message` accepted.
+    pub fn accepted(&self, message: usize) -> u64 {
+        self.accepted.get(message).copied().unwrap_or(0)
     }
 
     /// Frames rejected as `kind`.
@@ -252,52 +219,43 @@ impl RxCounts {
         self.error_frames
     }
 
-    /// Times `kind` went from fresh to timed out.
-    pub fn timeouts(&self, kind: CommandKind) -> u64 {
-        self.timeouts[kind.index()]
+    /// Times input message `message` went from fresh to timed out.
+    pub fn timeouts(&self, message: usize) -> u64 {
+        self.timeouts.get(message).copied().unwrap_or(0)
     }
 }
 
-/// Which commands are timed out now.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct TimedOut([bool; 3]);
-
-impl TimedOut {
-    /// Whether `kind` is timed out.
-    pub fn contains(&self, kind: CommandKind) -> bool {
-        self.0[kind.index()]
-    }
-
-    /// Whether any command is timed out.
-    pub fn any(&self) -> bool {
-        self.0.iter().any(|&t| t)
-    }
-}
-
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Channel {
-    id: u16,
-    period_ns: u64,
+    map: MessageMap,
     emission_ns: u64,
     tolerance_ns: u64,
     /// Theoretical arrival time of the rate limiter.
     tat_ns: u64,
-    last_counter: Option<u8>,
+    /// No accepted frame for this long: timed out (`None`: not supervised).
+    timeout_ns: Option<u64>,
+    last_counter: Option<u64>,
     last_accepted_ns: Option<u64>,
     required_since_ns: Option<u64>,
     timed_out: bool,
 }
 
 impl Channel {
-    fn new(msg: &MessageLayout, config: &RxConfig) -> Self {
-        let period_ns = u64::try_from(msg.period().as_nanos()).unwrap_or(u64::MAX);
+    fn new(map: &MessageMap, profile: &BusProfile, config: &RxConfig) -> Self {
+        let period_ns = u64::try_from(map.period().as_nanos()).unwrap_or(u64::MAX);
         let emission_ns = (period_ns / u64::from(config.flood_rate_factor.max(1))).max(1);
+        let timeout_ns = Input::ALL
+            .iter()
+            .filter(|q| map.carries(q.index()))
+            .filter_map(|q| profile.input_timeout(*q))
+            .map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+            .min();
         Self {
-            id: msg.id(),
-            period_ns,
+            map: map.clone(),
             emission_ns,
             tolerance_ns: emission_ns.saturating_mul(u64::from(config.flood_burst)),
             tat_ns: 0,
+            timeout_ns,
             last_counter: None,
             last_accepted_ns: None,
             required_since_ns: None,
@@ -321,47 +279,43 @@ impl Channel {
 /// Supervises the commands the plant receives. See the module doc for the checks.
 #[derive(Debug, Clone)]
 pub struct RxSupervisor {
-    steer: SteerCmdLayout,
-    abar: AbarCmdLayout,
-    ctrl: PlantCtrlLayout,
-    channels: [Channel; 3],
-    timeout_periods: u64,
+    channels: Vec<Channel>,
     counts: RxCounts,
     window: FaultBits,
 }
 
 impl RxSupervisor {
-    /// A supervisor for the command layouts of `codec`. By default no command is required:
+    /// A supervisor for the input messages of `profile`. By default no message is required:
     /// see [`set_required`](Self::set_required).
-    pub fn new(codec: &Codec, config: RxConfig) -> Self {
-        let l = &codec.layouts;
+    pub fn new(profile: &BusProfile, config: RxConfig) -> Self {
+        let channels: Vec<Channel> = profile
+            .inputs()
+            .iter()
+            .map(|m| Channel::new(m, profile, &config))
+            .collect();
+        let n = channels.len();
         Self {
-            steer: l.steer_cmd,
-            abar: l.abar_cmd,
-            ctrl: l.plant_ctrl,
-            channels: [
-                Channel::new(&l.steer_cmd.msg, &config),
-                Channel::new(&l.abar_cmd.msg, &config),
-                Channel::new(&l.plant_ctrl.msg, &config),
-            ],
-            timeout_periods: u64::from(config.timeout_periods),
-            counts: RxCounts::default(),
+            channels,
+            counts: RxCounts {
+                accepted: vec![0; n],
+                timeouts: vec![0; n],
+                ..RxCounts::default()
+            },
             window: FaultBits::NONE,
         }
     }
 
-    /// Judges one received frame.
-    pub fn accept(&mut self, frame: &Frame, now_ns: u64) -> Result<Command, Rejection> {
-        let result = self.judge(frame, now_ns);
+    /// Judges one received frame; when it is accepted, writes the values it carries into
+    /// `values` (the others are left alone) and returns the index of its message.
+    pub fn accept(
+        &mut self,
+        frame: &Frame,
+        now_ns: u64,
+        values: &mut InputValues,
+    ) -> Result<usize, Rejection> {
+        let result = self.judge(frame, now_ns, values);
         match &result {
-            Ok(cmd) => {
-                let kind = match cmd {
-                    Command::Steer(_) => CommandKind::Steer,
-                    Command::Abar(_) => CommandKind::Abar,
-                    Command::Ctrl(_) => CommandKind::Ctrl,
-                };
-                self.counts.accepted[kind.index()] += 1;
-            }
+            Ok(k) => self.counts.accepted[*k] += 1,
             Err(r) => {
                 let kind = r.kind();
                 self.counts.rejected[kind.index()] += 1;
@@ -371,44 +325,42 @@ impl RxSupervisor {
         result
     }
 
-    fn judge(&mut self, frame: &Frame, now_ns: u64) -> Result<Command, Rejection> {
-        let id = frame.id();
-        let Some(command) = CommandKind::ALL
-            .into_iter()
-            .find(|k| u32::from(self.channels[k.index()].id) == id)
-        else {
-            return Err(Rejection::UnknownId { id: id as u16 });
+    fn judge(
+        &mut self,
+        frame: &Frame,
+        now_ns: u64,
+        values: &mut InputValues,
+    ) -> Result<usize, Rejection> {
+        let id = frame.can_id();
+        let Some(message) = self.channels.iter().position(|c| c.map.id() == id) else {
+            return Err(Rejection::UnknownId { id });
         };
-        let ch = &mut self.channels[command.index()];
+        let ch = &mut self.channels[message];
         if !ch.conforms(now_ns) {
-            return Err(Rejection::Flood { command });
+            return Err(Rejection::Flood { message });
         }
-        let msg = match command {
-            CommandKind::Steer => &self.steer.msg,
-            CommandKind::Abar => &self.abar.msg,
-            CommandKind::Ctrl => &self.ctrl.msg,
-        };
-        let data = msg.open_payload(frame).map_err(|_| Rejection::WrongDlc {
-            command,
-            dlc: frame.len() as u8,
-        })?;
-        if msg.is_protected() {
-            e2e::verify(&data).map_err(|(expected, found)| Rejection::BadChecksum {
-                command,
+        ch.map.check(frame).map_err(|e| match e {
+            DecodeError::BadChecksum { expected, found } => Rejection::BadChecksum {
+                message,
                 expected,
                 found,
-            })?;
-            let counter = msg.counter_of(&data);
+            },
+            _ => Rejection::WrongDlc {
+                message,
+                len: frame.len() as u8,
+            },
+        })?;
+        if let (Some(counter), Some(p)) = (ch.map.counter_of(frame), ch.map.protected()) {
             if let Some(previous) = ch.last_counter {
-                match e2e::counter_step(previous, counter) {
+                match e2e::counter_step(previous, counter, p.modulo) {
                     CounterStep::Next => {}
                     CounterStep::Repeated => {
-                        return Err(Rejection::CounterFrozen { command, counter });
+                        return Err(Rejection::CounterFrozen { message, counter });
                     }
                     CounterStep::Jumped { .. } => {
                         ch.last_counter = Some(counter);
                         return Err(Rejection::CounterJump {
-                            command,
+                            message,
                             previous,
                             counter,
                         });
@@ -417,28 +369,41 @@ impl RxSupervisor {
             }
             ch.last_counter = Some(counter);
         }
-        let decoded = match command {
-            CommandKind::Steer => self.steer.read(&data).map(Command::Steer),
-            CommandKind::Abar => self.abar.read(&data).map(Command::Abar),
-            CommandKind::Ctrl => self.ctrl.read(&data).map(Command::Ctrl),
-        };
-        let cmd = decoded.map_err(|e| match e {
-            DecodeError::OutOfRange { signal, value, .. } => Rejection::OutOfRange {
-                command,
-                signal,
-                value,
-            },
-            // `read` judges only signal values; identifier, DLC and checksum were checked above.
-            _ => Rejection::OutOfRange {
-                command,
-                signal: "?",
-                value: f64::NAN,
-            },
-        })?;
-        let ch = &mut self.channels[command.index()];
+        let mut scratch = InputValues::default();
+        ch.map
+            .decode(frame, &mut scratch.0)
+            .map_err(|e| match e {
+                DecodeError::OutOfRange { signal, value } => Rejection::OutOfRange {
+                    message,
+                    signal,
+                    value,
+                },
+                // Identifier, length and checksum were checked above.
+                _ => Rejection::WrongDlc {
+                    message,
+                    len: frame.len() as u8,
+                },
+            })?;
+        for b in &ch.map.bindings {
+            let q = Input::ALL[b.quantity];
+            let v = scratch.0[b.quantity];
+            let (lo, hi) = q.range();
+            if q.kind() == Kind::Code && !v.is_nan() && (v.fract() != 0.0 || v < lo || v > hi) {
+                return Err(Rejection::OutOfRange {
+                    message,
+                    signal: b.signal,
+                    value: v,
+                });
+            }
+        }
+        for (slot, v) in values.0.iter_mut().zip(scratch.0) {
+            if !v.is_nan() {
+                *slot = v;
+            }
+        }
         ch.last_accepted_ns = Some(now_ns);
         ch.timed_out = false;
-        Ok(cmd)
+        Ok(message)
     }
 
     /// Counts error frames that the transport reported, and raises `ErrorFrame`.
@@ -449,11 +414,13 @@ impl RxSupervisor {
         }
     }
 
-    /// Marks whether the plant needs `kind` now (for example ABAR_CMD only while the bar mode is
-    /// Active). A required command that is missing raises `CommandTimeout`, counting from the
-    /// later of its last accepted frame and `now_ns`.
-    pub fn set_required(&mut self, kind: CommandKind, required: bool, now_ns: u64) {
-        let ch = &mut self.channels[kind.index()];
+    /// Marks whether the plant needs input message `message` now (for example the bar torques
+    /// only while the bar mode is Active). A required message that is missing raises
+    /// `CommandTimeout`, counting from the later of its last accepted frame and `now_ns`.
+    pub fn set_required(&mut self, message: usize, required: bool, now_ns: u64) {
+        let Some(ch) = self.channels.get_mut(message) else {
+            return;
+        };
         match (required, ch.required_since_ns) {
             (true, None) => ch.required_since_ns = Some(now_ns),
             (false, _) => ch.required_since_ns = None,
@@ -461,14 +428,15 @@ impl RxSupervisor {
         }
     }
 
-    /// Which commands have had no accepted frame for `timeout_periods` of their periods (a
-    /// command never received and not required is not timed out). Call once per tick: a
-    /// timed-out required command raises `CommandTimeout` in every window it stays so, and a
-    /// timed-out command's counter is forgotten so that its next frame resynchronises.
-    pub fn check_timeouts(&mut self, now_ns: u64) -> TimedOut {
-        let mut out = TimedOut::default();
-        for kind in CommandKind::ALL {
-            let ch = &mut self.channels[kind.index()];
+    /// Calls `timed_out(message)` for each supervised message with no accepted frame for its
+    /// timeout (a message never received and not required is not timed out). Call once per
+    /// tick: a timed-out required message raises `CommandTimeout` in every window it stays so,
+    /// and a timed-out message's counter is forgotten so that its next frame resynchronises.
+    pub fn check_timeouts(&mut self, now_ns: u64, mut timed_out: impl FnMut(usize)) {
+        for (k, ch) in self.channels.iter_mut().enumerate() {
+            let Some(limit) = ch.timeout_ns else {
+                continue;
+            };
             let reference = match (ch.last_accepted_ns, ch.required_since_ns) {
                 (Some(a), Some(r)) => Some(a.max(r)),
                 (a, r) => a.or(r),
@@ -476,24 +444,22 @@ impl RxSupervisor {
             let Some(reference) = reference else {
                 continue;
             };
-            let limit = ch.period_ns.saturating_mul(self.timeout_periods);
             if now_ns.saturating_sub(reference) <= limit {
                 continue;
             }
             if !ch.timed_out {
                 ch.timed_out = true;
                 ch.last_counter = None;
-                self.counts.timeouts[kind.index()] += 1;
+                self.counts.timeouts[k] += 1;
             }
             if ch.required_since_ns.is_some() {
                 self.window |= FaultBits::COMMAND_TIMEOUT;
             }
-            out.0[kind.index()] = true;
+            timed_out(k);
         }
-        out
     }
 
-    /// The fault bits raised since the previous call, for the next `PLANT_STATUS`; clears them.
+    /// The fault bits raised since the previous call, for the next status frame; clears them.
     pub fn take_window_faults(&mut self) -> FaultBits {
         std::mem::take(&mut self.window)
     }
@@ -510,45 +476,62 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
-    fn setup() -> (Codec, RxSupervisor) {
-        let codec = Codec::embedded().unwrap();
-        let sup = RxSupervisor::new(&codec, RxConfig::default());
-        (codec, sup)
+    fn setup() -> (BusProfile, RxSupervisor) {
+        let profile = BusProfile::embedded().unwrap();
+        let sup = RxSupervisor::new(&profile, RxConfig::default());
+        (profile, sup)
     }
 
-    fn steer(codec: &Codec, deg: f64, counter: u8) -> Frame {
-        codec.encode(&SteerCmd {
-            road_wheel_angle: deg.to_radians(),
-            counter,
-        })
+    const STEER: usize = 0;
+    const CTRL: usize = 2;
+
+    fn steer(p: &BusProfile, deg: f64, counter: u64) -> Frame {
+        let mut v = InputValues::default();
+        v.set(Input::RoadWheelAngle, deg);
+        p.inputs()[STEER].encode(&v.0, counter, 0)
+    }
+
+    fn accept(sup: &mut RxSupervisor, f: &Frame, t: u64) -> Result<usize, Rejection> {
+        sup.accept(f, t, &mut InputValues::default())
+    }
+
+    #[test]
+    fn the_default_messages_are_in_id_order() {
+        let (p, _) = setup();
+        let names: Vec<&str> = p.inputs().iter().map(|m| m.name()).collect();
+        assert_eq!(names, ["STEER_CMD", "ABAR_CMD", "PLANT_CTRL"]);
     }
 
     #[test]
     fn accepts_a_good_stream() {
-        let (codec, mut sup) = setup();
+        let (p, mut sup) = setup();
         for i in 0..100u64 {
-            let r = sup.accept(&steer(&codec, 5.0, (i % 16) as u8), i * MS);
-            assert!(matches!(r, Ok(Command::Steer(_))), "{i}: {r:?}");
+            let mut v = InputValues::default();
+            let r = sup.accept(&steer(&p, 5.0, i), i * MS, &mut v);
+            assert_eq!(r, Ok(STEER), "{i}");
+            assert!((v.get(Input::RoadWheelAngle) - 5.0).abs() < 1e-9);
         }
-        assert_eq!(sup.counts().accepted(CommandKind::Steer), 100);
+        assert_eq!(sup.counts().accepted(STEER), 100);
         assert_eq!(sup.counts().rejected_total(), 0);
         assert!(sup.take_window_faults().is_empty());
     }
 
     #[test]
     fn each_bad_input_is_rejected_counted_and_latched() {
-        let (codec, mut sup) = setup();
+        let (p, mut sup) = setup();
         let mut t = 0;
         let mut next = |sup: &mut RxSupervisor, f: &Frame| {
             t += MS;
-            sup.accept(f, t)
+            accept(sup, f, t)
         };
-        assert!(next(&mut sup, &steer(&codec, 1.0, 0)).is_ok());
+        assert!(next(&mut sup, &steer(&p, 1.0, 0)).is_ok());
 
         let unknown = Frame::new(0x7FF, &[1, 2]).unwrap();
         assert_eq!(
             next(&mut sup, &unknown),
-            Err(Rejection::UnknownId { id: 0x7FF })
+            Err(Rejection::UnknownId {
+                id: CanId::standard(0x7FF).unwrap()
+            })
         );
         let short = Frame::new(0x100, &[0; 5]).unwrap();
         assert_eq!(
@@ -556,34 +539,40 @@ mod tests {
             RejectKind::WrongDlc
         );
         let mut bytes = [0u8; 8];
-        bytes.copy_from_slice(steer(&codec, 1.0, 1).data());
+        bytes.copy_from_slice(steer(&p, 1.0, 1).data());
         bytes[7] ^= 0xFF;
         let corrupt = Frame::new(0x100, &bytes).unwrap();
         assert_eq!(
             next(&mut sup, &corrupt).unwrap_err().kind(),
             RejectKind::BadChecksum
         );
-        assert!(next(&mut sup, &steer(&codec, 1.0, 1)).is_ok());
+        assert!(next(&mut sup, &steer(&p, 1.0, 1)).is_ok());
         assert_eq!(
-            next(&mut sup, &steer(&codec, 1.0, 1)),
+            next(&mut sup, &steer(&p, 1.0, 1)),
             Err(Rejection::CounterFrozen {
-                command: CommandKind::Steer,
+                message: STEER,
                 counter: 1
             })
         );
         assert_eq!(
-            next(&mut sup, &steer(&codec, 1.0, 5)).unwrap_err().kind(),
+            next(&mut sup, &steer(&p, 1.0, 5)).unwrap_err().kind(),
             RejectKind::CounterJump
         );
         // Resynchronised on the jumped-to value.
-        assert!(next(&mut sup, &steer(&codec, 1.0, 6)).is_ok());
-        match next(&mut sup, &steer(&codec, 90.0, 7)) {
+        assert!(next(&mut sup, &steer(&p, 1.0, 6)).is_ok());
+        match next(&mut sup, &steer(&p, 90.0, 7)) {
             Err(Rejection::OutOfRange { signal, value, .. }) => {
-                assert_eq!(signal, "RoadWheelAngle");
+                assert_eq!(signal, 0);
                 assert!((value - 90.0).abs() < 1e-6);
             }
             other => panic!("{other:?}"),
         }
+        // A run command the plant does not know (3) is out of range though inside [0|15].
+        let ctrl = Frame::new(0x102, &[0x03, 0, 0]).unwrap();
+        assert_eq!(
+            next(&mut sup, &ctrl).unwrap_err().kind(),
+            RejectKind::OutOfRange
+        );
         sup.note_error_frames(2);
 
         let c = sup.counts();
@@ -593,13 +582,13 @@ mod tests {
             RejectKind::BadChecksum,
             RejectKind::CounterFrozen,
             RejectKind::CounterJump,
-            RejectKind::OutOfRange,
         ] {
             assert_eq!(c.rejected(kind), 1, "{kind:?}");
         }
+        assert_eq!(c.rejected(RejectKind::OutOfRange), 2);
         assert_eq!(c.rejected(RejectKind::Flood), 0);
         assert_eq!(c.error_frames(), 2);
-        assert_eq!(c.accepted(CommandKind::Steer), 3);
+        assert_eq!(c.accepted(STEER), 3);
         let faults = sup.take_window_faults();
         let expected = FaultBits::UNKNOWN_ID
             | FaultBits::BAD_DLC
@@ -614,15 +603,15 @@ mod tests {
 
     #[test]
     fn a_flood_at_ten_times_is_detected_and_trimmed_to_the_limit() {
-        let (codec, mut sup) = setup();
+        let (p, mut sup) = setup();
         // 1 s of STEER_CMD every 100 us (10 kHz, nominal 1 kHz); the same frame each time,
         // as a babbling sender would send it.
-        let frame = steer(&codec, 1.0, 0);
+        let frame = steer(&p, 1.0, 0);
         let mut flood_at = None;
         let mut passed = 0u64;
         for i in 0..10_000u64 {
             let now = i * 100_000;
-            match sup.accept(&frame, now) {
+            match accept(&mut sup, &frame, now) {
                 Err(Rejection::Flood { .. }) => {
                     flood_at.get_or_insert(now);
                 }
@@ -642,54 +631,55 @@ mod tests {
 
     #[test]
     fn a_stalled_reader_is_not_a_flood() {
-        let (codec, mut sup) = setup();
+        let (p, mut sup) = setup();
         // 30 queued frames read in one go, at the same instant, after a 30 ms stall.
-        for i in 0..30u8 {
-            assert!(sup.accept(&steer(&codec, 0.0, i % 16), 30 * MS).is_ok());
+        for i in 0..30 {
+            assert!(accept(&mut sup, &steer(&p, 0.0, i), 30 * MS).is_ok());
         }
     }
 
     #[test]
-    fn timeouts_only_for_required_commands_and_resync_after() {
-        let (codec, mut sup) = setup();
-        assert!(!sup.check_timeouts(1_000 * MS).any());
-        sup.set_required(CommandKind::Steer, true, 1_000 * MS);
-        assert!(!sup.check_timeouts(1_010 * MS).any());
-        let t = sup.check_timeouts(1_011 * MS);
-        assert!(t.contains(CommandKind::Steer) && !t.contains(CommandKind::Abar));
+    fn timeouts_only_for_supervised_required_messages_and_resync_after() {
+        let (p, mut sup) = setup();
+        let timed_out = |sup: &mut RxSupervisor, t: u64| {
+            let mut v = Vec::new();
+            sup.check_timeouts(t, |k| v.push(k));
+            v
+        };
+        assert!(timed_out(&mut sup, 1_000 * MS).is_empty());
+        sup.set_required(STEER, true, 1_000 * MS);
+        assert!(timed_out(&mut sup, 1_050 * MS).is_empty());
+        assert_eq!(timed_out(&mut sup, 1_051 * MS), [STEER]);
         assert!(
             sup.take_window_faults()
                 .contains(FaultBits::COMMAND_TIMEOUT)
         );
 
-        assert!(sup.accept(&steer(&codec, 0.0, 3), 1_012 * MS).is_ok());
-        assert!(!sup.check_timeouts(1_013 * MS).any());
-        // 11 ms of silence, then a frame with an unrelated counter: resynchronised.
-        assert!(sup.check_timeouts(1_024 * MS).contains(CommandKind::Steer));
-        assert!(sup.accept(&steer(&codec, 0.0, 12), 1_025 * MS).is_ok());
-        assert_eq!(sup.counts().timeouts(CommandKind::Steer), 2);
+        assert!(accept(&mut sup, &steer(&p, 0.0, 3), 1_052 * MS).is_ok());
+        assert!(timed_out(&mut sup, 1_053 * MS).is_empty());
+        // 51 ms of silence, then a frame with an unrelated counter: resynchronised.
+        assert_eq!(timed_out(&mut sup, 1_104 * MS), [STEER]);
+        assert!(accept(&mut sup, &steer(&p, 0.0, 12), 1_105 * MS).is_ok());
+        assert_eq!(sup.counts().timeouts(STEER), 2);
 
-        // Not required: reported but not raised.
-        let ctrl = codec.encode(&PlantCtrl {
-            run: crate::can::RunCommand::Run,
-            speed_setpoint: 10.0,
-            bar_mode: crate::can::BarMode::Passive,
-        });
-        assert!(sup.accept(&ctrl, 2_000 * MS).is_ok());
-        sup.set_required(CommandKind::Steer, false, 2_000 * MS);
+        // PLANT_CTRL has no timeout in the default profile: never reported.
+        let ctrl = Frame::new(0x102, &[0x11, 0x10, 0x27]).unwrap();
+        assert!(accept(&mut sup, &ctrl, 2_000 * MS).is_ok());
+        sup.set_required(STEER, false, 2_000 * MS);
         sup.take_window_faults();
-        assert!(sup.check_timeouts(3_001 * MS).contains(CommandKind::Ctrl));
+        let late = timed_out(&mut sup, 9_000 * MS);
+        assert!(!late.contains(&CTRL), "{late:?}");
         assert!(sup.take_window_faults().is_empty());
     }
 
     #[test]
     fn time_going_backwards_does_not_panic() {
-        let (codec, mut sup) = setup();
-        assert!(sup.accept(&steer(&codec, 0.0, 0), 10 * MS).is_ok());
+        let (p, mut sup) = setup();
+        assert!(accept(&mut sup, &steer(&p, 0.0, 0), 10 * MS).is_ok());
         // Far enough back to look like a burst: dropped as a flood, which is fine.
-        let _ = sup.accept(&steer(&codec, 0.0, 1), 0);
-        assert!(!sup.check_timeouts(0).any());
-        let _ = sup.accept(&steer(&codec, 0.0, 2), u64::MAX);
-        let _ = sup.check_timeouts(u64::MAX);
+        let _ = accept(&mut sup, &steer(&p, 0.0, 1), 0);
+        sup.check_timeouts(0, |_| {});
+        let _ = accept(&mut sup, &steer(&p, 0.0, 2), u64::MAX);
+        sup.check_timeouts(u64::MAX, |_| {});
     }
 }

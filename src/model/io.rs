@@ -69,6 +69,10 @@ pub struct Outputs {
     pub roll_rate: f64,
     /// Body pitch angle, rad, positive nose up.
     pub pitch: f64,
+    /// Pitch rate, rad/s.
+    pub pitch_rate: f64,
+    /// Body heave at the CG, m, positive up.
+    pub heave: f64,
     /// Lateral acceleration of the CG in the road plane, dv_y/dt + r v_x, m/s^2, positive left.
     pub lateral_accel: f64,
     /// Longitudinal acceleration of the CG, dv_x/dt - r v_y, m/s^2.

@@ -380,6 +380,8 @@ impl Vehicle {
             roll: x.roll,
             roll_rate: x.roll_rate,
             pitch: x.pitch,
+            pitch_rate: x.pitch_rate,
+            heave: x.heave,
             lateral_accel: mid.lateral_accel,
             longitudinal_accel: mid.longitudinal_accel,
             speed: (x.vx * x.vx + x.vy * x.vy).sqrt(),

@@ -160,6 +160,8 @@ impl Vehicle {
             roll: x.roll,
             roll_rate: x.roll_rate,
             pitch: x.pitch,
+            pitch_rate: x.pitch_rate,
+            heave: x.heave,
             lateral_accel,
             longitudinal_accel,
             speed: x.vx.hypot(x.vy),

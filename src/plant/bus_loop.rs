@@ -99,25 +99,33 @@ impl TickHandler<LogRecord> for PlantOnBus {
 /// endpoint sends STEER_CMD along paper-fig5 (repeated every 8 s) at 75 km/h with the passive
 /// bar, the plant reads it, steps and publishes, and the ECU drains what the plant sent.
 pub fn virtual_bench_workload() -> anyhow::Result<crate::rt::jitter::Workload> {
+    use crate::can::quantity::{Input, InputValues};
     use crate::can::transport::{IdFilter, VirtualBus};
-    use crate::can::{Codec, SteerCmd, e2e};
-    let plant =
-        super::run::plant_from(None, None, Some(75.0), Some(crate::model::BarMode::Passive))?;
+    let profile = std::sync::Arc::new(crate::can::BusProfile::embedded()?);
+    let plant = super::run::plant_from(
+        std::sync::Arc::clone(&profile),
+        None,
+        None,
+        Some(75.0),
+        Some(crate::model::BarMode::Passive),
+    )?;
     let channel = format!("rollplant-jitter-{}", std::process::id());
-    let bus = VirtualBus::open(Some(&channel), &super::run::command_filter(plant.codec()));
+    let bus = VirtualBus::open(Some(&channel), &super::run::command_filter(&profile));
     let mut ecu = VirtualBus::open(Some(&channel), &IdFilter::all());
-    let codec = Codec::embedded()?;
+    let steer = profile
+        .input_message(Input::RoadWheelAngle)
+        .map(|k| profile.inputs()[k].clone())
+        .ok_or_else(|| anyhow::anyhow!("the default profile maps no steering input"))?;
     let rule = crate::maneuver::named("paper-fig5").expect("shipped rule");
     let mut on_bus = PlantOnBus::new(plant, Box::new(bus));
     let mut log = LogSink::none();
-    let mut counter = 0u8;
+    let mut counter = 0u64;
+    let mut values = InputValues::default();
     Ok(Box::new(move |tick: &TickInfo| {
-        counter = e2e::next_counter(counter);
+        counter = counter.wrapping_add(1);
         let t = (tick.model_time_ns() % 8_000_000_000) as f64 * 1e-9;
-        let _ = ecu.send(&codec.encode(&SteerCmd {
-            road_wheel_angle: rule.angle_at(t),
-            counter,
-        }));
+        values.set(Input::RoadWheelAngle, rule.angle_at(t).to_degrees());
+        let _ = ecu.send(&steer.encode(&values.0, counter, 0));
         let timing = TickTiming {
             overrun: tick.overrun(),
             lateness_ns: tick.lateness_ns,

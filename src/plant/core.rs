@@ -1,11 +1,78 @@
 //! The plant's tick: supervise commands, step the model, publish.
 
-use super::publish::Publisher;
+use std::sync::Arc;
+
+use super::publish::{Publisher, Status, output_values};
 use super::settings::{PlantSettings, SteerFallback};
-use crate::can::supervision::{Command, CommandKind, RxConfig, RxCounts, RxSupervisor};
-use crate::can::{self, Codec, FaultBits, Frame, PlantMode, PlantStatus, RunCommand, SteerCmd};
+use crate::can::quantity::{Input, InputValues};
+use crate::can::supervision::{RxConfig, RxCounts, RxSupervisor};
+use crate::can::{BusProfile, FaultBits, Frame};
 use crate::model::{BarMode, Drive, Inputs, Outputs, State, Vehicle, rk4_step};
-use std::time::Duration;
+
+/// The plant's run state (the `mode` output: 0 Idle, 1 Running, 2 Paused, 3 Faulted).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlantMode {
+    /// Not started, or reset.
+    Idle,
+    /// Stepping in real time.
+    Running,
+    /// Frozen by a Pause command.
+    Paused,
+    /// Stopped by a fault such as a non-finite state.
+    Faulted,
+}
+
+impl PlantMode {
+    /// The code on the bus.
+    pub fn code(self) -> u8 {
+        match self {
+            Self::Idle => 0,
+            Self::Running => 1,
+            Self::Paused => 2,
+            Self::Faulted => 3,
+        }
+    }
+
+    /// The mode of a code on the bus.
+    pub fn from_code(code: f64) -> Option<Self> {
+        match code {
+            0.0 => Some(Self::Idle),
+            1.0 => Some(Self::Running),
+            2.0 => Some(Self::Paused),
+            3.0 => Some(Self::Faulted),
+            _ => None,
+        }
+    }
+}
+
+/// The run commands' codes (the `run_command` input).
+pub mod run_command {
+    /// Freeze the model.
+    pub const PAUSE: f64 = 0.0;
+    /// Step the model in real time.
+    pub const RUN: f64 = 1.0;
+    /// Return to the initial state and hold it until Run.
+    pub const RESET: f64 = 2.0;
+}
+
+/// The bar mode of a `bar_mode` code (0 None, 1 Passive, 2 Active).
+pub fn bar_mode_of_code(code: f64) -> Option<BarMode> {
+    match code {
+        0.0 => Some(BarMode::None),
+        1.0 => Some(BarMode::Passive),
+        2.0 => Some(BarMode::Active),
+        _ => None,
+    }
+}
+
+/// The `bar_mode` code of a bar mode.
+pub fn bar_mode_code(mode: BarMode) -> f64 {
+    match mode {
+        BarMode::None => 0.0,
+        BarMode::Passive => 1.0,
+        BarMode::Active => 2.0,
+    }
+}
 
 /// What the loop measured about the current tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -27,37 +94,49 @@ pub struct TickRecord {
     pub out: Outputs,
     /// Run state.
     pub mode: PlantMode,
-    /// STEER_CMD is timed out (the fallback steers).
+    /// The steering command is timed out (the fallback steers).
     pub steer_timed_out: bool,
 }
 
 /// Cumulative counters of a run.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PlantCounters {
-    /// Frames received by kind, rejections by kind, error frames, timeouts.
+    /// Frames received by message, rejections by kind, error frames, timeouts.
     pub rx: RxCounts,
-    /// Frames published per output message.
-    pub sent: [(&'static str, u64); 6],
+    /// Frames published per output message, with its name.
+    pub sent: Vec<(String, u64)>,
     /// Every fault bit raised during the run.
     pub faults_seen: FaultBits,
     /// Ticks executed.
     pub ticks: u64,
 }
 
-/// The plant: model, codec, command supervision and publishing, with no clock of its own.
+/// Which input messages carry what, resolved at start.
+#[derive(Debug, Clone, Copy)]
+struct InputRoutes {
+    steer: Option<usize>,
+    bar_front: Option<usize>,
+    bar_rear: Option<usize>,
+}
+
+/// The plant: model, bus profile, command supervision and publishing, with no clock of its own.
 #[derive(Debug, Clone)]
 pub struct Plant {
     vehicle: Vehicle,
-    codec: Codec,
+    profile: Arc<BusProfile>,
+    routes: InputRoutes,
     rx: RxSupervisor,
     publisher: Publisher,
     settings: PlantSettings,
     state: State,
     inputs: Inputs,
+    /// The latest accepted value of every input, in bus units (NaN until received).
+    received: InputValues,
     /// The last accepted road-wheel angle, rad.
     steer_target: f64,
-    /// Counter of the last accepted STEER_CMD, echoed in ROLL_STATE.
-    steer_echo: u8,
+    /// Counter of the last accepted steering command, echoed in the outputs.
+    steer_echo: u64,
+    steer_accepted: u64,
     mode: PlantMode,
     tick: u64,
     model_tick: u64,
@@ -67,40 +146,35 @@ pub struct Plant {
     faults_seen: FaultBits,
 }
 
-/// The STEER_CMD counter echoed in ROLL_STATE before any STEER_CMD was accepted: the value
-/// before 0, so that an ECU counting from 0 sees the echo step on from it.
+/// The steering counter echoed before any steering command was accepted: the value before 0,
+/// so that an ECU counting from 0 sees the echo step on from it.
 pub const NO_STEER_YET: u8 = 15;
 
-fn model_bar(mode: can::BarMode) -> BarMode {
-    match mode {
-        can::BarMode::None => BarMode::None,
-        can::BarMode::Passive => BarMode::Passive,
-        can::BarMode::Active => BarMode::Active,
-    }
-}
-
 impl Plant {
-    /// A plant at straight-line equilibrium, running. The codec's STEER_CMD period sets how many
-    /// periods make `command_timeout_s` (ABAR_CMD and PLANT_CTRL time out after as many of their
-    /// own periods).
-    pub fn new(vehicle: Vehicle, codec: Codec, settings: PlantSettings) -> Self {
-        let steer_period = codec.layout::<SteerCmd>().period().as_secs_f64();
-        let rx_config = RxConfig {
-            timeout_periods: ((settings.command_timeout_s / steer_period).round() as u32).max(1),
-            ..RxConfig::default()
+    /// A plant at straight-line equilibrium, running, speaking `profile`.
+    pub fn new(vehicle: Vehicle, profile: Arc<BusProfile>, settings: PlantSettings) -> Self {
+        let routes = InputRoutes {
+            steer: profile.input_message(Input::RoadWheelAngle),
+            bar_front: profile.input_message(Input::BarTorqueFront),
+            bar_rear: profile.input_message(Input::BarTorqueRear),
         };
-        let mut rx = RxSupervisor::new(&codec, rx_config);
-        rx.set_required(CommandKind::Steer, true, 0);
+        let mut rx = RxSupervisor::new(&profile, RxConfig::default());
+        if let Some(k) = routes.steer {
+            rx.set_required(k, true, 0);
+        }
         let mut plant = Self {
-            publisher: Publisher::new(&codec, settings.dt),
+            publisher: Publisher::new(&profile, settings.dt),
             vehicle,
+            routes,
             rx,
-            codec,
+            profile,
             settings,
             state: State::straight(settings.speed),
             inputs: Inputs::new(settings.bar_mode, settings.speed),
+            received: InputValues::default(),
             steer_target: 0.0,
-            steer_echo: NO_STEER_YET,
+            steer_echo: u64::from(NO_STEER_YET),
+            steer_accepted: 0,
             mode: PlantMode::Running,
             tick: 0,
             model_tick: 0,
@@ -116,14 +190,19 @@ impl Plant {
         plant
     }
 
-    /// The codec the plant speaks.
-    pub fn codec(&self) -> &Codec {
-        &self.codec
+    /// The bus profile the plant speaks.
+    pub fn profile(&self) -> &Arc<BusProfile> {
+        &self.profile
     }
 
     /// The settings the plant runs with.
     pub fn settings(&self) -> &PlantSettings {
         &self.settings
+    }
+
+    /// The vehicle.
+    pub fn vehicle(&self) -> &Vehicle {
+        &self.vehicle
     }
 
     /// The model state now.
@@ -139,8 +218,8 @@ impl Plant {
     /// Cumulative counters.
     pub fn counters(&self) -> PlantCounters {
         PlantCounters {
-            rx: *self.rx.counts(),
-            sent: self.publisher.sent(),
+            rx: self.rx.counts().clone(),
+            sent: self.publisher.sent(&self.profile),
             faults_seen: self.faults_seen | self.window_faults,
             ticks: self.tick,
         }
@@ -148,8 +227,13 @@ impl Plant {
 
     fn set_bar_mode(&mut self, mode: BarMode, now_ns: u64) {
         self.inputs.bar_mode = mode;
-        self.rx
-            .set_required(CommandKind::Abar, mode == BarMode::Active, now_ns);
+        let active = mode == BarMode::Active;
+        for k in [self.routes.bar_front, self.routes.bar_rear]
+            .into_iter()
+            .flatten()
+        {
+            self.rx.set_required(k, active, now_ns);
+        }
     }
 
     fn reset(&mut self) {
@@ -165,35 +249,44 @@ impl Plant {
     }
 
     /// Judges one received frame at time `now_ns` and applies it if valid. A rejected frame is
-    /// counted and raised in the next PLANT_STATUS; it changes nothing else.
+    /// counted and raised in the next status frame; it changes nothing else.
     pub fn receive(&mut self, frame: &Frame, now_ns: u64) {
-        let Ok(command) = self.rx.accept(frame, now_ns) else {
+        let Ok(k) = self.rx.accept(frame, now_ns, &mut self.received) else {
             return;
         };
-        match command {
-            Command::Steer(s) => {
-                self.steer_target = s.road_wheel_angle;
-                self.steer_echo = s.counter;
-            }
-            Command::Abar(a) => {
-                self.inputs.bar_torque_cmd = [a.bar_torque_front, a.bar_torque_rear]
-            }
-            Command::Ctrl(c) => {
-                if self.settings.hold_speed {
-                    self.inputs.drive = Drive::Hold(c.speed_setpoint);
+        let profile = Arc::clone(&self.profile);
+        let map = &profile.inputs()[k];
+        let carries = |q: Input| map.carries(q.index());
+        if carries(Input::RoadWheelAngle) {
+            self.steer_target = self.received.get(Input::RoadWheelAngle).to_radians();
+            self.steer_accepted += 1;
+            self.steer_echo = map.counter_of(frame).unwrap_or(self.steer_accepted);
+        }
+        if carries(Input::BarTorqueFront) {
+            self.inputs.bar_torque_cmd[0] = self.received.get(Input::BarTorqueFront);
+        }
+        if carries(Input::BarTorqueRear) {
+            self.inputs.bar_torque_cmd[1] = self.received.get(Input::BarTorqueRear);
+        }
+        if carries(Input::SpeedSetpoint) && self.settings.hold_speed {
+            self.inputs.drive = Drive::Hold(self.received.get(Input::SpeedSetpoint) / 3.6);
+        }
+        if carries(Input::BarMode)
+            && let Some(mode) = bar_mode_of_code(self.received.get(Input::BarMode))
+        {
+            self.set_bar_mode(mode, now_ns);
+        }
+        if carries(Input::RunCommand) {
+            match (self.received.get(Input::RunCommand), self.mode) {
+                (run_command::RESET, _) => {
+                    self.reset();
+                    self.mode = PlantMode::Idle;
                 }
-                self.set_bar_mode(model_bar(c.bar_mode), now_ns);
-                match (c.run, self.mode) {
-                    (RunCommand::Reset, _) => {
-                        self.reset();
-                        self.mode = PlantMode::Idle;
-                    }
-                    (RunCommand::Run, PlantMode::Idle | PlantMode::Paused) => {
-                        self.mode = PlantMode::Running
-                    }
-                    (RunCommand::Pause, PlantMode::Running) => self.mode = PlantMode::Paused,
-                    _ => {}
+                (run_command::RUN, PlantMode::Idle | PlantMode::Paused) => {
+                    self.mode = PlantMode::Running
                 }
+                (run_command::PAUSE, PlantMode::Running) => self.mode = PlantMode::Paused,
+                _ => {}
             }
         }
     }
@@ -211,21 +304,28 @@ impl Plant {
         timing: TickTiming,
         send: &mut impl FnMut(&Frame),
     ) -> TickRecord {
-        let timed_out = self.rx.check_timeouts(now_ns);
-        let steer_timed_out = timed_out.contains(CommandKind::Steer);
+        let routes = self.routes;
+        let (mut steer_timed_out, mut zero) = (false, [false; 2]);
+        self.rx.check_timeouts(now_ns, |k| {
+            steer_timed_out |= routes.steer == Some(k);
+            zero[0] |= routes.bar_front == Some(k);
+            zero[1] |= routes.bar_rear == Some(k);
+        });
         self.inputs.road_wheel_angle = match (steer_timed_out, self.settings.steer_fallback) {
             (false, _) | (true, SteerFallback::HoldLast) => self.steer_target,
             (true, SteerFallback::RampToZero { rate_dps }) => {
                 let step = rate_dps.to_radians() * self.settings.dt;
                 let current = self.inputs.road_wheel_angle;
                 let ramped = current - current.clamp(-step, step);
-                // Forget the old target so a resumed STEER_CMD is the only way back up.
+                // Forget the old target so a resumed command is the only way back up.
                 self.steer_target = ramped;
                 ramped
             }
         };
-        if timed_out.contains(CommandKind::Abar) {
-            self.inputs.bar_torque_cmd = [0.0; 2];
+        for (axle, z) in zero.into_iter().enumerate() {
+            if z {
+                self.inputs.bar_torque_cmd[axle] = 0.0;
+            }
         }
 
         let time_s = self.model_tick as f64 * self.settings.dt;
@@ -266,15 +366,16 @@ impl Plant {
         } else {
             FaultBits::NONE
         };
-        let status = PlantStatus {
-            tick_counter: tick,
-            overrun_count: self.window_overruns,
-            worst_lateness: Duration::from_nanos(self.window_lateness_ns),
+        let status = Status {
+            tick,
+            overruns: self.window_overruns,
+            worst_lateness_ns: self.window_lateness_ns,
             mode: self.mode,
             faults,
+            steer_echo: self.steer_echo,
         };
-        self.publisher
-            .publish(&self.codec, tick, &out, &status, self.steer_echo, send);
+        let values = output_values(&self.vehicle, &self.profile, &out, &status);
+        self.publisher.publish(&self.profile, tick, &values, send);
         if status_due {
             self.faults_seen |= faults;
             self.window_overruns = 0;

@@ -4,7 +4,8 @@
 //! the time of each tick, so the same code serves the real-time loop, lockstep replays and the
 //! offline simulator's candump output. Per tick: take the frames that arrived
 //! ([`Plant::receive`]), then [`Plant::tick`] applies the valid commands, advances the model one
-//! step and publishes each message whose period (the DBC's `GenMsgCycleTime`) is due.
+//! step and publishes each message whose period (the bus profile's, else the DBC's
+//! `GenMsgCycleTime`) is due.
 
 mod bus_loop;
 mod core;
@@ -14,8 +15,13 @@ mod run;
 mod settings;
 
 pub use bus_loop::{BusErrors, LogRecord, MAX_FRAMES_PER_TICK, PlantOnBus, virtual_bench_workload};
-pub use core::{NO_STEER_YET, Plant, PlantCounters, TickRecord, TickTiming};
-pub use publish::{OUTPUT_NAMES, Publisher, offline_frames};
+pub use core::{
+    NO_STEER_YET, Plant, PlantCounters, PlantMode, TickRecord, TickTiming, bar_mode_code,
+    bar_mode_of_code, run_command,
+};
+pub use publish::{
+    Publisher, Status, faults_from_values, offline_frames, output_values, outputs_from_values,
+};
 pub use replay::{ReplayError, ReplayReport, replay};
 pub use run::{RunArgs, RunSummary, command_filter, plant_from, run};
 pub use settings::{PlantSettings, SteerFallback};

@@ -1,150 +1,264 @@
-//! Publishing the plant's state by the DBC's message periods.
+//! Publishing the plant's state by the bus profile's message periods.
 
-use crate::can::{
-    BarState, CanMessage, Codec, Frame, Motion, PlantStatus, Position, RollState, WheelLoads, e2e,
-};
-use crate::model::Outputs;
+use super::core::{NO_STEER_YET, PlantMode};
+use crate::can::quantity::{Output, OutputValues};
+use crate::can::{BusProfile, FaultBits, Frame};
+use crate::model::{Outputs, Vehicle};
 
-/// Encodes the state messages when their periods are due, on the tick grid.
-#[derive(Debug, Clone)]
-pub struct Publisher {
-    /// Period of each output message in ticks: ROLL_STATE, WHEEL_LOADS, MOTION, POSITION,
-    /// BAR_STATE, PLANT_STATUS.
-    period_ticks: [u64; 6],
-    /// Frames sent per output message, in the same order.
-    sent: [u64; 6],
-    roll_counter: u8,
+/// Period of the status window when no output message carries status quantities, s.
+const DEFAULT_STATUS_PERIOD_S: f64 = 0.1;
+
+/// The plant's health for the status outputs of one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Status {
+    /// Loop tick index.
+    pub tick: u64,
+    /// Overruns in the status window.
+    pub overruns: u32,
+    /// Worst wake-up lateness in the window, ns.
+    pub worst_lateness_ns: u64,
+    /// Run state.
+    pub mode: PlantMode,
+    /// Faults of the window (empty except when the status frame is due).
+    pub faults: FaultBits,
+    /// Counter of the last accepted steering command.
+    pub steer_echo: u64,
 }
 
-/// The output messages in publishing order, as named in the DBC.
-pub const OUTPUT_NAMES: [&str; 6] = [
-    "ROLL_STATE",
-    "WHEEL_LOADS",
-    "MOTION",
-    "POSITION",
-    "BAR_STATE",
-    "PLANT_STATUS",
-];
+/// Every output quantity of one tick, in its bus unit: the model's outputs, the vehicle's
+/// geometry for the wheel speeds, and the plant's status.
+pub fn output_values(
+    vehicle: &Vehicle,
+    profile: &BusProfile,
+    out: &Outputs,
+    status: &Status,
+) -> OutputValues {
+    use Output as O;
+    let mut v = OutputValues::default();
+    v.set(O::RollAngle, out.roll.to_degrees());
+    v.set(O::RollRate, out.roll_rate.to_degrees());
+    v.set(O::LateralAccel, out.lateral_accel);
+    v.set(O::LongitudinalAccel, out.longitudinal_accel);
+    v.set(O::YawRate, out.yaw_rate.to_degrees());
+    v.set(O::YawAngle, out.yaw.to_degrees());
+    v.set(O::Sideslip, out.sideslip.to_degrees());
+    v.set(O::Speed, out.speed * 3.6);
+    v.set(O::PitchAngle, out.pitch.to_degrees());
+    v.set(O::PitchRate, out.pitch_rate.to_degrees());
+    v.set(O::Heave, out.heave);
+    for k in 0..4 {
+        v.set(O::WHEEL_LOADS[k], out.wheel_load[k]);
+    }
+    // Wheel-centre speeds from the body's planar motion: v_i = v_cg + r x p_i.
+    let p = vehicle.params();
+    let (vx, vy) = (
+        out.speed * out.sideslip.cos(),
+        out.speed * out.sideslip.sin(),
+    );
+    let corners = [
+        (p.body.cg_to_front_axle_m, p.front.half_track_m),
+        (p.body.cg_to_front_axle_m, -p.front.half_track_m),
+        (-p.body.cg_to_rear_axle_m, p.rear.half_track_m),
+        (-p.body.cg_to_rear_axle_m, -p.rear.half_track_m),
+    ];
+    for (k, (cx, cy)) in corners.into_iter().enumerate() {
+        let speed = (vx - out.yaw_rate * cy).hypot(vy + out.yaw_rate * cx);
+        v.set(O::WHEEL_SPEEDS[k], speed * 3.6);
+    }
+    v.set(O::RoadWheelAngle, out.road_wheel_angle.to_degrees());
+    v.set(
+        O::SteeringWheelAngle,
+        out.road_wheel_angle.to_degrees() * profile.steering_ratio(),
+    );
+    v.set(O::PositionX, out.x);
+    v.set(O::PositionY, out.y);
+    v.set(O::BarForceFront, out.bar_force[0]);
+    v.set(O::BarForceRear, out.bar_force[1]);
+    v.set(O::BarTorqueFront, out.bar_torque[0]);
+    v.set(O::BarTorqueRear, out.bar_torque[1]);
+    v.set(O::LoadTransferFront, out.load_transfer_ratio[0]);
+    v.set(O::LoadTransferRear, out.load_transfer_ratio[1]);
+    v.set(O::TickCounter, status.tick as f64);
+    v.set(O::SteerCounterEcho, status.steer_echo as f64);
+    v.set(O::Mode, f64::from(status.mode.code()));
+    v.set(O::OverrunCount, f64::from(status.overruns));
+    v.set(O::WorstLatenessUs, status.worst_lateness_ns as f64 / 1e3);
+    v.set(O::FaultBits, f64::from(status.faults.bits()));
+    for (q, (bit, _)) in O::FAULTS.iter().zip(FaultBits::NAMED) {
+        v.set(*q, f64::from(u8::from(status.faults.contains(bit))));
+    }
+    v
+}
 
-fn ticks<M: CanMessage>(codec: &Codec, dt: f64) -> u64 {
-    let period = codec.layout::<M>().period().as_secs_f64();
-    ((period / dt).round() as u64).max(1)
+/// The inverse of [`output_values`] for what a bus carries: writes into `out` every model
+/// output whose quantity in `v` is known (not NaN), converted back to SI. For the ECU side,
+/// which rebuilds the run from decoded frames.
+pub fn outputs_from_values(v: &OutputValues, out: &mut Outputs) {
+    use Output as O;
+    let set = |q: Output, field: &mut f64, to_si: fn(f64) -> f64| {
+        let x = v.get(q);
+        if !x.is_nan() {
+            *field = to_si(x);
+        }
+    };
+    let same = |x| x;
+    let rad = f64::to_radians;
+    let mps = |x| x / 3.6;
+    set(O::RollAngle, &mut out.roll, rad);
+    set(O::RollRate, &mut out.roll_rate, rad);
+    set(O::LateralAccel, &mut out.lateral_accel, same);
+    set(O::LongitudinalAccel, &mut out.longitudinal_accel, same);
+    set(O::YawRate, &mut out.yaw_rate, rad);
+    set(O::YawAngle, &mut out.yaw, rad);
+    set(O::Sideslip, &mut out.sideslip, rad);
+    set(O::Speed, &mut out.speed, mps);
+    set(O::PitchAngle, &mut out.pitch, rad);
+    set(O::PitchRate, &mut out.pitch_rate, rad);
+    set(O::Heave, &mut out.heave, same);
+    for k in 0..4 {
+        set(O::WHEEL_LOADS[k], &mut out.wheel_load[k], same);
+    }
+    set(O::RoadWheelAngle, &mut out.road_wheel_angle, rad);
+    set(O::PositionX, &mut out.x, same);
+    set(O::PositionY, &mut out.y, same);
+    set(O::BarForceFront, &mut out.bar_force[0], same);
+    set(O::BarForceRear, &mut out.bar_force[1], same);
+    set(O::BarTorqueFront, &mut out.bar_torque[0], same);
+    set(O::BarTorqueRear, &mut out.bar_torque[1], same);
+    set(O::LoadTransferFront, &mut out.load_transfer_ratio[0], same);
+    set(O::LoadTransferRear, &mut out.load_transfer_ratio[1], same);
+}
+
+/// The fault bits among decoded status values: the `fault_bits` word and each fault output.
+pub fn faults_from_values(v: &OutputValues) -> FaultBits {
+    let mut faults = FaultBits::NONE;
+    let word = v.get(Output::FaultBits);
+    if word.is_finite() && word >= 0.0 {
+        faults |= FaultBits::from_bits(word as u16);
+    }
+    for (q, (bit, _)) in Output::FAULTS.iter().zip(FaultBits::NAMED) {
+        if v.get(*q) >= 0.5 {
+            faults |= bit;
+        }
+    }
+    faults
+}
+
+/// Whether an output is part of the status window (its frame closes the window).
+fn is_status(q: Output) -> bool {
+    matches!(
+        q,
+        Output::TickCounter
+            | Output::Mode
+            | Output::OverrunCount
+            | Output::WorstLatenessUs
+            | Output::FaultBits
+    ) || Output::FAULTS.contains(&q)
+}
+
+/// Encodes the output messages when their periods are due, on the tick grid.
+#[derive(Debug, Clone)]
+pub struct Publisher {
+    /// Period of each output message in ticks (the profile's order: by identifier).
+    period_ticks: Vec<u64>,
+    /// Next counter value per message.
+    counters: Vec<u64>,
+    /// Frames sent per message.
+    sent: Vec<u64>,
+    status_ticks: u64,
 }
 
 impl Publisher {
     /// A publisher for a loop of period `dt` seconds.
-    pub fn new(codec: &Codec, dt: f64) -> Self {
+    pub fn new(profile: &BusProfile, dt: f64) -> Self {
+        let ticks = |s: f64| ((s / dt).round() as u64).max(1);
+        let period_ticks: Vec<u64> = profile
+            .outputs()
+            .iter()
+            .map(|m| ticks(m.period().as_secs_f64()))
+            .collect();
+        let status_ticks = profile
+            .outputs()
+            .iter()
+            .zip(&period_ticks)
+            .find(|(m, _)| Output::ALL.iter().any(|q| is_status(*q) && m.carries(q.index())))
+            .map_or(ticks(DEFAULT_STATUS_PERIOD_S), |(_, t)| *t);
+        let n = period_ticks.len();
         Self {
-            period_ticks: [
-                ticks::<RollState>(codec, dt),
-                ticks::<WheelLoads>(codec, dt),
-                ticks::<Motion>(codec, dt),
-                ticks::<Position>(codec, dt),
-                ticks::<BarState>(codec, dt),
-                ticks::<PlantStatus>(codec, dt),
-            ],
-            sent: [0; 6],
-            roll_counter: 15,
+            period_ticks,
+            counters: vec![0; n],
+            sent: vec![0; n],
+            status_ticks,
         }
     }
 
     /// Frames sent so far per output message, with the message names.
-    pub fn sent(&self) -> [(&'static str, u64); 6] {
-        std::array::from_fn(|k| (OUTPUT_NAMES[k], self.sent[k]))
+    pub fn sent(&self, profile: &BusProfile) -> Vec<(String, u64)> {
+        profile
+            .outputs()
+            .iter()
+            .zip(&self.sent)
+            .map(|(m, n)| (m.name().to_owned(), *n))
+            .collect()
     }
 
-    /// Whether PLANT_STATUS is due at `tick` (the status window closes then).
+    /// Whether the status window closes at `tick` (its frame is due).
     pub fn status_due(&self, tick: u64) -> bool {
-        tick.is_multiple_of(self.period_ticks[5])
+        tick.is_multiple_of(self.status_ticks)
     }
 
-    /// Encodes every message due at `tick` and hands each frame to `send`, in ID order.
-    /// `steer_echo` is the counter of the last STEER_CMD applied in this tick (ROLL_STATE's
-    /// `SteerCounterEcho`).
+    /// Encodes every message due at `tick` (each page of a multiplexed one) and hands each
+    /// frame to `send`, in identifier order.
     pub fn publish(
         &mut self,
-        codec: &Codec,
+        profile: &BusProfile,
         tick: u64,
-        out: &Outputs,
-        status: &PlantStatus,
-        steer_echo: u8,
+        values: &OutputValues,
         send: &mut impl FnMut(&Frame),
     ) {
-        let period = self.period_ticks;
-        let sent = &mut self.sent;
-        let mut due = |k: usize| {
-            let d = tick.is_multiple_of(period[k]);
-            sent[k] += u64::from(d);
-            d
-        };
-        if due(0) {
-            self.roll_counter = e2e::next_counter(self.roll_counter);
-            send(&codec.encode(&RollState {
-                roll_angle: out.roll,
-                roll_rate: out.roll_rate,
-                lateral_accel: out.lateral_accel,
-                counter: self.roll_counter,
-                steer_echo,
-            }));
-        }
-        if due(1) {
-            let l = out.wheel_load;
-            send(&codec.encode(&WheelLoads {
-                front_left: l[0],
-                front_right: l[1],
-                rear_left: l[2],
-                rear_right: l[3],
-            }));
-        }
-        if due(2) {
-            send(&codec.encode(&Motion {
-                speed: out.speed,
-                sideslip: out.sideslip,
-                yaw_rate: out.yaw_rate,
-                pitch: out.pitch,
-            }));
-        }
-        if due(3) {
-            send(&codec.encode(&Position { x: out.x, y: out.y }));
-        }
-        if due(4) {
-            send(&codec.encode(&BarState {
-                force_front: out.bar_force[0],
-                force_rear: out.bar_force[1],
-                load_transfer_front: out.load_transfer_ratio[0],
-                load_transfer_rear: out.load_transfer_ratio[1],
-            }));
-        }
-        if due(5) {
-            send(&codec.encode(status));
+        for (k, m) in profile.outputs().iter().enumerate() {
+            if !tick.is_multiple_of(self.period_ticks[k]) {
+                continue;
+            }
+            for page in 0..m.pages() {
+                send(&m.encode(&values.0, self.counters[k], page));
+                self.counters[k] = self.counters[k].wrapping_add(1);
+                self.sent[k] += 1;
+            }
         }
     }
 }
 
 /// The frames the plant would have published during an offline run, with their times (ns from
 /// the start of the run): the same schedule and encoding as the real-time loop, a fault-free
-/// running status, and no STEER_CMD read (the steering came from the rule, not the bus).
-pub fn offline_frames(codec: &Codec, samples: &[crate::sim::Sample], dt: f64) -> Vec<(u64, Frame)> {
-    let mut publisher = Publisher::new(codec, dt);
+/// running status, and no steering command read (the steering came from the rule, not the bus).
+pub fn offline_frames(
+    vehicle: &Vehicle,
+    profile: &BusProfile,
+    samples: &[crate::sim::Sample],
+    dt: f64,
+) -> Vec<(u64, Frame)> {
+    let mut publisher = Publisher::new(profile, dt);
     let mut frames = Vec::new();
     for (tick, s) in samples.iter().enumerate() {
-        let mut faults = crate::can::FaultBits::NONE;
+        let mut faults = FaultBits::NONE;
         if s.out.wheel_lifted().iter().any(|&l| l) {
-            faults |= crate::can::FaultBits::WHEEL_LIFT_OFF;
+            faults |= FaultBits::WHEEL_LIFT_OFF;
         }
         if s.out.rolling_over() {
-            faults |= crate::can::FaultBits::ROLLOVER;
+            faults |= FaultBits::ROLLOVER;
         }
-        let status = PlantStatus {
-            tick_counter: tick as u64,
-            overrun_count: 0,
-            worst_lateness: std::time::Duration::ZERO,
-            mode: crate::can::PlantMode::Running,
+        let status = Status {
+            tick: tick as u64,
+            overruns: 0,
+            worst_lateness_ns: 0,
+            mode: PlantMode::Running,
             faults,
+            steer_echo: u64::from(NO_STEER_YET),
         };
         let time_ns = (s.time * 1e9).round() as u64;
-        let echo = super::core::NO_STEER_YET;
-        publisher.publish(codec, tick as u64, &s.out, &status, echo, &mut |f| {
+        let values = output_values(vehicle, profile, &s.out, &status);
+        publisher.publish(profile, tick as u64, &values, &mut |f| {
             frames.push((time_ns, *f))
         });
     }

@@ -5,13 +5,14 @@
 //! by it), and every frame of one tick carries that tick's wake time. So the ticks are the
 //! distinct times of the T frames, and each R frame belongs to the tick with its time. The replay
 //! feeds each tick's inputs at the recorded time (command supervision sees the same times), ticks
-//! the plant, and compares what it sends with what was recorded. PLANT_STATUS is compared in its
-//! tick counter, mode and faults: its overrun count and worst lateness measure the machine, which
-//! the log does not record.
+//! the plant, and compares what it sends with what was recorded. A frame carrying the loop's
+//! timing (overrun count, worst lateness: PLANT_STATUS on the default bus) is compared in every
+//! other quantity it carries: those two measure the machine, which the log does not record.
 
 use super::core::{Plant, TickTiming};
 use crate::can::candump::{Direction, LogRecord};
-use crate::can::{Frame, PlantStatus};
+use crate::can::Frame;
+use crate::can::quantity::{Output, OutputValues};
 
 /// How a replay went.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,14 +46,25 @@ pub enum ReplayError {
 const KEEP: usize = 10;
 
 fn same(plant: &Plant, recorded: &Frame, replayed: &Frame) -> bool {
-    let codec = plant.codec();
-    match (
-        codec.decode::<PlantStatus>(recorded),
-        codec.decode::<PlantStatus>(replayed),
-    ) {
-        (Ok(a), Ok(b)) => (a.tick_counter, a.mode, a.faults) == (b.tick_counter, b.mode, b.faults),
-        _ => recorded == replayed,
+    let timing = [Output::OverrunCount, Output::WorstLatenessUs];
+    let map = plant
+        .profile()
+        .outputs()
+        .iter()
+        .find(|m| m.id() == recorded.can_id());
+    let Some(map) = map.filter(|m| timing.iter().any(|q| m.carries(q.index()))) else {
+        return recorded == replayed;
+    };
+    let (mut a, mut b) = (OutputValues::default(), OutputValues::default());
+    if map.decode(recorded, &mut a.0).is_err() || map.decode(replayed, &mut b.0).is_err() {
+        return recorded == replayed;
     }
+    for q in timing {
+        a.set(q, 0.0);
+        b.set(q, 0.0);
+    }
+    // NaN (not carried) on both sides compares equal by bits.
+    a.0.iter().zip(&b.0).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 /// Replays `log` into `plant` (set up as the recorded run was) and compares the outputs.

@@ -3,9 +3,10 @@
 use super::bus_loop::{BusErrors, LogRecord, PlantOnBus};
 use super::core::{Plant, PlantCounters};
 use crate::can::candump::{CandumpWriter, Direction, LogRecord as CandumpRecord};
-use crate::can::supervision::{CommandKind, RejectKind};
+use crate::can::BusProfile;
+use crate::can::profile::BusArgs;
+use crate::can::supervision::RejectKind;
 use crate::can::transport::{Counters, IdFilter, TransportArgs};
-use crate::can::{AbarCmd, Codec, PlantCtrl, SteerCmd};
 use crate::model::{BarMode, Vehicle, VehicleParams};
 use crate::report::{csv_header, write_csv_row};
 use crate::rt::{self, LoopConfig, LoopStats, LoopTiming, Percentiles, RtArgs};
@@ -27,6 +28,9 @@ pub struct RunArgs {
     /// The bus.
     #[command(flatten)]
     pub transport: TransportArgs,
+    /// The bus profile.
+    #[command(flatten)]
+    pub bus: BusArgs,
     /// Plant settings file (default: the shipped hil-config/plant.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<String>,
@@ -62,16 +66,16 @@ pub struct RunSummary {
     /// The loop's timing (its fields sit at the top level of the JSON).
     #[serde(flatten)]
     pub timing: LoopTiming,
-    /// Frames accepted per command message.
-    pub frames_in: Vec<(&'static str, u64)>,
+    /// Frames accepted per input message.
+    pub frames_in: Vec<(String, u64)>,
     /// Frames rejected per kind.
     pub rejected: Vec<(&'static str, u64)>,
     /// Frames published per output message.
-    pub frames_out: Vec<(&'static str, u64)>,
+    pub frames_out: Vec<(String, u64)>,
     /// Error frames reported by the bus.
     pub error_frames: u64,
-    /// STEER_CMD / ABAR_CMD / PLANT_CTRL timeouts.
-    pub timeouts: Vec<(&'static str, u64)>,
+    /// Timeouts per input message.
+    pub timeouts: Vec<(String, u64)>,
     /// Every fault raised.
     pub faults_seen: String,
     /// Transport counters.
@@ -86,27 +90,31 @@ pub struct RunSummary {
 
 impl RunSummary {
     fn new(
+        profile: &BusProfile,
         stats: &LoopStats,
         c: &PlantCounters,
         transport: Counters,
         bus_errors: BusErrors,
         log_dropped: u64,
     ) -> Self {
-        let kinds = [
-            (CommandKind::Steer, "STEER_CMD"),
-            (CommandKind::Abar, "ABAR_CMD"),
-            (CommandKind::Ctrl, "PLANT_CTRL"),
-        ];
+        let per_input = |f: &dyn Fn(usize) -> u64| {
+            profile
+                .inputs()
+                .iter()
+                .enumerate()
+                .map(|(k, m)| (m.name().to_owned(), f(k)))
+                .collect()
+        };
         Self {
             timing: LoopTiming::of(stats),
-            frames_in: kinds.iter().map(|&(k, n)| (n, c.rx.accepted(k))).collect(),
+            frames_in: per_input(&|k| c.rx.accepted(k)),
             rejected: RejectKind::ALL
                 .iter()
                 .map(|&k| (reject_name(k), c.rx.rejected(k)))
                 .collect(),
-            frames_out: c.sent.to_vec(),
+            frames_out: c.sent.clone(),
             error_frames: c.rx.error_frames(),
-            timeouts: kinds.iter().map(|&(k, n)| (n, c.rx.timeouts(k))).collect(),
+            timeouts: per_input(&|k| c.rx.timeouts(k)),
             faults_seen: format!("{:?}", c.faults_seen),
             transport,
             bus_errors,
@@ -122,12 +130,12 @@ impl RunSummary {
                 t.p50, t.p99, t.p999, t.max
             )
         };
-        let list = |v: &[(&str, u64)]| {
+        fn list<S: AsRef<str>>(v: &[(S, u64)]) -> String {
             v.iter()
-                .map(|(n, c)| format!("{n} {c}"))
+                .map(|(n, c)| format!("{} {c}", n.as_ref()))
                 .collect::<Vec<_>>()
                 .join(", ")
-        };
+        }
         let t = &self.transport;
         format!(
             "ticks {} (overruns {}, skipped releases {})\nlateness      {}\nperiod jitter {}\nstep time     {}\n\
@@ -168,8 +176,9 @@ fn reject_name(k: RejectKind) -> &'static str {
     }
 }
 
-/// Builds the plant the options describe.
+/// Builds the plant the options describe, speaking `profile`.
 pub fn plant_from(
+    profile: Arc<BusProfile>,
     config: Option<&str>,
     vehicle: Option<&str>,
     speed_kmh: Option<f64>,
@@ -189,21 +198,13 @@ pub fn plant_from(
         Some(path) => crate::config::load_vehicle(path)?,
         None => VehicleParams::paper(),
     };
-    Ok(Plant::new(
-        Vehicle::new(params),
-        Codec::embedded()?,
-        settings,
-    ))
+    Ok(Plant::new(Vehicle::new(params), profile, settings))
 }
 
-/// The IDs the plant reads.
-pub fn command_filter(codec: &Codec) -> IdFilter {
-    IdFilter::only(&[
-        codec.layout::<SteerCmd>().id(),
-        codec.layout::<AbarCmd>().id(),
-        codec.layout::<PlantCtrl>().id(),
-    ])
-    .expect("DBC command IDs are 11-bit")
+/// The IDs the plant reads: its profile's input messages.
+pub fn command_filter(profile: &BusProfile) -> IdFilter {
+    let ids: Vec<_> = profile.inputs().iter().map(|m| m.id()).collect();
+    IdFilter::only(&ids)
 }
 
 /// Writes what the loop logs: CSV of the state, candump of the frames. Runs on the logging thread.
@@ -280,7 +281,9 @@ pub fn run(
     stop: Arc<AtomicBool>,
     on_setup: impl FnOnce(&str),
 ) -> anyhow::Result<RunSummary> {
+    let profile = Arc::new(args.bus.load()?);
     let plant = plant_from(
+        Arc::clone(&profile),
         args.config.as_deref(),
         args.vehicle.as_deref(),
         args.speed_kmh,
@@ -292,7 +295,7 @@ pub fn run(
         Some(d) => bail!("--duration {d} s must be a positive number of seconds"),
         None => None,
     };
-    let bus = args.transport.open(&command_filter(plant.codec()))?;
+    let bus = args.transport.open(&command_filter(&profile))?;
     let interface = args
         .transport
         .channel
@@ -352,6 +355,7 @@ pub fn run(
     }
     let h = &outcome.handler;
     Ok(RunSummary::new(
+        &profile,
         &outcome.stats,
         &h.plant.counters(),
         h.bus.counters(),

@@ -1,6 +1,5 @@
 //! Which 11-bit IDs the plant reads.
 
-use crate::can::FrameError;
 use crate::can::frame::MAX_STANDARD_ID;
 
 /// A set of 11-bit IDs: a 2048-bit map, so a lookup is one shift and costs no allocation.
@@ -16,15 +15,13 @@ impl IdFilter {
     }
 
     /// Exactly these IDs (an empty list reads no data frames at all).
-    pub fn only(ids: &[u16]) -> Result<Self, FrameError> {
+    pub fn only(ids: &[crate::can::CanId]) -> Self {
         let mut f = Self { bits: [0; 32] };
-        for &id in ids {
-            if id > MAX_STANDARD_ID {
-                return Err(FrameError::IdOutOfRange(u32::from(id)));
-            }
+        for id in ids.iter().filter(|id| !id.is_extended()) {
+            let id = id.raw() as u16;
             f.bits[usize::from(id >> 6)] |= 1 << (id & 63);
         }
-        Ok(f)
+        f
     }
 
     /// Whether `id` passes. IDs above 0x7FF never do.
@@ -60,21 +57,14 @@ mod tests {
 
     #[test]
     fn holds_exactly_the_given_ids() {
-        let f = IdFilter::only(&[0x000, 0x100, 0x7FF]).unwrap();
+        let std = |i| crate::can::CanId::standard(i).unwrap();
+        let f = IdFilter::only(&[std(0x000), std(0x100), std(0x7FF)]);
         assert!(f.contains(0x000) && f.contains(0x100) && f.contains(0x7FF));
         assert!(!f.contains(0x101) && !f.contains(0x800) && !f.contains(0x1234_5678));
         assert_eq!(f.ids().collect::<Vec<_>>(), vec![0x000, 0x100, 0x7FF]);
         assert!(!f.is_all());
         assert!(IdFilter::all().is_all() && IdFilter::all().contains(0x555));
         assert!(!IdFilter::all().contains(0x800));
-        assert_eq!(IdFilter::only(&[]).unwrap().ids().count(), 0);
-    }
-
-    #[test]
-    fn rejects_extended_ids() {
-        assert_eq!(
-            IdFilter::only(&[0x800]),
-            Err(FrameError::IdOutOfRange(0x800))
-        );
+        assert_eq!(IdFilter::only(&[]).ids().count(), 0);
     }
 }

@@ -1,0 +1,947 @@
+//! Bus profiles: which DBC the plant speaks and which signal carries each plant quantity.
+//!
+//! A profile is a TOML file (`hil-config/bus/rollplant.toml` is the default, compiled into the
+//! binary with `dbc/rollplant.dbc`):
+//!
+//! ```toml
+//! dbc = "../../dbc/rollplant.dbc"        # relative to this file
+//! steering_ratio = 16.0                  # for steering_wheel_angle_deg (optional)
+//! [inputs.road_wheel_angle_deg]          # a plant input (see quantity::Input)
+//! signal = "STEER_CMD.RoadWheelAngle"    # MESSAGE.SIGNAL
+//! factor = 1.0                           # plant value = factor * signal value + offset
+//! offset = 0.0
+//! timeout_s = 0.05                       # no valid frame for this long: CommandTimeout
+//! [outputs.roll_angle_deg]               # a plant output (see quantity::Output); a list of
+//! signal = "ROLL_STATE.RollAngle"        #   tables maps it onto several signals
+//! [e2e."STEER_CMD"]
+//! profile = "crc8_sae_j1850"             # none | crc8_sae_j1850 | autosar_p1 | autosar_p2 | xor8 | sum8
+//! counter = "Counter"
+//! checksum = "Checksum"
+//! data_id = 0                            # autosar_p1; autosar_p2 takes data_ids = [16 values]
+//! [messages."ROLL_STATE"]
+//! period_s = 0.001                       # overrides GenMsgCycleTime
+//! ```
+//!
+//! Loading checks everything a run would trip over and fails naming the file, the key and the
+//! reason; [`BusProfile::warnings`] lists what is allowed but worth a look (a signal whose range
+//! clips the quantity, a unit that differs). After loading, the plant and the ECU use the
+//! [`MessageMap`]s: inputs are what the ECU sends and the plant reads, outputs the reverse.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::Deserialize;
+
+use super::codec::{Affine, Binding, MessageMap, Protected};
+use super::dbc::{Database, DbcError, EMBEDDED_DBC, MessageDef};
+use super::e2e::{Profile, Protection};
+use super::frame::{CanId, FD_MAX_LEN};
+use super::quantity::{Input, Kind, Output};
+use super::signal::{ByteOrder, ValueKind};
+
+/// The default profile, as compiled into the binary.
+pub const DEFAULT_PROFILE: &str = include_str!("../../hil-config/bus/rollplant.toml");
+
+/// The default profile's path in the repository (for messages and `bus check`).
+pub const DEFAULT_PROFILE_PATH: &str = "hil-config/bus/rollplant.toml";
+
+/// A profile that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ProfileError {
+    /// A file could not be read.
+    #[error("cannot read {file}: {source}")]
+    Io {
+        /// The file.
+        file: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Not valid TOML, or keys the profile does not have.
+    #[error("{file}: {source}")]
+    Toml {
+        /// The file.
+        file: String,
+        /// The parser's message (it names the key and line).
+        source: toml::de::Error,
+    },
+    /// The DBC the profile names cannot be used.
+    #[error("{file}: {source}")]
+    Dbc {
+        /// The DBC file.
+        file: String,
+        /// Why.
+        source: DbcError,
+    },
+    /// A key's value cannot be used.
+    #[error("{file}: `{key}`: {reason}")]
+    Key {
+        /// The profile file.
+        file: String,
+        /// Dotted key.
+        key: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    dbc: String,
+    #[serde(default)]
+    steering_ratio: Option<f64>,
+    #[serde(default)]
+    inputs: BTreeMap<String, OneOrMany<Mapping>>,
+    #[serde(default)]
+    outputs: BTreeMap<String, OneOrMany<Mapping>>,
+    #[serde(default)]
+    e2e: BTreeMap<String, E2eFile>,
+    #[serde(default)]
+    messages: BTreeMap<String, MessageFile>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum OneOrMany<T> {
+    One(T),
+    Many(Vec<T>),
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Mapping {
+    signal: String,
+    #[serde(default = "one")]
+    factor: f64,
+    #[serde(default)]
+    offset: f64,
+    #[serde(default)]
+    timeout_s: Option<f64>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct E2eFile {
+    profile: Profile,
+    counter: Option<String>,
+    checksum: Option<String>,
+    #[serde(default)]
+    data_id: u16,
+    #[serde(default)]
+    data_ids: Option<Vec<u8>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MessageFile {
+    period_s: Option<f64>,
+}
+
+/// Where a quantity is mapped, for reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MappingInfo {
+    /// The quantity's profile name.
+    pub quantity: &'static str,
+    /// The quantity's unit.
+    pub unit: &'static str,
+    /// The message.
+    pub message: String,
+    /// Its identifier.
+    pub id: CanId,
+    /// Whether the frame is CAN FD.
+    pub fd: bool,
+    /// The signal.
+    pub signal: String,
+    /// The DBC's unit of the signal.
+    pub signal_unit: String,
+    /// Intel or Motorola.
+    pub byte_order: ByteOrder,
+    /// What the bits hold.
+    pub value_kind: ValueKind,
+    /// The range the signal can carry, in the quantity's unit (low, high).
+    pub range: (f64, f64),
+    /// One raw step in the quantity's unit (0 for float signals).
+    pub resolution: f64,
+    /// The message period.
+    pub period: Duration,
+    /// The input's timeout, if supervised.
+    pub timeout: Option<Duration>,
+}
+
+/// A loaded, checked bus profile.
+#[derive(Debug, Clone)]
+pub struct BusProfile {
+    file: String,
+    dbc_file: String,
+    db: Database,
+    inputs: Vec<MessageMap>,
+    outputs: Vec<MessageMap>,
+    input_timeouts: [Option<Duration>; Input::COUNT],
+    steering_ratio: f64,
+    mappings: Vec<(bool, MappingInfo)>,
+    warnings: Vec<String>,
+}
+
+/// The `--bus PROFILE` option, shared by every command that speaks to a bus.
+#[derive(Debug, Clone, Default, PartialEq, Eq, clap::Args)]
+pub struct BusArgs {
+    /// Bus profile (TOML) mapping the plant onto a DBC (default: the compiled-in
+    /// hil-config/bus/rollplant.toml on dbc/rollplant.dbc).
+    #[arg(long = "bus", value_name = "PROFILE")]
+    pub profile: Option<PathBuf>,
+}
+
+impl BusArgs {
+    /// Loads the profile these options name.
+    pub fn load(&self) -> Result<BusProfile, ProfileError> {
+        BusProfile::load(self.profile.as_deref())
+    }
+}
+
+/// The steering ratio used when a profile gives none: 16:1, the ratio the shipped steering
+/// rules were generated with (`scripts/gen-maneuvers.py`).
+pub const DEFAULT_STEERING_RATIO: f64 = 16.0;
+
+impl BusProfile {
+    /// The default profile and DBC, as compiled into the binary.
+    pub fn embedded() -> Result<Self, ProfileError> {
+        Self::from_parts(
+            DEFAULT_PROFILE_PATH,
+            DEFAULT_PROFILE,
+            "dbc/rollplant.dbc",
+            EMBEDDED_DBC,
+        )
+    }
+
+    /// Loads a profile file (`None`: the default, compiled in) and the DBC it names, relative
+    /// to the profile's folder.
+    pub fn load(path: Option<&Path>) -> Result<Self, ProfileError> {
+        let Some(path) = path else {
+            return Self::embedded();
+        };
+        let file = path.display().to_string();
+        let text = read(path)?;
+        let dbc_name = parse_file(&file, &text)?.dbc;
+        let dbc_path: PathBuf = path
+            .parent()
+            .unwrap_or_else(|| Path::new("."))
+            .join(&dbc_name);
+        let dbc_text = read(&dbc_path)?;
+        Self::from_parts(&file, &text, &dbc_path.display().to_string(), &dbc_text)
+    }
+
+    /// Builds a profile from its text and the DBC's text; the names are for errors.
+    pub fn from_parts(
+        file: &str,
+        text: &str,
+        dbc_file: &str,
+        dbc_text: &str,
+    ) -> Result<Self, ProfileError> {
+        let f = parse_file(file, text)?;
+        let db = Database::parse(dbc_text).map_err(|source| ProfileError::Dbc {
+            file: dbc_file.to_owned(),
+            source,
+        })?;
+        Builder::new(file, &db).build(f, dbc_file)
+    }
+
+    /// The profile file's name.
+    pub fn file(&self) -> &str {
+        &self.file
+    }
+
+    /// The DBC file's name.
+    pub fn dbc_file(&self) -> &str {
+        &self.dbc_file
+    }
+
+    /// The parsed DBC.
+    pub fn database(&self) -> &Database {
+        &self.db
+    }
+
+    /// Messages that carry inputs (the ECU sends them, the plant reads them).
+    pub fn inputs(&self) -> &[MessageMap] {
+        &self.inputs
+    }
+
+    /// Messages that carry outputs (the plant publishes them, the ECU reads them).
+    pub fn outputs(&self) -> &[MessageMap] {
+        &self.outputs
+    }
+
+    /// The timeout of an input, if supervised.
+    pub fn input_timeout(&self, q: Input) -> Option<Duration> {
+        self.input_timeouts[q.index()]
+    }
+
+    /// Index into [`inputs`](Self::inputs) of the message that carries `q`, if mapped.
+    pub fn input_message(&self, q: Input) -> Option<usize> {
+        self.inputs.iter().position(|m| m.carries(q.index()))
+    }
+
+    /// Index into [`outputs`](Self::outputs) of the first message that carries `q`, if mapped.
+    pub fn output_message(&self, q: Output) -> Option<usize> {
+        self.outputs.iter().position(|m| m.carries(q.index()))
+    }
+
+    /// Handwheel angle per road-wheel angle.
+    pub fn steering_ratio(&self) -> f64 {
+        self.steering_ratio
+    }
+
+    /// Every mapping, inputs first (`true`), for reports.
+    pub fn mappings(&self) -> &[(bool, MappingInfo)] {
+        &self.mappings
+    }
+
+    /// What is allowed but worth a look, one line each.
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// The map as `rollplant bus check` prints it: one line per mapped quantity, then the
+    /// protected messages and the warnings.
+    pub fn report(&self) -> String {
+        use std::fmt::Write;
+        let mut t = format!("{} on {}\n", self.file, self.dbc_file);
+        let _ = writeln!(
+            t,
+            "{:<3} {:<26} {:<24} {:>10} {:<30} {:<5} {:>25} {:>10} {:>8} {:>8}",
+            "dir", "quantity", "message", "id", "signal", "order", "range", "resolution", "period", "timeout"
+        );
+        for (input, m) in &self.mappings {
+            let id = if m.id.is_extended() {
+                format!("0x{:08X}x", m.id.raw())
+            } else {
+                format!("0x{:03X}", m.id.raw())
+            };
+            let order = match m.byte_order {
+                ByteOrder::Intel => "Intel",
+                ByteOrder::Motorola => "Moto",
+            };
+            let resolution = if m.resolution == 0.0 {
+                match m.value_kind {
+                    ValueKind::Float32 => "float".to_owned(),
+                    _ => "double".to_owned(),
+                }
+            } else {
+                format!("{:.6}", m.resolution)
+                    .trim_end_matches('0')
+                    .trim_end_matches('.')
+                    .to_owned()
+            };
+            let _ = writeln!(
+                t,
+                "{:<3} {:<26} {:<24} {:>10} {:<30} {:<5} {:>25} {:>10} {:>6.0}ms {:>8} {}",
+                if *input { "in" } else { "out" },
+                m.quantity,
+                format!("{}{}", m.message, if m.fd { " (FD)" } else { "" }),
+                id,
+                m.signal,
+                order,
+                format!("{:.4}..{:.4}", m.range.0, m.range.1),
+                resolution,
+                m.period.as_secs_f64() * 1e3,
+                m.timeout
+                    .map_or("-".to_owned(), |d| format!("{:.0}ms", d.as_secs_f64() * 1e3)),
+                m.unit,
+            );
+        }
+        for m in self.inputs.iter().chain(&self.outputs) {
+            if let Some(p) = m.protected() {
+                let _ = writeln!(
+                    t,
+                    "e2e {}: {}, counter modulo {}{}",
+                    m.name(),
+                    p.protection.profile.name(),
+                    p.modulo,
+                    p.protection
+                        .checksum_byte
+                        .map_or(String::new(), |b| format!(", checksum in byte {b}"))
+                );
+            }
+        }
+        for w in &self.warnings {
+            let _ = writeln!(t, "warning: {w}");
+        }
+        t
+    }
+}
+
+fn read(path: &Path) -> Result<String, ProfileError> {
+    let bytes = std::fs::read(path).map_err(|source| ProfileError::Io {
+        file: path.display().to_string(),
+        source,
+    })?;
+    // DBC files from vehicle makers are often Latin-1; their names and numbers are ASCII.
+    Ok(String::from_utf8(bytes)
+        .unwrap_or_else(|e| String::from_utf8_lossy(e.as_bytes()).into_owned()))
+}
+
+fn parse_file(file: &str, text: &str) -> Result<File, ProfileError> {
+    toml::from_str(text).map_err(|source| ProfileError::Toml {
+        file: file.to_owned(),
+        source,
+    })
+}
+
+/// One mapping before messages are assembled.
+struct Pending {
+    input: bool,
+    key: String,
+    message: usize,
+    binding: Binding,
+    info: MappingInfo,
+}
+
+struct Builder<'a> {
+    file: &'a str,
+    db: &'a Database,
+    warnings: Vec<String>,
+}
+
+fn normalise_unit(u: &str) -> String {
+    let u: String = u
+        .to_lowercase()
+        .chars()
+        .filter(|c| !c.is_whitespace() && *c != '^' && *c != '*' && *c != '.')
+        .collect();
+    match u.as_str() {
+        "°" | "degree" | "degrees" => "deg".into(),
+        "°/s" | "degree/s" | "degrees/s" | "dps" => "deg/s".into(),
+        "kph" | "kmh" | "km/hr" => "km/h".into(),
+        "m/s²" | "m/ss" | "mps2" => "m/s2".into(),
+        "nm" => "nm".into(),
+        _ => u,
+    }
+}
+
+impl<'a> Builder<'a> {
+    fn new(file: &'a str, db: &'a Database) -> Self {
+        Self {
+            file,
+            db,
+            warnings: Vec::new(),
+        }
+    }
+
+    fn err(&self, key: &str, reason: impl Into<String>) -> ProfileError {
+        ProfileError::Key {
+            file: self.file.to_owned(),
+            key: key.to_owned(),
+            reason: reason.into(),
+        }
+    }
+
+    fn message(&self, key: &str, name: &str) -> Result<(usize, &'a MessageDef), ProfileError> {
+        let db = self.db;
+        db.messages()
+            .iter()
+            .enumerate()
+            .find(|(_, m)| m.name() == name)
+            .ok_or_else(|| self.err(key, format!("the DBC has no message {name}")))
+    }
+
+    fn signal_of(
+        &self,
+        key: &str,
+        m: &MessageDef,
+        name: &str,
+    ) -> Result<usize, ProfileError> {
+        m.signal_index(name)
+            .map_err(|e| self.err(key, e.to_string()))
+    }
+
+    fn period(&self, f: &File, m: &MessageDef) -> Result<Duration, ProfileError> {
+        let key = format!("messages.\"{}\".period_s", m.name());
+        match f.messages.get(m.name()).and_then(|x| x.period_s) {
+            Some(p) if p.is_finite() && (1e-4..=10.0).contains(&p) => {
+                Ok(Duration::from_secs_f64(p))
+            }
+            Some(p) => Err(self.err(&key, format!("{p} s is outside [0.0001, 10] s"))),
+            None => m.cycle_time().ok_or_else(|| {
+                self.err(
+                    &key,
+                    format!(
+                        "message {} has no GenMsgCycleTime in the DBC; give its period here",
+                        m.name()
+                    ),
+                )
+            }),
+        }
+    }
+
+    fn mapping(
+        &mut self,
+        input: bool,
+        key: String,
+        (slot, name, unit, kind, range): (usize, &'static str, &'static str, Kind, (f64, f64)),
+        m: &Mapping,
+    ) -> Result<Pending, ProfileError> {
+        let skey = format!("{key}.signal");
+        let (msg_name, sig_name) = m
+            .signal
+            .split_once('.')
+            .ok_or_else(|| self.err(&skey, "expected MESSAGE.SIGNAL"))?;
+        let (message, def) = self.message(&skey, msg_name)?;
+        let signal = self.signal_of(&skey, def, sig_name)?;
+        let sig = &def.signals()[signal];
+        let layout = sig.layout();
+        if !(m.factor.is_finite() && m.factor != 0.0 && m.offset.is_finite()) {
+            return Err(self.err(
+                &format!("{key}.factor"),
+                format!("({}, {}) is not a usable map", m.factor, m.offset),
+            ));
+        }
+        let page = match sig.multiplexed() {
+            None => None,
+            Some(c) if def.signals()[c.switch].multiplexed().is_none() => Some(c.ranges[0].0),
+            Some(_) => {
+                return Err(self.err(
+                    &skey,
+                    "signals behind a multiplexed multiplexor (extended multiplexing) cannot \
+                     be mapped; map a signal of the first level",
+                ));
+            }
+        };
+        let profile_map = Affine {
+            factor: m.factor,
+            offset: m.offset,
+        };
+        // Inputs: plant = f * signal + o. Outputs: signal = f * plant + o.
+        let (from_signal, to_signal) = if input {
+            (profile_map, profile_map.inverse())
+        } else {
+            (profile_map.inverse(), profile_map)
+        };
+        // What the signal can carry (its DBC range, within what the bits hold), in the
+        // quantity's unit.
+        let (raw_lo, raw_hi) = layout.raw_span();
+        let (lo, hi) = layout
+            .range()
+            .map_or((raw_lo, raw_hi), |(a, b)| (a.max(raw_lo), b.min(raw_hi)));
+        let (a, b) = (from_signal.apply(lo), from_signal.apply(hi));
+        let carried = (a.min(b), a.max(b));
+        let resolution = if layout.is_float() {
+            0.0
+        } else {
+            (layout.factor() * from_signal.factor).abs()
+        };
+        if kind != Kind::Wrapping && (carried.0 > range.0 || carried.1 < range.1) {
+            self.warnings.push(format!(
+                "{key}: {}.{} carries {:.6}..{:.6} {unit}, which clips the quantity's range {}..{} {unit}",
+                def.name(),
+                sig.name(),
+                carried.0,
+                carried.1,
+                range.0,
+                range.1
+            ));
+        }
+        if normalise_unit(sig.unit()) != normalise_unit(unit) && !(unit.is_empty() && sig.unit().is_empty()) {
+            self.warnings.push(format!(
+                "{key}: {}.{} is in \"{}\" but {name} is in \"{unit}\" (a stand-in signal? check factor and offset)",
+                def.name(),
+                sig.name(),
+                sig.unit()
+            ));
+        }
+        let timeout = match m.timeout_s {
+            None => None,
+            Some(_) if !input => {
+                return Err(self.err(
+                    &format!("{key}.timeout_s"),
+                    "only inputs are supervised for timeouts",
+                ));
+            }
+            Some(t) if t.is_finite() && (1e-3..=60.0).contains(&t) => {
+                Some(Duration::from_secs_f64(t))
+            }
+            Some(t) => {
+                return Err(self.err(
+                    &format!("{key}.timeout_s"),
+                    format!("{t} s is outside [0.001, 60] s"),
+                ));
+            }
+        };
+        Ok(Pending {
+            input,
+            key,
+            message,
+            binding: Binding {
+                signal,
+                quantity: slot,
+                layout,
+                from_signal,
+                to_signal,
+                kind,
+                page,
+            },
+            info: MappingInfo {
+                quantity: name,
+                unit,
+                message: def.name().to_owned(),
+                id: def.id(),
+                fd: def.is_fd(),
+                signal: sig.name().to_owned(),
+                signal_unit: sig.unit().to_owned(),
+                byte_order: layout.byte_order(),
+                value_kind: layout.kind(),
+                range: carried,
+                resolution,
+                period: Duration::ZERO,
+                timeout,
+            },
+        })
+    }
+
+    fn protection(
+        &self,
+        f: &File,
+        def: &MessageDef,
+    ) -> Result<Option<Protected>, ProfileError> {
+        let Some(e) = f.e2e.get(def.name()) else {
+            return Ok(None);
+        };
+        let key = format!("e2e.\"{}\"", def.name());
+        let counter_name = e.counter.as_deref().ok_or_else(|| {
+            self.err(&format!("{key}.counter"), "a protected message needs its counter signal")
+        })?;
+        let counter = def.signals()[self.signal_of(&format!("{key}.counter"), def, counter_name)?]
+            .layout();
+        if counter.is_float() || counter.bits() > 32 {
+            return Err(self.err(
+                &format!("{key}.counter"),
+                format!("{counter_name} must be an integer signal of at most 32 bits"),
+            ));
+        }
+        let checksum_byte = if e.profile == Profile::None {
+            None
+        } else {
+            let name = e.checksum.as_deref().ok_or_else(|| {
+                self.err(
+                    &format!("{key}.checksum"),
+                    format!("profile {} needs the checksum signal", e.profile.name()),
+                )
+            })?;
+            let l = def.signals()[self.signal_of(&format!("{key}.checksum"), def, name)?].layout();
+            let (a, b) = l.byte_span();
+            if l.bits() != 8 || b - a != 1 || l.is_float() {
+                return Err(self.err(
+                    &format!("{key}.checksum"),
+                    format!("{name} must be one whole byte (8 bits on a byte boundary)"),
+                ));
+            }
+            Some(a)
+        };
+        let mut data_ids = [0u8; 16];
+        match (&e.data_ids, e.profile) {
+            (Some(ids), Profile::AutosarP2) if ids.len() == 16 => data_ids.copy_from_slice(ids),
+            (Some(ids), Profile::AutosarP2) => {
+                return Err(self.err(
+                    &format!("{key}.data_ids"),
+                    format!("autosar_p2 needs 16 DataIDs, one per counter value; got {}", ids.len()),
+                ));
+            }
+            (None, Profile::AutosarP2) => {
+                return Err(self.err(&format!("{key}.data_ids"), "autosar_p2 needs its 16 DataIDs"));
+            }
+            (Some(_), _) => {
+                return Err(self.err(&format!("{key}.data_ids"), "only autosar_p2 uses data_ids"));
+            }
+            (None, _) => {}
+        }
+        let protection = Protection {
+            profile: e.profile,
+            checksum_byte,
+            data_id: e.data_id,
+            data_ids,
+        };
+        Ok(Some(Protected {
+            protection,
+            counter,
+            modulo: protection.counter_modulo(counter.bits()),
+        }))
+    }
+
+    fn assemble(
+        &self,
+        f: &File,
+        pending: &[Pending],
+        input: bool,
+    ) -> Result<Vec<MessageMap>, ProfileError> {
+        let mut order: Vec<usize> = pending
+            .iter()
+            .filter(|p| p.input == input)
+            .map(|p| p.message)
+            .collect();
+        order.sort_by_key(|&k| self.db.messages()[k].id());
+        order.dedup();
+        let mut maps = Vec::with_capacity(order.len());
+        for k in order {
+            let def = &self.db.messages()[k];
+            let bindings: Vec<Binding> = pending
+                .iter()
+                .filter(|p| p.input == input && p.message == k)
+                .map(|p| p.binding)
+                .collect();
+            for (i, b) in bindings.iter().enumerate() {
+                if let Some(other) = bindings[..i].iter().find(|o| o.signal == b.signal) {
+                    let name = |b: &Binding| {
+                        if input {
+                            Input::ALL[b.quantity].name()
+                        } else {
+                            Output::ALL[b.quantity].name()
+                        }
+                    };
+                    return Err(self.err(
+                        &format!("{}s.{}", if input { "input" } else { "output" }, name(b)),
+                        format!(
+                            "{}.{} is already mapped to {}",
+                            def.name(),
+                            def.signals()[b.signal].name(),
+                            name(other)
+                        ),
+                    ));
+                }
+            }
+            let protected = self.protection(f, def)?;
+            let mut template = [0u8; FD_MAX_LEN];
+            for (i, s) in def.signals().iter().enumerate() {
+                if bindings.iter().any(|b| b.signal == i) || s.is_multiplexor() {
+                    continue;
+                }
+                if let Some(raw) = s.start_raw() {
+                    let l = s.layout();
+                    let bits = if l.is_float() {
+                        if l.bits() == 32 {
+                            u64::from((raw as f32).to_bits())
+                        } else {
+                            raw.to_bits()
+                        }
+                    } else {
+                        raw as i64 as u64
+                    };
+                    l.put_bits(&mut template[..def.frame_len()], bits);
+                }
+            }
+            let mut pages: Vec<u64> = bindings.iter().filter_map(|b| b.page).collect();
+            pages.sort_unstable();
+            pages.dedup();
+            let switch = bindings
+                .iter()
+                .find_map(|b| def.signals()[b.signal].multiplexed())
+                .map(|c| def.signals()[c.switch].layout());
+            maps.push(MessageMap {
+                name: def.name().to_owned(),
+                id: def.id(),
+                frame_len: def.frame_len(),
+                fd: def.is_fd(),
+                brs: def.bitrate_switch(),
+                period: self.period(f, def)?,
+                bindings,
+                template,
+                protected,
+                switch,
+                pages,
+            });
+        }
+        Ok(maps)
+    }
+
+    fn build(mut self, f: File, dbc_file: &str) -> Result<BusProfile, ProfileError> {
+        let mut pending = Vec::new();
+        for (name, maps) in &f.inputs {
+            let q = Input::from_name(name).ok_or_else(|| {
+                self.err(
+                    &format!("inputs.{name}"),
+                    format!(
+                        "no such input; the inputs are {}",
+                        Input::ALL.iter().map(|q| q.name()).collect::<Vec<_>>().join(", ")
+                    ),
+                )
+            })?;
+            let maps: Vec<&Mapping> = match maps {
+                OneOrMany::One(m) => vec![m],
+                OneOrMany::Many(v) => v.iter().collect(),
+            };
+            if maps.len() != 1 {
+                return Err(self.err(
+                    &format!("inputs.{name}"),
+                    format!("an input comes from exactly one signal; {} given", maps.len()),
+                ));
+            }
+            let spec = (q.index(), q.name(), q.unit(), q.kind(), q.range());
+            pending.push(self.mapping(true, format!("inputs.{name}"), spec, maps[0])?);
+        }
+        for (name, maps) in f.outputs.iter() {
+            let q = Output::from_name(name).ok_or_else(|| {
+                self.err(
+                    &format!("outputs.{name}"),
+                    format!(
+                        "no such output; the outputs are {}",
+                        Output::ALL.iter().map(|q| q.name()).collect::<Vec<_>>().join(", ")
+                    ),
+                )
+            })?;
+            let maps: Vec<&Mapping> = match maps {
+                OneOrMany::One(m) => vec![m],
+                OneOrMany::Many(v) => v.iter().collect(),
+            };
+            for (i, m) in maps.into_iter().enumerate() {
+                let key = if i == 0 {
+                    format!("outputs.{name}")
+                } else {
+                    format!("outputs.{name}[{i}]")
+                };
+                let spec = (q.index(), q.name(), q.unit(), q.kind(), q.range());
+                pending.push(self.mapping(false, key, spec, m)?);
+            }
+        }
+        // A message is read or published, never both.
+        for p in pending.iter().filter(|p| p.input) {
+            if let Some(o) = pending.iter().find(|o| !o.input && o.message == p.message) {
+                return Err(self.err(
+                    &o.key,
+                    format!(
+                        "message {} carries inputs ({}) and outputs; the plant either reads a \
+                         message or publishes it",
+                        p.info.message, p.key
+                    ),
+                ));
+            }
+        }
+        for name in f.e2e.keys() {
+            if !pending.iter().any(|p| &p.info.message == name) {
+                self.message(&format!("e2e.\"{name}\""), name)?;
+                return Err(self.err(
+                    &format!("e2e.\"{name}\""),
+                    format!("no quantity is mapped in message {name}"),
+                ));
+            }
+        }
+        for name in f.messages.keys() {
+            self.message(&format!("messages.\"{name}\""), name)?;
+        }
+        let steering_ratio = match f.steering_ratio {
+            None => DEFAULT_STEERING_RATIO,
+            Some(r) if r.is_finite() && (1.0..=100.0).contains(&r) => r,
+            Some(r) => return Err(self.err("steering_ratio", format!("{r} is outside [1, 100]"))),
+        };
+        let inputs = self.assemble(&f, &pending, true)?;
+        let outputs = self.assemble(&f, &pending, false)?;
+        let mut input_timeouts = [None; Input::COUNT];
+        let mut mappings = Vec::with_capacity(pending.len());
+        for p in pending {
+            let maps = if p.input { &inputs } else { &outputs };
+            let period = maps
+                .iter()
+                .find(|m| m.name == p.info.message)
+                .map_or(Duration::ZERO, |m| m.period);
+            if p.input {
+                input_timeouts[p.binding.quantity] = p.info.timeout;
+            }
+            mappings.push((p.input, MappingInfo { period, ..p.info }));
+        }
+        Ok(BusProfile {
+            file: self.file.to_owned(),
+            dbc_file: dbc_file.to_owned(),
+            db: self.db.clone(),
+            inputs,
+            outputs,
+            input_timeouts,
+            steering_ratio,
+            mappings,
+            warnings: self.warnings,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DBC: &str = "VERSION \"\"\nNS_ :\nBS_:\nBU_: A\n\
+        BO_ 256 CMD: 8 A\n SG_ Angle : 0|16@1- (0.01,0) [-40|40] \"deg\" A\n \
+        SG_ Counter : 48|4@1+ (1,0) [0|15] \"\" A\n SG_ Crc : 56|8@1+ (1,0) [0|255] \"\" A\n\n\
+        BO_ 512 OUT: 8 A\n SG_ Roll : 7|16@0- (0.01,0) [-90|90] \"deg\" A\n \
+        SG_ Spare : 16|8@1+ (1,0) [0|255] \"\" A\n\n\
+        BA_DEF_ BO_ \"GenMsgCycleTime\" INT 0 10000;\nBA_DEF_ SG_ \"GenSigStartValue\" INT 0 1000;\n\
+        BA_DEF_DEF_ \"GenMsgCycleTime\" 0;\nBA_DEF_DEF_ \"GenSigStartValue\" 0;\n\
+        BA_ \"GenMsgCycleTime\" BO_ 256 10;\nBA_ \"GenSigStartValue\" SG_ 512 Spare 42;\n";
+
+    fn profile(toml: &str) -> Result<BusProfile, ProfileError> {
+        BusProfile::from_parts("p.toml", &format!("dbc = \"x.dbc\"\n{toml}"), "x.dbc", DBC)
+    }
+
+    const GOOD: &str = "[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\ntimeout_s = 0.05\n\
+        [outputs.roll_angle_deg]\nsignal = \"OUT.Roll\"\n\
+        [e2e.CMD]\nprofile = \"crc8_sae_j1850\"\ncounter = \"Counter\"\nchecksum = \"Crc\"\n\
+        [messages.OUT]\nperiod_s = 0.002\n";
+
+    #[test]
+    fn a_good_profile_maps_both_ways() {
+        let p = profile(GOOD).unwrap();
+        assert_eq!(p.inputs().len(), 1);
+        assert_eq!(p.outputs().len(), 1);
+        assert_eq!(p.outputs()[0].period(), Duration::from_millis(2));
+        assert_eq!(p.inputs()[0].period(), Duration::from_millis(10));
+        assert_eq!(
+            p.input_timeout(Input::RoadWheelAngle),
+            Some(Duration::from_millis(50))
+        );
+        let mut v = [f64::NAN; Output::COUNT];
+        v[Output::RollAngle.index()] = -1.5;
+        let f = p.outputs()[0].encode(&v, 0, 0);
+        // Motorola -150 = 0xFF6A in bytes 0-1; the unmapped Spare has its start value 42.
+        assert_eq!(&f.data()[..3], &[0xFF, 0x6A, 42]);
+        let mut back = [f64::NAN; Output::COUNT];
+        p.outputs()[0].decode(&f, &mut back).unwrap();
+        assert_eq!(back[Output::RollAngle.index()], -1.5);
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        let cases = [
+            ("[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Nope\"\n", "inputs.road_wheel_angle_deg.signal", "has no signal Nope"),
+            ("[inputs.road_wheel_angle_deg]\nsignal = \"NOPE.Angle\"\n", "inputs.road_wheel_angle_deg.signal", "no message NOPE"),
+            ("[inputs.steering]\nsignal = \"CMD.Angle\"\n", "inputs.steering", "no such input"),
+            ("[outputs.roll_angle_deg]\nsignal = \"OUT.Roll\"\n", "messages.\"OUT\".period_s", "no GenMsgCycleTime"),
+            ("[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[e2e.CMD]\nprofile = \"crc8_sae_j1850\"\ncounter = \"Counter\"\n", "e2e.\"CMD\".checksum", "needs the checksum"),
+            ("[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[inputs.bar_torque_front_nm]\nsignal = \"CMD.Angle\"\n", "inputs.road_wheel_angle_deg", "already mapped"),
+            ("[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[e2e.CMD]\nprofile = \"autosar_p2\"\ncounter = \"Counter\"\nchecksum = \"Crc\"\n", "e2e.\"CMD\".data_ids", "16 DataIDs"),
+            ("[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\nfactor = 0.0\n", "inputs.road_wheel_angle_deg.factor", "not a usable map"),
+        ];
+        for (toml, key, reason) in cases {
+            let e = profile(toml).unwrap_err().to_string();
+            assert!(e.contains(&format!("`{key}`")) && e.contains(reason), "{toml}\n=> {e}");
+        }
+        let e = BusProfile::from_parts("p.toml", "dbc = \"x\"\n", "x.dbc", "BO_ broken").unwrap_err();
+        assert!(e.to_string().starts_with("x.dbc: DBC does not parse"), "{e}");
+    }
+
+    #[test]
+    fn warns_about_clipping_and_units() {
+        let p = profile(
+            "[outputs.roll_rate_dps]\nsignal = \"OUT.Roll\"\n[messages.OUT]\nperiod_s = 0.01\n",
+        )
+        .unwrap();
+        let w = p.warnings().join("\n");
+        assert!(w.contains("clips"), "{w}");
+        assert!(w.contains("\"deg\" but roll_rate_dps is in \"deg/s\""), "{w}");
+    }
+
+    #[test]
+    fn the_default_profile_loads_clean() {
+        let p = BusProfile::embedded().unwrap();
+        assert!(p.warnings().is_empty(), "{:?}", p.warnings());
+        assert_eq!(p.inputs().len(), 3);
+        assert_eq!(p.outputs().len(), 6);
+    }
+}
