@@ -5,15 +5,17 @@
 //! `cargo run --release --example tune_active_bar`
 
 use rollplant::bench::{ActiveBarPid, PidSettings};
-use rollplant::can::{
-    AbarCmd, BarMode as CanBar, Codec, PlantCtrl, RollState, RunCommand, SteerCmd, WheelLoads, e2e,
-};
+use rollplant::can::BusProfile;
+use rollplant::can::quantity::{Input, InputValues, Output};
 use rollplant::maneuver::SteeringRule;
 use rollplant::plant::{TickTiming, plant_from};
+use std::sync::Arc;
 
 fn run(s: Option<PidSettings>) -> (f64, f64, f64) {
-    let codec = Codec::embedded().unwrap();
+    let profile = Arc::new(BusProfile::embedded().unwrap());
+    let [steer, abar, ctrl] = [0, 1, 2].map(|k| profile.inputs()[k].clone());
     let mut plant = plant_from(
+        Arc::clone(&profile),
         None,
         None,
         Some(75.0),
@@ -22,54 +24,40 @@ fn run(s: Option<PidSettings>) -> (f64, f64, f64) {
     .unwrap();
     let rule = SteeringRule::load("paper-fig5").unwrap();
     let mut pid = s.map(ActiveBarPid::new);
-    let (mut sc, mut ac) = (15u8, 15u8);
     let (mut roll, mut rate) = (0.0, 0.0);
     let (mut max_roll, mut min_load, mut peak) = (0.0f64, f64::INFINITY, 0.0f64);
-    plant.receive(
-        &codec.encode(&PlantCtrl {
-            run: RunCommand::Run,
-            speed_setpoint: 75.0 / 3.6,
-            bar_mode: CanBar::Active,
-        }),
-        0,
-    );
+    let mut cmd = InputValues::default();
+    cmd.set(Input::RunCommand, 1.0);
+    cmd.set(Input::SpeedSetpoint, 75.0);
+    cmd.set(Input::BarMode, 2.0);
+    plant.receive(&ctrl.encode(&cmd.0, 0, 0), 0);
     for k in 0..8000u64 {
         let now = k * 1_000_000;
-        sc = e2e::next_counter(sc);
-        plant.receive(
-            &codec.encode(&SteerCmd {
-                road_wheel_angle: rule.angle_at(k as f64 * 1e-3),
-                counter: sc,
-            }),
-            now,
-        );
+        cmd.set(Input::RoadWheelAngle, rule.angle_at(k as f64 * 1e-3).to_degrees());
+        plant.receive(&steer.encode(&cmd.0, k, 0), now);
         if k % 5 == 0 {
             let t = pid
                 .as_mut()
                 .map_or([0.0; 2], |p| p.update(roll, rate, 0.005));
             peak = peak.max(t[0].abs()).max(t[1].abs());
-            ac = e2e::next_counter(ac);
-            plant.receive(
-                &codec.encode(&AbarCmd {
-                    bar_torque_front: t[0],
-                    bar_torque_rear: t[1],
-                    counter: ac,
-                }),
-                now,
-            );
+            cmd.set(Input::BarTorqueFront, t[0]);
+            cmd.set(Input::BarTorqueRear, t[1]);
+            plant.receive(&abar.encode(&cmd.0, k / 5, 0), now);
         }
         plant.tick(now, TickTiming::default(), &mut |f| {
-            if let Ok(r) = codec.decode::<RollState>(f) {
-                (roll, rate) = (r.roll_angle, r.roll_rate);
-                max_roll = max_roll.max(r.roll_angle.to_degrees().abs());
+            let Some((_, v)) = profile.decode_output(f) else {
+                return;
+            };
+            let r = v.get(Output::RollAngle);
+            if !r.is_nan() {
+                (roll, rate) = (r.to_radians(), v.get(Output::RollRate).to_radians());
+                max_roll = max_roll.max(r.abs());
             }
-            if let Ok(w) = codec.decode::<WheelLoads>(f) {
-                min_load = min_load.min(
-                    w.front_left
-                        .min(w.front_right)
-                        .min(w.rear_left)
-                        .min(w.rear_right),
-                );
+            for q in Output::WHEEL_LOADS {
+                let l = v.get(q);
+                if !l.is_nan() {
+                    min_load = min_load.min(l);
+                }
             }
         });
     }

@@ -6,7 +6,8 @@
 use std::sync::atomic::AtomicBool;
 
 use rollplant::bench::{Controller, EcuOnBus, PlayArgs, plan_from};
-use rollplant::can::Codec;
+use rollplant::can::BusProfile;
+use std::sync::Arc;
 use rollplant::can::transport::VirtualBus;
 use rollplant::maneuver::SteeringRule;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
@@ -49,12 +50,12 @@ struct Lockstep {
 fn lockstep(rule: &str, controller: Controller) -> Lockstep {
     let (plan, case) = plan_from(rule, Some(75.0), &play(controller)).unwrap();
     let channel = format!("lockstep-{}-{rule}-{controller:?}", std::process::id());
-    let plant = plant_from(None, None, Some(75.0), Some(case.bar)).unwrap();
-    let plant_bus = VirtualBus::open(Some(&channel), &command_filter(plant.codec()));
+    let profile = Arc::new(BusProfile::embedded().unwrap());
+    let plant = plant_from(Arc::clone(&profile), None, None, Some(75.0), Some(case.bar)).unwrap();
+    let plant_bus = VirtualBus::open(Some(&channel), &command_filter(&profile));
     let mut plant = PlantOnBus::new(plant, Box::new(plant_bus));
-    let codec = Codec::embedded().unwrap();
-    let ecu_bus = VirtualBus::open(Some(&channel), &EcuOnBus::filter(&codec));
-    let mut ecu = Some(EcuOnBus::new(plan, codec, Box::new(ecu_bus)));
+    let ecu_bus = VirtualBus::open(Some(&channel), &EcuOnBus::filter(&profile));
+    let mut ecu = Some(EcuOnBus::new(plan, profile, Box::new(ecu_bus)).unwrap());
     let (mut plant_log, mut ecu_log) = (LogSink::none(), LogSink::none());
     let mut allocations = 0;
     let mut runner = lockstep_runner(&LoopConfig {

@@ -1,14 +1,21 @@
-//! After start-up, encoding, decoding and supervising never allocate: what the 1 kHz loop does
-//! with the codec is counted by a global allocator that tallies this thread's allocations.
+//! After start-up, encoding, decoding, supervising and the plant's whole tick never allocate:
+//! what the 1 kHz loop does is counted by a global allocator that tallies this thread's
+//! allocations.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use rollplant::can::supervision::{CommandKind, RxConfig, RxSupervisor};
-use rollplant::can::{
-    AbarCmd, BarMode, BarState, Codec, FaultBits, Frame, Motion, PlantCtrl, PlantMode, PlantStatus,
-    Position, RollState, RunCommand, SteerCmd, WheelLoads,
-};
+mod common;
+
+use std::sync::Arc;
+
+use common::bus::Bus;
+use rollplant::can::quantity::{Input, InputValues, Output, OutputValues};
+use rollplant::can::supervision::{RxConfig, RxSupervisor};
+use rollplant::can::{BusProfile, Frame};
+use rollplant::config::load_plant;
+use rollplant::model::{Vehicle, VehicleParams};
+use rollplant::plant::{Plant, TickTiming};
 
 struct Counting;
 
@@ -43,103 +50,58 @@ fn allocations() -> u64 {
     ALLOCATIONS.with(Cell::get)
 }
 
-/// One loop tick's worth of codec work at tick `i`; returns a value so nothing is optimised out.
-fn tick(codec: &Codec, sup: &mut RxSupervisor, i: u64) -> u64 {
+/// One loop tick's worth of codec work at tick `i` on the default bus; returns a value so
+/// nothing is optimised out.
+fn tick(bus: &Bus, sup: &mut RxSupervisor, values: &mut InputValues, i: u64) -> u64 {
     let now = i * 1_000_000;
-    let c = (i % 16) as u8;
-    let angle = (i as f64 * 0.01).sin() * 0.5;
+    let c = i % 16;
+    let angle = (i as f64 * 0.01).sin() * 30.0;
     let mut sum = 0u64;
     // What the ECU sends, good and bad, through the supervisor.
-    let steer = codec.encode(&SteerCmd {
-        road_wheel_angle: if i.is_multiple_of(50) { 2.0 } else { angle },
-        counter: if i.is_multiple_of(70) {
-            c.wrapping_add(3)
-        } else {
-            c
-        },
-    });
-    let abar = codec.encode(&AbarCmd {
-        bar_torque_front: 100.0,
-        bar_torque_rear: -100.0,
-        counter: c,
-    });
-    let ctrl = codec.encode(&PlantCtrl {
-        run: RunCommand::Run,
-        speed_setpoint: 20.0,
-        bar_mode: BarMode::Active,
-    });
+    let steer = bus.steer(
+        if i.is_multiple_of(50) { 90.0 } else { angle },
+        if i.is_multiple_of(70) { c + 3 } else { c },
+    );
+    let abar = bus.abar(100.0, -100.0, c);
+    let ctrl = bus.ctrl(1.0, 72.0, 2.0);
     let junk = Frame::new(0x100, &[0xFF; 5]).unwrap();
     let unknown = Frame::new(0x7AB, &[1, 2, 3]).unwrap();
     for f in [&steer, &abar, &ctrl, &junk, &unknown, &steer] {
-        match sup.accept(f, now) {
+        match sup.accept(f, now, values) {
             Ok(_) => sum += 1,
             Err(r) => sum += r.kind() as u64,
         }
     }
     sup.note_error_frames(i % 2);
-    sum += u64::from(sup.check_timeouts(now).any());
+    sup.check_timeouts(now, |k| sum += k as u64);
     // What the plant publishes, and the bench decodes.
-    let frames = [
-        codec.encode(&RollState {
-            roll_angle: angle * 0.1,
-            roll_rate: 0.2,
-            lateral_accel: 3.0,
-            counter: c,
-            steer_echo: c,
-        }),
-        codec.encode(&WheelLoads {
-            front_left: 4000.0,
-            front_right: 3000.0,
-            rear_left: 3500.0,
-            rear_right: f64::NAN,
-        }),
-        codec.encode(&Motion {
-            speed: 20.0,
-            sideslip: 0.01,
-            yaw_rate: 0.1,
-            pitch: 0.0,
-        }),
-        codec.encode(&Position {
-            x: i as f64,
-            y: -(i as f64),
-        }),
-        codec.encode(&BarState {
-            force_front: 10.0,
-            force_rear: 20.0,
-            load_transfer_front: 0.5,
-            load_transfer_rear: 1.5,
-        }),
-        codec.encode(&PlantStatus {
-            tick_counter: i,
-            overrun_count: 1,
-            worst_lateness: std::time::Duration::from_micros(i),
-            mode: PlantMode::Running,
-            faults: sup.take_window_faults() | FaultBits::ROLLOVER,
-        }),
-    ];
-    for f in &frames {
-        sum += u64::from(codec.decode::<RollState>(f).is_ok());
-        sum += u64::from(codec.decode::<WheelLoads>(f).is_ok());
-        sum += u64::from(codec.decode::<Motion>(f).is_ok());
-        sum += u64::from(codec.decode::<Position>(f).is_ok());
-        sum += u64::from(codec.decode::<BarState>(f).is_ok());
-        sum += u64::from(codec.decode::<PlantStatus>(f).is_ok());
+    let mut out = OutputValues::default();
+    for (k, q) in Output::ALL.iter().enumerate() {
+        out.set(*q, (i as f64 * 0.37 + k as f64).sin() * 100.0);
     }
+    for (k, m) in bus.profile.outputs().iter().enumerate() {
+        let f = m.encode(&out.0, i + k as u64, 0);
+        let mut back = OutputValues::default();
+        sum += u64::from(m.decode(&f, &mut back.0).is_ok());
+        sum += u64::from(bus.profile.decode_output(&f).is_some());
+    }
+    sum += u64::from(sup.take_window_faults().bits());
     sum
 }
 
 #[test]
-fn the_loop_path_does_not_allocate() {
-    let codec = Codec::embedded().unwrap();
-    let mut sup = RxSupervisor::new(&codec, RxConfig::default());
-    sup.set_required(CommandKind::Steer, true, 0);
+fn the_codec_and_supervision_do_not_allocate() {
+    let bus = Bus::new();
+    let mut sup = RxSupervisor::new(&bus.profile, RxConfig::default());
+    sup.set_required(0, true, 0);
+    let mut values = InputValues::default();
     let start_up = allocations();
     assert!(start_up > 0, "the counting allocator is not in use");
 
     let before = allocations();
     let mut sum = 0;
     for i in 0..5_000 {
-        sum += tick(&codec, &mut sup, i);
+        sum += tick(&bus, &mut sup, &mut values, i);
     }
     let during = allocations() - before;
     assert_eq!(
@@ -148,6 +110,49 @@ fn the_loop_path_does_not_allocate() {
     );
     // The ticks did the work they claim: good, bad and unknown frames were all seen.
     let counts = sup.counts();
-    assert!(counts.accepted(CommandKind::Steer) > 4_000);
+    assert!(counts.accepted(0) > 4_000);
     assert!(counts.rejected_total() > 10_000);
+}
+
+/// The plant's whole tick (receive, supervise, model step, publish) on `profile`, fed by
+/// frames of every input message: no allocation after start-up.
+fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
+    let mut plant = Plant::new(
+        Vehicle::new(VehicleParams::paper()),
+        Arc::clone(&profile),
+        load_plant(None).unwrap(),
+    );
+    let rule = rollplant::maneuver::named("paper-fig5").unwrap();
+    let mut values = InputValues::default();
+    values.set(Input::SpeedSetpoint, 75.0);
+    values.set(Input::BarMode, 2.0);
+    values.set(Input::RunCommand, 1.0);
+    values.set(Input::BarTorqueFront, 10.0);
+    values.set(Input::BarTorqueRear, -10.0);
+    let mut sent = 0u64;
+    let before = allocations();
+    for i in 0..3_000u64 {
+        values.set(Input::RoadWheelAngle, rule.angle_at(i as f64 * 1e-3).to_degrees());
+        for m in profile.inputs() {
+            plant.receive(&m.encode(&values.0, i, 0), i * 1_000_000);
+        }
+        plant.tick(i * 1_000_000, TickTiming::default(), &mut |f| {
+            sent += f.len() as u64
+        });
+    }
+    let during = allocations() - before;
+    assert_eq!(
+        during,
+        0,
+        "{during} allocations in 3000 plant ticks on {}",
+        profile.file()
+    );
+    assert!(sent > 0);
+    assert!(plant.counters().rx.accepted(0) > 2_900, "{:?}", plant.counters().rx);
+    assert!(plant.state().roll.abs() > 0.01, "the plant was steered");
+}
+
+#[test]
+fn the_plant_tick_does_not_allocate_on_the_default_bus() {
+    plant_ticks_do_not_allocate(Bus::new().profile);
 }

@@ -1,12 +1,12 @@
 //! The plant's tick logic with injected time: publish schedule, command application, timeout
 //! and recovery, bad input, and lockstep determinism.
 
-use rollplant::can::{
-    AbarCmd, BarMode as CanBar, Codec, FaultBits, Frame, PlantCtrl, PlantMode, PlantStatus,
-    RollState, RunCommand, SteerCmd, e2e,
-};
+mod common;
+
+use common::bus::{Bus, Roll, Status};
+use rollplant::can::{FaultBits, Frame};
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
-use rollplant::plant::{Plant, PlantSettings, SteerFallback, TickTiming};
+use rollplant::plant::{Plant, PlantMode, PlantSettings, SteerFallback, TickTiming, run_command};
 
 const MS: u64 = 1_000_000;
 
@@ -16,7 +16,6 @@ fn settings(fallback: SteerFallback) -> PlantSettings {
         speed: 60.0 / 3.6,
         bar_mode: BarMode::Passive,
         hold_speed: true,
-        command_timeout_s: 0.05,
         steer_fallback: fallback,
     }
 }
@@ -24,29 +23,26 @@ fn settings(fallback: SteerFallback) -> PlantSettings {
 fn plant(fallback: SteerFallback) -> Plant {
     Plant::new(
         Vehicle::new(VehicleParams::paper()),
-        Codec::embedded().unwrap(),
+        Bus::new().profile,
         settings(fallback),
     )
 }
 
 struct Ecu {
-    codec: Codec,
-    counter: u8,
+    bus: Bus,
+    counter: u64,
 }
 
 impl Ecu {
     fn new() -> Self {
         Self {
-            codec: Codec::embedded().unwrap(),
+            bus: Bus::new(),
             counter: 0,
         }
     }
     fn steer(&mut self, deg: f64) -> Frame {
-        self.counter = e2e::next_counter(self.counter);
-        self.codec.encode(&SteerCmd {
-            road_wheel_angle: deg.to_radians(),
-            counter: self.counter,
-        })
+        self.counter += 1;
+        self.bus.steer(deg, self.counter)
     }
 }
 
@@ -67,9 +63,9 @@ fn run(
     sent
 }
 
-fn statuses(codec: &Codec, sent: &[(u64, Frame)]) -> Vec<(u64, PlantStatus)> {
+fn statuses(bus: &Bus, sent: &[(u64, Frame)]) -> Vec<(u64, Status)> {
     sent.iter()
-        .filter_map(|(k, f)| codec.decode::<PlantStatus>(f).ok().map(|s| (*k, s)))
+        .filter_map(|(k, f)| bus.status(f).map(|s| (*k, s)))
         .collect()
 }
 
@@ -78,7 +74,8 @@ fn publishes_each_message_at_its_dbc_period() {
     let mut p = plant(SteerFallback::HoldLast);
     let mut ecu = Ecu::new();
     run(&mut p, 0, 1000, |_| vec![ecu.steer(0.0)]);
-    let sent: Vec<(&str, u64)> = p.counters().sent.to_vec();
+    let counters = p.counters();
+    let sent: Vec<(&str, u64)> = counters.sent.iter().map(|(n, c)| (n.as_str(), *c)).collect();
     assert_eq!(
         sent,
         [
@@ -96,20 +93,17 @@ fn publishes_each_message_at_its_dbc_period() {
 fn steering_commands_drive_the_model_and_roll_state_reports_it() {
     let mut p = plant(SteerFallback::HoldLast);
     let mut ecu = Ecu::new();
-    let codec = Codec::embedded().unwrap();
+    let bus = Bus::new();
     let sent = run(&mut p, 0, 2000, |_| vec![ecu.steer(2.0)]);
     assert!((p.inputs().road_wheel_angle - 2f64.to_radians()).abs() < 1e-6);
-    let rolls: Vec<RollState> = sent
-        .iter()
-        .filter_map(|(_, f)| codec.decode::<RollState>(f).ok())
-        .collect();
+    let rolls: Vec<Roll> = sent.iter().filter_map(|(_, f)| bus.roll(f)).collect();
     assert_eq!(rolls.len(), 2000);
-    assert!(rolls.last().unwrap().roll_angle > 2f64.to_radians());
+    assert!(rolls.last().unwrap().angle_deg > 2.0);
     // The plant's own ROLL_STATE counter steps by one, mod 16.
     for w in rolls.windows(2) {
-        assert_eq!(w[1].counter, e2e::next_counter(w[0].counter));
+        assert_eq!(w[1].counter, (w[0].counter + 1) % 16);
     }
-    let status = statuses(&codec, &sent);
+    let status = statuses(&bus, &sent);
     assert!(
         status
             .iter()
@@ -122,7 +116,7 @@ fn steering_commands_drive_the_model_and_roll_state_reports_it() {
 fn a_steering_timeout_raises_the_fault_ramps_to_zero_and_recovers_cleanly() {
     let mut p = plant(SteerFallback::RampToZero { rate_dps: 10.0 });
     let mut ecu = Ecu::new();
-    let codec = Codec::embedded().unwrap();
+    let bus = Bus::new();
     run(&mut p, 0, 500, |_| vec![ecu.steer(3.0)]);
     // The ECU goes quiet: the timeout comes 50 ms after the last frame (tick 499), then the angle
     // ramps from 3 deg at 10 deg/s.
@@ -131,7 +125,7 @@ fn a_steering_timeout_raises_the_fault_ramps_to_zero_and_recovers_cleanly() {
     assert!((angle - (3.0 - 10.0 * 0.149)).abs() < 0.02, "{angle}");
     quiet.extend(run(&mut p, 700, 200, |_| vec![]));
     assert_eq!(p.inputs().road_wheel_angle, 0.0);
-    let faulted: Vec<u64> = statuses(&codec, &quiet)
+    let faulted: Vec<u64> = statuses(&bus, &quiet)
         .iter()
         .filter(|(_, s)| s.faults.contains(FaultBits::COMMAND_TIMEOUT))
         .map(|(k, _)| *k)
@@ -144,17 +138,12 @@ fn a_steering_timeout_raises_the_fault_ramps_to_zero_and_recovers_cleanly() {
     // Commands resume: applied at once, fault gone after the next full window.
     let resumed = run(&mut p, 900, 300, |_| vec![ecu.steer(1.0)]);
     assert!((p.inputs().road_wheel_angle - 1f64.to_radians()).abs() < 1e-6);
-    let faults: Vec<(u64, bool)> = statuses(&codec, &resumed)
+    let faults: Vec<(u64, bool)> = statuses(&bus, &resumed)
         .iter()
         .map(|(k, s)| (*k, s.faults.contains(FaultBits::COMMAND_TIMEOUT)))
         .collect();
     assert_eq!(faults, [(900, true), (1000, false), (1100, false)]);
-    assert_eq!(
-        p.counters()
-            .rx
-            .timeouts(rollplant::can::supervision::CommandKind::Steer),
-        1
-    );
+    assert_eq!(p.counters().rx.timeouts(0), 1, "STEER_CMD is input message 0");
 }
 
 #[test]
@@ -170,14 +159,14 @@ fn hold_last_keeps_the_angle_through_a_timeout() {
 fn bad_frames_are_counted_raised_and_change_nothing() {
     let mut p = plant(SteerFallback::HoldLast);
     let mut ecu = Ecu::new();
-    let codec = Codec::embedded().unwrap();
+    let bus = Bus::new();
     run(&mut p, 0, 100, |_| vec![ecu.steer(1.0)]);
     let good_counter = ecu.counter;
     let encoded = ecu.steer(5.0);
     let mut bytes = [0u8; 8];
     bytes.copy_from_slice(encoded.data());
     bytes[7] ^= 0xFF;
-    let bad_crc = Frame::new(u32::from(encoded.id()), &bytes).unwrap();
+    let bad_crc = Frame::new(encoded.id(), &bytes).unwrap();
     ecu.counter = good_counter; // the rejected frame did not count
     let too_far = ecu.steer(90.0);
     let short = Frame::new(0x100, &[1, 2, 3]).unwrap();
@@ -190,7 +179,7 @@ fn bad_frames_are_counted_raised_and_change_nothing() {
         (p.inputs().road_wheel_angle - 1f64.to_radians()).abs() < 1e-6,
         "nothing bad was applied"
     );
-    let (tick, status) = *statuses(&codec, &sent).last().unwrap();
+    let (tick, status) = *statuses(&bus, &sent).last().unwrap();
     assert_eq!(tick, 200, "the first status after the bad frames");
     for f in [
         FaultBits::BAD_CHECKSUM,
@@ -207,33 +196,19 @@ fn bad_frames_are_counted_raised_and_change_nothing() {
 fn plant_ctrl_pauses_resets_and_switches_the_bar() {
     let mut p = plant(SteerFallback::HoldLast);
     let mut ecu = Ecu::new();
-    let codec = Codec::embedded().unwrap();
+    let bus = Bus::new();
     run(&mut p, 0, 300, |_| vec![ecu.steer(2.0)]);
-    let ctrl = |run, bar| {
-        codec.encode(&PlantCtrl {
-            run,
-            speed_setpoint: 60.0 / 3.6,
-            bar_mode: bar,
-        })
-    };
+    let ctrl = |run, bar| bus.ctrl(run, 60.0, bar);
     run(&mut p, 300, 1, |_| {
-        vec![ctrl(RunCommand::Pause, CanBar::Active), ecu.steer(2.0)]
+        vec![ctrl(run_command::PAUSE, 2.0), ecu.steer(2.0)]
     });
     let frozen = *p.state();
     run(&mut p, 301, 100, |_| vec![ecu.steer(2.0)]);
     assert_eq!(p.state(), &frozen, "paused: the model does not step");
     assert_eq!(p.inputs().bar_mode, BarMode::Active);
-    let abar = AbarCmd {
-        bar_torque_front: -500.0,
-        bar_torque_rear: -400.0,
-        counter: 1,
-    };
+    let abar = bus.abar(-500.0, -400.0, 1);
     run(&mut p, 401, 1, |_| {
-        vec![
-            codec.encode(&abar),
-            ctrl(RunCommand::Reset, CanBar::Passive),
-            ecu.steer(2.0),
-        ]
+        vec![abar, ctrl(run_command::RESET, 1.0), ecu.steer(2.0)]
     });
     assert_eq!(p.state().roll, 0.0);
     assert_eq!(
@@ -242,7 +217,7 @@ fn plant_ctrl_pauses_resets_and_switches_the_bar() {
         "a reset clears the bar command"
     );
     run(&mut p, 402, 1, |_| {
-        vec![ctrl(RunCommand::Run, CanBar::Passive), ecu.steer(2.0)]
+        vec![ctrl(run_command::RUN, 1.0), ecu.steer(2.0)]
     });
     run(&mut p, 403, 100, |_| vec![ecu.steer(2.0)]);
     assert!(p.state().roll > 0.0);

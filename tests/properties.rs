@@ -1,25 +1,29 @@
 //! Property tests: the decoder and the receive supervisor take any frame (any ID, any DLC, any
 //! bytes, any time) without panicking, and accept only commands within their physical ranges;
+//! on the default bus profile;
 //! encoding saturates and round-trips; candump lines parse without panicking and round-trip.
 
 use std::sync::LazyLock;
 
 use proptest::prelude::*;
+use rollplant::can::BusProfile;
 use rollplant::can::candump::{CandumpWriter, parse_line, read_log};
-use rollplant::can::supervision::{Command, CommandKind, RejectKind, RxConfig, RxSupervisor};
-use rollplant::can::{
-    AbarCmd, BarState, Codec, Frame, Motion, PlantCtrl, PlantStatus, Position, RollState, SteerCmd,
-    WheelLoads, e2e,
-};
+use rollplant::can::quantity::{Input, InputValues, Output, OutputValues};
+use rollplant::can::supervision::{RejectKind, RxConfig, RxSupervisor};
+use rollplant::can::{Frame, e2e};
 
 const STEER_MAX_DEG: f64 = 40.0;
 const TORQUE_MAX: f64 = 3000.0;
 const SPEED_MAX_KMH: f64 = 200.0;
 
 /// Parsed once: the DBC parse is the slow part of a debug build, not what is under test.
-fn codec() -> &'static Codec {
-    static CODEC: LazyLock<Codec> = LazyLock::new(|| Codec::embedded().unwrap());
-    &CODEC
+fn profile() -> &'static BusProfile {
+    static PROFILE: LazyLock<BusProfile> = LazyLock::new(|| BusProfile::embedded().unwrap());
+    &PROFILE
+}
+
+fn protect(bytes: &mut [u8; 8]) {
+    bytes[7] = e2e::crc8_sae_j1850(&bytes[..7]);
 }
 
 /// Frames biased towards the plant's identifiers and DLCs, half of them with a valid CRC, so
@@ -33,7 +37,7 @@ fn frame() -> impl Strategy<Value = Frame> {
     let dlc = prop_oneof![3 => Just(8usize), 1 => Just(3usize), 1 => 0usize..=8];
     (id, dlc, any::<[u8; 8]>(), any::<bool>()).prop_map(|(id, dlc, mut bytes, fix_crc)| {
         if fix_crc {
-            e2e::protect(&mut bytes);
+            protect(&mut bytes);
         }
         Frame::new(id, &bytes[..dlc]).unwrap()
     })
@@ -62,14 +66,22 @@ fn event() -> impl Strategy<Value = Event> {
     ]
 }
 
-fn in_physical_range(cmd: &Command) -> bool {
-    match cmd {
-        Command::Steer(s) => s.road_wheel_angle.abs() <= STEER_MAX_DEG.to_radians() + 1e-12,
-        Command::Abar(a) => {
-            a.bar_torque_front.abs() <= TORQUE_MAX && a.bar_torque_rear.abs() <= TORQUE_MAX
-        }
-        Command::Ctrl(c) => (0.0..=SPEED_MAX_KMH / 3.6 + 1e-12).contains(&c.speed_setpoint),
-    }
+/// Every known input value within its physical range (NaN: not carried).
+fn in_physical_range(v: &InputValues) -> bool {
+    let ok = |q: Input, lo: f64, hi: f64| {
+        let x = v.get(q);
+        x.is_nan() || (lo..=hi).contains(&x)
+    };
+    let code = |q: Input| {
+        let x = v.get(q);
+        x.is_nan() || [0.0, 1.0, 2.0].contains(&x)
+    };
+    ok(Input::RoadWheelAngle, -STEER_MAX_DEG, STEER_MAX_DEG)
+        && ok(Input::BarTorqueFront, -TORQUE_MAX, TORQUE_MAX)
+        && ok(Input::BarTorqueRear, -TORQUE_MAX, TORQUE_MAX)
+        && ok(Input::SpeedSetpoint, 0.0, SPEED_MAX_KMH)
+        && code(Input::RunCommand)
+        && code(Input::BarMode)
 }
 
 proptest! {
@@ -79,8 +91,8 @@ proptest! {
     fn supervisor_never_panics_and_accepts_only_valid_commands(
         events in prop::collection::vec(event(), 1..300),
     ) {
-        let codec = codec();
-        let mut sup = RxSupervisor::new(codec, RxConfig::default());
+        let p = profile();
+        let mut sup = RxSupervisor::new(p, RxConfig::default());
         let mut now = 0u64;
         let mut fed = 0u64;
         for e in events {
@@ -88,20 +100,21 @@ proptest! {
                 Event::Frame(f, dt) => {
                     now = now.wrapping_add(dt);
                     fed += 1;
-                    if let Ok(cmd) = sup.accept(&f, now) {
-                        prop_assert!(in_physical_range(&cmd), "{f} accepted as {cmd:?}");
+                    let mut v = InputValues::default();
+                    if sup.accept(&f, now, &mut v).is_ok() {
+                        prop_assert!(in_physical_range(&v), "{f} accepted as {v:?}");
                     }
                 }
                 Event::Timeouts(dt) => {
                     now = now.wrapping_add(dt);
-                    sup.check_timeouts(now);
+                    sup.check_timeouts(now, |_| {});
                 }
                 Event::ErrorFrames(n) => sup.note_error_frames(n),
-                Event::Require(k, r) => sup.set_required(CommandKind::ALL[k], r, now),
+                Event::Require(k, r) => sup.set_required(k, r, now),
             }
         }
         let c = sup.counts();
-        let accepted: u64 = CommandKind::ALL.iter().map(|k| c.accepted(*k)).sum();
+        let accepted: u64 = (0..p.inputs().len()).map(|k| c.accepted(k)).sum();
         prop_assert_eq!(accepted + c.rejected_total(), fed);
         let _ = sup.take_window_faults();
     }
@@ -112,20 +125,19 @@ proptest! {
     fn steer_acceptance_is_exactly_the_range_check(
         payloads in prop::collection::vec(any::<[u8; 6]>(), 1..100),
     ) {
-        let codec = codec();
-        let mut sup = RxSupervisor::new(codec, RxConfig::default());
+        let mut sup = RxSupervisor::new(profile(), RxConfig::default());
         for (i, p) in payloads.iter().enumerate() {
             let mut d = [0u8; 8];
             d[..6].copy_from_slice(p);
             d[6] = (d[6] & 0xF0) | (i % 16) as u8;
-            e2e::protect(&mut d);
+            protect(&mut d);
             let f = Frame::new(0x100, &d).unwrap();
             let raw = i32::from_le_bytes([d[0], d[1], d[2] & 0x0F, 0]) << 12 >> 12;
             let deg = f64::from(raw) * 0.001;
-            let result = sup.accept(&f, i as u64 * 1_000_000);
+            let mut v = InputValues::default();
+            let result = sup.accept(&f, i as u64 * 1_000_000, &mut v);
             if deg.abs() <= STEER_MAX_DEG {
-                let accepted = matches!(result, Ok(Command::Steer(s))
-                    if (s.road_wheel_angle.to_degrees() - deg).abs() < 1e-9);
+                let accepted = result == Ok(0) && (v.get(Input::RoadWheelAngle) - deg).abs() < 1e-9;
                 prop_assert!(accepted, "{f} ({deg} deg) gave {result:?}");
             } else {
                 prop_assert_eq!(result.unwrap_err().kind(), RejectKind::OutOfRange);
@@ -135,22 +147,15 @@ proptest! {
 
     #[test]
     fn decoders_never_panic_and_commands_stay_in_range(f in frame()) {
-        let c = codec();
-        if let Ok(s) = c.decode::<SteerCmd>(&f) {
-            prop_assert!(in_physical_range(&Command::Steer(s)));
+        let p = profile();
+        // The decoder checks each signal's DBC range (codes are the supervisor's).
+        if let Some((_, v)) = p.decode_input(&f) {
+            let mut v = v;
+            v.set(Input::RunCommand, f64::NAN);
+            v.set(Input::BarMode, f64::NAN);
+            prop_assert!(in_physical_range(&v), "{f} decoded as {v:?}");
         }
-        if let Ok(a) = c.decode::<AbarCmd>(&f) {
-            prop_assert!(in_physical_range(&Command::Abar(a)));
-        }
-        if let Ok(p) = c.decode::<PlantCtrl>(&f) {
-            prop_assert!(in_physical_range(&Command::Ctrl(p)));
-        }
-        let _ = c.decode::<RollState>(&f);
-        let _ = c.decode::<WheelLoads>(&f);
-        let _ = c.decode::<Motion>(&f);
-        let _ = c.decode::<Position>(&f);
-        let _ = c.decode::<BarState>(&f);
-        let _ = c.decode::<PlantStatus>(&f);
+        let _ = p.decode_output(&f);
     }
 
     /// Any float, NaN and infinities included, encodes without panicking into a value the
@@ -162,23 +167,32 @@ proptest! {
         accel in any::<f64>(),
         counter in any::<u8>(),
     ) {
-        let c = codec();
-        let f = c.encode(&RollState { roll_angle: angle, roll_rate: rate, lateral_accel: accel, counter, steer_echo: counter.wrapping_add(3) });
-        let back: RollState = c.decode(&f).unwrap();
-        prop_assert_eq!(back.counter, counter % 16);
-        prop_assert_eq!(back.steer_echo, counter.wrapping_add(3) % 16);
-        prop_assert!((back.roll_rate - rate).abs() <= 0.005f64.to_radians() + 1e-12);
-        let deg = back.roll_angle.to_degrees();
+        let roll_state = &profile().outputs()[0];
+        prop_assert_eq!(roll_state.name(), "ROLL_STATE");
+        let mut v = OutputValues::default();
+        v.set(Output::RollAngle, angle);
+        v.set(Output::RollRate, rate);
+        v.set(Output::LateralAccel, accel);
+        v.set(Output::SteerCounterEcho, f64::from(counter) + 3.0);
+        let f = roll_state.encode(&v.0, u64::from(counter), 0);
+        // NaN leaves the signal at its start value (0); the decoder then reads 0.
+        let mut back = OutputValues::default();
+        roll_state.decode(&f, &mut back.0).unwrap();
+        prop_assert_eq!(roll_state.counter_of(&f), Some(u64::from(counter % 16)));
+        prop_assert_eq!(back.get(Output::SteerCounterEcho), f64::from((u16::from(counter) + 3) % 16));
+        prop_assert!((back.get(Output::RollRate) - rate).abs() <= 0.005 + 1e-12);
+        let deg = back.get(Output::RollAngle);
         prop_assert!((-163.84 - 1e-9..=163.835 + 1e-9).contains(&deg));
-        if angle.is_finite() && angle.to_degrees().abs() < 163.8 {
-            prop_assert!((back.roll_angle - angle).abs() <= 0.0025f64.to_radians() + 1e-12);
+        if angle.is_finite() && angle.abs() < 163.8 {
+            prop_assert!((deg - angle).abs() <= 0.0025 + 1e-12);
         }
+        let lat = back.get(Output::LateralAccel);
         if accel.is_nan() {
-            prop_assert_eq!(back.lateral_accel, 0.0);
+            prop_assert_eq!(lat, 0.0);
         } else if accel >= 32.767 {
-            prop_assert!((back.lateral_accel - 32.767).abs() < 1e-9);
+            prop_assert!((lat - 32.767).abs() < 1e-9);
         } else if accel <= -32.768 {
-            prop_assert!((back.lateral_accel + 32.768).abs() < 1e-9);
+            prop_assert!((lat + 32.768).abs() < 1e-9);
         }
     }
 
@@ -211,7 +225,7 @@ proptest! {
         for ((t, iface, id, data), r) in records.iter().zip(&back) {
             prop_assert_eq!(r.timestamp_ns, t / 1000 * 1000);
             prop_assert_eq!(&r.interface, iface);
-            prop_assert_eq!(u32::from(r.frame.id()), *id);
+            prop_assert_eq!(r.frame.id(), *id);
             prop_assert_eq!(r.frame.data(), data.as_slice());
         }
     }

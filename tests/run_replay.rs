@@ -1,9 +1,11 @@
 //! `rollplant run` end to end on the in-process virtual bus, with an ECU thread steering it, then
 //! a lockstep replay of the recorded candump log: the same inputs by tick give the same outputs.
 
+mod common;
+
 use clap::Parser;
+use common::bus::Bus;
 use rollplant::can::transport::{IdFilter, Transport, VirtualBus};
-use rollplant::can::{Codec, RollState, SteerCmd, e2e};
 use rollplant::plant::{RunArgs, plant_from, replay, run};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -45,19 +47,16 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
     let ecu_channel = channel.clone();
     let ecu = std::thread::spawn(move || {
         let mut bus = VirtualBus::open(Some(&ecu_channel), &IdFilter::all());
-        let codec = Codec::embedded().unwrap();
+        let codec = Bus::new();
         let rule = rollplant::maneuver::named("paper-fig5").unwrap();
-        let (start, mut counter, mut rolls) = (Instant::now(), 0u8, 0u64);
+        let (start, mut counter, mut rolls) = (Instant::now(), 0u64, 0u64);
         while !ecu_done.load(Ordering::Acquire) {
-            counter = e2e::next_counter(counter);
+            counter += 1;
             let t = start.elapsed().as_secs_f64();
-            let _ = bus.send(&codec.encode(&SteerCmd {
-                road_wheel_angle: rule.angle_at(t),
-                counter,
-            }));
+            let _ = bus.send(&codec.steer(rule.angle_at(t).to_degrees(), counter));
             while let Ok(Some(r)) = bus.recv() {
                 if let rollplant::can::transport::Event::Frame(f) = r.event {
-                    rolls += u64::from(codec.decode::<RollState>(&f).is_ok());
+                    rolls += u64::from(codec.roll(&f).is_some());
                 }
             }
             std::thread::sleep(Duration::from_micros(900));
@@ -76,7 +75,7 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
         std::fs::File::open(&log).unwrap(),
     ))
     .unwrap();
-    let mut plant = plant_from(None, None, Some(75.0), None).unwrap();
+    let mut plant = plant_from(Bus::new().profile, None, None, Some(75.0), None).unwrap();
     let report = replay(&mut plant, &records).unwrap();
     assert_eq!(report.ticks, summary.timing.ticks);
     assert!(report.inputs >= steer_in);
@@ -84,7 +83,7 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
     assert!(plant.state().roll > 0.0, "the replayed car turned");
 
     // A replay with other settings does not match: the check can fail.
-    let mut other = plant_from(None, None, Some(60.0), None).unwrap();
+    let mut other = plant_from(Bus::new().profile, None, None, Some(60.0), None).unwrap();
     assert!(replay(&mut other, &records).unwrap().mismatch_count > 0);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -3,7 +3,10 @@
 //! command (LateralAccel at once; RollAngle from the next frame on). The bench's round-trip
 //! latency rests on this definition (src/bench/latency.rs).
 
-use rollplant::can::{Codec, Frame, RollState, SteerCmd, e2e};
+mod common;
+
+use common::bus::{Bus, Roll};
+use rollplant::can::Frame;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
 use rollplant::plant::{NO_STEER_YET, Plant, PlantSettings, SteerFallback, TickTiming};
 
@@ -12,13 +15,12 @@ const MS: u64 = 1_000_000;
 fn plant() -> Plant {
     Plant::new(
         Vehicle::new(VehicleParams::paper()),
-        Codec::embedded().unwrap(),
+        Bus::new().profile,
         PlantSettings {
             dt: 1e-3,
             speed: 75.0 / 3.6,
             bar_mode: BarMode::Passive,
             hold_speed: true,
-            command_timeout_s: 0.05,
             steer_fallback: SteerFallback::HoldLast,
         },
     )
@@ -26,27 +28,23 @@ fn plant() -> Plant {
 
 /// Runs 40 ticks with a STEER_CMD each tick: 0 deg, except `step_deg` from tick `step_at` on
 /// (when given). Returns each tick's ROLL_STATE.
-fn roll_states(step: Option<(u64, f64)>) -> Vec<RollState> {
-    let codec = Codec::embedded().unwrap();
+fn roll_states(step: Option<(u64, f64)>) -> Vec<Roll> {
+    let bus = Bus::new();
     let mut p = plant();
-    let mut counter = NO_STEER_YET;
     let mut out = Vec::new();
     for k in 0..40u64 {
-        counter = e2e::next_counter(counter);
+        let counter = k % 16;
         let deg = match step {
             Some((at, deg)) if k >= at => deg,
             _ => 0.0,
         };
-        let cmd = codec.encode(&SteerCmd {
-            road_wheel_angle: deg.to_radians(),
-            counter,
-        });
+        let cmd = bus.steer(deg, counter);
         p.receive(&cmd, k * MS);
         let mut sent: Vec<Frame> = Vec::new();
         p.tick(k * MS, TickTiming::default(), &mut |f| sent.push(*f));
         let roll = sent
             .iter()
-            .find_map(|f| codec.decode::<RollState>(f).ok())
+            .find_map(|f| bus.roll(f))
             .expect("ROLL_STATE every tick");
         out.push(roll);
     }
@@ -60,7 +58,7 @@ fn the_frame_that_echoes_a_command_is_the_first_to_depend_on_it() {
     let stepped = roll_states(Some((AT, 3.0)));
     for (k, (a, b)) in base.iter().zip(&stepped).enumerate() {
         // Tick k read the k-th command (counters 0, 1, 2, ...) before stepping.
-        assert_eq!(b.steer_echo, k as u8 % 16, "tick {k}");
+        assert_eq!(b.echo, k as u8 % 16, "tick {k}");
         if (k as u64) < AT {
             assert_eq!(a, b, "tick {k}: before the step the frames are identical");
         }
@@ -73,11 +71,11 @@ fn the_frame_that_echoes_a_command_is_the_first_to_depend_on_it() {
         b.lateral_accel
     );
     assert_eq!(
-        a.roll_angle, b.roll_angle,
+        a.angle_deg, b.angle_deg,
         "RollAngle is the state at the start of the step"
     );
     let later = (AT as usize + 1..40)
-        .find(|&k| stepped[k].roll_angle != base[k].roll_angle)
+        .find(|&k| stepped[k].angle_deg != base[k].angle_deg)
         .expect("the roll angle follows");
     println!(
         "STEER_CMD step at tick {AT}: LateralAccel changed in tick {AT}, RollAngle (0.005 deg steps) in tick {later}"
@@ -86,14 +84,11 @@ fn the_frame_that_echoes_a_command_is_the_first_to_depend_on_it() {
 
 #[test]
 fn before_any_command_the_echo_is_the_value_before_zero() {
-    let codec = Codec::embedded().unwrap();
+    let bus = Bus::new();
     let mut p = plant();
     let mut sent = Vec::new();
     p.tick(0, TickTiming::default(), &mut |f| sent.push(*f));
-    let roll = sent
-        .iter()
-        .find_map(|f| codec.decode::<RollState>(f).ok())
-        .unwrap();
-    assert_eq!(roll.steer_echo, NO_STEER_YET);
-    assert_eq!(e2e::next_counter(NO_STEER_YET), 0);
+    let roll = sent.iter().find_map(|f| bus.roll(f)).unwrap();
+    assert_eq!(roll.echo, NO_STEER_YET);
+    assert_eq!((NO_STEER_YET + 1) % 16, 0);
 }

@@ -679,9 +679,9 @@ mod tests {
     #[test]
     fn simple_and_extended_multiplexing() {
         let db = parse_with(
-            "BO_ 256 X: 8 A\n SG_ M : 0|8@1+ (1,0) [0|0] \"\" A\n SG_ P m1 : 8|8@1+ (1,0) [0|0] \"\" A\n \
+            "BO_ 256 X: 8 A\n SG_ M M : 0|8@1+ (1,0) [0|0] \"\" A\n SG_ P m1 : 8|8@1+ (1,0) [0|0] \"\" A\n \
              SG_ Q m2 : 8|16@1+ (1,0) [0|0] \"\" A\n\n\
-             BO_ 257 Y: 8 A\n SG_ M : 0|8@1+ (1,0) [0|0] \"\" A\n SG_ N m1M : 8|8@1+ (1,0) [0|0] \"\" A\n \
+             BO_ 257 Y: 8 A\n SG_ M M : 0|8@1+ (1,0) [0|0] \"\" A\n SG_ N m1M : 8|8@1+ (1,0) [0|0] \"\" A\n \
              SG_ R m5 : 16|8@1+ (1,0) [0|0] \"\" A\n\n\
              SG_MUL_VAL_ 257 N M 1-1;\nSG_MUL_VAL_ 257 R N 5-7, 9-9;\n",
         )

@@ -36,8 +36,8 @@ use serde::Deserialize;
 use super::codec::{Affine, Binding, MessageMap, Protected};
 use super::dbc::{Database, DbcError, EMBEDDED_DBC, MessageDef};
 use super::e2e::{Profile, Protection};
-use super::frame::{CanId, FD_MAX_LEN};
-use super::quantity::{Input, Kind, Output};
+use super::frame::{CanId, FD_MAX_LEN, Frame};
+use super::quantity::{Input, InputValues, Kind, Output, OutputValues, Values};
 use super::signal::{ByteOrder, ValueKind};
 
 /// The default profile, as compiled into the binary.
@@ -290,6 +290,18 @@ impl BusProfile {
         self.outputs.iter().position(|m| m.carries(q.index()))
     }
 
+    /// Decodes a frame of one of the output messages: the message's index and the values it
+    /// carries (NaN elsewhere); `None` for another identifier or a frame that does not decode.
+    pub fn decode_output(&self, frame: &Frame) -> Option<(usize, OutputValues)> {
+        decode_by_id(&self.outputs, frame)
+    }
+
+    /// Decodes a frame of one of the input messages, like [`decode_output`](Self::decode_output)
+    /// (no counter or rate supervision: that is [`super::supervision`]'s).
+    pub fn decode_input(&self, frame: &Frame) -> Option<(usize, InputValues)> {
+        decode_by_id(&self.inputs, frame)
+    }
+
     /// Handwheel angle per road-wheel angle.
     pub fn steering_ratio(&self) -> f64 {
         self.steering_ratio
@@ -372,6 +384,13 @@ impl BusProfile {
         }
         t
     }
+}
+
+fn decode_by_id<const N: usize>(maps: &[MessageMap], frame: &Frame) -> Option<(usize, Values<N>)> {
+    let k = maps.iter().position(|m| m.id() == frame.can_id())?;
+    let mut v = Values::<N>::default();
+    maps[k].decode(frame, &mut v.0).ok()?;
+    Some((k, v))
 }
 
 fn read(path: &Path) -> Result<String, ProfileError> {
@@ -836,6 +855,23 @@ impl<'a> Builder<'a> {
         };
         let inputs = self.assemble(&f, &pending, true)?;
         let outputs = self.assemble(&f, &pending, false)?;
+        for p in pending.iter().filter(|p| p.input) {
+            let period = inputs
+                .iter()
+                .find(|m| m.name == p.info.message)
+                .map_or(Duration::ZERO, |m| m.period);
+            if let Some(t) = p.info.timeout.filter(|&t| t < 2 * period) {
+                return Err(self.err(
+                    &format!("{}.timeout_s", p.key),
+                    format!(
+                        "{} s is shorter than two periods of {} ({} s)",
+                        t.as_secs_f64(),
+                        p.info.message,
+                        period.as_secs_f64()
+                    ),
+                ));
+            }
+        }
         let mut input_timeouts = [None; Input::COUNT];
         let mut mappings = Vec::with_capacity(pending.len());
         for p in pending {

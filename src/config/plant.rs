@@ -34,7 +34,6 @@ struct Start {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Commands {
-    timeout_s: f64,
     fallback: SteerFallback,
 }
 
@@ -63,13 +62,6 @@ pub fn parse_plant(file: &str, text: &str) -> Result<PlantSettings, ConfigError>
     };
     let dt = check("loop.period_s", f.loop_.period_s, 1e-4, 0.01, "s")?;
     let speed_kmh = check("start.speed_kmh", f.start.speed_kmh, 1.0, 200.0, "km/h")?;
-    let timeout = check(
-        "commands.timeout_s",
-        f.commands.timeout_s,
-        2.0 * dt,
-        10.0,
-        "s",
-    )?;
     if let SteerFallback::RampToZero { rate_dps } = f.commands.fallback {
         check("commands.fallback.rate_dps", rate_dps, 0.1, 1000.0, "deg/s")?;
     }
@@ -78,7 +70,6 @@ pub fn parse_plant(file: &str, text: &str) -> Result<PlantSettings, ConfigError>
         speed: speed_kmh / 3.6,
         bar_mode: f.start.bar,
         hold_speed: f.start.hold_speed,
-        command_timeout_s: timeout,
         steer_fallback: f.commands.fallback,
     })
 }
@@ -100,11 +91,11 @@ mod tests {
 
     #[test]
     fn out_of_range_values_name_the_key() {
-        let text = PLANT_TOML.replace("timeout_s = 0.05", "timeout_s = 0.0");
+        let text = PLANT_TOML.replace("period_s = 0.001", "period_s = 0.0");
         let e = parse_plant("p.toml", &text).unwrap_err().to_string();
         assert_eq!(
             e,
-            "p.toml: `commands.timeout_s` = 0 is outside the allowed range [0.002, 10] s"
+            "p.toml: `loop.period_s` = 0 is outside the allowed range [0.0001, 0.01] s"
         );
         let text = PLANT_TOML.replace("rate_dps = 20.0", "rate_dps = -1.0");
         let e = parse_plant("p.toml", &text).unwrap_err().to_string();

@@ -26,8 +26,7 @@ pub struct PlantSettings {
     pub bar_mode: BarMode,
     /// Hold the speed (true) or coast.
     pub hold_speed: bool,
-    /// No valid STEER_CMD for this long raises the command timeout, s.
-    pub command_timeout_s: f64,
-    /// Steering while STEER_CMD is timed out.
+    /// Steering while the steering command is timed out (the timeout itself is the bus
+    /// profile's `timeout_s`).
     pub steer_fallback: SteerFallback,
 }

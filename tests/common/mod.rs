@@ -6,6 +6,7 @@
 
 #![allow(dead_code)]
 
+pub mod bus;
 pub mod netns;
 
 use std::io::Write;
