@@ -33,7 +33,10 @@ fn run(s: Option<PidSettings>) -> (f64, f64, f64) {
     plant.receive(&ctrl.encode(&cmd.0, 0, 0), 0);
     for k in 0..8000u64 {
         let now = k * 1_000_000;
-        cmd.set(Input::RoadWheelAngle, rule.angle_at(k as f64 * 1e-3).to_degrees());
+        cmd.set(
+            Input::RoadWheelAngle,
+            rule.angle_at(k as f64 * 1e-3).to_degrees(),
+        );
         plant.receive(&steer.encode(&cmd.0, k, 0), now);
         if k % 5 == 0 {
             let t = pid

@@ -7,13 +7,13 @@ use std::sync::atomic::AtomicBool;
 
 use rollplant::bench::{Controller, EcuOnBus, PlayArgs, plan_from};
 use rollplant::can::BusProfile;
-use std::sync::Arc;
 use rollplant::can::transport::VirtualBus;
 use rollplant::maneuver::SteeringRule;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
 use rollplant::plant::{PlantOnBus, command_filter, plant_from};
 use rollplant::rt::{Flow, LogSink, LoopConfig, TickHandler, TickInfo, lockstep_runner};
 use rollplant::sim::{Sample, SimSettings, simulate};
+use std::sync::Arc;
 
 #[path = "common/alloc_count.rs"]
 mod alloc_count;

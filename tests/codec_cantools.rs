@@ -1,588 +1,459 @@
-//! rollplant's codec agrees with the real cantools on `dbc/rollplant.dbc`.
+//! rollplant's generic DBC codec agrees with the real cantools, bit for bit, on every message of
+//! `dbc/rollplant.dbc`, of the seven opendbc vehicle databases in `dbc/opendbc/` (copies of
+//! `../shared/dbc/`) and of `tests/dbc/codec-features.dbc` (CAN FD, extended IDs, floats,
+//! simple and extended multiplexing: what the vehicle files do not all have).
 //!
 //! Needs `.venv` from `scripts/python-env.sh` (or `ROLLPLANT_PYTHON`); without it these tests
 //! fail with that instruction rather than skip, because cantools is the suite's independent
-//! checker of the codec. One Python process per direction: all cases go in one JSON batch.
+//! checker of the codec. One Python process per DBC and direction: all cases go in one batch.
 //!
-//! Values are chosen per signal: the DBC `[min|max]` ends, zero, the physical values of the raw
-//! extremes, random values inside `[min|max]` and inside the raw range, every enum value and
-//! the raw values past the last one, and (Rust to cantools only) values beyond the raw range,
-//! which the codec must saturate.
+//! Per message, random raw values for every signal in the frame (integers anywhere in what the
+//! bits hold, up to 2^52 in magnitude so that f64 carries them exactly; finite floats), with the
+//! multiplexors set to values that select signals, so each multiplexed page is exercised:
+//! 1. rollplant and cantools encode the same physical values into the same bytes;
+//! 2. cantools decodes rollplant's bytes to the same signals and values, within half a step;
+//! 3. rollplant decodes cantools' bytes to the same raw values and physical values.
 
 mod common;
 
 use std::collections::BTreeMap;
-use std::time::Duration;
+use std::path::PathBuf;
 
-use rollplant::can::{
-    AbarCmd, BarMode, BarState, Codec, DecodeError, FaultBits, Frame, Motion, PlantCtrl, PlantMode,
-    PlantStatus, Position, RollState, RunCommand, SteerCmd, WheelLoads, e2e,
-};
+use rollplant::can::dbc::{Database, MessageDef};
+use rollplant::can::{ByteOrder, ValueKind};
 use serde_json::{Value, json};
-
-type Values = BTreeMap<String, f64>;
-
-const KMH: f64 = 3.6;
-
-/// Signals whose typed field is an integer code (exact comparison, integer test values).
-fn is_coded(signal: &str) -> bool {
-    matches!(
-        signal,
-        "Counter"
-            | "SteerCounterEcho"
-            | "RunCommand"
-            | "BarMode"
-            | "Mode"
-            | "TickCounter"
-            | "OverrunCount"
-    ) || FaultBits::NAMED.iter().any(|(_, n)| *n == signal)
-}
-
-fn run_cmd(raw: f64) -> Option<RunCommand> {
-    [RunCommand::Pause, RunCommand::Run, RunCommand::Reset]
-        .get(raw as usize)
-        .copied()
-}
-
-fn bar_mode(raw: f64) -> Option<BarMode> {
-    [BarMode::None, BarMode::Passive, BarMode::Active]
-        .get(raw as usize)
-        .copied()
-}
-
-fn plant_mode(raw: f64) -> Option<PlantMode> {
-    [
-        PlantMode::Idle,
-        PlantMode::Running,
-        PlantMode::Paused,
-        PlantMode::Faulted,
-    ]
-    .get(raw as usize)
-    .copied()
-}
-
-/// Builds the typed message from DBC-unit values and encodes it; `None` if the values cannot
-/// be expressed in the typed message (an enum value the Rust enum does not have).
-fn encode_typed(c: &Codec, name: &str, v: &Values) -> Option<Frame> {
-    let g = |s: &str| v[s];
-    let deg = |s: &str| v[s].to_radians();
-    Some(match name {
-        "STEER_CMD" => c.encode(&SteerCmd {
-            road_wheel_angle: deg("RoadWheelAngle"),
-            counter: g("Counter") as u8,
-        }),
-        "ABAR_CMD" => c.encode(&AbarCmd {
-            bar_torque_front: g("BarTorqueFront"),
-            bar_torque_rear: g("BarTorqueRear"),
-            counter: g("Counter") as u8,
-        }),
-        "PLANT_CTRL" => c.encode(&PlantCtrl {
-            run: run_cmd(g("RunCommand"))?,
-            speed_setpoint: g("SpeedSetpoint") / KMH,
-            bar_mode: bar_mode(g("BarMode"))?,
-        }),
-        "ROLL_STATE" => c.encode(&RollState {
-            roll_angle: deg("RollAngle"),
-            roll_rate: deg("RollRate"),
-            lateral_accel: g("LateralAccel"),
-            counter: g("Counter") as u8,
-            steer_echo: g("SteerCounterEcho") as u8,
-        }),
-        "WHEEL_LOADS" => c.encode(&WheelLoads {
-            front_left: g("WheelLoadFL"),
-            front_right: g("WheelLoadFR"),
-            rear_left: g("WheelLoadRL"),
-            rear_right: g("WheelLoadRR"),
-        }),
-        "MOTION" => c.encode(&Motion {
-            speed: g("Speed") / KMH,
-            sideslip: deg("SideslipAngle"),
-            yaw_rate: deg("YawRate"),
-            pitch: deg("PitchAngle"),
-        }),
-        "POSITION" => c.encode(&Position {
-            x: g("PositionX"),
-            y: g("PositionY"),
-        }),
-        "BAR_STATE" => c.encode(&BarState {
-            force_front: g("BarForceFront"),
-            force_rear: g("BarForceRear"),
-            load_transfer_front: g("LoadTransferFront"),
-            load_transfer_rear: g("LoadTransferRear"),
-        }),
-        "PLANT_STATUS" => {
-            let mut faults = FaultBits::NONE;
-            for (bit, n) in FaultBits::NAMED {
-                if g(n) != 0.0 {
-                    faults |= bit;
-                }
-            }
-            let lateness = g("WorstLatenessUs");
-            c.encode(&PlantStatus {
-                tick_counter: g("TickCounter") as u64,
-                overrun_count: g("OverrunCount") as u32,
-                worst_lateness: Duration::try_from_secs_f64(lateness * 1e-6).unwrap_or_default(),
-                mode: plant_mode(g("Mode"))?,
-                faults,
-            })
-        }
-        other => panic!("no typed message for {other}"),
-    })
-}
-
-/// Decodes a frame as the typed message `name` and returns its fields in DBC units.
-fn decode_typed(c: &Codec, name: &str, f: &Frame) -> Result<Values, DecodeError> {
-    let mut v = Values::new();
-    let mut put = |s: &str, x: f64| {
-        v.insert(s.to_owned(), x);
-    };
-    match name {
-        "STEER_CMD" => {
-            let m: SteerCmd = c.decode(f)?;
-            put("RoadWheelAngle", m.road_wheel_angle.to_degrees());
-            put("Counter", f64::from(m.counter));
-        }
-        "ABAR_CMD" => {
-            let m: AbarCmd = c.decode(f)?;
-            put("BarTorqueFront", m.bar_torque_front);
-            put("BarTorqueRear", m.bar_torque_rear);
-            put("Counter", f64::from(m.counter));
-        }
-        "PLANT_CTRL" => {
-            let m: PlantCtrl = c.decode(f)?;
-            put("RunCommand", run_index(m.run));
-            put("SpeedSetpoint", m.speed_setpoint * KMH);
-            put("BarMode", bar_index(m.bar_mode));
-        }
-        "ROLL_STATE" => {
-            let m: RollState = c.decode(f)?;
-            put("RollAngle", m.roll_angle.to_degrees());
-            put("RollRate", m.roll_rate.to_degrees());
-            put("LateralAccel", m.lateral_accel);
-            put("Counter", f64::from(m.counter));
-            put("SteerCounterEcho", f64::from(m.steer_echo));
-        }
-        "WHEEL_LOADS" => {
-            let m: WheelLoads = c.decode(f)?;
-            put("WheelLoadFL", m.front_left);
-            put("WheelLoadFR", m.front_right);
-            put("WheelLoadRL", m.rear_left);
-            put("WheelLoadRR", m.rear_right);
-        }
-        "MOTION" => {
-            let m: Motion = c.decode(f)?;
-            put("Speed", m.speed * KMH);
-            put("SideslipAngle", m.sideslip.to_degrees());
-            put("YawRate", m.yaw_rate.to_degrees());
-            put("PitchAngle", m.pitch.to_degrees());
-        }
-        "POSITION" => {
-            let m: Position = c.decode(f)?;
-            put("PositionX", m.x);
-            put("PositionY", m.y);
-        }
-        "BAR_STATE" => {
-            let m: BarState = c.decode(f)?;
-            put("BarForceFront", m.force_front);
-            put("BarForceRear", m.force_rear);
-            put("LoadTransferFront", m.load_transfer_front);
-            put("LoadTransferRear", m.load_transfer_rear);
-        }
-        "PLANT_STATUS" => {
-            let m: PlantStatus = c.decode(f)?;
-            put("TickCounter", m.tick_counter as f64);
-            put("OverrunCount", f64::from(m.overrun_count));
-            put("WorstLatenessUs", m.worst_lateness.as_secs_f64() * 1e6);
-            put("Mode", plant_mode_index(m.mode));
-            for (bit, n) in FaultBits::NAMED {
-                put(n, f64::from(u8::from(m.faults.contains(bit))));
-            }
-        }
-        other => panic!("no typed message for {other}"),
-    }
-    Ok(v)
-}
-
-fn run_index(r: RunCommand) -> f64 {
-    match r {
-        RunCommand::Pause => 0.0,
-        RunCommand::Run => 1.0,
-        RunCommand::Reset => 2.0,
-    }
-}
-
-fn bar_index(b: BarMode) -> f64 {
-    match b {
-        BarMode::None => 0.0,
-        BarMode::Passive => 1.0,
-        BarMode::Active => 2.0,
-    }
-}
-
-fn plant_mode_index(m: PlantMode) -> f64 {
-    match m {
-        PlantMode::Idle => 0.0,
-        PlantMode::Running => 1.0,
-        PlantMode::Paused => 2.0,
-        PlantMode::Faulted => 3.0,
-    }
-}
 
 /// A small deterministic generator (no dependency, same cases every run).
 struct Rng(u64);
 
 impl Rng {
-    fn next(&mut self) -> f64 {
+    fn next_u64(&mut self) -> u64 {
         self.0 ^= self.0 << 13;
         self.0 ^= self.0 >> 7;
         self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        self.0
     }
 
-    fn between(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
+    fn below(&mut self, n: u64) -> u64 {
+        if n == 0 { 0 } else { self.next_u64() % n }
     }
+}
 
-    fn int(&mut self, lo: f64, hi: f64) -> f64 {
-        (lo + ((hi - lo + 1.0) * self.next()).floor()).min(hi)
+/// Largest raw magnitude used: f64 holds every integer up to 2^53.
+const RAW_LIMIT: i64 = 1 << 52;
+
+fn dbc_files() -> Vec<PathBuf> {
+    let repo = common::repo();
+    let mut files = vec![
+        repo.join("dbc/rollplant.dbc"),
+        repo.join("tests/dbc/codec-features.dbc"),
+    ];
+    let mut opendbc: Vec<PathBuf> = std::fs::read_dir(repo.join("dbc/opendbc"))
+        .expect("dbc/opendbc")
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "dbc"))
+        .collect();
+    opendbc.sort();
+    assert_eq!(opendbc.len(), 7, "the seven opendbc files of ../shared/dbc");
+    files.extend(opendbc);
+    files
+}
+
+fn load(path: &PathBuf) -> Database {
+    let bytes = std::fs::read(path).unwrap();
+    Database::parse(&rollplant::can::dbc::decode_text(&bytes))
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// A random raw value the signal's bits hold (and f64 carries exactly), as the bits to write
+/// and the physical value they stand for.
+fn random_value(m: &MessageDef, k: usize, rng: &mut Rng) -> (u64, f64) {
+    let l = m.signals()[k].layout();
+    match l.kind() {
+        ValueKind::Float32 => {
+            let x = f32::from_bits(rng.next_u64() as u32);
+            let x = if x.is_finite() { x } else { 1.5 };
+            (
+                u64::from(x.to_bits()),
+                l.get(&f32_frame(l, x, m.frame_len())),
+            )
+        }
+        ValueKind::Float64 => {
+            let x = f64::from_bits(rng.next_u64());
+            let x = if x.is_finite() { x } else { -2.25 };
+            (x.to_bits(), x * l.factor() + l.offset())
+        }
+        _ => {
+            let lo = l.raw_min().max(-RAW_LIMIT);
+            let hi = l.raw_max().min(RAW_LIMIT);
+            // Half the time the ends or zero, to reach the corners.
+            let raw = match rng.below(8) {
+                0 => lo,
+                1 => hi,
+                2 => 0i64.clamp(lo, hi),
+                _ => lo + rng.below((hi - lo) as u64 + 1) as i64,
+            };
+            let mask = if l.bits() == 64 {
+                u64::MAX
+            } else {
+                (1u64 << l.bits()) - 1
+            };
+            (raw as u64 & mask, l.raw_to_physical(raw))
+        }
     }
+}
+
+fn f32_frame(l: rollplant::can::SignalLayout, x: f32, len: usize) -> Vec<u8> {
+    let mut d = vec![0u8; len];
+    l.put_bits(&mut d, u64::from(x.to_bits()));
+    d
+}
+
+/// The values a multiplexor must hold to select at least one signal.
+fn selecting_values(m: &MessageDef, switch: usize) -> Vec<u64> {
+    let mut v: Vec<u64> = m
+        .signals()
+        .iter()
+        .filter_map(|s| s.multiplexed())
+        .filter(|c| c.switch == switch)
+        .flat_map(|c| c.ranges.iter().flat_map(|&(a, b)| a..=b.min(a + 64)))
+        .collect();
+    v.sort_unstable();
+    v.dedup();
+    v
 }
 
 struct Case {
-    message: String,
-    values: Values,
-    /// Inside the raw range, so cantools can encode it too.
-    in_raw_span: bool,
+    message: usize,
+    /// Physical values of the signals in the frame.
+    values: BTreeMap<String, f64>,
+    /// The raw bits of each, as rollplant wrote them.
+    raw: BTreeMap<String, u64>,
+    data: Vec<u8>,
 }
 
-/// Test values for one signal. `(value, in_raw_span)`.
-fn signal_values(sig: &rollplant::can::dbc::SignalDef, rng: &mut Rng) -> Vec<(f64, bool)> {
-    let l = sig.layout();
-    let (min, max) = l.range();
-    let (raw_lo, raw_hi) = l.raw_span();
-    let mut out = Vec::new();
-    if is_coded(sig.name()) {
-        let (lo, hi) = (raw_lo.max(min), raw_hi.min(max));
-        out.extend([lo, hi].map(|v| (v, true)));
-        if sig.value_names().is_empty() {
-            out.extend((0..4).map(|_| (rng.int(lo, hi), true)));
-        } else {
-            out.extend(sig.value_names().iter().map(|(raw, _)| (*raw as f64, true)));
-            // Raw values past the table: encodable by cantools, rejected by rollplant.
-            if max < raw_hi {
-                out.extend([(max + 1.0, true), (raw_hi, true)]);
+/// One random frame of `m`: multiplexors first (each set to a value that selects something),
+/// then every signal present under them.
+fn case(m: &MessageDef, index: usize, rng: &mut Rng) -> Case {
+    let mut data = vec![0u8; m.frame_len()];
+    let mut values = BTreeMap::new();
+    let mut raw = BTreeMap::new();
+    let mut done = vec![false; m.signals().len()];
+    // Multiplexor chains are short; each pass settles one more level.
+    for _ in 0..=m.signals().len() {
+        let mut progress = false;
+        for (k, s) in m.signals().iter().enumerate() {
+            if done[k] || !m.is_present(k, &data) {
+                continue;
             }
+            // Only once its own switch is settled.
+            if let Some(c) = s.multiplexed()
+                && !done[c.switch]
+            {
+                continue;
+            }
+            let l = s.layout();
+            let (bits, phys) = if s.is_multiplexor() {
+                let options = selecting_values(m, k);
+                let v = if options.is_empty() {
+                    random_value(m, k, rng).0
+                } else {
+                    options[rng.below(options.len() as u64) as usize]
+                };
+                (v, l.raw_to_physical(v as i64))
+            } else {
+                random_value(m, k, rng)
+            };
+            l.put_bits(&mut data, bits);
+            values.insert(s.name().to_owned(), phys);
+            raw.insert(s.name().to_owned(), bits);
+            done[k] = true;
+            progress = true;
         }
-        return out;
-    }
-    out.extend([min, max, raw_lo, raw_hi].map(|v| (v, true)));
-    if raw_lo <= 0.0 && 0.0 <= raw_hi {
-        out.push((0.0, true));
-    }
-    out.extend((0..6).map(|_| (rng.between(min, max), true)));
-    out.extend((0..3).map(|_| (rng.between(raw_lo, raw_hi), true)));
-    let span = raw_hi - raw_lo;
-    out.extend([raw_hi + 0.37 * span, raw_lo - 0.37 * span, 1e12, -1e12].map(|v| (v, false)));
-    out
-}
-
-fn cases(codec: &Codec) -> Vec<Case> {
-    let mut rng = Rng(0x5EED_CAFE_F00D_1234);
-    let mut out = Vec::new();
-    for m in codec.database().messages() {
-        let inputs: Vec<_> = m
-            .signals()
-            .iter()
-            .filter(|s| s.name() != "Checksum")
-            .collect();
-        for target in &inputs {
-            for (value, in_raw_span) in signal_values(target, &mut rng) {
-                // The other signals at a random valid value.
-                let mut values = Values::new();
-                for s in &inputs {
-                    let (min, max) = s.layout().range();
-                    let v = if is_coded(s.name()) {
-                        match s.value_names().first() {
-                            Some((raw, _)) => *raw as f64,
-                            None => rng.int(min, max),
-                        }
-                    } else {
-                        rng.between(min, max)
-                    };
-                    values.insert(s.name().to_owned(), v);
-                }
-                values.insert(target.name().to_owned(), value);
-                out.push(Case {
-                    message: m.name().to_owned(),
-                    values,
-                    in_raw_span,
-                });
-            }
+        if !progress {
+            break;
         }
     }
-    out
+    Case {
+        message: index,
+        values,
+        raw,
+        data,
+    }
 }
 
-fn hex(f: &Frame) -> String {
-    f.data().iter().map(|b| format!("{b:02X}")).collect()
+fn hex(d: &[u8]) -> String {
+    d.iter().map(|b| format!("{b:02X}")).collect()
 }
 
-fn from_hex(id: u16, s: &str) -> Frame {
-    let bytes: Vec<u8> = (0..s.len())
+fn unhex(s: &str) -> Vec<u8> {
+    (0..s.len())
         .step_by(2)
         .map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap())
-        .collect();
-    Frame::new(u32::from(id), &bytes).unwrap()
-}
-
-fn values_of(v: &Value) -> Values {
-    v.as_object()
-        .unwrap()
-        .iter()
-        .map(|(k, x)| (k.clone(), x.as_f64().unwrap()))
         .collect()
 }
 
-fn dbc_arg() -> String {
-    common::dbc_path().to_str().unwrap().to_owned()
+/// Half a raw step (0 for floats, which must agree exactly up to the factor's rounding).
+fn tolerance(l: &rollplant::can::SignalLayout, value: f64) -> f64 {
+    if l.is_float() {
+        value.abs() * 1e-12
+    } else {
+        l.factor().abs() / 2.0 + value.abs() * 1e-12
+    }
+}
+
+#[derive(Default)]
+struct Tally {
+    messages: usize,
+    frames: usize,
+    signals: usize,
+    multiplexed_frames: usize,
+    fd_frames: usize,
+    extended_frames: usize,
+    motorola_signals: usize,
+    float_signals: usize,
 }
 
 #[test]
-fn cantools_reads_the_dbc_as_rollplant_does() {
-    let codec = Codec::embedded().unwrap();
-    let reply = common::run_json("cantools_codec.py", &[&dbc_arg(), "describe"], &json!(null));
-    eprintln!("cantools {}", reply["cantools_version"]);
-    let theirs = reply["messages"].as_array().unwrap();
-    let ours = codec.database().messages();
-    assert_eq!(theirs.len(), ours.len(), "message count");
-    for m in ours {
-        let t = theirs
-            .iter()
-            .find(|t| t["name"] == m.name())
-            .unwrap_or_else(|| panic!("cantools lacks {}", m.name()));
-        assert_eq!(t["id"], u64::from(m.id()), "{} id", m.name());
-        assert_eq!(t["extended"], false, "{}", m.name());
-        assert_eq!(t["dlc"], u64::from(m.dlc()), "{} dlc", m.name());
-        let cycle = m.cycle_time().map(|d| d.as_millis() as u64);
-        assert_eq!(
-            t["cycle_time_ms"].as_u64(),
-            cycle,
-            "{} GenMsgCycleTime",
-            m.name()
+fn cantools_reads_every_dbc_as_rollplant_does() {
+    let mut compared = 0;
+    for path in dbc_files() {
+        let db = load(&path);
+        let reply = common::run_json(
+            "cantools_codec.py",
+            &[path.to_str().unwrap(), "describe"],
+            &json!(null),
         );
-        let sigs = t["signals"].as_array().unwrap();
-        assert_eq!(sigs.len(), m.signals().len(), "{} signal count", m.name());
-        for s in m.signals() {
-            let ts = sigs
+        let theirs = reply["messages"].as_array().unwrap();
+        let name = path.file_name().unwrap().to_string_lossy();
+        assert_eq!(theirs.len(), db.messages().len(), "{name}: message count");
+        for m in db.messages() {
+            let t = theirs
                 .iter()
-                .find(|x| x["name"] == s.name())
-                .unwrap_or_else(|| panic!("cantools lacks {}.{}", m.name(), s.name()));
-            let l = s.layout();
-            let what = format!("{}.{}", m.name(), s.name());
-            assert_eq!(ts["start"], u64::from(l.start_bit()), "{what} start");
-            assert_eq!(ts["length"], u64::from(l.bits()), "{what} length");
-            assert_eq!(ts["little_endian"], true, "{what}");
-            assert_eq!(ts["is_float"], false, "{what}");
-            assert_eq!(ts["signed"], l.is_signed(), "{what} signed");
-            assert_eq!(ts["scale"].as_f64(), Some(l.factor()), "{what} scale");
-            assert_eq!(ts["offset"].as_f64(), Some(l.offset()), "{what} offset");
-            assert_eq!(ts["min"].as_f64(), Some(l.range().0), "{what} min");
-            assert_eq!(ts["max"].as_f64(), Some(l.range().1), "{what} max");
-            assert_eq!(ts["unit"].as_str().unwrap_or(""), s.unit(), "{what} unit");
-            let choices: BTreeMap<i64, String> = s.value_names().iter().cloned().collect();
-            let theirs: BTreeMap<i64, String> = ts["choices"]
-                .as_object()
-                .map(|o| {
-                    o.iter()
-                        .map(|(k, v)| (k.parse().unwrap(), v.as_str().unwrap().to_owned()))
-                        .collect()
-                })
-                .unwrap_or_default();
-            assert_eq!(theirs, choices, "{what} VAL_");
-        }
-    }
-}
-
-#[test]
-fn cantools_decodes_what_rollplant_encodes() {
-    let codec = Codec::embedded().unwrap();
-    let cases: Vec<(Case, Frame)> = cases(&codec)
-        .into_iter()
-        .filter_map(|c| encode_typed(&codec, &c.message, &c.values).map(|f| (c, f)))
-        .collect();
-    let request: Vec<Value> = cases
-        .iter()
-        .map(|(_, f)| json!({"id": f.id(), "data": hex(f)}))
-        .collect();
-    let reply = common::run_json(
-        "cantools_codec.py",
-        &[&dbc_arg(), "decode"],
-        &json!(request),
-    );
-    let reply = reply.as_array().unwrap();
-    assert_eq!(reply.len(), cases.len());
-    let mut saturated = 0;
-    for ((case, frame), r) in cases.iter().zip(reply) {
-        assert_eq!(r["name"], case.message.as_str());
-        let m = codec.database().message(&case.message).unwrap();
-        if m.signal("Checksum").is_ok() {
-            assert_eq!(r["crc_ok"], true, "{} {frame}: CRC", case.message);
-        }
-        let theirs = values_of(&r["signals"]);
-        for (name, &value) in &case.values {
-            let l = m.signal(name).unwrap().layout();
-            let (lo, hi) = l.raw_span();
-            let expected = value.clamp(lo, hi);
-            saturated += usize::from(expected != value);
-            let got = theirs[name];
-            let tol = if is_coded(name) {
-                0.0
-            } else {
-                l.factor() / 2.0 + 1e-9 * expected.abs().max(1.0)
-            };
-            assert!(
-                (got - expected).abs() <= tol,
-                "{}.{name}: rollplant encoded {value} as {frame}, cantools reads {got}, \
-                 expected {expected} +- {tol}",
-                case.message
-            );
-        }
-    }
-    eprintln!(
-        "{} frames encoded by rollplant agree with cantools ({saturated} saturated values)",
-        cases.len()
-    );
-    assert!(saturated > 0, "no saturation case ran");
-}
-
-#[test]
-fn rollplant_decodes_what_cantools_encodes() {
-    let codec = Codec::embedded().unwrap();
-    let cases: Vec<Case> = cases(&codec)
-        .into_iter()
-        .filter(|c| c.in_raw_span)
-        .collect();
-    let request: Vec<Value> = cases
-        .iter()
-        .map(|c| json!({"name": c.message, "signals": c.values}))
-        .collect();
-    let reply = common::run_json(
-        "cantools_codec.py",
-        &[&dbc_arg(), "encode"],
-        &json!(request),
-    );
-    let reply = reply.as_array().unwrap();
-    assert_eq!(reply.len(), cases.len());
-    let (mut accepted, mut rejected) = (0, 0);
-    for (case, r) in cases.iter().zip(reply) {
-        let m = codec.database().message(&case.message).unwrap();
-        let frame = from_hex(m.id(), r["data"].as_str().unwrap());
-        let theirs = values_of(&r["signals"]);
-
-        // Signal level: the same bits and the same physical value, to the last bit.
-        let mut ours = [0u8; 8];
-        for s in m.signals() {
-            let l = s.layout();
-            let mut data = [0u8; 8];
-            data[..frame.len()].copy_from_slice(frame.data());
+                .find(|t| t["name"] == m.name())
+                .unwrap_or_else(|| panic!("{name}: cantools lacks {}", m.name()));
+            let what = format!("{name} {}", m.name());
+            assert_eq!(t["id"], u64::from(m.id().raw()), "{what} id");
+            assert_eq!(t["extended"], m.id().is_extended(), "{what} extended");
+            assert_eq!(t["fd"], m.is_fd(), "{what} CAN FD");
+            assert_eq!(t["length"], m.len() as u64, "{what} length");
             assert_eq!(
-                l.get(&data).to_bits(),
-                theirs[s.name()].to_bits(),
-                "{}.{} of {frame}: rollplant {} vs cantools {}",
-                case.message,
-                s.name(),
-                l.get(&data),
-                theirs[s.name()]
+                t["cycle_time_ms"].as_f64().filter(|&c| c > 0.0),
+                m.cycle_time().map(|d| d.as_secs_f64() * 1e3),
+                "{what} GenMsgCycleTime"
             );
-            if let Some(v) = case.values.get(s.name()) {
-                l.put(&mut ours, *v);
-            }
-        }
-        if m.signal("Checksum").is_ok() {
-            e2e::protect(&mut ours);
-        }
-        assert_eq!(
-            &ours[..frame.len()],
-            frame.data(),
-            "{}: rollplant and cantools encode {:?} differently",
-            case.message,
-            case.values
-        );
-
-        // Typed level: SI fields, unit conversion, range checks.
-        let out_of_range: Vec<&str> = m
-            .signals()
-            .iter()
-            .filter(|s| {
-                let v = theirs[s.name()];
-                let names = s.value_names();
-                !s.layout().in_range(v)
-                    || (!names.is_empty() && !names.iter().any(|(raw, _)| *raw as f64 == v))
-            })
-            .map(|s| s.name())
-            .collect();
-        match decode_typed(&codec, &case.message, &frame) {
-            Ok(typed) => {
-                assert!(
-                    out_of_range.is_empty(),
-                    "{}: accepted {frame} although {out_of_range:?} are out of range",
-                    case.message
+            let sigs = t["signals"].as_array().unwrap();
+            assert_eq!(sigs.len(), m.signals().len(), "{what} signal count");
+            for s in m.signals() {
+                let ts = sigs
+                    .iter()
+                    .find(|x| x["name"] == s.name())
+                    .unwrap_or_else(|| panic!("{what}: cantools lacks {}", s.name()));
+                let l = s.layout();
+                let what = format!("{what}.{}", s.name());
+                assert_eq!(ts["start"], u64::from(l.start_bit()), "{what} start");
+                assert_eq!(ts["length"], u64::from(l.bits()), "{what} length");
+                assert_eq!(
+                    ts["little_endian"],
+                    l.byte_order() == ByteOrder::Intel,
+                    "{what} order"
                 );
-                for (name, &got) in &typed {
-                    let l = m.signal(name).unwrap().layout();
-                    let want = theirs[name];
-                    let tight = 1e-9 * l.factor().max(want.abs() * 1e-6);
-                    assert!(
-                        (got - want).abs() <= tight,
-                        "{}.{name}: rollplant {got} vs cantools {want}",
-                        case.message
-                    );
-                    let input = case.values[name];
-                    assert!(
-                        (got - input).abs() <= l.factor() / 2.0 + 1e-9 * input.abs().max(1.0),
-                        "{}.{name}: sent {input}, decoded {got}",
-                        case.message
-                    );
+                assert_eq!(ts["is_float"], l.is_float(), "{what} float");
+                if !l.is_float() {
+                    assert_eq!(ts["signed"], l.is_signed(), "{what} signed");
                 }
-                accepted += 1;
-            }
-            Err(DecodeError::OutOfRange { signal, value, .. }) => {
-                assert!(
-                    out_of_range.contains(&signal),
-                    "{}: rejected {signal} = {value} of {frame}, out of range are {out_of_range:?}",
-                    case.message
+                assert_eq!(ts["scale"].as_f64(), Some(l.factor()), "{what} scale");
+                assert_eq!(ts["offset"].as_f64(), Some(l.offset()), "{what} offset");
+                let range = match (ts["min"].as_f64(), ts["max"].as_f64()) {
+                    (Some(a), Some(b)) if a != 0.0 || b != 0.0 => Some((a, b)),
+                    _ => None,
+                };
+                assert_eq!(range, l.range(), "{what} [min|max]");
+                assert_eq!(ts["unit"].as_str().unwrap_or(""), s.unit(), "{what} unit");
+                assert_eq!(
+                    ts["is_multiplexer"].as_bool().unwrap(),
+                    s.is_multiplexor(),
+                    "{what} multiplexor"
                 );
-                assert_eq!(value.to_bits(), theirs[signal].to_bits(), "{signal}");
-                rejected += 1;
+                match s.multiplexed() {
+                    None => assert!(ts["multiplexer_signal"].is_null(), "{what} plain"),
+                    Some(c) => {
+                        assert_eq!(
+                            ts["multiplexer_signal"],
+                            m.signals()[c.switch].name(),
+                            "{what} switch"
+                        );
+                        let ids: Vec<u64> = ts["multiplexer_ids"]
+                            .as_array()
+                            .unwrap()
+                            .iter()
+                            .map(|v| v.as_u64().unwrap())
+                            .collect();
+                        let ours: Vec<u64> = c.ranges.iter().flat_map(|&(a, b)| a..=b).collect();
+                        assert_eq!(ids, ours, "{what} multiplexer ids");
+                    }
+                }
+                if let Some(r) = ts["raw_initial"].as_f64() {
+                    assert_eq!(s.start_raw(), Some(r), "{what} GenSigStartValue");
+                }
+                let choices: BTreeMap<i64, String> = s.value_names().iter().cloned().collect();
+                let theirs: BTreeMap<i64, String> = ts["choices"]
+                    .as_object()
+                    .map(|o| {
+                        o.iter()
+                            .map(|(k, v)| (k.parse().unwrap(), v.as_str().unwrap().to_owned()))
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                assert_eq!(theirs, choices, "{what} VAL_");
+                compared += 1;
             }
-            Err(e) => panic!("{}: {frame} from cantools: {e}", case.message),
         }
     }
-    eprintln!(
-        "{} frames encoded by cantools: {accepted} decoded by rollplant, {rejected} rejected as \
-         out of range",
-        cases.len()
-    );
-    assert!(accepted > 0 && rejected > 0);
+    println!("cantools and rollplant read {compared} signals alike");
 }
 
 #[test]
-fn the_documented_out_of_range_commands() {
-    let codec = Codec::embedded().unwrap();
-    let request = json!([
-        {"name": "STEER_CMD", "signals": {"RoadWheelAngle": 90.0, "Counter": 4}},
-        {"name": "ABAR_CMD", "signals": {"BarTorqueFront": 5000.0, "BarTorqueRear": 0.0, "Counter": 0}},
-        {"name": "PLANT_CTRL", "signals": {"RunCommand": 1, "SpeedSetpoint": 250.0, "BarMode": 1}},
-    ]);
-    let reply = common::run_json("cantools_codec.py", &[&dbc_arg(), "encode"], &request);
-    let signals = ["RoadWheelAngle", "BarTorqueFront", "SpeedSetpoint"];
-    let names = ["STEER_CMD", "ABAR_CMD", "PLANT_CTRL"];
-    for ((r, signal), name) in reply.as_array().unwrap().iter().zip(signals).zip(names) {
-        let m = codec.database().message(name).unwrap();
-        let frame = from_hex(m.id(), r["data"].as_str().unwrap());
-        match decode_typed(&codec, name, &frame) {
-            Err(DecodeError::OutOfRange { signal: s, .. }) => assert_eq!(s, signal),
-            other => panic!("{name} {frame}: {other:?}"),
+fn every_frame_agrees_with_cantools_bit_for_bit() {
+    let mut rng = Rng(0x5EED_CAFE_F00D_1234);
+    let mut total = Tally::default();
+    for path in dbc_files() {
+        let db = load(&path);
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let mut cases = Vec::new();
+        for (k, m) in db.messages().iter().enumerate() {
+            if m.signals().is_empty() {
+                continue;
+            }
+            // More frames for multiplexed messages (one page each is not enough) and for the
+            // features file (its floats and FD layouts are rare elsewhere).
+            let n = match (
+                name.as_str(),
+                m.signals().iter().any(|s| s.is_multiplexor()),
+            ) {
+                ("codec-features.dbc", _) => 40,
+                (_, true) => 12,
+                _ => 4,
+            };
+            cases.extend((0..n).map(|_| case(m, k, &mut rng)));
         }
+        let request: Vec<Value> = cases
+            .iter()
+            .map(|c| {
+                json!({
+                    "name": db.messages()[c.message].name(),
+                    "values": c.values,
+                    "data": hex(&c.data),
+                })
+            })
+            .collect();
+        let reply = common::run_json(
+            "cantools_codec.py",
+            &[path.to_str().unwrap(), "roundtrip"],
+            &json!(request),
+        );
+        let reply = reply.as_array().unwrap();
+        assert_eq!(reply.len(), cases.len());
+        let mut t = Tally::default();
+        let mut seen = std::collections::BTreeSet::new();
+        for (c, r) in cases.iter().zip(reply) {
+            let m = &db.messages()[c.message];
+            let what = format!("{name} {}", m.name());
+            seen.insert(c.message);
+            // 1. The same bytes (cantools writes the DBC length; the rest is FD padding).
+            let theirs = unhex(r["data"].as_str().unwrap());
+            assert_eq!(
+                hex(&c.data[..m.len()]),
+                hex(&theirs),
+                "{what}: values {:?}",
+                c.values
+            );
+            assert!(c.data[m.len()..].iter().all(|&b| b == 0), "{what} padding");
+            // 2. cantools decodes rollplant's bytes to the same signals and values.
+            let decoded = r["decoded"].as_object().unwrap();
+            let names: Vec<&String> = decoded.keys().collect();
+            let ours: Vec<&String> = c.values.keys().collect();
+            assert_eq!(names, ours, "{what}: signals in the frame");
+            for (s, v) in &c.values {
+                let l = m.signal(s).unwrap().layout();
+                let got = decoded[s].as_f64().unwrap();
+                assert!(
+                    (got - v).abs() <= tolerance(&l, *v),
+                    "{what}.{s}: cantools decoded {got}, rollplant encoded {v}"
+                );
+            }
+            // 3. rollplant decodes cantools' bytes to the same raw bits and values.
+            let mut padded = theirs.clone();
+            padded.resize(m.frame_len(), 0);
+            for (k, s) in m.signals().iter().enumerate() {
+                let present = m.is_present(k, &padded);
+                assert_eq!(
+                    present,
+                    c.values.contains_key(s.name()),
+                    "{what}.{}: presence",
+                    s.name()
+                );
+                if !present {
+                    continue;
+                }
+                let l = s.layout();
+                assert_eq!(
+                    l.get_bits(&padded),
+                    c.raw[s.name()],
+                    "{what}.{} raw",
+                    s.name()
+                );
+                let v = c.values[s.name()];
+                let got = l.get(&padded);
+                assert!(
+                    (got - v).abs() <= tolerance(&l, v) || (got.is_nan() && v.is_nan()),
+                    "{what}.{}: rollplant decoded {got}, expected {v}",
+                    s.name()
+                );
+                t.signals += 1;
+                t.motorola_signals += usize::from(l.byte_order() == ByteOrder::Motorola);
+                t.float_signals += usize::from(l.is_float());
+            }
+            t.frames += 1;
+            t.multiplexed_frames += usize::from(m.signals().iter().any(|s| s.is_multiplexor()));
+            t.fd_frames += usize::from(m.is_fd());
+            t.extended_frames += usize::from(m.id().is_extended());
+        }
+        t.messages = seen.len();
+        println!(
+            "{name}: {} messages, {} frames ({} multiplexed, {} CAN FD, {} extended ID), {} signals \
+             ({} Motorola, {} float) agree with cantools",
+            t.messages,
+            t.frames,
+            t.multiplexed_frames,
+            t.fd_frames,
+            t.extended_frames,
+            t.signals,
+            t.motorola_signals,
+            t.float_signals
+        );
+        total.messages += t.messages;
+        total.frames += t.frames;
+        total.signals += t.signals;
+        total.multiplexed_frames += t.multiplexed_frames;
+        total.fd_frames += t.fd_frames;
+        total.extended_frames += t.extended_frames;
+        total.motorola_signals += t.motorola_signals;
+        total.float_signals += t.float_signals;
     }
+    println!(
+        "in all: {} messages, {} frames ({} multiplexed, {} CAN FD, {} extended ID), {} signal values \
+         ({} Motorola, {} float), every byte equal both ways",
+        total.messages,
+        total.frames,
+        total.multiplexed_frames,
+        total.fd_frames,
+        total.extended_frames,
+        total.signals,
+        total.motorola_signals,
+        total.float_signals
+    );
+    // The features the vehicle files lack were all reached.
+    assert!(total.fd_frames > 0 && total.extended_frames > 0 && total.float_signals > 0);
+    assert!(total.multiplexed_frames > 50 && total.motorola_signals > 1000);
 }

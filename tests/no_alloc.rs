@@ -132,7 +132,10 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
     let mut sent = 0u64;
     let before = allocations();
     for i in 0..3_000u64 {
-        values.set(Input::RoadWheelAngle, rule.angle_at(i as f64 * 1e-3).to_degrees());
+        values.set(
+            Input::RoadWheelAngle,
+            rule.angle_at(i as f64 * 1e-3).to_degrees(),
+        );
         for m in profile.inputs() {
             plant.receive(&m.encode(&values.0, i, 0), i * 1_000_000);
         }
@@ -148,7 +151,11 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
         profile.file()
     );
     assert!(sent > 0);
-    assert!(plant.counters().rx.accepted(0) > 2_900, "{:?}", plant.counters().rx);
+    assert!(
+        plant.counters().rx.accepted(0) > 2_900,
+        "{:?}",
+        plant.counters().rx
+    );
     assert!(plant.state().roll.abs() > 0.01, "the plant was steered");
 }
 

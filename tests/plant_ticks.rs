@@ -75,7 +75,11 @@ fn publishes_each_message_at_its_dbc_period() {
     let mut ecu = Ecu::new();
     run(&mut p, 0, 1000, |_| vec![ecu.steer(0.0)]);
     let counters = p.counters();
-    let sent: Vec<(&str, u64)> = counters.sent.iter().map(|(n, c)| (n.as_str(), *c)).collect();
+    let sent: Vec<(&str, u64)> = counters
+        .sent
+        .iter()
+        .map(|(n, c)| (n.as_str(), *c))
+        .collect();
     assert_eq!(
         sent,
         [
@@ -143,7 +147,11 @@ fn a_steering_timeout_raises_the_fault_ramps_to_zero_and_recovers_cleanly() {
         .map(|(k, s)| (*k, s.faults.contains(FaultBits::COMMAND_TIMEOUT)))
         .collect();
     assert_eq!(faults, [(900, true), (1000, false), (1100, false)]);
-    assert_eq!(p.counters().rx.timeouts(0), 1, "STEER_CMD is input message 0");
+    assert_eq!(
+        p.counters().rx.timeouts(0),
+        1,
+        "STEER_CMD is input message 0"
+    );
 }
 
 #[test]

@@ -306,6 +306,15 @@ impl Database {
     }
 }
 
+/// The text of a DBC file: UTF-8 when it is valid UTF-8, else Latin-1 (vehicle makers' files
+/// are often in a Windows code page; their identifiers and numbers are ASCII either way).
+pub fn decode_text(bytes: &[u8]) -> String {
+    match std::str::from_utf8(bytes) {
+        Ok(s) => s.to_owned(),
+        Err(_) => bytes.iter().map(|&b| char::from(b)).collect(),
+    }
+}
+
 fn numeric(v: &NumericValue) -> f64 {
     match *v {
         NumericValue::Uint(u) => u as f64,
@@ -409,15 +418,8 @@ fn signal_def(
     let range = (min != 0.0 || max != 0.0).then_some((min, max));
     let start = u16::try_from(s.start_bit).unwrap_or(u16::MAX);
     let bits = u16::try_from(s.size).unwrap_or(u16::MAX);
-    let layout = SignalLayout::new(
-        (start, bits),
-        order,
-        kind,
-        (s.factor, s.offset),
-        range,
-        len,
-    )
-    .map_err(|e: LayoutError| unusable(&m.name, &s.name, e.to_string()))?;
+    let layout = SignalLayout::new((start, bits), order, kind, (s.factor, s.offset), range, len)
+        .map_err(|e: LayoutError| unusable(&m.name, &s.name, e.to_string()))?;
     let values = dbc
         .value_descriptions_for_signal(m.id, &s.name)
         .unwrap_or_default()
@@ -493,7 +495,11 @@ fn resolve_multiplexing(
                 })?;
             MuxCondition {
                 switch,
-                ranges: x.mappings.iter().map(|r| (r.min_value, r.max_value)).collect(),
+                ranges: x
+                    .mappings
+                    .iter()
+                    .map(|r| (r.min_value, r.max_value))
+                    .collect(),
             }
         } else {
             // Without SG_MUL_VAL_ the message must have exactly one plain multiplexor.

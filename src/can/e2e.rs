@@ -247,7 +247,11 @@ mod tests {
 
     #[test]
     fn every_profile_detects_single_bit_errors() {
-        for profile in [Profile::Crc8SaeJ1850, Profile::AutosarP1, Profile::AutosarP2] {
+        for profile in [
+            Profile::Crc8SaeJ1850,
+            Profile::AutosarP1,
+            Profile::AutosarP2,
+        ] {
             let p = protection(profile, 7);
             let mut d = [0x12, 0x34, 0x56, 0x78, 0x9A, 0xBC, 0x05, 0];
             p.seal(&mut d, 5);

@@ -202,7 +202,15 @@ impl Frame {
 /// An empty classic frame with identifier 0.
 impl Default for Frame {
     fn default() -> Self {
-        Self::build(CanId { raw: 0, extended: false }, false, false, &[])
+        Self::build(
+            CanId {
+                raw: 0,
+                extended: false,
+            },
+            false,
+            false,
+            &[],
+        )
     }
 }
 

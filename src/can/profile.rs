@@ -325,7 +325,16 @@ impl BusProfile {
         let _ = writeln!(
             t,
             "{:<3} {:<26} {:<24} {:>10} {:<30} {:<5} {:>25} {:>10} {:>8} {:>8}",
-            "dir", "quantity", "message", "id", "signal", "order", "range", "resolution", "period", "timeout"
+            "dir",
+            "quantity",
+            "message",
+            "id",
+            "signal",
+            "order",
+            "range",
+            "resolution",
+            "period",
+            "timeout"
         );
         for (input, m) in &self.mappings {
             let id = if m.id.is_extended() {
@@ -360,8 +369,10 @@ impl BusProfile {
                 format!("{:.4}..{:.4}", m.range.0, m.range.1),
                 resolution,
                 m.period.as_secs_f64() * 1e3,
-                m.timeout
-                    .map_or("-".to_owned(), |d| format!("{:.0}ms", d.as_secs_f64() * 1e3)),
+                m.timeout.map_or("-".to_owned(), |d| format!(
+                    "{:.0}ms",
+                    d.as_secs_f64() * 1e3
+                )),
                 m.unit,
             );
         }
@@ -398,9 +409,7 @@ fn read(path: &Path) -> Result<String, ProfileError> {
         file: path.display().to_string(),
         source,
     })?;
-    // DBC files from vehicle makers are often Latin-1; their names and numbers are ASCII.
-    Ok(String::from_utf8(bytes)
-        .unwrap_or_else(|e| String::from_utf8_lossy(e.as_bytes()).into_owned()))
+    Ok(super::dbc::decode_text(&bytes))
 }
 
 fn parse_file(file: &str, text: &str) -> Result<File, ProfileError> {
@@ -467,12 +476,7 @@ impl<'a> Builder<'a> {
             .ok_or_else(|| self.err(key, format!("the DBC has no message {name}")))
     }
 
-    fn signal_of(
-        &self,
-        key: &str,
-        m: &MessageDef,
-        name: &str,
-    ) -> Result<usize, ProfileError> {
+    fn signal_of(&self, key: &str, m: &MessageDef, name: &str) -> Result<usize, ProfileError> {
         m.signal_index(name)
             .map_err(|e| self.err(key, e.to_string()))
     }
@@ -563,7 +567,9 @@ impl<'a> Builder<'a> {
                 range.1
             ));
         }
-        if normalise_unit(sig.unit()) != normalise_unit(unit) && !(unit.is_empty() && sig.unit().is_empty()) {
+        if normalise_unit(sig.unit()) != normalise_unit(unit)
+            && !(unit.is_empty() && sig.unit().is_empty())
+        {
             self.warnings.push(format!(
                 "{key}: {}.{} is in \"{}\" but {name} is in \"{unit}\" (a stand-in signal? check factor and offset)",
                 def.name(),
@@ -620,20 +626,19 @@ impl<'a> Builder<'a> {
         })
     }
 
-    fn protection(
-        &self,
-        f: &File,
-        def: &MessageDef,
-    ) -> Result<Option<Protected>, ProfileError> {
+    fn protection(&self, f: &File, def: &MessageDef) -> Result<Option<Protected>, ProfileError> {
         let Some(e) = f.e2e.get(def.name()) else {
             return Ok(None);
         };
         let key = format!("e2e.\"{}\"", def.name());
         let counter_name = e.counter.as_deref().ok_or_else(|| {
-            self.err(&format!("{key}.counter"), "a protected message needs its counter signal")
+            self.err(
+                &format!("{key}.counter"),
+                "a protected message needs its counter signal",
+            )
         })?;
-        let counter = def.signals()[self.signal_of(&format!("{key}.counter"), def, counter_name)?]
-            .layout();
+        let counter =
+            def.signals()[self.signal_of(&format!("{key}.counter"), def, counter_name)?].layout();
         if counter.is_float() || counter.bits() > 32 {
             return Err(self.err(
                 &format!("{key}.counter"),
@@ -665,11 +670,17 @@ impl<'a> Builder<'a> {
             (Some(ids), Profile::AutosarP2) => {
                 return Err(self.err(
                     &format!("{key}.data_ids"),
-                    format!("autosar_p2 needs 16 DataIDs, one per counter value; got {}", ids.len()),
+                    format!(
+                        "autosar_p2 needs 16 DataIDs, one per counter value; got {}",
+                        ids.len()
+                    ),
                 ));
             }
             (None, Profile::AutosarP2) => {
-                return Err(self.err(&format!("{key}.data_ids"), "autosar_p2 needs its 16 DataIDs"));
+                return Err(self.err(
+                    &format!("{key}.data_ids"),
+                    "autosar_p2 needs its 16 DataIDs",
+                ));
             }
             (Some(_), _) => {
                 return Err(self.err(&format!("{key}.data_ids"), "only autosar_p2 uses data_ids"));
@@ -782,7 +793,11 @@ impl<'a> Builder<'a> {
                     &format!("inputs.{name}"),
                     format!(
                         "no such input; the inputs are {}",
-                        Input::ALL.iter().map(|q| q.name()).collect::<Vec<_>>().join(", ")
+                        Input::ALL
+                            .iter()
+                            .map(|q| q.name())
+                            .collect::<Vec<_>>()
+                            .join(", ")
                     ),
                 )
             })?;
@@ -793,7 +808,10 @@ impl<'a> Builder<'a> {
             if maps.len() != 1 {
                 return Err(self.err(
                     &format!("inputs.{name}"),
-                    format!("an input comes from exactly one signal; {} given", maps.len()),
+                    format!(
+                        "an input comes from exactly one signal; {} given",
+                        maps.len()
+                    ),
                 ));
             }
             let spec = (q.index(), q.name(), q.unit(), q.kind(), q.range());
@@ -805,7 +823,11 @@ impl<'a> Builder<'a> {
                     &format!("outputs.{name}"),
                     format!(
                         "no such output; the outputs are {}",
-                        Output::ALL.iter().map(|q| q.name()).collect::<Vec<_>>().join(", ")
+                        Output::ALL
+                            .iter()
+                            .map(|q| q.name())
+                            .collect::<Vec<_>>()
+                            .join(", ")
                     ),
                 )
             })?;
@@ -945,21 +967,60 @@ mod tests {
     #[test]
     fn errors_name_the_key() {
         let cases = [
-            ("[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Nope\"\n", "inputs.road_wheel_angle_deg.signal", "has no signal Nope"),
-            ("[inputs.road_wheel_angle_deg]\nsignal = \"NOPE.Angle\"\n", "inputs.road_wheel_angle_deg.signal", "no message NOPE"),
-            ("[inputs.steering]\nsignal = \"CMD.Angle\"\n", "inputs.steering", "no such input"),
-            ("[outputs.roll_angle_deg]\nsignal = \"OUT.Roll\"\n", "messages.\"OUT\".period_s", "no GenMsgCycleTime"),
-            ("[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[e2e.CMD]\nprofile = \"crc8_sae_j1850\"\ncounter = \"Counter\"\n", "e2e.\"CMD\".checksum", "needs the checksum"),
-            ("[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[inputs.bar_torque_front_nm]\nsignal = \"CMD.Angle\"\n", "inputs.road_wheel_angle_deg", "already mapped"),
-            ("[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[e2e.CMD]\nprofile = \"autosar_p2\"\ncounter = \"Counter\"\nchecksum = \"Crc\"\n", "e2e.\"CMD\".data_ids", "16 DataIDs"),
-            ("[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\nfactor = 0.0\n", "inputs.road_wheel_angle_deg.factor", "not a usable map"),
+            (
+                "[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Nope\"\n",
+                "inputs.road_wheel_angle_deg.signal",
+                "has no signal Nope",
+            ),
+            (
+                "[inputs.road_wheel_angle_deg]\nsignal = \"NOPE.Angle\"\n",
+                "inputs.road_wheel_angle_deg.signal",
+                "no message NOPE",
+            ),
+            (
+                "[inputs.steering]\nsignal = \"CMD.Angle\"\n",
+                "inputs.steering",
+                "no such input",
+            ),
+            (
+                "[outputs.roll_angle_deg]\nsignal = \"OUT.Roll\"\n",
+                "messages.\"OUT\".period_s",
+                "no GenMsgCycleTime",
+            ),
+            (
+                "[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[e2e.CMD]\nprofile = \"crc8_sae_j1850\"\ncounter = \"Counter\"\n",
+                "e2e.\"CMD\".checksum",
+                "needs the checksum",
+            ),
+            (
+                "[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[inputs.bar_torque_front_nm]\nsignal = \"CMD.Angle\"\n",
+                "inputs.road_wheel_angle_deg",
+                "already mapped",
+            ),
+            (
+                "[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[e2e.CMD]\nprofile = \"autosar_p2\"\ncounter = \"Counter\"\nchecksum = \"Crc\"\n",
+                "e2e.\"CMD\".data_ids",
+                "16 DataIDs",
+            ),
+            (
+                "[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\nfactor = 0.0\n",
+                "inputs.road_wheel_angle_deg.factor",
+                "not a usable map",
+            ),
         ];
         for (toml, key, reason) in cases {
             let e = profile(toml).unwrap_err().to_string();
-            assert!(e.contains(&format!("`{key}`")) && e.contains(reason), "{toml}\n=> {e}");
+            assert!(
+                e.contains(&format!("`{key}`")) && e.contains(reason),
+                "{toml}\n=> {e}"
+            );
         }
-        let e = BusProfile::from_parts("p.toml", "dbc = \"x\"\n", "x.dbc", "BO_ broken").unwrap_err();
-        assert!(e.to_string().starts_with("x.dbc: DBC does not parse"), "{e}");
+        let e =
+            BusProfile::from_parts("p.toml", "dbc = \"x\"\n", "x.dbc", "BO_ broken").unwrap_err();
+        assert!(
+            e.to_string().starts_with("x.dbc: DBC does not parse"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -970,7 +1031,10 @@ mod tests {
         .unwrap();
         let w = p.warnings().join("\n");
         assert!(w.contains("clips"), "{w}");
-        assert!(w.contains("\"deg\" but roll_rate_dps is in \"deg/s\""), "{w}");
+        assert!(
+            w.contains("\"deg\" but roll_rate_dps is in \"deg/s\""),
+            "{w}"
+        );
     }
 
     #[test]

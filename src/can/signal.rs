@@ -308,7 +308,9 @@ impl SignalLayout {
         let bits = self.get_bits(data);
         match self.kind {
             ValueKind::Unsigned | ValueKind::Signed => self.raw_to_physical(self.get_raw(data)),
-            ValueKind::Float32 => f64::from(f32::from_bits(bits as u32)) * self.factor + self.offset,
+            ValueKind::Float32 => {
+                f64::from(f32::from_bits(bits as u32)) * self.factor + self.offset
+            }
             ValueKind::Float64 => f64::from_bits(bits) * self.factor + self.offset,
         }
     }
@@ -317,7 +319,9 @@ impl SignalLayout {
     pub fn put(&self, data: &mut [u8], value: f64) {
         let bits = match self.kind {
             ValueKind::Unsigned | ValueKind::Signed => self.physical_to_raw(value) as u64,
-            ValueKind::Float32 => u64::from((((value - self.offset) / self.factor) as f32).to_bits()),
+            ValueKind::Float32 => {
+                u64::from((((value - self.offset) / self.factor) as f32).to_bits())
+            }
             ValueKind::Float64 => ((value - self.offset) / self.factor).to_bits(),
         };
         self.put_bits(data, bits);
@@ -385,7 +389,10 @@ mod tests {
         let mut d = [0u8; 16];
         s.put_bits(&mut d, u64::MAX);
         assert_eq!(s.get_bits(&d), u64::MAX);
-        assert_eq!(&d[..10], &[0x0F, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xF0, 0x00]);
+        assert_eq!(
+            &d[..10],
+            &[0x0F, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xF0, 0x00]
+        );
     }
 
     #[test]

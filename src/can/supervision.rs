@@ -370,20 +370,18 @@ impl RxSupervisor {
             ch.last_counter = Some(counter);
         }
         let mut scratch = InputValues::default();
-        ch.map
-            .decode(frame, &mut scratch.0)
-            .map_err(|e| match e {
-                DecodeError::OutOfRange { signal, value } => Rejection::OutOfRange {
-                    message,
-                    signal,
-                    value,
-                },
-                // Identifier, length and checksum were checked above.
-                _ => Rejection::WrongDlc {
-                    message,
-                    len: frame.len() as u8,
-                },
-            })?;
+        ch.map.decode(frame, &mut scratch.0).map_err(|e| match e {
+            DecodeError::OutOfRange { signal, value } => Rejection::OutOfRange {
+                message,
+                signal,
+                value,
+            },
+            // Identifier, length and checksum were checked above.
+            _ => Rejection::WrongDlc {
+                message,
+                len: frame.len() as u8,
+            },
+        })?;
         for b in &ch.map.bindings {
             let q = Input::ALL[b.quantity];
             let v = scratch.0[b.quantity];

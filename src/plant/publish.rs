@@ -181,7 +181,11 @@ impl Publisher {
             .outputs()
             .iter()
             .zip(&period_ticks)
-            .find(|(m, _)| Output::ALL.iter().any(|q| is_status(*q) && m.carries(q.index())))
+            .find(|(m, _)| {
+                Output::ALL
+                    .iter()
+                    .any(|q| is_status(*q) && m.carries(q.index()))
+            })
             .map_or(ticks(DEFAULT_STATUS_PERIOD_S), |(_, t)| *t);
         let n = period_ticks.len();
         Self {

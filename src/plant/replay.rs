@@ -10,8 +10,8 @@
 //! other quantity it carries: those two measure the machine, which the log does not record.
 
 use super::core::{Plant, TickTiming};
-use crate::can::candump::{Direction, LogRecord};
 use crate::can::Frame;
+use crate::can::candump::{Direction, LogRecord};
 use crate::can::quantity::{Output, OutputValues};
 
 /// How a replay went.
@@ -64,7 +64,9 @@ fn same(plant: &Plant, recorded: &Frame, replayed: &Frame) -> bool {
         b.set(q, 0.0);
     }
     // NaN (not carried) on both sides compares equal by bits.
-    a.0.iter().zip(&b.0).all(|(x, y)| x.to_bits() == y.to_bits())
+    a.0.iter()
+        .zip(&b.0)
+        .all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 /// Replays `log` into `plant` (set up as the recorded run was) and compares the outputs.

@@ -2,8 +2,8 @@
 
 use super::bus_loop::{BusErrors, LogRecord, PlantOnBus};
 use super::core::{Plant, PlantCounters};
-use crate::can::candump::{CandumpWriter, Direction, LogRecord as CandumpRecord};
 use crate::can::BusProfile;
+use crate::can::candump::{CandumpWriter, Direction, LogRecord as CandumpRecord};
 use crate::can::profile::BusArgs;
 use crate::can::supervision::RejectKind;
 use crate::can::transport::{Counters, IdFilter, TransportArgs};
