@@ -6,6 +6,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use super::controller::{ActiveBarPid, PidSettings};
 use super::latency::{Applied, LatencyMeter};
 use super::observer::Observer;
+use crate::can::CanId;
 use crate::can::transport::{Event, IdFilter, Transport};
 use crate::can::{
     AbarCmd, BarMode, BarState, CanMessage, Codec, FaultBits, Frame, Motion, PlantCtrl, PlantMode,
@@ -230,15 +231,16 @@ impl EcuOnBus {
 
     /// The IDs the ECU reads.
     pub fn filter(codec: &Codec) -> IdFilter {
-        IdFilter::only(&[
+        let ids = [
             codec.layout::<RollState>().id(),
             codec.layout::<WheelLoads>().id(),
             codec.layout::<Motion>().id(),
             codec.layout::<Position>().id(),
             codec.layout::<BarState>().id(),
             codec.layout::<PlantStatus>().id(),
-        ])
-        .expect("DBC output IDs are 11-bit")
+        ]
+        .map(|id| CanId::standard(id).expect("DBC output IDs are 11-bit"));
+        IdFilter::only(&ids)
     }
 
     /// Why the session failed, if it did.

@@ -113,7 +113,7 @@ pub fn choose_bus(args: &BenchArgs) -> (TransportArgs, String) {
         };
         return (t, "as asked".into());
     }
-    let probe = IdFilter::only(&[]).expect("an empty filter is valid");
+    let probe = IdFilter::only(&[]);
     match SocketCan::open(BENCH_VCAN, &probe) {
         Ok(_) => (
             TransportArgs {

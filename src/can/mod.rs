@@ -13,7 +13,7 @@ pub mod transport;
 
 pub use codec::{CanMessage, Codec, DecodeError, MessageLayout};
 pub use faults::FaultBits;
-pub use frame::{Frame, FrameError};
+pub use frame::{CanId, FD_LENGTHS, Frame, FrameError};
 pub use messages::{
     AbarCmd, BarMode, BarState, Motion, PlantCtrl, PlantMode, PlantStatus, Position, RollState,
     RunCommand, SteerCmd, WheelLoads,

@@ -5,7 +5,7 @@ use super::core::{Plant, PlantCounters};
 use crate::can::candump::{CandumpWriter, Direction, LogRecord as CandumpRecord};
 use crate::can::supervision::{CommandKind, RejectKind};
 use crate::can::transport::{Counters, IdFilter, TransportArgs};
-use crate::can::{AbarCmd, Codec, PlantCtrl, SteerCmd};
+use crate::can::{AbarCmd, CanId, Codec, PlantCtrl, SteerCmd};
 use crate::model::{BarMode, Vehicle, VehicleParams};
 use crate::report::{csv_header, write_csv_row};
 use crate::rt::{self, LoopConfig, LoopStats, LoopTiming, Percentiles, RtArgs};
@@ -198,12 +198,13 @@ pub fn plant_from(
 
 /// The IDs the plant reads.
 pub fn command_filter(codec: &Codec) -> IdFilter {
-    IdFilter::only(&[
+    let ids = [
         codec.layout::<SteerCmd>().id(),
         codec.layout::<AbarCmd>().id(),
         codec.layout::<PlantCtrl>().id(),
-    ])
-    .expect("DBC command IDs are 11-bit")
+    ]
+    .map(|id| CanId::standard(id).expect("DBC command IDs are 11-bit"));
+    IdFilter::only(&ids)
 }
 
 /// Writes what the loop logs: CSV of the state, candump of the frames. Runs on the logging thread.

@@ -1,4 +1,16 @@
 //! What a transport counts, and error frames by kind.
+//!
+//! The class bits are `socketcan::errors`' (`CAN_ERR_*`, linux/can/error.h). Counting by kind
+//! tests those bits and nothing else, so it never allocates; [`BusError::decode`] gives the
+//! crate's full decoding (causes with their details) for reports, off the real-time thread: it
+//! may allocate, because `socketcan::errors::CanError` keeps two causes inline and spills to the
+//! heap for a frame reporting three or more (a bus error with a protocol violation and no ACK,
+//! say), so it cannot run per frame in the loop.
+
+use socketcan::errors::{
+    CAN_ERR_ACK, CAN_ERR_BUSERROR, CAN_ERR_BUSOFF, CAN_ERR_CNT, CAN_ERR_CRTL, CAN_ERR_LOSTARB,
+    CAN_ERR_PROT, CAN_ERR_RESTARTED, CAN_ERR_TRX, CAN_ERR_TX_TIMEOUT, CanError,
+};
 
 /// Kinds of bus error, as the class bits of a SocketCAN error frame's ID (linux/can/error.h).
 ///
@@ -24,7 +36,8 @@ pub enum ErrorKind {
     BusError,
     /// The controller restarted.
     Restarted,
-    /// An error frame with none of the known class bits set.
+    /// An error frame with none of the class bits above set (`CAN_ERR_CNT`, the error counters,
+    /// comes with a controller problem and is not a kind of its own).
     Other,
 }
 
@@ -49,8 +62,16 @@ impl ErrorKind {
     /// The class bit in the error frame's ID (`CAN_ERR_*`); 0 for [`ErrorKind::Other`].
     pub fn class_bit(self) -> u32 {
         match self {
+            ErrorKind::TxTimeout => CAN_ERR_TX_TIMEOUT,
+            ErrorKind::LostArbitration => CAN_ERR_LOSTARB,
+            ErrorKind::Controller => CAN_ERR_CRTL,
+            ErrorKind::Protocol => CAN_ERR_PROT,
+            ErrorKind::Transceiver => CAN_ERR_TRX,
+            ErrorKind::NoAck => CAN_ERR_ACK,
+            ErrorKind::BusOff => CAN_ERR_BUSOFF,
+            ErrorKind::BusError => CAN_ERR_BUSERROR,
+            ErrorKind::Restarted => CAN_ERR_RESTARTED,
             ErrorKind::Other => 0,
-            k => 1 << (k as u32),
         }
     }
 }
@@ -72,9 +93,32 @@ impl BusError {
             k => self.class & k.class_bit() != 0,
         }
     }
+
+    /// What `socketcan::errors` makes of the frame: every cause with its details (controller
+    /// state, protocol violation and location, transceiver fault, error counters). May allocate
+    /// (see the module doc): for reports, not for the loop.
+    pub fn decode(&self) -> CanError {
+        match socketcan::CanErrorFrame::new_error(self.class, &self.data) {
+            Ok(frame) => frame.into_error(),
+            // Only a class above CAN_ERR_MASK is refused, which no transport hands out.
+            Err(_) => CanError::new(socketcan::errors::ErrorCause::Unknown(self.class)),
+        }
+    }
 }
 
-const KNOWN_CLASSES: u32 = 0x1FF;
+/// The class bits that name an [`ErrorKind`] other than `Other`.
+const KNOWN_CLASSES: u32 = CAN_ERR_TX_TIMEOUT
+    | CAN_ERR_LOSTARB
+    | CAN_ERR_CRTL
+    | CAN_ERR_PROT
+    | CAN_ERR_TRX
+    | CAN_ERR_ACK
+    | CAN_ERR_BUSOFF
+    | CAN_ERR_BUSERROR
+    | CAN_ERR_RESTARTED;
+
+// CAN_ERR_CNT is known to the crate but is not a kind: it rides along with CAN_ERR_CRTL.
+const _: () = assert!(CAN_ERR_CNT & KNOWN_CLASSES == 0);
 
 /// What went in and out of a transport; plain numbers, copied out by [`super::Transport::counters`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -93,7 +137,7 @@ pub struct Counters {
     /// Frames lost before this endpoint read them because its receive queue was full
     /// (the virtual bus; the kernels drop such frames without telling this socket).
     pub rx_overruns: u64,
-    /// Input not for the plant: IDs outside the filter, extended-ID, remote or CAN FD frames.
+    /// Input not for the plant: IDs outside the filter, remote frames.
     pub ignored: u64,
     /// Our own datagrams coming back (udp_multicast loops them back to the sender).
     pub own_echoes: u64,
@@ -101,6 +145,9 @@ pub struct Counters {
     pub malformed: u64,
     /// Receive or send calls that failed for another reason (interface down, ...).
     pub io_errors: u64,
+    /// CAN FD frames not sent because the interface carries classic CAN only (a SocketCAN
+    /// interface whose MTU is 16, not 72); each also returned [`super::SendError::FdUnsupported`].
+    pub fd_unsupported: u64,
 }
 
 impl Counters {
@@ -174,5 +221,33 @@ mod tests {
         assert_eq!(c.errors_of(ErrorKind::BusOff), 1);
         assert_eq!(c.errors_of(ErrorKind::Other), 1);
         assert_eq!(c.errors_of(ErrorKind::NoAck), 0);
+    }
+
+    #[test]
+    fn decode_gives_socketcan_errors_view() {
+        use socketcan::errors::{ControllerProblems, ErrorCause};
+        // CAN_ERR_CRTL | CAN_ERR_CNT with data[1] = RX_WARNING | TX_WARNING, counters 96 / 97:
+        // what the kernel's can_change_state() sends on a warning transition.
+        let e = BusError {
+            class: 0x004 | 0x200,
+            data: [0, 0x0C, 0, 0, 0, 0, 96, 97],
+        };
+        let mut c = Counters::default();
+        c.count_error(&e);
+        assert_eq!(c.errors_of(ErrorKind::Controller), 1);
+        assert_eq!(c.errors_of(ErrorKind::Other), 0);
+        let d = e.decode();
+        assert_eq!(
+            d.controller(),
+            Some(ControllerProblems::RX_WARNING | ControllerProblems::TX_WARNING)
+        );
+        assert_eq!(d.counters(), Some((96, 97)));
+        assert_eq!(d.len(), 2);
+        let unknown = BusError {
+            class: 0x1000_0000,
+            data: [0; 8],
+        }
+        .decode();
+        assert_eq!(*unknown.first(), ErrorCause::Unknown(0x1000_0000));
     }
 }

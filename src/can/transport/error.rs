@@ -76,9 +76,28 @@ pub enum SendError {
     /// The transmit queue is full (ENOBUFS, EAGAIN): the frame was dropped, nothing waited.
     #[error("transmit queue full: frame dropped")]
     QueueFull,
+    /// A CAN FD frame on an interface that carries classic CAN only (the kernel refuses a CAN
+    /// FD frame with EINVAL unless the interface's MTU is 72): the frame was dropped. Counted in
+    /// [`super::Counters::fd_unsupported`].
+    #[error(
+        "CAN FD frame not sent: the interface carries classic CAN only ({}); CAN FD needs a controller that supports it and MTU 72 (`ip link set DEV mtu 72` while it is down)",
+        mtu_text(*.mtu)
+    )]
+    FdUnsupported {
+        /// The interface's MTU as read when the transport was opened, if it could be read
+        /// (16 for classic CAN).
+        mtu: Option<u32>,
+    },
     /// Another failure (interface down, ...): the frame was dropped.
     #[error("send failed: {0}")]
     Io(#[source] io::Error),
+}
+
+fn mtu_text(mtu: Option<u32>) -> String {
+    match mtu {
+        Some(m) => format!("MTU {m}"),
+        None => "MTU unknown".to_owned(),
+    }
 }
 
 /// A receive call failed for a reason other than "nothing waiting" or bad input.

@@ -79,7 +79,7 @@ impl FromStr for Interface {
 /// What arrived on the bus.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Event {
-    /// A classic data frame with an 11-bit ID that passed the ID filter.
+    /// A data frame (classic or CAN FD, standard or extended ID) that passed the ID filter.
     Frame(Frame),
     /// An error frame: the controller or the bus reported a problem.
     Error(BusError),
@@ -97,9 +97,9 @@ pub struct Received {
 /// A CAN bus endpoint the real-time loop can poll.
 ///
 /// Contract for every implementation: no call blocks, and no call allocates after the transport
-/// was opened. Input that is not for the plant (other IDs, extended or remote frames, our own
-/// datagrams) or that is malformed is counted in [`Counters`] and skipped, never returned as an
-/// error.
+/// was opened. Every transport carries classic and CAN FD frames with standard or extended IDs.
+/// Input that is not for the plant (other IDs, remote frames, our own datagrams) or that is
+/// malformed is counted in [`Counters`] and skipped, never returned as an error.
 pub trait Transport: Send {
     /// Returns the next received frame or error notification, or `Ok(None)` when nothing is
     /// waiting. Skips at most a bounded number of ignored or malformed inputs per call, so a flood

@@ -1,28 +1,50 @@
-//! The kernel's SocketCAN, through the `socketcan` crate.
+//! The kernel's SocketCAN, through the `socketcan` crate's CAN FD socket.
+//!
+//! One `CanFdSocket` (`CAN_RAW_FD_FRAMES` on) reads and writes classic frames and CAN FD frames
+//! (up to 64 bytes), with standard or extended IDs. An FD frame can only be sent on an interface
+//! whose MTU is 72 (vcan takes `ip link set vcan0 mtu 72`; a classic controller cannot): the
+//! kernel refuses it with EINVAL otherwise, which is counted and returned as
+//! [`SendError::FdUnsupported`]. The interface's MTU does not matter for receiving: a classic
+//! interface simply delivers no FD frames.
 
 use std::io;
 
 use socketcan::{
-    CanDataFrame, CanFilter, CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, SocketOptions,
-    StandardId,
+    CanAnyFrame, CanDataFrame, CanFdFrame, CanFdSocket, CanFilter, EmbeddedFrame, ExtendedId, Id,
+    Socket, SocketOptions, StandardId,
 };
 
 use super::{
     BusError, Counters, Event, IdFilter, Interface, MAX_SKIPPED_PER_RECV, NoCanReason, OpenError,
     Received, RecvError, SendError, Transport,
 };
-use crate::can::Frame;
+use crate::can::{CanId, Frame};
 
 /// `CAN_RAW_FILTER_MAX`: the most filters one raw socket takes; beyond it we filter in user space.
 const KERNEL_FILTER_MAX: usize = 512;
 /// Match the 11-bit ID and require a standard (not extended) data (not remote) frame.
 const STANDARD_DATA_MASK: u32 = libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG;
+/// Match the 29-bit ID and require an extended data frame (the filter's ID carries CAN_EFF_FLAG).
+const EXTENDED_DATA_MASK: u32 = libc::CAN_EFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG;
 
-/// A raw SocketCAN socket in non-blocking mode, with kernel ID filters and error frames enabled.
+/// The kernel filter that passes exactly data frames with this identifier (classic or FD: the
+/// kernel applies the same filters to both).
+fn kernel_filter(id: CanId) -> CanFilter {
+    if id.is_extended() {
+        CanFilter::new(id.raw() | libc::CAN_EFF_FLAG, EXTENDED_DATA_MASK)
+    } else {
+        CanFilter::new(id.raw(), STANDARD_DATA_MASK)
+    }
+}
+
+/// A raw SocketCAN socket in CAN FD mode, non-blocking, with kernel ID filters and error frames
+/// enabled.
 #[derive(Debug)]
 pub struct SocketCan {
-    sock: CanSocket,
+    sock: CanFdSocket,
     filter: IdFilter,
+    /// The interface's MTU when opened (16 classic, 72 CAN FD), for the FD send error.
+    mtu: Option<u32>,
     counters: Counters,
 }
 
@@ -34,7 +56,7 @@ impl SocketCan {
             channel: channel.to_owned(),
             source,
         };
-        let sock = CanSocket::open(channel).map_err(|e| match e.raw_os_error() {
+        let sock = CanFdSocket::open(channel).map_err(|e| match e.raw_os_error() {
             Some(errno @ (libc::ENODEV | libc::EAFNOSUPPORT)) => OpenError::NoCan {
                 channel: channel.to_owned(),
                 errno,
@@ -44,9 +66,12 @@ impl SocketCan {
         })?;
         sock.set_nonblocking(true).map_err(io_err)?;
         if !filter.is_all() {
+            // The list is bounded before it is collected: a filter of every standard ID
+            // plus one extended one would otherwise walk 2^29 extended IDs.
             let ids: Vec<CanFilter> = filter
                 .ids()
-                .map(|id| CanFilter::new(u32::from(id), STANDARD_DATA_MASK))
+                .take(KERNEL_FILTER_MAX + 1)
+                .map(kernel_filter)
                 .collect();
             if ids.is_empty() {
                 sock.set_filter_drop_all().map_err(io_err)?;
@@ -58,10 +83,52 @@ impl SocketCan {
         sock.set_recv_timestamp(true).map_err(io_err)?;
         Ok(Self {
             sock,
-            filter: *filter,
+            filter: filter.clone(),
+            mtu: interface_mtu(channel),
             counters: Counters::default(),
         })
     }
+
+    /// The interface's MTU as read when it was opened: 16 carries classic CAN only, 72 CAN FD too.
+    pub fn mtu(&self) -> Option<u32> {
+        self.mtu
+    }
+}
+
+fn interface_mtu(channel: &str) -> Option<u32> {
+    if channel.contains('/') {
+        return None;
+    }
+    std::fs::read_to_string(
+        std::path::Path::new("/sys/class/net")
+            .join(channel)
+            .join("mtu"),
+    )
+    .ok()?
+    .trim()
+    .parse()
+    .ok()
+}
+
+/// Our frame from the kernel's, or `None` for what [`Frame`] cannot hold (no such data frame
+/// comes from the kernel: its lengths are checked there).
+fn from_kernel(id: Id, data: &[u8], fd: Option<bool>) -> Option<Frame> {
+    let id = match id {
+        Id::Standard(s) => CanId::standard(s.as_raw())?,
+        Id::Extended(e) => CanId::extended(e.as_raw())?,
+    };
+    match fd {
+        None => Frame::classic(id, data).ok(),
+        Some(brs) => Frame::fd(id, data, brs).ok(),
+    }
+}
+
+fn to_kernel_id(id: CanId) -> Option<Id> {
+    Some(if id.is_extended() {
+        Id::Extended(ExtendedId::new(id.raw())?)
+    } else {
+        Id::Standard(StandardId::new(id.raw() as u16)?)
+    })
 }
 
 /// Tells "no CAN in this kernel" from "no such interface" from "not a CAN interface": the
@@ -95,7 +162,8 @@ impl Transport for SocketCan {
                 Ok(r) => r,
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(None),
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-                // A datagram of the wrong size (a CAN FD frame, say) is not a classic frame.
+                // A datagram neither CAN_MTU nor CANFD_MTU long (CAN XL, say), or a truncated
+                // control message.
                 Err(e) if e.kind() == io::ErrorKind::InvalidData => {
                     self.counters.malformed += 1;
                     continue;
@@ -105,24 +173,15 @@ impl Transport for SocketCan {
                     return Err(RecvError(e));
                 }
             };
-            let event = match frame {
-                CanFrame::Data(d) if !d.is_extended() && self.filter.contains(d.raw_id()) => {
-                    match Frame::new(d.raw_id(), d.data()) {
-                        Ok(f) => {
-                            self.counters.frames_in += 1;
-                            Event::Frame(f)
-                        }
-                        Err(_) => {
-                            self.counters.malformed += 1;
-                            continue;
-                        }
-                    }
-                }
-                CanFrame::Data(_) | CanFrame::Remote(_) => {
+            let data = match &frame {
+                CanAnyFrame::Normal(d) => from_kernel(d.id(), d.data(), None),
+                // The error state indicator is not kept (Frame has no field for it).
+                CanAnyFrame::Fd(d) => from_kernel(d.id(), d.data(), Some(d.is_brs())),
+                CanAnyFrame::Remote(_) => {
                     self.counters.ignored += 1;
                     continue;
                 }
-                CanFrame::Error(e) => {
+                CanAnyFrame::Error(e) => {
                     let mut data = [0u8; 8];
                     let n = e.data().len().min(8);
                     data[..n].copy_from_slice(&e.data()[..n]);
@@ -131,11 +190,23 @@ impl Transport for SocketCan {
                         data,
                     };
                     self.counters.count_error(&err);
-                    Event::Error(err)
+                    return Ok(Some(Received {
+                        event: Event::Error(err),
+                        timestamp: ts.socket,
+                    }));
                 }
             };
+            let Some(f) = data else {
+                self.counters.malformed += 1;
+                continue;
+            };
+            if !self.filter.contains(f.can_id()) {
+                self.counters.ignored += 1;
+                continue;
+            }
+            self.counters.frames_in += 1;
             return Ok(Some(Received {
-                event,
+                event: Event::Frame(f),
                 timestamp: ts.socket,
             }));
         }
@@ -143,15 +214,33 @@ impl Transport for SocketCan {
     }
 
     fn send(&mut self, frame: &Frame) -> Result<(), SendError> {
-        let data =
-            StandardId::new(frame.id() as u16).and_then(|id| CanDataFrame::new(id, frame.data()));
-        let Some(data) = data else {
-            // Frame guarantees an 11-bit ID and at most 8 bytes, so this is unreachable; still
-            // no panic on the loop path.
+        // Frame guarantees a valid ID and length, so the conversions cannot fail; still no
+        // panic on the loop path.
+        let Some(id) = to_kernel_id(frame.can_id()) else {
             self.counters.malformed += 1;
             return Err(SendError::Io(io::ErrorKind::InvalidInput.into()));
         };
-        let result = self.sock.write_frame(&data);
+        let result = if frame.is_fd() {
+            let Some(mut fd) = CanFdFrame::new(id, frame.data()) else {
+                self.counters.malformed += 1;
+                return Err(SendError::Io(io::ErrorKind::InvalidInput.into()));
+            };
+            fd.set_brs(frame.bitrate_switch());
+            match self.sock.write_frame(&fd) {
+                // The kernel's answer to a CAN FD frame on an interface whose MTU is not 72.
+                Err(e) if e.raw_os_error() == Some(libc::EINVAL) => {
+                    self.counters.fd_unsupported += 1;
+                    return Err(SendError::FdUnsupported { mtu: self.mtu });
+                }
+                r => r,
+            }
+        } else {
+            let Some(classic) = CanDataFrame::new(id, frame.data()) else {
+                self.counters.malformed += 1;
+                return Err(SendError::Io(io::ErrorKind::InvalidInput.into()));
+            };
+            self.sock.write_frame(&classic)
+        };
         self.counters.count_send(result)
     }
 

@@ -1,4 +1,6 @@
 //! python-can's `udp_multicast` interface: CAN frames as msgpack datagrams on a multicast group.
+//! Classic and CAN FD frames (up to 64 bytes), standard and extended IDs, as python-can's bus
+//! sends them with its default `fd=True` (the datagram format is in `udp_wire.rs`).
 //!
 //! Sockets are set up as python-can sets up its own (bus.py): bound to the port on all addresses
 //! with SO_REUSEADDR and SO_REUSEPORT (so python-can, `cantools monitor`, `can.logger` and
@@ -103,7 +105,7 @@ impl UdpMulticast {
             tx,
             own,
             group,
-            filter: *filter,
+            filter: filter.clone(),
             counters: Counters::default(),
             rx_buf: Box::new([0; MAX_DATAGRAM_IN]),
             tx_buf: [0; MAX_DATAGRAM_OUT],
@@ -170,11 +172,11 @@ impl UdpMulticast {
             return Ok(Some(Step::Skip));
         }
         let event = match udp_wire::decode(&self.rx_buf[..len]) {
-            Ok(Decoded::Data(f)) if self.filter.contains(u32::from(f.id())) => {
+            Ok(Decoded::Data(f)) if self.filter.contains(f.can_id()) => {
                 self.counters.frames_in += 1;
                 Event::Frame(f)
             }
-            Ok(Decoded::Data(_)) | Ok(Decoded::NotClassic) => {
+            Ok(Decoded::Data(_)) | Ok(Decoded::Remote) => {
                 self.counters.ignored += 1;
                 return Ok(Some(Step::Skip));
             }

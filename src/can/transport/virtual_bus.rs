@@ -1,5 +1,6 @@
 //! An in-process bus, like python-can's `virtual` interface: endpoints opened on the same channel
-//! name hear what the others send, not what they send themselves.
+//! name hear what the others send, not what they send themselves. Frames travel as they are
+//! (classic or CAN FD, standard or extended ID); each receiver's [`IdFilter`] picks by [`CanId`](crate::can::CanId).
 //!
 //! Each endpoint has a bounded receive queue (allocated when it is opened). A sender never waits:
 //! when a receiver's queue is full the frame is dropped for that receiver and counted in the
@@ -92,7 +93,7 @@ impl VirtualBus {
         let overruns = Arc::new(AtomicU64::new(0));
         bus.peers().push(Peer {
             id,
-            filter: *filter,
+            filter: filter.clone(),
             queue: tx,
             overruns: Arc::clone(&overruns),
         });
@@ -130,7 +131,7 @@ impl Transport for VirtualBus {
             timestamp: Some(SystemTime::now()),
         };
         for p in self.bus.peers().iter() {
-            if p.id == self.id || !p.filter.contains(u32::from(frame.id())) {
+            if p.id == self.id || !p.filter.contains(frame.can_id()) {
                 continue;
             }
             if let Err(TrySendError::Full(_)) = p.queue.try_send(item) {
