@@ -12,10 +12,16 @@ use std::process::{Command, Stdio};
 use std::sync::{Mutex, MutexGuard, mpsc};
 use std::time::{Duration, Instant};
 
-use rollplant::can::Frame;
 use rollplant::can::transport::{
     ErrorKind, Event, IdFilter, NoCanReason, OpenError, Received, SendError, SocketCan, Transport,
 };
+use rollplant::can::{CanId, Frame};
+
+/// A filter of these standard IDs.
+fn only(ids: &[u16]) -> IdFilter {
+    let ids: Vec<CanId> = ids.iter().map(|&i| CanId::standard(i).unwrap()).collect();
+    IdFilter::only(&ids)
+}
 
 #[path = "common/alloc_count.rs"]
 mod alloc_count;
@@ -122,7 +128,7 @@ fn reads_cansend_frames_through_the_kernel_id_filter() {
     let Some(_vcan) = kernel_can("reads_cansend_frames_through_the_kernel_id_filter") else {
         return;
     };
-    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[0x100, 0x101]).unwrap()).unwrap();
+    let mut plant = SocketCan::open(VCAN, &only(&[0x100, 0x101])).unwrap();
     for f in [
         "100#0102030405060708",
         "555#AA",      // an ID the plant does not read
@@ -158,8 +164,8 @@ fn socketcan_paths_do_not_allocate() {
     let Some(_vcan) = kernel_can("socketcan_paths_do_not_allocate") else {
         return;
     };
-    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[0x100]).unwrap()).unwrap();
-    let mut ecu = SocketCan::open(VCAN, &IdFilter::only(&[0x200]).unwrap()).unwrap();
+    let mut plant = SocketCan::open(VCAN, &only(&[0x100])).unwrap();
+    let mut ecu = SocketCan::open(VCAN, &only(&[0x200])).unwrap();
     let mut got = 0;
     let allocs = alloc_count::allocations_in(|| {
         for i in 0..500u16 {
@@ -182,7 +188,7 @@ fn candump_sees_what_we_send() {
     let Some(_vcan) = kernel_can("candump_sees_what_we_send") else {
         return;
     };
-    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[]).unwrap()).unwrap();
+    let mut plant = SocketCan::open(VCAN, &only(&[])).unwrap();
     let mut dump = Command::new("candump")
         .args(["-L", VCAN])
         .stdout(Stdio::piped())
@@ -261,7 +267,7 @@ fn error_frames_are_reported_and_counted_by_kind() {
     let Some(_vcan) = kernel_can("error_frames_are_reported_and_counted_by_kind") else {
         return;
     };
-    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[0x100]).unwrap()).unwrap();
+    let mut plant = SocketCan::open(VCAN, &only(&[0x100])).unwrap();
     // vcan has no controller that could report errors; a frame with CAN_ERR_FLAG (0x20000000)
     // sent by another socket reaches error-filter subscribers as a kernel error frame would.
     // Class: CAN_ERR_CRTL (0x004) | CAN_ERR_BUSOFF (0x040); data[1] = CAN_ERR_CRTL_RX_PASSIVE.
@@ -355,7 +361,7 @@ fn full_tx_queue_counts_enobufs_and_does_not_stall() {
         ],
     );
     let mut reader = SocketCan::open(IF, &IdFilter::all()).unwrap();
-    let mut plant = SocketCan::open(IF, &IdFilter::only(&[]).unwrap()).unwrap();
+    let mut plant = SocketCan::open(IF, &only(&[])).unwrap();
     const N: u64 = 2000;
     let (mut sent, mut dropped) = (0u64, 0u64);
     for i in 0..N {
@@ -400,8 +406,8 @@ fn two_sja1000_controllers_on_an_emulated_bus() {
         i.set_bitrate(500_000, None).unwrap();
         i.bring_up().unwrap();
     }
-    let mut plant = SocketCan::open("can0", &IdFilter::only(&[0x100]).unwrap()).unwrap();
-    let mut ecu = SocketCan::open("can1", &IdFilter::only(&[0x200]).unwrap()).unwrap();
+    let mut plant = SocketCan::open("can0", &only(&[0x100])).unwrap();
+    let mut ecu = SocketCan::open("can1", &only(&[0x200])).unwrap();
     // Ping-pong: each frame crosses the emulated bus before the next is sent. (A flood is not
     // tested here: under TCG the emulated controllers accept a burst of 2000 without ENOBUFS and
     // lose most of it on the receiving side, differently from run to run; the ENOBUFS path is
@@ -440,7 +446,7 @@ impl Capture {
                 let _ = tx.send(l);
             }
         });
-        let mut probe = SocketCan::open(iface, &IdFilter::only(&[]).unwrap()).unwrap();
+        let mut probe = SocketCan::open(iface, &only(&[])).unwrap();
         let deadline = Instant::now() + Duration::from_secs(20);
         loop {
             assert!(Instant::now() < deadline, "candump never printed the probe");
@@ -606,7 +612,7 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
     let plant_log = dir.join("plant-canplayer.log");
     let plant = start_plant(&["--candump", plant_log.to_str().unwrap()]);
     // The plant is up once its frames show on the bus.
-    let mut watch = SocketCan::open(VCAN, &IdFilter::only(&[0x200]).unwrap()).unwrap();
+    let mut watch = SocketCan::open(VCAN, &only(&[0x200])).unwrap();
     assert_eq!(recv_n(&mut watch, 1).len(), 1, "the plant publishes");
     run("canplayer", &["-I", steering_log.to_str().unwrap()]);
     let summary = stop_plant(plant);

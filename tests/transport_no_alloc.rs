@@ -10,8 +10,8 @@ static ALLOC: alloc_count::Counting = alloc_count::Counting;
 
 use alloc_count::allocations_in;
 use common::netns;
-use rollplant::can::Frame;
 use rollplant::can::transport::{IdFilter, Interface, Transport, open};
+use rollplant::can::{CanId, Frame};
 
 /// 500 rounds of: a sends, b sends, both read everything waiting (own echoes and junk included).
 fn exchange(a: &mut dyn Transport, b: &mut dyn Transport) -> (u64, u64) {
@@ -66,8 +66,8 @@ fn udp_multicast_paths_do_not_allocate() {
         return;
     }
     for channel in [None, Some("239.74.163.2")] {
-        let even: Vec<u16> = (0..0x800).step_by(2).collect();
-        let filter = IdFilter::only(&even).unwrap();
+        let even: Vec<CanId> = (0..0x800).step_by(2).filter_map(CanId::standard).collect();
+        let filter = IdFilter::only(&even);
         let mut a = open(Interface::UdpMulticast, channel, &filter).unwrap();
         let mut b = open(Interface::UdpMulticast, channel, &filter).unwrap();
         let (allocs, got) = exchange(a.as_mut(), b.as_mut());

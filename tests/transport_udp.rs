@@ -7,10 +7,16 @@ use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
 use common::netns;
-use rollplant::can::Frame;
 use rollplant::can::transport::{
     ErrorKind, Event, IdFilter, Interface, Received, Transport, UdpMulticast, open,
 };
+use rollplant::can::{CanId, Frame};
+
+/// A filter of these standard IDs.
+fn only(ids: &[u16]) -> IdFilter {
+    let ids: Vec<CanId> = ids.iter().map(|&i| CanId::standard(i).unwrap()).collect();
+    IdFilter::only(&ids)
+}
 
 fn frame(id: u32, data: &[u8]) -> Frame {
     Frame::new(id, data).unwrap()
@@ -122,9 +128,7 @@ fn foreign_and_malformed_datagrams_are_counted_not_returned() {
     if !netns::enter("foreign_and_malformed_datagrams_are_counted_not_returned") {
         return;
     }
-    let mut plant =
-        UdpMulticast::open_channel(Some("239.74.163.2"), &IdFilter::only(&[0x100]).unwrap())
-            .unwrap();
+    let mut plant = UdpMulticast::open_channel(Some("239.74.163.2"), &only(&[0x100])).unwrap();
     let other = UdpSocket::bind("127.0.0.1:0").unwrap();
     let to = plant.group();
     let send = |bytes: &[u8]| {

@@ -11,8 +11,14 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use common::netns;
-use rollplant::can::Frame;
 use rollplant::can::transport::{ErrorKind, Event, IdFilter, Transport, UdpMulticast};
+use rollplant::can::{CanId, Frame};
+
+/// A filter of these standard IDs.
+fn only(ids: &[u16]) -> IdFilter {
+    let ids: Vec<CanId> = ids.iter().map(|&i| CanId::standard(i).unwrap()).collect();
+    IdFilter::only(&ids)
+}
 
 const PEER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/udp_peer.py");
 
@@ -87,8 +93,8 @@ impl Seen {
 fn exchange_at_1khz(channel: &str) {
     const COUNT: u16 = 2000;
     let py = common::python();
-    let mut plant = UdpMulticast::open_channel(Some(channel), &IdFilter::only(&[0x100]).unwrap())
-        .expect("open udp_multicast");
+    let mut plant =
+        UdpMulticast::open_channel(Some(channel), &only(&[0x100])).expect("open udp_multicast");
     let mut child = Command::new(&py)
         .arg(PEER)
         .args(["--channel", &plant.group().ip().to_string()])

@@ -1,7 +1,13 @@
 //! The in-process `virtual` bus: many endpoints on a named channel, bounded queues.
 
-use rollplant::can::Frame;
 use rollplant::can::transport::{Event, IdFilter, Interface, Transport, VirtualBus, open};
+use rollplant::can::{CanId, Frame};
+
+/// A filter of these standard IDs.
+fn only(ids: &[u16]) -> IdFilter {
+    let ids: Vec<CanId> = ids.iter().map(|&i| CanId::standard(i).unwrap()).collect();
+    IdFilter::only(&ids)
+}
 
 fn frame(id: u32, data: &[u8]) -> Frame {
     Frame::new(id, data).unwrap()
@@ -42,7 +48,7 @@ fn each_endpoint_hears_the_others_not_itself() {
 
 #[test]
 fn filter_keeps_only_the_ids_read() {
-    let mut plant = VirtualBus::open(Some("vt-filter"), &IdFilter::only(&[0x101, 0x102]).unwrap());
+    let mut plant = VirtualBus::open(Some("vt-filter"), &only(&[0x101, 0x102]));
     let mut ecu = VirtualBus::open(Some("vt-filter"), &IdFilter::all());
     for id in [0x100, 0x101, 0x102, 0x7FF] {
         ecu.send(&frame(id, &[id as u8])).unwrap();
