@@ -137,7 +137,7 @@ fn foreign_and_malformed_datagrams_are_counted_not_returned() {
     send(b"not msgpack at all");
     send(&python_msg(0x100, false, false, &[1, 2, 3])[..20]); // cut short
     send(&python_msg(0x200, false, false, &[5])); // not read by the plant
-    send(&python_msg(0x100, true, false, &[5])); // extended ID
+    send(&python_msg(0x100, true, false, &[5])); // extended ID 0x100, not the standard one read
     send(&python_msg(
         0x020 | 0x004,
         false,
@@ -186,4 +186,38 @@ fn a_flood_of_junk_cannot_hold_one_recv_call() {
     let got = recv_n(&mut plant, 1);
     assert_eq!(frames(&got), [frame(0x55, &[1])]);
     assert_eq!(plant.counters().malformed, 200);
+}
+
+#[test]
+fn extended_and_fd_frames_between_endpoints() {
+    if !netns::enter("extended_and_fd_frames_between_endpoints") {
+        return;
+    }
+    let ext = |raw| CanId::extended(raw).unwrap();
+    let std_id = |raw| CanId::standard(raw).unwrap();
+    for channel in [None, Some("239.74.163.2")] {
+        let wanted = IdFilter::only(&[ext(0x1FFF_FFFF), ext(0x100), std_id(0x7FF)]);
+        let mut plant = open(Interface::UdpMulticast, channel, &wanted).unwrap();
+        let mut ecu = open(Interface::UdpMulticast, channel, &IdFilter::all()).unwrap();
+        let fd64: Vec<u8> = (0..64u8).map(|i| i.wrapping_mul(37)).collect();
+        let sent = [
+            Frame::fd(ext(0x1FFF_FFFF), &fd64, true).unwrap(),
+            Frame::classic(std_id(0x100), &[1]).unwrap(), // standard 0x100: not read
+            Frame::classic(ext(0x100), &[2; 8]).unwrap(),
+            Frame::fd(std_id(0x7FF), &[], false).unwrap(),
+            Frame::fd(std_id(0x7FF), &[9; 48], false).unwrap(),
+        ];
+        for f in &sent {
+            ecu.send(f).unwrap();
+        }
+        let got = frames(&recv_n(plant.as_mut(), 4));
+        assert_eq!(got, [sent[0], sent[2], sent[3], sent[4]], "{channel:?}");
+        assert!(drain(plant.as_mut()).is_empty());
+        let c = plant.counters();
+        assert_eq!(
+            (c.frames_in, c.ignored, c.malformed),
+            (4, 1, 0),
+            "{channel:?}"
+        );
+    }
 }

@@ -106,3 +106,29 @@ fn endpoints_work_across_threads() {
     assert_eq!(got.len(), 500);
     assert_eq!(got[499].data(), 499u16.to_le_bytes());
 }
+
+#[test]
+fn extended_and_fd_frames_travel_and_filter_by_can_id() {
+    let ext = |raw| CanId::extended(raw).unwrap();
+    let std_id = |raw| CanId::standard(raw).unwrap();
+    let wanted = IdFilter::only(&[ext(0x18DA_F110), std_id(0x123)]);
+    let mut plant = VirtualBus::open(Some("vt-fd"), &wanted);
+    let mut ecu = VirtualBus::open(Some("vt-fd"), &IdFilter::all());
+    let fd64: Vec<u8> = (0..64).collect();
+    let sent = [
+        Frame::fd(ext(0x18DA_F110), &fd64, true).unwrap(),
+        // The same numbers with the other ID kind: not in the filter.
+        Frame::classic(std_id(0x110), &[1]).unwrap(),
+        Frame::classic(ext(0x123), &[2]).unwrap(),
+        Frame::fd(std_id(0x123), &[3; 12], false).unwrap(),
+        Frame::classic(ext(0x18DA_F110), &[4; 8]).unwrap(),
+    ];
+    for f in &sent {
+        ecu.send(f).unwrap();
+    }
+    let got = drain(&mut plant);
+    assert_eq!(got, [sent[0], sent[3], sent[4]]);
+    assert_eq!(got[0].data(), fd64.as_slice());
+    assert!(got[0].is_fd() && got[0].bitrate_switch() && got[0].is_extended());
+    assert!(got[1].is_fd() && !got[1].bitrate_switch() && !got[1].is_extended());
+}
