@@ -168,8 +168,9 @@ fn exchange_at_1khz(channel: &str) {
         "frames to python-can lost: {summary}"
     );
     assert_eq!(field("bad"), "0", "{summary}");
-    // python-can's error frame (ACK | BUSOFF) is reported and counted by kind; its extended,
-    // remote and out-of-filter frames are ignored; our own 2000 echoes are skipped.
+    // python-can's error frame (ACK | BUSOFF) is reported and counted by kind; its extended-ID
+    // 0x100 (not the standard 0x100 the plant reads), remote and out-of-filter frames are
+    // ignored; our own 2000 echoes are skipped.
     assert_eq!(errors.len(), 1, "{errors:?}");
     assert!(errors[0].is(ErrorKind::NoAck) && errors[0].is(ErrorKind::BusOff));
     assert_eq!(c.errors_of(ErrorKind::NoAck), 1);
@@ -191,6 +192,124 @@ fn python_can_exchange_1khz_default_ipv6_group() {
 fn python_can_exchange_1khz_ipv4_group() {
     if netns::enter("python_can_exchange_1khz_ipv4_group") {
         exchange_at_1khz("239.74.163.2");
+    }
+}
+
+/// A frame as udp_peer.py reports it (python-can's `Message` fields).
+fn from_python(m: &serde_json::Value) -> Frame {
+    let raw = m["id"].as_u64().unwrap() as u32;
+    let id = if m["extended"].as_bool().unwrap() {
+        CanId::extended(raw).unwrap()
+    } else {
+        CanId::standard(raw as u16).unwrap()
+    };
+    let hex = m["data"].as_str().unwrap();
+    let data: Vec<u8> = (0..hex.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+        .collect();
+    assert_eq!(m["dlc"].as_u64().unwrap() as usize, data.len(), "{m}");
+    assert_eq!(m["error"], false, "{m}");
+    assert_eq!(m["remote"], false, "{m}");
+    assert_eq!(m["esi"], false, "{m}");
+    if m["fd"].as_bool().unwrap() {
+        Frame::fd(id, &data, m["brs"].as_bool().unwrap()).unwrap()
+    } else {
+        assert_eq!(m["brs"], false, "{m}");
+        Frame::classic(id, &data).unwrap()
+    }
+}
+
+fn exchange_fd_and_extended(channel: &str) {
+    let py = common::python();
+    let mut plant = UdpMulticast::open_channel(Some(channel), &IdFilter::all()).unwrap();
+    let mut child = Command::new(&py)
+        .arg(PEER)
+        .args(["--mode", "fd", "--channel", &plant.group().ip().to_string()])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("start python peer");
+    let out = lines(child.stdout.take().unwrap());
+    wait_for(&out, "READY", &mut child);
+    writeln!(child.stdin.as_mut().unwrap(), "GO").unwrap();
+
+    let ext = |raw| CanId::extended(raw).unwrap();
+    let std_id = |raw| CanId::standard(raw).unwrap();
+    let fd64: Vec<u8> = (0..64u8).map(|i| i.wrapping_mul(29) ^ 0x5A).collect();
+    let ours = [
+        Frame::classic(ext(0x0CF0_0400), &[0xDE, 0xAD, 0xBE, 0xEF]).unwrap(),
+        Frame::fd(std_id(0x456), &fd64, true).unwrap(),
+        Frame::fd(ext(0x1ABC_DEF0), &fd64[..48], false).unwrap(),
+        Frame::fd(ext(0x0000_0456), &fd64[..20], true).unwrap(),
+        Frame::fd(std_id(0x000), &[], false).unwrap(),
+    ];
+    for f in &ours {
+        plant.send(f).unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    // What python-can sent, until its end marker (0x7FE).
+    let mut theirs = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < deadline {
+        match plant.recv().unwrap() {
+            Some(r) => match r.event {
+                Event::Frame(f) if f.id() == 0x7FE && !f.is_extended() => break,
+                Event::Frame(f) => theirs.push(f),
+                Event::Error(e) => panic!("unexpected error frame {e:?}"),
+            },
+            None => std::thread::sleep(Duration::from_millis(1)),
+        }
+    }
+    plant.send(&Frame::new(0x7FD, &[0xFF]).unwrap()).unwrap();
+    let summary = wait_for(&out, "\"received\"", &mut child);
+    assert!(child.wait().unwrap().success());
+    let report: serde_json::Value = serde_json::from_str(&summary).unwrap();
+    assert_eq!(report["end_marker"], true, "{report}");
+    let python_sent: Vec<Frame> = report["sent"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(from_python)
+        .collect();
+    let python_got: Vec<Frame> = report["received"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(from_python)
+        .collect();
+    println!(
+        "udp_multicast {channel}: python-can {} -> rollplant {}/{} extended/FD frames, rollplant -> python-can {}/{}",
+        report["python_can"],
+        theirs.len(),
+        python_sent.len(),
+        python_got.len(),
+        ours.len()
+    );
+    // Both sides agree on every field and every byte, both ways.
+    assert_eq!(theirs, python_sent);
+    assert_eq!(python_got, ours);
+    assert!(
+        python_sent
+            .iter()
+            .any(|f| f.is_fd() && f.len() == 64 && f.bitrate_switch())
+    );
+    assert!(python_sent.iter().any(|f| f.is_extended() && !f.is_fd()));
+    let c = plant.counters();
+    assert_eq!((c.malformed, c.ignored), (0, 0));
+}
+
+#[test]
+fn python_can_exchanges_extended_and_fd_frames_ipv4() {
+    if netns::enter("python_can_exchanges_extended_and_fd_frames_ipv4") {
+        exchange_fd_and_extended("239.74.163.2");
+    }
+}
+
+#[test]
+fn python_can_exchanges_extended_and_fd_frames_default_ipv6_group() {
+    if netns::enter("python_can_exchanges_extended_and_fd_frames_default_ipv6_group") {
+        exchange_fd_and_extended("ff15:7079:7468:6f6e:6465:6d6f:6d63:6173");
     }
 }
 

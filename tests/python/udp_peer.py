@@ -1,10 +1,16 @@
-"""A python-can peer for rollplant's udp_multicast transport (driven by tests/udp_python.rs).
+"""A python-can peer for rollplant's udp_multicast transport (driven by
+tests/transport_udp_python.rs).
 
 Opens python-can's own `udp_multicast` Bus, prints READY, waits for GO on stdin, then at the same
 time sends --count frames with ID --send-id at --rate Hz (data: the sequence number as u16 LE,
 then 6 bytes of pattern) and receives what rollplant sends with ID --expect-id. Then it sends the
 odd ones out the plant must not take as frames: an error frame, an extended-ID frame, a remote
 frame and a frame with an ID outside the plant's filter. Prints one JSON line with what it saw.
+
+With --mode fd it instead sends the extended-ID and CAN FD frames of FD_FRAMES (python-can's
+bus has fd=True by default), then an end marker, and reports every frame it received from
+rollplant (all but its own, told apart by ID) until rollplant's end marker: one JSON line with
+"sent" and "received", each frame as {id, extended, fd, brs, esi, dlc, data (hex)}.
 """
 
 import argparse
@@ -20,18 +26,98 @@ def payload(seq: int) -> bytes:
     return seq.to_bytes(2, "little") + bytes((seq * 7 + k) & 0xFF for k in range(6))
 
 
+# What python-can sends in --mode fd: (arbitration_id, is_extended_id, is_fd, bitrate_switch, data).
+FD_FRAMES = [
+    (0x18DAF110, True, False, False, bytes(range(1, 9))),
+    (0x123, False, True, True, bytes((i * 7 + 3) & 0xFF for i in range(64))),
+    (0x1FFFFFFF, True, True, False, bytes(range(0xF0, 0xFC))),
+    (0x00000123, True, True, True, bytes((255 - i) for i in range(64))),
+]
+PY_END = (0x7FE, False, False, False, b"\xff")
+# IDs of python's own frames, which come back to it (python-can does not filter its echoes).
+PY_IDS = {(f[0], f[1]) for f in FD_FRAMES + [PY_END]}
+# rollplant's end marker.
+RP_END = (0x7FD, False)
+
+
+def as_json(msg: can.Message) -> dict:
+    return {
+        "id": msg.arbitration_id,
+        "extended": msg.is_extended_id,
+        "fd": msg.is_fd,
+        "brs": msg.bitrate_switch,
+        "esi": msg.error_state_indicator,
+        "dlc": msg.dlc,
+        "data": bytes(msg.data).hex().upper(),
+        "error": msg.is_error_frame,
+        "remote": msg.is_remote_frame,
+    }
+
+
+def fd_mode(bus: can.BusABC) -> int:
+    received = []
+    done = threading.Event()
+
+    def receive():
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            msg = bus.recv(timeout=0.05)
+            if msg is None or (msg.arbitration_id, msg.is_extended_id) in PY_IDS:
+                continue
+            if (msg.arbitration_id, msg.is_extended_id) == RP_END:
+                done.set()
+                return
+            received.append(as_json(msg))
+
+    rx = threading.Thread(target=receive)
+    rx.start()
+    print("READY", flush=True)
+    if sys.stdin.readline().strip() != "GO":
+        return 2
+    sent = []
+    for arb, ext, fd, brs, data in FD_FRAMES + [PY_END]:
+        msg = can.Message(
+            arbitration_id=arb,
+            is_extended_id=ext,
+            is_fd=fd,
+            bitrate_switch=brs,
+            data=data,
+            check=True,
+        )
+        bus.send(msg)
+        sent.append(as_json(msg))
+        time.sleep(0.001)
+    rx.join()
+    bus.shutdown()
+    print(
+        json.dumps(
+            {
+                "python_can": can.__version__,
+                "sent": sent[:-1],
+                "received": received,
+                "end_marker": done.is_set(),
+            }
+        ),
+        flush=True,
+    )
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--channel", required=True)
-    ap.add_argument("--count", type=int, required=True)
-    ap.add_argument("--rate", type=float, required=True)
-    ap.add_argument("--send-id", type=lambda s: int(s, 0), required=True)
-    ap.add_argument("--expect-id", type=lambda s: int(s, 0), required=True)
-    ap.add_argument("--expect-count", type=int, required=True)
+    ap.add_argument("--mode", choices=["stream", "fd"], default="stream")
+    ap.add_argument("--count", type=int, default=0)
+    ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--send-id", type=lambda s: int(s, 0), default=0x100)
+    ap.add_argument("--expect-id", type=lambda s: int(s, 0), default=0x200)
+    ap.add_argument("--expect-count", type=int, default=0)
     ap.add_argument("--linger", type=float, default=2.0)
     args = ap.parse_args()
 
     bus = can.Bus(interface="udp_multicast", channel=args.channel)
+    if args.mode == "fd":
+        return fd_mode(bus)
     got = []
     bad = []
     done_sending = threading.Event()
