@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 
 packages=(pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core)
 if [[ "${1:-}" == "--test" ]]; then
-  packages+=(python3-venv)
+  packages+=(python3-venv can-utils)  # can-utils: log2asc in tests/candump_tools.rs
 fi
 
 missing=()
