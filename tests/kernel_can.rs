@@ -12,6 +12,7 @@ use std::process::{Command, Stdio};
 use std::sync::{Mutex, MutexGuard, mpsc};
 use std::time::{Duration, Instant};
 
+use rollplant::can::candump::parse_line;
 use rollplant::can::transport::{
     ErrorKind, Event, IdFilter, NoCanReason, OpenError, Received, SendError, SocketCan, Transport,
 };
@@ -171,6 +172,41 @@ fn socketcan_paths_do_not_allocate() {
         for i in 0..500u16 {
             ecu.send(&frame(0x100, &i.to_le_bytes())).unwrap();
             plant.send(&frame(0x200, &i.to_le_bytes())).unwrap();
+            while let Some(_r) = plant.recv().unwrap() {
+                got += 1;
+            }
+            while let Some(_r) = ecu.recv().unwrap() {
+                got += 1;
+            }
+        }
+    });
+    assert_eq!(got, 1000);
+    assert_eq!(allocs, 0);
+}
+
+#[test]
+fn socketcan_fd_and_extended_paths_do_not_allocate() {
+    let Some(_vcan) = kernel_can("socketcan_fd_and_extended_paths_do_not_allocate") else {
+        return;
+    };
+    let ext = |raw| CanId::extended(raw).unwrap();
+    let std_id = |raw| CanId::standard(raw).unwrap();
+    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[std_id(0x100), ext(0x100)])).unwrap();
+    let mut ecu = SocketCan::open(VCAN, &IdFilter::only(&[ext(0x18DA_F110)])).unwrap();
+    let mut data = [0u8; 64];
+    let mut got = 0;
+    let allocs = alloc_count::allocations_in(|| {
+        for i in 0..500u16 {
+            data[..2].copy_from_slice(&i.to_le_bytes());
+            let to_plant = if i % 2 == 0 {
+                Frame::fd(ext(0x100), &data, true).unwrap()
+            } else {
+                Frame::classic(std_id(0x100), &data[..8]).unwrap()
+            };
+            ecu.send(&to_plant).unwrap();
+            plant
+                .send(&Frame::fd(ext(0x18DA_F110), &data[..48], i % 3 == 0).unwrap())
+                .unwrap();
             while let Some(_r) = plant.recv().unwrap() {
                 got += 1;
             }
@@ -419,6 +455,19 @@ fn two_sja1000_controllers_on_an_emulated_bus() {
         assert_eq!(frames(&recv_n(&mut ecu, 1)), [frame(0x200, &[i])]);
     }
     println!("can0 <-> can1 over QEMU's CAN bus: 50/50 ping-pong frames each way");
+    // The SJA1000 is a classic controller (MTU 16): a CAN FD frame is a clear, counted send
+    // error, and classic frames still go.
+    assert_eq!(plant.mtu(), Some(16));
+    let fd = Frame::fd(CanId::standard(0x200).unwrap(), &[1; 12], true).unwrap();
+    let err = plant.send(&fd).unwrap_err();
+    assert!(
+        matches!(err, SendError::FdUnsupported { mtu: Some(16) }),
+        "{err:?}"
+    );
+    println!("CAN FD frame on can0: {err}");
+    assert_eq!(plant.counters().fd_unsupported, 1);
+    ecu.send(&frame(0x100, &[0xEE])).unwrap();
+    assert_eq!(frames(&recv_n(&mut plant, 1)), [frame(0x100, &[0xEE])]);
 }
 
 /// `candump -L` on an interface, read on a thread; started once a probe frame shows it listens.
@@ -653,6 +702,153 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
         max_roll > 1.0,
         "the replayed steering turned the car: {max_roll} deg"
     );
+}
+
+fn hex(data: &[u8]) -> String {
+    data.iter().map(|b| format!("{b:02X}")).collect()
+}
+
+fn interface_mtu(iface: &str) -> u32 {
+    std::fs::read_to_string(format!("/sys/class/net/{iface}/mtu"))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap()
+}
+
+#[test]
+fn extended_and_fd_frames_with_cansend_and_candump() {
+    let test = "extended_and_fd_frames_with_cansend_and_candump";
+    let Some(_vcan) = kernel_can(test) else {
+        return;
+    };
+    if interface_mtu(VCAN) != 72 {
+        assert!(!in_vm(), "the VM's vcan0 is made with MTU 72");
+        return not_run(
+            test,
+            &format!("{VCAN} has the classic MTU (sudo ip link set {VCAN} down mtu 72 up)"),
+        );
+    }
+    let ext = |raw| CanId::extended(raw).unwrap();
+    let std_id = |raw| CanId::standard(raw).unwrap();
+    let mut plant = SocketCan::open(
+        VCAN,
+        &IdFilter::only(&[ext(0x18DA_F110), std_id(0x123), ext(0x1FFF_FFFF)]),
+    )
+    .unwrap();
+    assert_eq!(plant.mtu(), Some(72));
+
+    // 1. cansend -> our transport, through the kernel filters for both ID kinds.
+    let fd64: Vec<u8> = (0..64u8).map(|i| i.wrapping_mul(13) ^ 0x3C).collect();
+    let fd12: Vec<u8> = (0..12u8).collect();
+    for f in [
+        "18DAF110#0102030405060708".to_owned(),
+        "00000123#AA".to_owned(), // extended 0x123: not the standard 0x123 read
+        "110#01".to_owned(),      // standard 0x110: not the extended 0x18DAF110 read
+        "18DAF110#R".to_owned(),  // remote frame
+        format!("123##1{}", hex(&fd64)),
+        format!("1FFFFFFF##0{}", hex(&fd12)),
+        "123##0".to_owned(),
+    ] {
+        run("cansend", &[VCAN, &f]);
+    }
+    let got = frames(&recv_n(&mut plant, 4));
+    assert_eq!(
+        got,
+        [
+            Frame::classic(ext(0x18DA_F110), &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap(),
+            Frame::fd(std_id(0x123), &fd64, true).unwrap(),
+            Frame::fd(ext(0x1FFF_FFFF), &fd12, false).unwrap(),
+            Frame::fd(std_id(0x123), &[], false).unwrap(),
+        ]
+    );
+    std::thread::sleep(Duration::from_millis(50));
+    assert!(plant.recv().unwrap().is_none());
+    let c = plant.counters();
+    // The kernel filters dropped the other ID kinds and the remote frame: none reached us.
+    assert_eq!((c.frames_in, c.ignored, c.malformed), (4, 0, 0));
+
+    // 2. our transport -> candump.
+    let capture = Capture::start(VCAN);
+    let sent = [
+        Frame::classic(ext(0x0CF0_0400), &[0xDE, 0xAD, 0xBE, 0xEF]).unwrap(),
+        Frame::fd(std_id(0x456), &fd64, true).unwrap(),
+        Frame::fd(ext(0x1ABC_DEF0), &fd64[..48], false).unwrap(),
+        Frame::classic(ext(0x100), &[]).unwrap(),
+        Frame::fd(std_id(0x7FF), &fd64[..8], true).unwrap(),
+    ];
+    for f in &sent {
+        plant.send(f).unwrap();
+    }
+    let logged = capture.stop();
+    println!("candump -L of what we sent:\n{}", logged.join("\n"));
+    assert_eq!(logged.len(), sent.len(), "{logged:?}");
+    for (l, f) in logged.iter().zip(&sent) {
+        let parts: Vec<&str> = l.split_whitespace().collect();
+        assert_eq!(parts[1], VCAN, "{l}");
+        // candump writes the flags the kernel holds (FDF, 4, is set on 6.x kernels), so the
+        // text can differ from ours in the nibble: compare the parsed frame, and the rest of
+        // the text exactly.
+        let r = parse_line(l).unwrap_or_else(|e| panic!("{l}: {e}"));
+        assert_eq!(r.frame, *f, "{l}");
+        let (id, rest) = parts[2].split_once('#').unwrap();
+        assert_eq!(id, f.can_id().to_string(), "{l}");
+        if f.is_fd() {
+            let flags = u8::from_str_radix(&rest[1..2], 16).unwrap();
+            assert_eq!(flags & 1 != 0, f.bitrate_switch(), "{l}");
+            assert_eq!(&rest[2..], hex(f.data()), "{l}");
+        } else {
+            assert_eq!(rest, hex(f.data()), "{l}");
+        }
+    }
+    let path = log_dir().join("candump-vcan0-fd.log");
+    std::fs::write(&path, logged.join("\n") + "\n").unwrap();
+    assert_eq!(plant.counters().frames_out, sent.len() as u64);
+}
+
+#[test]
+fn fd_frame_on_a_classic_mtu_vcan_is_a_counted_send_error() {
+    let test = "fd_frame_on_a_classic_mtu_vcan_is_a_counted_send_error";
+    let Some(_vcan) = kernel_can(test) else {
+        return;
+    };
+    const IF: &str = "rpclassic0";
+    let _ = socketcan::CanInterface::open(IF).map(|i| i.delete());
+    let iface = match socketcan::CanInterface::create_vcan(IF, None) {
+        Ok(i) => i,
+        Err(e) => {
+            assert!(!in_vm(), "cannot create {IF}: {e}");
+            return not_run(test, &format!("cannot create a vcan ({e}; needs root)"));
+        }
+    };
+    let _own = OwnVcan(IF);
+    iface.set_mtu(socketcan::nl::Mtu::Standard).unwrap();
+    iface.bring_up().unwrap();
+    assert_eq!(interface_mtu(IF), 16);
+    let mut reader = SocketCan::open(IF, &IdFilter::all()).unwrap();
+    let mut plant = SocketCan::open(IF, &IdFilter::only(&[])).unwrap();
+    assert_eq!(plant.mtu(), Some(16));
+    let id = CanId::extended(0x18DA_F110).unwrap();
+    let fd = Frame::fd(id, &[7; 64], true).unwrap();
+    for _ in 0..3 {
+        let err = plant.send(&fd).unwrap_err();
+        assert!(
+            matches!(err, SendError::FdUnsupported { mtu: Some(16) }),
+            "{err:?}"
+        );
+        let msg = err.to_string();
+        assert!(msg.contains("classic CAN only (MTU 16)"), "{msg}");
+    }
+    println!(
+        "CAN FD frame on a classic-MTU vcan: {}",
+        plant.send(&fd).unwrap_err()
+    );
+    // Classic frames, extended IDs included, still go out.
+    let classic = Frame::classic(id, &[1, 2, 3]).unwrap();
+    plant.send(&classic).unwrap();
+    assert_eq!(frames(&recv_n(&mut reader, 1)), [classic]);
+    let c = plant.counters();
+    assert_eq!((c.fd_unsupported, c.frames_out, c.io_errors), (4, 1, 0));
 }
 
 #[test]

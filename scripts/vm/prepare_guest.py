@@ -6,7 +6,8 @@ Writes into --out:
   saves the in-guest decompression, a few seconds under TCG);
 - initrd.gz: a busybox initramfs with the CAN and 9p modules (dependencies resolved from
   each module's modinfo, decompressed, in load order) and an /init that mounts the host's root read-only,
-  the project folder read-write at its own path, creates vcan0 and runs one command in a chroot.
+  the project folder read-write at its own path, creates vcan0 (CAN FD MTU, 72) and runs one command
+  in a chroot.
 """
 
 import argparse
@@ -47,7 +48,8 @@ for w in $(cat /proc/cmdline); do
     esac
 done
 ip link set lo up
-ip link add dev vcan0 type vcan && ip link set vcan0 up
+# MTU 72: vcan0 carries CAN FD frames as well as classic ones (tests/kernel_can.rs sends both).
+ip link add dev vcan0 type vcan && ip link set vcan0 mtu 72 && ip link set vcan0 up
 rc=0
 mount -t 9p -o trans=virtio,version=9p2000.L,ro,msize=512000 hostroot /host || rc=120
 mount -t proc proc /host/proc
