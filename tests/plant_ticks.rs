@@ -177,7 +177,7 @@ fn bad_frames_are_counted_raised_and_change_nothing() {
     let mut bytes = [0u8; 8];
     bytes.copy_from_slice(encoded.data());
     bytes[7] ^= 0xFF;
-    let bad_crc = Frame::new(u32::from(encoded.id()), &bytes).unwrap();
+    let bad_crc = Frame::new(encoded.id(), &bytes).unwrap();
     ecu.counter = good_counter; // the rejected frame did not count
     let too_far = ecu.steer(90.0);
     let short = Frame::new(0x100, &[1, 2, 3]).unwrap();

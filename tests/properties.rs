@@ -211,7 +211,7 @@ proptest! {
         for ((t, iface, id, data), r) in records.iter().zip(&back) {
             prop_assert_eq!(r.timestamp_ns, t / 1000 * 1000);
             prop_assert_eq!(&r.interface, iface);
-            prop_assert_eq!(u32::from(r.frame.id()), *id);
+            prop_assert_eq!(r.frame.id(), *id);
             prop_assert_eq!(r.frame.data(), data.as_slice());
         }
     }

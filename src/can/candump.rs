@@ -161,7 +161,7 @@ fn parse_id(id: &str) -> Result<CanId, LineError> {
 
 /// Hex digit pairs into `out`; `None` if they are not pairs of hex digits or do not fit.
 fn parse_hex<'a>(data: &str, out: &'a mut [u8; FD_MAX_LEN], max: usize) -> Option<&'a [u8]> {
-    if data.len() % 2 != 0 || data.len() / 2 > max || !is_hex(data) {
+    if !data.len().is_multiple_of(2) || data.len() / 2 > max || !is_hex(data) {
         return None;
     }
     for (i, pair) in data.as_bytes().chunks(2).enumerate() {
