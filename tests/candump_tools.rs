@@ -433,3 +433,57 @@ fn rollplant_reads_python_can_extended_and_fd_logs() {
         );
     }
 }
+
+/// What `socketcan::dump` (4.0.0) does differently from our reader, the reasons src/can/candump.rs
+/// keeps its own parser. If one of these starts failing, the crate changed: revisit that choice.
+#[test]
+fn socketcan_dump_gaps_that_keep_our_parser() {
+    let theirs = |line: &str| {
+        socketcan::dump::Reader::from_reader(line.as_bytes())
+            .next_record()
+            .map(|r| r.map(|r| r.frame))
+    };
+    use rollplant::can::candump::{LineError, parse_line};
+    // A CAN FD payload of 9 bytes, which no DLC code gives: padded to 12 there, an error here.
+    let nine = "(1700000000.000000) can0 123##0001122334455667788";
+    let Ok(Some(socketcan::CanAnyFrame::Fd(padded))) = theirs(nine) else {
+        panic!("socketcan::dump read {nine:?} differently")
+    };
+    assert_eq!(padded.data().len(), 12);
+    assert_eq!(parse_line(nine), Err(LineError::BadFdLength(9)));
+    // One error for every frame problem, without the offending text.
+    for (line, ours) in [
+        ("(1.000000) can0 800#00", LineError::BadId("800".into())),
+        ("(1.000000) can0 100#0", LineError::BadData("0".into())),
+        (
+            "(1.000000) can0 100##G00",
+            LineError::BadFdFlags("100##G00".into()),
+        ),
+    ] {
+        assert!(
+            matches!(
+                theirs(line),
+                Err(socketcan::dump::ParseError::InvalidCanFrame)
+            ),
+            "{line}"
+        );
+        assert_eq!(parse_line(line), Err(ours), "{line}");
+    }
+    // Text after the direction field is ignored there, an error here.
+    let trailing = "(1.000000) can0 100#00 T extra";
+    assert!(matches!(theirs(trailing), Ok(Some(_))));
+    assert_eq!(
+        parse_line(trailing),
+        Err(LineError::Trailing("extra".into()))
+    );
+    // A tab between fields, or a blank line, is an error there.
+    assert!(theirs("(1.000000)\tcan0 100#00").is_err());
+    assert!(parse_line("(1.000000)\tcan0 100#00").is_ok());
+    assert!(theirs("\n").is_err());
+    assert_eq!(
+        read_log("\n(1.000000) can0 100#00\n".as_bytes())
+            .unwrap()
+            .len(),
+        1
+    );
+}

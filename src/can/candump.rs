@@ -21,7 +21,7 @@
 //! gives (9 bytes, say) with zeros to the next valid length instead of rejecting the line; it
 //! splits fields on single spaces, so a tab or a double space fails and text after the direction
 //! field is ignored rather than reported; and a blank line is an error. Its grammar otherwise
-//! agrees with ours (tests/candump_tools.rs reads our logs with it).
+//! agrees with ours (tests/candump_tools.rs reads our logs with it, and pins each difference above).
 //!
 //! Writing formats text, so it belongs off the real-time thread (hand it frames over a channel).
 

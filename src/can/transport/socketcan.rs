@@ -6,6 +6,12 @@
 //! kernel refuses it with EINVAL otherwise, which is counted and returned as
 //! [`SendError::FdUnsupported`]. The interface's MTU does not matter for receiving: a classic
 //! interface simply delivers no FD frames.
+//!
+//! Kernel filters pass exactly the filter's IDs, each with its kind (`CAN_EFF_FLAG` in the
+//! filter's ID and mask) and only as data frames (`CAN_RTR_FLAG` in the mask); more than 512 IDs
+//! fall back to filtering here. Error frames are enabled and counted by kind from their
+//! `socketcan::errors` class bits ([`BusError`], which also decodes them with the crate for
+//! reports). The error state indicator of a received FD frame is not kept.
 
 use std::io;
 
