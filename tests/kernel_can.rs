@@ -12,10 +12,17 @@ use std::process::{Command, Stdio};
 use std::sync::{Mutex, MutexGuard, mpsc};
 use std::time::{Duration, Instant};
 
-use rollplant::can::Frame;
+use rollplant::can::candump::parse_line;
 use rollplant::can::transport::{
     ErrorKind, Event, IdFilter, NoCanReason, OpenError, Received, SendError, SocketCan, Transport,
 };
+use rollplant::can::{CanId, Frame};
+
+/// A filter of these standard IDs.
+fn only(ids: &[u16]) -> IdFilter {
+    let ids: Vec<CanId> = ids.iter().map(|&i| CanId::standard(i).unwrap()).collect();
+    IdFilter::only(&ids)
+}
 
 #[path = "common/alloc_count.rs"]
 mod alloc_count;
@@ -122,7 +129,7 @@ fn reads_cansend_frames_through_the_kernel_id_filter() {
     let Some(_vcan) = kernel_can("reads_cansend_frames_through_the_kernel_id_filter") else {
         return;
     };
-    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[0x100, 0x101]).unwrap()).unwrap();
+    let mut plant = SocketCan::open(VCAN, &only(&[0x100, 0x101])).unwrap();
     for f in [
         "100#0102030405060708",
         "555#AA",      // an ID the plant does not read
@@ -158,8 +165,8 @@ fn socketcan_paths_do_not_allocate() {
     let Some(_vcan) = kernel_can("socketcan_paths_do_not_allocate") else {
         return;
     };
-    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[0x100]).unwrap()).unwrap();
-    let mut ecu = SocketCan::open(VCAN, &IdFilter::only(&[0x200]).unwrap()).unwrap();
+    let mut plant = SocketCan::open(VCAN, &only(&[0x100])).unwrap();
+    let mut ecu = SocketCan::open(VCAN, &only(&[0x200])).unwrap();
     let mut got = 0;
     let allocs = alloc_count::allocations_in(|| {
         for i in 0..500u16 {
@@ -178,11 +185,46 @@ fn socketcan_paths_do_not_allocate() {
 }
 
 #[test]
+fn socketcan_fd_and_extended_paths_do_not_allocate() {
+    let Some(_vcan) = kernel_can("socketcan_fd_and_extended_paths_do_not_allocate") else {
+        return;
+    };
+    let ext = |raw| CanId::extended(raw).unwrap();
+    let std_id = |raw| CanId::standard(raw).unwrap();
+    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[std_id(0x100), ext(0x100)])).unwrap();
+    let mut ecu = SocketCan::open(VCAN, &IdFilter::only(&[ext(0x18DA_F110)])).unwrap();
+    let mut data = [0u8; 64];
+    let mut got = 0;
+    let allocs = alloc_count::allocations_in(|| {
+        for i in 0..500u16 {
+            data[..2].copy_from_slice(&i.to_le_bytes());
+            let to_plant = if i % 2 == 0 {
+                Frame::fd(ext(0x100), &data, true).unwrap()
+            } else {
+                Frame::classic(std_id(0x100), &data[..8]).unwrap()
+            };
+            ecu.send(&to_plant).unwrap();
+            plant
+                .send(&Frame::fd(ext(0x18DA_F110), &data[..48], i % 3 == 0).unwrap())
+                .unwrap();
+            while let Some(_r) = plant.recv().unwrap() {
+                got += 1;
+            }
+            while let Some(_r) = ecu.recv().unwrap() {
+                got += 1;
+            }
+        }
+    });
+    assert_eq!(got, 1000);
+    assert_eq!(allocs, 0);
+}
+
+#[test]
 fn candump_sees_what_we_send() {
     let Some(_vcan) = kernel_can("candump_sees_what_we_send") else {
         return;
     };
-    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[]).unwrap()).unwrap();
+    let mut plant = SocketCan::open(VCAN, &only(&[])).unwrap();
     let mut dump = Command::new("candump")
         .args(["-L", VCAN])
         .stdout(Stdio::piped())
@@ -222,8 +264,8 @@ fn candump_sees_what_we_send() {
             duration: 0.01,
         };
         let (samples, _) = rollplant::sim::simulate(&vehicle, &rule, &settings).unwrap();
-        let codec = rollplant::can::Codec::embedded().unwrap();
-        rollplant::plant::offline_frames(&codec, &samples, 1e-3)
+        let profile = rollplant::can::BusProfile::embedded().unwrap();
+        rollplant::plant::offline_frames(&vehicle, &profile, &samples, 1e-3)
             .into_iter()
             .map(|(_, f)| f)
             .collect()
@@ -261,7 +303,7 @@ fn error_frames_are_reported_and_counted_by_kind() {
     let Some(_vcan) = kernel_can("error_frames_are_reported_and_counted_by_kind") else {
         return;
     };
-    let mut plant = SocketCan::open(VCAN, &IdFilter::only(&[0x100]).unwrap()).unwrap();
+    let mut plant = SocketCan::open(VCAN, &only(&[0x100])).unwrap();
     // vcan has no controller that could report errors; a frame with CAN_ERR_FLAG (0x20000000)
     // sent by another socket reaches error-filter subscribers as a kernel error frame would.
     // Class: CAN_ERR_CRTL (0x004) | CAN_ERR_BUSOFF (0x040); data[1] = CAN_ERR_CRTL_RX_PASSIVE.
@@ -355,7 +397,7 @@ fn full_tx_queue_counts_enobufs_and_does_not_stall() {
         ],
     );
     let mut reader = SocketCan::open(IF, &IdFilter::all()).unwrap();
-    let mut plant = SocketCan::open(IF, &IdFilter::only(&[]).unwrap()).unwrap();
+    let mut plant = SocketCan::open(IF, &only(&[])).unwrap();
     const N: u64 = 2000;
     let (mut sent, mut dropped) = (0u64, 0u64);
     for i in 0..N {
@@ -400,8 +442,8 @@ fn two_sja1000_controllers_on_an_emulated_bus() {
         i.set_bitrate(500_000, None).unwrap();
         i.bring_up().unwrap();
     }
-    let mut plant = SocketCan::open("can0", &IdFilter::only(&[0x100]).unwrap()).unwrap();
-    let mut ecu = SocketCan::open("can1", &IdFilter::only(&[0x200]).unwrap()).unwrap();
+    let mut plant = SocketCan::open("can0", &only(&[0x100])).unwrap();
+    let mut ecu = SocketCan::open("can1", &only(&[0x200])).unwrap();
     // Ping-pong: each frame crosses the emulated bus before the next is sent. (A flood is not
     // tested here: under TCG the emulated controllers accept a burst of 2000 without ENOBUFS and
     // lose most of it on the receiving side, differently from run to run; the ENOBUFS path is
@@ -413,6 +455,19 @@ fn two_sja1000_controllers_on_an_emulated_bus() {
         assert_eq!(frames(&recv_n(&mut ecu, 1)), [frame(0x200, &[i])]);
     }
     println!("can0 <-> can1 over QEMU's CAN bus: 50/50 ping-pong frames each way");
+    // The SJA1000 is a classic controller (MTU 16): a CAN FD frame is a clear, counted send
+    // error, and classic frames still go.
+    assert_eq!(plant.mtu(), Some(16));
+    let fd = Frame::fd(CanId::standard(0x200).unwrap(), &[1; 12], true).unwrap();
+    let err = plant.send(&fd).unwrap_err();
+    assert!(
+        matches!(err, SendError::FdUnsupported { mtu: Some(16) }),
+        "{err:?}"
+    );
+    println!("CAN FD frame on can0: {err}");
+    assert_eq!(plant.counters().fd_unsupported, 1);
+    ecu.send(&frame(0x100, &[0xEE])).unwrap();
+    assert_eq!(frames(&recv_n(&mut plant, 1)), [frame(0x100, &[0xEE])]);
 }
 
 /// `candump -L` on an interface, read on a thread; started once a probe frame shows it listens.
@@ -440,7 +495,7 @@ impl Capture {
                 let _ = tx.send(l);
             }
         });
-        let mut probe = SocketCan::open(iface, &IdFilter::only(&[]).unwrap()).unwrap();
+        let mut probe = SocketCan::open(iface, &only(&[])).unwrap();
         let deadline = Instant::now() + Duration::from_secs(20);
         loop {
             assert!(Instant::now() < deadline, "candump never printed the probe");
@@ -531,7 +586,7 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
         return;
     };
     let dir = log_dir();
-    let codec = rollplant::can::Codec::embedded().unwrap();
+    let profile = rollplant::can::BusProfile::embedded().unwrap();
 
     // 1. `rollplant run` against `rollplant ecu`, candump watching the bus.
     let capture = Capture::start(VCAN);
@@ -606,7 +661,7 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
     let plant_log = dir.join("plant-canplayer.log");
     let plant = start_plant(&["--candump", plant_log.to_str().unwrap()]);
     // The plant is up once its frames show on the bus.
-    let mut watch = SocketCan::open(VCAN, &IdFilter::only(&[0x200]).unwrap()).unwrap();
+    let mut watch = SocketCan::open(VCAN, &only(&[0x200])).unwrap();
     assert_eq!(recv_n(&mut watch, 1).len(), 1, "the plant publishes");
     run("canplayer", &["-I", steering_log.to_str().unwrap()]);
     let summary = stop_plant(plant);
@@ -619,8 +674,9 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
     .unwrap();
     let max_roll = plant_records
         .iter()
-        .filter_map(|r| codec.decode::<rollplant::can::RollState>(&r.frame).ok())
-        .map(|r| r.roll_angle.to_degrees().abs())
+        .filter_map(|r| profile.decode_output(&r.frame))
+        .map(|(_, v)| v.get(rollplant::can::quantity::Output::RollAngle).abs())
+        .filter(|r| !r.is_nan())
         .fold(0.0, f64::max);
     println!(
         "canplayer replayed {} frames ({steer_lines} STEER_CMD) into rollplant run: accepted {}, \
@@ -647,6 +703,153 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
         max_roll > 1.0,
         "the replayed steering turned the car: {max_roll} deg"
     );
+}
+
+fn hex(data: &[u8]) -> String {
+    data.iter().map(|b| format!("{b:02X}")).collect()
+}
+
+fn interface_mtu(iface: &str) -> u32 {
+    std::fs::read_to_string(format!("/sys/class/net/{iface}/mtu"))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap()
+}
+
+#[test]
+fn extended_and_fd_frames_with_cansend_and_candump() {
+    let test = "extended_and_fd_frames_with_cansend_and_candump";
+    let Some(_vcan) = kernel_can(test) else {
+        return;
+    };
+    if interface_mtu(VCAN) != 72 {
+        assert!(!in_vm(), "the VM's vcan0 is made with MTU 72");
+        return not_run(
+            test,
+            &format!("{VCAN} has the classic MTU (sudo ip link set {VCAN} down mtu 72 up)"),
+        );
+    }
+    let ext = |raw| CanId::extended(raw).unwrap();
+    let std_id = |raw| CanId::standard(raw).unwrap();
+    let mut plant = SocketCan::open(
+        VCAN,
+        &IdFilter::only(&[ext(0x18DA_F110), std_id(0x123), ext(0x1FFF_FFFF)]),
+    )
+    .unwrap();
+    assert_eq!(plant.mtu(), Some(72));
+
+    // 1. cansend -> our transport, through the kernel filters for both ID kinds.
+    let fd64: Vec<u8> = (0..64u8).map(|i| i.wrapping_mul(13) ^ 0x3C).collect();
+    let fd12: Vec<u8> = (0..12u8).collect();
+    for f in [
+        "18DAF110#0102030405060708".to_owned(),
+        "00000123#AA".to_owned(), // extended 0x123: not the standard 0x123 read
+        "110#01".to_owned(),      // standard 0x110: not the extended 0x18DAF110 read
+        "18DAF110#R".to_owned(),  // remote frame
+        format!("123##1{}", hex(&fd64)),
+        format!("1FFFFFFF##0{}", hex(&fd12)),
+        "123##0".to_owned(),
+    ] {
+        run("cansend", &[VCAN, &f]);
+    }
+    let got = frames(&recv_n(&mut plant, 4));
+    assert_eq!(
+        got,
+        [
+            Frame::classic(ext(0x18DA_F110), &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap(),
+            Frame::fd(std_id(0x123), &fd64, true).unwrap(),
+            Frame::fd(ext(0x1FFF_FFFF), &fd12, false).unwrap(),
+            Frame::fd(std_id(0x123), &[], false).unwrap(),
+        ]
+    );
+    std::thread::sleep(Duration::from_millis(50));
+    assert!(plant.recv().unwrap().is_none());
+    let c = plant.counters();
+    // The kernel filters dropped the other ID kinds and the remote frame: none reached us.
+    assert_eq!((c.frames_in, c.ignored, c.malformed), (4, 0, 0));
+
+    // 2. our transport -> candump.
+    let capture = Capture::start(VCAN);
+    let sent = [
+        Frame::classic(ext(0x0CF0_0400), &[0xDE, 0xAD, 0xBE, 0xEF]).unwrap(),
+        Frame::fd(std_id(0x456), &fd64, true).unwrap(),
+        Frame::fd(ext(0x1ABC_DEF0), &fd64[..48], false).unwrap(),
+        Frame::classic(ext(0x100), &[]).unwrap(),
+        Frame::fd(std_id(0x7FF), &fd64[..8], true).unwrap(),
+    ];
+    for f in &sent {
+        plant.send(f).unwrap();
+    }
+    let logged = capture.stop();
+    println!("candump -L of what we sent:\n{}", logged.join("\n"));
+    assert_eq!(logged.len(), sent.len(), "{logged:?}");
+    for (l, f) in logged.iter().zip(&sent) {
+        let parts: Vec<&str> = l.split_whitespace().collect();
+        assert_eq!(parts[1], VCAN, "{l}");
+        // candump writes the flags the kernel holds (FDF, 4, is set on 6.x kernels), so the
+        // text can differ from ours in the nibble: compare the parsed frame, and the rest of
+        // the text exactly.
+        let r = parse_line(l).unwrap_or_else(|e| panic!("{l}: {e}"));
+        assert_eq!(r.frame, *f, "{l}");
+        let (id, rest) = parts[2].split_once('#').unwrap();
+        assert_eq!(id, f.can_id().to_string(), "{l}");
+        if f.is_fd() {
+            let flags = u8::from_str_radix(&rest[1..2], 16).unwrap();
+            assert_eq!(flags & 1 != 0, f.bitrate_switch(), "{l}");
+            assert_eq!(&rest[2..], hex(f.data()), "{l}");
+        } else {
+            assert_eq!(rest, hex(f.data()), "{l}");
+        }
+    }
+    let path = log_dir().join("candump-vcan0-fd.log");
+    std::fs::write(&path, logged.join("\n") + "\n").unwrap();
+    assert_eq!(plant.counters().frames_out, sent.len() as u64);
+}
+
+#[test]
+fn fd_frame_on_a_classic_mtu_vcan_is_a_counted_send_error() {
+    let test = "fd_frame_on_a_classic_mtu_vcan_is_a_counted_send_error";
+    let Some(_vcan) = kernel_can(test) else {
+        return;
+    };
+    const IF: &str = "rpclassic0";
+    let _ = socketcan::CanInterface::open(IF).map(|i| i.delete());
+    let iface = match socketcan::CanInterface::create_vcan(IF, None) {
+        Ok(i) => i,
+        Err(e) => {
+            assert!(!in_vm(), "cannot create {IF}: {e}");
+            return not_run(test, &format!("cannot create a vcan ({e}; needs root)"));
+        }
+    };
+    let _own = OwnVcan(IF);
+    iface.set_mtu(socketcan::nl::Mtu::Standard).unwrap();
+    iface.bring_up().unwrap();
+    assert_eq!(interface_mtu(IF), 16);
+    let mut reader = SocketCan::open(IF, &IdFilter::all()).unwrap();
+    let mut plant = SocketCan::open(IF, &IdFilter::only(&[])).unwrap();
+    assert_eq!(plant.mtu(), Some(16));
+    let id = CanId::extended(0x18DA_F110).unwrap();
+    let fd = Frame::fd(id, &[7; 64], true).unwrap();
+    for _ in 0..3 {
+        let err = plant.send(&fd).unwrap_err();
+        assert!(
+            matches!(err, SendError::FdUnsupported { mtu: Some(16) }),
+            "{err:?}"
+        );
+        let msg = err.to_string();
+        assert!(msg.contains("classic CAN only (MTU 16)"), "{msg}");
+    }
+    println!(
+        "CAN FD frame on a classic-MTU vcan: {}",
+        plant.send(&fd).unwrap_err()
+    );
+    // Classic frames, extended IDs included, still go out.
+    let classic = Frame::classic(id, &[1, 2, 3]).unwrap();
+    plant.send(&classic).unwrap();
+    assert_eq!(frames(&recv_n(&mut reader, 1)), [classic]);
+    let c = plant.counters();
+    assert_eq!((c.fd_unsupported, c.frames_out, c.io_errors), (4, 1, 0));
 }
 
 #[test]
