@@ -60,6 +60,9 @@ pub(crate) struct Binding {
     pub(crate) kind: Kind,
     /// The multiplexor value under which the signal is in the frame, if multiplexed.
     pub(crate) page: Option<u64>,
+    /// Sign-magnitude encoding: the signal holds the magnitude, this 1-bit signal the sign
+    /// (1 = negative).
+    pub(crate) sign: Option<SignalLayout>,
 }
 
 /// A message's alive counter and checksum.
@@ -188,7 +191,11 @@ impl MessageMap {
             if v.is_nan() {
                 continue;
             }
-            let s = b.to_signal.apply(v);
+            let mut s = b.to_signal.apply(v);
+            if let Some(sign) = b.sign {
+                sign.put_bits(data, u64::from(s < 0.0));
+                s = s.abs();
+            }
             match b.kind {
                 Kind::Wrapping => {
                     let raw = ((s - b.layout.offset()) / b.layout.factor()).round();
@@ -265,7 +272,11 @@ impl MessageMap {
                 continue;
             }
             if let Some(slot) = values.get_mut(b.quantity) {
-                *slot = b.from_signal.apply(b.layout.get(data));
+                let mut s = b.layout.get(data);
+                if b.sign.is_some_and(|sign| sign.get_bits(data) != 0) {
+                    s = -s;
+                }
+                *slot = b.from_signal.apply(s);
             }
         }
         Ok(())

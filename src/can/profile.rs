@@ -10,6 +10,8 @@
 //! signal = "STEER_CMD.RoadWheelAngle"    # MESSAGE.SIGNAL
 //! factor = 1.0                           # plant value = factor * signal value + offset
 //! offset = 0.0
+//! # sign = "AngleSign"                   # sign-magnitude: a 1-bit signal of the same message
+//!                                        #   holds the sign (1 = negative)
 //! timeout_s = 0.05                       # no valid frame for this long: CommandTimeout
 //! [outputs.roll_angle_deg]               # a plant output (see quantity::Output); a list of
 //! signal = "ROLL_STATE.RollAngle"        #   tables maps it onto several signals
@@ -112,6 +114,8 @@ enum OneOrMany<T> {
 #[serde(deny_unknown_fields)]
 struct Mapping {
     signal: String,
+    #[serde(default)]
+    sign: Option<String>,
     #[serde(default = "one")]
     factor: f64,
     #[serde(default)]
@@ -440,11 +444,14 @@ fn normalise_unit(u: &str) -> String {
         .chars()
         .filter(|c| !c.is_whitespace() && *c != '^' && *c != '*' && *c != '.')
         .collect();
+    // Vector's unit names (Volkswagen databases) and common spellings.
     match u.as_str() {
-        "°" | "degree" | "degrees" => "deg".into(),
-        "°/s" | "degree/s" | "degrees/s" | "dps" => "deg/s".into(),
-        "kph" | "kmh" | "km/hr" => "km/h".into(),
-        "m/s²" | "m/ss" | "mps2" => "m/s2".into(),
+        "°" | "degree" | "degrees" | "unit_degreofarc" => "deg".into(),
+        "°/s" | "degree/s" | "degrees/s" | "dps" | "unit_degreofarcpersecon" => "deg/s".into(),
+        "kph" | "kmh" | "km/hr" | "unit_kilometerperhour" => "km/h".into(),
+        "m/s²" | "m/ss" | "mps2" | "unit_meterperseconsquar" => {
+            "m/s2".into()
+        }
         "nm" => "nm".into(),
         _ => u,
     }
@@ -545,10 +552,27 @@ impl<'a> Builder<'a> {
         };
         // What the signal can carry (its DBC range, within what the bits hold), in the
         // quantity's unit.
+        let sign = match &m.sign {
+            None => None,
+            Some(name) => {
+                let key = format!("{key}.sign");
+                let k = self.signal_of(&key, def, name)?;
+                let l = def.signals()[k].layout();
+                if l.bits() != 1 || l.is_float() || k == signal {
+                    return Err(self.err(&key, format!("{name} must be another 1-bit signal")));
+                }
+                Some(l)
+            }
+        };
         let (raw_lo, raw_hi) = layout.raw_span();
-        let (lo, hi) = layout
+        let (mut lo, mut hi) = layout
             .range()
             .map_or((raw_lo, raw_hi), |(a, b)| (a.max(raw_lo), b.min(raw_hi)));
+        if sign.is_some() {
+            // The magnitude's range, mirrored.
+            hi = lo.abs().max(hi.abs());
+            lo = -hi;
+        }
         let (a, b) = (from_signal.apply(lo), from_signal.apply(hi));
         let carried = (a.min(b), a.max(b));
         let resolution = if layout.is_float() {
@@ -607,6 +631,7 @@ impl<'a> Builder<'a> {
                 to_signal,
                 kind,
                 page,
+                sign,
             },
             info: MappingInfo {
                 quantity: name,
@@ -743,8 +768,12 @@ impl<'a> Builder<'a> {
             }
             let protected = self.protection(f, def)?;
             let mut template = [0u8; FD_MAX_LEN];
+            let signs: Vec<_> = bindings.iter().filter_map(|b| b.sign).collect();
             for (i, s) in def.signals().iter().enumerate() {
-                if bindings.iter().any(|b| b.signal == i) || s.is_multiplexor() {
+                if bindings.iter().any(|b| b.signal == i)
+                    || s.is_multiplexor()
+                    || signs.contains(&s.layout())
+                {
                     continue;
                 }
                 if let Some(raw) = s.start_raw() {

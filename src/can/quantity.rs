@@ -88,11 +88,11 @@ catalogue! {
         /// Roll rate, deg/s.
         RollRate = "roll_rate_dps", "deg/s", Value, -300.0, 300.0;
         /// Lateral acceleration at the centre of gravity, m/s^2, positive to the left.
-        LateralAccel = "lateral_accel_mps2", "m/s2", Value, -20.0, 20.0;
+        LateralAccel = "lateral_accel_mps2", "m/s2", Value, -15.0, 15.0;
         /// Longitudinal acceleration at the centre of gravity, m/s^2.
-        LongitudinalAccel = "longitudinal_accel_mps2", "m/s2", Value, -20.0, 20.0;
+        LongitudinalAccel = "longitudinal_accel_mps2", "m/s2", Value, -15.0, 15.0;
         /// Yaw rate, deg/s, positive to the left.
-        YawRate = "yaw_rate_dps", "deg/s", Value, -200.0, 200.0;
+        YawRate = "yaw_rate_dps", "deg/s", Value, -100.0, 100.0;
         /// Yaw angle, deg.
         YawAngle = "yaw_angle_deg", "deg", Value, -36000.0, 36000.0;
         /// Sideslip angle at the centre of gravity, deg.
