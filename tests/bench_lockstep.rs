@@ -48,14 +48,23 @@ struct Lockstep {
 }
 
 fn lockstep(rule: &str, controller: Controller) -> Lockstep {
+    lockstep_on(Arc::new(BusProfile::embedded().unwrap()), rule, controller)
+}
+
+fn lockstep_on(profile: Arc<BusProfile>, rule: &str, controller: Controller) -> Lockstep {
     let (plan, case) = plan_from(rule, Some(75.0), &play(controller)).unwrap();
-    let channel = format!("lockstep-{}-{rule}-{controller:?}", std::process::id());
-    let profile = Arc::new(BusProfile::embedded().unwrap());
+    let channel = format!(
+        "lockstep-{}-{rule}-{controller:?}-{}",
+        std::process::id(),
+        profile.file()
+    );
     let plant = plant_from(Arc::clone(&profile), None, None, Some(75.0), Some(case.bar)).unwrap();
     let plant_bus = VirtualBus::open(Some(&channel), &command_filter(&profile));
     let mut plant = PlantOnBus::new(plant, Box::new(plant_bus));
     let ecu_bus = VirtualBus::open(Some(&channel), &EcuOnBus::filter(&profile));
     let mut ecu = Some(EcuOnBus::new(plan, profile, Box::new(ecu_bus)).unwrap());
+    // The ECU ticks at its steering message's period: every `every` plant ticks.
+    let every = (ecu.as_ref().unwrap().tick_s() / 1e-3).round() as u64;
     let (mut plant_log, mut ecu_log) = (LogSink::none(), LogSink::none());
     let mut allocations = 0;
     let mut runner = lockstep_runner(&LoopConfig {
@@ -66,11 +75,19 @@ fn lockstep(rule: &str, controller: Controller) -> Lockstep {
     let mut handler = |t: &TickInfo, _: &mut LogSink<()>| {
         let e = ecu.as_mut().unwrap();
         let mut flow = Flow::Continue;
-        let n = alloc_count::allocations_in(|| {
-            flow = e.tick(t, &mut ecu_log);
-        });
-        if t.index >= 500 {
-            allocations += n;
+        if t.index.is_multiple_of(every) {
+            let ecu_tick = TickInfo {
+                index: t.index / every,
+                release: t.release / every,
+                period_ns: t.period_ns * every,
+                ..*t
+            };
+            let n = alloc_count::allocations_in(|| {
+                flow = e.tick(&ecu_tick, &mut ecu_log);
+            });
+            if t.index >= 500 {
+                allocations += n;
+            }
         }
         plant.tick(t, &mut plant_log);
         flow
@@ -83,7 +100,7 @@ fn lockstep(rule: &str, controller: Controller) -> Lockstep {
         allocations,
         expected_samples: ecu.expected_samples(),
         lost: ecu.lost_roll_frames(),
-        abar_sent: ecu.counters().sent[1],
+        abar_sent: ecu.counters().sent.get(1).copied().unwrap_or(0),
         timed: ecu.latency().timed(),
         lag: ecu.steer_lag_ticks(),
         samples: ecu.into_samples(),
@@ -200,4 +217,34 @@ fn the_ecu_tick_path_does_not_allocate() {
     assert!(run.abar_sent > 500, "ABAR_CMD sent: {}", run.abar_sent);
     assert!(run.timed > 2_000, "round trips timed: {}", run.timed);
     assert_eq!(run.allocations, 0, "the ECU allocated during its ticks");
+}
+
+/// On a vehicle's own database (no plant control, no counter echo, 10 ms steering) the ECU
+/// starts the run from the plant's running state and rebuilds it from the ESP frames: the max
+/// roll agrees with `simulate` within what the 10 ms steering hold can move it (0.05 deg) plus
+/// half the stand-in's 0.01 deg step.
+#[test]
+fn in_lockstep_on_the_hyundai_database() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("hil-config/bus/hyundai-2015-ccan.toml");
+    let profile = Arc::new(BusProfile::load(Some(&path)).unwrap());
+    let run = lockstep_on(profile, "paper-fig5", Controller::None);
+    assert_eq!(run.samples.len() as u64, run.expected_samples);
+    assert_eq!(run.lost, 0);
+    assert_eq!(run.allocations, 0);
+    let rule = SteeringRule::load("paper-fig5").unwrap();
+    let offline = rollplant::sim::Summary::of(&offline(&rule));
+    let ours = rollplant::sim::Summary::of(&run.samples);
+    println!(
+        "hyundai: max roll {:.3} deg (simulate {:.3}), max lateral accel {:.3} (simulate {:.3})",
+        ours.max_roll_deg,
+        offline.max_roll_deg,
+        ours.max_lateral_accel_mps2,
+        offline.max_lateral_accel_mps2
+    );
+    assert!((ours.max_roll_deg - offline.max_roll_deg).abs() <= 0.055);
+    assert!(
+        (ours.max_lateral_accel_mps2 - offline.max_lateral_accel_mps2).abs()
+            <= 0.02 * offline.max_lateral_accel_mps2 + 0.005
+    );
 }

@@ -11,8 +11,8 @@ mod common;
 use std::fs;
 use std::path::PathBuf;
 
-use rollplant::can::candump::{CandumpWriter, Direction, LogRecord, read_log};
 use common::bus::Bus;
+use rollplant::can::candump::{CandumpWriter, Direction, LogRecord, read_log};
 use rollplant::can::quantity::{Output, OutputValues};
 use rollplant::can::{CanId, Frame};
 use serde_json::{Value, json};

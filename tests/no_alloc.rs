@@ -163,3 +163,11 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
 fn the_plant_tick_does_not_allocate_on_the_default_bus() {
     plant_ticks_do_not_allocate(Bus::new().profile);
 }
+
+#[test]
+fn the_plant_tick_does_not_allocate_on_a_vehicle_database() {
+    for name in ["vw-mlb.toml", "hyundai-2015-ccan.toml"] {
+        let path = common::repo().join("hil-config/bus").join(name);
+        plant_ticks_do_not_allocate(Arc::new(BusProfile::load(Some(&path)).unwrap()));
+    }
+}

@@ -164,6 +164,8 @@ pub struct SessionBus {
     pub name: String,
     /// The interface name on the record's lines, e.g. `vcan0`.
     pub interface: String,
+    /// The bus profile both sides speak.
+    pub profile: Arc<BusProfile>,
 }
 
 /// Runs one ECU session on an open bus, recording to `record` if given. `on_setup` gets the
@@ -171,14 +173,13 @@ pub struct SessionBus {
 pub fn run_session(
     plan: EcuPlan,
     case: Case,
-    profile: Arc<BusProfile>,
     bus: SessionBus,
     record: Option<&PathBuf>,
     rt: RtOptions,
     stop: Arc<AtomicBool>,
     on_setup: impl FnOnce(&str),
 ) -> anyhow::Result<EcuReport> {
-    let handler = EcuOnBus::new(plan, profile, bus.transport)?;
+    let handler = EcuOnBus::new(plan, bus.profile, bus.transport)?;
     let period_ns = (handler.tick_s() * 1e9).round() as u64;
     let recorder = match record {
         Some(path) => {
@@ -237,6 +238,7 @@ pub fn run_session(
     let lost_roll_frames = ecu.lost_roll_frames();
     let steer_lag_ticks = ecu.steer_lag_ticks();
     let ambiguous_samples = ecu.ambiguous_samples();
+    let not_on_bus = not_on_bus(ecu.profile());
     let frames_sent = names(ecu.profile().inputs(), &counters.sent);
     let frames_received = names(ecu.profile().outputs(), &counters.received);
     let run = ecu.into_samples();
@@ -244,6 +246,7 @@ pub fn run_session(
         case,
         bus: bus.name,
         summary: (!run.is_empty()).then(|| Summary::of(&run)),
+        not_on_bus,
         samples: run.len(),
         expected_samples,
         complete,
@@ -267,6 +270,26 @@ pub fn run_session(
         log_dropped: if recording { outcome.log_dropped } else { 0 },
         run,
     })
+}
+
+/// The summary's figures whose quantities `profile` does not carry.
+fn not_on_bus(profile: &BusProfile) -> Vec<&'static str> {
+    use crate::can::quantity::Output as O;
+    let missing = |qs: &[O]| qs.iter().any(|q| profile.output_message(*q).is_none());
+    [
+        ("lateral acceleration", &[O::LateralAccel][..]),
+        ("wheel loads", &O::WHEEL_LOADS[..]),
+        (
+            "load transfer",
+            &[O::LoadTransferFront, O::LoadTransferRear][..],
+        ),
+        ("position", &[O::PositionX, O::PositionY][..]),
+        ("speed", &[O::Speed][..]),
+    ]
+    .into_iter()
+    .filter(|(_, qs)| missing(qs))
+    .map(|(name, _)| name)
+    .collect()
 }
 
 fn names(maps: &[crate::can::MessageMap], counts: &[u64]) -> Vec<(String, u64)> {
@@ -296,11 +319,11 @@ pub fn run_ecu(
             None => format!("{} (default channel)", args.transport.interface),
         },
         interface: channel,
+        profile,
     };
     let report = run_session(
         plan,
         case,
-        profile,
         bus,
         args.play.record.as_ref(),
         args.rt.options(),

@@ -114,7 +114,9 @@ fn realtime_ns(t: SystemTime) -> u64 {
 ///    held values are known). From the first ROLL_STATE on, STEER_CMD goes out every tick at the
 ///    rule's first angle, its counter continuing from the plant's echo, so that the plant sees
 ///    one unbroken counter sequence and its steering does not time out while the ECU waits.
-/// 2. *Resetting*: PLANT_CTRL Reset with the speed and bar mode (every 100 ms), STEER_CMD at the
+/// 2. *Resetting* (skipped on a bus without a run command or a mode output, such as a vehicle's
+///    own database: the run then starts from the state the plant is in): PLANT_CTRL Reset with
+///    the speed and bar mode (every 100 ms), STEER_CMD at the
 ///    rule's first angle (every tick), ABAR_CMD at zero torque when the bar is active, until a
 ///    PLANT_STATUS received after the first Reset reports Idle. A bus is FIFO per sender, so the
 ///    plant read the Reset before anything sent later.
@@ -130,6 +132,9 @@ fn realtime_ns(t: SystemTime) -> u64 {
 ///    Pause freezes the plant and the loop stops. A plant that runs behind (its loop skipped
 ///    releases) gets the steering held at the rule's last angle until its last sample arrives;
 ///    one that sends no new sample for the connect timeout ends the run incomplete.
+///
+/// Without `steer_counter_echo` on the clock message (a vehicle's database) the ECU takes the
+/// newest steering command it sent as the one each sample reflects, and measures no latency.
 ///
 /// No allocation on the loop path: samples go into memory reserved by [`Observer`], the
 /// latency meter is a fixed ring and histogram, and frames for the record go to the logging
@@ -155,6 +160,9 @@ pub struct EcuOnBus {
     applied: Option<Applied>,
     /// Sequence number of the run's first steering command.
     run_seq: Option<u64>,
+    /// The newest steering command sent, taken as applied when the clock message carries no
+    /// echo.
+    last_sent: Option<Applied>,
     seq: u64,
     next_ctrl: u64,
     next_abar: u64,
@@ -213,6 +221,10 @@ impl EcuOnBus {
         let mut senders = senders;
         senders[steer].counter = u64::from(NO_STEER_YET);
         let (n_in, n_out) = (profile.inputs().len(), profile.outputs().len());
+        // A bus without a run command or a mode output (a vehicle's own database) cannot reset
+        // the plant: the run starts from the state it is in.
+        let can_reset = profile.input_message(Input::RunCommand).is_some()
+            && profile.output_message(Output::Mode).is_some();
         Ok(Self {
             pid: plan.pid.map(ActiveBarPid::new),
             plan,
@@ -233,9 +245,10 @@ impl EcuOnBus {
             seen: vec![false; n_out],
             profile,
             last_echo: None,
-            idle_seen: false,
+            idle_seen: !can_reset,
             applied: None,
             run_seq: None,
+            last_sent: None,
             seq: 0,
             next_ctrl: 0,
             next_abar: 0,
@@ -377,7 +390,9 @@ impl EcuOnBus {
         if self.roll.1.is_nan() {
             self.roll.1 = 0.0;
         }
-        if !echo.is_nan() {
+        if echo.is_nan() {
+            self.applied = self.last_sent;
+        } else {
             let echo = echo as u64 as u8;
             self.last_echo = Some(echo);
             if let Some(a) = self.latency.echo(echo, ts) {
@@ -431,6 +446,12 @@ impl EcuOnBus {
         let counter = self.senders[self.steer].counter % map.protected().map_or(16, |p| p.modulo);
         let seq = self.seq;
         self.latency.sent(seq, counter as u8, ts, angle, rule_tick);
+        self.last_sent = Some(Applied {
+            seq,
+            angle,
+            rule_tick,
+            ambiguous: false,
+        });
         self.seq += 1;
         seq
     }
@@ -513,7 +534,7 @@ impl EcuOnBus {
                 self.phase = Phase::Failed(EcuError::NoPlant(self.timeout_ms()));
                 return Flow::Stop;
             } else {
-                if self.last_echo.is_some() {
+                if self.seen[self.clock] {
                     self.send_steer(0, log);
                 }
                 return Flow::Continue;

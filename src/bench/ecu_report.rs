@@ -36,6 +36,8 @@ pub struct EcuReport {
     pub bus: String,
     /// The run's summary from the decoded frames; `None` if no sample arrived.
     pub summary: Option<Summary>,
+    /// Figures of the summary the bus profile carries no signal for (they read 0 there).
+    pub not_on_bus: Vec<&'static str>,
     /// Samples received (one per plant tick of the run).
     pub samples: usize,
     /// Samples a complete run has.
@@ -94,6 +96,12 @@ impl EcuReport {
         match &self.summary {
             Some(s) => t += &summary_text(s),
             None => t += "no samples: the plant never answered the run's steering\n",
+        }
+        if !self.not_on_bus.is_empty() {
+            t += &format!(
+                "not on this bus       {} (the figures above read 0 for them)\n",
+                self.not_on_bus.join(", ")
+            );
         }
         let p = &self.latency_us;
         let n = &self.latency_counts;

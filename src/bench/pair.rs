@@ -90,16 +90,23 @@ impl BenchReport {
             };
             t += &format!(
                 "\n                      {:>12}   {offline}\n\
-                 max |roll|            {:>8.3} deg   {:.3} deg\n\
-                 min wheel load        {:>8.1} N     {:.1} N ({} / {})\n",
-                "bench",
-                s.max_roll_deg,
-                o.max_roll_deg,
-                s.min_wheel_load.load_n,
-                o.min_wheel_load.load_n,
-                s.min_wheel_load.wheel,
-                o.min_wheel_load.wheel,
+                 max |roll|            {:>8.3} deg   {:.3} deg\n",
+                "bench", s.max_roll_deg, o.max_roll_deg,
             );
+            t += &if self.ecu.not_on_bus.contains(&"wheel loads") {
+                format!(
+                    "min wheel load        {:>8}       {:.1} N ({}; not on this bus)\n",
+                    "n/a", o.min_wheel_load.load_n, o.min_wheel_load.wheel,
+                )
+            } else {
+                format!(
+                    "min wheel load        {:>8.1} N     {:.1} N ({} / {})\n",
+                    s.min_wheel_load.load_n,
+                    o.min_wheel_load.load_n,
+                    s.min_wheel_load.wheel,
+                    o.min_wheel_load.wheel,
+                )
+            };
         }
         t += &format!("\nplant loop\n{}", self.plant.text());
         t
@@ -221,11 +228,11 @@ pub fn run_bench(
             transport,
             name: bus_name.clone(),
             interface: channel.clone(),
+            profile,
         };
         run_session(
             plan,
             case,
-            profile,
             bus,
             args.play.record.as_ref(),
             ecu_rt,

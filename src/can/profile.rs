@@ -449,9 +449,7 @@ fn normalise_unit(u: &str) -> String {
         "°" | "degree" | "degrees" | "unit_degreofarc" => "deg".into(),
         "°/s" | "degree/s" | "degrees/s" | "dps" | "unit_degreofarcpersecon" => "deg/s".into(),
         "kph" | "kmh" | "km/hr" | "unit_kilometerperhour" => "km/h".into(),
-        "m/s²" | "m/ss" | "mps2" | "unit_meterperseconsquar" => {
-            "m/s2".into()
-        }
+        "m/s²" | "m/ss" | "mps2" | "unit_meterperseconsquar" => "m/s2".into(),
         "nm" => "nm".into(),
         _ => u,
     }

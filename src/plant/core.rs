@@ -215,6 +215,16 @@ impl Plant {
         &self.inputs
     }
 
+    /// The index the next tick will have (ticks executed so far).
+    pub fn next_tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Whether the plant publishes at least one frame in tick `tick`.
+    pub fn publishes_at(&self, tick: u64) -> bool {
+        self.publisher.any_due(tick)
+    }
+
     /// Cumulative counters.
     pub fn counters(&self) -> PlantCounters {
         PlantCounters {

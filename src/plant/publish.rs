@@ -206,6 +206,11 @@ impl Publisher {
             .collect()
     }
 
+    /// Whether any message is due at `tick`.
+    pub fn any_due(&self, tick: u64) -> bool {
+        self.period_ticks.iter().any(|&p| tick.is_multiple_of(p))
+    }
+
     /// Whether the status window closes at `tick` (its frame is due).
     pub fn status_due(&self, tick: u64) -> bool {
         tick.is_multiple_of(self.status_ticks)

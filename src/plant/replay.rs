@@ -2,10 +2,19 @@
 //! output frames, bit for bit.
 //!
 //! A log written by `rollplant run --candump` marks each frame R (read by the plant) or T (sent
-//! by it), and every frame of one tick carries that tick's wake time. So the ticks are the
-//! distinct times of the T frames, and each R frame belongs to the tick with its time. The replay
-//! feeds each tick's inputs at the recorded time (command supervision sees the same times), ticks
-//! the plant, and compares what it sends with what was recorded. A frame carrying the loop's
+//! by it), and every frame of one tick carries that tick's wake time. A tick that published
+//! has T frames, one that read frames has R frames; a tick with neither leaves no line. The
+//! publishing schedule is fixed by tick index (each message every so many ticks), so the ticks
+//! between two that published are known exactly: the replay runs them, feeds each R group to the
+//! tick its time says (in proportion between the publishing ticks around it),
+//! feeds each tick's inputs at the recorded time (command supervision sees the same times),
+//! and compares what every tick sends with what was recorded (nothing, for the silent ones).
+//! With rollplant's own bus (ROLL_STATE every tick) every tick is in the log and the placement
+//! is exact. On a bus that publishes less often the log does not say which tick read a frame
+//! between two publishing ticks, only when; a tick that woke late, or skipped releases, can
+//! put such a frame one tick off, and the replay then reports the differences it causes (seen
+//! here in 1 of 2 runs on the VW profile, which publishes every 20 ms; tests/python_ecu_vw_mlb.rs
+//! replays a variant that publishes every tick). The log would need the tick index to be exact. A frame carrying the loop's
 //! timing (overrun count, worst lateness: PLANT_STATUS on the default bus) is compared in every
 //! other quantity it carries: those two measure the machine, which the log does not record.
 
@@ -69,6 +78,27 @@ fn same(plant: &Plant, recorded: &Frame, replayed: &Frame) -> bool {
         .all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
+/// One tick at `at`: compares what the plant sends with `recorded`.
+fn step(plant: &mut Plant, at: u64, tick: u64, recorded: &[Frame], report: &mut ReplayReport) {
+    let mut replayed = Vec::with_capacity(recorded.len());
+    plant.tick(at, TickTiming::default(), &mut |f| replayed.push(*f));
+    report.ticks += 1;
+    for k in 0..recorded.len().max(replayed.len()) {
+        let (a, b) = (recorded.get(k).copied(), replayed.get(k).copied());
+        report.compared += 1;
+        let equal = match (a, b) {
+            (Some(a), Some(b)) => same(plant, &a, &b),
+            _ => false,
+        };
+        if !equal {
+            report.mismatch_count += 1;
+            if report.mismatches.len() < KEEP {
+                report.mismatches.push((tick, a, b));
+            }
+        }
+    }
+}
+
 /// Replays `log` into `plant` (set up as the recorded run was) and compares the outputs.
 pub fn replay(plant: &mut Plant, log: &[LogRecord]) -> Result<ReplayReport, ReplayError> {
     if let Some(k) = log.iter().position(|r| r.direction.is_none()) {
@@ -81,19 +111,62 @@ pub fn replay(plant: &mut Plant, log: &[LogRecord]) -> Result<ReplayReport, Repl
         mismatches: Vec::new(),
         mismatch_count: 0,
     };
+    let period_ns = (plant.settings().dt * 1e9).round() as u64;
+    // The log's ticks: runs of records with one time.
+    let mut groups: Vec<(u64, &[LogRecord])> = Vec::new();
     let mut rest = log;
-    while !rest.is_empty() {
-        let t = rest[0].timestamp_ns;
+    while let Some(first) = rest.first() {
+        let t = first.timestamp_ns;
         let n = rest.iter().take_while(|r| r.timestamp_ns == t).count();
         let (group, tail) = rest.split_at(n);
+        groups.push((t, group));
         rest = tail;
+    }
+    let publishes = |g: &[LogRecord]| {
+        g.iter()
+            .any(|r| r.direction == Some(Direction::Transmitted))
+    };
+    // The last publishing tick (index, time), and the time of the last tick run.
+    let mut anchor: Option<(u64, u64)> = None;
+    let mut last_ns: Option<u64> = None;
+    for (i, &(t, group)) in groups.iter().enumerate() {
         let recorded: Vec<Frame> = group
             .iter()
             .filter(|r| r.direction == Some(Direction::Transmitted))
             .map(|r| r.frame)
             .collect();
-        // Inputs in a group with no outputs (not written by `rollplant run`) are fed at their own
-        // time and read by the next tick.
+        let mut next_due = plant.next_tick();
+        while !plant.publishes_at(next_due) {
+            next_due += 1;
+        }
+        // A publishing group is the next publishing tick. A reading-only one lies between the
+        // last publishing tick and the next, placed by its time between theirs.
+        let tick = if !recorded.is_empty() {
+            next_due
+        } else {
+            let next_time = groups[i + 1..]
+                .iter()
+                .find(|(_, g)| publishes(g))
+                .map(|(t, _)| *t);
+            let guess = match (anchor, next_time) {
+                (Some((ka, ta)), Some(tb)) if tb > ta => {
+                    let f = t.saturating_sub(ta) as f64 / (tb - ta) as f64;
+                    ka + (f * (next_due - ka) as f64).round() as u64
+                }
+                (Some((ka, ta)), _) => {
+                    ka + (t.saturating_sub(ta) as f64 / period_ns as f64).round() as u64
+                }
+                (None, _) => plant.next_tick(),
+            };
+            guess.min(next_due.saturating_sub(1)).max(plant.next_tick())
+        };
+        // The silent ticks before it: no frames in, none expected out.
+        while plant.next_tick() < tick {
+            let k = plant.next_tick();
+            let at = last_ns.map_or(t, |l| (l + period_ns).min(t));
+            step(plant, at, k, &[], &mut report);
+            last_ns = Some(at);
+        }
         for r in group
             .iter()
             .filter(|r| r.direction == Some(Direction::Received))
@@ -101,25 +174,10 @@ pub fn replay(plant: &mut Plant, log: &[LogRecord]) -> Result<ReplayReport, Repl
             plant.receive(&r.frame, t);
             report.inputs += 1;
         }
-        if recorded.is_empty() {
-            continue;
-        }
-        let mut replayed = Vec::with_capacity(recorded.len());
-        plant.tick(t, TickTiming::default(), &mut |f| replayed.push(*f));
-        report.ticks += 1;
-        for k in 0..recorded.len().max(replayed.len()) {
-            let (a, b) = (recorded.get(k).copied(), replayed.get(k).copied());
-            report.compared += 1;
-            let equal = match (a, b) {
-                (Some(a), Some(b)) => same(plant, &a, &b),
-                _ => false,
-            };
-            if !equal {
-                report.mismatch_count += 1;
-                if report.mismatches.len() < KEEP {
-                    report.mismatches.push((report.ticks - 1, a, b));
-                }
-            }
+        step(plant, t, tick, &recorded, &mut report);
+        last_ns = Some(t);
+        if !recorded.is_empty() {
+            anchor = Some((tick, t));
         }
     }
     if report.ticks == 0 {
