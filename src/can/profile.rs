@@ -94,20 +94,13 @@ struct File {
     #[serde(default)]
     steering_ratio: Option<f64>,
     #[serde(default)]
-    inputs: BTreeMap<String, OneOrMany<Mapping>>,
+    inputs: BTreeMap<String, toml::Value>,
     #[serde(default)]
-    outputs: BTreeMap<String, OneOrMany<Mapping>>,
+    outputs: BTreeMap<String, toml::Value>,
     #[serde(default)]
     e2e: BTreeMap<String, E2eFile>,
     #[serde(default)]
     messages: BTreeMap<String, MessageFile>,
-}
-
-#[derive(Deserialize)]
-#[serde(untagged)]
-enum OneOrMany<T> {
-    One(T),
-    Many(Vec<T>),
 }
 
 #[derive(Deserialize)]
@@ -486,6 +479,17 @@ impl<'a> Builder<'a> {
             .map_err(|e| self.err(key, e.to_string()))
     }
 
+    /// A quantity's table, or list of tables.
+    fn mappings(&self, key: &str, value: &toml::Value) -> Result<Vec<Mapping>, ProfileError> {
+        let one = |v: &toml::Value| {
+            Mapping::deserialize(v.clone()).map_err(|e| self.err(key, e.message().to_owned()))
+        };
+        match value {
+            toml::Value::Array(list) => list.iter().map(one).collect(),
+            v => one(v).map(|m| vec![m]),
+        }
+    }
+
     fn period(&self, f: &File, m: &MessageDef) -> Result<Duration, ProfileError> {
         let key = format!("messages.\"{}\".period_s", m.name());
         match f.messages.get(m.name()).and_then(|x| x.period_s) {
@@ -828,10 +832,7 @@ impl<'a> Builder<'a> {
                     ),
                 )
             })?;
-            let maps: Vec<&Mapping> = match maps {
-                OneOrMany::One(m) => vec![m],
-                OneOrMany::Many(v) => v.iter().collect(),
-            };
+            let maps = self.mappings(&format!("inputs.{name}"), maps)?;
             if maps.len() != 1 {
                 return Err(self.err(
                     &format!("inputs.{name}"),
@@ -842,7 +843,7 @@ impl<'a> Builder<'a> {
                 ));
             }
             let spec = (q.index(), q.name(), q.unit(), q.kind(), q.range());
-            pending.push(self.mapping(true, format!("inputs.{name}"), spec, maps[0])?);
+            pending.push(self.mapping(true, format!("inputs.{name}"), spec, &maps[0])?);
         }
         for (name, maps) in f.outputs.iter() {
             let q = Output::from_name(name).ok_or_else(|| {
@@ -858,11 +859,8 @@ impl<'a> Builder<'a> {
                     ),
                 )
             })?;
-            let maps: Vec<&Mapping> = match maps {
-                OneOrMany::One(m) => vec![m],
-                OneOrMany::Many(v) => v.iter().collect(),
-            };
-            for (i, m) in maps.into_iter().enumerate() {
+            let maps = self.mappings(&format!("outputs.{name}"), maps)?;
+            for (i, m) in maps.iter().enumerate() {
                 let key = if i == 0 {
                     format!("outputs.{name}")
                 } else {
