@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The whole test suite on a fresh machine: installs what the tests need (apt packages, the Python
-# checkers in .venv, the QEMU VM for kernel CAN), runs every test, and says plainly at the end what
-# could not run here and why.
+# checkers in .venv, the QEMU VM for kernel CAN) and runs every test. A part that cannot run here
+# (the VM cannot be prepared) fails the suite: it is named at the end and the exit status is 1.
+# A developer without a VM runs the rest with `cargo test --release --all-targets` after
+# `scripts/install-deps.sh --test && scripts/python-env.sh`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 not_run=()
@@ -26,7 +28,8 @@ fi
 
 echo "== summary"
 if ((${#not_run[@]})); then
-  printf 'NOT RUN: %s\n' "${not_run[@]}"
+  printf 'NOT RUN (a failure): %s\n' "${not_run[@]}" >&2
+  exit 1
 else
   echo "every test ran (kernel CAN ones in $( [ -e /sys/class/net/vcan0 ] && echo "this host's vcan0" || echo "the QEMU VM"))"
 fi

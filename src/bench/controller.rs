@@ -18,20 +18,8 @@ pub enum Controller {
     Pid,
 }
 
-/// Gains and limits of the active-bar PID (see `hil-config/ecu.toml`), in SI units.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PidSettings {
-    /// Proportional gain on the roll angle, N m/rad.
-    pub kp: f64,
-    /// Integral gain on the roll angle, N m/(rad s).
-    pub ki: f64,
-    /// Derivative gain on the roll rate, N m s/rad.
-    pub kd: f64,
-    /// Largest torque command per axle, N m.
-    pub torque_limit_nm: f64,
-    /// Share of the total counter-roll torque put on the front axle, 0..1.
-    pub front_share: f64,
-}
+
+pub use crate::config::PidSettings;
 
 /// The PID's state: the integral of the roll angle, rad s.
 #[derive(Debug, Clone, Copy, PartialEq)]

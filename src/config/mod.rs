@@ -6,8 +6,8 @@ mod ecu;
 mod plant;
 mod vehicle;
 
-pub use ecu::{ECU_TOML, load_ecu, parse_ecu};
-pub use plant::{PLANT_TOML, load_plant, parse_plant};
+pub use ecu::{ECU_TOML, PidSettings, load_ecu, parse_ecu};
+pub use plant::{PLANT_TOML, PlantSettings, SteerFallback, load_plant, parse_plant};
 pub use vehicle::{load_vehicle, parse_vehicle, validate_vehicle};
 
 /// A configuration file that cannot be used.

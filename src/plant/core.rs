@@ -3,7 +3,7 @@
 use std::sync::Arc;
 
 use super::publish::{Publisher, Status, output_values};
-use super::settings::{PlantSettings, SteerFallback};
+use crate::config::{PlantSettings, SteerFallback};
 use crate::can::quantity::{Input, InputValues};
 use crate::can::supervision::{RxConfig, RxCounts, RxSupervisor};
 use crate::can::{BusProfile, FaultBits, Frame};

@@ -12,7 +12,6 @@ mod core;
 mod publish;
 mod replay;
 mod run;
-mod settings;
 
 pub use bus_loop::{BusErrors, LogRecord, MAX_FRAMES_PER_TICK, PlantOnBus, virtual_bench_workload};
 pub use core::{
@@ -24,4 +23,4 @@ pub use publish::{
 };
 pub use replay::{ReplayError, ReplayReport, replay};
 pub use run::{RunArgs, RunSummary, command_filter, plant_from, run};
-pub use settings::{PlantSettings, SteerFallback};
+pub use crate::config::{PlantSettings, SteerFallback};
