@@ -18,7 +18,6 @@ pub enum Controller {
     Pid,
 }
 
-
 pub use crate::config::PidSettings;
 
 /// The PID's state: the integral of the roll angle, rad s.

@@ -33,7 +33,6 @@ pub struct PlantSettings {
     pub steer_fallback: SteerFallback,
 }
 
-
 /// The plant settings file shipped with rollplant.
 pub const PLANT_TOML: &str = include_str!("../../hil-config/plant.toml");
 

@@ -3,10 +3,10 @@
 use std::sync::Arc;
 
 use super::publish::{Publisher, Status, output_values};
-use crate::config::{PlantSettings, SteerFallback};
 use crate::can::quantity::{Input, InputValues};
 use crate::can::supervision::{RxConfig, RxCounts, RxSupervisor};
 use crate::can::{BusProfile, FaultBits, Frame};
+use crate::config::{PlantSettings, SteerFallback};
 use crate::model::{BarMode, Drive, Inputs, Outputs, State, Vehicle, rk4_step};
 
 /// The plant's run state (the `mode` output: 0 Idle, 1 Running, 2 Paused, 3 Faulted).
