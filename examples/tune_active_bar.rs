@@ -5,8 +5,8 @@
 //! `cargo run --release --example tune_active_bar`
 
 use rollplant::bench::{ActiveBarPid, PidSettings};
-use rollplant::can::BusProfile;
-use rollplant::can::quantity::{Input, InputValues, Output};
+use rollplant::bus::BusProfile;
+use rollplant::bus::quantity::{Input, InputValues, Output};
 use rollplant::maneuver::SteeringRule;
 use rollplant::plant::{TickTiming, plant_from};
 use std::sync::Arc;

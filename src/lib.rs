@@ -8,6 +8,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod bench;
+pub mod bus;
 pub mod can;
 pub mod config;
 pub mod maneuver;

@@ -109,7 +109,7 @@ struct SimulateArgs {
     model: ModelArgs,
     /// The bus profile for --candump.
     #[command(flatten)]
-    bus: rollplant::can::profile::BusArgs,
+    bus: rollplant::bus::profile::BusArgs,
 }
 
 #[derive(clap::Args)]
@@ -146,7 +146,7 @@ struct ReplayArgs {
     bar: Option<BarMode>,
     /// The bus profile the run used.
     #[command(flatten)]
-    bus: rollplant::can::profile::BusArgs,
+    bus: rollplant::bus::profile::BusArgs,
 }
 
 fn main() -> std::process::ExitCode {
@@ -195,7 +195,7 @@ fn run_cli() -> anyhow::Result<()> {
             Ok(())
         }
         Command::Bus(BusCommand::Check { profile }) => {
-            let p = rollplant::can::BusProfile::load(Some(&profile))?;
+            let p = rollplant::bus::BusProfile::load(Some(&profile))?;
             print!("{}", p.report());
             Ok(())
         }
@@ -309,7 +309,7 @@ fn replay_cmd(a: ReplayArgs) -> anyhow::Result<()> {
 fn write_candump(
     path: &std::path::Path,
     vehicle: &Vehicle,
-    profile: &rollplant::can::BusProfile,
+    profile: &rollplant::bus::BusProfile,
     samples: &[rollplant::sim::Sample],
     dt: f64,
 ) -> anyhow::Result<()> {

@@ -6,7 +6,7 @@
 use std::sync::atomic::AtomicBool;
 
 use rollplant::bench::{Controller, EcuOnBus, PlayArgs, plan_from};
-use rollplant::can::BusProfile;
+use rollplant::bus::BusProfile;
 use rollplant::can::transport::VirtualBus;
 use rollplant::maneuver::SteeringRule;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};

@@ -12,8 +12,8 @@ use std::fs;
 use std::path::PathBuf;
 
 use common::bus::Bus;
+use rollplant::bus::quantity::{Output, OutputValues};
 use rollplant::can::candump::{CandumpWriter, Direction, LogRecord, read_log};
-use rollplant::can::quantity::{Output, OutputValues};
 use rollplant::can::{CanId, Frame};
 use serde_json::{Value, json};
 use socketcan::EmbeddedFrame;

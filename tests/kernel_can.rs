@@ -264,7 +264,7 @@ fn candump_sees_what_we_send() {
             duration: 0.01,
         };
         let (samples, _) = rollplant::sim::simulate(&vehicle, &rule, &settings).unwrap();
-        let profile = rollplant::can::BusProfile::embedded().unwrap();
+        let profile = rollplant::bus::BusProfile::embedded().unwrap();
         rollplant::plant::offline_frames(&vehicle, &profile, &samples, 1e-3)
             .into_iter()
             .map(|(_, f)| f)
@@ -586,7 +586,7 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
         return;
     };
     let dir = log_dir();
-    let profile = rollplant::can::BusProfile::embedded().unwrap();
+    let profile = rollplant::bus::BusProfile::embedded().unwrap();
 
     // 1. `rollplant run` against `rollplant ecu`, candump watching the bus.
     let capture = Capture::start(VCAN);
@@ -675,7 +675,7 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
     let max_roll = plant_records
         .iter()
         .filter_map(|r| profile.decode_output(&r.frame))
-        .map(|(_, v)| v.get(rollplant::can::quantity::Output::RollAngle).abs())
+        .map(|(_, v)| v.get(rollplant::bus::quantity::Output::RollAngle).abs())
         .filter(|r| !r.is_nan())
         .fold(0.0, f64::max);
     println!(

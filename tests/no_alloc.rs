@@ -10,9 +10,10 @@ mod common;
 use std::sync::Arc;
 
 use common::bus::Bus;
-use rollplant::can::quantity::{Input, InputValues, Output, OutputValues};
-use rollplant::can::supervision::{RxConfig, RxSupervisor};
-use rollplant::can::{BusProfile, Frame};
+use rollplant::bus::BusProfile;
+use rollplant::bus::quantity::{Input, InputValues, Output, OutputValues};
+use rollplant::bus::supervision::{RxConfig, RxSupervisor};
+use rollplant::can::Frame;
 use rollplant::config::load_plant;
 use rollplant::model::{Vehicle, VehicleParams};
 use rollplant::plant::{Plant, TickTiming};
@@ -136,8 +137,12 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
             Input::RoadWheelAngle,
             rule.angle_at(i as f64 * 1e-3).to_degrees(),
         );
+        // Each input message at its own period, its counter stepping by one.
         for m in profile.inputs() {
-            plant.receive(&m.encode(&values.0, i, 0), i * 1_000_000);
+            let every = (m.period().as_millis() as u64).max(1);
+            if i.is_multiple_of(every) {
+                plant.receive(&m.encode(&values.0, i / every, 0), i * 1_000_000);
+            }
         }
         plant.tick(i * 1_000_000, TickTiming::default(), &mut |f| {
             sent += f.len() as u64
@@ -151,12 +156,16 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
         profile.file()
     );
     assert!(sent > 0);
+    let steer_every = profile.inputs()[0].period().as_millis() as u64;
+    let rx = plant.counters().rx;
+    assert_eq!(rx.accepted(0), 3_000 / steer_every, "{rx:?}");
+    assert_eq!(rx.rejected_total(), 0, "{rx:?}");
     assert!(
-        plant.counters().rx.accepted(0) > 2_900,
-        "{:?}",
-        plant.counters().rx
+        plant.state().roll.abs() > 0.01,
+        "the plant was steered: roll {} rad, steering {} rad",
+        plant.state().roll,
+        plant.inputs().road_wheel_angle
     );
-    assert!(plant.state().roll.abs() > 0.01, "the plant was steered");
 }
 
 #[test]

@@ -4,7 +4,8 @@
 mod common;
 
 use common::bus::{Bus, Roll, Status};
-use rollplant::can::{FaultBits, Frame};
+use rollplant::bus::FaultBits;
+use rollplant::can::Frame;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
 use rollplant::plant::{Plant, PlantMode, PlantSettings, SteerFallback, TickTiming, run_command};
 

@@ -6,10 +6,10 @@
 use std::sync::LazyLock;
 
 use proptest::prelude::*;
-use rollplant::can::BusProfile;
+use rollplant::bus::BusProfile;
+use rollplant::bus::quantity::{Input, InputValues, Output, OutputValues};
+use rollplant::bus::supervision::{RejectKind, RxConfig, RxSupervisor};
 use rollplant::can::candump::{CandumpWriter, parse_line, read_log};
-use rollplant::can::quantity::{Input, InputValues, Output, OutputValues};
-use rollplant::can::supervision::{RejectKind, RxConfig, RxSupervisor};
 use rollplant::can::{Frame, e2e};
 
 const STEER_MAX_DEG: f64 = 40.0;

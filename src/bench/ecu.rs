@@ -13,9 +13,9 @@ use anyhow::{Context, bail};
 use super::controller::Controller;
 use super::ecu_on_bus::{EcuLog, EcuOnBus, EcuPlan};
 use super::ecu_report::{Case, EcuReport};
-use crate::can::BusProfile;
+use crate::bus::BusProfile;
+use crate::bus::profile::BusArgs;
 use crate::can::candump::{CandumpWriter, Direction, LogRecord};
-use crate::can::profile::BusArgs;
 use crate::can::transport::{Transport, TransportArgs};
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
@@ -261,7 +261,7 @@ pub fn run_session(
         bus_errors: counters.send_errors + counters.recv_errors,
         error_frames: counters.error_frames,
         plant_faults: match counters.plant_faults {
-            f if f == crate::can::FaultBits::NONE => "none".to_owned(),
+            f if f == crate::bus::FaultBits::NONE => "none".to_owned(),
             f => format!("{f:?}"),
         },
         plant_overruns: counters.plant_overruns,
@@ -274,7 +274,7 @@ pub fn run_session(
 
 /// The summary's figures whose quantities `profile` does not carry.
 fn not_on_bus(profile: &BusProfile) -> Vec<&'static str> {
-    use crate::can::quantity::Output as O;
+    use crate::bus::quantity::Output as O;
     let missing = |qs: &[O]| qs.iter().any(|q| profile.output_message(*q).is_none());
     [
         ("lateral acceleration", &[O::LateralAccel][..]),
@@ -292,7 +292,7 @@ fn not_on_bus(profile: &BusProfile) -> Vec<&'static str> {
     .collect()
 }
 
-fn names(maps: &[crate::can::MessageMap], counts: &[u64]) -> Vec<(String, u64)> {
+fn names(maps: &[crate::bus::MessageMap], counts: &[u64]) -> Vec<(String, u64)> {
     maps.iter()
         .zip(counts)
         .map(|(m, n)| (m.name().to_owned(), *n))

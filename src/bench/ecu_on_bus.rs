@@ -7,9 +7,10 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use super::controller::{ActiveBarPid, PidSettings};
 use super::latency::{Applied, LatencyMeter};
 use super::observer::Observer;
-use crate::can::quantity::{Input, InputValues, Output, OutputValues};
+use crate::bus::quantity::{Input, InputValues, Output, OutputValues};
+use crate::bus::{BusProfile, FaultBits};
+use crate::can::Frame;
 use crate::can::transport::{Event, IdFilter, Transport};
-use crate::can::{BusProfile, FaultBits, Frame};
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
 use crate::plant::{

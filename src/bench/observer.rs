@@ -13,7 +13,7 @@
 //! echo names.
 
 use super::latency::Applied;
-use crate::can::quantity::OutputValues;
+use crate::bus::quantity::OutputValues;
 use crate::model::Outputs;
 use crate::plant::outputs_from_values;
 use crate::sim::Sample;
@@ -164,7 +164,7 @@ impl Observer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::can::quantity::Output;
+    use crate::bus::quantity::Output;
 
     fn roll(deg: f64) -> OutputValues {
         let mut v = OutputValues::default();

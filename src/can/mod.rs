@@ -1,24 +1,15 @@
-//! The CAN side of the plant: frames, DBC databases, bus profiles, the codec, logs and
-//! transports.
-//!
-//! A bus profile ([`profile::BusProfile`]) names a DBC and maps plant quantities
-//! ([`quantity`]) onto its signals; the codec ([`MessageMap`]) encodes and decodes the mapped
-//! messages with no allocation, and [`supervision`] judges every received command.
+//! Generic CAN: frames (classic and FD, standard and extended IDs), DBC databases and signal
+//! layouts, E2E checksums, candump logs and the transports. Nothing here knows the plant: its
+//! bus contract (profiles, quantities, the mapped codec, supervision) is [`crate::bus`].
 
 pub mod candump;
-mod codec;
 pub mod dbc;
 pub mod e2e;
-mod faults;
 mod frame;
-pub mod profile;
-pub mod quantity;
 mod signal;
-pub mod supervision;
 pub mod transport;
 
-pub use codec::{DecodeError, MessageMap, Protected};
-pub use faults::FaultBits;
-pub use frame::{CanId, FD_LENGTHS, Frame, FrameError, MAX_EXTENDED_ID, MAX_STANDARD_ID};
-pub use profile::BusProfile;
+pub use frame::{
+    CanId, FD_LENGTHS, FD_MAX_LEN, Frame, FrameError, MAX_EXTENDED_ID, MAX_STANDARD_ID,
+};
 pub use signal::{ByteOrder, LayoutError, SignalLayout, ValueKind};

@@ -1,5 +1,5 @@
 //! Pacejka Magic Formula tire, with the coefficient forms of Bakker, Nyborg and Pacejka (1987),
-//! the paper's reference [23], at zero camber.
+//! the paper's reference \[23\], at zero camber.
 //!
 //! Sign convention (ISO 8855 wheel axes): a positive slip angle (the wheel heads to the left of
 //! its contact-point velocity) gives a positive (leftward) lateral force and, through the

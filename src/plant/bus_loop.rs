@@ -99,9 +99,9 @@ impl TickHandler<LogRecord> for PlantOnBus {
 /// endpoint sends STEER_CMD along paper-fig5 (repeated every 8 s) at 75 km/h with the passive
 /// bar, the plant reads it, steps and publishes, and the ECU drains what the plant sent.
 pub fn virtual_bench_workload() -> anyhow::Result<crate::rt::jitter::Workload> {
-    use crate::can::quantity::{Input, InputValues};
+    use crate::bus::quantity::{Input, InputValues};
     use crate::can::transport::{IdFilter, VirtualBus};
-    let profile = std::sync::Arc::new(crate::can::BusProfile::embedded()?);
+    let profile = std::sync::Arc::new(crate::bus::BusProfile::embedded()?);
     let plant = super::run::plant_from(
         std::sync::Arc::clone(&profile),
         None,

@@ -3,9 +3,10 @@
 use std::sync::Arc;
 
 use super::publish::{Publisher, Status, output_values};
-use crate::can::quantity::{Input, InputValues};
-use crate::can::supervision::{RxConfig, RxCounts, RxSupervisor};
-use crate::can::{BusProfile, FaultBits, Frame};
+use crate::bus::quantity::{Input, InputValues};
+use crate::bus::supervision::{RxConfig, RxCounts, RxSupervisor};
+use crate::bus::{BusProfile, FaultBits};
+use crate::can::Frame;
 use crate::config::{PlantSettings, SteerFallback};
 use crate::model::{BarMode, Drive, Inputs, Outputs, State, Vehicle, rk4_step};
 

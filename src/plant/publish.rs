@@ -1,8 +1,9 @@
 //! Publishing the plant's state by the bus profile's message periods.
 
 use super::core::{NO_STEER_YET, PlantMode};
-use crate::can::quantity::{Output, OutputValues};
-use crate::can::{BusProfile, FaultBits, Frame};
+use crate::bus::quantity::{Output, OutputValues};
+use crate::bus::{BusProfile, FaultBits};
+use crate::can::Frame;
 use crate::model::{Outputs, Vehicle};
 
 /// Period of the status window when no output message carries status quantities, s.

@@ -19,9 +19,9 @@
 //! other quantity it carries: those two measure the machine, which the log does not record.
 
 use super::core::{Plant, TickTiming};
+use crate::bus::quantity::{Output, OutputValues};
 use crate::can::Frame;
 use crate::can::candump::{Direction, LogRecord};
-use crate::can::quantity::{Output, OutputValues};
 
 /// How a replay went.
 #[derive(Debug, Clone, PartialEq)]

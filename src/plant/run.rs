@@ -2,10 +2,10 @@
 
 use super::bus_loop::{BusErrors, LogRecord, PlantOnBus};
 use super::core::{Plant, PlantCounters};
-use crate::can::BusProfile;
+use crate::bus::BusProfile;
+use crate::bus::profile::BusArgs;
+use crate::bus::supervision::RejectKind;
 use crate::can::candump::{CandumpWriter, Direction, LogRecord as CandumpRecord};
-use crate::can::profile::BusArgs;
-use crate::can::supervision::RejectKind;
 use crate::can::transport::{Counters, IdFilter, TransportArgs};
 use crate::model::{BarMode, Vehicle, VehicleParams};
 use crate::report::{csv_header, write_csv_row};

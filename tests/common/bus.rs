@@ -4,8 +4,9 @@
 
 use std::sync::Arc;
 
-use rollplant::can::quantity::{Input, InputValues, Output, OutputValues};
-use rollplant::can::{BusProfile, FaultBits, Frame};
+use rollplant::bus::quantity::{Input, InputValues, Output, OutputValues};
+use rollplant::bus::{BusProfile, FaultBits};
+use rollplant::can::Frame;
 use rollplant::plant::{PlantMode, faults_from_values};
 
 /// ROLL_STATE as read back, deg and deg/s.

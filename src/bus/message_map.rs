@@ -15,10 +15,10 @@
 
 use std::time::Duration;
 
-use super::e2e::Protection;
-use super::frame::{CanId, FD_MAX_LEN, Frame};
 use super::quantity::Kind;
-use super::signal::SignalLayout;
+use crate::can::SignalLayout;
+use crate::can::e2e::Protection;
+use crate::can::{CanId, FD_MAX_LEN, Frame};
 
 /// `y = factor * x + offset`, skipped exactly when it is the identity (so that a value passes
 /// through bit for bit, the sign of zero included).

@@ -182,7 +182,7 @@ catalogue! {
 }
 
 impl Output {
-    /// The fault-bit outputs in the order of [`crate::can::FaultBits::NAMED`].
+    /// The fault-bit outputs in the order of [`crate::bus::FaultBits::NAMED`].
     pub const FAULTS: [Self; 12] = [
         Self::FaultCommandTimeout,
         Self::FaultBadChecksum,
@@ -269,7 +269,7 @@ mod tests {
             assert_eq!(Input::from_name(q.name()), Some(*q));
         }
         assert_eq!(Output::from_name("roll_angle"), None);
-        for (bit, (_, name)) in Output::FAULTS.iter().zip(crate::can::FaultBits::NAMED) {
+        for (bit, (_, name)) in Output::FAULTS.iter().zip(crate::bus::FaultBits::NAMED) {
             let snake: String = name
                 .chars()
                 .flat_map(|c| {

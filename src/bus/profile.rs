@@ -35,12 +35,12 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
-use super::codec::{Affine, Binding, MessageMap, Protected};
-use super::dbc::{Database, DbcError, EMBEDDED_DBC, MessageDef};
-use super::e2e::{Profile, Protection};
-use super::frame::{CanId, FD_MAX_LEN, Frame};
+use super::message_map::{Affine, Binding, MessageMap, Protected};
 use super::quantity::{Input, InputValues, Kind, Output, OutputValues, Values};
-use super::signal::{ByteOrder, ValueKind};
+use crate::can::dbc::{Database, DbcError, EMBEDDED_DBC, MessageDef};
+use crate::can::e2e::{Profile, Protection};
+use crate::can::{ByteOrder, ValueKind};
+use crate::can::{CanId, FD_MAX_LEN, Frame};
 
 /// The default profile, as compiled into the binary.
 pub const DEFAULT_PROFILE: &str = include_str!("../../hil-config/bus/rollplant.toml");
@@ -406,7 +406,7 @@ fn read(path: &Path) -> Result<String, ProfileError> {
         file: path.display().to_string(),
         source,
     })?;
-    Ok(super::dbc::decode_text(&bytes))
+    Ok(crate::can::dbc::decode_text(&bytes))
 }
 
 fn parse_file(file: &str, text: &str) -> Result<File, ProfileError> {

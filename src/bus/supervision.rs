@@ -22,12 +22,12 @@
 //!
 //! The first frame of a message, and the first after a timeout, is accepted with any counter.
 
-use super::codec::{DecodeError, MessageMap};
-use super::e2e::{self, CounterStep};
 use super::faults::FaultBits;
-use super::frame::{CanId, Frame};
+use super::message_map::{DecodeError, MessageMap};
 use super::profile::BusProfile;
 use super::quantity::{Input, InputValues, Kind};
+use crate::can::e2e::{self, CounterStep};
+use crate::can::{CanId, Frame};
 
 /// The kind of a rejection, for counting.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
