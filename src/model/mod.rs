@@ -9,6 +9,7 @@
 mod fastmath;
 mod integrator;
 mod io;
+mod linear;
 mod params;
 mod stabilizer_bar;
 mod state;
@@ -18,10 +19,12 @@ mod vehicle;
 
 pub use integrator::{NonFiniteState, rk4_step};
 pub use io::{BarMode, Drive, Inputs, Outputs};
+pub use linear::{INPUT_DIM, Linearization, Mode, ModeKind, rk4_stable_step};
 pub use params::{
     ActiveBarParams, AxleParams, BarParams, BarTravel, BodyParams, PAPER_VEHICLE_TOML,
+    PHYSICAL_VEHICLE_TOML,
     SpeedHoldParams, TireParams, VehicleParams,
 };
 pub use stabilizer_bar::StabilizerBar;
-pub use state::{State, WHEEL_NAMES};
+pub use state::{STATE_DIM, STATE_NAMES, State, WHEEL_NAMES};
 pub use vehicle::Vehicle;

@@ -75,6 +75,12 @@ pub enum BarTravel {
     /// Each wheel's own travel z_ij gives that wheel's bar force (the other literal reading;
     /// it feeds roll instead of resisting it).
     PerWheel,
+    /// A physical bar: it twists with the difference of the two suspension deflections at its
+    /// links (wheel relative to body, so body roll twists it too), and its reaction acts on the
+    /// body as a roll moment between body and axle, the way the active bar's does. Unlike the
+    /// two readings above it keeps the moment balance: the load-transfer couple equals the
+    /// body's roll moment.
+    SuspensionRelative,
 }
 
 /// The passive stabilizer bar of eq. (3) and Figure 3.
@@ -139,13 +145,24 @@ pub struct TireParams {
     pub longitudinal_b: [f64; 8],
 }
 
-/// The parameter file shipped with rollplant (`hil-config/vehicle.toml`).
+/// The parameter file shipped with rollplant (`hil-config/vehicle.toml`): the paper's model.
 pub const PAPER_VEHICLE_TOML: &str = include_str!("../../hil-config/vehicle.toml");
+
+/// The same car with sourced springs and a physical passive bar
+/// (`hil-config/vehicle-physical.toml`).
+pub const PHYSICAL_VEHICLE_TOML: &str = include_str!("../../hil-config/vehicle-physical.toml");
 
 impl VehicleParams {
     /// The paper's car as calibrated in `hil-config/vehicle.toml`.
     pub fn paper() -> Self {
         toml::from_str(PAPER_VEHICLE_TOML).expect("the embedded hil-config/vehicle.toml parses")
+    }
+
+    /// The car of `hil-config/vehicle-physical.toml`: sourced springs and a physical passive bar
+    /// ([`BarTravel::SuspensionRelative`]).
+    pub fn physical() -> Self {
+        toml::from_str(PHYSICAL_VEHICLE_TOML)
+            .expect("the embedded hil-config/vehicle-physical.toml parses")
     }
 
     /// The axle with index 0 (front) or 1 (rear).

@@ -3,11 +3,16 @@
 //! Axes (ISO 8855): x forward, y left, z up. Wheels are indexed FL, FR, RL, RR (the paper's
 //! 11, 12, 21, 22). All displacements are measured from static equilibrium.
 
+use nalgebra::SVector;
+
+/// Number of states, the length of [`State::to_vector`].
+pub const STATE_DIM: usize = 22;
+
 /// Wheel order in every per-wheel array: front-left, front-right, rear-left, rear-right.
 pub const WHEEL_NAMES: [&str; 4] = ["FL", "FR", "RL", "RR"];
 
-/// The names of [`State::named_values`], in order.
-const STATE_NAMES: [&str; 22] = [
+/// The names of [`State::named_values`] (and the rows of [`State::to_vector`]), in order.
+pub const STATE_NAMES: [&str; STATE_DIM] = [
     "heave",
     "heave_rate",
     "roll",
@@ -149,6 +154,17 @@ impl State {
             y: v[19],
             bar_torque: [v[20], v[21]],
         }
+    }
+
+    /// The state as a column vector, in the order of [`STATE_NAMES`] (for linear algebra; the
+    /// step itself works on the named fields).
+    pub fn to_vector(&self) -> SVector<f64, STATE_DIM> {
+        SVector::from(self.values())
+    }
+
+    /// The inverse of [`State::to_vector`].
+    pub fn from_vector(v: &SVector<f64, STATE_DIM>) -> Self {
+        Self::from_values(std::array::from_fn(|k| v[k]))
     }
 
     /// Every state value with its name, in a fixed order (for finiteness checks and hashing).

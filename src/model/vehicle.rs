@@ -279,9 +279,11 @@ impl Vehicle {
         let lateral_accel = vy_dot + x.yaw_rate * x.vx;
         let longitudinal_accel = vx_dot - x.yaw_rate * x.vy;
 
-        // Stabilizer bar, eq. (3), on the unsprung masses with sign (-1)^j.
+        // Stabilizer bar, eq. (3), on the unsprung masses with sign (-1)^j; in the physical
+        // reading its reaction is a roll moment on the body (`bar_moment`).
         let mut wheel_bar = [0.0; 4];
         let mut bar_force = [0.0; 2];
+        let mut bar_moment = [0.0; 2];
         if u.bar_mode != BarMode::None {
             for (i, axle_force) in bar_force.iter_mut().enumerate() {
                 let (l, r) = (2 * i, 2 * i + 1);
@@ -298,6 +300,16 @@ impl Vehicle {
                         wheel_bar[l] = -self.bar_table.wheel_force(x.wheel_heave[l]);
                         wheel_bar[r] = self.bar_table.wheel_force(x.wheel_heave[r]);
                         *axle_force = 0.5 * (wheel_bar[r] - wheel_bar[l]);
+                    }
+                    BarTravel::SuspensionRelative => {
+                        // The two corners' heave and pitch terms cancel in the difference.
+                        let track = self.wheel_y[l] - self.wheel_y[r];
+                        let twist = x.wheel_heave[l] - x.wheel_heave[r] - track * x.roll;
+                        let f = self.bar_table.wheel_force(twist);
+                        wheel_bar[l] = -f;
+                        wheel_bar[r] = f;
+                        *axle_force = f;
+                        bar_moment[i] = track * f;
                     }
                 }
             }
@@ -340,6 +352,9 @@ impl Vehicle {
         let roll_accel_input = body.gravity_mps2 * sin_phi + lateral_accel * cos_phi;
         roll_moment +=
             ms * body.cg_to_roll_axis_m * roll_accel_input + x.bar_torque[0] + x.bar_torque[1];
+        if p.stabilizer_bar.travel == BarTravel::SuspensionRelative {
+            roll_moment += bar_moment[0] + bar_moment[1];
+        }
         pitch_moment += ms * body.cg_to_pitch_axis_m * longitudinal_accel;
 
         let rate = State {

@@ -71,6 +71,7 @@ impl Vehicle {
         // Stabilizer bar, eq. (3), on the unsprung masses with sign (-1)^j.
         let mut wheel_bar = [0.0; 4];
         let mut bar_force = [0.0; 2];
+        let mut bar_moment = 0.0;
         if u.bar_mode != BarMode::None {
             for i in 0..2 {
                 let (l, r) = (2 * i, 2 * i + 1);
@@ -87,6 +88,23 @@ impl Vehicle {
                         wheel_bar[l] = -self.bar.wheel_force_reference(x.wheel_heave[l]);
                         wheel_bar[r] = self.bar.wheel_force_reference(x.wheel_heave[r]);
                         bar_force[i] = 0.5 * (wheel_bar[r] - wheel_bar[l]);
+                    }
+                    BarTravel::SuspensionRelative => {
+                        // Each link's suspension deflection, wheel relative to body corner.
+                        let deflection = |k: usize| {
+                            x.wheel_heave[k]
+                                - (x.heave
+                                    + self.wheel_y[k] * x.roll
+                                    + self.wheel_x[k] * x.pitch)
+                        };
+                        let f = self
+                            .bar
+                            .wheel_force_reference(deflection(l) - deflection(r));
+                        wheel_bar[l] = -f;
+                        wheel_bar[r] = f;
+                        bar_force[i] = f;
+                        // The reaction on the body: -f at the left link, +f at the right.
+                        bar_moment += (self.wheel_y[l] - self.wheel_y[r]) * f;
                     }
                 }
             }
@@ -128,8 +146,10 @@ impl Vehicle {
         let ms = body.sprung_mass_kg;
         let (sin_phi, cos_phi) = x.roll.sin_cos();
         let roll_accel_input = body.gravity_mps2 * sin_phi + lateral_accel * cos_phi;
-        roll_moment +=
-            ms * body.cg_to_roll_axis_m * roll_accel_input + x.bar_torque[0] + x.bar_torque[1];
+        roll_moment += ms * body.cg_to_roll_axis_m * roll_accel_input
+            + x.bar_torque[0]
+            + x.bar_torque[1]
+            + bar_moment;
         pitch_moment += ms * body.cg_to_pitch_axis_m * longitudinal_accel;
         let roll_inertia = body.roll_inertia_kgm2 + ms * body.cg_to_roll_axis_m.powi(2);
         let pitch_inertia = body.pitch_inertia_kgm2 + ms * body.cg_to_pitch_axis_m.powi(2);
@@ -335,6 +355,10 @@ mod tests {
         let mut p = VehicleParams::paper();
         p.stabilizer_bar.travel = BarTravel::PerWheel;
         assert_rates_agree(&Vehicle::new(p), &rule, BarMode::Passive, 60.0, 1e-10);
+        let physical = Vehicle::new(VehicleParams::physical());
+        for bar in [BarMode::Passive, BarMode::Active] {
+            assert_rates_agree(&physical, &rule, bar, 75.0, 1e-10);
+        }
     }
 
     #[test]
@@ -352,7 +376,14 @@ mod tests {
         let mut per_wheel = VehicleParams::paper();
         per_wheel.stabilizer_bar.travel = BarTravel::PerWheel;
         let per_wheel = Vehicle::new(per_wheel);
+        let physical = Vehicle::new(VehicleParams::physical());
         let cases = [
+            (
+                &physical,
+                &physical.clone().with_baseline_simd(),
+                BarMode::Passive,
+                75.0,
+            ),
             (&avx2, &baseline, BarMode::Passive, 75.0),
             (&avx2, &baseline, BarMode::None, 60.0),
             (
