@@ -7,6 +7,7 @@
 // Per-wheel and per-axle physics reads most clearly with the paper's indices.
 #![allow(clippy::needless_range_loop)]
 
+pub mod analysis;
 pub mod bench;
 pub mod can;
 pub mod config;

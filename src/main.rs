@@ -25,6 +25,8 @@ enum Command {
     Simulate(SimulateArgs),
     /// The paper's four cases beside its figures, with plots like its Figures 6-11.
     Reproduce(ReproduceArgs),
+    /// Know the vehicle: its modes, steady-state cornering and closed-form checks.
+    Analyze(AnalyzeArgs),
     /// Run the plant against a CAN bus in real time (Ctrl-C stops it at a tick boundary).
     Run(rollplant::plant::RunArgs),
     /// Replay a log recorded by `run --candump` in lockstep and check the outputs, bit for bit.
@@ -50,15 +52,30 @@ struct ModelArgs {
 
 impl ModelArgs {
     fn vehicle(&self) -> anyhow::Result<Vehicle> {
-        if !(1e-5..=0.01).contains(&self.dt) {
-            bail!("--dt {} s is outside [0.00001, 0.01] s", self.dt);
-        }
-        let params = match &self.vehicle {
-            Some(path) => rollplant::config::load_vehicle(path)?,
-            None => VehicleParams::paper(),
-        };
-        Ok(Vehicle::new(params))
+        Ok(Vehicle::new(load_vehicle(
+            self.vehicle.as_deref(),
+            self.dt,
+        )?))
     }
+}
+
+/// The shipped paper reading's name in reports.
+const DEFAULT_VEHICLE: &str = "hil-config/vehicle.toml";
+
+/// The vehicle file at `path` (default: the embedded paper reading), refused if RK4 cannot
+/// step it at `dt`.
+fn load_vehicle(path: Option<&str>, dt: f64) -> anyhow::Result<VehicleParams> {
+    if !(1e-5..=0.01).contains(&dt) {
+        bail!("--dt {dt} s is outside [0.00001, 0.01] s");
+    }
+    Ok(match path {
+        Some(path) => rollplant::config::load_vehicle_for_step(path, dt)?,
+        None => {
+            let p = VehicleParams::paper();
+            rollplant::config::check_steppable(DEFAULT_VEHICLE, &p, dt)?;
+            p
+        }
+    })
 }
 
 #[derive(clap::Args)]
@@ -112,6 +129,30 @@ struct ReproduceArgs {
 }
 
 #[derive(clap::Args)]
+struct AnalyzeArgs {
+    /// Speed, km/h.
+    #[arg(long, default_value_t = 75.0, value_name = "V")]
+    speed_kmh: f64,
+    /// Stabilizer bar (the cornering is also given without one).
+    #[arg(long, value_enum, default_value = "passive")]
+    bar: BarMode,
+    /// Vehicle parameter file; repeat for several (default: the two shipped files,
+    /// hil-config/vehicle.toml and hil-config/vehicle-physical.toml).
+    #[arg(long, value_name = "FILE")]
+    vehicle: Vec<String>,
+    /// Integration step the RK4 stability is judged at, s.
+    #[arg(long, default_value_t = 0.001, value_name = "S")]
+    dt: f64,
+    /// Print the analysis as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Folder for the plots (roll and wheel loads against lateral acceleration, handling
+    /// diagram).
+    #[arg(long, value_name = "DIR")]
+    plot: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
 struct ReplayArgs {
     /// The candump log (from `rollplant run --candump`).
     #[arg(long, value_name = "FILE")]
@@ -159,6 +200,7 @@ fn run_cli() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Simulate(a) => simulate_cmd(a),
         Command::Reproduce(a) => reproduce_cmd(a),
+        Command::Analyze(a) => analyze_cmd(a),
         Command::Run(a) => run_cmd(a),
         Command::Replay(a) => replay_cmd(a),
         Command::Jitter(a) => {
@@ -297,19 +339,100 @@ fn write_candump(
     Ok(())
 }
 
+fn analyze_cmd(a: AnalyzeArgs) -> anyhow::Result<()> {
+    if !(1.0..=250.0).contains(&a.speed_kmh) {
+        bail!("--speed-kmh {} is outside [1, 250] km/h", a.speed_kmh);
+    }
+    let shipped = [
+        (DEFAULT_VEHICLE, VehicleParams::paper()),
+        (
+            "hil-config/vehicle-physical.toml",
+            VehicleParams::physical(),
+        ),
+    ];
+    let vehicles: Vec<(String, VehicleParams)> = if a.vehicle.is_empty() {
+        shipped
+            .into_iter()
+            .map(|(name, p)| {
+                rollplant::config::check_steppable(name, &p, a.dt)?;
+                Ok((name.to_string(), p))
+            })
+            .collect::<anyhow::Result<_>>()?
+    } else {
+        a.vehicle
+            .iter()
+            .map(|path| Ok((path.clone(), load_vehicle(Some(path), a.dt)?)))
+            .collect::<anyhow::Result<_>>()?
+    };
+    let analyses = vehicles
+        .iter()
+        .map(|(name, p)| {
+            rollplant::analysis::analyze(name, &Vehicle::new(p.clone()), a.speed_kmh, a.bar, a.dt)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let files = match &a.plot {
+        Some(dir) => rollplant::analysis::write_plots(&analyses, dir)?,
+        None => Vec::new(),
+    };
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({ "vehicles": analyses }))?
+        );
+    } else {
+        for analysis in &analyses {
+            println!("{}", analysis.text());
+        }
+        if !files.is_empty() {
+            println!(
+                "Plots: {}",
+                files
+                    .iter()
+                    .map(|f| f.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+    }
+    Ok(())
+}
+
 fn reproduce_cmd(a: ReproduceArgs) -> anyhow::Result<()> {
     let vehicle = a.model.vehicle()?;
     let rule = SteeringRule::load("paper-fig5")?;
-    let cases = report::reproduce(&vehicle, &rule, a.model.dt, check_duration(a.duration)?)?;
+    let duration = check_duration(a.duration)?;
+    let cases = report::reproduce(&vehicle, &rule, a.model.dt, duration)?;
+    // With another vehicle file, the paper reading's table beside it.
+    let paper = match &a.model.vehicle {
+        Some(_) => Some(report::reproduce(
+            &Vehicle::new(load_vehicle(None, a.model.dt)?),
+            &rule,
+            a.model.dt,
+            duration,
+        )?),
+        None => None,
+    };
     let files = report::write_figures(&cases, &a.out)?;
     let table = report::reproduce_table(&cases);
-    let json = serde_json::to_string_pretty(&serde_json::json!({ "cases": cases }))?;
+    let json = match &paper {
+        Some(p) => serde_json::json!({ "cases": cases, "paper_reading_cases": p }),
+        None => serde_json::json!({ "cases": cases }),
+    };
+    let json = serde_json::to_string_pretty(&json)?;
     std::fs::write(a.out.join("reproduce.md"), &table)?;
     std::fs::write(a.out.join("reproduce.json"), &json)?;
     if a.json {
         println!("{json}");
     } else {
         println!("Steering: {}\n", rule.label);
+        if let Some(p) = &paper {
+            println!("Paper reading ({DEFAULT_VEHICLE}):\n");
+            print!("{}", report::reproduce_table(p));
+            println!(
+                "\n{}:\n",
+                a.model.vehicle.as_deref().unwrap_or(DEFAULT_VEHICLE)
+            );
+        }
         print!("{table}");
         println!(
             "\nThe 75 km/h loads follow the abstract (the bar raises the minimum load); the results text swaps them once."

@@ -8,7 +8,9 @@ mod vehicle;
 
 pub use ecu::{ECU_TOML, load_ecu, parse_ecu};
 pub use plant::{PLANT_TOML, load_plant, parse_plant};
-pub use vehicle::{load_vehicle, parse_vehicle, validate_vehicle};
+pub use vehicle::{
+    check_steppable, load_vehicle, load_vehicle_for_step, parse_vehicle, validate_vehicle,
+};
 
 /// A configuration file that cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -44,6 +46,34 @@ pub enum ConfigError {
         max: f64,
         /// Unit of the value.
         unit: &'static str,
+    },
+    /// Every value is in range, but RK4 cannot step the vehicle stably at the step asked for.
+    #[error(
+        "{file}: RK4 cannot step this vehicle stably at dt = {dt_s} s: its fastest mode at rest, \
+{mode} at {frequency_hz:.1} Hz (damping ratio {damping_ratio:.3}), allows at most dt = {stable_step_s:.3e} s \
+(check the unsprung masses, springs and tire stiffness, or use a smaller --dt)"
+    )]
+    Unsteppable {
+        /// The file.
+        file: String,
+        /// The mode that limits the step.
+        mode: &'static str,
+        /// Its natural frequency, Hz.
+        frequency_hz: f64,
+        /// Its damping ratio.
+        damping_ratio: f64,
+        /// The largest stable step, s.
+        stable_step_s: f64,
+        /// The step asked for, s.
+        dt_s: f64,
+    },
+    /// The modes at rest could not be computed (the linearised model is not finite).
+    #[error(
+        "{file}: the vehicle's modes at rest could not be computed (its linearisation is not finite)"
+    )]
+    NoModes {
+        /// The file.
+        file: String,
     },
 }
 

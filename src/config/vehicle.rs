@@ -1,7 +1,7 @@
 //! `hil-config/vehicle.toml`: the vehicle parameters.
 
 use super::{ConfigError, check_range};
-use crate::model::{AxleParams, VehicleParams};
+use crate::model::{AxleParams, BarMode, Inputs, State, Vehicle, VehicleParams};
 
 /// Reads, parses and validates a vehicle parameter file.
 pub fn load_vehicle(path: &str) -> Result<VehicleParams, ConfigError> {
@@ -10,6 +10,40 @@ pub fn load_vehicle(path: &str) -> Result<VehicleParams, ConfigError> {
         source,
     })?;
     parse_vehicle(path, &text)
+}
+
+/// [`load_vehicle`], then [`check_steppable`] at the integration step `dt`, s.
+pub fn load_vehicle_for_step(path: &str, dt: f64) -> Result<VehicleParams, ConfigError> {
+    let params = load_vehicle(path)?;
+    check_steppable(path, &params, dt)?;
+    Ok(params)
+}
+
+/// Refuses a vehicle that RK4 cannot step stably at `dt` (s): every value may be in range and
+/// the combination still too stiff (a 1 kg unsprung mass on a 1e7 N/m tire hops at 500 Hz).
+/// The modes are those at rest (ride and actuators, with the bar and the actuator lag), from
+/// [`Vehicle::linearize`]; the error names the mode, its frequency and the largest stable step.
+pub fn check_steppable(file: &str, p: &VehicleParams, dt: f64) -> Result<(), ConfigError> {
+    let modes = Vehicle::new(p.clone())
+        .linearize(&State::straight(0.0), &Inputs::new(BarMode::Active, 0.0))
+        .ride_modes()
+        .ok_or_else(|| ConfigError::NoModes {
+            file: file.to_string(),
+        })?;
+    let limiting = modes
+        .iter()
+        .min_by(|a, b| a.rk4_stable_step().total_cmp(&b.rk4_stable_step()));
+    match limiting {
+        Some(m) if dt.is_nan() || dt > m.rk4_stable_step() => Err(ConfigError::Unsteppable {
+            file: file.to_string(),
+            mode: m.kind.label(),
+            frequency_hz: m.natural_frequency_hz,
+            damping_ratio: m.damping_ratio,
+            stable_step_s: m.rk4_stable_step(),
+            dt_s: dt,
+        }),
+        _ => Ok(()),
+    }
 }
 
 /// Parses and validates vehicle parameters; `file` names the source in errors.
@@ -226,11 +260,47 @@ mod tests {
     }
 
     #[test]
+    fn a_vehicle_rk4_cannot_step_is_refused_with_its_mode() {
+        // Every value in range, the wheel hopping at 500 Hz.
+        let text = PAPER_VEHICLE_TOML
+            .replacen("unsprung_mass_kg = 50.0", "unsprung_mass_kg = 1.0", 1)
+            .replacen("tire_vertical_npm = 158300.0", "tire_vertical_npm = 1e7", 1);
+        let p = parse_vehicle("hostile.toml", &text).unwrap();
+        let e = check_steppable("hostile.toml", &p, 1e-3)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("hostile.toml: RK4 cannot step")
+                && (e.contains("front wheel hop") || e.contains("front axle tramp"))
+                && e.contains("Hz")
+                && e.contains("at most dt ="),
+            "{e}"
+        );
+        // A small enough step is accepted, and so are the shipped vehicles at 1 ms.
+        check_steppable("hostile.toml", &p, 2e-4).unwrap();
+        check_steppable("vehicle.toml", &VehicleParams::paper(), 1e-3).unwrap();
+        check_steppable("vehicle-physical.toml", &VehicleParams::physical(), 1e-3).unwrap();
+    }
+
+    #[test]
+    fn the_physical_file_is_valid() {
+        let p =
+            parse_vehicle("vehicle-physical.toml", crate::model::PHYSICAL_VEHICLE_TOML).unwrap();
+        assert_eq!(p, VehicleParams::physical());
+        assert_eq!(
+            p.stabilizer_bar.travel,
+            crate::model::BarTravel::SuspensionRelative
+        );
+    }
+
+    #[test]
     fn a_bad_travel_reading_is_rejected() {
         let text = PAPER_VEHICLE_TOML.replace("\"left_right_difference\"", "\"both\"");
         let e = parse_vehicle("my.toml", &text).unwrap_err().to_string();
         assert!(
-            e.contains("left_right_difference") && e.contains("per_wheel"),
+            e.contains("left_right_difference")
+                && e.contains("per_wheel")
+                && e.contains("suspension_relative"),
             "{e}"
         );
     }

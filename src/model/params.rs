@@ -67,7 +67,7 @@ pub struct AxleParams {
 }
 
 /// Which wheel travel drives eq. (3); the paper does not say.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BarTravel {
     /// The bar twists with the difference of the two wheels' travel, z_i1 - z_i2 (restoring).

@@ -93,9 +93,7 @@ impl Vehicle {
                         // Each link's suspension deflection, wheel relative to body corner.
                         let deflection = |k: usize| {
                             x.wheel_heave[k]
-                                - (x.heave
-                                    + self.wheel_y[k] * x.roll
-                                    + self.wheel_x[k] * x.pitch)
+                                - (x.heave + self.wheel_y[k] * x.roll + self.wheel_x[k] * x.pitch)
                         };
                         let f = self
                             .bar

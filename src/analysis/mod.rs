@@ -1,0 +1,120 @@
+//! Knowing the vehicle: its linear modes at straight driving, its steady-state cornering, and
+//! closed-form estimates to hold both against (`rollplant analyze`).
+//!
+//! Built on the model ([`crate::model::Vehicle::linearize`]: A and B by central differences,
+//! eigen-decomposition with nalgebra), Newton's method for the steady states, and closed forms
+//! computed from the parameter file alone ([`closed_form`]). Nothing below this room imports
+//! it.
+
+pub mod closed_form;
+mod cornering;
+mod modes;
+mod plots;
+pub mod steady_state;
+mod text;
+
+pub use cornering::{Cornering, LINEAR_RANGE_G, LiftOff, LoadTransfer};
+pub use modes::{ModeRow, Rk4Stability, modes};
+pub use plots::write_plots;
+
+use crate::model::{BarMode, BarTravel, Vehicle};
+use serde::Serialize;
+
+/// Everything `rollplant analyze` says about one vehicle.
+#[derive(Debug, Clone, Serialize)]
+pub struct VehicleAnalysis {
+    /// The parameter file (or the name of the embedded one).
+    pub vehicle: String,
+    /// Which reading of the bar it uses.
+    pub bar_travel: BarTravel,
+    /// Speed of the analysis, km/h.
+    pub speed_kmh: f64,
+    /// The bar setting analysed (the cornering is also given without a bar).
+    pub bar: BarMode,
+    /// The modes at straight driving, slowest first.
+    pub modes: Vec<ModeRow>,
+    /// RK4 at the given step for these modes.
+    pub rk4: Rk4Stability,
+    /// Steady-state cornering with the bar setting, then without a bar (if the setting has one).
+    pub cornering: Vec<Cornering>,
+    /// The single-track estimates at this speed.
+    pub single_track: closed_form::SingleTrack,
+    /// Static stability factor T / (2 h), g.
+    pub static_stability_factor_g: f64,
+    /// The vehicle's g, m/s^2 (for plotting in g).
+    #[serde(skip)]
+    pub gravity_mps2: f64,
+}
+
+/// An analysis that could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum AnalysisError {
+    /// The eigen-solver did not converge or A was not finite.
+    #[error("{vehicle}: the modes at {speed_kmh} km/h could not be computed")]
+    Modes {
+        /// The vehicle.
+        vehicle: String,
+        /// The speed, km/h.
+        speed_kmh: f64,
+    },
+    /// No steady state even at straight driving.
+    #[error("{vehicle}: no steady state at straight driving at {speed_kmh} km/h")]
+    SteadyState {
+        /// The vehicle.
+        vehicle: String,
+        /// The speed, km/h.
+        speed_kmh: f64,
+    },
+}
+
+/// Analyses `vehicle` (named `name`) at `speed_kmh` with `bar`, for RK4 at step `dt` (s).
+pub fn analyze(
+    name: &str,
+    vehicle: &Vehicle,
+    speed_kmh: f64,
+    bar: BarMode,
+    dt: f64,
+) -> Result<VehicleAnalysis, AnalysisError> {
+    let speed = speed_kmh / 3.6;
+    let p = vehicle.params();
+    let modes_error = || AnalysisError::Modes {
+        vehicle: name.to_string(),
+        speed_kmh,
+    };
+    let rows = modes(vehicle, speed, bar).ok_or_else(modes_error)?;
+    let plain: Vec<_> = rows.iter().map(|r| r.mode.clone()).collect();
+    let rk4 = Rk4Stability::of(&plain, dt).ok_or_else(modes_error)?;
+    let bars: &[BarMode] = if bar == BarMode::None {
+        &[BarMode::None]
+    } else {
+        &[bar, BarMode::None]
+    };
+    let cornering = bars
+        .iter()
+        .map(|&b| {
+            Cornering::of(vehicle, speed, b).ok_or_else(|| AnalysisError::SteadyState {
+                vehicle: name.to_string(),
+                speed_kmh,
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(VehicleAnalysis {
+        vehicle: name.to_string(),
+        bar_travel: p.stabilizer_bar.travel,
+        speed_kmh,
+        bar,
+        modes: rows,
+        rk4,
+        cornering,
+        single_track: closed_form::single_track(p, speed),
+        static_stability_factor_g: closed_form::static_stability_factor(p),
+        gravity_mps2: p.body.gravity_mps2,
+    })
+}
+
+impl VehicleAnalysis {
+    /// The report as a bench engineer reads it.
+    pub fn text(&self) -> String {
+        text::report(self)
+    }
+}

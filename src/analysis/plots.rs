@@ -1,0 +1,69 @@
+//! The analysis's plots: roll against lateral acceleration, the handling diagram, wheel loads.
+
+use super::VehicleAnalysis;
+use crate::model::{BarMode, WHEEL_NAMES};
+use crate::report::{Panel, Series, plot_panels};
+use std::path::{Path, PathBuf};
+
+/// Writes `roll-vs-ay.svg`, `handling-diagram.svg` and `wheel-loads-vs-ay.svg` into `dir`, one
+/// line per vehicle and bar setting (wheel loads: per wheel too); returns the files.
+pub fn write_plots(analyses: &[VehicleAnalysis], dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir)?;
+    let bar = |b: BarMode| match b {
+        BarMode::None => "no bar",
+        BarMode::Passive => "passive",
+        BarMode::Active => "active",
+    };
+    let mut roll = Vec::new();
+    let mut handling = Vec::new();
+    let mut loads = Vec::new();
+    for a in analyses {
+        let name = Path::new(&a.vehicle)
+            .file_stem()
+            .map_or(a.vehicle.clone(), |s| s.to_string_lossy().into_owned());
+        for c in &a.cornering {
+            let g = a.gravity_mps2;
+            let pts = &c.sweep.points;
+            let label = format!("{name}, {}", bar(c.bar));
+            let series = |f: &dyn Fn(&super::steady_state::SteadyPoint) -> f64| Series {
+                label: label.clone(),
+                points: pts.iter().map(|p| (p.lateral_accel / g, f(p))).collect(),
+            };
+            roll.push(series(&|p| p.roll.to_degrees()));
+            handling.push(series(&|p| p.road_wheel_angle.to_degrees()));
+            for (k, wheel) in WHEEL_NAMES.iter().enumerate() {
+                loads.push(Series {
+                    label: format!("{label} {wheel}"),
+                    points: pts
+                        .iter()
+                        .map(|p| (p.lateral_accel / g, p.wheel_load[k]))
+                        .collect(),
+                });
+            }
+        }
+    }
+    let speed = analyses.first().map_or(0.0, |a| a.speed_kmh);
+    let panel = |title: &str, y: &str, series| Panel {
+        title: format!("{title} ({speed:.0} km/h, steady state)"),
+        x_label: "lateral acceleration (g)".into(),
+        y_label: y.into(),
+        series,
+    };
+    let mut written = Vec::new();
+    for (file, p) in [
+        ("roll-vs-ay.svg", panel("Roll angle", "roll (deg)", roll)),
+        (
+            "handling-diagram.svg",
+            panel("Handling diagram", "road-wheel angle (deg)", handling),
+        ),
+        (
+            "wheel-loads-vs-ay.svg",
+            panel("Vertical wheel loads", "load (N)", loads),
+        ),
+    ] {
+        let path = dir.join(file);
+        plot_panels(&path, std::slice::from_ref(&p))?;
+        written.push(path);
+    }
+    Ok(written)
+}
