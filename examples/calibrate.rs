@@ -3,6 +3,10 @@
 //! amplitude of the reconstructed Figure 5 ramp. Prints the fit; it writes nothing.
 //!
 //! `cargo run --release --example calibrate`
+//!
+//! `cargo run --release --example calibrate -- physical` fits the one calibrated value of
+//! `hil-config/vehicle-physical.toml`, the bar's motion ratio, to the paper's two roll maxima
+//! with the bar (6.5 and 8.2 deg), with its sourced springs and the shipped paper-fig5 rule.
 
 use rollplant::maneuver::SteeringRule;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
@@ -71,7 +75,60 @@ fn cost(x: &[f64]) -> f64 {
         .sum()
 }
 
+/// Max roll (deg) of the two passive-bar cases of the physical vehicle at motion ratio `mr`.
+fn physical_rolls(mr: f64) -> Vec<(f64, f64, Summary)> {
+    let mut p = VehicleParams::physical();
+    p.stabilizer_bar.motion_ratio = mr;
+    let v = Vehicle::new(p);
+    let rule = rollplant::maneuver::named("paper-fig5").unwrap();
+    PAPER
+        .iter()
+        .filter(|c| c.1 == BarMode::Passive)
+        .map(|&(kmh, bar, roll, _)| {
+            let s = SimSettings {
+                speed: kmh / 3.6,
+                bar_mode: bar,
+                hold_speed: true,
+                dt: 1e-3,
+                duration: 8.0,
+            };
+            (kmh, roll, Summary::of(&simulate(&v, &rule, &s).unwrap().0))
+        })
+        .collect()
+}
+
+/// Golden-section search of the motion ratio in [0.2, 1] for the least squared roll error.
+fn fit_physical() {
+    let cost = |mr: f64| {
+        physical_rolls(mr)
+            .iter()
+            .map(|(_, paper, s)| (s.max_roll_deg - paper).powi(2))
+            .sum::<f64>()
+    };
+    let (mut a, mut b) = (0.2, 1.0);
+    let r = (5f64.sqrt() - 1.0) / 2.0;
+    for _ in 0..40 {
+        let (c, d) = (b - r * (b - a), a + r * (b - a));
+        if cost(c) < cost(d) {
+            b = d;
+        } else {
+            a = c;
+        }
+    }
+    let mr = 0.5 * (a + b);
+    println!("motion ratio {mr:.4}, cost {:.5} deg^2", cost(mr));
+    for (kmh, paper, s) in physical_rolls(mr) {
+        println!(
+            "{kmh} km/h passive: roll {:.3} (paper {paper}) deg, min load {:.0} N at {}",
+            s.max_roll_deg, s.min_wheel_load.load_n, s.min_wheel_load.wheel
+        );
+    }
+}
+
 fn main() {
+    if std::env::args().nth(1).as_deref() == Some("physical") {
+        return fit_physical();
+    }
     let start: Vec<f64> = std::env::args()
         .skip(1)
         .map(|s| s.parse().unwrap())

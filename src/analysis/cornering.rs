@@ -56,6 +56,9 @@ pub struct Cornering {
     pub roll_gradient_estimate_deg_per_g: Option<f64>,
     /// Understeer gradient d(delta - L r / v) / d a_y in the linear range, deg/g.
     pub understeer_gradient_deg_per_g: f64,
+    /// The same at the origin (the sweep's first step, 0.05 deg of steer): without the load
+    /// transfer's effect, which grows with a_y^2.
+    pub understeer_gradient_origin_deg_per_g: f64,
     /// The same between the linear range and 0.6 g (or the sweep's end), deg/g: what the load
     /// transfer's effect on the tires adds at larger lateral acceleration.
     pub understeer_gradient_high_deg_per_g: Option<f64>,
@@ -119,6 +122,10 @@ impl Cornering {
             roll_gradient_deg_per_g: roll_gradient,
             roll_gradient_estimate_deg_per_g: estimate.as_ref().map(|e| e.roll_gradient_deg_per_g),
             understeer_gradient_deg_per_g: per_g(k),
+            understeer_gradient_origin_deg_per_g: s
+                .points
+                .get(1)
+                .map_or(f64::NAN, |q| per_g(understeer(q) / q.lateral_accel)),
             understeer_gradient_high_deg_per_g: high,
             yaw_rate_gain_per_s: s.slope(linear, |q| q.road_wheel_angle, |q| q.yaw_rate),
             sideslip_gradient_deg_per_g: per_g(s.slope(linear, ay, |q| q.sideslip)),

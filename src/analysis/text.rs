@@ -120,8 +120,9 @@ fn cornering(t: &mut String, c: &Cornering, ssf: f64) {
     );
     let _ = writeln!(
         t,
-        "  understeer gradient  {:7.3} deg/g   (0.3-0.6 g: {} deg/g)",
+        "  understeer gradient  {:7.3} deg/g   (at the origin {:.3}, 0.3-0.6 g {} deg/g)",
         c.understeer_gradient_deg_per_g,
+        c.understeer_gradient_origin_deg_per_g,
         opt(c.understeer_gradient_high_deg_per_g, 3)
     );
     let _ = writeln!(

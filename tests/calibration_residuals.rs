@@ -1,5 +1,11 @@
-//! The paper's four cases: the tolerances the project promises (issue: max roll within 0.3 deg,
-//! the bar lowers roll and raises the minimum wheel load at both speeds, loads within 20 %).
+//! Calibration residuals on the fitted figures: the paper's four cases (60 and 75 km/h, with and
+//! without the bar) against the eight figures that the springs, the bar's motion ratio and the
+//! reconstructed Figure 5 ramp of `hil-config/vehicle.toml` were fitted to
+//! (`examples/calibrate.rs`). These are residuals of a fit, not evidence that the model is
+//! valid: the out-of-sample checks are in `tests/vehicle_physics.rs`.
+//!
+//! The tolerances the project promises: max roll within 0.3 deg, loads within 20 %, and the bar
+//! lowers roll and raises the minimum wheel load at both speeds.
 
 use rollplant::maneuver;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
