@@ -4,6 +4,11 @@
 //!
 //! `cargo run --release --example calibrate`
 //!
+//! `cargo run --release --example calibrate -- refit` tries the issue's re-fit of the paper
+//! reading: the same five values, the springs bounded to 15-60 kN/m per wheel (ride frequencies
+//! of about 0.8-1.7 Hz), each residual weighted by its target (0.1 deg, 5 %) and the largest
+//! one minimised (a p = 8 norm); it prints whether every residual met its target.
+//!
 //! `cargo run --release --example calibrate -- physical` fits the one calibrated value of
 //! `hil-config/vehicle-physical.toml`, the bar's motion ratio, to the paper's two roll maxima
 //! with the bar (6.5 and 8.2 deg), with its sourced springs and the shipped paper-fig5 rule.
@@ -125,9 +130,72 @@ fn fit_physical() {
     }
 }
 
+/// The eight residuals over their targets (roll 0.1 deg, load 5 %).
+fn weighted_residuals(x: &[f64]) -> Vec<f64> {
+    cases(x)
+        .iter()
+        .zip(PAPER)
+        .flat_map(|(s, (_, _, roll, load))| {
+            [
+                (s.max_roll_deg - roll) / 0.1,
+                (s.min_wheel_load.load_n / load - 1.0) / 0.05,
+            ]
+        })
+        .collect()
+}
+
+fn refit_cost(x: &[f64]) -> f64 {
+    let springs_plausible = (15.0..=60.0).contains(&x[0]) && (15.0..=60.0).contains(&x[1]);
+    if !springs_plausible || x[2] <= 0.05 || x[2] > 1.0 || x[3] <= 0.5 || x[4] < 0.05 || x[4] > 4.0
+    {
+        return 1e9;
+    }
+    weighted_residuals(x)
+        .iter()
+        .map(|r| r.powi(8))
+        .sum::<f64>()
+        .powf(1.0 / 8.0)
+}
+
+fn refit() {
+    let starts = [
+        [30.0, 49.2, 0.532, 3.81, 0.58],
+        [25.0, 40.0, 0.6, 3.6, 0.8],
+        [35.0, 58.0, 0.45, 4.0, 0.4],
+    ];
+    for start in starts {
+        let best = nelder_mead(&start, &[3.0, 4.0, 0.05, 0.2, 0.2], refit_cost);
+        let r = weighted_residuals(&best);
+        let worst = r.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        println!(
+            "from {start:?}: springs {:.0} / {:.0} N/m, motion ratio {:.4}, ramp {:.3} deg over {:.3} s; \
+largest weighted residual {worst:.3} ({})",
+            best[0] * 1e3,
+            best[1] * 1e3,
+            best[2],
+            best[3],
+            best[4],
+            if worst <= 1.0 {
+                "every target met"
+            } else {
+                "targets not met"
+            }
+        );
+        for (k, (kmh, bar, _, _)) in PAPER.iter().enumerate() {
+            println!(
+                "  {kmh} km/h {bar:?}: roll {:+.3} deg, load {:+.2} %",
+                r[2 * k] * 0.1,
+                r[2 * k + 1] * 5.0
+            );
+        }
+    }
+}
+
 fn main() {
-    if std::env::args().nth(1).as_deref() == Some("physical") {
-        return fit_physical();
+    match std::env::args().nth(1).as_deref() {
+        Some("physical") => return fit_physical(),
+        Some("refit") => return refit(),
+        _ => {}
     }
     let start: Vec<f64> = std::env::args()
         .skip(1)
