@@ -75,6 +75,8 @@ pub struct Cornering {
     pub lift_off: Option<LiftOff>,
     /// The largest steady lateral acceleration of the sweep, g.
     pub max_lateral_accel_g: f64,
+    /// The lightest wheel at the sweep's last point, and its load, N.
+    pub lightest_wheel: (&'static str, f64),
     /// Why the sweep ended.
     pub sweep_end: SweepEnd,
     /// The load-transfer balance at the linear range's end (0.3 g).
@@ -106,16 +108,14 @@ impl Cornering {
             .then(|| per_g((understeer(b) - understeer(a)) / (b.lateral_accel - a.lateral_accel)));
         let estimate = closed_form::cornering(p, bar);
         let last = *s.last();
-        let lift_off = (s.end == SweepEnd::WheelLift).then(|| {
-            let k = (0..4)
-                .min_by(|&i, &j| last.wheel_load[i].total_cmp(&last.wheel_load[j]))
-                .unwrap_or(0);
-            LiftOff {
-                wheel: WHEEL_NAMES[k],
-                lateral_accel_g: last.lateral_accel / g,
-                road_wheel_angle_deg: last.road_wheel_angle.to_degrees(),
-                roll_deg: last.roll.to_degrees(),
-            }
+        let lightest = (0..4)
+            .min_by(|&i, &j| last.wheel_load[i].total_cmp(&last.wheel_load[j]))
+            .unwrap_or(0);
+        let lift_off = (s.end == SweepEnd::WheelLift).then(|| LiftOff {
+            wheel: WHEEL_NAMES[lightest],
+            lateral_accel_g: last.lateral_accel / g,
+            road_wheel_angle_deg: last.road_wheel_angle.to_degrees(),
+            roll_deg: last.roll.to_degrees(),
         });
         Some(Self {
             bar,
@@ -133,6 +133,7 @@ impl Cornering {
             critical: k < 0.0,
             lift_off,
             max_lateral_accel_g: last.lateral_accel / g,
+            lightest_wheel: (WHEEL_NAMES[lightest], last.wheel_load[lightest]),
             sweep_end: s.end,
             load_transfer_linear: load_transfer(vehicle, s.nearest(linear), estimate.as_ref()),
             load_transfer_last: load_transfer(vehicle, &last, estimate.as_ref()),

@@ -5,8 +5,8 @@ use crate::model::{BarMode, WHEEL_NAMES};
 use crate::report::{Panel, Series, plot_panels};
 use std::path::{Path, PathBuf};
 
-/// Writes `roll-vs-ay.svg`, `handling-diagram.svg` and `wheel-loads-vs-ay.svg` into `dir`, one
-/// line per vehicle and bar setting (wheel loads: per wheel too); returns the files.
+/// Writes `roll-vs-ay`, `handling-diagram` and `wheel-loads-vs-ay` into `dir` as SVG and PNG,
+/// one line per vehicle and bar setting (wheel loads: per wheel too); returns the files.
 pub fn write_plots(analyses: &[VehicleAnalysis], dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)?;
     let bar = |b: BarMode| match b {
@@ -51,19 +51,21 @@ pub fn write_plots(analyses: &[VehicleAnalysis], dir: &Path) -> anyhow::Result<V
     };
     let mut written = Vec::new();
     for (file, p) in [
-        ("roll-vs-ay.svg", panel("Roll angle", "roll (deg)", roll)),
+        ("roll-vs-ay", panel("Roll angle", "roll (deg)", roll)),
         (
-            "handling-diagram.svg",
+            "handling-diagram",
             panel("Handling diagram", "road-wheel angle (deg)", handling),
         ),
         (
-            "wheel-loads-vs-ay.svg",
+            "wheel-loads-vs-ay",
             panel("Vertical wheel loads", "load (N)", loads),
         ),
     ] {
-        let path = dir.join(file);
-        plot_panels(&path, std::slice::from_ref(&p))?;
-        written.push(path);
+        for ext in ["svg", "png"] {
+            let path = dir.join(format!("{file}.{ext}"));
+            plot_panels(&path, std::slice::from_ref(&p))?;
+            written.push(path);
+        }
     }
     Ok(written)
 }

@@ -149,8 +149,9 @@ static stability factor T / (2 h) = {ssf:.3} g",
         None => {
             let _ = writeln!(
                 t,
-                "  no wheel lift-off up to {:.3} g ({:?}); static stability factor T / (2 h) = {ssf:.3} g",
-                c.max_lateral_accel_g, c.sweep_end
+                "  no wheel lift-off up to {:.3} g ({:?}; lightest wheel {} at {:.0} N); \
+static stability factor T / (2 h) = {ssf:.3} g",
+                c.max_lateral_accel_g, c.sweep_end, c.lightest_wheel.0, c.lightest_wheel.1
             );
         }
     }
