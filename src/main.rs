@@ -62,6 +62,9 @@ impl ModelArgs {
 /// The shipped paper reading's name in reports.
 const DEFAULT_VEHICLE: &str = "hil-config/vehicle.toml";
 
+/// The shipped physical-bar vehicle's name in reports.
+const PHYSICAL_VEHICLE: &str = "hil-config/vehicle-physical.toml";
+
 /// The vehicle file at `path` (default: the embedded paper reading), refused if RK4 cannot
 /// step it at `dt`.
 fn load_vehicle(path: Option<&str>, dt: f64) -> anyhow::Result<VehicleParams> {
@@ -343,21 +346,14 @@ fn analyze_cmd(a: AnalyzeArgs) -> anyhow::Result<()> {
     if !(1.0..=250.0).contains(&a.speed_kmh) {
         bail!("--speed-kmh {} is outside [1, 250] km/h", a.speed_kmh);
     }
-    let shipped = [
-        (DEFAULT_VEHICLE, VehicleParams::paper()),
-        (
-            "hil-config/vehicle-physical.toml",
-            VehicleParams::physical(),
-        ),
-    ];
     let vehicles: Vec<(String, VehicleParams)> = if a.vehicle.is_empty() {
-        shipped
-            .into_iter()
-            .map(|(name, p)| {
-                rollplant::config::check_steppable(name, &p, a.dt)?;
-                Ok((name.to_string(), p))
-            })
-            .collect::<anyhow::Result<_>>()?
+        let paper = load_vehicle(None, a.dt)?; // checks --dt's range too
+        let physical = VehicleParams::physical();
+        rollplant::config::check_steppable(PHYSICAL_VEHICLE, &physical, a.dt)?;
+        vec![
+            (DEFAULT_VEHICLE.to_string(), paper),
+            (PHYSICAL_VEHICLE.to_string(), physical),
+        ]
     } else {
         a.vehicle
             .iter()

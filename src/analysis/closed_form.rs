@@ -34,7 +34,8 @@ pub fn wheel_hop_hz(p: &VehicleParams, axle: usize) -> f64 {
 }
 
 /// Axle tramp (the wheels in opposite phase, body still), Hz: the bar adds 2 k_b per wheel in
-/// every reading that has one, sqrt((K + KT + 2 k_b) / m_u) / 2 pi.
+/// the left-right difference and suspension-relative readings, sqrt((K + KT + 2 k_b) / m_u) /
+/// 2 pi (the per-wheel reading is given without it; it has no such estimate).
 pub fn axle_tramp_hz(p: &VehicleParams, axle: usize, bar: BarMode) -> f64 {
     let a = p.axle(axle);
     let bar_rate = if bar == BarMode::None || p.stabilizer_bar.travel == BarTravel::PerWheel {

@@ -1,7 +1,7 @@
 //! The modes at straight driving beside their textbook estimates, and the RK4 step they allow.
 
 use super::closed_form;
-use crate::model::{BarMode, Inputs, Mode, ModeKind, State, Vehicle};
+use crate::model::{BarMode, BarTravel, Inputs, Mode, ModeKind, State, Vehicle};
 use serde::Serialize;
 
 /// One mode of the model with the textbook estimate beside it.
@@ -39,7 +39,7 @@ pub struct Rk4Stability {
 }
 
 impl Rk4Stability {
-    /// The stability of `modes` at step `dt` (s); `None` when there are no decaying modes.
+    /// The stability of `modes` at step `dt` (s); `None` when there are no modes.
     pub fn of(modes: &[Mode], dt: f64) -> Option<Self> {
         let limiting = modes
             .iter()
@@ -64,6 +64,9 @@ pub fn modes(vehicle: &Vehicle, speed: f64, bar: BarMode) -> Option<Vec<ModeRow>
     let bounce = closed_form::bounce_pitch(p);
     let track = closed_form::single_track(p, speed);
     let first_order = |tau: f64| 1.0 / (tau * std::f64::consts::TAU);
+    // The per-wheel reading's bar pushes one wheel of each axle away from its rest: no
+    // textbook wheel modes for it.
+    let wheel_estimates = bar == BarMode::None || p.stabilizer_bar.travel != BarTravel::PerWheel;
     let rows = lin
         .modes()?
         .into_iter()
@@ -84,6 +87,14 @@ pub fn modes(vehicle: &Vehicle, speed: f64, bar: BarMode) -> Option<Vec<ModeRow>
                     None,
                     "sqrt((K_phi - m_s g h) / (I_x + m_s h^2)) / 2 pi",
                 ),
+                ModeKind::FrontWheelHop
+                | ModeKind::RearWheelHop
+                | ModeKind::FrontAxleTramp
+                | ModeKind::RearAxleTramp
+                    if !wheel_estimates =>
+                {
+                    (None, None, "none for the per-wheel reading")
+                }
                 ModeKind::FrontWheelHop | ModeKind::RearWheelHop => {
                     let axle = usize::from(mode.kind == ModeKind::RearWheelHop);
                     (

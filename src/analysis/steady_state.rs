@@ -210,3 +210,43 @@ impl Sweep {
             .expect("a sweep has points")
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::VehicleParams;
+
+    #[test]
+    fn newton_finds_a_state_where_every_rate_vanishes() {
+        let v = Vehicle::new(VehicleParams::paper());
+        let u = Inputs {
+            road_wheel_angle: 1f64.to_radians(),
+            ..Inputs::new(BarMode::Passive, 20.0)
+        };
+        let (x, point) = solve(&v, &u, &State::straight(20.0)).unwrap();
+        let rate = v.derivative(&x, &u).0.to_vector();
+        for &r in &EQUATIONS {
+            assert!(rate[r].abs() < 1e-9, "rate {r}: {}", rate[r]);
+        }
+        // Steady cornering: a_y = r v_x (body axes), the speed held, the left side up.
+        assert!((point.lateral_accel - point.yaw_rate * x.vx).abs() < 1e-9);
+        assert!((point.speed - 20.0).abs() < 1e-9 && point.roll > 0.0);
+    }
+
+    #[test]
+    fn the_sweep_rises_to_the_tires_limit() {
+        let s = sweep(
+            &Vehicle::new(VehicleParams::paper()),
+            75.0 / 3.6,
+            BarMode::Passive,
+        )
+        .unwrap();
+        assert_eq!(s.end, SweepEnd::TireLimit);
+        assert!(
+            s.points
+                .windows(2)
+                .all(|w| w[1].lateral_accel > w[0].lateral_accel)
+        );
+        assert!(s.last().lateral_accel > 7.0, "{}", s.last().lateral_accel);
+    }
+}

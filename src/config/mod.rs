@@ -49,9 +49,9 @@ pub enum ConfigError {
     },
     /// Every value is in range, but RK4 cannot step the vehicle stably at the step asked for.
     #[error(
-        "{file}: RK4 cannot step this vehicle stably at dt = {dt_s} s: its fastest mode at rest, \
-{mode} at {frequency_hz:.1} Hz (damping ratio {damping_ratio:.3}), allows at most dt = {stable_step_s:.3e} s \
-(check the unsprung masses, springs and tire stiffness, or use a smaller --dt)"
+        "{file}: RK4 cannot step this vehicle stably at dt = {dt_s} s: at rest its {mode} mode \
+({frequency_hz:.1} Hz, damping ratio {damping_ratio:.3}) allows at most dt = {stable_step_s:.3e} s \
+(use a smaller --dt, or check the masses and stiffnesses)"
     )]
     Unsteppable {
         /// The file.

@@ -90,8 +90,9 @@ pub struct Outputs {
     /// Load transfer ratio per axle (front, rear), (F_right - F_left) / (F_right + F_left): the
     /// rollover index R, +-1 when a wheel lifts; positive when load moves right (a left turn).
     pub load_transfer_ratio: [f64; 2],
-    /// Passive bar force at the wheel per axle, N (the left-right difference reading's F_S;
-    /// in the per-wheel reading, half the right minus left wheel force).
+    /// Passive bar force at the wheel per axle, N (F_S of the left-right difference and the
+    /// suspension-relative readings; in the per-wheel reading, half the right minus left wheel
+    /// force).
     pub bar_force: [f64; 2],
     /// Torque delivered by the active bar per axle, N m.
     pub bar_torque: [f64; 2],

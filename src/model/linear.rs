@@ -2,7 +2,7 @@
 //! side by central differences, the modes of A (eigenvalues with nalgebra's real Schur form,
 //! eigenvectors by inverse iteration) labelled by the states they move, and the largest step
 //! RK4 takes stably for each. Not on the step's path: [`Vehicle::linearize`] calls
-//! [`Vehicle::derivative`] 50 times and allocates the eigen-decomposition.
+//! [`Vehicle::derivative`] 51 times and allocates the eigen-decomposition.
 
 use super::io::Inputs;
 use super::state::{STATE_DIM, State};

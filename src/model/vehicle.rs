@@ -352,7 +352,8 @@ impl Vehicle {
         let roll_accel_input = body.gravity_mps2 * sin_phi + lateral_accel * cos_phi;
         roll_moment +=
             ms * body.cg_to_roll_axis_m * roll_accel_input + x.bar_torque[0] + x.bar_torque[1];
-        // Zero but in the physical reading (and x + 0 is x, bar x = -0).
+        // Zero except in the physical reading; adding +0.0 leaves any other value's bits as
+        // they were (only a -0.0 would become +0.0).
         roll_moment += bar_moment[0] + bar_moment[1];
         pitch_moment += ms * body.cg_to_pitch_axis_m * longitudinal_accel;
 
