@@ -7,7 +7,7 @@
 //!
 //! Each case runs twice: as shipped (the AVX2 build of the right-hand side where the CPU has
 //! it) and forced onto the baseline x86_64 path (SSE2), which every x86_64 runs. Both give the
-//! same bits.
+//! same bits. `cornering_physical_bar` is the step of `hil-config/vehicle-physical.toml`.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rollplant::maneuver;
@@ -51,6 +51,16 @@ fn one_step(c: &mut Criterion) {
             });
         }
     }
+    // The physical bar (hil-config/vehicle-physical.toml) at the same kind of mid-corner state.
+    let physical = Vehicle::new(VehicleParams::physical());
+    let (_, physical_cornering) = simulate(&physical, &rule, &s).unwrap();
+    g.bench_function("cornering_physical_bar", |b| {
+        b.iter(|| {
+            let mut x = black_box(physical_cornering);
+            rk4_step(&physical, &mut x, black_box(&steer), DT, 0.0).unwrap();
+            x
+        })
+    });
     g.finish();
 }
 
