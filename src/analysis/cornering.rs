@@ -32,6 +32,36 @@ pub struct LoadTransfer {
     pub estimate_share: Option<[f64; 2]>,
 }
 
+/// One steady state of the sweep in edge units.
+#[derive(Debug, Clone, Serialize)]
+pub struct SteadyRow {
+    /// Road-wheel angle, deg.
+    pub road_wheel_angle_deg: f64,
+    /// Lateral acceleration, g.
+    pub lateral_accel_g: f64,
+    /// Roll angle, deg.
+    pub roll_deg: f64,
+    /// Sideslip angle, deg.
+    pub sideslip_deg: f64,
+    /// Yaw rate, deg/s.
+    pub yaw_rate_dps: f64,
+    /// Vertical load per wheel (FL, FR, RL, RR), N.
+    pub wheel_load_n: [f64; 4],
+}
+
+impl SteadyRow {
+    fn new(q: &SteadyPoint, g: f64) -> Self {
+        Self {
+            road_wheel_angle_deg: q.road_wheel_angle.to_degrees(),
+            lateral_accel_g: q.lateral_accel / g,
+            roll_deg: q.roll.to_degrees(),
+            sideslip_deg: q.sideslip.to_degrees(),
+            yaw_rate_dps: q.yaw_rate.to_degrees(),
+            wheel_load_n: q.wheel_load,
+        }
+    }
+}
+
 /// The first wheel to lift off in the sweep.
 #[derive(Debug, Clone, Serialize)]
 pub struct LiftOff {
@@ -83,7 +113,9 @@ pub struct Cornering {
     pub load_transfer_linear: LoadTransfer,
     /// The load-transfer balance at the sweep's last point.
     pub load_transfer_last: LoadTransfer,
-    /// The sweep itself (plotted, not serialised).
+    /// Every point of the sweep, in edge units.
+    pub points: Vec<SteadyRow>,
+    /// The sweep itself, in SI units (plotted, not serialised).
     #[serde(skip)]
     pub sweep: Sweep,
 }
@@ -137,6 +169,7 @@ impl Cornering {
             sweep_end: s.end,
             load_transfer_linear: load_transfer(vehicle, s.nearest(linear), estimate.as_ref()),
             load_transfer_last: load_transfer(vehicle, &last, estimate.as_ref()),
+            points: s.points.iter().map(|q| SteadyRow::new(q, g)).collect(),
             sweep: s,
         })
     }

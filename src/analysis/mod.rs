@@ -13,7 +13,7 @@ mod plots;
 pub mod steady_state;
 mod text;
 
-pub use cornering::{Cornering, LINEAR_RANGE_G, LiftOff, LoadTransfer};
+pub use cornering::{Cornering, LINEAR_RANGE_G, LiftOff, LoadTransfer, SteadyRow};
 pub use modes::{ModeRow, Rk4Stability, modes};
 pub use plots::write_plots;
 

@@ -157,6 +157,32 @@ static stability factor T / (2 h) = {ssf:.3} g",
     }
     balance(t, "linear range", &c.load_transfer_linear);
     balance(t, "last point", &c.load_transfer_last);
+    let _ = writeln!(
+        t,
+        "  | a_y (g) | steer (deg) | roll (deg) | sideslip (deg) | yaw rate (deg/s) | FL / FR / RL / RR (N) |"
+    );
+    let _ = writeln!(t, "  |---|---|---|---|---|---|");
+    // The first point past each tenth of a g, and the last.
+    let mut next = 0.0;
+    for (k, r) in c.points.iter().enumerate() {
+        if r.lateral_accel_g + 1e-9 >= next || k + 1 == c.points.len() {
+            let l = r.wheel_load_n;
+            let _ = writeln!(
+                t,
+                "  | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} / {:.0} / {:.0} / {:.0} |",
+                r.lateral_accel_g,
+                r.road_wheel_angle_deg,
+                r.roll_deg,
+                r.sideslip_deg,
+                r.yaw_rate_dps,
+                l[0],
+                l[1],
+                l[2],
+                l[3]
+            );
+            next = (r.lateral_accel_g * 10.0).floor() / 10.0 + 0.1;
+        }
+    }
 }
 
 fn balance(t: &mut String, name: &str, l: &LoadTransfer) {
