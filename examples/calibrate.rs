@@ -3,6 +3,15 @@
 //! amplitude of the reconstructed Figure 5 ramp. Prints the fit; it writes nothing.
 //!
 //! `cargo run --release --example calibrate`
+//!
+//! `cargo run --release --example calibrate -- refit` tries the issue's re-fit of the paper
+//! reading: the same five values, the springs bounded to 15-60 kN/m per wheel (ride frequencies
+//! of about 0.8-1.7 Hz), each residual weighted by its target (0.1 deg, 5 %) and the largest
+//! one minimised (a p = 8 norm); it prints whether every residual met its target.
+//!
+//! `cargo run --release --example calibrate -- physical` fits the one calibrated value of
+//! `hil-config/vehicle-physical.toml`, the bar's motion ratio, to the paper's two roll maxima
+//! with the bar (6.5 and 8.2 deg), with its sourced springs and the shipped paper-fig5 rule.
 
 use rollplant::maneuver::SteeringRule;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
@@ -71,7 +80,123 @@ fn cost(x: &[f64]) -> f64 {
         .sum()
 }
 
+/// Max roll (deg) of the two passive-bar cases of the physical vehicle at motion ratio `mr`.
+fn physical_rolls(mr: f64) -> Vec<(f64, f64, Summary)> {
+    let mut p = VehicleParams::physical();
+    p.stabilizer_bar.motion_ratio = mr;
+    let v = Vehicle::new(p);
+    let rule = rollplant::maneuver::named("paper-fig5").unwrap();
+    PAPER
+        .iter()
+        .filter(|c| c.1 == BarMode::Passive)
+        .map(|&(kmh, bar, roll, _)| {
+            let s = SimSettings {
+                speed: kmh / 3.6,
+                bar_mode: bar,
+                hold_speed: true,
+                dt: 1e-3,
+                duration: 8.0,
+            };
+            (kmh, roll, Summary::of(&simulate(&v, &rule, &s).unwrap().0))
+        })
+        .collect()
+}
+
+/// Golden-section search of the motion ratio in [0.2, 1] for the least squared roll error.
+fn fit_physical() {
+    let cost = |mr: f64| {
+        physical_rolls(mr)
+            .iter()
+            .map(|(_, paper, s)| (s.max_roll_deg - paper).powi(2))
+            .sum::<f64>()
+    };
+    let (mut a, mut b) = (0.2, 1.0);
+    let r = (5f64.sqrt() - 1.0) / 2.0;
+    for _ in 0..40 {
+        let (c, d) = (b - r * (b - a), a + r * (b - a));
+        if cost(c) < cost(d) {
+            b = d;
+        } else {
+            a = c;
+        }
+    }
+    let mr = 0.5 * (a + b);
+    println!("motion ratio {mr:.4}, cost {:.5} deg^2", cost(mr));
+    for (kmh, paper, s) in physical_rolls(mr) {
+        println!(
+            "{kmh} km/h passive: roll {:.3} (paper {paper}) deg, min load {:.0} N at {}",
+            s.max_roll_deg, s.min_wheel_load.load_n, s.min_wheel_load.wheel
+        );
+    }
+}
+
+/// The eight residuals over their targets (roll 0.1 deg, load 5 %).
+fn weighted_residuals(x: &[f64]) -> Vec<f64> {
+    cases(x)
+        .iter()
+        .zip(PAPER)
+        .flat_map(|(s, (_, _, roll, load))| {
+            [
+                (s.max_roll_deg - roll) / 0.1,
+                (s.min_wheel_load.load_n / load - 1.0) / 0.05,
+            ]
+        })
+        .collect()
+}
+
+fn refit_cost(x: &[f64]) -> f64 {
+    let springs_plausible = (15.0..=60.0).contains(&x[0]) && (15.0..=60.0).contains(&x[1]);
+    if !springs_plausible || x[2] <= 0.05 || x[2] > 1.0 || x[3] <= 0.5 || x[4] < 0.05 || x[4] > 4.0
+    {
+        return 1e9;
+    }
+    weighted_residuals(x)
+        .iter()
+        .map(|r| r.powi(8))
+        .sum::<f64>()
+        .powf(1.0 / 8.0)
+}
+
+fn refit() {
+    let starts = [
+        [30.0, 49.2, 0.532, 3.81, 0.58],
+        [25.0, 40.0, 0.6, 3.6, 0.8],
+        [35.0, 58.0, 0.45, 4.0, 0.4],
+    ];
+    for start in starts {
+        let best = nelder_mead(&start, &[3.0, 4.0, 0.05, 0.2, 0.2], refit_cost);
+        let r = weighted_residuals(&best);
+        let worst = r.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        println!(
+            "from {start:?}: springs {:.0} / {:.0} N/m, motion ratio {:.4}, ramp {:.3} deg over {:.3} s; \
+largest weighted residual {worst:.3} ({})",
+            best[0] * 1e3,
+            best[1] * 1e3,
+            best[2],
+            best[3],
+            best[4],
+            if worst <= 1.0 {
+                "every target met"
+            } else {
+                "targets not met"
+            }
+        );
+        for (k, (kmh, bar, _, _)) in PAPER.iter().enumerate() {
+            println!(
+                "  {kmh} km/h {bar:?}: roll {:+.3} deg, load {:+.2} %",
+                r[2 * k] * 0.1,
+                r[2 * k + 1] * 5.0
+            );
+        }
+    }
+}
+
 fn main() {
+    match std::env::args().nth(1).as_deref() {
+        Some("physical") => return fit_physical(),
+        Some("refit") => return refit(),
+        _ => {}
+    }
     let start: Vec<f64> = std::env::args()
         .skip(1)
         .map(|s| s.parse().unwrap())

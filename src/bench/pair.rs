@@ -257,7 +257,7 @@ pub fn run_bench(
 fn offline(args: &BenchArgs, case: &Case, rule: SteeringRule) -> anyhow::Result<Summary> {
     let settings = crate::config::load_plant(args.config.as_deref())?;
     let params = match &args.vehicle {
-        Some(path) => crate::config::load_vehicle(path)?,
+        Some(path) => crate::config::load_vehicle_for_step(path, settings.dt)?,
         None => VehicleParams::paper(),
     };
     let sim = SimSettings {

@@ -195,7 +195,7 @@ pub fn plant_from(
         settings.bar_mode = b;
     }
     let params = match vehicle {
-        Some(path) => crate::config::load_vehicle(path)?,
+        Some(path) => crate::config::load_vehicle_for_step(path, settings.dt)?,
         None => VehicleParams::paper(),
     };
     Ok(Plant::new(Vehicle::new(params), profile, settings))
