@@ -158,7 +158,8 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
     assert!(sent > 0);
     let steer_every = profile.inputs()[0].period().as_millis() as u64;
     let rx = plant.counters().rx;
-    assert_eq!(rx.accepted(0), 3_000 / steer_every, "{rx:?}");
+    // The first steering frame is held until the second shows its counter advancing.
+    assert_eq!(rx.accepted(0), 3_000 / steer_every - 1, "{rx:?}");
     assert_eq!(rx.rejected_total(), 0, "{rx:?}");
     assert!(
         plant.state().roll.abs() > 0.01,

@@ -115,7 +115,7 @@ proptest! {
         }
         let c = sup.counts();
         let accepted: u64 = (0..p.inputs().len()).map(|k| c.accepted(k)).sum();
-        prop_assert_eq!(accepted + c.rejected_total(), fed);
+        prop_assert_eq!(accepted + c.rejected_total() + c.synchronising(), fed);
         let _ = sup.take_window_faults();
     }
 
@@ -136,7 +136,10 @@ proptest! {
             let deg = f64::from(raw) * 0.001;
             let mut v = InputValues::default();
             let result = sup.accept(&f, i as u64 * 1_000_000, &mut v);
-            if deg.abs() <= STEER_MAX_DEG {
+            if i == 0 {
+                // Held until the next frame shows the counter advancing.
+                prop_assert_eq!(result.unwrap_err().kind(), RejectKind::Synchronising);
+            } else if deg.abs() <= STEER_MAX_DEG {
                 let accepted = result == Ok(0) && (v.get(Input::RoadWheelAngle) - deg).abs() < 1e-9;
                 prop_assert!(accepted, "{f} ({deg} deg) gave {result:?}");
             } else {

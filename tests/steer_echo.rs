@@ -31,6 +31,8 @@ fn plant() -> Plant {
 fn roll_states(step: Option<(u64, f64)>) -> Vec<Roll> {
     let bus = Bus::new();
     let mut p = plant();
+    // The frame that proves the counter alive (held; counter 15, before 0).
+    p.receive(&bus.steer(0.0, 15), 0);
     let mut out = Vec::new();
     for k in 0..40u64 {
         let counter = k % 16;

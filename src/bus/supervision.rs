@@ -20,7 +20,11 @@
 //! 5. every mapped signal within its DBC `[min|max]`, and every code (run command, bar mode) a
 //!    value the plant knows, else `OutOfRange`.
 //!
-//! The first frame of a message, and the first after a timeout, is accepted with any counter.
+//! Resynchronisation needs proof of life: at start and after a timeout, a protected message is
+//! accepted again only once its counter advances, i.e. on the second of two consecutive frames
+//! whose counters step by one. The first is held (not applied, counted as synchronising, no
+//! fault); a frozen counter stays rejected as `CounterFrozen`, so a hung sender that repeats its
+//! last frame keeps the timeout's fallback applied however long it lasts.
 
 use super::faults::FaultBits;
 use super::message_map::{DecodeError, MessageMap};
@@ -46,6 +50,9 @@ pub enum RejectKind {
     CounterFrozen,
     /// A value outside its DBC range.
     OutOfRange,
+    /// The first frame at start or after a timeout, held until the next shows the counter
+    /// advancing (not a fault, and not among [`RejectKind::ALL`]).
+    Synchronising,
 }
 
 impl RejectKind {
@@ -70,6 +77,7 @@ impl RejectKind {
             Self::CounterJump => FaultBits::COUNTER_JUMP,
             Self::CounterFrozen => FaultBits::COUNTER_FROZEN,
             Self::OutOfRange => FaultBits::OUT_OF_RANGE,
+            Self::Synchronising => FaultBits::NONE,
         }
     }
 
@@ -83,6 +91,7 @@ impl RejectKind {
             Self::CounterJump => "CounterJump",
             Self::CounterFrozen => "CounterFrozen",
             Self::OutOfRange => "OutOfRange",
+            Self::Synchronising => "Synchronising",
         }
     }
 
@@ -143,6 +152,14 @@ pub enum Rejection {
         /// The repeated counter.
         counter: u64,
     },
+    /// The first frame at start or after a timeout: held until the counter proves alive.
+    #[error("input message #{message} counter {counter}: waiting for the next to advance")]
+    Synchronising {
+        /// Which message.
+        message: usize,
+        /// This frame's counter.
+        counter: u64,
+    },
     /// A value outside its DBC range, or a code the plant does not know.
     #[error("input message #{message} signal #{signal} = {value} out of range")]
     OutOfRange {
@@ -166,6 +183,7 @@ impl Rejection {
             Self::CounterJump { .. } => RejectKind::CounterJump,
             Self::CounterFrozen { .. } => RejectKind::CounterFrozen,
             Self::OutOfRange { .. } => RejectKind::OutOfRange,
+            Self::Synchronising { .. } => RejectKind::Synchronising,
         }
     }
 }
@@ -195,6 +213,7 @@ pub struct RxCounts {
     accepted: Vec<u64>,
     timeouts: Vec<u64>,
     rejected: [u64; 7],
+    synchronising: u64,
     error_frames: u64,
 }
 
@@ -204,9 +223,17 @@ impl RxCounts {
         self.accepted.get(message).copied().unwrap_or(0)
     }
 
-    /// Frames rejected as `kind`.
+    /// Frames rejected as `kind` (for [`RejectKind::Synchronising`], the frames held).
     pub fn rejected(&self, kind: RejectKind) -> u64 {
-        self.rejected[kind.index()]
+        match kind {
+            RejectKind::Synchronising => self.synchronising,
+            k => self.rejected[k.index()],
+        }
+    }
+
+    /// Frames held at start or after a timeout until their counter advanced.
+    pub fn synchronising(&self) -> u64 {
+        self.synchronising
     }
 
     /// All rejected frames.
@@ -316,6 +343,7 @@ impl RxSupervisor {
         let result = self.judge(frame, now_ns, values);
         match &result {
             Ok(k) => self.counts.accepted[*k] += 1,
+            Err(Rejection::Synchronising { .. }) => self.counts.synchronising += 1,
             Err(r) => {
                 let kind = r.kind();
                 self.counts.rejected[kind.index()] += 1;
@@ -351,20 +379,22 @@ impl RxSupervisor {
             },
         })?;
         if let (Some(counter), Some(p)) = (ch.map.counter_of(frame), ch.map.protected()) {
-            if let Some(previous) = ch.last_counter {
-                match e2e::counter_step(previous, counter, p.modulo) {
-                    CounterStep::Next => {}
-                    CounterStep::Repeated => {
-                        return Err(Rejection::CounterFrozen { message, counter });
-                    }
-                    CounterStep::Jumped { .. } => {
-                        ch.last_counter = Some(counter);
-                        return Err(Rejection::CounterJump {
-                            message,
-                            previous,
-                            counter,
-                        });
-                    }
+            let Some(previous) = ch.last_counter else {
+                ch.last_counter = Some(counter);
+                return Err(Rejection::Synchronising { message, counter });
+            };
+            match e2e::counter_step(previous, counter, p.modulo) {
+                CounterStep::Next => {}
+                CounterStep::Repeated => {
+                    return Err(Rejection::CounterFrozen { message, counter });
+                }
+                CounterStep::Jumped { .. } => {
+                    ch.last_counter = Some(counter);
+                    return Err(Rejection::CounterJump {
+                        message,
+                        previous,
+                        counter,
+                    });
                 }
             }
             ch.last_counter = Some(counter);
@@ -506,10 +536,17 @@ mod tests {
         for i in 0..100u64 {
             let mut v = InputValues::default();
             let r = sup.accept(&steer(&p, 5.0, i), i * MS, &mut v);
+            if i == 0 {
+                // Held: the first frame proves nothing yet.
+                assert_eq!(r.unwrap_err().kind(), RejectKind::Synchronising);
+                assert!(v.get(Input::RoadWheelAngle).is_nan());
+                continue;
+            }
             assert_eq!(r, Ok(STEER), "{i}");
             assert!((v.get(Input::RoadWheelAngle) - 5.0).abs() < 1e-9);
         }
-        assert_eq!(sup.counts().accepted(STEER), 100);
+        assert_eq!(sup.counts().accepted(STEER), 99);
+        assert_eq!(sup.counts().synchronising(), 1);
         assert_eq!(sup.counts().rejected_total(), 0);
         assert!(sup.take_window_faults().is_empty());
     }
@@ -522,6 +559,10 @@ mod tests {
             t += MS;
             accept(sup, f, t)
         };
+        assert_eq!(
+            next(&mut sup, &steer(&p, 1.0, 15)).unwrap_err().kind(),
+            RejectKind::Synchronising
+        );
         assert!(next(&mut sup, &steer(&p, 1.0, 0)).is_ok());
 
         let unknown = Frame::new(0x7FF, &[1, 2]).unwrap();
@@ -587,6 +628,7 @@ mod tests {
         assert_eq!(c.rejected(RejectKind::Flood), 0);
         assert_eq!(c.error_frames(), 2);
         assert_eq!(c.accepted(STEER), 3);
+        assert_eq!(c.synchronising(), 1);
         let faults = sup.take_window_faults();
         let expected = FaultBits::UNKNOWN_ID
             | FaultBits::BAD_DLC
@@ -632,7 +674,8 @@ mod tests {
         let (p, mut sup) = setup();
         // 30 queued frames read in one go, at the same instant, after a 30 ms stall.
         for i in 0..30 {
-            assert!(accept(&mut sup, &steer(&p, 0.0, i), 30 * MS).is_ok());
+            let r = accept(&mut sup, &steer(&p, 0.0, i), 30 * MS);
+            assert!(r.is_ok() || i == 0, "{i}: {r:?}");
         }
     }
 
@@ -653,11 +696,17 @@ mod tests {
                 .contains(FaultBits::COMMAND_TIMEOUT)
         );
 
+        assert!(
+            accept(&mut sup, &steer(&p, 0.0, 2), 1_052 * MS).is_err(),
+            "held"
+        );
         assert!(accept(&mut sup, &steer(&p, 0.0, 3), 1_052 * MS).is_ok());
         assert!(timed_out(&mut sup, 1_053 * MS).is_empty());
-        // 51 ms of silence, then a frame with an unrelated counter: resynchronised.
+        // 51 ms of silence, then a frame with an unrelated counter: held, and accepted once the
+        // next one steps on from it.
         assert_eq!(timed_out(&mut sup, 1_104 * MS), [STEER]);
-        assert!(accept(&mut sup, &steer(&p, 0.0, 12), 1_105 * MS).is_ok());
+        assert!(accept(&mut sup, &steer(&p, 0.0, 12), 1_105 * MS).is_err());
+        assert!(accept(&mut sup, &steer(&p, 0.0, 13), 1_106 * MS).is_ok());
         assert_eq!(sup.counts().timeouts(STEER), 2);
 
         // PLANT_CTRL has no timeout in the default profile: never reported.
@@ -671,8 +720,37 @@ mod tests {
     }
 
     #[test]
+    fn a_frozen_counter_never_resynchronises() {
+        let (p, mut sup) = setup();
+        sup.set_required(STEER, true, 0);
+        let _ = accept(&mut sup, &steer(&p, 4.0, 6), 0);
+        assert!(accept(&mut sup, &steer(&p, 4.0, 7), MS).is_ok());
+        // The sender hangs and repeats its last frame for 1 s: every frame is rejected, the
+        // message stays timed out from 51 ms on, and no timeout lets the stale frame back in.
+        let mut timed_out_ticks = 0;
+        for k in 2..1_002u64 {
+            let r = accept(&mut sup, &steer(&p, 4.0, 7), k * MS);
+            assert!(r.is_err(), "tick {k}: {r:?}");
+            let mut out = false;
+            sup.check_timeouts(k * MS, |_| out = true);
+            timed_out_ticks += u64::from(out);
+        }
+        assert_eq!(timed_out_ticks, 1_000 - 50);
+        assert_eq!(sup.counts().accepted(STEER), 1);
+        assert_eq!(sup.counts().timeouts(STEER), 1);
+        let c = sup.counts();
+        assert_eq!(
+            c.rejected(RejectKind::CounterFrozen) + c.synchronising(),
+            1_000 + 1
+        );
+        // Proof of life: two frames that step on.
+        assert!(accept(&mut sup, &steer(&p, 4.0, 8), 1_002 * MS).is_ok());
+    }
+
+    #[test]
     fn time_going_backwards_does_not_panic() {
         let (p, mut sup) = setup();
+        let _ = accept(&mut sup, &steer(&p, 0.0, 15), 10 * MS);
         assert!(accept(&mut sup, &steer(&p, 0.0, 0), 10 * MS).is_ok());
         // Far enough back to look like a burst: dropped as a flood, which is fine.
         let _ = accept(&mut sup, &steer(&p, 0.0, 1), 0);

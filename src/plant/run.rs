@@ -70,6 +70,8 @@ pub struct RunSummary {
     pub frames_in: Vec<(String, u64)>,
     /// Frames rejected per kind.
     pub rejected: Vec<(&'static str, u64)>,
+    /// Frames held at start or after a timeout until their counter advanced (not faults).
+    pub synchronising: u64,
     /// Frames published per output message.
     pub frames_out: Vec<(String, u64)>,
     /// Error frames reported by the bus.
@@ -112,6 +114,7 @@ impl RunSummary {
                 .iter()
                 .map(|&k| (reject_name(k), c.rx.rejected(k)))
                 .collect(),
+            synchronising: c.rx.synchronising(),
             frames_out: c.sent.clone(),
             error_frames: c.rx.error_frames(),
             timeouts: per_input(&|k| c.rx.timeouts(k)),
@@ -139,7 +142,7 @@ impl RunSummary {
         let t = &self.transport;
         format!(
             "ticks {} (overruns {}, skipped releases {})\nlateness      {}\nperiod jitter {}\nstep time     {}\n\
-             frames in     {} (bus: {} in, {} ignored, {} malformed)\nrejected      {}\nframes out    {} (bus: {} out, {} queue-full drops, {} send errors)\n\
+             frames in     {} (bus: {} in, {} ignored, {} malformed; {} held until their counter advanced)\nrejected      {}\nframes out    {} (bus: {} out, {} queue-full drops, {} send errors)\n\
              error frames  {}\ntimeouts      {}\nfaults seen   {}\nlog records dropped {}\n",
             self.timing.ticks,
             self.timing.overruns,
@@ -151,6 +154,7 @@ impl RunSummary {
             t.frames_in,
             t.ignored,
             t.malformed,
+            self.synchronising,
             list(&self.rejected),
             list(&self.frames_out),
             t.frames_out,
@@ -173,6 +177,7 @@ fn reject_name(k: RejectKind) -> &'static str {
         RejectKind::CounterJump => "counter jump",
         RejectKind::CounterFrozen => "counter frozen",
         RejectKind::OutOfRange => "out of range",
+        RejectKind::Synchronising => "synchronising",
     }
 }
 
