@@ -176,14 +176,14 @@ pub fn cornering(p: &VehicleParams, bar: BarMode) -> Option<CorneringEstimate> {
 }
 
 /// One tire's cornering stiffness at vertical load `fz` (N), N/rad: BCD of the Magic Formula
-/// ([B87]: a3 sin(a4 atan(a5 Fz)), N/deg with Fz in kN).
+/// (\[B87\]: a3 sin(a4 atan(a5 Fz)), N/deg with Fz in kN).
 pub fn cornering_stiffness(p: &VehicleParams, fz: f64) -> f64 {
     let a = &p.tire.lateral_a;
     (a[2] * (a[3] * (a[4] * fz * 1e-3).atan()).sin()).to_degrees()
 }
 
 /// One tire's aligning stiffness at load `fz`, N m/rad, positive restoring: minus the slope of
-/// M_z at zero slip ([B87]: (c3 Fz^2 + c4 Fz) exp(-c5 Fz), N m/deg).
+/// M_z at zero slip (\[B87\]: (c3 Fz^2 + c4 Fz) exp(-c5 Fz), N m/deg).
 pub fn aligning_stiffness(p: &VehicleParams, fz: f64) -> f64 {
     let c = &p.tire.aligning_c_coeffs;
     let fz_kn = fz * 1e-3;
