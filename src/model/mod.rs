@@ -10,6 +10,7 @@ mod fastmath;
 mod integrator;
 mod io;
 mod linear;
+mod low_speed;
 mod params;
 mod stabilizer_bar;
 mod state;

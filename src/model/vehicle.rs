@@ -4,6 +4,7 @@
 
 use super::fastmath::{self, SinCos4};
 use super::io::{BarMode, Drive, Inputs, Outputs};
+use super::low_speed;
 use super::params::{BarTravel, VehicleParams};
 use super::stabilizer_bar::{ForceTable, StabilizerBar};
 use super::state::State;
@@ -257,14 +258,26 @@ impl Vehicle {
         }
         let (force_x, force_y, yaw_moment) = (sum4(fx), sum4(fy), sum4(moment));
         let inv = &self.inv;
-        let vy_dot = force_y * inv.total_mass - x.yaw_rate * x.vx;
+        // sqrt rather than hypot: within an ulp of it, and no libm call; hypot's overflow guard
+        // only matters above 1e150 m/s.
+        let speed = (x.vx * x.vx + x.vy * x.vy).sqrt();
+        let (vy_dot, yaw_accel) = low_speed::planar_rates(
+            speed,
+            (x.vx, x.vy, x.yaw_rate),
+            (delta, fastmath::tan),
+            (
+                body.cg_to_front_axle_m + body.cg_to_rear_axle_m,
+                body.cg_to_rear_axle_m,
+            ),
+            (
+                force_y * inv.total_mass - x.yaw_rate * x.vx,
+                yaw_moment * inv.yaw_inertia,
+            ),
+        );
         let vx_dot = match u.drive {
             Drive::Coast => force_x * inv.total_mass + x.yaw_rate * x.vy,
             Drive::Hold(setpoint) => {
                 let hold = &p.speed_hold;
-                // sqrt rather than hypot: within an ulp of it, and no libm call; hypot's
-                // overflow guard only matters above 1e150 m/s.
-                let speed = (x.vx * x.vx + x.vy * x.vy).sqrt();
                 let accel = ((setpoint - speed) * inv.hold_time_constant)
                     .clamp(-hold.max_accel_mps2, hold.max_accel_mps2);
                 // d|v|/dt = (v_x dv_x + v_y dv_y) / |v| = accel, solved for dv_x; near a
@@ -368,7 +381,7 @@ impl Vehicle {
             wheel_heave_rate: wheel_accel,
             vx: vx_dot,
             vy: vy_dot,
-            yaw_rate: yaw_moment * inv.yaw_inertia,
+            yaw_rate: yaw_accel,
             yaw: x.yaw_rate,
             x: x.vx * cos_psi - x.vy * sin_psi,
             y: x.vx * sin_psi + x.vy * cos_psi,

@@ -48,7 +48,19 @@ impl Vehicle {
             yaw_moment += self.wheel_x[k] * fy - self.wheel_y[k] * fx + f.mz;
         }
         let m = self.params.total_mass();
-        let vy_dot = force_y / m - x.yaw_rate * x.vx;
+        let (vy_dot, yaw_accel) = super::low_speed::planar_rates(
+            x.vx.hypot(x.vy),
+            (x.vx, x.vy, x.yaw_rate),
+            (delta, f64::tan),
+            (
+                body.cg_to_front_axle_m + body.cg_to_rear_axle_m,
+                body.cg_to_rear_axle_m,
+            ),
+            (
+                force_y / m - x.yaw_rate * x.vx,
+                yaw_moment / body.yaw_inertia_kgm2,
+            ),
+        );
         let vx_dot = match u.drive {
             Drive::Coast => force_x / m + x.yaw_rate * x.vy,
             Drive::Hold(setpoint) => {
@@ -164,7 +176,7 @@ impl Vehicle {
             wheel_heave_rate: wheel_accel,
             vx: vx_dot,
             vy: vy_dot,
-            yaw_rate: yaw_moment / body.yaw_inertia_kgm2,
+            yaw_rate: yaw_accel,
             yaw: x.yaw_rate,
             x: x.vx * cos_psi - x.vy * sin_psi,
             y: x.vx * sin_psi + x.vy * cos_psi,
