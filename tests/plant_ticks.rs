@@ -7,7 +7,9 @@ use common::bus::{Bus, Roll, Status};
 use rollplant::bus::FaultBits;
 use rollplant::can::Frame;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
-use rollplant::plant::{Plant, PlantMode, PlantSettings, SteerFallback, TickTiming, run_command};
+use rollplant::plant::{
+    OverrunSetting, Plant, PlantMode, PlantSettings, SteerFallback, TickTiming, run_command,
+};
 
 const MS: u64 = 1_000_000;
 
@@ -18,6 +20,7 @@ fn settings(fallback: SteerFallback) -> PlantSettings {
         bar_mode: BarMode::Passive,
         hold_speed: true,
         steer_fallback: fallback,
+        overrun: OverrunSetting::Skip,
     }
 }
 

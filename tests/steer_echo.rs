@@ -8,7 +8,9 @@ mod common;
 use common::bus::{Bus, Roll};
 use rollplant::can::Frame;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
-use rollplant::plant::{NO_STEER_YET, Plant, PlantSettings, SteerFallback, TickTiming};
+use rollplant::plant::{
+    NO_STEER_YET, OverrunSetting, Plant, PlantSettings, SteerFallback, TickTiming,
+};
 
 const MS: u64 = 1_000_000;
 
@@ -22,6 +24,7 @@ fn plant() -> Plant {
             bar_mode: BarMode::Passive,
             hold_speed: true,
             steer_fallback: SteerFallback::HoldLast,
+            overrun: OverrunSetting::Skip,
         },
     )
 }

@@ -205,8 +205,11 @@ pub fn run_session(
         }
         None => (rt::LogSink::none(), None),
     };
+    // The ECU sends along its rule by wall clock: after a stall it skips to where the rule is
+    // now rather than bursting the missed commands at the plant (see `EcuOnBus`).
     let config = LoopConfig {
         period_ns,
+        overrun: rt::OverrunPolicy::Skip,
         ..LoopConfig::default()
     };
     let (setup, join) = rt::spawn_loop(rt, rt::MonotonicClock::new(), config, handler, sink, stop)?;

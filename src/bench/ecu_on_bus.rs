@@ -137,6 +137,12 @@ fn realtime_ns(t: SystemTime) -> u64 {
 /// Without `steer_counter_echo` on the clock message (a vehicle's database) the ECU takes the
 /// newest steering command it sent as the one each sample reflects, and measures no latency.
 ///
+/// Its loop runs the skip overrun policy ([`crate::rt::OverrunPolicy::Skip`]), not catch-up:
+/// the steering follows the rule by wall clock ([`TickInfo::release`]), so after a stall of the
+/// ECU the next command is the rule's angle at that instant; catching up would burst the missed,
+/// already stale commands at the plant, where they count as a Flood. The plant is the one that
+/// must keep model time on wall time.
+///
 /// No allocation on the loop path: samples go into memory reserved by [`Observer`], the
 /// latency meter is a fixed ring and histogram, and frames for the record go to the logging
 /// thread through the bounded [`LogSink`].

@@ -34,9 +34,12 @@ impl FaultBits {
     pub const ROLLOVER: Self = Self(1 << 10);
     /// The model state became NaN or infinite.
     pub const NON_FINITE_STATE: Self = Self(1 << 11);
+    /// The plant could not keep model time locked to wall time: after a late wake-up more steps
+    /// were overdue than the catch-up bound, so some were skipped (a re-anchoring).
+    pub const REAL_TIME_VIOLATION: Self = Self(1 << 12);
 
     /// Every fault with the name of its `PLANT_STATUS` signal.
-    pub const NAMED: [(Self, &'static str); 12] = [
+    pub const NAMED: [(Self, &'static str); 13] = [
         (Self::COMMAND_TIMEOUT, "CommandTimeout"),
         (Self::BAD_CHECKSUM, "BadChecksum"),
         (Self::COUNTER_JUMP, "CounterJump"),
@@ -49,6 +52,7 @@ impl FaultBits {
         (Self::WHEEL_LIFT_OFF, "WheelLiftOff"),
         (Self::ROLLOVER, "Rollover"),
         (Self::NON_FINITE_STATE, "NonFiniteState"),
+        (Self::REAL_TIME_VIOLATION, "RealTimeViolation"),
     ];
 
     /// The bits as an integer (bit positions are rollplant's, not the DBC's).
@@ -58,7 +62,7 @@ impl FaultBits {
 
     /// Builds a set from an integer, dropping bits that name no fault.
     pub fn from_bits(bits: u16) -> Self {
-        Self(bits & 0x0FFF)
+        Self(bits & 0x1FFF)
     }
 
     /// Whether every bit of `other` is set.
@@ -123,10 +127,10 @@ mod tests {
         assert!(f.contains(FaultBits::FLOOD | FaultBits::ROLLOVER));
         assert!(!f.contains(FaultBits::BAD_DLC));
         assert_eq!(format!("{f:?}"), "Flood|Rollover");
-        assert_eq!(FaultBits::from_bits(0xFFFF).bits(), 0x0FFF);
+        assert_eq!(FaultBits::from_bits(0xFFFF).bits(), 0x1FFF);
         let all = FaultBits::NAMED
             .iter()
             .fold(FaultBits::NONE, |a, (b, _)| a | *b);
-        assert_eq!(all.bits(), 0x0FFF);
+        assert_eq!(all.bits(), 0x1FFF);
     }
 }

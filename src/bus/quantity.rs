@@ -153,7 +153,7 @@ catalogue! {
         /// Worst wake-up lateness of the status window, us.
         WorstLatenessUs = "worst_lateness_us", "us", Value, 0.0, 65535.0;
         /// Every fault bit of the window as one word (bit k as in the fault list below).
-        FaultBits = "fault_bits", "", Code, 0.0, 4095.0;
+        FaultBits = "fault_bits", "", Code, 0.0, 8191.0;
         /// Fault: a required command timed out.
         FaultCommandTimeout = "fault_command_timeout", "", Code, 0.0, 1.0;
         /// Fault: a protected command had a wrong checksum.
@@ -178,12 +178,14 @@ catalogue! {
         FaultRollover = "fault_rollover", "", Code, 0.0, 1.0;
         /// Fault: the model state became NaN or infinite.
         FaultNonFiniteState = "fault_non_finite_state", "", Code, 0.0, 1.0;
+        /// Fault: the plant skipped steps beyond its catch-up bound (model time lags).
+        FaultRealTimeViolation = "fault_real_time_violation", "", Code, 0.0, 1.0;
     }
 }
 
 impl Output {
     /// The fault-bit outputs in the order of [`crate::bus::FaultBits::NAMED`].
-    pub const FAULTS: [Self; 12] = [
+    pub const FAULTS: [Self; 13] = [
         Self::FaultCommandTimeout,
         Self::FaultBadChecksum,
         Self::FaultCounterJump,
@@ -196,6 +198,7 @@ impl Output {
         Self::FaultWheelLiftOff,
         Self::FaultRollover,
         Self::FaultNonFiniteState,
+        Self::FaultRealTimeViolation,
     ];
 
     /// The four wheel loads, FL FR RL RR.

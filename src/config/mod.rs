@@ -7,7 +7,10 @@ mod plant;
 mod vehicle;
 
 pub use ecu::{ECU_TOML, PidSettings, load_ecu, parse_ecu};
-pub use plant::{PLANT_TOML, PlantSettings, SteerFallback, load_plant, parse_plant};
+pub use plant::{
+    DEFAULT_MAX_CATCH_UP_S, OverrunSetting, PLANT_TOML, PlantSettings, SteerFallback, load_plant,
+    parse_plant,
+};
 pub use vehicle::{load_vehicle, parse_vehicle, validate_vehicle};
 
 /// A configuration file that cannot be used.

@@ -17,6 +17,19 @@ pub enum SteerFallback {
     },
 }
 
+/// What the plant's loop does after a late wake-up (`[loop] overrun` and `max_catch_up_s`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OverrunSetting {
+    /// Run the missed steps back to back, at most `max_s` worth of them after one wake-up;
+    /// beyond that skip the rest, re-anchor and raise RealTimeViolation.
+    CatchUp {
+        /// Most model time caught up after one wake-up, s.
+        max_s: f64,
+    },
+    /// Skip the missed steps: model time falls behind wall time by them.
+    Skip,
+}
+
 /// Settings of one plant run (see `hil-config/plant.toml`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlantSettings {
@@ -31,6 +44,8 @@ pub struct PlantSettings {
     /// Steering while the steering command is timed out (the timeout itself is the bus
     /// profile's `timeout_s`).
     pub steer_fallback: SteerFallback,
+    /// What the loop does with the steps it woke too late for.
+    pub overrun: OverrunSetting,
 }
 
 /// The plant settings file shipped with rollplant.
@@ -49,6 +64,25 @@ struct File {
 #[serde(deny_unknown_fields)]
 struct Loop {
     period_s: f64,
+    #[serde(default)]
+    overrun: OverrunKind,
+    #[serde(default = "default_max_catch_up_s")]
+    max_catch_up_s: f64,
+}
+
+#[derive(Deserialize, Default, Clone, Copy)]
+#[serde(rename_all = "snake_case")]
+enum OverrunKind {
+    #[default]
+    CatchUp,
+    Skip,
+}
+
+/// The catch-up bound when the file gives none: 50 ms (50 steps at 1 kHz).
+pub const DEFAULT_MAX_CATCH_UP_S: f64 = 0.05;
+
+fn default_max_catch_up_s() -> f64 {
+    DEFAULT_MAX_CATCH_UP_S
 }
 
 #[derive(Deserialize)]
@@ -89,6 +123,19 @@ pub fn parse_plant(file: &str, text: &str) -> Result<PlantSettings, ConfigError>
         check_range(file, key, value, (min, max), unit)
     };
     let dt = check("loop.period_s", f.loop_.period_s, 1e-4, 0.01, "s")?;
+    let max_catch_up_s = check(
+        "loop.max_catch_up_s",
+        f.loop_.max_catch_up_s,
+        0.0,
+        10.0,
+        "s",
+    )?;
+    let overrun = match f.loop_.overrun {
+        OverrunKind::CatchUp => OverrunSetting::CatchUp {
+            max_s: max_catch_up_s,
+        },
+        OverrunKind::Skip => OverrunSetting::Skip,
+    };
     let speed_kmh = check("start.speed_kmh", f.start.speed_kmh, 1.0, 200.0, "km/h")?;
     if let SteerFallback::RampToZero { rate_dps } = f.commands.fallback {
         check("commands.fallback.rate_dps", rate_dps, 0.1, 1000.0, "deg/s")?;
@@ -99,6 +146,7 @@ pub fn parse_plant(file: &str, text: &str) -> Result<PlantSettings, ConfigError>
         bar_mode: f.start.bar,
         hold_speed: f.start.hold_speed,
         steer_fallback: f.commands.fallback,
+        overrun,
     })
 }
 
@@ -115,6 +163,39 @@ mod tests {
             SteerFallback::RampToZero { rate_dps: 20.0 }
         );
         assert_eq!(s.bar_mode, BarMode::Passive);
+        assert_eq!(s.overrun, OverrunSetting::CatchUp { max_s: 0.05 });
+    }
+
+    #[test]
+    fn overrun_policy_and_bound_are_read_and_checked() {
+        let skip = PLANT_TOML.replace("overrun = \"catch_up\"", "overrun = \"skip\"");
+        assert_ne!(skip, PLANT_TOML, "the shipped file names the policy");
+        assert_eq!(
+            parse_plant("p.toml", &skip).unwrap().overrun,
+            OverrunSetting::Skip
+        );
+        let bound = PLANT_TOML.replace("max_catch_up_s = 0.05", "max_catch_up_s = 0.2");
+        assert_ne!(bound, PLANT_TOML);
+        assert_eq!(
+            parse_plant("p.toml", &bound).unwrap().overrun,
+            OverrunSetting::CatchUp { max_s: 0.2 }
+        );
+        let e = parse_plant(
+            "p.toml",
+            &PLANT_TOML.replace("max_catch_up_s = 0.05", "max_catch_up_s = -1.0"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("loop.max_catch_up_s"), "{e}");
+        let bad = PLANT_TOML.replace("overrun = \"catch_up\"", "overrun = \"burst\"");
+        assert!(parse_plant("p.toml", &bad).is_err());
+        // Without the keys: catch up 50 ms.
+        let old = "[loop]\nperiod_s = 0.001\n[start]\nspeed_kmh = 60.0\nbar = \"passive\"\n\
+                   hold_speed = true\n[commands]\nfallback = { kind = \"hold_last\" }\n";
+        assert_eq!(
+            parse_plant("p.toml", old).unwrap().overrun,
+            OverrunSetting::CatchUp { max_s: 0.05 }
+        );
     }
 
     #[test]

@@ -89,6 +89,7 @@ impl TickHandler<LogRecord> for PlantOnBus {
         let timing = TickTiming {
             overrun: tick.overrun(),
             lateness_ns: tick.lateness_ns,
+            reanchored: tick.reanchored,
         };
         self.step(tick.wake_ns, timing, log);
         Flow::Continue
@@ -129,6 +130,7 @@ pub fn virtual_bench_workload() -> anyhow::Result<crate::rt::jitter::Workload> {
         let timing = TickTiming {
             overrun: tick.overrun(),
             lateness_ns: tick.lateness_ns,
+            reanchored: tick.reanchored,
         };
         on_bus.step(tick.wake_ns, timing, &mut log);
         while let Ok(Some(_)) = ecu.recv() {}

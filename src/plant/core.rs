@@ -82,6 +82,8 @@ pub struct TickTiming {
     pub overrun: bool,
     /// Wake-up lateness of this tick, ns.
     pub lateness_ns: u64,
+    /// The loop woke later than it could catch up and skipped steps: raises RealTimeViolation.
+    pub reanchored: bool,
 }
 
 /// One tick's result, for logging.
@@ -368,6 +370,9 @@ impl Plant {
             self.window_faults |= FaultBits::ROLLOVER;
         }
         self.window_overruns += u32::from(timing.overrun);
+        if timing.reanchored {
+            self.window_faults |= FaultBits::REAL_TIME_VIOLATION;
+        }
         self.window_lateness_ns = self.window_lateness_ns.max(timing.lateness_ns);
 
         let tick = self.tick;

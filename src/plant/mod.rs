@@ -13,7 +13,7 @@ mod publish;
 mod replay;
 mod run;
 
-pub use crate::config::{PlantSettings, SteerFallback};
+pub use crate::config::{OverrunSetting, PlantSettings, SteerFallback};
 pub use bus_loop::{BusErrors, LogRecord, MAX_FRAMES_PER_TICK, PlantOnBus, virtual_bench_workload};
 pub use core::{
     NO_STEER_YET, Plant, PlantCounters, PlantMode, TickRecord, TickTiming, bar_mode_code,
@@ -23,4 +23,4 @@ pub use publish::{
     Publisher, Status, faults_from_values, offline_frames, output_values, outputs_from_values,
 };
 pub use replay::{ReplayError, ReplayReport, replay};
-pub use run::{RunArgs, RunSummary, command_filter, plant_from, run};
+pub use run::{RunArgs, RunSummary, command_filter, overrun_policy, plant_from, run};

@@ -15,10 +15,12 @@
 //! put such a frame one tick off, and the replay then reports the differences it causes (seen
 //! here in 1 of 2 runs on the VW profile, which publishes every 20 ms; tests/python_ecu_vw_mlb.rs
 //! replays a variant that publishes every tick). The log would need the tick index to be exact. A frame carrying the loop's
-//! timing (overrun count, worst lateness: PLANT_STATUS on the default bus) is compared in every
-//! other quantity it carries: those two measure the machine, which the log does not record.
+//! timing (overrun count, worst lateness, the RealTimeViolation bit of a re-anchoring:
+//! PLANT_STATUS on the default bus) is compared in every other quantity it carries: those measure
+//! the machine, which the log does not record.
 
 use super::core::{Plant, TickTiming};
+use crate::bus::FaultBits;
 use crate::bus::quantity::{Output, OutputValues};
 use crate::can::Frame;
 use crate::can::candump::{Direction, LogRecord};
@@ -55,13 +57,22 @@ pub enum ReplayError {
 const KEEP: usize = 10;
 
 fn same(plant: &Plant, recorded: &Frame, replayed: &Frame) -> bool {
-    let timing = [Output::OverrunCount, Output::WorstLatenessUs];
+    let timing = [
+        Output::OverrunCount,
+        Output::WorstLatenessUs,
+        Output::FaultRealTimeViolation,
+    ];
     let map = plant
         .profile()
         .outputs()
         .iter()
         .find(|m| m.id() == recorded.can_id());
-    let Some(map) = map.filter(|m| timing.iter().any(|q| m.carries(q.index()))) else {
+    let Some(map) = map.filter(|m| {
+        timing
+            .iter()
+            .chain(&[Output::FaultBits])
+            .any(|q| m.carries(q.index()))
+    }) else {
         return recorded == replayed;
     };
     let (mut a, mut b) = (OutputValues::default(), OutputValues::default());
@@ -71,6 +82,14 @@ fn same(plant: &Plant, recorded: &Frame, replayed: &Frame) -> bool {
     for q in timing {
         a.set(q, 0.0);
         b.set(q, 0.0);
+    }
+    // The whole fault word, where mapped, without the timing bit.
+    for v in [&mut a, &mut b] {
+        let word = v.get(Output::FaultBits);
+        if word.is_finite() {
+            let rt = f64::from(FaultBits::REAL_TIME_VIOLATION.bits());
+            v.set(Output::FaultBits, word - rt * ((word / rt).floor() % 2.0));
+        }
     }
     // NaN (not carried) on both sides compares equal by bits.
     a.0.iter()

@@ -7,9 +7,10 @@ use crate::bus::profile::BusArgs;
 use crate::bus::supervision::RejectKind;
 use crate::can::candump::{CandumpWriter, Direction, LogRecord as CandumpRecord};
 use crate::can::transport::{Counters, IdFilter, TransportArgs};
+use crate::config::OverrunSetting;
 use crate::model::{BarMode, Vehicle, VehicleParams};
 use crate::report::{csv_header, write_csv_row};
-use crate::rt::{self, LoopConfig, LoopStats, LoopTiming, Percentiles, RtArgs};
+use crate::rt::{self, LoopConfig, LoopStats, LoopTiming, OverrunPolicy, Percentiles, RtArgs};
 use crate::sim::Sample;
 use anyhow::{Context, bail};
 use serde::Serialize;
@@ -324,6 +325,7 @@ pub fn run(
     let config = LoopConfig {
         period_ns,
         releases,
+        overrun: overrun_policy(plant.settings().overrun, period_ns),
         ..LoopConfig::default()
     };
     let handler = PlantOnBus::new(plant, bus);
@@ -362,6 +364,16 @@ pub fn run(
         h.errors,
         outcome.log_dropped,
     ))
+}
+
+/// The loop's overrun policy for the plant's setting, with its bound in periods of `period_ns`.
+pub fn overrun_policy(setting: OverrunSetting, period_ns: u64) -> OverrunPolicy {
+    match setting {
+        OverrunSetting::Skip => OverrunPolicy::Skip,
+        OverrunSetting::CatchUp { max_s } => {
+            OverrunPolicy::catch_up_for((max_s * 1e9).round() as u64, period_ns)
+        }
+    }
 }
 
 fn plant_period(plant: &Plant) -> f64 {

@@ -14,9 +14,9 @@ use anyhow::{Context, bail};
 use serde::Serialize;
 
 use super::{
-    CyclictestRun, CyclictestSettings, Flow, LogSink, LoopConfig, LoopStats, Percentiles, RtArgs,
-    RtOptions, SetupReport, TickHandler, TickInfo, ascii_histogram, spawn_logger, spawn_loop,
-    write_svg_histograms,
+    CyclictestRun, CyclictestSettings, Flow, LogSink, LoopConfig, LoopStats, OverrunPolicy,
+    Percentiles, RtArgs, RtOptions, SetupReport, TickHandler, TickInfo, ascii_histogram,
+    spawn_logger, spawn_loop, write_svg_histograms,
 };
 use crate::rt::RtError;
 use crate::rt::stats::{HISTOGRAM_MAX_NS, fixed_histogram};
@@ -251,6 +251,8 @@ fn run_loop_once(
     let config = LoopConfig {
         period_ns: args.period_us * 1_000,
         releases: Some(releases),
+        // cyclictest's rule, so that the overrun counts compare like for like.
+        overrun: OverrunPolicy::Skip,
         ..LoopConfig::default()
     };
     let clock = args.rt.clock();

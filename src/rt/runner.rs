@@ -6,7 +6,8 @@ use std::thread::JoinHandle;
 
 use super::stats::HISTOGRAM_MAX_NS;
 use super::{
-    Clock, LogSink, LoopStats, RtError, RtOptions, Schedule, SetupReport, TickInfo, apply_rt_setup,
+    Clock, LogSink, LoopStats, OverrunPolicy, RtError, RtOptions, Schedule, SetupReport, TickInfo,
+    apply_rt_setup,
 };
 
 /// Whether the loop goes on after a tick.
@@ -48,6 +49,9 @@ pub struct LoopConfig {
     pub histogram_max_ns: u64,
     /// Time from creating the runner to release 0, in ns. Default 1 ms.
     pub start_delay_ns: u64,
+    /// What to do with releases the loop woke too late for. Default: catch up at most 50 ms
+    /// ([`OverrunPolicy::CatchUp`] with 50 ticks at 1 kHz).
+    pub overrun: OverrunPolicy,
 }
 
 impl Default for LoopConfig {
@@ -57,6 +61,7 @@ impl Default for LoopConfig {
             releases: None,
             histogram_max_ns: HISTOGRAM_MAX_NS,
             start_delay_ns: 1_000_000,
+            overrun: OverrunPolicy::catch_up_for(50_000_000, 1_000_000),
         }
     }
 }
@@ -94,7 +99,7 @@ impl<C: Clock> Runner<C> {
     pub fn starting_at(clock: C, config: &LoopConfig, t0_ns: u64) -> Result<Self, RtError> {
         Ok(Self {
             clock,
-            schedule: Schedule::new(t0_ns, config.period_ns)?,
+            schedule: Schedule::with_policy(t0_ns, config.period_ns, config.overrun)?,
             stats: LoopStats::new(config.histogram_max_ns)?,
             previous_wake_ns: None,
             releases: config.releases,
@@ -244,6 +249,175 @@ mod tests {
         }
     }
 
+    fn skip_config(releases: Option<u64>) -> LoopConfig {
+        LoopConfig {
+            overrun: OverrunPolicy::Skip,
+            ..config(releases)
+        }
+    }
+
+    /// Runs `releases` releases; before the tick of release `stall_at` the loop wakes
+    /// `stall_ns` late. Returns every tick seen and the statistics.
+    fn stalled_run(config: LoopConfig, stall_at: u64, stall_ns: u64) -> (Vec<TickInfo>, LoopStats) {
+        let clock = ManualClock::new(0);
+        let mut runner = Runner::starting_at(clock.clone(), &config, 0).unwrap();
+        let mut seen: Vec<TickInfo> = Vec::new();
+        let mut handler = |t: &TickInfo, _: &mut LogSink<()>| {
+            seen.push(*t);
+            if t.release + 1 == stall_at {
+                clock.delay_next_wake(stall_ns);
+            }
+            Flow::Continue
+        };
+        let reason = runner.run(&mut handler, &mut LogSink::none(), &AtomicBool::new(false));
+        assert_eq!(reason, StopReason::Releases);
+        (seen, runner.into_stats())
+    }
+
+    #[test]
+    fn catch_up_runs_the_missed_releases_back_to_back_and_model_time_meets_wall_time() {
+        // Release 3 wakes 10.5 periods late: releases 4..=13 are overdue (10 of them).
+        let (seen, stats) = stalled_run(config(Some(20)), 3, 10 * P + P / 2);
+        let releases: Vec<u64> = seen.iter().map(|t| t.release).collect();
+        assert_eq!(releases, (0..20).collect::<Vec<_>>(), "no release is lost");
+        assert!(seen.iter().enumerate().all(|(i, t)| t.index == i as u64));
+        let late = seen[3];
+        assert!(late.overrun() && !late.catch_up && !late.reanchored);
+        assert_eq!((late.skipped, late.backlog), (0, 10));
+        let catch_up: Vec<u64> = seen
+            .iter()
+            .filter(|t| t.catch_up)
+            .map(|t| t.release)
+            .collect();
+        assert_eq!(catch_up, (4..=13).collect::<Vec<_>>(), "10 catch-up ticks");
+        for t in &seen[4..=13] {
+            assert_eq!(
+                t.wake_ns,
+                13 * P + P / 2,
+                "run back to back, without sleeping"
+            );
+            assert_eq!(t.deadline_ns, t.release * P, "each with its own deadline");
+            assert!(!t.overrun(), "release {} is part of the backlog", t.release);
+        }
+        let after = seen[14];
+        assert!(!after.catch_up && after.lateness_ns == 0 && after.wake_ns == 14 * P);
+        assert!(
+            seen[14..]
+                .iter()
+                .all(|t| t.model_time_ns() == t.wall_time_ns() && t.model_lag_ns() == 0),
+            "after the catch-up, model time is wall time"
+        );
+        assert_eq!(
+            (
+                stats.ticks,
+                stats.overruns,
+                stats.caught_up,
+                stats.skipped,
+                stats.reanchors
+            ),
+            (20, 1, 10, 0, 0)
+        );
+        assert_eq!(
+            stats.max_model_lag_ns,
+            10 * P + P / 2,
+            "at release 3's wake-up"
+        );
+        assert_eq!((stats.model_time_ns, stats.wall_time_ns), (19 * P, 19 * P));
+    }
+
+    #[test]
+    fn skip_policy_runs_the_same_stall_with_ten_fewer_ticks() {
+        let (seen, stats) = stalled_run(skip_config(Some(20)), 3, 10 * P + P / 2);
+        let releases: Vec<u64> = seen.iter().map(|t| t.release).collect();
+        assert_eq!(releases, [0, 1, 2, 3, 14, 15, 16, 17, 18, 19]);
+        assert!(
+            seen.iter()
+                .all(|t| !t.catch_up && !t.reanchored && t.backlog == 0)
+        );
+        assert_eq!(
+            (
+                stats.ticks,
+                stats.overruns,
+                stats.caught_up,
+                stats.skipped,
+                stats.reanchors
+            ),
+            (10, 1, 0, 10, 0)
+        );
+        assert_eq!(seen[9].model_lag_ns(), 10 * P, "model time lags for good");
+    }
+
+    #[test]
+    fn a_stall_beyond_the_bound_catches_up_the_bound_and_reanchors() {
+        let bounded = LoopConfig {
+            overrun: OverrunPolicy::CatchUp { max_ticks: 4 },
+            ..config(Some(20))
+        };
+        let (seen, stats) = stalled_run(bounded, 3, 10 * P + P / 2);
+        let late = seen[3];
+        assert!(late.overrun() && late.reanchored);
+        assert_eq!((late.skipped, late.backlog), (6, 4));
+        let releases: Vec<u64> = seen.iter().map(|t| t.release).collect();
+        assert_eq!(
+            releases,
+            [0, 1, 2, 3, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19]
+        );
+        assert!(
+            seen[4..8]
+                .iter()
+                .all(|t| t.catch_up && t.wake_ns == 13 * P + P / 2)
+        );
+        assert_eq!(
+            (
+                stats.ticks,
+                stats.overruns,
+                stats.caught_up,
+                stats.skipped,
+                stats.reanchors
+            ),
+            (14, 1, 4, 6, 1)
+        );
+        assert!(
+            seen[8..].iter().all(|t| t.model_lag_ns() == 6 * P),
+            "re-anchored: model time lags by the skipped releases"
+        );
+    }
+
+    #[test]
+    fn a_slow_catch_up_tick_is_a_new_overrun() {
+        let clock = ManualClock::new(0);
+        let mut runner = Runner::starting_at(clock.clone(), &config(Some(12)), 0).unwrap();
+        let mut seen: Vec<TickInfo> = Vec::new();
+        let mut handler = |t: &TickInfo, _: &mut LogSink<()>| {
+            seen.push(*t);
+            match t.release {
+                2 => clock.delay_next_wake(3 * P + P / 2),
+                // The first catch-up tick itself takes two periods.
+                4 => clock.advance(2 * P),
+                _ => {}
+            }
+            Flow::Continue
+        };
+        runner.run(&mut handler, &mut LogSink::none(), &AtomicBool::new(false));
+        let flags: Vec<(u64, bool, bool, u64)> = seen
+            .iter()
+            .map(|t| (t.release, t.catch_up, t.overrun(), t.backlog))
+            .collect();
+        assert_eq!(
+            &flags[3..9],
+            &[
+                (3, false, true, 3),
+                (4, true, false, 2),
+                (5, true, true, 3),
+                (6, true, false, 2),
+                (7, true, false, 1),
+                (8, true, false, 0),
+            ]
+        );
+        assert_eq!(runner.stats().ticks, 12);
+        assert_eq!(runner.stats().overruns, 2);
+    }
+
     fn no_rt() -> RtOptions {
         RtOptions {
             fifo_priority: None,
@@ -257,7 +431,7 @@ mod tests {
     #[test]
     fn late_wake_up_counts_one_overrun_and_skips_without_a_burst() {
         let clock = ManualClock::new(0);
-        let mut runner = Runner::starting_at(clock.clone(), &config(Some(10)), 0).unwrap();
+        let mut runner = Runner::starting_at(clock.clone(), &skip_config(Some(10)), 0).unwrap();
         let mut seen: Vec<TickInfo> = Vec::new();
         let mut handler = |t: &TickInfo, _: &mut LogSink<()>| {
             seen.push(*t);
@@ -299,7 +473,7 @@ mod tests {
     #[test]
     fn a_long_step_makes_the_next_tick_late_and_skips_one() {
         let clock = ManualClock::new(0);
-        let mut runner = Runner::starting_at(clock.clone(), &config(Some(6)), 0).unwrap();
+        let mut runner = Runner::starting_at(clock.clone(), &skip_config(Some(6)), 0).unwrap();
         let mut releases = Vec::new();
         let mut handler = |t: &TickInfo, _: &mut LogSink<()>| {
             releases.push((t.release, t.skipped));

@@ -1,4 +1,5 @@
-//! The release grid `t0 + k * period`, the overrun and skip rule, and publish-schedule helpers.
+//! The release grid `t0 + k * period`, the overrun policies (catch up or skip), and
+//! publish-schedule helpers.
 //!
 //! The policy itself is described in the [module docs](super).
 
@@ -20,15 +21,42 @@ pub struct TickInfo {
     pub lateness_ns: u64,
     /// The nominal period in nanoseconds.
     pub period_ns: u64,
-    /// Releases after this one whose deadline had already passed when this tick woke; they are
-    /// not run, and the next tick's `release` is `release + 1 + skipped`.
+    /// Releases after this one that will not be run: the next tick's `release` is
+    /// `release + 1 + skipped`. Under [`OverrunPolicy::Skip`] every release whose deadline had
+    /// already passed when this tick woke; under [`OverrunPolicy::CatchUp`] only those beyond the
+    /// bound, and then [`TickInfo::reanchored`] is set.
     pub skipped: u64,
+    /// This tick runs a release that was already overdue when the previous tick woke: it was
+    /// started back to back with the previous one, without sleeping, to catch up with wall time.
+    pub catch_up: bool,
+    /// Overdue releases after this one that will be run back to back (catch-up ticks to come).
+    pub backlog: u64,
+    /// The tick woke later than it could catch up ([`OverrunPolicy::CatchUp`] bound): releases
+    /// were skipped and model time now lags wall time for good.
+    pub reanchored: bool,
+    /// Whether this tick overran: it woke more than one period late, and, if it is itself a
+    /// catch-up tick, later than the backlog it was part of (the loop fell further behind).
+    pub overrun: bool,
 }
 
 impl TickInfo {
-    /// Whether this tick woke more than one period late (and so skipped releases).
+    /// Whether this tick woke more than one period late without being a catch-up tick already
+    /// accounted for (see the field [`TickInfo::overrun`]).
     pub fn overrun(&self) -> bool {
-        self.skipped > 0
+        self.overrun
+    }
+
+    /// Wall time of the wake-up since release 0, ns.
+    pub fn wall_time_ns(&self) -> u64 {
+        let t0 = self
+            .deadline_ns
+            .saturating_sub(self.release.saturating_mul(self.period_ns));
+        self.wake_ns.saturating_sub(t0)
+    }
+
+    /// Model time lag at the wake-up: wall time since release 0 minus model time, ns.
+    pub fn model_lag_ns(&self) -> u64 {
+        self.wall_time_ns().saturating_sub(self.model_time_ns())
     }
 
     /// Model time at the start of this tick: `index * period`.
@@ -42,27 +70,66 @@ impl TickInfo {
     }
 }
 
+/// What the loop does with releases it woke too late for (see the [module docs](super)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OverrunPolicy {
+    /// Run the missed releases back to back, each a normal tick, so that model time keeps up
+    /// with wall time; when more than `max_ticks` are overdue at one wake-up, skip the oldest
+    /// of them so that only `max_ticks` are caught up (a re-anchoring).
+    CatchUp {
+        /// Most overdue releases run back to back after one wake-up.
+        max_ticks: u64,
+    },
+    /// Skip every release whose deadline has passed and wait for the next one (cyclictest's
+    /// rule); model time falls behind wall time by the skipped releases.
+    Skip,
+}
+
+impl OverrunPolicy {
+    /// Catch up at most `max_ns` of missed releases of `period_ns` each (rounded down).
+    pub fn catch_up_for(max_ns: u64, period_ns: u64) -> Self {
+        Self::CatchUp {
+            max_ticks: max_ns.checked_div(period_ns).unwrap_or(0),
+        }
+    }
+}
+
 /// Absolute deadlines `t0 + k * period` and the bookkeeping of which release runs next.
 #[derive(Debug, Clone)]
 pub struct Schedule {
     t0_ns: u64,
     period_ns: u64,
+    policy: OverrunPolicy,
     next_release: u64,
     executed: u64,
+    /// Overdue releases still to be run back to back.
+    backlog: u64,
 }
 
 impl Schedule {
-    /// A schedule whose release 0 is at `t0_ns`.
+    /// A schedule whose release 0 is at `t0_ns`, skipping missed releases.
     pub fn new(t0_ns: u64, period_ns: u64) -> Result<Self, RtError> {
+        Self::with_policy(t0_ns, period_ns, OverrunPolicy::Skip)
+    }
+
+    /// A schedule whose release 0 is at `t0_ns`, with `policy` for missed releases.
+    pub fn with_policy(t0_ns: u64, period_ns: u64, policy: OverrunPolicy) -> Result<Self, RtError> {
         if period_ns == 0 {
             return Err(RtError::ZeroPeriod);
         }
         Ok(Self {
             t0_ns,
             period_ns,
+            policy,
             next_release: 0,
             executed: 0,
+            backlog: 0,
         })
+    }
+
+    /// The overrun policy.
+    pub fn policy(&self) -> OverrunPolicy {
+        self.policy
     }
 
     /// The nominal period in nanoseconds.
@@ -86,18 +153,30 @@ impl Schedule {
         self.deadline_ns(self.next_release)
     }
 
-    /// Accounts for a wake-up at `wake_ns` for the next release and moves past it, skipping every
-    /// later release whose deadline is already behind `wake_ns`.
+    /// Accounts for a wake-up at `wake_ns` for the next release and moves past it. Every later
+    /// release whose deadline is already behind `wake_ns` is overdue: the policy decides which of
+    /// them are run back to back and which are skipped.
     pub fn on_wake(&mut self, wake_ns: u64) -> TickInfo {
         let release = self.next_release;
         let deadline_ns = self.deadline_ns(release);
         let lateness_ns = wake_ns.saturating_sub(deadline_ns);
-        // Releases k+j with deadline + j*period strictly before the wake-up have been missed:
+        // Releases k+j with deadline + j*period strictly before the wake-up are overdue:
         // j < lateness/period, i.e. j <= (lateness - 1) / period.
-        let skipped = if lateness_ns > self.period_ns {
+        let overdue = if lateness_ns > self.period_ns {
             (lateness_ns - 1) / self.period_ns
         } else {
             0
+        };
+        let catch_up = self.backlog > 0;
+        // A catch-up tick that runs on time for its place in the backlog leaves one release
+        // fewer overdue; any more means the loop fell further behind.
+        let overrun = overdue > 0 && overdue >= self.backlog;
+        let (skipped, backlog, reanchored) = match self.policy {
+            OverrunPolicy::Skip => (overdue, 0, false),
+            OverrunPolicy::CatchUp { max_ticks } if overdue > max_ticks => {
+                (overdue - max_ticks, max_ticks, true)
+            }
+            OverrunPolicy::CatchUp { .. } => (0, overdue, false),
         };
         let tick = TickInfo {
             index: self.executed,
@@ -107,8 +186,13 @@ impl Schedule {
             lateness_ns,
             period_ns: self.period_ns,
             skipped,
+            catch_up,
+            backlog,
+            reanchored,
+            overrun,
         };
         self.next_release = release + 1 + skipped;
+        self.backlog = backlog;
         self.executed += 1;
         tick
     }

@@ -25,8 +25,21 @@ pub struct LoopStats {
     pub ticks: u64,
     /// Ticks that woke more than one period late.
     pub overruns: u64,
-    /// Releases skipped after overruns.
+    /// Releases skipped after overruns (all the overdue ones under the skip policy, those beyond
+    /// the bound under catch-up).
     pub skipped: u64,
+    /// Catch-up ticks: overdue releases run back to back after a late wake-up.
+    pub caught_up: u64,
+    /// Wake-ups with more overdue releases than the catch-up bound (releases were skipped).
+    pub reanchors: u64,
+    /// Largest model-time lag at any tick's wake-up: wall time since release 0 minus model
+    /// time, ns.
+    pub max_model_lag_ns: u64,
+    /// Model time at the start of the last tick (its index times the period), ns.
+    pub model_time_ns: u64,
+    /// Wall time from release 0 to the wake-up of the last tick, ns: minus `model_time_ns`, the
+    /// model-time lag at the end of the run.
+    pub wall_time_ns: u64,
     /// Ticks whose handler finished after the next release's deadline.
     pub deadline_misses: u64,
 }
@@ -66,6 +79,16 @@ pub struct LoopTiming {
     pub overruns: u64,
     /// Releases skipped after overruns.
     pub skipped_releases: u64,
+    /// Catch-up ticks (overdue releases run back to back).
+    pub caught_up_steps: u64,
+    /// Wake-ups beyond the catch-up bound, after which model time lags wall time for good.
+    pub reanchors: u64,
+    /// Largest model-time lag (wall time since start minus model time) at any tick, s.
+    pub max_model_lag_s: f64,
+    /// Model time at the last tick, s (its index times the period).
+    pub model_time_s: f64,
+    /// Wall time from the first release to the last tick's wake-up, s.
+    pub wall_time_s: f64,
     /// Release lateness, us.
     pub lateness_us: Percentiles,
     /// Period jitter, us.
@@ -81,6 +104,11 @@ impl LoopTiming {
             ticks: stats.ticks,
             overruns: stats.overruns,
             skipped_releases: stats.skipped,
+            caught_up_steps: stats.caught_up,
+            reanchors: stats.reanchors,
+            max_model_lag_s: stats.max_model_lag_ns as f64 * 1e-9,
+            model_time_s: stats.model_time_ns as f64 * 1e-9,
+            wall_time_s: stats.wall_time_ns as f64 * 1e-9,
             lateness_us: Percentiles::of(&stats.lateness),
             period_jitter_us: Percentiles::of(&stats.period_jitter),
             step_us: Percentiles::of(&stats.step),
@@ -91,10 +119,13 @@ impl LoopTiming {
     pub fn line(&self) -> String {
         let l = &self.lateness_us;
         format!(
-            "{} ticks, {} overruns ({} releases skipped); lateness p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; step p99 {:.1} us",
+            "{} ticks, {} overruns ({} caught up, {} releases skipped, {} re-anchorings, max model lag {:.3} ms); lateness p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; step p99 {:.1} us",
             self.ticks,
             self.overruns,
+            self.caught_up_steps,
             self.skipped_releases,
+            self.reanchors,
+            self.max_model_lag_s * 1e3,
             l.p50,
             l.p99,
             l.p999,
@@ -127,6 +158,11 @@ impl LoopStats {
             ticks: 0,
             overruns: 0,
             skipped: 0,
+            caught_up: 0,
+            reanchors: 0,
+            max_model_lag_ns: 0,
+            model_time_ns: 0,
+            wall_time_ns: 0,
             deadline_misses: 0,
         })
     }
@@ -145,8 +181,13 @@ impl LoopStats {
             .saturating_record(step_end_ns.saturating_sub(tick.wake_ns));
         if tick.overrun() {
             self.overruns += 1;
-            self.skipped += tick.skipped;
         }
+        self.skipped += tick.skipped;
+        self.caught_up += u64::from(tick.catch_up);
+        self.reanchors += u64::from(tick.reanchored);
+        self.max_model_lag_ns = self.max_model_lag_ns.max(tick.model_lag_ns());
+        self.model_time_ns = tick.model_time_ns();
+        self.wall_time_ns = tick.wall_time_ns();
         if step_end_ns > tick.deadline_ns.saturating_add(tick.period_ns) {
             self.deadline_misses += 1;
         }
@@ -170,6 +211,12 @@ impl LoopStats {
         self.ticks += other.ticks;
         self.overruns += other.overruns;
         self.skipped += other.skipped;
+        self.caught_up += other.caught_up;
+        self.reanchors += other.reanchors;
+        self.max_model_lag_ns = self.max_model_lag_ns.max(other.max_model_lag_ns);
+        // The figures of the last tick: the later run's.
+        self.model_time_ns = other.model_time_ns;
+        self.wall_time_ns = other.wall_time_ns;
         self.deadline_misses += other.deadline_misses;
     }
 }
@@ -234,6 +281,10 @@ mod tests {
             lateness_ns,
             period_ns: 1_000_000,
             skipped,
+            catch_up: false,
+            backlog: 0,
+            reanchored: false,
+            overrun: skipped > 0,
         }
     }
 
