@@ -45,8 +45,9 @@ fn one_step(c: &mut Criterion) {
             g.bench_function(format!("{name}{path}"), |b| {
                 b.iter(|| {
                     let mut x = black_box(start);
-                    rk4_step(&v, &mut x, black_box(&inputs), DT, 0.0).unwrap();
-                    x
+                    // The outputs too, so that their evaluation is measured, not optimised out.
+                    let out = rk4_step(&v, &mut x, black_box(&inputs), DT, 0.0).unwrap();
+                    (x, out)
                 })
             });
         }

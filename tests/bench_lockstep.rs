@@ -149,10 +149,13 @@ fn in_lockstep_the_ecu_sees_the_simulated_run_within_half_a_signal_step() {
     // same steering the decoded values may differ only by the output signals' rounding: half a
     // step of RollAngle (0.005 deg), RollRate (0.01 deg/s), LateralAccel (0.001 m/s2) and
     // WheelLoad (0.5 N).
+    // The ECU's sample k is the frame of the run's k-th plant tick: the state after its step,
+    // simulate's sample k + 1 (sample 0 is the state before the first step, never published).
     let exact = offline(&quantised(&rule));
-    assert_eq!(exact.len(), samples.len());
+    assert_eq!(exact.len(), samples.len() + 1);
+    let exact = &exact[1..];
     let mut worst_roll = 0.0f64;
-    for (k, (b, o)) in samples.iter().zip(&exact).enumerate() {
+    for (k, (b, o)) in samples.iter().zip(exact).enumerate() {
         assert!((b.time - o.time).abs() < 1e-9, "sample {k} at {} s", b.time);
         let droll = (b.out.roll - o.out.roll).abs().to_degrees();
         assert!(
@@ -197,7 +200,7 @@ fn in_lockstep_the_ecu_sees_the_simulated_run_within_half_a_signal_step() {
     let nominal = offline(&rule);
     let dq = exact
         .iter()
-        .zip(&nominal)
+        .zip(&nominal[1..])
         .map(|(a, b)| (a.out.roll - b.out.roll).abs().to_degrees())
         .fold(0.0, f64::max);
     println!(

@@ -1,7 +1,8 @@
 //! What a ROLL_STATE "reflects": its `SteerCounterEcho` names the last STEER_CMD the plant had
 //! accepted when it computed the frame, and that frame is the first whose content depends on the
-//! command (LateralAccel at once; RollAngle from the next frame on). The bench's round-trip
-//! latency rests on this definition (src/bench/latency.rs).
+//! command: the frame carries the state after the step that applied it, so LateralAccel and
+//! RollRate move in it at once, and RollAngle as soon as the roll exceeds its 0.005 deg
+//! resolution. The bench's round-trip latency rests on this definition (src/bench/latency.rs).
 
 mod common;
 
@@ -73,15 +74,19 @@ fn the_frame_that_echoes_a_command_is_the_first_to_depend_on_it() {
         a.lateral_accel,
         b.lateral_accel
     );
-    assert_eq!(
-        a.angle_deg, b.angle_deg,
-        "RollAngle is the state at the start of the step"
+    // The frame is the state after the tick's step: the roll has started to move in it, but by
+    // less than the 0.005 deg RollAngle resolution; RollRate (0.01 deg/s) shows it at once.
+    assert!(
+        (b.rate_dps - a.rate_dps).abs() >= 0.01,
+        "the echoing frame's RollRate moves at once: {} -> {}",
+        a.rate_dps,
+        b.rate_dps
     );
-    let later = (AT as usize + 1..40)
+    let angle_from = (AT as usize..40)
         .find(|&k| stepped[k].angle_deg != base[k].angle_deg)
         .expect("the roll angle follows");
     println!(
-        "STEER_CMD step at tick {AT}: LateralAccel changed in tick {AT}, RollAngle (0.005 deg steps) in tick {later}"
+        "STEER_CMD step at tick {AT}: LateralAccel and RollRate changed in tick {AT}, RollAngle (0.005 deg steps) in tick {angle_from}"
     );
 }
 

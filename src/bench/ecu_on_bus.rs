@@ -202,7 +202,9 @@ impl EcuOnBus {
             .ok_or_else(|| need("roll_angle_deg output"))?;
         let tick_s = profile.inputs()[steer].period().as_secs_f64();
         let sample_dt = profile.outputs()[clock].period().as_secs_f64();
-        let last_index = (plan.duration_s / sample_dt).round() as u64;
+        // Sample k is the state after the run's k-th step, at (k + 1) * dt: the last is at the
+        // run's duration.
+        let last_index = ((plan.duration_s / sample_dt).round() as u64).saturating_sub(1);
         let senders = profile
             .inputs()
             .iter()

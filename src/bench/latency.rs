@@ -54,10 +54,10 @@ pub struct LatencyCounts {
 /// A ROLL_STATE *reflects* a STEER_CMD when the plant computed it in a tick that had already
 /// accepted that command or a newer one. Its `SteerCounterEcho` says which: the counter of the
 /// last STEER_CMD the plant accepted before the tick's model step. That tick applied the command's
-/// road-wheel angle before stepping, so the frame is the first whose content depends on it: its
-/// LateralAccel at once (the tyres have no relaxation length), its RollAngle and RollRate from the
-/// next frame on (they are the integrated state at the start of the step; at 0.005 deg
-/// resolution the angle of a 3 deg steering step shows about 7 ms later, tests/steer_echo.rs).
+/// road-wheel angle before stepping and publishes the state after the step, so the frame is the
+/// first whose content depends on it: its LateralAccel (the tyres have no relaxation length) and
+/// RollRate at once; its RollAngle as soon as the roll exceeds the 0.005 deg resolution (for a
+/// 3 deg steering step at 75 km/h, 6 ms later, tests/steer_echo.rs).
 ///
 /// The latency of a command is the receive time of the first ROLL_STATE whose echo is that
 /// command or a newer one, minus the time just before the command was sent. Both are

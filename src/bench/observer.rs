@@ -5,8 +5,9 @@
 //! The plant publishes once per tick in identifier order and each tick is one model step. So a
 //! clock frame opens the sample of its tick and the frames after it belong to the same tick; a
 //! message that is not due in that tick keeps its last value, as a bus receiver holds it. A
-//! sample is complete when the next clock frame arrives. Its time is the count of ticks since
-//! the first sample times the clock message's period; a gap in the clock message's counter
+//! sample is complete when the next clock frame arrives. Its time is the instant the frame
+//! describes, the end of its tick's model step: one plus the count of ticks since the first
+//! sample, times the clock message's period (`simulate`'s sample of the same instant); a gap in the clock message's counter
 //! (when it has one) is counted as lost frames and advances the time by the frames missed.
 //!
 //! What the bus does not carry stays zero. The road-wheel angle is the command the frame's
@@ -65,7 +66,8 @@ impl Observer {
             // Pushing within the reserved capacity never reallocates.
             if self.samples.len() < self.samples.capacity() {
                 self.samples.push(Sample {
-                    time: index as f64 * self.dt,
+                    // The frame is the state after its tick's step.
+                    time: (index + 1) as f64 * self.dt,
                     out,
                 });
             } else {
@@ -208,7 +210,7 @@ mod tests {
         assert_eq!(s.len(), 4);
         let loads: Vec<f64> = s.iter().map(|s| s.out.wheel_load[0]).collect();
         assert_eq!(loads, [200.0, 200.0, 300.0, 300.0]);
-        assert!((s[3].time - 0.003).abs() < 1e-12);
+        assert!((s[3].time - 0.004).abs() < 1e-12, "after the 4th step");
         assert!((s[2].out.roll.to_degrees() - 3.0).abs() < 1e-12);
     }
 
@@ -220,7 +222,7 @@ mod tests {
         o.clock(&roll(0.0), c(2), &A); // 0 and 1 lost
         let s = o.finish();
         let times: Vec<u64> = s.iter().map(|s| (s.time * 1e3).round() as u64).collect();
-        assert_eq!(times, [0, 1, 4]);
+        assert_eq!(times, [1, 2, 5]);
         // Without a counter each frame is the next tick.
         let mut o = Observer::new(1e-3, 10);
         for _ in 0..3 {

@@ -18,7 +18,10 @@ pub struct NonFiniteState {
 }
 
 /// Advances `state` by one RK4 step of `dt` seconds under `inputs` held constant, and returns the
-/// outputs at the start of the step (they come with the first stage for free).
+/// outputs of the state *after* the step under those inputs: what the vehicle looks like at the
+/// end of the step, so that a frame published with them describes the present, not the state
+/// one step ago. They cost one more evaluation of the right-hand side (bit for bit
+/// [`Vehicle::derivative`]`(state, inputs).1` of the new state).
 ///
 /// `time_s` is only used to report where a non-finite state appeared; the model itself does not
 /// depend on time.
@@ -44,12 +47,12 @@ pub fn rk4_step(
     )
 }
 
-/// [`rk4_step`] on a right-hand side `rates`; the outputs (`outputs`) come from the first
-/// stage.
+/// [`rk4_step`] on a right-hand side `rates`; the outputs (`outputs`) come from one more
+/// evaluation at the new state.
 ///
-/// The sines and cosines of the angles are computed once, at the first stage; the others
+/// The sines and cosines of the angles are computed once, at the first stage; the other stages
 /// derive theirs from it (the stages move the angles by a few milliradians, see
-/// [`SinCos4::near`]).
+/// [`SinCos4::near`]). The output evaluation computes its own, as [`Vehicle::derivative`] does.
 #[inline(always)]
 fn step(
     state: &mut State,
@@ -61,8 +64,7 @@ fn step(
 ) -> Result<Outputs, NonFiniteState> {
     let base = SinCos4::new(Vehicle::angles(state, inputs));
     let stage = |x: &State| rates(x, &base.near(Vehicle::angles(x, inputs))).0;
-    let (k1, mid) = rates(state, &base);
-    let out = outputs(state, &mid);
+    let (k1, _) = rates(state, &base);
     let k2 = stage(&state.add_scaled(0.5 * dt, &k1));
     let k3 = stage(&state.add_scaled(0.5 * dt, &k2));
     let k4 = stage(&state.add_scaled(dt, &k3));
@@ -84,6 +86,8 @@ fn step(
             time_s,
         });
     }
+    let (_, mid) = rates(&next, &SinCos4::new(Vehicle::angles(&next, inputs)));
+    let out = outputs(&next, &mid);
     *state = next;
     Ok(out)
 }

@@ -91,9 +91,11 @@ pub struct TickTiming {
 pub struct TickRecord {
     /// Loop tick index (ticks executed since start).
     pub tick: u64,
-    /// Model time since start or reset, s.
+    /// Model time since start or reset at the end of the tick's step, s: the instant `out`
+    /// describes.
     pub model_time_s: f64,
-    /// Outputs at the start of the step.
+    /// Outputs of the state after the tick's step (of the state as it is, when the model is
+    /// not running): what the tick publishes.
     pub out: Outputs,
     /// Run state.
     pub mode: PlantMode,
@@ -401,7 +403,7 @@ impl Plant {
         self.tick += 1;
         TickRecord {
             tick,
-            model_time_s: time_s,
+            model_time_s: self.model_tick as f64 * self.settings.dt,
             out,
             mode: self.mode,
             steer_timed_out,

@@ -242,6 +242,8 @@ impl Publisher {
 /// The frames the plant would have published during an offline run, with their times (ns from
 /// the start of the run): the same schedule and encoding as the real-time loop, a fault-free
 /// running status, and no steering command read (the steering came from the rule, not the bus).
+/// Tick `k` at `k * dt` publishes `samples[k + 1]`, the outputs after its step (see
+/// [`crate::sim::simulate`]); `samples[0]`, the state before the first step, is not published.
 pub fn offline_frames(
     vehicle: &Vehicle,
     profile: &BusProfile,
@@ -250,7 +252,7 @@ pub fn offline_frames(
 ) -> Vec<(u64, Frame)> {
     let mut publisher = Publisher::new(profile, dt);
     let mut frames = Vec::new();
-    for (tick, s) in samples.iter().enumerate() {
+    for (tick, s) in samples.iter().skip(1).enumerate() {
         let mut faults = FaultBits::NONE;
         if s.out.wheel_lifted().iter().any(|&l| l) {
             faults |= FaultBits::WHEEL_LIFT_OFF;
@@ -266,7 +268,7 @@ pub fn offline_frames(
             faults,
             steer_echo: u64::from(NO_STEER_YET),
         };
-        let time_ns = (s.time * 1e9).round() as u64;
+        let time_ns = (tick as f64 * dt * 1e9).round() as u64;
         let values = output_values(vehicle, profile, &s.out, &status);
         publisher.publish(profile, tick as u64, &values, &mut |f| {
             frames.push((time_ns, *f))

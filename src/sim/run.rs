@@ -27,8 +27,12 @@ pub struct Sample {
     pub out: Outputs,
 }
 
-/// Runs `rule` from straight-line equilibrium; returns one sample per step plus the final one,
-/// and the final state.
+/// Runs `rule` from straight-line equilibrium; returns the sample at 0 and one per step, and the
+/// final state.
+///
+/// The steering is sampled at the start of each step and held over it (as the plant holds the
+/// command it read in a tick). The sample at `(k + 1) * dt` is the outputs of the state after
+/// step `k` under that step's inputs: what the plant publishes in tick `k`, bit for bit.
 pub fn simulate(
     vehicle: &Vehicle,
     rule: &SteeringRule,
@@ -41,16 +45,20 @@ pub fn simulate(
         inputs.drive = Drive::Coast;
     }
     let mut samples = Vec::with_capacity(steps as usize + 1);
-    for k in 0..=steps {
+    inputs.road_wheel_angle = rule.angle_at(0.0);
+    samples.push(Sample {
+        time: 0.0,
+        out: vehicle.derivative(&state, &inputs).1,
+    });
+    for k in 0..steps {
         // Time from the tick index, not by accumulation, so the grid does not drift.
         let time = k as f64 * s.dt;
         inputs.road_wheel_angle = rule.angle_at(time);
-        let out = if k < steps {
-            rk4_step(vehicle, &mut state, &inputs, s.dt, time)?
-        } else {
-            vehicle.derivative(&state, &inputs).1
-        };
-        samples.push(Sample { time, out });
+        let out = rk4_step(vehicle, &mut state, &inputs, s.dt, time)?;
+        samples.push(Sample {
+            time: (k + 1) as f64 * s.dt,
+            out,
+        });
     }
     Ok((samples, state))
 }

@@ -15,7 +15,8 @@ run's first STEER_CMD (or a later one), one per plant tick (1 ms); the echo also
 sample, which command the plant had applied. Two checks:
 
 - Exact: `rollplant simulate` of the steering the plant applied (each sample's echoed command,
-  at the 0.001 deg the plant decoded) must give the decoded RollAngle at every sample within half
+  at the 0.001 deg the plant decoded) must give the decoded RollAngle at every sample (the state
+  after that tick's step: simulate's sample one step later) within half
   its 0.005 deg step (plus the 1e-5 deg of the CSV's rounding), and LateralAccel within half its
   0.001 m/s2 step. Python's timing does not enter here: whatever it sent, the plant's outputs must
   be the model's for those inputs.
@@ -295,10 +296,12 @@ def main() -> int:
         for k in range(last_index + 1):
             prev = by_index[k][3] if k in by_index else prev
             f.write(f"{k * period:.3f},{prev!r}\n")
-    exact = simulate(args.rollplant, applied_rule, args.speed_kmh, args.duration,
+    # Sample k is the frame of the run's k-th tick: the state after its step, simulate's sample
+    # k + 1 (one step more than the run, so that the last sample has its counterpart).
+    exact = simulate(args.rollplant, applied_rule, args.speed_kmh, args.duration + period,
                      os.path.join(args.out, "offline-applied.csv"))
-    worst_roll = max(abs(roll - exact[k][1]) for k, roll, _, _, _ in samples)
-    worst_ay = max(abs(ay - exact[k][2]) for k, _, ay, _, _ in samples)
+    worst_roll = max(abs(roll - exact[k + 1][1]) for k, roll, _, _, _ in samples)
+    worst_ay = max(abs(ay - exact[k + 1][2]) for k, _, ay, _, _ in samples)
     if worst_roll > 0.0025 + 1e-5:
         fail.append(f"RollAngle differs from the model with the applied steering by {worst_roll} deg")
     if worst_ay > 0.0005 + 1e-5:
