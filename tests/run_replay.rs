@@ -70,6 +70,54 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
     assert!(rolls > 500, "the ECU saw {rolls} ROLL_STATE frames");
     let steer_in = summary.frames_in[0].1;
     assert!(steer_in > 500, "{}", summary.text());
+    // `run --json`: every figure of the summary, by name.
+    let json = serde_json::to_value(&summary).unwrap();
+    for key in [
+        "ticks",
+        "overruns",
+        "caught_up_steps",
+        "skipped_releases",
+        "reanchors",
+        "max_model_lag_s",
+        "model_time_s",
+        "wall_time_s",
+        "frames_in",
+        "frames_out",
+        "rejected",
+        "faults_seen",
+    ] {
+        assert!(json.get(key).is_some(), "no `{key}` in {json}");
+    }
+    for key in [
+        "malformed",
+        "ignored",
+        "queue_full_drops",
+        "frames_in",
+        "frames_out",
+    ] {
+        assert!(
+            json["transport"].get(key).is_some(),
+            "no transport.{key} in {json}"
+        );
+    }
+    assert!(json["bus_errors"].get("send").is_some(), "{json}");
+    assert_eq!(json["ticks"], summary.timing.ticks);
+    assert_eq!(json["frames_in"][0][0], "STEER_CMD");
+    assert_eq!(json["frames_in"][0][1], steer_in);
+    let (model, wall) = (summary.timing.model_time_s, summary.timing.wall_time_s);
+    assert!(
+        model > 0.0 && model <= wall + 1e-9,
+        "model time {model} s, wall time {wall} s"
+    );
+    assert!(summary.timing.max_model_lag_s >= wall - model - 1e-12);
+    if summary.timing.reanchors == 0 {
+        // Never beyond the catch-up bound: the lag is at most the bound (50 ms) plus a period.
+        assert!(
+            summary.timing.max_model_lag_s <= 0.051,
+            "model time {} s behind wall time",
+            summary.timing.max_model_lag_s
+        );
+    }
 
     let records = rollplant::can::candump::read_log(std::io::BufReader::new(
         std::fs::File::open(&log).unwrap(),

@@ -21,7 +21,7 @@ pub enum LogRecord {
 }
 
 /// Transport errors seen by the loop (the transport's own counters have the details).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct BusErrors {
     /// `recv` returned an error.
     pub recv: u64,

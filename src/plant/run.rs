@@ -61,7 +61,15 @@ pub struct RunArgs {
     pub rt: RtArgs,
 }
 
-/// What `rollplant run` reports when it stops.
+/// What `rollplant run` reports when it stops; `run --json` prints it as one JSON object.
+///
+/// Its keys: the loop's `ticks`, `overruns`, `caught_up_steps`, `skipped_releases`,
+/// `reanchors`, `max_model_lag_s`, `model_time_s`, `wall_time_s` and percentiles (from
+/// [`LoopTiming`], at the top level); `frames_in`, `frames_out` and `timeouts` as
+/// `[message, count]` pairs, `rejected` as `[kind, count]` pairs, `error_frames`,
+/// `faults_seen`, the transport's counters under `transport` (`malformed`, `ignored`,
+/// `queue_full_drops`, ...), the loop's transport call errors under `bus_errors` (`send`,
+/// `recv`) and `log_dropped`.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
     /// The loop's timing (its fields sit at the top level of the JSON).
@@ -80,10 +88,8 @@ pub struct RunSummary {
     /// Every fault raised.
     pub faults_seen: String,
     /// Transport counters.
-    #[serde(skip)]
     pub transport: Counters,
     /// Transport call errors.
-    #[serde(skip)]
     pub bus_errors: BusErrors,
     /// Log records dropped because the logging thread fell behind.
     pub log_dropped: u64,
@@ -139,12 +145,19 @@ impl RunSummary {
         }
         let t = &self.transport;
         format!(
-            "ticks {} (overruns {}, skipped releases {})\nlateness      {}\nperiod jitter {}\nstep time     {}\n\
+            "ticks {} (overruns {}, caught-up steps {}, skipped releases {}, re-anchorings {})\n\
+             model time    {:.3} s at wall time {:.3} s (largest lag {:.3} ms)\n\
+             lateness      {}\nperiod jitter {}\nstep time     {}\n\
              frames in     {} (bus: {} in, {} ignored, {} malformed)\nrejected      {}\nframes out    {} (bus: {} out, {} queue-full drops, {} send errors)\n\
              error frames  {}\ntimeouts      {}\nfaults seen   {}\nlog records dropped {}\n",
             self.timing.ticks,
             self.timing.overruns,
+            self.timing.caught_up_steps,
             self.timing.skipped_releases,
+            self.timing.reanchors,
+            self.timing.model_time_s,
+            self.timing.wall_time_s,
+            self.timing.max_model_lag_s * 1e3,
             p(&self.timing.lateness_us),
             p(&self.timing.period_jitter_us),
             p(&self.timing.step_us),

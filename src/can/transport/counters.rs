@@ -121,7 +121,7 @@ const KNOWN_CLASSES: u32 = CAN_ERR_TX_TIMEOUT
 const _: () = assert!(CAN_ERR_CNT & KNOWN_CLASSES == 0);
 
 /// What went in and out of a transport; plain numbers, copied out by [`super::Transport::counters`].
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Counters {
     /// Data frames handed to the caller.
     pub frames_in: u64,
