@@ -17,3 +17,4 @@ pub mod plant;
 pub mod report;
 pub mod rt;
 pub mod sim;
+pub mod tools;

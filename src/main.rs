@@ -30,7 +30,7 @@ enum Command {
     /// Replay a log recorded by `run --candump` in lockstep and check the outputs, bit for bit.
     Replay(ReplayArgs),
     /// Measure the real-time loop (model and virtual bus) against cyclictest.
-    Jitter(rollplant::rt::jitter::JitterArgs),
+    Jitter(rollplant::tools::jitter::JitterArgs),
     /// Play the ECU against a running plant: PLANT_CTRL, STEER_CMD along a rule, optionally the
     /// active-bar PID; report the run, the round-trip latency and the loop's timing.
     Ecu(rollplant::bench::EcuArgs),
@@ -182,7 +182,7 @@ fn run_cli() -> anyhow::Result<()> {
         Command::Replay(a) => replay_cmd(a),
         Command::Jitter(a) => {
             let stop = rollplant::rt::stop_on_ctrl_c()?;
-            rollplant::rt::jitter::run(&a, rollplant::plant::virtual_bench_workload()?, stop)?;
+            rollplant::tools::jitter::run(&a, rollplant::tools::virtual_bench_workload()?, stop)?;
             Ok(())
         }
         Command::Ecu(a) => {

@@ -14,7 +14,7 @@ mod replay;
 mod run;
 
 pub use crate::config::{OverrunSetting, PlantSettings, SteerFallback};
-pub use bus_loop::{BusErrors, LogRecord, MAX_FRAMES_PER_TICK, PlantOnBus, virtual_bench_workload};
+pub use bus_loop::{BusErrors, LogRecord, MAX_FRAMES_PER_TICK, PlantOnBus};
 pub use core::{
     NO_STEER_YET, Plant, PlantCounters, PlantMode, TickRecord, TickTiming, bar_mode_code,
     bar_mode_of_code, run_command,

@@ -1,7 +1,8 @@
 //! The real-time loop machinery: clock, schedule, OS set-up, statistics, logging, the runner.
 //!
 //! The runner is generic over the work done per tick ([`TickHandler`]); the plant wires its model
-//! step and CAN I/O into it, and `rollplant jitter` ([`jitter`]) measures it against cyclictest.
+//! step and CAN I/O into it, and `rollplant jitter` (`src/tools/`, a room above the plant: tools,
+//! not loop machinery) measures it against cyclictest.
 //!
 //! # Overrun policy
 //! Releases lie on the grid `t0 + k * period` (absolute deadlines on CLOCK_MONOTONIC, never a
@@ -34,21 +35,17 @@
 
 mod args;
 mod clock;
-mod cyclictest;
 mod error;
-pub mod jitter;
 mod lockstep;
 mod log;
 mod os_setup;
 mod runner;
 mod schedule;
-mod stats;
+pub(crate) mod stats;
 mod stop;
-mod svg;
 
 pub use args::RtArgs;
 pub use clock::{Clock, ManualClock, MonotonicClock};
-pub use cyclictest::{CyclictestRun, CyclictestSettings};
 pub use error::RtError;
 pub use lockstep::lockstep_runner;
 pub use log::{LogSink, LogThread, spawn_logger};
@@ -61,4 +58,3 @@ pub use runner::{
 pub use schedule::{OverrunPolicy, Schedule, TickInfo, due_between, is_due};
 pub use stats::{LoopStats, LoopTiming, Percentiles, ascii_histogram};
 pub use stop::stop_on_ctrl_c;
-pub use svg::write_svg_histograms;

@@ -6,7 +6,7 @@ use std::path::Path;
 use hdrhistogram::Histogram;
 use plotters::prelude::*;
 
-use super::RtError;
+use crate::rt::RtError;
 
 const BINS_PER_DECADE: f64 = 20.0;
 const LOWEST_US: f64 = 0.1;

@@ -5,8 +5,8 @@ use std::process::Command;
 
 use hdrhistogram::Histogram;
 
-use super::RtError;
-use super::stats::{HISTOGRAM_MAX_NS, fixed_histogram};
+use crate::rt::RtError;
+use crate::rt::stats::{HISTOGRAM_MAX_NS, fixed_histogram};
 
 /// A cyclictest run matched to a loop run: same interval, length, priority, CPU, memory lock and
 /// cpu_dma_latency setting. One measurement thread (`-t 1`) using `clock_nanosleep(TIMER_ABSTIME)`

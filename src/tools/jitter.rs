@@ -13,13 +13,13 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use serde::Serialize;
 
-use super::{
-    CyclictestRun, CyclictestSettings, Flow, LogSink, LoopConfig, LoopStats, OverrunPolicy,
-    Percentiles, RtArgs, RtOptions, SetupReport, TickHandler, TickInfo, ascii_histogram,
-    spawn_logger, spawn_loop, write_svg_histograms,
-};
+use super::{CyclictestRun, CyclictestSettings, write_svg_histograms};
 use crate::rt::RtError;
 use crate::rt::stats::{HISTOGRAM_MAX_NS, fixed_histogram};
+use crate::rt::{
+    Flow, LogSink, LoopConfig, LoopStats, OverrunPolicy, Percentiles, RtArgs, RtOptions,
+    SetupReport, TickHandler, TickInfo, ascii_histogram, spawn_logger, spawn_loop,
+};
 use hdrhistogram::Histogram;
 
 /// The work done on every tick of the measured loop.
@@ -292,7 +292,7 @@ fn pool_lateness(runs: &[CyclictestRun]) -> Result<Histogram<u64>, RtError> {
 }
 
 /// Measures the loop running `workload` on every tick, prints the report (text, or JSON with
-/// `--json`) and returns it. `stop` (e.g. from [`super::stop_on_ctrl_c`]) ends the measurement at
+/// `--json`) and returns it. `stop` (e.g. from [`crate::rt::stop_on_ctrl_c`]) ends the measurement at
 /// the next tick boundary.
 pub fn run(
     args: &JitterArgs,
