@@ -137,6 +137,12 @@ fn realtime_ns(t: SystemTime) -> u64 {
 /// Without `steer_counter_echo` on the clock message (a vehicle's database) the ECU takes the
 /// newest steering command it sent as the one each sample reflects, and measures no latency.
 ///
+/// Its loop runs the skip overrun policy ([`crate::rt::OverrunPolicy::Skip`]), not catch-up:
+/// the steering follows the rule by wall clock ([`TickInfo::release`]), so after a stall of the
+/// ECU the next command is the rule's angle at that instant; catching up would burst the missed,
+/// already stale commands at the plant, where they count as a Flood. The plant is the one that
+/// must keep model time on wall time.
+///
 /// No allocation on the loop path: samples go into memory reserved by [`Observer`], the
 /// latency meter is a fixed ring and histogram, and frames for the record go to the logging
 /// thread through the bounded [`LogSink`].
@@ -196,7 +202,9 @@ impl EcuOnBus {
             .ok_or_else(|| need("roll_angle_deg output"))?;
         let tick_s = profile.inputs()[steer].period().as_secs_f64();
         let sample_dt = profile.outputs()[clock].period().as_secs_f64();
-        let last_index = (plan.duration_s / sample_dt).round() as u64;
+        // Sample k is the state after the run's k-th step, at (k + 1) * dt: the last is at the
+        // run's duration.
+        let last_index = ((plan.duration_s / sample_dt).round() as u64).saturating_sub(1);
         let senders = profile
             .inputs()
             .iter()

@@ -7,9 +7,10 @@ use crate::bus::profile::BusArgs;
 use crate::bus::supervision::RejectKind;
 use crate::can::candump::{CandumpWriter, Direction, LogRecord as CandumpRecord};
 use crate::can::transport::{Counters, IdFilter, TransportArgs};
+use crate::config::OverrunSetting;
 use crate::model::{BarMode, Vehicle, VehicleParams};
 use crate::report::{csv_header, write_csv_row};
-use crate::rt::{self, LoopConfig, LoopStats, LoopTiming, Percentiles, RtArgs};
+use crate::rt::{self, LoopConfig, LoopStats, LoopTiming, OverrunPolicy, Percentiles, RtArgs};
 use crate::sim::Sample;
 use anyhow::{Context, bail};
 use serde::Serialize;
@@ -60,7 +61,15 @@ pub struct RunArgs {
     pub rt: RtArgs,
 }
 
-/// What `rollplant run` reports when it stops.
+/// What `rollplant run` reports when it stops; `run --json` prints it as one JSON object.
+///
+/// Its keys: the loop's `ticks`, `overruns`, `caught_up_steps`, `skipped_releases`,
+/// `reanchors`, `max_model_lag_s`, `model_time_s`, `wall_time_s` and percentiles (from
+/// [`LoopTiming`], at the top level); `frames_in`, `frames_out` and `timeouts` as
+/// `[message, count]` pairs, `rejected` as `[kind, count]` pairs, `error_frames`,
+/// `faults_seen`, the transport's counters under `transport` (`malformed`, `ignored`,
+/// `queue_full_drops`, ...), the loop's transport call errors under `bus_errors` (`send`,
+/// `recv`) and `log_dropped`.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
     /// The loop's timing (its fields sit at the top level of the JSON).
@@ -81,10 +90,8 @@ pub struct RunSummary {
     /// Every fault raised.
     pub faults_seen: String,
     /// Transport counters.
-    #[serde(skip)]
     pub transport: Counters,
     /// Transport call errors.
-    #[serde(skip)]
     pub bus_errors: BusErrors,
     /// Log records dropped because the logging thread fell behind.
     pub log_dropped: u64,
@@ -141,12 +148,19 @@ impl RunSummary {
         }
         let t = &self.transport;
         format!(
-            "ticks {} (overruns {}, skipped releases {})\nlateness      {}\nperiod jitter {}\nstep time     {}\n\
+            "ticks {} (overruns {}, caught-up steps {}, skipped releases {}, re-anchorings {})\n\
+             model time    {:.3} s at wall time {:.3} s (largest lag {:.3} ms)\n\
+             lateness      {}\nperiod jitter {}\nstep time     {}\n\
              frames in     {} (bus: {} in, {} ignored, {} malformed; {} held until their counter advanced)\nrejected      {}\nframes out    {} (bus: {} out, {} queue-full drops, {} send errors)\n\
              error frames  {}\ntimeouts      {}\nfaults seen   {}\nlog records dropped {}\n",
             self.timing.ticks,
             self.timing.overruns,
+            self.timing.caught_up_steps,
             self.timing.skipped_releases,
+            self.timing.reanchors,
+            self.timing.model_time_s,
+            self.timing.wall_time_s,
+            self.timing.max_model_lag_s * 1e3,
             p(&self.timing.lateness_us),
             p(&self.timing.period_jitter_us),
             p(&self.timing.step_us),
@@ -329,6 +343,7 @@ pub fn run(
     let config = LoopConfig {
         period_ns,
         releases,
+        overrun: overrun_policy(plant.settings().overrun, period_ns),
         ..LoopConfig::default()
     };
     let handler = PlantOnBus::new(plant, bus);
@@ -367,6 +382,16 @@ pub fn run(
         h.errors,
         outcome.log_dropped,
     ))
+}
+
+/// The loop's overrun policy for the plant's setting, with its bound in periods of `period_ns`.
+pub fn overrun_policy(setting: OverrunSetting, period_ns: u64) -> OverrunPolicy {
+    match setting {
+        OverrunSetting::Skip => OverrunPolicy::Skip,
+        OverrunSetting::CatchUp { max_s } => {
+            OverrunPolicy::catch_up_for((max_s * 1e9).round() as u64, period_ns)
+        }
+    }
 }
 
 fn plant_period(plant: &Plant) -> f64 {
