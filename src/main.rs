@@ -193,12 +193,25 @@ struct ReplayArgs {
     bus: rollplant::bus::profile::BusArgs,
 }
 
+/// A run that ended in a rollover: reported (summary, JSON) and then the exit status 3, so that
+/// a script tells it from a run that completed (0) and one that could not run (1).
+#[derive(Debug, thiserror::Error)]
+#[error("rolled over at {0:.3} s")]
+struct RolledOver(f64);
+
+/// The exit status of a run that rolled over.
+const EXIT_ROLLED_OVER: u8 = 3;
+
 fn main() -> std::process::ExitCode {
     match run_cli() {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", error_text(&e));
-            std::process::ExitCode::FAILURE
+            if e.downcast_ref::<RolledOver>().is_some() {
+                std::process::ExitCode::from(EXIT_ROLLED_OVER)
+            } else {
+                std::process::ExitCode::FAILURE
+            }
         }
     }
 }
@@ -284,7 +297,7 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let (samples, _) = simulate(&vehicle, &rule, &settings)?;
     let wall = started.elapsed().as_secs_f64();
-    let summary = Summary::of(&samples);
+    let summary = Summary::of_vehicle(&samples, vehicle.params().body.rollover_roll_rad);
     if let Some(path) = &a.csv {
         let file = std::fs::File::create(path)
             .with_context(|| format!("cannot create {}", path.display()))?;
@@ -309,7 +322,10 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
             settings.duration / wall.max(1e-9)
         );
     }
-    Ok(())
+    match summary.rolled_over_at_s {
+        Some(t) => Err(RolledOver(t).into()),
+        None => Ok(()),
+    }
 }
 
 fn run_cmd(a: rollplant::plant::RunArgs) -> anyhow::Result<()> {

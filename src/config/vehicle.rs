@@ -113,6 +113,13 @@ pub fn validate_vehicle(file: &str, p: &VehicleParams) -> Result<(), ConfigError
         "m",
     )?;
     check("body.gravity_mps2", b.gravity_mps2, 9.7, 9.9, "m/s^2")?;
+    check(
+        "body.rollover_roll_deg",
+        b.rollover_roll_rad.to_degrees(),
+        5.0,
+        90.0,
+        "deg",
+    )?;
     for (name, a) in [("front", &p.front), ("rear", &p.rear)] {
         check_axle(&check, name, a)?;
     }

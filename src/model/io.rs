@@ -110,9 +110,15 @@ impl Outputs {
         self.wheel_load.map(|f| f <= 0.0)
     }
 
-    /// Both wheels of one side off the road: the car is rolling over.
-    pub fn rolling_over(&self) -> bool {
+    /// Both wheels of one side off the road (a two-wheel lift, which a car can recover from).
+    pub fn two_wheel_lift(&self) -> bool {
         let l = self.wheel_lifted();
         (l[0] && l[2]) || (l[1] && l[3])
+    }
+
+    /// The roll angle is past `limit` (rad, the vehicle's `rollover_roll_deg`): the car has
+    /// rolled over.
+    pub fn rolled_over(&self, limit: f64) -> bool {
+        self.roll.abs() > limit
     }
 }

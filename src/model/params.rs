@@ -48,6 +48,25 @@ pub struct BodyParams {
     pub cg_to_pitch_axis_m: f64,
     /// Gravitational acceleration g, m/s^2.
     pub gravity_mps2: f64,
+    /// Roll angle past which the car has rolled over, rad (the file's `rollover_roll_deg`, in
+    /// degrees; default 30): the plant faults and freezes, `simulate` stops.
+    #[serde(
+        rename = "rollover_roll_deg",
+        default = "default_rollover_roll",
+        deserialize_with = "degrees"
+    )]
+    pub rollover_roll_rad: f64,
+}
+
+/// 30 deg [ENG]: past any roll a passenger car reaches on its suspension. The paper car peaks at
+/// 19 deg in a fishhook at 130 km/h with a two-wheel lift it recovers from (so a two-wheel lift
+/// alone is not a rollover); past 30 deg the body is tipping over its outer wheels.
+fn default_rollover_roll() -> f64 {
+    30f64.to_radians()
+}
+
+fn degrees<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    f64::deserialize(d).map(f64::to_radians)
 }
 
 /// One axle's suspension and tires (per wheel values).

@@ -368,8 +368,11 @@ impl Plant {
         if out.wheel_lifted().iter().any(|&l| l) {
             self.window_faults |= FaultBits::WHEEL_LIFT_OFF;
         }
-        if out.rolling_over() {
+        // A rollover stops the model: Faulted, the state frozen and published as it is, with the
+        // fault in every window, until a Reset.
+        if out.rolled_over(self.vehicle.params().body.rollover_roll_rad) {
             self.window_faults |= FaultBits::ROLLOVER;
+            self.mode = PlantMode::Faulted;
         }
         self.window_overruns += u32::from(timing.overrun);
         if timing.reanchored {

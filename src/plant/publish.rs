@@ -257,7 +257,7 @@ pub fn offline_frames(
         if s.out.wheel_lifted().iter().any(|&l| l) {
             faults |= FaultBits::WHEEL_LIFT_OFF;
         }
-        if s.out.rolling_over() {
+        if s.out.rolled_over(vehicle.params().body.rollover_roll_rad) {
             faults |= FaultBits::ROLLOVER;
         }
         let status = Status {

@@ -96,7 +96,7 @@ pub fn reproduce(
                 duration,
             };
             let (samples, _) = simulate(vehicle, rule, &s)?;
-            let summary = Summary::of(&samples);
+            let summary = Summary::of_vehicle(&samples, vehicle.params().body.rollover_roll_rad);
             Ok(ReproducedCase {
                 speed_kmh: c.speed_kmh,
                 bar: c.bar,

@@ -8,6 +8,12 @@ use std::fmt::Write;
 /// The run summary as a bench engineer reads it.
 pub fn summary_text(s: &Summary) -> String {
     let mut t = String::new();
+    if let Some(at) = s.rolled_over_at_s {
+        let _ = writeln!(
+            t,
+            "ROLLED OVER           at {at:.3} s (the run stops there)"
+        );
+    }
     let w = &s.min_wheel_load;
     let _ = writeln!(
         t,

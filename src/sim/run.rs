@@ -28,7 +28,8 @@ pub struct Sample {
 }
 
 /// Runs `rule` from straight-line equilibrium; returns the sample at 0 and one per step, and the
-/// final state.
+/// final state. A rollover (roll past the vehicle's `rollover_roll_deg`) ends the run at the
+/// sample that shows it ([`Summary::rolled_over_at_s`](super::Summary::rolled_over_at_s)).
 ///
 /// The steering is sampled at the start of each step and held over it (as the plant holds the
 /// command it read in a tick). The sample at `(k + 1) * dt` is the outputs of the state after
@@ -59,6 +60,10 @@ pub fn simulate(
             time: (k + 1) as f64 * s.dt,
             out,
         });
+        // A rollover ends the run (the plant faults and freezes there too).
+        if out.rolled_over(vehicle.params().body.rollover_roll_rad) {
+            break;
+        }
     }
     Ok((samples, state))
 }

@@ -36,11 +36,22 @@ pub struct Summary {
     pub final_position_m: [f64; 2],
     /// Final speed, km/h.
     pub final_speed_kmh: f64,
+    /// When the car rolled over (roll past the vehicle's `rollover_roll_deg`), s; the run stops
+    /// there.
+    pub rolled_over_at_s: Option<f64>,
 }
 
 impl Summary {
-    /// Summarises a run's samples (at least one).
+    /// Summarises a run's samples (at least one), rollover judged at the default 30 deg.
     pub fn of(samples: &[Sample]) -> Self {
+        Self::of_vehicle(
+            samples,
+            crate::model::VehicleParams::paper().body.rollover_roll_rad,
+        )
+    }
+
+    /// [`Summary::of`] with the rollover roll angle of the vehicle that ran, rad.
+    pub fn of_vehicle(samples: &[Sample], rollover_roll: f64) -> Self {
         let mut max_roll = (0.0, 0.0);
         let mut min_wheel = [f64::INFINITY; 4];
         let mut min_at = WheelMin {
@@ -81,6 +92,10 @@ impl Summary {
             wheel_lift_off: min_at.load_n <= 0.0,
             final_position_m: [last.x, last.y],
             final_speed_kmh: last.speed * 3.6,
+            rolled_over_at_s: samples
+                .iter()
+                .find(|s| s.out.rolled_over(rollover_roll))
+                .map(|s| s.time),
         }
     }
 }
