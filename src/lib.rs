@@ -12,6 +12,7 @@ pub mod bench;
 pub mod bus;
 pub mod can;
 pub mod config;
+pub mod live;
 pub mod maneuver;
 pub mod model;
 pub mod plant;

@@ -122,12 +122,18 @@ struct SimulateArgs {
     /// times from 0 s).
     #[arg(long, value_name = "FILE")]
     candump: Option<PathBuf>,
+    /// Record the run as an MCAP file, as `run --mcap` does (times from 0 s).
+    #[arg(long, value_name = "FILE")]
+    mcap: Option<PathBuf>,
+    /// Sample rate of the MCAP recording, Hz; it must divide 1 / --dt.
+    #[arg(long, value_name = "HZ", default_value_t = 100.0)]
+    foxglove_rate: f64,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
     #[command(flatten)]
     model: ModelArgs,
-    /// The bus profile for --candump.
+    /// The bus profile for --candump and --mcap.
     #[command(flatten)]
     bus: rollplant::bus::profile::BusArgs,
 }
@@ -295,6 +301,20 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
     }
     if let Some(path) = &a.candump {
         write_candump(path, &vehicle, &a.bus.load()?, &samples, settings.dt)?;
+    }
+    if let Some(path) = &a.mcap {
+        let profile = std::sync::Arc::new(a.bus.load()?);
+        let frames = rollplant::plant::offline_frames(&vehicle, &profile, &samples, settings.dt);
+        let inputs = rollplant::model::Inputs::new(settings.bar_mode, settings.speed);
+        rollplant::live::write_offline_mcap(
+            path,
+            &profile,
+            a.foxglove_rate,
+            settings.dt,
+            &samples,
+            inputs,
+            &frames,
+        )?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

@@ -56,6 +56,12 @@ pub struct BenchArgs {
     /// Write every frame the plant read (R) and sent (T) as a candump log.
     #[arg(long, value_name = "FILE")]
     pub plant_candump: Option<PathBuf>,
+    /// Write the plant's state of every tick as CSV.
+    #[arg(long, value_name = "FILE")]
+    pub plant_csv: Option<PathBuf>,
+    /// Recording and streaming of the plant (MCAP, PlotJuggler).
+    #[command(flatten)]
+    pub live: crate::live::LiveArgs,
     /// Real-time set-up of the plant loop (the ECU loop gets the same, on --ecu-cpu).
     #[command(flatten)]
     pub rt: RtArgs,
@@ -189,10 +195,11 @@ pub fn run_bench(
         speed_kmh: Some(case.speed_kmh),
         bar: Some(case.bar),
         duration: None,
-        csv: None,
+        csv: args.plant_csv.clone(),
         candump: args.plant_candump.clone(),
         json: false,
         rt: args.rt.clone(),
+        live: args.live.clone(),
     };
     let plant_stop = Arc::new(AtomicBool::new(false));
     let (setup_tx, setup_rx) = crossbeam_channel::bounded::<String>(1);

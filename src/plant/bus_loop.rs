@@ -10,6 +10,9 @@ use crate::rt::{Flow, LogSink, TickHandler, TickInfo};
 pub const MAX_FRAMES_PER_TICK: usize = 256;
 
 /// What the loop hands to the logging thread.
+// Records are copied into the channel's preallocated slots; boxing the tick would allocate on
+// the loop thread.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LogRecord {
     /// The plant's state after a tick.

@@ -4,7 +4,7 @@ use std::sync::Arc;
 
 use super::publish::{Publisher, Status, output_values};
 use crate::bus::quantity::{Input, InputValues};
-use crate::bus::supervision::{RxConfig, RxCounts, RxSupervisor};
+use crate::bus::supervision::{RejectKind, RxConfig, RxCounts, RxSupervisor};
 use crate::bus::{BusProfile, FaultBits};
 use crate::can::Frame;
 use crate::config::{PlantSettings, SteerFallback};
@@ -97,6 +97,18 @@ pub struct TickRecord {
     pub mode: PlantMode,
     /// The steering command is timed out (the fallback steers).
     pub steer_timed_out: bool,
+    /// Loop time of the tick, ns.
+    pub now_ns: u64,
+    /// The loop's timing of the tick.
+    pub timing: TickTiming,
+    /// The inputs the model stepped with (applied road-wheel angle, bar mode, bar torque command).
+    pub inputs: Inputs,
+    /// The last accepted road-wheel angle command, rad (the fallback may steer elsewhere).
+    pub steer_command: f64,
+    /// Faults seen so far: every closed status window's and the plant's own of the current one.
+    pub faults: FaultBits,
+    /// Frames rejected so far, by kind, in the order of `RejectKind::ALL`.
+    pub rejected: [u64; 7],
 }
 
 /// Cumulative counters of a run.
@@ -400,6 +412,12 @@ impl Plant {
             out,
             mode: self.mode,
             steer_timed_out,
+            now_ns,
+            timing,
+            inputs: self.inputs,
+            steer_command: self.steer_target,
+            faults: self.faults_seen | self.window_faults,
+            rejected: RejectKind::ALL.map(|k| self.rx.counts().rejected(k)),
         }
     }
 }

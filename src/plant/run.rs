@@ -58,6 +58,9 @@ pub struct RunArgs {
     /// Real-time set-up.
     #[command(flatten)]
     pub rt: RtArgs,
+    /// Recording and streaming (MCAP, PlotJuggler).
+    #[command(flatten)]
+    pub live: crate::live::LiveArgs,
 }
 
 /// What `rollplant run` reports when it stops.
@@ -86,6 +89,8 @@ pub struct RunSummary {
     pub bus_errors: BusErrors,
     /// Log records dropped because the logging thread fell behind.
     pub log_dropped: u64,
+    /// What the recorders and streams wrote and dropped.
+    pub live: crate::live::LiveSummary,
 }
 
 impl RunSummary {
@@ -119,6 +124,7 @@ impl RunSummary {
             transport,
             bus_errors,
             log_dropped,
+            live: Default::default(),
         }
     }
 
@@ -160,7 +166,7 @@ impl RunSummary {
             list(&self.timeouts),
             self.faults_seen,
             self.log_dropped,
-        )
+        ) + &self.live.text()
     }
 }
 
@@ -215,6 +221,7 @@ struct Recorder {
     /// CLOCK_REALTIME minus CLOCK_MONOTONIC at start, ns: candump logs carry wall-clock times.
     realtime_offset_ns: i128,
     failed: Option<String>,
+    live: Option<crate::live::Live>,
 }
 
 fn create(path: &PathBuf) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
@@ -225,6 +232,9 @@ fn create(path: &PathBuf) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
 
 impl Recorder {
     fn consume(&mut self, record: LogRecord) {
+        if let Some(live) = &mut self.live {
+            live.consume(live_record(&record));
+        }
         let result = match record {
             LogRecord::Tick(t) => match &mut self.csv {
                 Some(w) => write_csv_row(
@@ -261,6 +271,28 @@ impl Recorder {
         {
             self.failed = Some(e.to_string());
         }
+    }
+}
+
+fn live_record(record: &LogRecord) -> crate::live::LiveRecord {
+    use crate::live::{LiveRecord, LiveSample};
+    match *record {
+        LogRecord::Tick(t) => LiveRecord::Tick(LiveSample {
+            tick: t.tick,
+            now_ns: t.now_ns,
+            time_s: t.model_time_s,
+            out: t.out,
+            inputs: t.inputs,
+            steer_command: t.steer_command,
+            mode: t.mode.code(),
+            steer_timed_out: t.steer_timed_out,
+            faults: t.faults,
+            rejected: t.rejected,
+            overrun: t.timing.overrun,
+            lateness_ns: t.timing.lateness_ns,
+        }),
+        LogRecord::FrameIn(ns, f) => LiveRecord::FrameIn(ns, f),
+        LogRecord::FrameOut(ns, f) => LiveRecord::FrameOut(ns, f),
     }
 }
 
@@ -301,6 +333,13 @@ pub fn run(
         .channel
         .clone()
         .unwrap_or_else(|| args.transport.interface.to_string());
+    let realtime_offset_ns = clock_ns(libc::CLOCK_REALTIME) - clock_ns(libc::CLOCK_MONOTONIC);
+    let live = crate::live::Live::start(
+        &args.live,
+        &profile,
+        plant_period(&plant),
+        realtime_offset_ns,
+    )?;
     let mut recorder = Recorder {
         csv: args.csv.as_ref().map(create).transpose()?,
         candump: args
@@ -310,8 +349,9 @@ pub fn run(
             .transpose()?
             .map(CandumpWriter::new),
         interface: interface.clone(),
-        realtime_offset_ns: clock_ns(libc::CLOCK_REALTIME) - clock_ns(libc::CLOCK_MONOTONIC),
+        realtime_offset_ns,
         failed: None,
+        live,
     };
     if let Some(w) = &mut recorder.csv {
         writeln!(w, "{}", csv_header())?;
@@ -353,15 +393,18 @@ pub fn run(
     if let Some(w) = rec.candump.take() {
         w.into_inner()?.flush()?;
     }
+    let live = rec.live.take().map(|l| l.finish()).transpose()?;
     let h = &outcome.handler;
-    Ok(RunSummary::new(
+    let mut summary = RunSummary::new(
         &profile,
         &outcome.stats,
         &h.plant.counters(),
         h.bus.counters(),
         h.errors,
         outcome.log_dropped,
-    ))
+    );
+    summary.live = live.unwrap_or_default();
+    Ok(summary)
 }
 
 fn plant_period(plant: &Plant) -> f64 {

@@ -1,0 +1,439 @@
+//! Watching a run: the plant's samples and frames recorded to an MCAP file (`--mcap`) and
+//! streamed to PlotJuggler over UDP (`--plotjuggler`).
+//!
+//! The loop never sees any of this. The logging thread hands each record to [`Live::consume`],
+//! which decimates the ticks to the sample rate (`--foxglove-rate`) and passes samples and
+//! frames to one thread per recorder over bounded channels with `try_send`: a recorder that falls
+//! behind loses records, counted in [`LiveSummary`], and never delays the logging thread.
+
+pub mod mcap_file;
+pub mod messages;
+pub mod plotjuggler;
+
+use crate::bus::{BusProfile, FaultBits};
+use crate::can::Frame;
+use crate::model::{Inputs, Outputs};
+use anyhow::{Context, bail};
+use crossbeam_channel::{Sender, TrySendError};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+/// Records each recorder's channel holds.
+const CHANNEL_CAPACITY: usize = 16_384;
+
+/// Options for watching a run.
+#[derive(Debug, Clone, clap::Args)]
+pub struct LiveArgs {
+    /// Record the run as an MCAP file (topics /vehicle/state, /vehicle/wheels, /vehicle/inputs,
+    /// /plant/status at the sample rate, /can/frames: every frame in and out).
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
+    /// Sample rate of the recording and the streams, Hz; it must divide the loop rate.
+    #[arg(long, value_name = "HZ", default_value_t = 100.0)]
+    pub foxglove_rate: f64,
+    /// Send one JSON object per sample over UDP to PlotJuggler's UDP server (JSON parser).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub plotjuggler: Option<String>,
+}
+
+impl Default for LiveArgs {
+    fn default() -> Self {
+        Self {
+            mcap: None,
+            foxglove_rate: 100.0,
+            plotjuggler: None,
+        }
+    }
+}
+
+impl LiveArgs {
+    /// Whether anything is to be recorded or streamed.
+    pub fn any(&self) -> bool {
+        self.mcap.is_some() || self.plotjuggler.is_some()
+    }
+}
+
+/// The number of model steps of `dt` seconds per sample at `rate_hz`; refused unless the rate is
+/// positive, at most the loop rate and divides it.
+pub fn decimation(rate_hz: f64, dt: f64) -> anyhow::Result<u64> {
+    let loop_hz = 1.0 / dt;
+    if !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= loop_hz * (1.0 + 1e-9)) {
+        bail!(
+            "--foxglove-rate {rate_hz} Hz must be positive and at most the loop rate {loop_hz} Hz"
+        );
+    }
+    let n = (loop_hz / rate_hz).round();
+    if ((loop_hz / rate_hz) - n).abs() > 1e-6 * n {
+        bail!(
+            "--foxglove-rate {rate_hz} Hz does not divide the loop rate {loop_hz} Hz (try {} Hz)",
+            loop_hz / n
+        );
+    }
+    Ok(n as u64)
+}
+
+/// One tick of the plant, as the recorders see it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiveSample {
+    /// Loop tick index (in `simulate`, the step index).
+    pub tick: u64,
+    /// Loop time of the tick, ns (in `simulate`, model time).
+    pub now_ns: u64,
+    /// Model time, s.
+    pub time_s: f64,
+    /// The model's outputs.
+    pub out: Outputs,
+    /// The inputs it stepped with.
+    pub inputs: Inputs,
+    /// The last accepted road-wheel angle command, rad.
+    pub steer_command: f64,
+    /// Run state code (0 idle, 1 running, 2 paused, 3 faulted).
+    pub mode: u8,
+    /// The steering command timed out.
+    pub steer_timed_out: bool,
+    /// Faults seen so far.
+    pub faults: FaultBits,
+    /// Frames rejected so far, by kind, in the order of `RejectKind::ALL`.
+    pub rejected: [u64; 7],
+    /// The tick woke more than a period late.
+    pub overrun: bool,
+    /// Wake-up lateness of the tick, ns.
+    pub lateness_ns: u64,
+}
+
+/// What the logging thread hands over.
+// Records are copied into preallocated channel slots; boxing the tick would allocate.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LiveRecord {
+    /// A tick.
+    Tick(LiveSample),
+    /// A frame the plant read, with the loop's time, ns.
+    FrameIn(u64, Frame),
+    /// A frame the plant sent, with the loop's time, ns.
+    FrameOut(u64, Frame),
+}
+
+/// Loop timing accumulated up to a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Status {
+    /// Overrun ticks so far.
+    pub overruns: u64,
+    /// Worst lateness since the previous sample, ns.
+    pub worst_lateness_ns: u64,
+}
+
+/// What a recorder thread is given.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy)]
+pub enum Item {
+    /// A sample with the timing accumulated up to it; `log_time_ns` on the recording's clock.
+    Sample {
+        /// Time of the sample on the recording's clock, ns.
+        log_time_ns: u64,
+        /// The sample.
+        sample: LiveSample,
+        /// The timing up to it.
+        status: Status,
+    },
+    /// A frame.
+    Frame {
+        /// Time of the frame on the recording's clock, ns.
+        log_time_ns: u64,
+        /// Read by the plant (true) or sent (false).
+        received: bool,
+        /// The frame.
+        frame: Frame,
+    },
+}
+
+/// What one recorder did.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct RecorderCounts {
+    /// Messages (or datagrams) written.
+    pub written: u64,
+    /// Records dropped because the recorder fell behind.
+    pub dropped: u64,
+    /// Writes that failed (UDP sends refused; an MCAP write error ends the run with an error).
+    pub errors: u64,
+}
+
+/// What the recorders did, for the run's summary.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct LiveSummary {
+    /// Sample rate, Hz (0 when nothing was recorded or streamed).
+    pub rate_hz: f64,
+    /// The MCAP recording.
+    pub mcap: Option<RecorderCounts>,
+    /// The PlotJuggler stream.
+    pub plotjuggler: Option<RecorderCounts>,
+}
+
+impl LiveSummary {
+    /// One line per recorder, empty when there is none.
+    pub fn text(&self) -> String {
+        let mut s = String::new();
+        for (name, c) in [("mcap", &self.mcap), ("plotjuggler", &self.plotjuggler)] {
+            if let Some(c) = c {
+                s.push_str(&format!(
+                    "{name:<13} {} messages at {} Hz, {} dropped, {} errors\n",
+                    c.written, self.rate_hz, c.dropped, c.errors
+                ));
+            }
+        }
+        s
+    }
+}
+
+/// A recorder: consumes items on its own thread.
+pub trait Sink: Send + 'static {
+    /// Records one item.
+    fn record(&mut self, item: &Item) -> Result<(), String>;
+    /// Ends the recording (flushes, writes the summary).
+    fn finish(&mut self) -> Result<(), String>;
+    /// What it wrote and what failed.
+    fn counts(&self) -> RecorderCounts;
+}
+
+struct Worker {
+    tx: Sender<Item>,
+    dropped: u64,
+    frames: bool,
+    handle: JoinHandle<Result<RecorderCounts, String>>,
+}
+
+impl Worker {
+    fn spawn(name: &str, frames: bool, mut sink: Box<dyn Sink>) -> anyhow::Result<Self> {
+        let (tx, rx) = crossbeam_channel::bounded::<Item>(CHANNEL_CAPACITY);
+        let handle = std::thread::Builder::new()
+            .name(name.into())
+            .spawn(move || {
+                let mut failed = None;
+                // Keep draining after a failure, so the sender never waits on a dead recorder.
+                for item in rx.iter() {
+                    if failed.is_none()
+                        && let Err(e) = sink.record(&item)
+                    {
+                        failed = Some(e);
+                    }
+                }
+                let finished = sink.finish();
+                match failed.or(finished.err()) {
+                    Some(e) => Err(e),
+                    None => Ok(sink.counts()),
+                }
+            })
+            .with_context(|| format!("cannot start the {name} thread"))?;
+        Ok(Self {
+            tx,
+            dropped: 0,
+            frames,
+            handle,
+        })
+    }
+
+    fn send(&mut self, item: Item) {
+        match self.tx.try_send(item) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => self.dropped += 1,
+        }
+    }
+
+    fn finish(self, what: &str) -> anyhow::Result<RecorderCounts> {
+        drop(self.tx);
+        let mut counts = self
+            .handle
+            .join()
+            .map_err(|_| anyhow::anyhow!("the {what} thread panicked"))?
+            .map_err(|e| anyhow::anyhow!("{what}: {e}"))?;
+        counts.dropped += self.dropped;
+        Ok(counts)
+    }
+}
+
+/// The recorders of a run, fed from the logging thread.
+pub struct Live {
+    decimation: u64,
+    rate_hz: f64,
+    /// Added to loop times to give the recording's clock (wall-clock time in a real-time run).
+    clock_offset_ns: i128,
+    status: Status,
+    mcap: Option<Worker>,
+    plotjuggler: Option<Worker>,
+}
+
+impl Live {
+    /// Starts the recorders `args` asks for (None when it asks for none), for a loop of period
+    /// `dt` s speaking `profile`; `clock_offset_ns` is added to loop times. Files and sockets are
+    /// opened here, so a bad path or address fails before the run starts.
+    pub fn start(
+        args: &LiveArgs,
+        profile: &Arc<BusProfile>,
+        dt: f64,
+        clock_offset_ns: i128,
+    ) -> anyhow::Result<Option<Self>> {
+        if !args.any() {
+            return Ok(None);
+        }
+        let decimation = decimation(args.foxglove_rate, dt)?;
+        let mcap = match &args.mcap {
+            Some(path) => Some(Worker::spawn(
+                "rec-mcap",
+                true,
+                Box::new(mcap_file::McapRecorder::create(path, profile)?),
+            )?),
+            None => None,
+        };
+        let plotjuggler = match &args.plotjuggler {
+            Some(addr) => Some(Worker::spawn(
+                "rec-plotjuggler",
+                false,
+                Box::new(plotjuggler::PlotJuggler::connect(addr)?),
+            )?),
+            None => None,
+        };
+        Ok(Some(Self {
+            decimation,
+            rate_hz: args.foxglove_rate,
+            clock_offset_ns,
+            status: Status::default(),
+            mcap,
+            plotjuggler,
+        }))
+    }
+
+    fn clock(&self, ns: u64) -> u64 {
+        (i128::from(ns) + self.clock_offset_ns).clamp(0, i128::from(u64::MAX)) as u64
+    }
+
+    /// Takes one record: every tick counts towards the status, every `decimation`-th is a
+    /// sample; frames go to the recorders that take frames.
+    pub fn consume(&mut self, record: LiveRecord) {
+        let item = match record {
+            LiveRecord::Tick(sample) => {
+                self.status.overruns += u64::from(sample.overrun);
+                self.status.worst_lateness_ns =
+                    self.status.worst_lateness_ns.max(sample.lateness_ns);
+                if !sample.tick.is_multiple_of(self.decimation) {
+                    return;
+                }
+                let item = Item::Sample {
+                    log_time_ns: self.clock(sample.now_ns),
+                    sample,
+                    status: self.status,
+                };
+                self.status.worst_lateness_ns = 0;
+                item
+            }
+            LiveRecord::FrameIn(ns, frame) | LiveRecord::FrameOut(ns, frame) => Item::Frame {
+                log_time_ns: self.clock(ns),
+                received: matches!(record, LiveRecord::FrameIn(..)),
+                frame,
+            },
+        };
+        let is_frame = matches!(item, Item::Frame { .. });
+        for w in [&mut self.mcap, &mut self.plotjuggler]
+            .into_iter()
+            .flatten()
+        {
+            if !is_frame || w.frames {
+                w.send(item);
+            }
+        }
+    }
+
+    /// Closes the channels, waits for the recorders to finish and returns their counts; an
+    /// MCAP write error is an error.
+    pub fn finish(self) -> anyhow::Result<LiveSummary> {
+        Ok(LiveSummary {
+            rate_hz: self.rate_hz,
+            mcap: self
+                .mcap
+                .map(|w| w.finish("the MCAP recording"))
+                .transpose()?,
+            plotjuggler: self
+                .plotjuggler
+                .map(|w| w.finish("the PlotJuggler stream"))
+                .transpose()?,
+        })
+    }
+}
+
+/// Writes an offline run (`simulate`) as MCAP: `samples` one per step of `dt` (decimated to
+/// `rate_hz`), with the inputs `inputs` (the rule's steering is in each sample's outputs) and
+/// `frames` the plant would have published, at model time.
+pub fn write_offline_mcap(
+    path: &std::path::Path,
+    profile: &Arc<BusProfile>,
+    rate_hz: f64,
+    dt: f64,
+    samples: &[crate::sim::Sample],
+    inputs: Inputs,
+    frames: &[(u64, Frame)],
+) -> anyhow::Result<RecorderCounts> {
+    let n = decimation(rate_hz, dt)?;
+    let mut rec = mcap_file::McapRecorder::create(path, profile)?;
+    let mut frames = frames.iter().peekable();
+    let fail = |e: String| anyhow::anyhow!("writing {}: {e}", path.display());
+    for (tick, s) in samples.iter().enumerate() {
+        let now_ns = (s.time * 1e9).round() as u64;
+        // The frames published at a step come after its sample, as in a real-time run's log.
+        let sample = LiveSample {
+            tick: tick as u64,
+            now_ns,
+            time_s: s.time,
+            out: s.out,
+            inputs: Inputs {
+                road_wheel_angle: s.out.road_wheel_angle,
+                ..inputs
+            },
+            steer_command: s.out.road_wheel_angle,
+            mode: 1,
+            steer_timed_out: false,
+            faults: offline_faults(&s.out),
+            rejected: [0; 7],
+            overrun: false,
+            lateness_ns: 0,
+        };
+        if (tick as u64).is_multiple_of(n) {
+            rec.record(&Item::Sample {
+                log_time_ns: now_ns,
+                sample,
+                status: Status::default(),
+            })
+            .map_err(fail)?;
+        }
+        while let Some((t, f)) = frames.next_if(|(t, _)| *t <= now_ns) {
+            rec.record(&Item::Frame {
+                log_time_ns: *t,
+                received: false,
+                frame: *f,
+            })
+            .map_err(fail)?;
+        }
+    }
+    for (t, f) in frames {
+        rec.record(&Item::Frame {
+            log_time_ns: *t,
+            received: false,
+            frame: *f,
+        })
+        .map_err(fail)?;
+    }
+    rec.finish().map_err(fail)?;
+    Ok(rec.counts())
+}
+
+/// The faults an offline run raises: lift-off and rollover.
+fn offline_faults(o: &Outputs) -> FaultBits {
+    let mut f = FaultBits::NONE;
+    if o.wheel_lifted().iter().any(|&l| l) {
+        f |= FaultBits::WHEEL_LIFT_OFF;
+    }
+    if o.rolling_over() {
+        f |= FaultBits::ROLLOVER;
+    }
+    f
+}

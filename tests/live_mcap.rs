@@ -1,0 +1,266 @@
+//! MCAP recordings read back with the `mcap` crate's reader:
+//! - a `bench` run on the virtual bus with `--mcap`, `--plant-csv` and `--plant-candump`: every
+//!   topic with its JSON schema, `/vehicle/state` one message per sample at `--foxglove-rate` for
+//!   every tick of the run, `/can/frames` the candump log's frames one for one (ID, data,
+//!   direction, time), roll equal to the CSV's;
+//! - `simulate`'s offline recording against the offline CSV writer.
+
+use clap::Parser;
+use rollplant::bench::{BenchArgs, run_bench};
+use rollplant::can::candump::{Direction, read_log};
+use serde_json::Value;
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+const TOPICS: [&str; 5] = [
+    "/vehicle/state",
+    "/vehicle/wheels",
+    "/vehicle/inputs",
+    "/plant/status",
+    "/can/frames",
+];
+
+#[derive(Parser)]
+struct Cli {
+    #[command(flatten)]
+    bench: BenchArgs,
+}
+
+/// The messages of each topic (log time, JSON), after checking each channel's schema.
+fn read_mcap(path: &std::path::Path) -> BTreeMap<String, Vec<(u64, Value)>> {
+    let bytes = std::fs::read(path).unwrap();
+    let mut topics: BTreeMap<String, Vec<(u64, Value)>> = BTreeMap::new();
+    let mut schemas: BTreeMap<String, Value> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        assert_eq!(m.channel.message_encoding, "json");
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .expect("every channel has a schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        let schema: Value = serde_json::from_slice(&schema.data).unwrap();
+        let value: Value = serde_json::from_slice(&m.data).unwrap();
+        // Every field of the message is a property of its schema, and every required one is there.
+        let props = schema["properties"].as_object().expect("schema properties");
+        let obj = value.as_object().expect("a JSON object");
+        for key in obj.keys() {
+            assert!(
+                props.contains_key(key),
+                "{}: {key} not in the schema",
+                m.channel.topic
+            );
+        }
+        for req in schema["required"].as_array().into_iter().flatten() {
+            assert!(
+                obj.contains_key(req.as_str().unwrap()),
+                "{}: {req} missing",
+                m.channel.topic
+            );
+        }
+        schemas.insert(m.channel.topic.clone(), schema);
+        topics
+            .entry(m.channel.topic.clone())
+            .or_default()
+            .push((m.log_time, value));
+    }
+    // The summary section names the same channels, each with its schema.
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    let names: BTreeSet<_> = summary.channels.values().map(|c| c.topic.clone()).collect();
+    assert_eq!(names, TOPICS.iter().map(|t| t.to_string()).collect());
+    assert!(summary.channels.values().all(|c| c.schema.is_some()));
+    topics
+}
+
+fn csv_rows(path: &std::path::Path) -> Vec<Vec<String>> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_owned).collect())
+        .collect()
+}
+
+#[test]
+fn bench_recording_holds_every_sample_and_frame() {
+    let dir = std::env::temp_dir().join(format!("rollplant-live-mcap-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (mcap, csv, log) = (
+        dir.join("run.mcap"),
+        dir.join("run.csv"),
+        dir.join("run.log"),
+    );
+    let channel = format!("live-mcap-{}", std::process::id());
+    let args = Cli::parse_from([
+        "bench",
+        "--interface",
+        "virtual",
+        "--channel",
+        &channel,
+        "--duration",
+        "2",
+        "--foxglove-rate",
+        "250",
+        "--mcap",
+        mcap.to_str().unwrap(),
+        "--plant-csv",
+        csv.to_str().unwrap(),
+        "--plant-candump",
+        log.to_str().unwrap(),
+    ])
+    .bench;
+    let report = run_bench(&args, Arc::new(AtomicBool::new(false)), |s| {
+        eprintln!("{s}")
+    })
+    .unwrap();
+    println!("{}", report.text());
+    assert_eq!(
+        report.plant.log_dropped, 0,
+        "the logging thread fell behind"
+    );
+    let live = report.plant.live.mcap.as_ref().expect("an MCAP summary");
+    assert_eq!(live.dropped, 0, "the MCAP recorder fell behind");
+    assert_eq!(live.errors, 0);
+
+    let topics = read_mcap(&mcap);
+    for t in TOPICS {
+        assert!(topics.contains_key(t), "{t} missing");
+    }
+    let ticks = report.plant.timing.ticks;
+    let state = &topics["/vehicle/state"];
+    // One sample every 4 ticks (250 Hz at 1 kHz), from tick 0 to the last, none missing.
+    assert_eq!(state.len() as u64, ticks.div_ceil(4), "{ticks} ticks");
+    for (k, (_, m)) in state.iter().enumerate() {
+        assert_eq!(m["tick"].as_u64(), Some(4 * k as u64));
+    }
+    for t in ["/vehicle/wheels", "/vehicle/inputs", "/plant/status"] {
+        assert_eq!(topics[t].len(), state.len(), "{t}");
+    }
+
+    // Roll equal to the CSV's (one row per tick) at the CSV's precision; time likewise.
+    let rows = csv_rows(&csv);
+    assert_eq!(rows.len() as u64, ticks);
+    let mut moving = 0;
+    for (_, m) in state {
+        let row = &rows[m["tick"].as_u64().unwrap() as usize];
+        assert_eq!(format!("{:.4}", m["time_s"].as_f64().unwrap()), row[0]);
+        assert_eq!(format!("{:.5}", m["roll_deg"].as_f64().unwrap()), row[2]);
+        moving += usize::from(m["roll_deg"].as_f64().unwrap().abs() > 1.0);
+    }
+    assert!(moving > 0, "the run rolled");
+
+    // Every frame of the candump log, in order, with its direction and time.
+    let records = read_log(std::io::BufReader::new(std::fs::File::open(&log).unwrap())).unwrap();
+    let frames = &topics["/can/frames"];
+    assert_eq!(frames.len(), records.len());
+    assert!(records.len() as u64 > ticks, "frames both ways every tick");
+    let mut decoded = 0;
+    for ((time, m), r) in frames.iter().zip(&records) {
+        assert_eq!(m["id"].as_u64(), Some(u64::from(r.frame.id())));
+        assert_eq!(m["extended"].as_bool(), Some(r.frame.is_extended()));
+        assert_eq!(m["fd"].as_bool(), Some(r.frame.is_fd()));
+        let hex: String = r.frame.data().iter().map(|b| format!("{b:02X}")).collect();
+        assert_eq!(m["data"].as_str(), Some(hex.as_str()));
+        let dir = match r.direction {
+            Some(Direction::Received) => "rx",
+            Some(Direction::Transmitted) => "tx",
+            None => panic!("the plant's log has directions"),
+        };
+        assert_eq!(m["direction"].as_str(), Some(dir));
+        assert_eq!(
+            time / 1000,
+            r.timestamp_ns / 1000,
+            "same clock as the candump log"
+        );
+        if r.frame.id() == 0x200 {
+            // ROLL_STATE decoded by the profile's DBC.
+            assert_eq!(m["message"].as_str(), Some("ROLL_STATE"));
+            assert!(m["signals"]["RollAngle"].is_f64());
+            decoded += 1;
+        }
+    }
+    assert!(decoded > 0);
+    // The ECU runs the plant and pauses it at the end; it rejected nothing.
+    let status = &topics["/plant/status"];
+    assert!(status.iter().any(|(_, m)| m["mode"] == "running"));
+    assert_eq!(status.last().unwrap().1["mode"], "paused");
+    assert_eq!(
+        status.last().unwrap().1["rejected"]["total"].as_u64(),
+        Some(0)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn simulate_recording_matches_its_csv() {
+    use rollplant::maneuver::SteeringRule;
+    use rollplant::model::{BarMode, Inputs, Vehicle, VehicleParams};
+    use rollplant::sim::{SimSettings, simulate};
+    let dir = std::env::temp_dir().join(format!("rollplant-live-sim-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("sim.mcap");
+    let vehicle = Vehicle::new(VehicleParams::paper());
+    let settings = SimSettings {
+        speed: 75.0 / 3.6,
+        bar_mode: BarMode::Passive,
+        hold_speed: true,
+        dt: 1e-3,
+        duration: 3.0,
+    };
+    let rule = SteeringRule::load("paper-fig5").unwrap();
+    let (samples, _) = simulate(&vehicle, &rule, &settings).unwrap();
+    let profile = Arc::new(rollplant::bus::BusProfile::embedded().unwrap());
+    let frames = rollplant::plant::offline_frames(&vehicle, &profile, &samples, settings.dt);
+    let counts = rollplant::live::write_offline_mcap(
+        &path,
+        &profile,
+        100.0,
+        settings.dt,
+        &samples,
+        Inputs::new(settings.bar_mode, settings.speed),
+        &frames,
+    )
+    .unwrap();
+    let topics = read_mcap(&path);
+    let state = &topics["/vehicle/state"];
+    // 3001 samples (0 to 3 s) at 100 Hz: steps 0, 10, ..., 3000.
+    assert_eq!(state.len(), 301);
+    assert_eq!(topics["/can/frames"].len(), frames.len());
+    assert_eq!(counts.written as usize, 4 * 301 + frames.len());
+    let mut csv = Vec::new();
+    rollplant::report::write_csv(&mut csv, &samples).unwrap();
+    let rows: Vec<Vec<String>> = String::from_utf8(csv)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_owned).collect())
+        .collect();
+    for (k, (time, m)) in state.iter().enumerate() {
+        assert_eq!(*time, 10_000_000 * k as u64, "log time is model time");
+        let row = &rows[10 * k];
+        assert_eq!(format!("{:.5}", m["roll_deg"].as_f64().unwrap()), row[2]);
+        assert_eq!(
+            m["roll_deg"].as_f64().unwrap(),
+            samples[10 * k].out.roll.to_degrees()
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_rates_are_refused() {
+    for (rate, want) in [
+        (300.0, "does not divide"),
+        (0.0, "positive"),
+        (2000.0, "at most"),
+    ] {
+        let e = rollplant::live::decimation(rate, 1e-3)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(want), "{rate}: {e}");
+    }
+    assert_eq!(rollplant::live::decimation(1000.0, 1e-3).unwrap(), 1);
+    assert_eq!(rollplant::live::decimation(100.0, 1e-3).unwrap(), 10);
+}
