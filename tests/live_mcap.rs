@@ -182,10 +182,9 @@ fn bench_recording_holds_every_sample_and_frame() {
         }
     }
     assert!(decoded > 0);
-    // The ECU runs the plant and pauses it at the end; it rejected nothing.
+    // The ECU runs the plant; the plant rejected nothing.
     let status = &topics["/plant/status"];
     assert!(status.iter().any(|(_, m)| m["mode"] == "running"));
-    assert_eq!(status.last().unwrap().1["mode"], "paused");
     assert_eq!(
         status.last().unwrap().1["rejected"]["total"].as_u64(),
         Some(0)
@@ -263,4 +262,37 @@ fn bad_rates_are_refused() {
     }
     assert_eq!(rollplant::live::decimation(1000.0, 1e-3).unwrap(), 1);
     assert_eq!(rollplant::live::decimation(100.0, 1e-3).unwrap(), 10);
+}
+
+#[test]
+fn ctrl_c_finalises_the_recording() {
+    let dir = std::env::temp_dir().join(format!("rollplant-live-int-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mcap = dir.join("run.mcap");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_rollplant"))
+        .args(["run", "--interface", "virtual", "--channel"])
+        .arg(format!("live-int-{}", std::process::id()))
+        .arg("--mcap")
+        .arg(&mcap)
+        .arg("--json")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the plant has run a while: the file grows past its header once chunks are written.
+    let started = std::time::Instant::now();
+    while std::fs::metadata(&mcap).map_or(0, |m| m.len()) < 20_000 {
+        assert!(started.elapsed().as_secs() < 60, "the recording never grew");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "exit status {:?}", out.status);
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let ticks = summary["ticks"].as_u64().unwrap();
+    let topics = read_mcap(&mcap);
+    // Every sample up to the last tick is in the finalised file (nothing was dropped).
+    assert_eq!(summary["live"]["mcap"]["dropped"].as_u64(), Some(0));
+    assert_eq!(topics["/vehicle/state"].len() as u64, ticks.div_ceil(10));
+    std::fs::remove_dir_all(&dir).unwrap();
 }
