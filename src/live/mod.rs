@@ -437,3 +437,82 @@ fn offline_faults(o: &Outputs) -> FaultBits {
     }
     f
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A recorder stuck in its first write until `release` closes.
+    struct Stuck {
+        release: crossbeam_channel::Receiver<()>,
+        written: u64,
+    }
+
+    impl Sink for Stuck {
+        fn record(&mut self, _: &Item) -> Result<(), String> {
+            let _ = self.release.recv();
+            self.written += 1;
+            Ok(())
+        }
+        fn finish(&mut self) -> Result<(), String> {
+            Ok(())
+        }
+        fn counts(&self) -> RecorderCounts {
+            RecorderCounts {
+                written: self.written,
+                ..RecorderCounts::default()
+            }
+        }
+    }
+
+    fn sample(tick: u64) -> LiveRecord {
+        LiveRecord::Tick(LiveSample {
+            tick,
+            now_ns: tick * 1_000_000,
+            time_s: tick as f64 * 1e-3,
+            out: Outputs::default(),
+            inputs: Inputs::new(crate::model::BarMode::Passive, 20.0),
+            steer_command: 0.0,
+            mode: 1,
+            steer_timed_out: false,
+            faults: FaultBits::NONE,
+            rejected: [0; 7],
+            overrun: tick.is_multiple_of(7),
+            lateness_ns: tick,
+        })
+    }
+
+    #[test]
+    fn a_stuck_recorder_drops_and_counts_and_never_blocks_the_feed() {
+        let (release_tx, release) = crossbeam_channel::bounded::<()>(0);
+        let stuck = Stuck {
+            release,
+            written: 0,
+        };
+        let mut live = Live {
+            decimation: 1,
+            rate_hz: 1000.0,
+            clock_offset_ns: 0,
+            status: Status::default(),
+            mcap: Some(Worker::spawn("stuck", true, Box::new(stuck)).unwrap()),
+            plotjuggler: None,
+        };
+        let n = CHANNEL_CAPACITY as u64 + 1000;
+        // With the recorder stuck, every record beyond the channel (and the one it holds) is
+        // dropped; were consume to wait, this loop would never end.
+        for tick in 0..n {
+            live.consume(sample(tick));
+        }
+        let dropped = live.mcap.as_ref().unwrap().dropped;
+        assert!(
+            dropped == n - CHANNEL_CAPACITY as u64 || dropped == n - CHANNEL_CAPACITY as u64 - 1,
+            "{dropped} dropped of {n}"
+        );
+        assert_eq!(live.status.overruns, n.div_ceil(7));
+        drop(release_tx);
+        let summary = live.finish().unwrap();
+        let c = summary.mcap.unwrap();
+        assert_eq!(c.written + c.dropped, n);
+        assert_eq!(c.dropped, dropped);
+    }
+}
