@@ -634,7 +634,11 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
     assert_eq!(report["bad_frames"], 0);
     assert_eq!(rejected(&summary), 0, "{summary}");
     let steer_sent = count(&report["frames_sent"], "STEER_CMD");
-    assert_eq!(count(&summary["frames_in"], "STEER_CMD"), steer_sent);
+    // Every STEER_CMD sent was accepted, or held as the first of a resynchronisation (at start
+    // and after a timeout: emulation stalls the plant now and then).
+    let held = summary["synchronising"].as_u64().unwrap();
+    assert_eq!(count(&summary["frames_in"], "STEER_CMD") + held, steer_sent);
+    assert!(held >= 1, "the first frame is held");
     // candump saw every frame both sides sent.
     assert_eq!(seen.get(&0x100).copied(), Some(steer_sent));
     assert_eq!(
@@ -688,12 +692,14 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
     assert_eq!(played.get(&0x100).copied(), Some(steer_lines));
     // canplayer keeps the recorded gaps, but under emulation it falls behind and then sends what
     // is due in a burst: beyond the flood limit the plant drops frames, and the frame after a
-    // dropped one is rejected once for its counter jump. Every frame is accounted for, and no
-    // other rejection is allowed.
+    // dropped one is rejected once for its counter jump. Every frame is accounted for (the first,
+    // and the first after a timeout, held until the next proves the counter alive), and no other
+    // rejection is allowed.
     println!("rejected by kind: {}", summary["rejected"]);
     let accepted = count(&summary["frames_in"], "STEER_CMD");
     let burst = count(&summary["rejected"], "flood") + count(&summary["rejected"], "counter jump");
-    assert_eq!(accepted + rejected(&summary), steer_lines);
+    let held = summary["synchronising"].as_u64().unwrap();
+    assert_eq!(accepted + rejected(&summary) + held, steer_lines);
     assert_eq!(rejected(&summary), burst, "{summary}");
     assert!(
         accepted * 10 > steer_lines * 9,
