@@ -76,7 +76,10 @@ fn one_datagram_per_sample_with_the_plant_values() {
         // Running from the start with no ECU: model time advances 1 ms per tick, and tick n
         // publishes the state after its step, at (n + 1) ms.
         let t = m["timestamp"].as_f64().unwrap();
-        assert!((t - (0.02 * k as f64 + 0.001)).abs() < 1e-9, "sample {k} at {t} s");
+        assert!(
+            (t - (0.02 * k as f64 + 0.001)).abs() < 1e-9,
+            "sample {k} at {t} s"
+        );
         assert_eq!(m["state"]["tick"].as_u64(), Some(20 * k as u64));
         assert_eq!(m["state"]["time_s"].as_f64(), Some(t));
         let speed = m["state"]["speed_kmh"].as_f64().unwrap();
