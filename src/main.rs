@@ -253,9 +253,7 @@ fn run_cli() -> anyhow::Result<()> {
             let stop = rollplant::rt::stop_on_ctrl_c()?;
             let r = rollplant::bench::run_ecu(&a, stop, |s| eprintln!("{s}"))?;
             r.print(a.play.json)?;
-            if !r.complete {
-                bail!("the run did not reach its duration");
-            }
+            incomplete(r.complete, r.plant_lost_at_s)?;
             Ok(())
         }
         Command::Bus(BusCommand::Check { profile }) => {
@@ -271,11 +269,19 @@ fn run_cli() -> anyhow::Result<()> {
             } else {
                 print!("{}", r.text());
             }
-            if !r.ecu.complete {
-                bail!("the run did not reach its duration");
-            }
+            incomplete(r.ecu.complete, r.ecu.plant_lost_at_s)?;
             Ok(())
         }
+    }
+}
+
+/// A run that did not reach its duration is never a success: the error says whether the plant
+/// was lost, and when.
+fn incomplete(complete: bool, lost_at_s: Option<f64>) -> anyhow::Result<()> {
+    match (complete, lost_at_s) {
+        (true, _) => Ok(()),
+        (false, Some(t)) => bail!("plant lost at {t:.3} s: the run did not reach its duration"),
+        (false, None) => bail!("the run did not reach its duration"),
     }
 }
 

@@ -238,6 +238,7 @@ pub fn run_session(
     let (latency_us, latency_counts) = (latency.percentiles(), latency.counts());
     let expected_samples = ecu.expected_samples();
     let complete = ecu.is_complete();
+    let plant_lost_at_s = ecu.plant_lost_at_s();
     let lost_roll_frames = ecu.lost_roll_frames();
     let steer_lag_ticks = ecu.steer_lag_ticks();
     let ambiguous_samples = ecu.ambiguous_samples();
@@ -253,6 +254,7 @@ pub fn run_session(
         samples: run.len(),
         expected_samples,
         complete,
+        plant_lost_at_s,
         lost_roll_frames,
         steer_lag_ticks,
         ambiguous_samples,

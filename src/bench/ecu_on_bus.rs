@@ -177,6 +177,8 @@ pub struct EcuOnBus {
     roll: (f64, f64),
     /// The latest sample index of the run and the release it arrived at.
     progress: (Option<u64>, u64),
+    /// Run time at which the plant's last new frame arrived, when it then fell silent, s.
+    lost_at_s: Option<f64>,
 }
 
 impl EcuOnBus {
@@ -264,6 +266,7 @@ impl EcuOnBus {
             last_abar: None,
             roll: (0.0, 0.0),
             progress: (None, 0),
+            lost_at_s: None,
         })
     }
 
@@ -289,6 +292,12 @@ impl EcuOnBus {
             Phase::Failed(e) => Some(e),
             _ => None,
         }
+    }
+
+    /// When the plant was lost (its last new frame, in run time, s), if it fell silent mid-run
+    /// for the connect timeout.
+    pub fn plant_lost_at_s(&self) -> Option<f64> {
+        self.lost_at_s
     }
 
     /// Whether the run reached its duration.
@@ -591,6 +600,8 @@ impl EcuOnBus {
                 self.progress = (index, release);
             }
             if self.timed_out(self.progress.1, release) {
+                // The plant stopped answering: the run ends incomplete, and says when.
+                self.lost_at_s = Some((self.progress.1 - start) as f64 * self.tick_s);
                 self.send_ctrl(run_command::PAUSE, log);
                 self.phase = Phase::Finished;
                 return Flow::Stop;

@@ -44,6 +44,8 @@ pub struct EcuReport {
     pub expected_samples: u64,
     /// Whether the run reached its duration.
     pub complete: bool,
+    /// When the plant was lost mid-run (its last new frame, run time), s.
+    pub plant_lost_at_s: Option<f64>,
     /// ROLL_STATE frames lost during the run (Counter gaps).
     pub lost_roll_frames: u64,
     /// The least and the most ticks by which a sample's steering lagged its rule time (the
@@ -96,6 +98,11 @@ impl EcuReport {
         match &self.summary {
             Some(s) => t += &summary_text(s),
             None => t += "no samples: the plant never answered the run's steering\n",
+        }
+        if let Some(at) = self.plant_lost_at_s {
+            t += &format!(
+                "PLANT LOST            at {at:.3} s: no new frame for the connect timeout\n"
+            );
         }
         if !self.not_on_bus.is_empty() {
             t += &format!(
