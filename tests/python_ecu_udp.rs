@@ -7,7 +7,6 @@ mod common;
 
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
 use common::netns;
 
@@ -22,7 +21,7 @@ fn python_can_ecu_drives_rollplant_run_through_paper_fig5() {
     let bin = env!("CARGO_BIN_EXE_rollplant");
     let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("python-ecu");
     std::fs::create_dir_all(&out).unwrap();
-    let mut plant = Command::new(bin)
+    let plant = Command::new(bin)
         .args(["run", "--interface", "udp_multicast", "--channel", GROUP])
         .args(["--speed-kmh", "75", "--bar", "passive", "--json"])
         .stdout(Stdio::piped())
@@ -51,16 +50,7 @@ fn python_can_ecu_drives_rollplant_run_through_paper_fig5() {
         .output()
         .expect("run the python ECU");
     // Ctrl-C, as a user stops the plant: it ends at a tick boundary and prints its summary.
-    // SAFETY: kill(2) on the pid of a child we started and have not reaped.
-    unsafe { libc::kill(plant.id() as libc::pid_t, libc::SIGINT) };
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while plant.try_wait().unwrap().is_none() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    if plant.try_wait().unwrap().is_none() {
-        let _ = plant.kill();
-    }
-    let plant = plant.wait_with_output().unwrap();
+    let plant = common::stop_like_ctrl_c(plant);
     let report = String::from_utf8_lossy(&ecu.stdout);
     eprint!("{}", String::from_utf8_lossy(&ecu.stderr));
     println!("python ECU: {report}");

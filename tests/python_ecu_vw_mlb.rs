@@ -9,7 +9,6 @@ mod common;
 
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
 use common::netns;
 use rollplant::maneuver::SteeringRule;
@@ -46,7 +45,7 @@ fn a_python_can_ecu_on_the_vw_mlb_database_drives_the_plant() {
     let profile = tmp.join("vw-mlb-every-tick.toml");
     std::fs::write(&profile, every_tick).unwrap();
     let log = tmp.join("vw-mlb-plant.log");
-    let mut plant = Command::new(bin)
+    let plant = Command::new(bin)
         .args(["run", "--interface", "udp_multicast", "--channel", GROUP])
         .arg("--bus")
         .arg(&profile)
@@ -73,16 +72,7 @@ fn a_python_can_ecu_on_the_vw_mlb_database_drives_the_plant() {
         .args(["--duration", &DURATION.to_string()])
         .output()
         .expect("run the python ECU");
-    // SAFETY: kill(2) on the pid of a child we started and have not reaped.
-    unsafe { libc::kill(plant.id() as libc::pid_t, libc::SIGINT) };
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while plant.try_wait().unwrap().is_none() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    if plant.try_wait().unwrap().is_none() {
-        let _ = plant.kill();
-    }
-    let plant = plant.wait_with_output().unwrap();
+    let plant = common::stop_like_ctrl_c(plant);
     eprint!("{}", String::from_utf8_lossy(&ecu.stderr));
     assert!(ecu.status.success(), "the python ECU failed");
     assert!(

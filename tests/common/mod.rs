@@ -76,3 +76,18 @@ pub fn run_json(script: &str, args: &[&str], input: &serde_json::Value) -> serde
     let out = run(&all, &input.to_string());
     serde_json::from_str(&out).unwrap_or_else(|e| panic!("bad JSON from {all:?}: {e}\n{out}"))
 }
+
+/// Stops a child the way a user does, with Ctrl-C (SIGINT), and waits for it up to 10 s (then
+/// kills it); returns its output.
+pub fn stop_like_ctrl_c(mut child: std::process::Child) -> std::process::Output {
+    // SAFETY: kill(2) on the pid of a child we started and have not reaped.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while child.try_wait().unwrap().is_none() && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    if child.try_wait().unwrap().is_none() {
+        let _ = child.kill();
+    }
+    child.wait_with_output().unwrap()
+}

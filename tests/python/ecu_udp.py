@@ -45,6 +45,8 @@ import time
 import can
 import cantools
 
+from rule import load_rule  # tests/python/rule.py, beside this script
+
 
 def crc8_sae_j1850(data: bytes) -> int:
     crc = 0xFF
@@ -55,26 +57,6 @@ def crc8_sae_j1850(data: bytes) -> int:
     return crc ^ 0xFF
 
 
-def load_rule(path: str):
-    times, angles = [], []
-    for line in open(path):
-        line = line.strip()
-        if not line or line.startswith("#") or line.startswith("time_s"):
-            continue
-        t, a = line.split(",")
-        times.append(float(t))
-        angles.append(float(a))
-
-    def angle_at(t: float) -> float:
-        if t <= times[0]:
-            return angles[0]
-        for k in range(1, len(times)):
-            if t < times[k]:
-                t0, t1, a0, a1 = times[k - 1], times[k], angles[k - 1], angles[k]
-                return a0 + (a1 - a0) * (t - t0) / (t1 - t0)
-        return angles[-1]
-
-    return angle_at
 
 
 class Ecu:

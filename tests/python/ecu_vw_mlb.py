@@ -23,30 +23,12 @@ import can
 import cantools
 import e2e
 
+from rule import load_rule  # tests/python/rule.py, beside this script
+
 G = 9.80665
 LWI_DATA_IDS = bytes([0x86] * 16)
 
 
-def load_rule(path):
-    times, angles = [], []
-    for line in open(path):
-        line = line.strip()
-        if not line or line.startswith("#") or line.startswith("time_s"):
-            continue
-        t, a = line.split(",")
-        times.append(float(t))
-        angles.append(float(a))
-
-    def angle_at(t):
-        if t <= times[0]:
-            return angles[0]
-        for k in range(1, len(times)):
-            if t < times[k]:
-                t0, t1, a0, a1 = times[k - 1], times[k], angles[k - 1], angles[k]
-                return a0 + (a1 - a0) * (t - t0) / (t1 - t0)
-        return angles[-1]
-
-    return angle_at
 
 
 def main():
