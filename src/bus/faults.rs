@@ -5,7 +5,7 @@ use std::ops::{BitOr, BitOrAssign};
 
 /// A set of plant faults, one bit each; on the wire each is a 1-bit signal of `PLANT_STATUS`.
 #[derive(Clone, Copy, PartialEq, Eq, Hash, Default)]
-pub struct FaultBits(u16);
+pub struct FaultBits(u32);
 
 impl FaultBits {
     /// No fault.
@@ -37,9 +37,20 @@ impl FaultBits {
     /// The plant could not keep model time locked to wall time: after a late wake-up more steps
     /// were overdue than the catch-up bound, so some were skipped (a re-anchoring).
     pub const REAL_TIME_VIOLATION: Self = Self(1 << 12);
+    /// A frame with one of the plant's own output identifiers arrived that the plant did not
+    /// send: another node (a second plant?) publishes on the plant's identifiers.
+    pub const BUS_CONFLICT: Self = Self(1 << 13);
+    /// Writing a log (CSV, candump, recording) failed; the run goes on without that log.
+    pub const LOG_WRITE_ERROR: Self = Self(1 << 14);
+    /// The interface went away, went down or the controller went bus-off; the plant keeps its
+    /// loop and retries.
+    pub const BUS_LOST: Self = Self(1 << 15);
+    /// The kernel dropped received frames because the socket's receive queue was full
+    /// (`SO_RXQ_OVFL`): frames lost before the plant could read them, not the ECU's fault.
+    pub const RX_OVERFLOW: Self = Self(1 << 16);
 
     /// Every fault with the name of its `PLANT_STATUS` signal.
-    pub const NAMED: [(Self, &'static str); 13] = [
+    pub const NAMED: [(Self, &'static str); 17] = [
         (Self::COMMAND_TIMEOUT, "CommandTimeout"),
         (Self::BAD_CHECKSUM, "BadChecksum"),
         (Self::COUNTER_JUMP, "CounterJump"),
@@ -53,16 +64,23 @@ impl FaultBits {
         (Self::ROLLOVER, "Rollover"),
         (Self::NON_FINITE_STATE, "NonFiniteState"),
         (Self::REAL_TIME_VIOLATION, "RealTimeViolation"),
+        (Self::BUS_CONFLICT, "BusConflict"),
+        (Self::LOG_WRITE_ERROR, "LogWriteError"),
+        (Self::BUS_LOST, "BusLost"),
+        (Self::RX_OVERFLOW, "RxOverflow"),
     ];
 
+    /// Every bit that names a fault.
+    pub const ALL_BITS: u32 = (1 << Self::NAMED.len()) - 1;
+
     /// The bits as an integer (bit positions are rollplant's, not the DBC's).
-    pub fn bits(self) -> u16 {
+    pub fn bits(self) -> u32 {
         self.0
     }
 
     /// Builds a set from an integer, dropping bits that name no fault.
-    pub fn from_bits(bits: u16) -> Self {
-        Self(bits & 0x1FFF)
+    pub fn from_bits(bits: u32) -> Self {
+        Self(bits & Self::ALL_BITS)
     }
 
     /// Whether every bit of `other` is set.
@@ -127,10 +145,10 @@ mod tests {
         assert!(f.contains(FaultBits::FLOOD | FaultBits::ROLLOVER));
         assert!(!f.contains(FaultBits::BAD_DLC));
         assert_eq!(format!("{f:?}"), "Flood|Rollover");
-        assert_eq!(FaultBits::from_bits(0xFFFF).bits(), 0x1FFF);
+        assert_eq!(FaultBits::from_bits(u32::MAX).bits(), 0x1_FFFF);
         let all = FaultBits::NAMED
             .iter()
             .fold(FaultBits::NONE, |a, (b, _)| a | *b);
-        assert_eq!(all.bits(), 0x1FFF);
+        assert_eq!(all.bits(), 0x1_FFFF);
     }
 }

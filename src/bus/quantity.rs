@@ -153,7 +153,7 @@ catalogue! {
         /// Worst wake-up lateness of the status window, us.
         WorstLatenessUs = "worst_lateness_us", "us", Value, 0.0, 65535.0;
         /// Every fault bit of the window as one word (bit k as in the fault list below).
-        FaultBits = "fault_bits", "", Code, 0.0, 8191.0;
+        FaultBits = "fault_bits", "", Code, 0.0, 131071.0;
         /// Fault: a required command timed out.
         FaultCommandTimeout = "fault_command_timeout", "", Code, 0.0, 1.0;
         /// Fault: a protected command had a wrong checksum.
@@ -180,12 +180,24 @@ catalogue! {
         FaultNonFiniteState = "fault_non_finite_state", "", Code, 0.0, 1.0;
         /// Fault: the plant skipped steps beyond its catch-up bound (model time lags).
         FaultRealTimeViolation = "fault_real_time_violation", "", Code, 0.0, 1.0;
+        /// Fault: a frame with one of the plant's own output identifiers came from elsewhere.
+        FaultBusConflict = "fault_bus_conflict", "", Code, 0.0, 1.0;
+        /// Fault: writing a log failed.
+        FaultLogWriteError = "fault_log_write_error", "", Code, 0.0, 1.0;
+        /// Fault: the interface was lost (gone, down or bus-off).
+        FaultBusLost = "fault_bus_lost", "", Code, 0.0, 1.0;
+        /// Fault: the kernel dropped received frames (receive queue full).
+        FaultRxOverflow = "fault_rx_overflow", "", Code, 0.0, 1.0;
+        /// Steps of the status window run back to back to catch up with wall time.
+        CaughtUpSteps = "caught_up_steps", "", Value, 0.0, 65535.0;
+        /// Frames the kernel dropped in the status window (receive queue full).
+        RxDrops = "rx_drops", "", Value, 0.0, 65535.0;
     }
 }
 
 impl Output {
     /// The fault-bit outputs in the order of [`crate::bus::FaultBits::NAMED`].
-    pub const FAULTS: [Self; 13] = [
+    pub const FAULTS: [Self; 17] = [
         Self::FaultCommandTimeout,
         Self::FaultBadChecksum,
         Self::FaultCounterJump,
@@ -199,6 +211,10 @@ impl Output {
         Self::FaultRollover,
         Self::FaultNonFiniteState,
         Self::FaultRealTimeViolation,
+        Self::FaultBusConflict,
+        Self::FaultLogWriteError,
+        Self::FaultBusLost,
+        Self::FaultRxOverflow,
     ];
 
     /// The four wheel loads, FL FR RL RR.

@@ -139,7 +139,7 @@ pub struct PlantStatus {
     /// Faults seen so far (PLANT_STATUS's fault bits, or-ed over the run), by name.
     pub faults: Vec<&'static str>,
     /// The same as a bit word.
-    pub fault_bits: u16,
+    pub fault_bits: u32,
     /// Frames rejected so far, by kind.
     pub rejected: Rejected,
     /// Overrun ticks so far.

@@ -87,14 +87,20 @@ impl PlantOnBus {
     }
 }
 
-impl TickHandler<LogRecord> for PlantOnBus {
-    fn tick(&mut self, tick: &TickInfo, log: &mut LogSink<LogRecord>) -> Flow {
-        let timing = TickTiming {
+impl From<&TickInfo> for TickTiming {
+    fn from(tick: &TickInfo) -> Self {
+        Self {
             overrun: tick.overrun(),
             lateness_ns: tick.lateness_ns,
             reanchored: tick.reanchored,
-        };
-        self.step(tick.wake_ns, timing, log);
+            catch_up: tick.catch_up,
+        }
+    }
+}
+
+impl TickHandler<LogRecord> for PlantOnBus {
+    fn tick(&mut self, tick: &TickInfo, log: &mut LogSink<LogRecord>) -> Flow {
+        self.step(tick.wake_ns, TickTiming::from(tick), log);
         Flow::Continue
     }
 }

@@ -84,6 +84,8 @@ pub struct TickTiming {
     pub lateness_ns: u64,
     /// The loop woke later than it could catch up and skipped steps: raises RealTimeViolation.
     pub reanchored: bool,
+    /// The tick ran back to back with the previous one to catch up with wall time.
+    pub catch_up: bool,
 }
 
 /// One tick's result, for logging.
@@ -160,6 +162,8 @@ pub struct Plant {
     window_overruns: u32,
     window_lateness_ns: u64,
     window_faults: FaultBits,
+    window_caught_up: u32,
+    window_rx_drops: u32,
     faults_seen: FaultBits,
 }
 
@@ -198,6 +202,8 @@ impl Plant {
             window_overruns: 0,
             window_lateness_ns: 0,
             window_faults: FaultBits::NONE,
+            window_caught_up: 0,
+            window_rx_drops: 0,
             faults_seen: FaultBits::NONE,
         };
         plant.set_bar_mode(settings.bar_mode, 0);
@@ -318,6 +324,20 @@ impl Plant {
         }
     }
 
+    /// Raises faults found outside the plant (the bus, the logs) in the current status window.
+    pub fn raise(&mut self, faults: FaultBits) {
+        self.window_faults |= faults;
+    }
+
+    /// Counts frames the kernel dropped before the plant could read them (`SO_RXQ_OVFL`):
+    /// raises RxOverflow and adds them to the window's RxDrops.
+    pub fn note_rx_drops(&mut self, count: u32) {
+        if count > 0 {
+            self.window_faults |= FaultBits::RX_OVERFLOW;
+            self.window_rx_drops = self.window_rx_drops.saturating_add(count);
+        }
+    }
+
     /// Counts error frames the transport reported.
     pub fn note_error_frames(&mut self, count: u64) {
         self.rx.note_error_frames(count);
@@ -387,6 +407,7 @@ impl Plant {
             self.mode = PlantMode::Faulted;
         }
         self.window_overruns += u32::from(timing.overrun);
+        self.window_caught_up += u32::from(timing.catch_up);
         if timing.reanchored {
             self.window_faults |= FaultBits::REAL_TIME_VIOLATION;
         }
@@ -406,6 +427,8 @@ impl Plant {
             mode: self.mode,
             faults,
             steer_echo: self.steer_echo,
+            caught_up_steps: self.window_caught_up,
+            rx_drops: self.window_rx_drops,
         };
         let values = output_values(&self.vehicle, &self.profile, &out, &status);
         self.publisher.publish(&self.profile, tick, &values, send);
@@ -414,6 +437,8 @@ impl Plant {
             self.window_overruns = 0;
             self.window_lateness_ns = 0;
             self.window_faults = FaultBits::NONE;
+            self.window_caught_up = 0;
+            self.window_rx_drops = 0;
         }
         self.tick += 1;
         TickRecord {

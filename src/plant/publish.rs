@@ -24,6 +24,10 @@ pub struct Status {
     pub faults: FaultBits,
     /// Counter of the last accepted steering command.
     pub steer_echo: u64,
+    /// Steps of the window run back to back to catch up with wall time.
+    pub caught_up_steps: u32,
+    /// Frames the kernel dropped in the window (receive queue full).
+    pub rx_drops: u32,
 }
 
 /// Every output quantity of one tick, in its bus unit: the model's outputs, the vehicle's
@@ -84,6 +88,8 @@ pub fn output_values(
     v.set(O::Mode, f64::from(status.mode.code()));
     v.set(O::OverrunCount, f64::from(status.overruns));
     v.set(O::WorstLatenessUs, status.worst_lateness_ns as f64 / 1e3);
+    v.set(O::CaughtUpSteps, f64::from(status.caught_up_steps));
+    v.set(O::RxDrops, f64::from(status.rx_drops));
     v.set(O::FaultBits, f64::from(status.faults.bits()));
     for (q, (bit, _)) in O::FAULTS.iter().zip(FaultBits::NAMED) {
         v.set(*q, f64::from(u8::from(status.faults.contains(bit))));
@@ -135,7 +141,7 @@ pub fn faults_from_values(v: &OutputValues) -> FaultBits {
     let mut faults = FaultBits::NONE;
     let word = v.get(Output::FaultBits);
     if word.is_finite() && word >= 0.0 {
-        faults |= FaultBits::from_bits(word as u16);
+        faults |= FaultBits::from_bits(word as u32);
     }
     for (q, (bit, _)) in Output::FAULTS.iter().zip(FaultBits::NAMED) {
         if v.get(*q) >= 0.5 {
@@ -153,6 +159,8 @@ fn is_status(q: Output) -> bool {
             | Output::Mode
             | Output::OverrunCount
             | Output::WorstLatenessUs
+            | Output::CaughtUpSteps
+            | Output::RxDrops
             | Output::FaultBits
     ) || Output::FAULTS.contains(&q)
 }
@@ -267,6 +275,8 @@ pub fn offline_frames(
             mode: PlantMode::Running,
             faults,
             steer_echo: u64::from(NO_STEER_YET),
+            caught_up_steps: 0,
+            rx_drops: 0,
         };
         let time_ns = (tick as f64 * dt * 1e9).round() as u64;
         let values = output_values(vehicle, profile, &s.out, &status);

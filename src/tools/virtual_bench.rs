@@ -37,12 +37,7 @@ pub fn virtual_bench_workload() -> anyhow::Result<Workload> {
         let t = (tick.model_time_ns() % 8_000_000_000) as f64 * 1e-9;
         values.set(Input::RoadWheelAngle, rule.angle_at(t).to_degrees());
         let _ = ecu.send(&steer.encode(&values.0, counter, 0));
-        let timing = TickTiming {
-            overrun: tick.overrun(),
-            lateness_ns: tick.lateness_ns,
-            reanchored: tick.reanchored,
-        };
-        on_bus.step(tick.wake_ns, timing, &mut log);
+        on_bus.step(tick.wake_ns, TickTiming::from(tick), &mut log);
         while let Ok(Some(_)) = ecu.recv() {}
     }))
 }
