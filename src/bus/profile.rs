@@ -1067,6 +1067,6 @@ mod tests {
         let p = BusProfile::embedded().unwrap();
         assert!(p.warnings().is_empty(), "{:?}", p.warnings());
         assert_eq!(p.inputs().len(), 3);
-        assert_eq!(p.outputs().len(), 6);
+        assert_eq!(p.outputs().len(), 7);
     }
 }
