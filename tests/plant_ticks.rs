@@ -92,7 +92,8 @@ fn publishes_each_message_at_its_dbc_period() {
             ("MOTION", 100),
             ("POSITION", 100),
             ("BAR_STATE", 100),
-            ("PLANT_STATUS", 10)
+            ("PLANT_STATUS", 10),
+            ("PLANT_HEALTH", 10),
         ]
     );
 }

@@ -13,6 +13,7 @@ use anyhow::{Context, bail};
 use super::controller::Controller;
 use super::ecu_on_bus::{EcuLog, EcuOnBus, EcuPlan};
 use super::ecu_report::{Case, EcuReport};
+use super::phase::{SessionPhase, align_to_plant, parse_offset};
 use crate::bus::BusProfile;
 use crate::bus::profile::BusArgs;
 use crate::can::candump::{CandumpWriter, Direction, LogRecord};
@@ -74,6 +75,12 @@ pub struct EcuArgs {
     /// Real-time set-up of the ECU loop.
     #[command(flatten)]
     pub rt: RtArgs,
+    /// Align the ECU loop to the plant: listen to its frames first, then release this many
+    /// periods after their arrivals (0.5 without a value), so that the round trip does not depend
+    /// on the random phase of two free-running loops.
+    #[arg(long, value_name = "PERIODS", num_args = 0..=1, default_missing_value = "0.5",
+          value_parser = parse_offset)]
+    pub align: Option<f64>,
 }
 
 /// Builds the plan and the case from the options.
@@ -168,14 +175,16 @@ pub struct SessionBus {
     pub profile: Arc<BusProfile>,
 }
 
-/// Runs one ECU session on an open bus, recording to `record` if given. `on_setup` gets the
-/// loop's real-time set-up report before the first tick.
+/// Runs one ECU session on an open bus, recording to `record` if given, its loop's releases
+/// placed by `phase`. `on_setup` gets the loop's real-time set-up report before the first tick.
+#[allow(clippy::too_many_arguments)]
 pub fn run_session(
     plan: EcuPlan,
     case: Case,
     bus: SessionBus,
     record: Option<&PathBuf>,
     rt: RtOptions,
+    phase: SessionPhase,
     stop: Arc<AtomicBool>,
     on_setup: impl FnOnce(&str),
 ) -> anyhow::Result<EcuReport> {
@@ -210,6 +219,7 @@ pub fn run_session(
     let config = LoopConfig {
         period_ns,
         overrun: rt::OverrunPolicy::Skip,
+        phase_anchor_ns: phase.anchor_ns,
         ..LoopConfig::default()
     };
     let (setup, join) = rt::spawn_loop(rt, rt::MonotonicClock::new(), config, handler, sink, stop)?;
@@ -271,6 +281,7 @@ pub fn run_session(
         },
         plant_overruns: counters.plant_overruns,
         ecu_loop: LoopTiming::of(&outcome.stats),
+        phase,
         // Without a record the sink has no consumer and counts every record as dropped.
         log_dropped: if recording { outcome.log_dropped } else { 0 },
         run,
@@ -317,8 +328,23 @@ pub fn run_ecu(
         .channel
         .clone()
         .unwrap_or_else(|| args.transport.interface.to_string());
+    let mut transport = args.transport.open(&EcuOnBus::filter(&profile))?;
+    let phase = match args.align {
+        Some(offset) => {
+            // The plant's tick as the bus shows it: its most frequent message's period.
+            let period_ns = profile
+                .outputs()
+                .iter()
+                .map(|m| m.period().as_nanos() as u64)
+                .min()
+                .context("--align: the bus profile has no plant message to align to")?;
+            let timeout = Duration::from_secs_f64(args.play.connect_timeout);
+            align_to_plant(transport.as_mut(), period_ns, offset, timeout)?
+        }
+        None => SessionPhase::free(),
+    };
     let bus = SessionBus {
-        transport: args.transport.open(&EcuOnBus::filter(&profile))?,
+        transport,
         name: match &args.transport.channel {
             Some(c) => format!("{} {c}", args.transport.interface),
             None => format!("{} (default channel)", args.transport.interface),
@@ -332,6 +358,7 @@ pub fn run_ecu(
         bus,
         args.play.record.as_ref(),
         args.rt.options(),
+        phase,
         stop,
         on_setup,
     );

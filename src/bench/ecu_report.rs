@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use super::controller::Controller;
 use super::latency::LatencyCounts;
+use super::phase::SessionPhase;
 use crate::model::BarMode;
 use crate::report::summary_text;
 use crate::rt::{LoopTiming, Percentiles};
@@ -74,6 +75,8 @@ pub struct EcuReport {
     pub plant_overruns: u64,
     /// The ECU loop's timing.
     pub ecu_loop: LoopTiming,
+    /// Where the ECU loop's releases sat relative to the plant's.
+    pub phase: SessionPhase,
     /// Log records dropped because the recording thread fell behind.
     pub log_dropped: u64,
     /// The samples themselves.
@@ -127,7 +130,8 @@ impl EcuReport {
              plant during the run  faults {}, overruns reported {}\n\
              ECU sent              {}\n\
              ECU received          {} ({} bad, {} bus errors, {} error frames)\n\
-             ECU loop              {}\n",
+             ECU loop              {}\n\
+             ECU phase             {}\n",
             self.samples,
             self.expected_samples,
             if self.complete { "" } else { " (INCOMPLETE)" },
@@ -160,6 +164,7 @@ impl EcuReport {
             self.bus_errors,
             self.error_frames,
             self.ecu_loop.line(),
+            self.phase.how,
         );
         if self.log_dropped > 0 {
             t += &format!("record: {} frames dropped\n", self.log_dropped);

@@ -13,6 +13,7 @@ mod ecu_report;
 mod latency;
 mod observer;
 mod pair;
+mod phase;
 
 pub use controller::{ActiveBarPid, Controller, PidSettings};
 pub use ecu::{EcuArgs, PlayArgs, SessionBus, plan_from, run_ecu, run_session};
@@ -21,3 +22,4 @@ pub use ecu_report::{Case, EcuReport};
 pub use latency::{Applied, LatencyCounts, LatencyMeter};
 pub use observer::Observer;
 pub use pair::{BENCH_VCAN, BenchArgs, BenchReport, choose_bus, run_bench};
+pub use phase::SessionPhase;

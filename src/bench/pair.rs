@@ -14,13 +14,14 @@ use super::controller::Controller;
 use super::ecu::{PlayArgs, SessionBus, plan_from, run_session};
 use super::ecu_on_bus::EcuOnBus;
 use super::ecu_report::{Case, EcuReport};
+use super::phase::SessionPhase;
 use crate::can::transport::{
     IdFilter, Interface, NoCanReason, OpenError, SocketCan, TransportArgs,
 };
 use crate::maneuver::SteeringRule;
 use crate::model::{Vehicle, VehicleParams};
 use crate::plant::{RunArgs, RunSummary};
-use crate::rt::{CpuPin, RtArgs};
+use crate::rt::{Clock, CpuPin, MonotonicClock, RtArgs};
 use crate::sim::{SimSettings, Summary, simulate};
 
 /// The SocketCAN interface the bench uses when it exists.
@@ -68,6 +69,14 @@ pub struct BenchArgs {
     /// CPU for the ECU loop (default: CPU 0 when the plant is pinned elsewhere).
     #[arg(long, value_name = "N")]
     pub ecu_cpu: Option<usize>,
+    /// The ECU loop releases this many periods after the plant's (both run on one clock), so
+    /// the round trip is the same in every run.
+    #[arg(long, value_name = "PERIODS", default_value = "0.5", value_parser = super::phase::parse_offset)]
+    pub ecu_phase: f64,
+    /// SCHED_FIFO priority of the ECU loop (default: one below the plant's, so that when both
+    /// are due the plant runs first).
+    #[arg(long, value_name = "P", value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub ecu_priority: Option<i32>,
 }
 
 /// What `rollplant bench` reports.
@@ -186,6 +195,10 @@ pub fn run_bench(
         .unwrap_or_else(|| transport.interface.to_string());
     let bus_name = format!("{} {channel}", transport.interface);
     let offline = offline(args, &case, plan.rule.clone())?;
+    // Both loops' releases go on one grid of this process's CLOCK_MONOTONIC: the plant's at the
+    // anchor, the ECU's `ecu_phase` periods later.
+    let anchor_ns = MonotonicClock::new().now_ns();
+    let period_ns = (crate::config::load_plant(args.config.as_deref())?.dt * 1e9).round() as u64;
 
     let run_args = RunArgs {
         transport: transport.clone(),
@@ -200,6 +213,7 @@ pub fn run_bench(
         json: false,
         rt: args.rt.clone(),
         live: args.live.clone(),
+        phase_anchor_ns: Some(anchor_ns),
     };
     let plant_stop = Arc::new(AtomicBool::new(false));
     let (setup_tx, setup_rx) = crossbeam_channel::bounded::<String>(1);
@@ -230,6 +244,14 @@ pub fn run_bench(
     let ecu_bus = transport.open(&EcuOnBus::filter(&profile));
     let mut ecu_rt = args.rt.options();
     ecu_rt.cpu = ecu_cpu(args);
+    ecu_rt.fifo_priority = ecu_rt
+        .fifo_priority
+        .map(|plant| args.ecu_priority.unwrap_or((plant - 1).max(1)));
+    let mut phase = SessionPhase::after_plant(anchor_ns, period_ns, args.ecu_phase);
+    phase.how += &match (args.rt.options().fifo_priority, ecu_rt.fifo_priority) {
+        (Some(p), Some(e)) => format!("; SCHED_FIFO priority plant {p}, ECU {e} (if granted)"),
+        _ => "; no SCHED_FIFO (--no-fifo)".into(),
+    };
     let ecu = ecu_bus.map_err(anyhow::Error::from).and_then(|transport| {
         let bus = SessionBus {
             transport,
@@ -243,6 +265,7 @@ pub fn run_bench(
             bus,
             args.play.record.as_ref(),
             ecu_rt,
+            phase,
             stop,
             |s| on_setup(&format!("ECU:\n{s}")),
         )

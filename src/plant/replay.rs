@@ -14,10 +14,11 @@
 //! between two publishing ticks, only when; a tick that woke late, or skipped releases, can
 //! put such a frame one tick off, and the replay then reports the differences it causes (seen
 //! here in 1 of 2 runs on the VW profile, which publishes every 20 ms; tests/python_ecu_vw_mlb.rs
-//! replays a variant that publishes every tick). The log would need the tick index to be exact. A frame carrying the loop's
-//! timing (overrun count, worst lateness, the RealTimeViolation bit of a re-anchoring:
-//! PLANT_STATUS on the default bus) is compared in every other quantity it carries: those measure
-//! the machine, which the log does not record.
+//! replays a variant that publishes every tick). The log would need the tick index to be exact.
+//! A frame carrying what the run's machine and surroundings decide (overrun count, worst
+//! lateness, caught-up steps, kernel receive drops, and the RealTimeViolation, RxOverflow,
+//! LogWriteError and BusLost bits: PLANT_STATUS and PLANT_HEALTH on the default bus) is compared
+//! in every other quantity it carries: the log does not record those.
 
 use super::core::{Plant, TickTiming};
 use crate::bus::FaultBits;
@@ -56,19 +57,36 @@ pub enum ReplayError {
 /// Most mismatches kept for the report.
 const KEEP: usize = 10;
 
+/// Outputs that depend on the run's real time and surroundings (loop timing, kernel drops, log
+/// and interface failures), not on its inputs: a replay cannot reproduce them and ignores them.
+const ENVIRONMENT: [Output; 8] = [
+    Output::OverrunCount,
+    Output::WorstLatenessUs,
+    Output::CaughtUpSteps,
+    Output::RxDrops,
+    Output::FaultRealTimeViolation,
+    Output::FaultRxOverflow,
+    Output::FaultLogWriteError,
+    Output::FaultBusLost,
+];
+
+/// The fault bits of [`ENVIRONMENT`].
+fn environment_faults() -> u32 {
+    (FaultBits::REAL_TIME_VIOLATION
+        | FaultBits::RX_OVERFLOW
+        | FaultBits::LOG_WRITE_ERROR
+        | FaultBits::BUS_LOST)
+        .bits()
+}
+
 fn same(plant: &Plant, recorded: &Frame, replayed: &Frame) -> bool {
-    let timing = [
-        Output::OverrunCount,
-        Output::WorstLatenessUs,
-        Output::FaultRealTimeViolation,
-    ];
     let map = plant
         .profile()
         .outputs()
         .iter()
         .find(|m| m.id() == recorded.can_id());
     let Some(map) = map.filter(|m| {
-        timing
+        ENVIRONMENT
             .iter()
             .chain(&[Output::FaultBits])
             .any(|q| m.carries(q.index()))
@@ -79,16 +97,17 @@ fn same(plant: &Plant, recorded: &Frame, replayed: &Frame) -> bool {
     if map.decode(recorded, &mut a.0).is_err() || map.decode(replayed, &mut b.0).is_err() {
         return recorded == replayed;
     }
-    for q in timing {
-        a.set(q, 0.0);
-        b.set(q, 0.0);
-    }
-    // The whole fault word, where mapped, without the timing bit.
     for v in [&mut a, &mut b] {
+        for q in ENVIRONMENT {
+            v.set(q, 0.0);
+        }
+        // The whole fault word, where mapped, without the environment's bits.
         let word = v.get(Output::FaultBits);
-        if word.is_finite() {
-            let rt = f64::from(FaultBits::REAL_TIME_VIOLATION.bits());
-            v.set(Output::FaultBits, word - rt * ((word / rt).floor() % 2.0));
+        if word.is_finite() && word >= 0.0 {
+            v.set(
+                Output::FaultBits,
+                f64::from(word as u32 & !environment_faults()),
+            );
         }
     }
     // NaN (not carried) on both sides compares equal by bits.

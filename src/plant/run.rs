@@ -62,6 +62,10 @@ pub struct RunArgs {
     /// Recording and streaming (MCAP, PlotJuggler).
     #[command(flatten)]
     pub live: crate::live::LiveArgs,
+    /// Puts the loop's releases on a phase grid of CLOCK_MONOTONIC (see
+    /// [`LoopConfig::phase_anchor_ns`]): set by `rollplant bench`, not on the command line.
+    #[arg(skip)]
+    pub phase_anchor_ns: Option<u64>,
 }
 
 /// What `rollplant run` reports when it stops; `run --json` prints it as one JSON object.
@@ -384,6 +388,7 @@ pub fn run(
         period_ns,
         releases,
         overrun: overrun_policy(plant.settings().overrun, period_ns),
+        phase_anchor_ns: args.phase_anchor_ns,
         ..LoopConfig::default()
     };
     let handler = PlantOnBus::new(plant, bus);

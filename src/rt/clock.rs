@@ -4,6 +4,10 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+use nix::errno::Errno;
+use nix::sys::time::TimeSpec;
+use nix::time::{ClockId, ClockNanosleepFlags, clock_gettime, clock_nanosleep};
+
 /// A monotonic time source that can also wait for an absolute deadline.
 ///
 /// Times are nanoseconds since an arbitrary fixed origin. The loop only ever sleeps *until* an
@@ -48,39 +52,24 @@ const NS_PER_S: u64 = 1_000_000_000;
 
 impl Clock for MonotonicClock {
     fn now_ns(&self) -> u64 {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux, so
-        // the call cannot fail and its return value carries no information.
-        unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-        ts.tv_sec as u64 * NS_PER_S + ts.tv_nsec as u64
+        // CLOCK_MONOTONIC always exists on Linux, so the call cannot fail.
+        let ts = clock_gettime(ClockId::CLOCK_MONOTONIC).unwrap_or(TimeSpec::new(0, 0));
+        ts.tv_sec() as u64 * NS_PER_S + ts.tv_nsec() as u64
     }
 
     fn sleep_until(&self, deadline_ns: u64) {
         let wake_ns = deadline_ns.saturating_sub(self.spin_margin_ns);
-        let ts = libc::timespec {
-            tv_sec: (wake_ns / NS_PER_S) as libc::time_t,
-            tv_nsec: (wake_ns % NS_PER_S) as libc::c_long,
-        };
-        loop {
-            // SAFETY: `ts` is a valid timespec; the remainder pointer may be null with
-            // TIMER_ABSTIME.
-            let rc = unsafe {
-                libc::clock_nanosleep(
-                    libc::CLOCK_MONOTONIC,
-                    libc::TIMER_ABSTIME,
-                    &ts,
-                    std::ptr::null_mut(),
-                )
-            };
-            // An absolute sleep interrupted by a signal is simply restarted; any other error
-            // (only EINVAL for a malformed timespec, which cannot be built above) returns.
-            if rc != libc::EINTR {
-                break;
-            }
-        }
+        let ts = TimeSpec::new(
+            (wake_ns / NS_PER_S) as libc::time_t,
+            (wake_ns % NS_PER_S) as libc::c_long,
+        );
+        // An absolute sleep interrupted by a signal is simply restarted; any other error (only
+        // EINVAL for a malformed timespec, which cannot be built above) returns.
+        while let Err(Errno::EINTR) = clock_nanosleep(
+            ClockId::CLOCK_MONOTONIC,
+            ClockNanosleepFlags::TIMER_ABSTIME,
+            &ts,
+        ) {}
         if self.spin_margin_ns > 0 {
             while self.now_ns() < deadline_ns {
                 std::hint::spin_loop();

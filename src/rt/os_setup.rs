@@ -5,6 +5,11 @@ use std::fmt;
 use std::fs::File;
 use std::io::{self, Write};
 
+use nix::sched::{CpuSet, sched_getaffinity, sched_setaffinity};
+use nix::sys::mman::{MlockAllFlags, mlockall};
+use nix::sys::prctl::set_timerslack;
+use nix::unistd::Pid;
+
 /// Which CPU to pin the loop thread to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CpuPin {
@@ -138,18 +143,10 @@ pub fn apply_rt_setup(options: &RtOptions) -> (SetupReport, RtGuard) {
 }
 
 /// The CPUs this process may run on.
-fn allowed_cpus() -> io::Result<Vec<usize>> {
-    // SAFETY: an all-zero cpu_set_t is a valid empty set, and the size passed is its own.
-    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    let rc =
-        unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
-    if rc != 0 {
-        return Err(io::Error::last_os_error());
-    }
-    let max = libc::CPU_SETSIZE as usize;
-    // SAFETY: `set` is initialised and every index is below CPU_SETSIZE.
-    Ok((0..max)
-        .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+fn allowed_cpus() -> nix::Result<Vec<usize>> {
+    let set = sched_getaffinity(Pid::from_raw(0))?;
+    Ok((0..CpuSet::count())
+        .filter(|&c| set.is_set(c).unwrap_or(false))
         .collect())
 }
 
@@ -171,14 +168,13 @@ fn pin(choice: CpuPin) -> StepOutcome {
             "CPU {cpu} is not among the allowed CPUs {allowed:?}"
         ));
     }
-    // SAFETY: as above; CPU_SET is given an index below CPU_SETSIZE (checked via `allowed`).
-    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    unsafe { libc::CPU_SET(cpu, &mut set) };
-    let rc = unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) };
-    if rc == 0 {
-        StepOutcome::Applied(format!("pinned to CPU {cpu}"))
-    } else {
-        StepOutcome::Refused(format!("sched_setaffinity: {}", io::Error::last_os_error()))
+    let mut set = CpuSet::new();
+    let pinned = set
+        .set(cpu)
+        .and_then(|()| sched_setaffinity(Pid::from_raw(0), &set));
+    match pinned {
+        Ok(()) => StepOutcome::Applied(format!("pinned to CPU {cpu}")),
+        Err(e) => StepOutcome::Refused(format!("sched_setaffinity: {e}")),
     }
 }
 
@@ -189,6 +185,7 @@ fn fifo(priority: Option<i32>) -> StepOutcome {
     let param = libc::sched_param {
         sched_priority: priority,
     };
+    // nix has no pthread_setschedparam (only process-wide calls), so this one stays libc.
     // SAFETY: `param` is a valid sched_param and pthread_self() is the calling thread.
     let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
     if rc == 0 {
@@ -205,12 +202,9 @@ fn lock_memory(on: bool) -> StepOutcome {
     if !on {
         return StepOutcome::Off;
     }
-    // SAFETY: mlockall takes only flags.
-    let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
-    if rc == 0 {
-        StepOutcome::Applied("MCL_CURRENT | MCL_FUTURE".into())
-    } else {
-        StepOutcome::Refused(format!("mlockall: {}", io::Error::last_os_error()))
+    match mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE) {
+        Ok(()) => StepOutcome::Applied("MCL_CURRENT | MCL_FUTURE".into()),
+        Err(e) => StepOutcome::Refused(format!("mlockall: {e}")),
     }
 }
 
@@ -218,23 +212,9 @@ fn timer_slack(slack_ns: Option<u64>) -> StepOutcome {
     let Some(slack_ns) = slack_ns else {
         return StepOutcome::Off;
     };
-    // SAFETY: PR_SET_TIMERSLACK takes one unsigned long; the unused arguments are zero.
-    let rc = unsafe {
-        libc::prctl(
-            libc::PR_SET_TIMERSLACK,
-            slack_ns as libc::c_ulong,
-            0 as libc::c_ulong,
-            0 as libc::c_ulong,
-            0 as libc::c_ulong,
-        )
-    };
-    if rc == 0 {
-        StepOutcome::Applied(format!("{slack_ns} ns"))
-    } else {
-        StepOutcome::Refused(format!(
-            "prctl(PR_SET_TIMERSLACK): {}",
-            io::Error::last_os_error()
-        ))
+    match set_timerslack(slack_ns) {
+        Ok(()) => StepOutcome::Applied(format!("{slack_ns} ns")),
+        Err(e) => StepOutcome::Refused(format!("prctl(PR_SET_TIMERSLACK): {e}")),
     }
 }
 
@@ -279,7 +259,7 @@ mod tests {
     #[test]
     fn an_impossible_request_is_a_warning_not_a_failure() {
         let options = RtOptions {
-            cpu: CpuPin::Cpu(libc::CPU_SETSIZE as usize + 5),
+            cpu: CpuPin::Cpu(CpuSet::count() + 5),
             fifo_priority: Some(1000),
             lock_memory: false,
             hold_dma_latency: false,

@@ -52,6 +52,11 @@ pub struct LoopConfig {
     /// What to do with releases the loop woke too late for. Default: catch up at most 50 ms
     /// ([`OverrunPolicy::CatchUp`] with 50 ticks at 1 kHz).
     pub overrun: OverrunPolicy,
+    /// Puts the releases on the grid `phase_anchor_ns + k * period_ns` of the clock: release 0 is
+    /// the first grid point at least `start_delay_ns` from now. Two loops in one process given
+    /// anchors half a period apart run half a period apart. Default `None`: release 0 is
+    /// `start_delay_ns` from now.
+    pub phase_anchor_ns: Option<u64>,
 }
 
 impl Default for LoopConfig {
@@ -62,6 +67,7 @@ impl Default for LoopConfig {
             histogram_max_ns: HISTOGRAM_MAX_NS,
             start_delay_ns: 1_000_000,
             overrun: OverrunPolicy::catch_up_for(50_000_000, 1_000_000),
+            phase_anchor_ns: None,
         }
     }
 }
@@ -89,9 +95,14 @@ pub struct Runner<C> {
 }
 
 impl<C: Clock> Runner<C> {
-    /// A runner whose release 0 is `config.start_delay_ns` from now.
+    /// A runner whose release 0 is `config.start_delay_ns` from now, or the first point of the
+    /// phase grid after that (see [`LoopConfig::phase_anchor_ns`]).
     pub fn new(clock: C, config: &LoopConfig) -> Result<Self, RtError> {
-        let t0 = clock.now_ns().saturating_add(config.start_delay_ns);
+        let earliest = clock.now_ns().saturating_add(config.start_delay_ns);
+        let t0 = match config.phase_anchor_ns {
+            Some(anchor) => first_on_grid(anchor, config.period_ns, earliest),
+            None => earliest,
+        };
         Self::starting_at(clock, config, t0)
     }
 
@@ -160,6 +171,20 @@ impl<C: Clock> Runner<C> {
     /// Ends the runner, keeping its statistics.
     pub fn into_stats(self) -> LoopStats {
         self.stats
+    }
+}
+
+/// The first time `anchor + k * period` (k any integer) at or after `earliest`.
+fn first_on_grid(anchor: u64, period: u64, earliest: u64) -> u64 {
+    if period == 0 {
+        return earliest;
+    }
+    let phase = anchor % period;
+    let base = earliest - earliest % period + phase;
+    if base >= earliest {
+        base
+    } else {
+        base + period
     }
 }
 
@@ -592,6 +617,36 @@ mod tests {
         );
         assert_eq!(outcome.log_sent + outcome.log_dropped, 100);
         assert_eq!(logger.join().unwrap(), outcome.log_sent);
+    }
+
+    #[test]
+    fn a_phase_anchor_puts_release_zero_on_its_grid() {
+        assert_eq!(first_on_grid(500, 1000, 10_000), 10_500);
+        assert_eq!(first_on_grid(500, 1000, 10_500), 10_500);
+        assert_eq!(first_on_grid(500, 1000, 10_501), 11_500);
+        assert_eq!(first_on_grid(123_456_500, 1000, 10_001), 10_500);
+        // Two loops anchored half a period apart keep that offset wherever they start.
+        let period = 1_000_000;
+        let clock = ManualClock::new(7_777_777);
+        let anchor = 3_000_000;
+        let plant = LoopConfig {
+            phase_anchor_ns: Some(anchor),
+            ..LoopConfig::default()
+        };
+        let ecu = LoopConfig {
+            phase_anchor_ns: Some(anchor + period / 2),
+            ..LoopConfig::default()
+        };
+        let p = Runner::new(clock.clone(), &plant).unwrap();
+        clock.advance(12_345_678);
+        let e = Runner::new(clock.clone(), &ecu).unwrap();
+        let (p0, e0) = (
+            p.schedule().next_deadline_ns(),
+            e.schedule().next_deadline_ns(),
+        );
+        assert_eq!(p0 % period, anchor % period);
+        assert_eq!((e0 - p0) % period, period / 2);
+        assert!(p0 >= 7_777_777 + LoopConfig::default().start_delay_ns);
     }
 
     #[test]
