@@ -90,10 +90,20 @@ fn max_roll_and_min_wheel_load_agree_with_simulate() {
         .fold(0.0, f64::max);
     // The bench reports, per sample, how many ticks the applied steering lagged the rule. A
     // uniform lag only shifts the run in time, which leaves its max and min as they are; what
-    // changes them is an uneven lag, by at most its spread in ticks (one tick when the plant's
-    // tick falls now just before, now just after the ECU's send; more after a skipped release).
+    // changes them is an uneven lag, by at most its spread in ticks. With the phase-locked bench
+    // the spread is at most 2 ticks (a send that falls now just before, now just after the
+    // plant's release, and the echo's tick) plus what the loops' own stalls explain: releases the
+    // ECU skipped, and the plant's largest lag behind wall time (its catch-up runs steps back to
+    // back under one command). A spread the loops do not account for fails.
     let (lo, hi) = r.ecu.steer_lag_ticks.expect("samples");
-    let ticks = ((hi - lo) as f64).max(1.0);
+    let explained = 2
+        + r.ecu.ecu_loop.skipped_releases as i64
+        + (r.plant.timing.max_model_lag_s * 1e3).ceil() as i64;
+    assert!(
+        hi - lo <= explained,
+        "steering lag {lo} to {hi} ticks: more than the {explained} ticks the loops' stalls explain"
+    );
+    let ticks = explained as f64;
     // Resolution: half a step of RollAngle (0.005 deg) and of WheelLoad (0.5 N). WHEEL_LOADS
     // comes every 2 ms, so the bench sees every other tick's loads: one more tick there.
     let roll_tol = 0.0025 + ticks * roll_tick;

@@ -125,12 +125,10 @@ fn jitter_rejects_bad_arguments() {
 
 #[test]
 fn jitter_vs_cyclictest_reports_ratios() {
-    if Command::new("cyclictest").arg("--help").output().is_err() {
-        eprintln!(
-            "NOT RUN: cyclictest is not installed (Debian rt-tests; scripts/rt-tests.sh installs it)"
-        );
-        return;
-    }
+    assert!(
+        Command::new("cyclictest").arg("--help").output().is_ok(),
+        "cyclictest is not installed (Debian rt-tests; scripts/rt-tests.sh installs it)"
+    );
     let svg = std::env::temp_dir().join(format!("rollplant-jitter-{}.svg", std::process::id()));
     let out = rollplant(&[
         "jitter",

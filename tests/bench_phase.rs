@@ -1,0 +1,96 @@
+//! The phase-locked bench: `rollplant bench` puts the ECU loop's releases half a period after the
+//! plant's, so the steering round trip is the same in every run instead of depending on the
+//! random phase of two free-running loops (before: p50 239 us in one run, 36 us in the next).
+//!
+//! In each of 5 runs the round-trip p50 lies between 0.4 and 0.7 of a period, and its p99 is no
+//! worse than p50 plus the p99 wake-up latency that cyclictest (the kernel's own loop, at the
+//! plant's priority and CPU) measures in the same sitting: the round trip adds nothing of its own
+//! beyond the half period and the plant's wake-up.
+
+use clap::Parser;
+use rollplant::bench::{BenchArgs, run_bench};
+use rollplant::rt::CpuPin;
+use rollplant::tools::CyclictestSettings;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+#[derive(Parser)]
+struct Cli {
+    #[command(flatten)]
+    bench: BenchArgs,
+}
+
+const PERIOD_US: f64 = 1000.0;
+const RUNS: usize = 5;
+
+/// cyclictest's p99 wake-up latency, us, at the plant loop's settings (SCHED_FIFO 80, the last
+/// CPU, mlockall, cpu_dma_latency held), over 3 s.
+fn cyclictest_p99_us() -> f64 {
+    let settings = CyclictestSettings {
+        program: "cyclictest".into(),
+        interval_us: 1000,
+        loops: 3000,
+        fifo_priority: Some(80),
+        cpu: CpuPin::Last.resolve(),
+        lock_memory: true,
+        hold_dma_latency: true,
+        histogram_us: 10_000,
+    };
+    let run = settings.run().unwrap_or_else(|e| {
+        panic!("cyclictest is needed for this comparison (scripts/rt-tests.sh installs it): {e}")
+    });
+    run.lateness.value_at_quantile(0.99) as f64 / 1e3
+}
+
+#[test]
+fn round_trip_is_half_a_period_in_every_run() {
+    let before = cyclictest_p99_us();
+    let mut runs = Vec::new();
+    for k in 0..RUNS {
+        let channel = format!("bench-phase-{}-{k}", std::process::id());
+        let args = Cli::parse_from([
+            "bench",
+            "--interface",
+            "virtual",
+            "--channel",
+            &channel,
+            "--duration",
+            "2",
+        ])
+        .bench;
+        let report = run_bench(&args, Arc::new(AtomicBool::new(false)), |_| {}).unwrap();
+        assert!(report.ecu.complete, "{}", report.text());
+        assert_eq!(report.ecu.phase.offset_periods, Some(0.5));
+        let l = report.ecu.latency_us;
+        let t = &report.plant.timing;
+        println!(
+            "run {k}: plant lateness p50 {:.1} p99 {:.1} us, step p50 {:.1} p99 {:.1} us",
+            t.lateness_us.p50, t.lateness_us.p99, t.step_us.p50, t.step_us.p99
+        );
+        runs.push((l.p50, l.p99));
+    }
+    let after = cyclictest_p99_us();
+    let cyclictest = before.max(after);
+    println!(
+        "cyclictest p99 wake-up latency: {before:.1} us before the runs, {after:.1} us after \
+         (the larger is the allowance)"
+    );
+    for (k, (p50, p99)) in runs.iter().enumerate() {
+        println!(
+            "run {k}: round trip p50 {p50:.1} us ({:.2} period), p99 {p99:.1} us (p50 + {:.1})",
+            p50 / PERIOD_US,
+            p99 - p50
+        );
+    }
+    for (k, (p50, p99)) in runs.iter().enumerate() {
+        assert!(
+            (0.4 * PERIOD_US..=0.7 * PERIOD_US).contains(p50),
+            "run {k}: round-trip p50 {p50:.1} us is not within 0.4-0.7 of the period: {runs:?}"
+        );
+        assert!(
+            *p99 <= p50 + cyclictest,
+            "run {k}: round-trip p99 {p99:.1} us is worse than p50 {p50:.1} + cyclictest's p99 \
+             {cyclictest:.1} us: {runs:?}"
+        );
+    }
+}

@@ -1,0 +1,72 @@
+//! `rollplant ecu --align` against a plant in another process: the ECU listens to the plant's
+//! frames, puts its releases half a period after their arrivals, and says so; the steering round
+//! trip is then about half a period, the same in each run, instead of whatever phase the two
+//! processes' start gave. Over udp_multicast, in its own network namespace (see common/netns.rs).
+
+mod common;
+
+use std::process::{Command, Stdio};
+
+use common::netns;
+
+const GROUP: &str = "239.74.163.2";
+const NO_RT: [&str; 4] = [
+    "--no-fifo",
+    "--no-mlock",
+    "--no-affinity",
+    "--no-dma-latency",
+];
+
+fn aligned_run(bin: &str) -> serde_json::Value {
+    let mut plant = Command::new(bin)
+        .args(["run", "--interface", "udp_multicast", "--channel", GROUP])
+        .args(["--speed-kmh", "75", "--duration", "6"])
+        .args(NO_RT)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let out = Command::new(bin)
+        .args(["ecu", "--interface", "udp_multicast", "--channel", GROUP])
+        .args(["--maneuver", "paper-fig5", "--speed-kmh", "75"])
+        .args(["--duration", "2", "--align", "--json"])
+        .args(NO_RT)
+        .output()
+        .unwrap();
+    let _ = plant.kill();
+    plant.wait().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn an_aligned_ecu_releases_half_a_period_after_the_plant() {
+    if !netns::enter("an_aligned_ecu_releases_half_a_period_after_the_plant") {
+        return;
+    }
+    let bin = env!("CARGO_BIN_EXE_rollplant");
+    let mut p50s = Vec::new();
+    for _ in 0..2 {
+        let v = aligned_run(bin);
+        let phase = &v["phase"];
+        println!("{}", phase["how"]);
+        assert_eq!(phase["offset_periods"].as_f64(), Some(0.5), "{v}");
+        assert!(phase["how"].as_str().unwrap().contains("--align"), "{v}");
+        assert_eq!(v["complete"].as_bool(), Some(true), "{v}");
+        let l = &v["latency_us"];
+        println!(
+            "round trip p50 {} us, p99 {} us (SCHED_OTHER, both ways through the kernel's UDP)",
+            l["p50"], l["p99"]
+        );
+        p50s.push(l["p50"].as_f64().unwrap());
+    }
+    // Half the 1 ms period, plus the plant's wake-up and step and one UDP hop each way; without
+    // the alignment it would be anywhere in 0-1000 us.
+    for p50 in &p50s {
+        assert!((400.0..=700.0).contains(p50), "round-trip p50s {p50s:?} us");
+    }
+}
