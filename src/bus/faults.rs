@@ -48,9 +48,11 @@ impl FaultBits {
     /// The kernel dropped received frames because the socket's receive queue was full
     /// (`SO_RXQ_OVFL`): frames lost before the plant could read them, not the ECU's fault.
     pub const RX_OVERFLOW: Self = Self(1 << 16);
+    /// A fault injected on purpose (a test campaign's schedule) was active.
+    pub const INJECTED_FAULT: Self = Self(1 << 17);
 
     /// Every fault with the name of its `PLANT_STATUS` signal.
-    pub const NAMED: [(Self, &'static str); 17] = [
+    pub const NAMED: [(Self, &'static str); 18] = [
         (Self::COMMAND_TIMEOUT, "CommandTimeout"),
         (Self::BAD_CHECKSUM, "BadChecksum"),
         (Self::COUNTER_JUMP, "CounterJump"),
@@ -68,6 +70,7 @@ impl FaultBits {
         (Self::LOG_WRITE_ERROR, "LogWriteError"),
         (Self::BUS_LOST, "BusLost"),
         (Self::RX_OVERFLOW, "RxOverflow"),
+        (Self::INJECTED_FAULT, "InjectedFault"),
     ];
 
     /// Every bit that names a fault.
@@ -145,10 +148,10 @@ mod tests {
         assert!(f.contains(FaultBits::FLOOD | FaultBits::ROLLOVER));
         assert!(!f.contains(FaultBits::BAD_DLC));
         assert_eq!(format!("{f:?}"), "Flood|Rollover");
-        assert_eq!(FaultBits::from_bits(u32::MAX).bits(), 0x1_FFFF);
+        assert_eq!(FaultBits::from_bits(u32::MAX).bits(), 0x3_FFFF);
         let all = FaultBits::NAMED
             .iter()
             .fold(FaultBits::NONE, |a, (b, _)| a | *b);
-        assert_eq!(all.bits(), 0x1_FFFF);
+        assert_eq!(all.bits(), 0x3_FFFF);
     }
 }

@@ -153,7 +153,7 @@ catalogue! {
         /// Worst wake-up lateness of the status window, us.
         WorstLatenessUs = "worst_lateness_us", "us", Value, 0.0, 65535.0;
         /// Every fault bit of the window as one word (bit k as in the fault list below).
-        FaultBits = "fault_bits", "", Code, 0.0, 131071.0;
+        FaultBits = "fault_bits", "", Code, 0.0, 262143.0;
         /// Fault: a required command timed out.
         FaultCommandTimeout = "fault_command_timeout", "", Code, 0.0, 1.0;
         /// Fault: a protected command had a wrong checksum.
@@ -188,6 +188,8 @@ catalogue! {
         FaultBusLost = "fault_bus_lost", "", Code, 0.0, 1.0;
         /// Fault: the kernel dropped received frames (receive queue full).
         FaultRxOverflow = "fault_rx_overflow", "", Code, 0.0, 1.0;
+        /// Fault: a fault injected on purpose was active.
+        FaultInjectedFault = "fault_injected_fault", "", Code, 0.0, 1.0;
         /// Steps of the status window run back to back to catch up with wall time.
         CaughtUpSteps = "caught_up_steps", "", Value, 0.0, 65535.0;
         /// Frames the kernel dropped in the status window (receive queue full).
@@ -197,7 +199,7 @@ catalogue! {
 
 impl Output {
     /// The fault-bit outputs in the order of [`crate::bus::FaultBits::NAMED`].
-    pub const FAULTS: [Self; 17] = [
+    pub const FAULTS: [Self; 18] = [
         Self::FaultCommandTimeout,
         Self::FaultBadChecksum,
         Self::FaultCounterJump,
@@ -215,6 +217,7 @@ impl Output {
         Self::FaultLogWriteError,
         Self::FaultBusLost,
         Self::FaultRxOverflow,
+        Self::FaultInjectedFault,
     ];
 
     /// The four wheel loads, FL FR RL RR.

@@ -2,6 +2,7 @@
 
 use std::sync::Arc;
 
+use super::inject::Injector;
 use super::publish::{Publisher, Status, output_values};
 use crate::bus::quantity::{Input, InputValues};
 use crate::bus::supervision::{RejectKind, RxConfig, RxCounts, RxSupervisor};
@@ -165,6 +166,7 @@ pub struct Plant {
     window_caught_up: u32,
     window_rx_drops: u32,
     faults_seen: FaultBits,
+    inject: Injector,
 }
 
 /// The steering counter echoed before any steering command was accepted: the value before 0,
@@ -205,6 +207,7 @@ impl Plant {
             window_caught_up: 0,
             window_rx_drops: 0,
             faults_seen: FaultBits::NONE,
+            inject: Injector::default(),
         };
         plant.set_bar_mode(settings.bar_mode, 0);
         if !settings.hold_speed {
@@ -284,6 +287,12 @@ impl Plant {
     /// Judges one received frame at time `now_ns` and applies it if valid. A rejected frame is
     /// counted and raised in the next status frame; it changes nothing else.
     pub fn receive(&mut self, frame: &Frame, now_ns: u64) {
+        if self.inject.steering_lost()
+            && let Some(k) = self.routes.steer
+            && self.profile.inputs()[k].id() == frame.can_id()
+        {
+            return;
+        }
         let Ok(k) = self.rx.accept(frame, now_ns, &mut self.received) else {
             return;
         };
@@ -322,6 +331,11 @@ impl Plant {
                 _ => {}
             }
         }
+    }
+
+    /// Schedules faults to inject (replacing any schedule): see [`Injector`].
+    pub fn inject(&mut self, injector: Injector) {
+        self.inject = injector;
     }
 
     /// Raises faults found outside the plant (the bus, the logs) in the current status window.
@@ -375,12 +389,17 @@ impl Plant {
             }
         }
 
+        if self.inject.at(self.model_tick) {
+            self.window_faults |= FaultBits::INJECTED_FAULT;
+        }
+        let mut stepped = self.inputs;
+        stepped.bar_torque_cmd = self.inject.torque(self.inputs.bar_torque_cmd);
         let time_s = self.model_tick as f64 * self.settings.dt;
         let out = if self.mode == PlantMode::Running {
             match rk4_step(
                 &self.vehicle,
                 &mut self.state,
-                &self.inputs,
+                &stepped,
                 self.settings.dt,
                 time_s,
             ) {
@@ -391,11 +410,11 @@ impl Plant {
                 Err(_) => {
                     self.mode = PlantMode::Faulted;
                     self.window_faults |= FaultBits::NON_FINITE_STATE;
-                    self.vehicle.derivative(&self.state, &self.inputs).1
+                    self.vehicle.derivative(&self.state, &stepped).1
                 }
             }
         } else {
-            self.vehicle.derivative(&self.state, &self.inputs).1
+            self.vehicle.derivative(&self.state, &stepped).1
         };
         if out.wheel_lifted().iter().any(|&l| l) {
             self.window_faults |= FaultBits::WHEEL_LIFT_OFF;
@@ -430,8 +449,12 @@ impl Plant {
             caught_up_steps: self.window_caught_up,
             rx_drops: self.window_rx_drops,
         };
-        let values = output_values(&self.vehicle, &self.profile, &out, &status);
-        self.publisher.publish(&self.profile, tick, &values, send);
+        let mut values = output_values(&self.vehicle, &self.profile, &out, &status);
+        if !self.inject.is_empty() {
+            self.inject.sensors(&mut values);
+        }
+        self.publisher
+            .publish(&self.profile, tick, &values, &mut self.inject, send);
         if status_due {
             self.faults_seen |= faults;
             self.window_overruns = 0;
@@ -449,7 +472,7 @@ impl Plant {
             steer_timed_out,
             now_ns,
             timing,
-            inputs: self.inputs,
+            inputs: stepped,
             steer_command: self.steer_target,
             faults: self.faults_seen | self.window_faults,
             rejected: RejectKind::ALL.map(|k| self.rx.counts().rejected(k)),

@@ -9,6 +9,7 @@
 
 mod bus_loop;
 mod core;
+pub mod inject;
 mod publish;
 mod replay;
 mod run;

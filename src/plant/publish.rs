@@ -1,6 +1,7 @@
 //! Publishing the plant's state by the bus profile's message periods.
 
 use super::core::{NO_STEER_YET, PlantMode};
+use super::inject::Injector;
 use crate::bus::quantity::{Output, OutputValues};
 use crate::bus::{BusProfile, FaultBits};
 use crate::can::Frame;
@@ -227,11 +228,15 @@ impl Publisher {
 
     /// Encodes every message due at `tick` (each page of a multiplexed one) and hands each
     /// frame to `send`, in identifier order.
+    ///
+    /// `inject` may drop, freeze or damage frames (see [`Injector`]); the message's own counter
+    /// runs on regardless.
     pub fn publish(
         &mut self,
         profile: &BusProfile,
         tick: u64,
         values: &OutputValues,
+        inject: &mut Injector,
         send: &mut impl FnMut(&Frame),
     ) {
         for (k, m) in profile.outputs().iter().enumerate() {
@@ -239,9 +244,14 @@ impl Publisher {
                 continue;
             }
             for page in 0..m.pages() {
-                send(&m.encode(&values.0, self.counters[k], page));
+                let counter = inject.counter(k, self.counters[k]);
+                let mut frame = m.encode(&inject.values_for(k, values).0, counter, page);
                 self.counters[k] = self.counters[k].wrapping_add(1);
-                self.sent[k] += 1;
+                if inject.sends(k) {
+                    inject.damage(k, &mut frame, m.protected().and_then(|p| p.protection.checksum_byte));
+                    send(&frame);
+                    self.sent[k] += 1;
+                }
             }
         }
     }
@@ -259,6 +269,7 @@ pub fn offline_frames(
     dt: f64,
 ) -> Vec<(u64, Frame)> {
     let mut publisher = Publisher::new(profile, dt);
+    let mut no_faults = Injector::default();
     let mut frames = Vec::new();
     for (tick, s) in samples.iter().skip(1).enumerate() {
         let mut faults = FaultBits::NONE;
@@ -280,7 +291,7 @@ pub fn offline_frames(
         };
         let time_ns = (tick as f64 * dt * 1e9).round() as u64;
         let values = output_values(vehicle, profile, &s.out, &status);
-        publisher.publish(profile, tick as u64, &values, &mut |f| {
+        publisher.publish(profile, tick as u64, &values, &mut no_faults, &mut |f| {
             frames.push((time_ns, *f))
         });
     }
