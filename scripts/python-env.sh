@@ -9,7 +9,7 @@ set -euo pipefail
 
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="$repo/.venv"
-pins=(cantools==45.1.0 python-can==4.6.1 msgpack==1.2.4 autosar-e2e==1.0.0)
+pins=(cantools==45.1.0 python-can==4.6.1 msgpack==1.2.4 autosar-e2e==1.0.0 junitparser==3.2.0)
 stamp="$venv/.rollplant-pins"
 want="${pins[*]}"
 

@@ -10,6 +10,7 @@
 pub mod analysis;
 pub mod bench;
 pub mod bus;
+pub mod campaign;
 pub mod can;
 pub mod config;
 pub mod live;

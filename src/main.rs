@@ -41,6 +41,10 @@ enum Command {
     /// Bus profiles: check how a profile maps the plant onto its DBC.
     #[command(subcommand)]
     Bus(BusCommand),
+    /// Run a test campaign against an ECU: the suite's cases with their injected faults, each
+    /// judged on its expectations. Exit status 0 when every case passes, 1 when any fails, 2
+    /// when the suite could not run.
+    Test(rollplant::campaign::TestArgs),
 }
 
 #[derive(Subcommand)]
@@ -208,6 +212,19 @@ struct RolledOver(f64);
 /// The exit status of a run that rolled over.
 const EXIT_ROLLED_OVER: u8 = 3;
 
+/// A campaign that ran and had failing cases: exit status 1.
+#[derive(Debug, thiserror::Error)]
+#[error("{0} of {1} cases failed")]
+struct CasesFailed(usize, usize);
+
+/// A campaign that could not run (bad suite, no bus, ...): exit status 2.
+#[derive(Debug, thiserror::Error)]
+#[error("the suite could not run")]
+struct SuiteNotRun;
+
+/// The exit status of a campaign that could not run.
+const EXIT_SUITE_NOT_RUN: u8 = 2;
+
 fn main() -> std::process::ExitCode {
     match run_cli() {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -215,6 +232,8 @@ fn main() -> std::process::ExitCode {
             eprintln!("error: {}", error_text(&e));
             if e.downcast_ref::<RolledOver>().is_some() {
                 std::process::ExitCode::from(EXIT_ROLLED_OVER)
+            } else if e.downcast_ref::<SuiteNotRun>().is_some() {
+                std::process::ExitCode::from(EXIT_SUITE_NOT_RUN)
             } else {
                 std::process::ExitCode::FAILURE
             }
@@ -261,6 +280,7 @@ fn run_cli() -> anyhow::Result<()> {
             print!("{}", p.report());
             Ok(())
         }
+        Command::Test(a) => test_cmd(a),
         Command::Bench(a) => {
             let stop = rollplant::rt::stop_on_ctrl_c()?;
             let r = rollplant::bench::run_bench(&a, stop, |s| eprintln!("{s}"))?;
@@ -273,6 +293,29 @@ fn run_cli() -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+fn test_cmd(a: rollplant::campaign::TestArgs) -> anyhow::Result<()> {
+    let report = rollplant::campaign::run_campaign(&a).map_err(|e| e.context(SuiteNotRun))?;
+    if let Some(path) = &a.junit {
+        let xml = rollplant::campaign::junit::junit_xml(&report)?;
+        std::fs::write(path, xml)
+            .with_context(|| format!("cannot write {}", path.display()))
+            .map_err(|e| e.context(SuiteNotRun))?;
+    }
+    if let Some(dir) = &a.report {
+        rollplant::campaign::html::write_report(&report, dir)
+            .map_err(|e| e.context(SuiteNotRun))?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", report.text());
+    }
+    if report.failed > 0 {
+        return Err(CasesFailed(report.failed, report.cases.len()).into());
+    }
+    Ok(())
 }
 
 /// A run that did not reach its duration is never a success: the error says whether the plant

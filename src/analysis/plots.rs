@@ -48,6 +48,7 @@ pub fn write_plots(analyses: &[VehicleAnalysis], dir: &Path) -> anyhow::Result<V
         x_label: "lateral acceleration (g)".into(),
         y_label: y.into(),
         series,
+        ..Default::default()
     };
     let mut written = Vec::new();
     for (file, p) in [

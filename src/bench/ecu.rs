@@ -24,6 +24,10 @@ use crate::rt::LoopTiming;
 use crate::rt::{self, LoopConfig, RtArgs, RtOptions};
 use crate::sim::Summary;
 
+/// The built-in PID's fail-safe: zero torque when no ROLL_STATE arrived for this long, s
+/// (20 ROLL_STATE periods).
+pub const ROLL_TIMEOUT_S: f64 = 0.02;
+
 /// Frames the ECU's logging channel holds: about 4 s of both directions at the DBC's rates.
 const LOG_CAPACITY: usize = 32_768;
 
@@ -129,6 +133,8 @@ pub fn plan_from(
         pid,
         duration_s,
         connect_timeout_s: play.connect_timeout,
+        send_abar: true,
+        roll_timeout_s: Some(ROLL_TIMEOUT_S),
     };
     Ok((plan, case))
 }

@@ -33,6 +33,13 @@ pub struct EcuPlan {
     pub duration_s: f64,
     /// How long to wait for the plant's frames, and then for its reset, s.
     pub connect_timeout_s: f64,
+    /// Whether the ECU sends ABAR_CMD at all (with the active bar); `false` plays an ECU that
+    /// has gone silent.
+    pub send_abar: bool,
+    /// The PID's fail-safe: when no new ROLL_STATE arrived for this long, s, it commands zero
+    /// torque (the bar acts passively) and restarts once ROLL_STATE is back. `None` keeps
+    /// controlling on the last roll it read (a weak ECU, for tests that must catch it).
+    pub roll_timeout_s: Option<f64>,
 }
 
 /// Why the ECU gave up before the run.
@@ -175,6 +182,12 @@ pub struct EcuOnBus {
     next_abar: u64,
     last_abar: Option<u64>,
     roll: (f64, f64),
+    /// ROLL_STATE frames decoded.
+    roll_count: u64,
+    /// The count as last checked, and the release at which it last changed.
+    roll_mark: (u64, u64),
+    /// The PID is in its fail-safe (ROLL_STATE stale): zero torque.
+    fail_safe: bool,
     /// The latest sample index of the run and the release it arrived at.
     progress: (Option<u64>, u64),
     /// Run time at which the plant's last new frame arrived, when it then fell silent, s.
@@ -265,6 +278,9 @@ impl EcuOnBus {
             next_abar: 0,
             last_abar: None,
             roll: (0.0, 0.0),
+            roll_count: 0,
+            roll_mark: (0, 0),
+            fail_safe: false,
             progress: (None, 0),
             lost_at_s: None,
         })
@@ -401,6 +417,7 @@ impl EcuOnBus {
 
     fn on_roll(&mut self, v: &OutputValues, counter: Option<(u64, u64)>, ts: u64) {
         let echo = v.get(Output::SteerCounterEcho);
+        self.roll_count += 1;
         self.roll = (
             v.get(Output::RollAngle).to_radians(),
             v.get(Output::RollRate).to_radians(),
@@ -501,9 +518,18 @@ impl EcuOnBus {
         let Some(period) = period else {
             return;
         };
+        if !self.plan.send_abar {
+            return;
+        }
         let running = matches!(self.phase, Phase::Running { .. });
         let dt = self.last_abar.map_or(period, |last| release - last) as f64 * self.tick_s;
-        let torque = match (&mut self.pid, running) {
+        let stale = self.roll_is_stale(release);
+        if stale && !self.fail_safe {
+            // Restart from rest once ROLL_STATE is back: the integral of a stale roll is wrong.
+            self.pid = self.plan.pid.map(ActiveBarPid::new);
+        }
+        self.fail_safe = stale;
+        let torque = match (&mut self.pid, running && !stale) {
             (Some(pid), true) => pid.update(self.roll.0, self.roll.1, dt),
             _ => [0.0; 2],
         };
@@ -516,6 +542,18 @@ impl EcuOnBus {
         }
         self.last_abar = Some(release);
         self.next_abar = release + period;
+    }
+
+    /// Whether ROLL_STATE has been silent for longer than the plan's roll timeout (never with
+    /// none); counts the releases since the number of decoded ROLL_STATE last changed.
+    fn roll_is_stale(&mut self, release: u64) -> bool {
+        let Some(timeout_s) = self.plan.roll_timeout_s else {
+            return false;
+        };
+        if self.roll_count != self.roll_mark.0 {
+            self.roll_mark = (self.roll_count, release);
+        }
+        release.saturating_sub(self.roll_mark.1) as f64 * self.tick_s > timeout_s
     }
 
     fn ctrl_period(&self) -> u64 {

@@ -16,7 +16,7 @@ mod pair;
 mod phase;
 
 pub use controller::{ActiveBarPid, Controller, PidSettings};
-pub use ecu::{EcuArgs, PlayArgs, SessionBus, plan_from, run_ecu, run_session};
+pub use ecu::{EcuArgs, PlayArgs, ROLL_TIMEOUT_S, SessionBus, plan_from, run_ecu, run_session};
 pub use ecu_on_bus::{EcuCounters, EcuError, EcuLog, EcuOnBus, EcuPlan};
 pub use ecu_report::{Case, EcuReport};
 pub use latency::{Applied, LatencyCounts, LatencyMeter};

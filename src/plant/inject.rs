@@ -217,7 +217,8 @@ impl Injector {
                     SignalFault::Scale(s) => v * s,
                     SignalFault::Stuck(x) => x,
                     SignalFault::Noise(sigma) => {
-                        let n = Normal::new(0.0, sigma.abs()).map_or(0.0, |n| n.sample(&mut self.rng));
+                        let n =
+                            Normal::new(0.0, sigma.abs()).map_or(0.0, |n| n.sample(&mut self.rng));
                         v + n
                     }
                 };

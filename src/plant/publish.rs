@@ -248,7 +248,11 @@ impl Publisher {
                 let mut frame = m.encode(&inject.values_for(k, values).0, counter, page);
                 self.counters[k] = self.counters[k].wrapping_add(1);
                 if inject.sends(k) {
-                    inject.damage(k, &mut frame, m.protected().and_then(|p| p.protection.checksum_byte));
+                    inject.damage(
+                        k,
+                        &mut frame,
+                        m.protected().and_then(|p| p.protection.checksum_byte),
+                    );
                     send(&frame);
                     self.sent[k] += 1;
                 }

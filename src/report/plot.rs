@@ -16,7 +16,7 @@ pub struct Series {
 }
 
 /// One chart.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Panel {
     /// Title above the chart.
     pub title: String,
@@ -26,6 +26,10 @@ pub struct Panel {
     pub y_label: String,
     /// The lines.
     pub series: Vec<Series>,
+    /// X ranges shaded behind the lines (e.g. fault windows).
+    pub bands: Vec<(f64, f64)>,
+    /// Horizontal lines with their labels (e.g. a test's limits).
+    pub limits: Vec<(String, f64)>,
 }
 
 /// Every 10th sample: plenty for a 1 ms run and keeps the files small.
@@ -59,24 +63,28 @@ pub fn run_panels(runs: &[(&str, &[Sample])]) -> Vec<Panel> {
             x_label: "time (s)".into(),
             y_label: "roll (deg)".into(),
             series: series(&|x| (x.time, x.out.roll.to_degrees())),
+            ..Default::default()
         },
         Panel {
             title: "Vertical wheel loads".into(),
             x_label: "time (s)".into(),
             y_label: "load (N)".into(),
             series: loads,
+            ..Default::default()
         },
         Panel {
             title: "Trajectory".into(),
             x_label: "X (m)".into(),
             y_label: "Y (m)".into(),
             series: series(&|x| (x.out.x, x.out.y)),
+            ..Default::default()
         },
         Panel {
             title: "Road-wheel angle".into(),
             x_label: "time (s)".into(),
             y_label: "angle (deg)".into(),
             series: series(&|x| (x.time, x.out.road_wheel_angle.to_degrees())),
+            ..Default::default()
         },
     ]
 }
@@ -120,6 +128,9 @@ where
         for &(x, y) in all {
             (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
         }
+        for (_, y) in &panel.limits {
+            (y0, y1) = (y0.min(*y), y1.max(*y));
+        }
         if x0 > x1 {
             continue;
         }
@@ -136,6 +147,23 @@ where
             .x_desc(&panel.x_label)
             .y_desc(&panel.y_label)
             .draw()?;
+        let (ylo, yhi) = (y0 - py, y1 + py);
+        for &(a, b) in &panel.bands {
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [(a, ylo), (b, yhi)],
+                RGBColor(255, 180, 80).mix(0.3).filled(),
+            )))?;
+        }
+        for (label, y) in &panel.limits {
+            let red = RGBColor(200, 0, 0);
+            chart
+                .draw_series(LineSeries::new(
+                    [(x0 - px, *y), (x1 + px, *y)],
+                    red.stroke_width(1),
+                ))?
+                .label(label.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], red));
+        }
         for (k, s) in panel.series.iter().enumerate() {
             let color = Palette99::pick(k).to_rgba();
             chart

@@ -45,7 +45,7 @@ pub struct LoopStats {
 }
 
 /// The summary figures of one histogram, in microseconds.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Percentiles {
     /// Median.
     pub p50: f64,

@@ -1,0 +1,349 @@
+//! The metrics a case's expectations bound: measured on the plant's own record of the run (the
+//! vehicle as it really moved, not as a faulted sensor reported it), the frames on the bus, and
+//! the ECU's round trips. Each can be taken over a window of model time.
+
+use serde::Serialize;
+
+use crate::bus::FaultBits;
+use crate::rt::Percentiles;
+use crate::sim::{Sample, Summary};
+
+/// What kind of value a metric has, which decides the bounds it takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MetricKind {
+    /// A number: `min`, `max`, `below_case`, `not_above_case`.
+    Number,
+    /// Text: `equals`.
+    Text,
+    /// A set of plant faults: `includes`, `excludes`.
+    Faults,
+    /// A number measured against another case (`against`): `min`, `max`.
+    Difference,
+}
+
+/// Every metric: name (with its unit), kind, what it is.
+pub const METRICS: [(&str, MetricKind, &str); 24] = [
+    ("max_roll_deg", MetricKind::Number, "largest |roll angle|"),
+    (
+        "max_roll_rate_dps",
+        MetricKind::Number,
+        "largest |roll rate|",
+    ),
+    (
+        "min_wheel_load_n",
+        MetricKind::Number,
+        "lowest vertical tyre load of any wheel",
+    ),
+    (
+        "min_wheel_load_wheel",
+        MetricKind::Text,
+        "the wheel of min_wheel_load_n (FL, FR, RL, RR)",
+    ),
+    (
+        "max_ltr_front",
+        MetricKind::Number,
+        "largest |load transfer ratio| of the front axle",
+    ),
+    (
+        "max_ltr_rear",
+        MetricKind::Number,
+        "largest |load transfer ratio| of the rear axle",
+    ),
+    (
+        "lift_off_s",
+        MetricKind::Number,
+        "time with at least one wheel off the road",
+    ),
+    (
+        "max_lateral_accel_mps2",
+        MetricKind::Number,
+        "largest |lateral acceleration|",
+    ),
+    (
+        "final_x_m",
+        MetricKind::Number,
+        "ground position X at the window's end",
+    ),
+    (
+        "final_y_m",
+        MetricKind::Number,
+        "ground position Y at the window's end",
+    ),
+    (
+        "abar_cmd_rate_hz",
+        MetricKind::Number,
+        "ABAR_CMD frames on the bus per second",
+    ),
+    (
+        "max_bar_torque_nm",
+        MetricKind::Number,
+        "largest |bar torque delivered| of either axle",
+    ),
+    (
+        "first_abar_cmd_s",
+        MetricKind::Number,
+        "model time of the first ABAR_CMD (inf: none)",
+    ),
+    (
+        "plant_faults",
+        MetricKind::Faults,
+        "fault bits the plant raised",
+    ),
+    (
+        "rejected_frames",
+        MetricKind::Number,
+        "frames the plant rejected, all kinds",
+    ),
+    (
+        "rejected_flood",
+        MetricKind::Number,
+        "frames rejected as Flood",
+    ),
+    (
+        "rejected_bad_checksum",
+        MetricKind::Number,
+        "frames rejected as BadChecksum",
+    ),
+    (
+        "rejected_counter_jump",
+        MetricKind::Number,
+        "frames rejected as CounterJump",
+    ),
+    (
+        "rejected_counter_frozen",
+        MetricKind::Number,
+        "frames rejected as CounterFrozen",
+    ),
+    (
+        "rejected_out_of_range",
+        MetricKind::Number,
+        "frames rejected as OutOfRange",
+    ),
+    (
+        "round_trip_p50_us",
+        MetricKind::Number,
+        "STEER_CMD round trip, median",
+    ),
+    (
+        "round_trip_p99_us",
+        MetricKind::Number,
+        "STEER_CMD round trip, 99th percentile",
+    ),
+    (
+        "rolled_over",
+        MetricKind::Number,
+        "1 when the car rolled over, else 0",
+    ),
+    (
+        "max_roll_diff_deg",
+        MetricKind::Difference,
+        "largest |roll - roll of `against`| at equal times",
+    ),
+];
+
+/// The kind of metric `name`, if it is one.
+pub fn kind_of(name: &str) -> Option<MetricKind> {
+    METRICS.iter().find(|(n, _, _)| *n == name).map(|m| m.1)
+}
+
+/// What a case's run left to measure.
+#[derive(Debug, Clone)]
+pub struct RunRecord {
+    /// The plant's outputs after each model step, with their model times (first at 0).
+    pub samples: Vec<Sample>,
+    /// The model times of the ABAR_CMD frames on the bus, s.
+    pub abar_times_s: Vec<f64>,
+    /// Every fault bit the plant raised.
+    pub faults: FaultBits,
+    /// Frames the plant rejected, by kind name (`RejectKind::name`).
+    pub rejected: Vec<(String, u64)>,
+    /// The ECU's STEER_CMD round trips, us.
+    pub round_trip_us: Percentiles,
+    /// The vehicle's rollover roll angle, rad.
+    pub rollover_roll_rad: f64,
+}
+
+/// A measured value.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Value {
+    /// A number.
+    Number(f64),
+    /// Text.
+    Text(String),
+    /// Fault names.
+    Faults(Vec<String>),
+}
+
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Value::Number(x) if x.is_infinite() => write!(f, "none"),
+            Value::Number(x) => write!(f, "{}", round(*x)),
+            Value::Text(t) => f.write_str(t),
+            Value::Faults(v) if v.is_empty() => f.write_str("none"),
+            Value::Faults(v) => f.write_str(&v.join("|")),
+        }
+    }
+}
+
+/// Four significant digits past the decimal point, for reports.
+fn round(x: f64) -> f64 {
+    (x * 1e4).round() / 1e4
+}
+
+impl RunRecord {
+    /// The samples with model time in `[from_s, to_s]`.
+    fn window(&self, from_s: f64, to_s: f64) -> &[Sample] {
+        let start = self.samples.partition_point(|s| s.time < from_s - 1e-9);
+        let end = self.samples.partition_point(|s| s.time <= to_s + 1e-9);
+        &self.samples[start..end.max(start)]
+    }
+
+    /// Metric `name` over `[from_s, to_s]`; `against` is the other case's record for a
+    /// difference metric. `None` for an unknown metric or an empty window.
+    pub fn measure(
+        &self,
+        name: &str,
+        from_s: f64,
+        to_s: f64,
+        against: Option<&RunRecord>,
+    ) -> Option<Value> {
+        let w = self.window(from_s, to_s);
+        if w.is_empty() {
+            return None;
+        }
+        let s = Summary::of_vehicle(w, self.rollover_roll_rad);
+        let max_abs =
+            |f: &dyn Fn(&Sample) -> f64| w.iter().map(f).fold(0.0, |a: f64, x| a.max(x.abs()));
+        let dt = if w.len() > 1 {
+            (w[w.len() - 1].time - w[0].time) / (w.len() - 1) as f64
+        } else {
+            0.0
+        };
+        let abar: Vec<f64> = self
+            .abar_times_s
+            .iter()
+            .copied()
+            .filter(|t| (from_s..=to_s).contains(t))
+            .collect();
+        let rejected = |kind: &str| {
+            self.rejected
+                .iter()
+                .filter(|(k, _)| kind.is_empty() || k == kind)
+                .map(|(_, n)| *n as f64)
+                .sum::<f64>()
+        };
+        let n = Value::Number;
+        Some(match name {
+            "max_roll_deg" => n(s.max_roll_deg),
+            "max_roll_rate_dps" => n(max_abs(&|x| x.out.roll_rate).to_degrees()),
+            "min_wheel_load_n" => n(s.min_wheel_load.load_n),
+            "min_wheel_load_wheel" => Value::Text(s.min_wheel_load.wheel.to_owned()),
+            "max_ltr_front" => n(s.max_load_transfer_ratio[0]),
+            "max_ltr_rear" => n(s.max_load_transfer_ratio[1]),
+            "lift_off_s" => n(w
+                .iter()
+                .filter(|x| x.out.wheel_lifted().iter().any(|&l| l))
+                .count() as f64
+                * dt),
+            "max_lateral_accel_mps2" => n(s.max_lateral_accel_mps2),
+            "final_x_m" => n(s.final_position_m[0]),
+            "final_y_m" => n(s.final_position_m[1]),
+            "abar_cmd_rate_hz" => n(abar.len() as f64 / (to_s - from_s).max(1e-9)),
+            "max_bar_torque_nm" => {
+                n(max_abs(&|x| x.out.bar_torque[0]).max(max_abs(&|x| x.out.bar_torque[1])))
+            }
+            "first_abar_cmd_s" => n(abar.first().copied().unwrap_or(f64::INFINITY)),
+            "plant_faults" => Value::Faults(
+                FaultBits::NAMED
+                    .iter()
+                    .filter(|(b, _)| self.faults.contains(*b))
+                    .map(|(_, name)| (*name).to_owned())
+                    .collect(),
+            ),
+            "rejected_frames" => n(rejected("")),
+            "rejected_flood" => n(rejected("Flood")),
+            "rejected_bad_checksum" => n(rejected("BadChecksum")),
+            "rejected_counter_jump" => n(rejected("CounterJump")),
+            "rejected_counter_frozen" => n(rejected("CounterFrozen")),
+            "rejected_out_of_range" => n(rejected("OutOfRange")),
+            "round_trip_p50_us" => n(self.round_trip_us.p50),
+            "round_trip_p99_us" => n(self.round_trip_us.p99),
+            "rolled_over" => n(if s.rolled_over_at_s.is_some() {
+                1.0
+            } else {
+                0.0
+            }),
+            "max_roll_diff_deg" => {
+                let other = against?.window(from_s, to_s);
+                n(w.iter()
+                    .zip(other)
+                    .map(|(a, b)| (a.out.roll - b.out.roll).abs())
+                    .fold(0.0, f64::max)
+                    .to_degrees())
+            }
+            _ => return None,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Outputs;
+
+    fn record(rolls_deg: &[f64]) -> RunRecord {
+        RunRecord {
+            samples: rolls_deg
+                .iter()
+                .enumerate()
+                .map(|(k, r)| {
+                    let out = Outputs {
+                        roll: r.to_radians(),
+                        wheel_load: [4000.0; 4],
+                        ..Default::default()
+                    };
+                    Sample {
+                        time: k as f64 * 0.1,
+                        out,
+                    }
+                })
+                .collect(),
+            abar_times_s: vec![0.05, 0.15, 0.25],
+            faults: FaultBits::COMMAND_TIMEOUT | FaultBits::INJECTED_FAULT,
+            rejected: vec![("Flood".into(), 2), ("CounterJump".into(), 1)],
+            round_trip_us: Percentiles::default(),
+            rollover_roll_rad: 30f64.to_radians(),
+        }
+    }
+
+    #[test]
+    fn metrics_over_windows_and_against_another_run() {
+        let a = record(&[0.0, 1.0, -3.0, 2.0, 0.5]);
+        let b = record(&[0.0, 1.0, -2.0, 2.0, 0.0]);
+        let num = |v: Option<Value>| match v {
+            Some(Value::Number(x)) => x,
+            other => panic!("{other:?}"),
+        };
+        assert!((num(a.measure("max_roll_deg", 0.0, 0.4, None)) - 3.0).abs() < 1e-9);
+        assert!((num(a.measure("max_roll_deg", 0.25, 0.4, None)) - 2.0).abs() < 1e-9);
+        assert!((num(a.measure("max_roll_diff_deg", 0.0, 0.4, Some(&b))) - 1.0).abs() < 1e-9);
+        assert!((num(a.measure("max_roll_diff_deg", 0.3, 0.4, Some(&b))) - 0.5).abs() < 1e-9);
+        assert!((num(a.measure("abar_cmd_rate_hz", 0.0, 0.2, None)) - 10.0).abs() < 1e-9);
+        assert_eq!(num(a.measure("rejected_frames", 0.0, 0.4, None)), 3.0);
+        assert_eq!(
+            a.measure("plant_faults", 0.0, 0.4, None),
+            Some(Value::Faults(vec![
+                "CommandTimeout".into(),
+                "InjectedFault".into()
+            ]))
+        );
+        assert_eq!(a.measure("no_such_metric", 0.0, 0.4, None), None);
+        assert_eq!(a.measure("max_roll_deg", 5.0, 6.0, None), None);
+        for (name, _, _) in METRICS {
+            let v = a.measure(name, 0.0, 0.4, Some(&b));
+            assert!(v.is_some(), "{name}");
+        }
+    }
+}

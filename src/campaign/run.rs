@@ -1,0 +1,176 @@
+//! Running one case: the plant with the case's faults, rollplant's driver (PLANT_CTRL and the
+//! steering along the rule) and the ECU under test, in lockstep over the in-process virtual bus
+//! (one thread, ticks back to back on a manual clock: deterministic, as fast as the model
+//! allows). A bus monitor records every frame for the candump log and the ABAR_CMD metrics.
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use super::metrics::RunRecord;
+use super::suite::Case;
+use crate::bench::{EcuOnBus, EcuPlan};
+use crate::bus::BusProfile;
+use crate::bus::supervision::RejectKind;
+use crate::can::Frame;
+use crate::can::transport::{Event, IdFilter, Transport, VirtualBus};
+use crate::plant::inject::Injector;
+use crate::plant::{PlantOnBus, command_filter, plant_from};
+use crate::rt::{Flow, LogSink, LoopConfig, TickHandler, TickInfo, lockstep_runner};
+use crate::sim::Sample;
+
+/// The ECU under test, when rollplant plays it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BuiltinEcu {
+    /// The active-bar PID of `hil-config/ecu.toml`, with its fail-safe: zero torque when
+    /// ROLL_STATE has been silent for 20 ms.
+    BuiltinPid,
+    /// The same PID without the fail-safe: it keeps controlling on the last roll it read (a weak
+    /// ECU, to show that a suite catches it).
+    WeakPid,
+    /// An ECU that sends nothing (no ABAR_CMD at all).
+    Silent,
+}
+
+/// Settings shared by every case of a campaign.
+#[derive(Debug, Clone)]
+pub struct CampaignBus {
+    /// The bus profile.
+    pub profile: Arc<BusProfile>,
+    /// Plant settings file (default the shipped one).
+    pub config: Option<String>,
+    /// Vehicle file (default the paper's).
+    pub vehicle: Option<String>,
+    /// The ECU under test.
+    pub ecu: BuiltinEcu,
+}
+
+/// What a case's run left: the record to measure, the frames seen on the bus (model time in ns
+/// and frame), and the ECU's error if it gave up.
+#[derive(Debug, Clone)]
+pub struct CaseRun {
+    /// The record the metrics measure.
+    pub record: RunRecord,
+    /// Every frame on the bus, with the plant's loop time in ns.
+    pub frames: Vec<(u64, Frame)>,
+    /// Why the run did not complete, if it did not.
+    pub incomplete: Option<String>,
+}
+
+/// Most ticks a case may take beyond its duration (the driver's listening and reset phases).
+const SETUP_TICKS: u64 = 5_000;
+
+/// Runs `case` in lockstep.
+pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result<CaseRun> {
+    let profile = Arc::clone(&bus.profile);
+    let mut plant = plant_from(
+        Arc::clone(&profile),
+        bus.config.as_deref(),
+        bus.vehicle.as_deref(),
+        Some(case.speed_kmh),
+        Some(case.bar),
+    )?;
+    plant.inject(Injector::new(
+        case.faults.iter().map(|(_, s)| *s).collect(),
+        case.seed,
+    ));
+    let dt = plant.settings().dt;
+    let rollover_roll_rad = plant.vehicle().params().body.rollover_roll_rad;
+    let plant_bus = VirtualBus::open(Some(channel), &command_filter(&profile));
+    let mut plant = PlantOnBus::new(plant, Box::new(plant_bus));
+    let mut monitor = VirtualBus::open(Some(channel), &IdFilter::all());
+
+    let pid = match bus.ecu {
+        BuiltinEcu::BuiltinPid | BuiltinEcu::WeakPid => Some(crate::config::load_ecu(None)?),
+        BuiltinEcu::Silent => None,
+    };
+    let plan = EcuPlan {
+        rule: case.rule.clone(),
+        speed: case.speed_kmh / 3.6,
+        bar: case.bar,
+        pid,
+        duration_s: case.duration_s,
+        connect_timeout_s: 1.0,
+        send_abar: bus.ecu != BuiltinEcu::Silent,
+        roll_timeout_s: match bus.ecu {
+            BuiltinEcu::WeakPid => None,
+            _ => Some(crate::bench::ROLL_TIMEOUT_S),
+        },
+    };
+    let ecu_bus = VirtualBus::open(Some(channel), &EcuOnBus::filter(&profile));
+    let mut ecu = EcuOnBus::new(plan, Arc::clone(&profile), Box::new(ecu_bus))?;
+    let every = ((ecu.tick_s() / dt).round() as u64).max(1);
+    let abar_id = profile
+        .input_message(crate::bus::quantity::Input::BarTorqueFront)
+        .map(|k| profile.inputs()[k].id());
+
+    let releases = (case.duration_s / dt).ceil() as u64 + SETUP_TICKS;
+    let mut runner = lockstep_runner(&LoopConfig {
+        releases: Some(releases),
+        period_ns: (dt * 1e9).round() as u64,
+        ..LoopConfig::default()
+    })?;
+    let mut samples: Vec<Sample> = Vec::with_capacity(releases as usize);
+    let mut frames = Vec::new();
+    let mut abar_times_s = Vec::new();
+    let mut last_faults = crate::bus::FaultBits::NONE;
+    let (mut plant_log, mut ecu_log) = (LogSink::none(), LogSink::none());
+    let mut handler = |t: &TickInfo, _: &mut LogSink<()>| {
+        let mut flow = Flow::Continue;
+        if t.index.is_multiple_of(every) {
+            let ecu_tick = TickInfo {
+                index: t.index / every,
+                release: t.release / every,
+                period_ns: t.period_ns * every,
+                ..*t
+            };
+            flow = ecu.tick(&ecu_tick, &mut ecu_log);
+        }
+        let record = plant.step(t.wake_ns, crate::plant::TickTiming::from(t), &mut plant_log);
+        last_faults = record.faults;
+        if record.mode == crate::plant::PlantMode::Running
+            && samples.last().is_none_or(|s| s.time < record.model_time_s)
+        {
+            samples.push(Sample {
+                time: record.model_time_s,
+                out: record.out,
+            });
+        }
+        while let Ok(Some(r)) = monitor.recv() {
+            if let Event::Frame(f) = r.event {
+                if Some(f.can_id()) == abar_id {
+                    abar_times_s.push(record.model_time_s);
+                }
+                frames.push((t.wake_ns, f));
+            }
+        }
+        flow
+    };
+    runner.run(&mut handler, &mut LogSink::none(), &AtomicBool::new(false));
+    let round_trip_us = ecu.latency().percentiles();
+    let incomplete = match ecu.error() {
+        Some(e) => Some(e.to_string()),
+        None if !ecu.is_complete() => Some(format!(
+            "the run did not reach its duration of {} s",
+            case.duration_s
+        )),
+        None => None,
+    };
+    let counters = plant.plant.counters();
+    let rejected = RejectKind::ALL
+        .iter()
+        .map(|k| (k.name().to_owned(), counters.rx.rejected(*k)))
+        .collect();
+    Ok(CaseRun {
+        record: RunRecord {
+            samples,
+            abar_times_s,
+            faults: counters.faults_seen | last_faults,
+            rejected,
+            round_trip_us,
+            rollover_roll_rad,
+        },
+        frames,
+        incomplete,
+    })
+}

@@ -1,0 +1,500 @@
+//! Suite files: a campaign's cases, each a manoeuvre with faults to inject and expectations on
+//! the run's metrics. TOML; every error names the file, the key and the reason.
+//!
+//! ```toml
+//! name = "smoke"
+//!
+//! [[case]]
+//! name = "fig5-75-active"
+//! maneuver = "paper-fig5"      # a named rule or a CSV file time_s,road_wheel_angle_deg
+//! speed_kmh = 75
+//! bar = "active"               # none | passive | active
+//! duration_s = 3.0
+//!
+//! [[case.fault]]               # injected by the plant, in model time
+//! kind = "drop"                # see `FaultSpec`
+//! message = "ROLL_STATE"
+//! from_s = 1.0
+//! to_s = 1.2
+//!
+//! [[case.expect]]
+//! metric = "max_roll_deg"      # see `metrics::METRICS`
+//! max = 6.0
+//!
+//! [[case.expect]]              # relative to another case of the suite
+//! metric = "max_roll_deg"
+//! below_case = "fig5-75-passive"
+//! by_percent = 30
+//!
+//! [[case.expect]]              # over a window, against another case (recovery)
+//! metric = "max_roll_diff_deg"
+//! against = "fig5-75-active"
+//! from_s = 1.7
+//! to_s = 3.0
+//! max = 0.5
+//! ```
+
+use std::collections::HashSet;
+use std::path::Path;
+
+use serde::Deserialize;
+
+use super::metrics::{self, MetricKind};
+use crate::bus::BusProfile;
+use crate::bus::quantity::Output;
+use crate::maneuver::SteeringRule;
+use crate::model::BarMode;
+use crate::plant::inject::{CounterFault, Fault, Scheduled, SignalFault, TorqueFault};
+
+/// A suite that cannot be used: file, key, reason.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: `{key}`: {reason}")]
+pub struct SuiteError {
+    /// The file.
+    pub file: String,
+    /// The key, e.g. `case[2].expect[0].metric`.
+    pub key: String,
+    /// Why.
+    pub reason: String,
+}
+
+/// A parsed and checked suite.
+#[derive(Debug, Clone)]
+pub struct Suite {
+    /// The suite's name.
+    pub name: String,
+    /// The file it came from.
+    pub file: String,
+    /// Its cases, in file order.
+    pub cases: Vec<Case>,
+}
+
+/// One case.
+#[derive(Debug, Clone)]
+pub struct Case {
+    /// Name, unique in the suite.
+    pub name: String,
+    /// The steering rule.
+    pub rule: SteeringRule,
+    /// Speed, km/h.
+    pub speed_kmh: f64,
+    /// Bar mode.
+    pub bar: BarMode,
+    /// Model time of the run, s.
+    pub duration_s: f64,
+    /// Noise seed.
+    pub seed: u64,
+    /// Faults, as written (for the report) and as scheduled.
+    pub faults: Vec<(FaultSpec, Scheduled)>,
+    /// Expectations.
+    pub expect: Vec<Expect>,
+}
+
+/// A fault as the suite writes it.
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSpec {
+    /// `drop`, `freeze`, `freeze_counter` (the counter freezes too), `bias`, `scale`, `stuck`,
+    /// `noise`, `latency`, `wrong_checksum`, `counter_frozen`, `counter_jump`,
+    /// `torque_stuck`, `torque_limit`, `torque_reversed`, `bus_off`, `steering_lost`.
+    pub kind: String,
+    /// Output message (drop, freeze, wrong_checksum, counter_*).
+    pub message: Option<String>,
+    /// Output quantity (bias, scale, stuck, noise), e.g. `roll_angle_deg`.
+    pub signal: Option<String>,
+    /// The fault's value: bias, factor, stuck value, noise sigma (the signal's bus unit),
+    /// latency (ms), counter jump, torque limit (N m).
+    pub value: Option<f64>,
+    /// Start, s of model time.
+    pub from_s: f64,
+    /// End, s of model time.
+    pub to_s: f64,
+}
+
+/// An expectation on a metric.
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Expect {
+    /// The metric's name.
+    pub metric: String,
+    /// Lower bound.
+    pub min: Option<f64>,
+    /// Upper bound.
+    pub max: Option<f64>,
+    /// Exact value of a text metric (e.g. `min_wheel_load_wheel = "RR"`).
+    pub equals: Option<String>,
+    /// Fault names that must be among `plant_faults`.
+    pub includes: Option<Vec<String>>,
+    /// Fault names that must not be among `plant_faults`.
+    pub excludes: Option<Vec<String>>,
+    /// At least `by_percent` below this case's value of the same metric.
+    pub below_case: Option<String>,
+    /// How far below, %.
+    pub by_percent: Option<f64>,
+    /// At most `by_percent` above this case's value of the same metric (0: not worse).
+    pub not_above_case: Option<String>,
+    /// The case a difference metric compares with.
+    pub against: Option<String>,
+    /// Window start, s (default the run's start).
+    pub from_s: Option<f64>,
+    /// Window end, s (default the run's end).
+    pub to_s: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSuite {
+    name: String,
+    #[serde(rename = "case")]
+    cases: Vec<RawCase>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCase {
+    name: String,
+    maneuver: String,
+    speed_kmh: Option<f64>,
+    bar: String,
+    duration_s: Option<f64>,
+    #[serde(default)]
+    seed: u64,
+    #[serde(default, rename = "fault")]
+    faults: Vec<FaultSpec>,
+    #[serde(default)]
+    expect: Vec<Expect>,
+}
+
+/// Reads and checks a suite file; rules named by a relative CSV path are read from the suite's
+/// folder. `profile` resolves message and signal names, `dt` the fault windows' steps.
+pub fn load_suite(path: &Path, profile: &BusProfile, dt: f64) -> Result<Suite, SuiteError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| SuiteError {
+        file: file.clone(),
+        key: "-".into(),
+        reason: format!("cannot read: {e}"),
+    })?;
+    parse_suite(&text, &file, path.parent(), profile, dt)
+}
+
+/// [`load_suite`] on text.
+pub fn parse_suite(
+    text: &str,
+    file: &str,
+    dir: Option<&Path>,
+    profile: &BusProfile,
+    dt: f64,
+) -> Result<Suite, SuiteError> {
+    let err = |key: String, reason: String| SuiteError {
+        file: file.to_owned(),
+        key,
+        reason,
+    };
+    let raw: RawSuite = toml::from_str(text).map_err(|e| {
+        let key = e
+            .span()
+            .map(|s| format!("line {}", text[..s.start].lines().count().max(1)))
+            .unwrap_or_else(|| "-".into());
+        err(key, e.message().to_owned())
+    })?;
+    if raw.cases.is_empty() {
+        return Err(err("case".into(), "the suite has no case".into()));
+    }
+    let mut names = HashSet::new();
+    for (i, c) in raw.cases.iter().enumerate() {
+        if !names.insert(c.name.clone()) {
+            return Err(err(
+                format!("case[{i}].name"),
+                format!("`{}` is the name of an earlier case", c.name),
+            ));
+        }
+    }
+    let mut cases = Vec::new();
+    for (i, c) in raw.cases.into_iter().enumerate() {
+        let at = |k: &str| format!("case[{i}].{k}");
+        let rule = load_rule(&c.maneuver, dir).map_err(|e| err(at("maneuver"), e))?;
+        let speed_kmh = c.speed_kmh.or(rule.speed_kmh).unwrap_or(60.0);
+        if !(1.0..=200.0).contains(&speed_kmh) {
+            return Err(err(
+                at("speed_kmh"),
+                format!("{speed_kmh} is outside [1, 200] km/h"),
+            ));
+        }
+        let bar = match c.bar.as_str() {
+            "none" => BarMode::None,
+            "passive" => BarMode::Passive,
+            "active" => BarMode::Active,
+            other => {
+                return Err(err(
+                    at("bar"),
+                    format!("`{other}` is not one of none, passive, active"),
+                ));
+            }
+        };
+        let duration_s = c.duration_s.unwrap_or(rule.duration_s);
+        if !(duration_s > 0.0 && duration_s <= 600.0) {
+            return Err(err(
+                at("duration_s"),
+                format!("{duration_s} is outside (0, 600] s"),
+            ));
+        }
+        let mut faults = Vec::new();
+        for (j, f) in c.faults.into_iter().enumerate() {
+            let key = |k: &str| format!("case[{i}].fault[{j}].{k}");
+            if !(0.0 <= f.from_s && f.from_s < f.to_s && f.to_s <= duration_s) {
+                return Err(err(
+                    key("from_s"),
+                    format!(
+                        "the window [{}, {}] s is not inside the run [0, {duration_s}] s",
+                        f.from_s, f.to_s
+                    ),
+                ));
+            }
+            let fault = fault_of(&f, profile).map_err(|(k, r)| err(key(k), r))?;
+            let step = |s: f64| (s / dt).round() as u64;
+            let scheduled = Scheduled {
+                fault,
+                from_step: step(f.from_s),
+                to_step: step(f.to_s),
+            };
+            faults.push((f, scheduled));
+        }
+        for (j, e) in c.expect.iter().enumerate() {
+            check_expect(e, &names, duration_s)
+                .map_err(|(k, r)| err(format!("case[{i}].expect[{j}].{k}"), r))?;
+        }
+        cases.push(Case {
+            name: c.name,
+            rule,
+            speed_kmh,
+            bar,
+            duration_s,
+            seed: c.seed,
+            faults,
+            expect: c.expect,
+        });
+    }
+    Ok(Suite {
+        name: raw.name,
+        file: file.to_owned(),
+        cases,
+    })
+}
+
+fn load_rule(maneuver: &str, dir: Option<&Path>) -> Result<SteeringRule, String> {
+    let relative = dir.map(|d| d.join(maneuver));
+    let path = match relative {
+        Some(p) if maneuver.ends_with(".csv") && p.exists() => p.display().to_string(),
+        _ => maneuver.to_owned(),
+    };
+    SteeringRule::load(&path).map_err(|e| e.to_string())
+}
+
+type KeyError = (&'static str, String);
+
+fn fault_of(f: &FaultSpec, profile: &BusProfile) -> Result<Fault, KeyError> {
+    let message = || -> Result<usize, KeyError> {
+        let name = f
+            .message
+            .as_deref()
+            .ok_or(("message", format!("`{}` needs a message", f.kind)))?;
+        profile
+            .outputs()
+            .iter()
+            .position(|m| m.name() == name)
+            .ok_or_else(|| {
+                let known: Vec<_> = profile.outputs().iter().map(|m| m.name()).collect();
+                (
+                    "message",
+                    format!(
+                        "`{name}` is not a message the plant sends ({})",
+                        known.join(", ")
+                    ),
+                )
+            })
+    };
+    let protected = |k: usize| -> Result<usize, KeyError> {
+        if profile.outputs()[k].protected().is_some() {
+            Ok(k)
+        } else {
+            Err((
+                "message",
+                format!(
+                    "`{}` has no counter and checksum to corrupt",
+                    profile.outputs()[k].name()
+                ),
+            ))
+        }
+    };
+    let value = || -> Result<f64, KeyError> {
+        f.value
+            .filter(|v| v.is_finite())
+            .ok_or(("value", format!("`{}` needs a finite value", f.kind)))
+    };
+    let signal = || -> Result<Output, KeyError> {
+        let name = f
+            .signal
+            .as_deref()
+            .ok_or(("signal", format!("`{}` needs a signal", f.kind)))?;
+        let q = Output::from_name(name).ok_or((
+            "signal",
+            format!("`{name}` is not an output quantity (e.g. roll_angle_deg, wheel_load_fl_n)"),
+        ))?;
+        if profile.output_message(q).is_none() {
+            return Err((
+                "signal",
+                format!("`{name}` is not carried by this bus profile"),
+            ));
+        }
+        Ok(q)
+    };
+    let positive = |v: f64, what: &str| -> Result<f64, KeyError> {
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(("value", format!("{what} must be positive, not {v}")))
+        }
+    };
+    Ok(match f.kind.as_str() {
+        "drop" => Fault::Drop(message()?),
+        "freeze" => Fault::Freeze(message()?, false),
+        "freeze_counter" => Fault::Freeze(message()?, true),
+        "bias" => Fault::Signal(signal()?, SignalFault::Bias(value()?)),
+        "scale" => Fault::Signal(signal()?, SignalFault::Scale(value()?)),
+        "stuck" => Fault::Signal(signal()?, SignalFault::Stuck(value()?)),
+        "noise" => Fault::Signal(
+            signal()?,
+            SignalFault::Noise(positive(value()?, "a noise sigma")?),
+        ),
+        "latency" => {
+            let ms = positive(value()?, "a latency")?;
+            if ms > crate::plant::inject::MAX_LATENCY_STEPS as f64 {
+                return Err((
+                    "value",
+                    format!(
+                        "{ms} ms is more than the {} ms the plant can delay",
+                        crate::plant::inject::MAX_LATENCY_STEPS
+                    ),
+                ));
+            }
+            Fault::Latency(ms.round() as u64)
+        }
+        "wrong_checksum" => Fault::WrongChecksum(protected(message()?)?),
+        "counter_frozen" => Fault::Counter(protected(message()?)?, CounterFault::Frozen),
+        "counter_jump" => {
+            let by = positive(value()?, "a counter jump")?;
+            Fault::Counter(
+                protected(message()?)?,
+                CounterFault::Jump(by.round() as u64),
+            )
+        }
+        "torque_stuck" => Fault::Torque(TorqueFault::Stuck),
+        "torque_limit" => Fault::Torque(TorqueFault::Limit(positive(value()?, "a torque limit")?)),
+        "torque_reversed" => Fault::Torque(TorqueFault::Reversed),
+        "bus_off" => Fault::BusOff,
+        "steering_lost" => Fault::SteeringLost,
+        other => {
+            return Err((
+                "kind",
+                format!(
+                    "`{other}` is not a fault kind (drop, freeze, freeze_counter, bias, scale, \
+                     stuck, noise, latency, wrong_checksum, counter_frozen, counter_jump, \
+                     torque_stuck, torque_limit, torque_reversed, bus_off, steering_lost)"
+                ),
+            ));
+        }
+    })
+}
+
+fn check_expect(e: &Expect, cases: &HashSet<String>, duration_s: f64) -> Result<(), KeyError> {
+    let Some(kind) = metrics::kind_of(&e.metric) else {
+        return Err((
+            "metric",
+            format!(
+                "`{}` is not a metric ({})",
+                e.metric,
+                metrics::METRICS
+                    .iter()
+                    .map(|(n, _, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ));
+    };
+    for (key, case) in [
+        ("below_case", &e.below_case),
+        ("not_above_case", &e.not_above_case),
+        ("against", &e.against),
+    ] {
+        if let Some(c) = case
+            && !cases.contains(c)
+        {
+            return Err((key, format!("`{c}` is not a case of this suite")));
+        }
+    }
+    let bounds = [
+        e.min.is_some() || e.max.is_some(),
+        e.equals.is_some(),
+        e.includes.is_some() || e.excludes.is_some(),
+        e.below_case.is_some(),
+        e.not_above_case.is_some(),
+    ];
+    if bounds.iter().filter(|b| **b).count() != 1 {
+        return Err((
+            "metric",
+            "give exactly one kind of bound: min/max, equals, includes/excludes, below_case or \
+             not_above_case"
+                .into(),
+        ));
+    }
+    if (e.below_case.is_some()) != e.by_percent.is_some() && e.not_above_case.is_none() {
+        return Err(("by_percent", "below_case needs by_percent".into()));
+    }
+    match kind {
+        MetricKind::Number => {
+            if e.equals.is_some() || e.includes.is_some() || e.excludes.is_some() {
+                return Err(("metric", format!("`{}` is a number", e.metric)));
+            }
+        }
+        MetricKind::Text => {
+            if e.equals.is_none() {
+                return Err(("equals", format!("`{}` is text: use equals", e.metric)));
+            }
+        }
+        MetricKind::Faults => {
+            if e.includes.is_none() && e.excludes.is_none() {
+                return Err((
+                    "includes",
+                    format!("`{}` is a set of faults: use includes/excludes", e.metric),
+                ));
+            }
+            for name in e.includes.iter().chain(&e.excludes).flatten() {
+                if !crate::bus::FaultBits::NAMED.iter().any(|(_, n)| n == name) {
+                    return Err(("includes", format!("`{name}` is not a fault name")));
+                }
+            }
+        }
+        MetricKind::Difference => {
+            if e.against.is_none() {
+                return Err((
+                    "against",
+                    format!("`{}` compares with a case: give against", e.metric),
+                ));
+            }
+        }
+    }
+    if kind != MetricKind::Difference && e.against.is_some() {
+        return Err((
+            "against",
+            format!("`{}` does not compare with a case", e.metric),
+        ));
+    }
+    let (from, to) = (e.from_s.unwrap_or(0.0), e.to_s.unwrap_or(duration_s));
+    if !(0.0 <= from && from < to && to <= duration_s) {
+        return Err((
+            "from_s",
+            format!("the window [{from}, {to}] s is not inside the run [0, {duration_s}] s"),
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,243 @@
+//! `rollplant test`: the shipped suites against the ECUs rollplant plays, in lockstep.
+//! - The built-in PID passes every case of hil-config/tests/active-bar.toml; the JUnit file
+//!   parses with junitparser with the right counts; the HTML report has its table, a plot and a
+//!   candump log per case.
+//! - An ECU that sends nothing fails every active case, each with its failing metric named; the
+//!   weak PID (no fail-safe on a lost ROLL_STATE) fails the ROLL_STATE-dropped case and passes
+//!   the nominal ones. Exit status 1 both times.
+//! - Lockstep runs give identical metrics run to run.
+//! - Bad suite files are clear errors naming file, key and reason (exit status 2).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn rollplant(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rollplant"))
+        .current_dir(common::repo())
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn json_of(out: &Output) -> serde_json::Value {
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "{e}: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rollplant-campaign-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+const SUITE: &str = "hil-config/tests/active-bar.toml";
+
+fn verdicts(v: &serde_json::Value) -> Vec<(String, bool)> {
+    v["cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| {
+            (
+                c["name"].as_str().unwrap().to_owned(),
+                c["passed"].as_bool().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn the_builtin_pid_passes_the_shipped_suite_with_junit_and_html_reports() {
+    let dir = scratch("pass");
+    let junit = dir.join("out.xml");
+    let report = dir.join("report");
+    let out = rollplant(&[
+        "test",
+        SUITE,
+        "--ecu",
+        "builtin-pid",
+        "--junit",
+        junit.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    println!("{text}");
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("10 passed, 0 failed"), "{text}");
+
+    // A standard JUnit parser reads the counts.
+    let check = r#"
+import sys
+from junitparser import JUnitXml
+xml = JUnitXml.fromfile(sys.argv[1])
+suites = list(xml)
+assert len(suites) == 1, suites
+s = suites[0]
+print(s.name, s.tests, s.failures, s.errors, s.skipped)
+cases = list(s)
+assert s.tests == 10 and s.failures == 0 and s.errors == 0, (s.tests, s.failures)
+assert len(cases) == 10 and all(c.is_passed for c in cases)
+assert all(c.system_out and "ok" in c.system_out for c in cases)
+"#;
+    let py = Command::new(common::python())
+        .args(["-c", check, junit.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        py.status.success(),
+        "{}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    println!("junitparser: {}", String::from_utf8_lossy(&py.stdout));
+
+    let index = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert!(index.contains("<table id=\"cases\">"));
+    assert!(index.contains("10 passed, 0 failed"));
+    for case in ["fig5-75-active", "roll-state-dropped", "steering-lost"] {
+        assert!(
+            index.contains(&format!("<img src=\"{case}.svg\"")),
+            "{case}"
+        );
+        let svg = std::fs::read_to_string(report.join(format!("{case}.svg"))).unwrap();
+        assert!(
+            svg.contains("roll angle") && svg.contains("<polyline"),
+            "{case}"
+        );
+        let log = std::fs::read_to_string(report.join(format!("{case}.log"))).unwrap();
+        let records = rollplant::can::candump::read_log(log.as_bytes()).unwrap();
+        assert!(records.len() > 3000, "{case}: {} frames", records.len());
+    }
+    // The fault window is shaded in the plot of a fault case (a filled rectangle).
+    let svg = std::fs::read_to_string(report.join("roll-state-dropped.svg")).unwrap();
+    assert!(svg.contains("<rect"), "no shaded fault window");
+}
+
+#[test]
+fn a_silent_ecu_fails_every_active_case_with_the_metric_named() {
+    let out = rollplant(&["test", SUITE, "--ecu", "silent", "--json"]);
+    assert_eq!(out.status.code(), Some(1));
+    let v = json_of(&out);
+    for c in v["cases"].as_array().unwrap() {
+        let name = c["name"].as_str().unwrap();
+        let passed = c["passed"].as_bool().unwrap();
+        assert_eq!(passed, name.ends_with("passive"), "{name}");
+        if !passed {
+            let failing: Vec<&str> = c["checks"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|k| !k["passed"].as_bool().unwrap())
+                .map(|k| k["metric"].as_str().unwrap())
+                .collect();
+            println!("{name}: fails {failing:?}");
+            assert!(!failing.is_empty(), "{name}");
+        }
+    }
+}
+
+#[test]
+fn the_weak_ecu_fails_the_lost_roll_state_case_and_passes_the_nominal_ones() {
+    let out = rollplant(&["test", SUITE, "--ecu", "weak-pid", "--json"]);
+    assert_eq!(out.status.code(), Some(1));
+    let v = json_of(&out);
+    for (name, passed) in verdicts(&v) {
+        let expected = name != "roll-state-dropped";
+        assert_eq!(passed, expected, "{name}");
+    }
+    let dropped = v["cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == "roll-state-dropped")
+        .unwrap();
+    let failed: Vec<String> = dropped["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|k| !k["passed"].as_bool().unwrap())
+        .map(|k| format!("{} = {}", k["metric"], k["measured"]))
+        .collect();
+    println!("weak ECU, roll-state-dropped: {failed:?}");
+    assert!(failed[0].contains("max_bar_torque_nm"), "{failed:?}");
+}
+
+#[test]
+fn lockstep_campaigns_are_identical_run_to_run() {
+    let metrics = || {
+        let v = json_of(&rollplant(&["test", SUITE, "--json"]));
+        v["cases"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c["checks"].to_string())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(metrics(), metrics());
+}
+
+fn bad_suite(name: &str, text: &str) -> String {
+    let dir = scratch(name);
+    let path = dir.join("suite.toml");
+    std::fs::write(&path, text).unwrap();
+    let out = rollplant(&["test", path.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2), "{name}");
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(err.contains(&path.display().to_string()), "{err}");
+    err
+}
+
+const CASE: &str = "name = \"s\"\n[[case]]\nname = \"a\"\nmaneuver = \"paper-fig5\"\nbar = \"active\"\nduration_s = 2.0\n";
+
+#[test]
+fn bad_suites_name_file_key_and_reason() {
+    let err = bad_suite(
+        "metric",
+        &format!("{CASE}[[case.expect]]\nmetric = \"max_rol_deg\"\nmax = 1\n"),
+    );
+    assert!(
+        err.contains("case[0].expect[0].metric") && err.contains("not a metric"),
+        "{err}"
+    );
+    let err = bad_suite(
+        "relative",
+        &format!(
+            "{CASE}[[case.expect]]\nmetric = \"max_roll_deg\"\nbelow_case = \"nope\"\nby_percent = 10\n"
+        ),
+    );
+    assert!(
+        err.contains("below_case") && err.contains("`nope` is not a case"),
+        "{err}"
+    );
+    let err = bad_suite(
+        "window",
+        &format!("{CASE}[[case.fault]]\nkind = \"bus_off\"\nfrom_s = 1.5\nto_s = 2.5\n"),
+    );
+    assert!(
+        err.contains("case[0].fault[0].from_s") && err.contains("not inside the run"),
+        "{err}"
+    );
+    let err = bad_suite(
+        "message",
+        &format!(
+            "{CASE}[[case.fault]]\nkind = \"drop\"\nmessage = \"STEER_CMD\"\nfrom_s = 0.5\nto_s = 1\n"
+        ),
+    );
+    assert!(err.contains("not a message the plant sends"), "{err}");
+    let err = bad_suite("key", &format!("{CASE}colour = \"red\"\n"));
+    assert!(err.contains("colour"), "{err}");
+    assert!(Path::new(SUITE).is_relative());
+}
