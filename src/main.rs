@@ -268,6 +268,25 @@ fn run_cli() -> anyhow::Result<()> {
             rollplant::tools::jitter::run(&a, rollplant::tools::virtual_bench_workload()?, stop)?;
             Ok(())
         }
+        Command::Ecu(a) if a.role == rollplant::bench::EcuRole::Controller => {
+            let stop = rollplant::rt::stop_on_ctrl_c()?;
+            let counts = rollplant::bench::run_controller(&a, stop, |s| eprintln!("{s}"))?;
+            if a.play.json {
+                println!("{}", serde_json::to_string_pretty(&counts)?);
+            } else {
+                println!(
+                    "controller: {} ROLL_STATE read ({} bad), {} ABAR_CMD sent ({} send errors), \
+                     fail-safe {} times, max torque {:.1} N m",
+                    counts.roll_frames,
+                    counts.bad_frames,
+                    counts.abar_sent,
+                    counts.send_errors,
+                    counts.fail_safe_entries,
+                    counts.max_torque_nm
+                );
+            }
+            Ok(())
+        }
         Command::Ecu(a) => {
             let stop = rollplant::rt::stop_on_ctrl_c()?;
             let r = rollplant::bench::run_ecu(&a, stop, |s| eprintln!("{s}"))?;

@@ -1,4 +1,5 @@
-//! `rollplant test`: the shipped suites against the ECUs rollplant plays, in lockstep.
+//! `rollplant test`: the shipped suites against the ECUs rollplant plays, in lockstep, and in
+//! real time against the example python-can ECU (examples/ecu/active_bar.py) over udp_multicast.
 //! - The built-in PID passes every case of hil-config/tests/active-bar.toml; the JUnit file
 //!   parses with junitparser with the right counts; the HTML report has its table, a plot and a
 //!   candump log per case.
@@ -7,6 +8,8 @@
 //!   the nominal ones. Exit status 1 both times.
 //! - Lockstep runs give identical metrics run to run.
 //! - Bad suite files are clear errors naming file, key and reason (exit status 2).
+//! - In real time, the python-can ECU passes the shipped suite, and the metrics stay within the
+//!   documented tolerances of the lockstep run.
 
 mod common;
 
@@ -62,6 +65,7 @@ fn the_builtin_pid_passes_the_shipped_suite_with_junit_and_html_reports() {
     let out = rollplant(&[
         "test",
         SUITE,
+        "--lockstep",
         "--ecu",
         "builtin-pid",
         "--junit",
@@ -128,7 +132,7 @@ assert all(c.system_out and "ok" in c.system_out for c in cases)
 
 #[test]
 fn a_silent_ecu_fails_every_active_case_with_the_metric_named() {
-    let out = rollplant(&["test", SUITE, "--ecu", "silent", "--json"]);
+    let out = rollplant(&["test", SUITE, "--lockstep", "--ecu", "silent", "--json"]);
     assert_eq!(out.status.code(), Some(1));
     let v = json_of(&out);
     for c in v["cases"].as_array().unwrap() {
@@ -151,7 +155,7 @@ fn a_silent_ecu_fails_every_active_case_with_the_metric_named() {
 
 #[test]
 fn the_weak_ecu_fails_the_lost_roll_state_case_and_passes_the_nominal_ones() {
-    let out = rollplant(&["test", SUITE, "--ecu", "weak-pid", "--json"]);
+    let out = rollplant(&["test", SUITE, "--lockstep", "--ecu", "weak-pid", "--json"]);
     assert_eq!(out.status.code(), Some(1));
     let v = json_of(&out);
     for (name, passed) in verdicts(&v) {
@@ -178,7 +182,7 @@ fn the_weak_ecu_fails_the_lost_roll_state_case_and_passes_the_nominal_ones() {
 #[test]
 fn lockstep_campaigns_are_identical_run_to_run() {
     let metrics = || {
-        let v = json_of(&rollplant(&["test", SUITE, "--json"]));
+        let v = json_of(&rollplant(&["test", SUITE, "--lockstep", "--json"]));
         v["cases"]
             .as_array()
             .unwrap()
@@ -240,4 +244,88 @@ fn bad_suites_name_file_key_and_reason() {
     let err = bad_suite("key", &format!("{CASE}colour = \"red\"\n"));
     assert!(err.contains("colour"), "{err}");
     assert!(Path::new(SUITE).is_relative());
+}
+
+#[test]
+fn the_python_ecu_passes_the_suite_in_real_time_over_udp_multicast() {
+    if !common::netns::enter("the_python_ecu_passes_the_suite_in_real_time_over_udp_multicast") {
+        return;
+    }
+    let dir = scratch("python");
+    let ecu = format!("{} examples/ecu/active_bar.py", common::python().display());
+    let out = rollplant(&[
+        "test",
+        SUITE,
+        "--interface",
+        "udp_multicast",
+        "--channel",
+        "239.74.163.2",
+        "--ecu-cmd",
+        &ecu,
+        "--no-fifo",
+        "--no-mlock",
+        "--no-affinity",
+        "--no-dma-latency",
+        "--report",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    let v = json_of(&out);
+    let ecu_output = v["ecu_output"].as_str().unwrap_or("");
+    println!("ECU output:\n{ecu_output}");
+    for c in v["cases"].as_array().unwrap() {
+        for k in c["checks"].as_array().unwrap() {
+            println!(
+                "{} {}: {} = {} ({})",
+                if k["passed"].as_bool().unwrap() {
+                    "ok  "
+                } else {
+                    "FAIL"
+                },
+                c["name"],
+                k["metric"],
+                k["measured"],
+                k["limit"]
+            );
+        }
+    }
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        ecu_output.contains("ABAR_CMD sent"),
+        "the ECU stopped cleanly: {ecu_output}"
+    );
+    // Against the lockstep run of the built-in PID (the same law): the real-time metrics stay
+    // within the tolerances the README documents.
+    let lockstep = json_of(&rollplant(&["test", SUITE, "--lockstep", "--json"]));
+    let max_roll = |v: &serde_json::Value, case: &str| {
+        v["cases"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["name"] == case)
+            .and_then(|c| {
+                c["checks"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|k| k["metric"] == "max_roll_deg")
+            })
+            .map(|k| k["measured"].as_f64().unwrap())
+            .unwrap()
+    };
+    for case in ["fig5-75-passive", "fig5-60-active", "fig5-75-active"] {
+        let (rt, ls) = (max_roll(&v, case), max_roll(&lockstep, case));
+        println!("{case}: max roll {rt:.3} deg in real time, {ls:.3} deg in lockstep");
+        let tolerance = if case.ends_with("passive") {
+            0.01
+        } else {
+            0.15
+        };
+        assert!((rt - ls).abs() <= tolerance, "{case}: {rt} vs {ls} deg");
+    }
 }

@@ -57,6 +57,15 @@ pub struct PlayArgs {
     pub json: bool,
 }
 
+/// Which part of the ECU `rollplant ecu` plays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum EcuRole {
+    /// PLANT_CTRL, STEER_CMD along the rule, and ABAR_CMD with `--controller pid`.
+    Driver,
+    /// Only the active-bar controller: ABAR_CMD from ROLL_STATE, nothing else.
+    Controller,
+}
+
 /// Options of `rollplant ecu`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct EcuArgs {
@@ -66,10 +75,19 @@ pub struct EcuArgs {
     /// The bus profile.
     #[command(flatten)]
     pub bus: BusArgs,
+    /// What the ECU plays: the driver and the active-bar controller together (steering along
+    /// the rule, PLANT_CTRL, ABAR_CMD with --controller pid), or only the controller (ABAR_CMD
+    /// from ROLL_STATE, as the ECU under test of `rollplant test`).
+    #[arg(long, value_enum, default_value = "driver")]
+    pub role: EcuRole,
+    /// With --role controller: no fail-safe when ROLL_STATE falls silent (a weak ECU that keeps
+    /// controlling on the last roll it read).
+    #[arg(long)]
+    pub weak: bool,
     /// A named steering rule (paper-fig5, step-steer, ...) or a CSV file
-    /// `time_s,road_wheel_angle_deg`.
-    #[arg(long, value_name = "NAME|FILE")]
-    pub maneuver: String,
+    /// `time_s,road_wheel_angle_deg` (the driver role needs it).
+    #[arg(long, value_name = "NAME|FILE", required_if_eq("role", "driver"))]
+    pub maneuver: Option<String>,
     /// Speed set-point, km/h (default: the rule's, else 60).
     #[arg(long, value_name = "V")]
     pub speed_kmh: Option<f64>,
@@ -327,7 +345,11 @@ pub fn run_ecu(
     stop: Arc<AtomicBool>,
     on_setup: impl FnOnce(&str),
 ) -> anyhow::Result<EcuReport> {
-    let (plan, case) = plan_from(&args.maneuver, args.speed_kmh, &args.play)?;
+    let maneuver = args
+        .maneuver
+        .as_deref()
+        .context("--maneuver is required (except with --role controller)")?;
+    let (plan, case) = plan_from(maneuver, args.speed_kmh, &args.play)?;
     let profile = Arc::new(args.bus.load()?);
     let channel = args
         .transport
@@ -378,6 +400,49 @@ pub fn run_ecu(
     report
 }
 
+/// `rollplant ecu --role controller`: the active-bar controller alone, until `--duration` (of
+/// wall time) has passed or `stop`. Returns what it counted.
+pub fn run_controller(
+    args: &EcuArgs,
+    stop: Arc<AtomicBool>,
+    on_setup: impl FnOnce(&str),
+) -> anyhow::Result<super::ControllerCounts> {
+    let profile = Arc::new(args.bus.load()?);
+    let transport = args
+        .transport
+        .open(&super::ControllerOnBus::filter(&profile))?;
+    let pid = crate::config::load_ecu(args.play.ecu_config.as_deref())?;
+    let timeout = (!args.weak).then_some(ROLL_TIMEOUT_S);
+    let handler = super::ControllerOnBus::new(profile, transport, pid, timeout)?;
+    let period_ns = (handler.tick_s() * 1e9).round() as u64;
+    let config = LoopConfig {
+        period_ns,
+        releases: args
+            .play
+            .duration
+            .map(|d| (d * 1e9 / period_ns as f64).ceil() as u64),
+        overrun: rt::OverrunPolicy::Skip,
+        ..LoopConfig::default()
+    };
+    let (setup, join) = rt::spawn_loop(
+        args.rt.options(),
+        rt::MonotonicClock::new(),
+        config,
+        handler,
+        rt::LogSink::<()>::none(),
+        stop,
+    )?;
+    on_setup(&format!(
+        "{setup}role: controller (ABAR_CMD every {:.1} ms{})",
+        period_ns as f64 / 1e6,
+        if args.weak { ", no fail-safe" } else { "" }
+    ));
+    let outcome = join
+        .join()
+        .map_err(|_| anyhow::anyhow!("the controller loop thread panicked"))??;
+    Ok(outcome.handler.counts())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -397,7 +462,7 @@ mod tests {
 
     fn plan(extra: &[&str]) -> anyhow::Result<(EcuPlan, Case)> {
         let a = args(extra);
-        plan_from(&a.maneuver, a.speed_kmh, &a.play)
+        plan_from(a.maneuver.as_deref().unwrap(), a.speed_kmh, &a.play)
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! [`EcuOnBus`].
 
 mod controller;
+mod controller_on_bus;
 mod ecu;
 mod ecu_on_bus;
 mod ecu_report;
@@ -16,10 +17,17 @@ mod pair;
 mod phase;
 
 pub use controller::{ActiveBarPid, Controller, PidSettings};
-pub use ecu::{EcuArgs, PlayArgs, ROLL_TIMEOUT_S, SessionBus, plan_from, run_ecu, run_session};
+pub use controller_on_bus::{ControllerCounts, ControllerOnBus};
+pub use ecu::{
+    EcuArgs, EcuRole, PlayArgs, ROLL_TIMEOUT_S, SessionBus, plan_from, run_controller, run_ecu,
+    run_session,
+};
 pub use ecu_on_bus::{EcuCounters, EcuError, EcuLog, EcuOnBus, EcuPlan};
 pub use ecu_report::{Case, EcuReport};
 pub use latency::{Applied, LatencyCounts, LatencyMeter};
 pub use observer::Observer;
-pub use pair::{BENCH_VCAN, BenchArgs, BenchReport, choose_bus, run_bench};
+pub use pair::{
+    BENCH_VCAN, BenchArgs, BenchReport, PlantThread, choose_bus, ecu_rt_options, run_bench,
+    start_plant,
+};
 pub use phase::SessionPhase;

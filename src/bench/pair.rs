@@ -21,7 +21,7 @@ use crate::can::transport::{
 use crate::maneuver::SteeringRule;
 use crate::model::{Vehicle, VehicleParams};
 use crate::plant::{RunArgs, RunSummary};
-use crate::rt::{Clock, CpuPin, MonotonicClock, RtArgs};
+use crate::rt::{Clock, CpuPin, MonotonicClock, RtArgs, RtOptions};
 use crate::sim::{SimSettings, Summary, simulate};
 
 /// The SocketCAN interface the bench uses when it exists.
@@ -169,15 +169,18 @@ pub fn choose_bus(args: &BenchArgs) -> (TransportArgs, String) {
     }
 }
 
-fn ecu_cpu(args: &BenchArgs) -> CpuPin {
-    if let Some(cpu) = args.ecu_cpu {
-        return CpuPin::Cpu(cpu);
-    }
-    match args.rt.options().cpu.resolve() {
-        None => CpuPin::None,
-        Some(0) => CpuPin::Last,
-        Some(_) => CpuPin::Cpu(0),
-    }
+/// The ECU loop's real-time set-up beside a plant set up by `plant`: on `cpu` (default another
+/// CPU than the plant's), at `priority` (default one below the plant's SCHED_FIFO priority).
+pub fn ecu_rt_options(plant: &RtArgs, cpu: Option<usize>, priority: Option<i32>) -> RtOptions {
+    let mut o = plant.options();
+    o.cpu = match (cpu, plant.options().cpu.resolve()) {
+        (Some(cpu), _) => CpuPin::Cpu(cpu),
+        (None, None) => CpuPin::None,
+        (None, Some(0)) => CpuPin::Last,
+        (None, Some(_)) => CpuPin::Cpu(0),
+    };
+    o.fifo_priority = o.fifo_priority.map(|p| priority.unwrap_or((p - 1).max(1)));
+    o
 }
 
 /// Runs the plant and the ECU together until the run is complete (or `stop`). `on_setup` gets
@@ -214,39 +217,15 @@ pub fn run_bench(
         rt: args.rt.clone(),
         live: args.live.clone(),
         phase_anchor_ns: Some(anchor_ns),
+        inject: None,
     };
     let plant_stop = Arc::new(AtomicBool::new(false));
-    let (setup_tx, setup_rx) = crossbeam_channel::bounded::<String>(1);
-    let plant = {
-        let stop = Arc::clone(&plant_stop);
-        std::thread::Builder::new()
-            .name("bench-plant".into())
-            .spawn(move || {
-                crate::plant::run(&run_args, stop, |s| {
-                    let _ = setup_tx.send(s.to_owned());
-                })
-            })
-            .context("cannot start the plant thread")?
-    };
-    // The plant's loop is running once its set-up report arrives; if the thread ends first, it
-    // failed to start and its error says why.
-    let Ok(setup) = setup_rx.recv() else {
-        let e = plant
-            .join()
-            .map_err(|_| anyhow::anyhow!("the plant thread panicked"))?
-            .err()
-            .unwrap_or_else(|| anyhow::anyhow!("the plant ended before it started"));
-        return Err(e.context("the plant did not start"));
-    };
+    let (setup, plant) = start_plant(run_args, Arc::clone(&plant_stop))?;
     on_setup(&format!("plant:\n{setup}"));
 
     let profile = Arc::new(args.bus.load()?);
     let ecu_bus = transport.open(&EcuOnBus::filter(&profile));
-    let mut ecu_rt = args.rt.options();
-    ecu_rt.cpu = ecu_cpu(args);
-    ecu_rt.fifo_priority = ecu_rt
-        .fifo_priority
-        .map(|plant| args.ecu_priority.unwrap_or((plant - 1).max(1)));
+    let ecu_rt = ecu_rt_options(&args.rt, args.ecu_cpu, args.ecu_priority);
     let mut phase = SessionPhase::after_plant(anchor_ns, period_ns, args.ecu_phase);
     phase.how += &match (args.rt.options().fifo_priority, ecu_rt.fifo_priority) {
         (Some(p), Some(e)) => format!("; SCHED_FIFO priority plant {p}, ECU {e} (if granted)"),
@@ -281,6 +260,39 @@ pub fn run_bench(
         offline,
         plant: plant?,
     })
+}
+
+/// The plant's thread: `crate::plant::run` until `stop`.
+pub type PlantThread = std::thread::JoinHandle<anyhow::Result<RunSummary>>;
+
+/// Starts the plant (`rollplant run` with `run_args`) on its own thread until `stop`; returns
+/// once its loop runs, with its set-up report. If it fails to start, its error says why.
+pub fn start_plant(
+    run_args: RunArgs,
+    stop: Arc<AtomicBool>,
+) -> anyhow::Result<(String, PlantThread)> {
+    let (setup_tx, setup_rx) = crossbeam_channel::bounded::<String>(1);
+    let plant = std::thread::Builder::new()
+        .name("bench-plant".into())
+        .spawn(move || {
+            crate::plant::run(&run_args, stop, |s| {
+                let _ = setup_tx.send(s.to_owned());
+            })
+        })
+        .context("cannot start the plant thread")?;
+    // The plant's loop is running once its set-up report arrives; if the thread ends first, it
+    // failed to start and its error says why.
+    match setup_rx.recv() {
+        Ok(setup) => Ok((setup, plant)),
+        Err(_) => {
+            let e = plant
+                .join()
+                .map_err(|_| anyhow::anyhow!("the plant thread panicked"))?
+                .err()
+                .unwrap_or_else(|| anyhow::anyhow!("the plant ended before it started"));
+            Err(e.context("the plant did not start"))
+        }
+    }
 }
 
 /// The same case offline, as `rollplant simulate` runs it.

@@ -63,14 +63,14 @@ fn index(report: &CampaignReport) -> String {
          td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}} \
          .pass{{background:#d8f5d8}} .fail{{background:#f8d0d0}} img{{max-width:100%}}\
          </style></head><body>\n<h1>rollplant test: {suite}</h1>\n\
-         <p>{file} &mdash; ECU under test: {ecu:?} &mdash; {mode}</p>\n\
+         <p>{file} &mdash; ECU under test: {ecu} &mdash; {mode}</p>\n\
          <p id=\"totals\"><b>{passed} passed, {failed} failed</b>; {sim:.1} s simulated in {wall:.2} s.</p>\n\
          <table id=\"cases\"><tr><th>case</th><th>verdict</th><th>faults injected</th><th>metric</th>\
          <th>measured</th><th>limit</th></tr>\n",
         suite = escape(&report.suite),
         file = escape(&report.file),
-        ecu = report.ecu,
-        mode = escape(report.mode),
+        ecu = escape(&report.ecu),
+        mode = escape(&report.mode),
         passed = report.passed,
         failed = report.failed,
         sim = report.simulated_s,

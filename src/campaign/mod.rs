@@ -3,12 +3,15 @@
 //! the ECU under test, and ends in a verdict. Reports: text, JSON, JUnit XML, and an HTML report
 //! with a plot per case and the candump log of each.
 //!
-//! This version runs every case in lockstep with an ECU rollplant plays ([`BuiltinEcu`]): the
-//! built-in PID, a weak variant of it, or a silent ECU.
+//! Two ways to run: in real time on a bus, the plant in-process and the ECU under test another
+//! process (`--ecu-cmd`, or whatever is on the bus) or one rollplant plays ([`BuiltinEcu`]); or
+//! `--lockstep`, plant and a built-in ECU stepped together on a manual clock, deterministic and as
+//! fast as the model allows.
 
 pub mod html;
 pub mod junit;
 pub mod metrics;
+pub mod realtime;
 pub mod run;
 pub mod suite;
 pub mod verdict;
@@ -18,6 +21,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
+use anyhow::Context;
 use serde::Serialize;
 
 pub use run::{BuiltinEcu, CampaignBus, CaseRun, run_case};
@@ -32,9 +36,27 @@ pub struct TestArgs {
     /// The suite file (TOML; see hil-config/tests/).
     #[arg(value_name = "SUITE.toml")]
     pub suite: PathBuf,
-    /// The ECU under test, played by rollplant.
+    /// The ECU under test, played by rollplant (ignored with --ecu-cmd or --external-ecu).
     #[arg(long, value_enum, default_value = "builtin-pid")]
     pub ecu: BuiltinEcu,
+    /// Start the ECU under test as a child process for the suite (`sh -c CMD`; its environment
+    /// has ROLLPLANT_INTERFACE, ROLLPLANT_CHANNEL and ROLLPLANT_DBC); its output goes into the
+    /// report.
+    #[arg(long, value_name = "CMD", conflicts_with = "lockstep")]
+    pub ecu_cmd: Option<String>,
+    /// The ECU under test is already on the bus (rollplant sends no ABAR_CMD).
+    #[arg(long, conflicts_with_all = ["lockstep", "ecu_cmd"])]
+    pub external_ecu: bool,
+    /// Run each case in lockstep (plant and built-in ECU stepped together, no clock): as fast as
+    /// the model allows, identical run to run.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// The bus for real-time runs (default: the in-process virtual bus).
+    #[command(flatten)]
+    pub transport: crate::can::transport::TransportArgs,
+    /// Real-time set-up of the plant loop (the driver's runs one priority below).
+    #[command(flatten)]
+    pub rt: crate::rt::RtArgs,
     /// The bus profile.
     #[command(flatten)]
     pub bus: BusArgs,
@@ -88,9 +110,11 @@ pub struct CampaignReport {
     /// The suite file.
     pub file: String,
     /// The ECU under test.
-    pub ecu: BuiltinEcu,
+    pub ecu: String,
     /// How the cases ran.
-    pub mode: &'static str,
+    pub mode: String,
+    /// What the ECU process (`--ecu-cmd`) printed, if one ran.
+    pub ecu_output: Option<String>,
     /// Every case, in suite order.
     pub cases: Vec<CaseResult>,
     /// Cases that passed.
@@ -107,7 +131,7 @@ impl CampaignReport {
     /// The report as text: a line per case, and each failed check.
     pub fn text(&self) -> String {
         let mut t = format!(
-            "suite {} ({}), ECU {:?}, {}\n",
+            "suite {} ({}), ECU {}, {}\n",
             self.suite, self.file, self.ecu, self.mode
         );
         for c in &self.cases {
@@ -173,13 +197,64 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
                 })
         })
         .collect();
+    let external = args.ecu_cmd.is_some() || args.external_ecu;
+    if args.lockstep && args.transport.interface != crate::can::transport::Interface::Virtual {
+        anyhow::bail!("--lockstep runs on the in-process virtual bus: drop --interface");
+    }
+    let work = match &args.report {
+        Some(dir) => dir.clone(),
+        None => std::env::temp_dir().join(format!("rollplant-test-{}", std::process::id())),
+    };
+    std::fs::create_dir_all(&work).with_context(|| format!("cannot create {}", work.display()))?;
+    let mut ecu_process = match &args.ecu_cmd {
+        Some(cmd) => Some(EcuProcess::start(
+            cmd,
+            &args.transport,
+            &bus.profile,
+            &work,
+        )?),
+        None => None,
+    };
     let mut runs: HashMap<String, (CaseRun, f64)> = HashMap::new();
     for (k, case) in needed.iter().enumerate() {
         let t0 = Instant::now();
-        let channel = format!("campaign-{}-{k}", std::process::id());
-        let run = run_case(case, &bus, &channel)?;
+        let run = if args.lockstep {
+            let channel = format!("campaign-{}-{k}", std::process::id());
+            run_case(case, &bus, &channel)
+        } else {
+            let mut transport = args.transport.clone();
+            if transport.interface == crate::can::transport::Interface::Virtual
+                && transport.channel.is_none()
+            {
+                transport.channel = Some(format!("campaign-{}-{k}", std::process::id()));
+            }
+            let setup = realtime::RealTime {
+                transport,
+                bus_args: args.bus.clone(),
+                rt: args.rt.clone(),
+                external_ecu: external,
+            };
+            realtime::run_case_realtime(case, &bus, &setup, &work, &html::file_stem(&case.name))
+        };
+        let run = match run {
+            Ok(run) => run,
+            Err(e) => {
+                if let Some(p) = ecu_process.take() {
+                    p.stop();
+                }
+                return Err(e.context(format!("case {}", case.name)));
+            }
+        };
+        if let Some(status) = ecu_process.as_mut().and_then(EcuProcess::exited) {
+            let output = ecu_process.take().map(EcuProcess::stop).unwrap_or_default();
+            anyhow::bail!(
+                "the ECU process ended during case {} ({status}): {output}",
+                case.name
+            );
+        }
         runs.insert(case.name.clone(), (run, t0.elapsed().as_secs_f64()));
     }
+    let ecu_output = ecu_process.map(EcuProcess::stop);
     let records: HashMap<String, metrics::RunRecord> = runs
         .iter()
         .map(|(n, (r, _))| (n.clone(), r.record.clone()))
@@ -204,12 +279,92 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
     Ok(CampaignReport {
         suite: suite.name,
         file: suite.file,
-        ecu: args.ecu,
-        mode: "lockstep (plant and ECU stepped together on a manual clock, virtual bus)",
+        ecu: match (&args.ecu_cmd, args.external_ecu) {
+            (Some(cmd), _) => format!("`{cmd}`"),
+            (None, true) => "the ECU already on the bus".into(),
+            (None, false) => format!("{:?}", args.ecu),
+        },
+        mode: if args.lockstep {
+            "lockstep (plant and ECU stepped together on a manual clock, virtual bus)".into()
+        } else {
+            format!(
+                "real time on {} {}",
+                args.transport.interface,
+                args.transport.channel.as_deref().unwrap_or("(in-process)")
+            )
+        },
+        ecu_output,
         failed: cases.len() - passed,
         passed,
         simulated_s: needed.iter().map(|c| c.duration_s).sum(),
         wall_s: start.elapsed().as_secs_f64(),
         cases,
     })
+}
+
+/// The ECU under test as a child process (`--ecu-cmd`), its output collected into a file.
+struct EcuProcess {
+    child: std::process::Child,
+    output: PathBuf,
+}
+
+impl EcuProcess {
+    /// Starts `cmd` with the bus in its environment; fails if it ends within its first 0.5 s.
+    fn start(
+        cmd: &str,
+        transport: &crate::can::transport::TransportArgs,
+        profile: &crate::bus::BusProfile,
+        work: &std::path::Path,
+    ) -> anyhow::Result<Self> {
+        let dbc = if profile.file() == crate::bus::profile::DEFAULT_PROFILE_PATH {
+            let path = work.join("rollplant.dbc");
+            std::fs::write(&path, crate::can::dbc::EMBEDDED_DBC)?;
+            path
+        } else {
+            PathBuf::from(profile.dbc_file())
+        };
+        let dbc = std::fs::canonicalize(&dbc).unwrap_or(dbc);
+        let output = work.join("ecu-output.txt");
+        let log = std::fs::File::create(&output)
+            .with_context(|| format!("cannot create {}", output.display()))?;
+        let child = std::process::Command::new("sh")
+            .args(["-c", &format!("exec {cmd}")])
+            .env("ROLLPLANT_INTERFACE", transport.interface.to_string())
+            .env(
+                "ROLLPLANT_CHANNEL",
+                transport.channel.clone().unwrap_or_default(),
+            )
+            .env("ROLLPLANT_DBC", &dbc)
+            .stdout(log.try_clone()?)
+            .stderr(log)
+            .spawn()
+            .with_context(|| format!("cannot start the ECU `{cmd}`"))?;
+        let mut p = Self { child, output };
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        if let Some(status) = p.exited() {
+            let out = p.stop();
+            anyhow::bail!("the ECU `{cmd}` ended at start ({status}): {out}");
+        }
+        Ok(p)
+    }
+
+    /// Its exit status, if it has ended.
+    fn exited(&mut self) -> Option<std::process::ExitStatus> {
+        self.child.try_wait().ok().flatten()
+    }
+
+    /// Stops it (SIGTERM, then SIGKILL after 2 s) and returns what it printed.
+    fn stop(mut self) -> String {
+        if self.exited().is_none() {
+            let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
+            let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
+            let deadline = Instant::now() + std::time::Duration::from_secs(2);
+            while self.exited().is_none() && Instant::now() < deadline {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+        std::fs::read_to_string(&self.output).unwrap_or_default()
+    }
 }

@@ -57,6 +57,20 @@ pub struct CaseRun {
     pub incomplete: Option<String>,
 }
 
+/// Adds the outputs at model time `time` to a run's samples: a time before the last one is a
+/// reset (the driver resets the plant before the run), which starts the run afresh and returns
+/// true.
+pub fn push_sample(samples: &mut Vec<Sample>, time: f64, out: crate::model::Outputs) -> bool {
+    let reset = samples.last().is_some_and(|last| time < last.time);
+    if reset {
+        samples.clear();
+    }
+    if samples.last().is_none_or(|last| time > last.time) {
+        samples.push(Sample { time, out });
+    }
+    reset
+}
+
 /// Most ticks a case may take beyond its duration (the driver's listening and reset phases).
 const SETUP_TICKS: u64 = 5_000;
 
@@ -129,12 +143,9 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
         let record = plant.step(t.wake_ns, crate::plant::TickTiming::from(t), &mut plant_log);
         last_faults = record.faults;
         if record.mode == crate::plant::PlantMode::Running
-            && samples.last().is_none_or(|s| s.time < record.model_time_s)
+            && push_sample(&mut samples, record.model_time_s, record.out)
         {
-            samples.push(Sample {
-                time: record.model_time_s,
-                out: record.out,
-            });
+            abar_times_s.clear();
         }
         while let Ok(Some(r)) = monitor.recv() {
             if let Event::Frame(f) = r.event {

@@ -66,6 +66,9 @@ pub struct RunArgs {
     /// [`LoopConfig::phase_anchor_ns`]): set by `rollplant bench`, not on the command line.
     #[arg(skip)]
     pub phase_anchor_ns: Option<u64>,
+    /// Faults to inject (`rollplant test`), not on the command line.
+    #[arg(skip)]
+    pub inject: Option<super::inject::Injector>,
 }
 
 /// What `rollplant run` reports when it stops; `run --json` prints it as one JSON object.
@@ -337,13 +340,16 @@ pub fn run(
     on_setup: impl FnOnce(&str),
 ) -> anyhow::Result<RunSummary> {
     let profile = Arc::new(args.bus.load()?);
-    let plant = plant_from(
+    let mut plant = plant_from(
         Arc::clone(&profile),
         args.config.as_deref(),
         args.vehicle.as_deref(),
         args.speed_kmh,
         args.bar,
     )?;
+    if let Some(inject) = &args.inject {
+        plant.inject(inject.clone());
+    }
     let period_ns = (plant_period(&plant) * 1e9).round() as u64;
     let releases = match args.duration {
         Some(d) if d.is_finite() && d > 0.0 => Some((d * 1e9 / period_ns as f64).round() as u64),

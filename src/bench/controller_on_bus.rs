@@ -1,0 +1,270 @@
+//! `rollplant ecu --role controller`: only the active stabilizer bar controller, as an ECU under
+//! test in another process would be. It reads ROLL_STATE and, while PLANT_STATUS reports the
+//! plant Running (a reset makes it Idle, which restarts the PID from rest), runs the PID at
+//! ABAR_CMD's period; it sends ABAR_CMD with its counter and checksum every period; it sends no steering and no PLANT_CTRL (the
+//! driver, e.g. `rollplant test`, does). When ROLL_STATE falls silent for
+//! [`super::ecu::ROLL_TIMEOUT_S`] it commands zero torque (the bar acts passively) and restarts the
+//! PID from rest once ROLL_STATE is back; `--weak` turns that fail-safe off.
+
+use std::sync::Arc;
+
+use serde::Serialize;
+
+use super::controller::{ActiveBarPid, PidSettings};
+use crate::bus::BusProfile;
+use crate::bus::quantity::{Input, InputValues, Output, OutputValues};
+use crate::can::transport::{Event, IdFilter, Transport};
+use crate::plant::MAX_FRAMES_PER_TICK;
+use crate::rt::{Flow, LogSink, TickHandler, TickInfo};
+
+/// What the controller counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ControllerCounts {
+    /// ROLL_STATE frames decoded.
+    pub roll_frames: u64,
+    /// ABAR_CMD frames sent.
+    pub abar_sent: u64,
+    /// Frames of the plant that did not decode.
+    pub bad_frames: u64,
+    /// Failed sends.
+    pub send_errors: u64,
+    /// Times the fail-safe took over (ROLL_STATE silent).
+    pub fail_safe_entries: u64,
+    /// Largest |torque| commanded on either axle, N m.
+    pub max_torque_nm: f64,
+}
+
+/// The controller role on a bus, as the loop's tick handler (one tick per ABAR_CMD period).
+pub struct ControllerOnBus {
+    profile: Arc<BusProfile>,
+    bus: Box<dyn Transport>,
+    /// The output message carrying the roll angle and rate.
+    roll_message: usize,
+    /// The input messages carrying the bar torques.
+    abar: Vec<usize>,
+    settings: PidSettings,
+    pid: ActiveBarPid,
+    roll: (f64, f64),
+    command: InputValues,
+    counter: u64,
+    tick_s: f64,
+    /// Ticks since the last ROLL_STATE; `None` before the first.
+    silent_ticks: Option<u64>,
+    timeout_ticks: Option<u64>,
+    fail_safe: bool,
+    /// PLANT_STATUS last reported the plant Running.
+    running: bool,
+    counts: ControllerCounts,
+}
+
+impl ControllerOnBus {
+    /// A controller on `bus`; `roll_timeout_s` is the fail-safe's timeout (`None`: no
+    /// fail-safe, a weak ECU).
+    pub fn new(
+        profile: Arc<BusProfile>,
+        bus: Box<dyn Transport>,
+        settings: PidSettings,
+        roll_timeout_s: Option<f64>,
+    ) -> anyhow::Result<Self> {
+        let roll_message = profile
+            .output_message(Output::RollAngle)
+            .ok_or_else(|| anyhow::anyhow!("the bus profile carries no roll angle"))?;
+        let abar: Vec<usize> = [Input::BarTorqueFront, Input::BarTorqueRear]
+            .iter()
+            .filter_map(|q| profile.input_message(*q))
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        let Some(&first) = abar.first() else {
+            anyhow::bail!("the bus profile has no bar torque command to send");
+        };
+        let tick_s = profile.inputs()[first].period().as_secs_f64();
+        Ok(Self {
+            roll_message,
+            abar,
+            pid: ActiveBarPid::new(settings),
+            settings,
+            roll: (0.0, 0.0),
+            command: InputValues::default(),
+            counter: 0,
+            tick_s,
+            silent_ticks: None,
+            timeout_ticks: roll_timeout_s.map(|t| (t / tick_s).ceil() as u64),
+            fail_safe: false,
+            running: false,
+            counts: ControllerCounts::default(),
+            profile,
+            bus,
+        })
+    }
+
+    /// The frames the controller reads: the plant's outputs.
+    pub fn filter(profile: &BusProfile) -> IdFilter {
+        let ids: Vec<_> = profile.outputs().iter().map(|m| m.id()).collect();
+        IdFilter::only(&ids)
+    }
+
+    /// The loop period: ABAR_CMD's, s.
+    pub fn tick_s(&self) -> f64 {
+        self.tick_s
+    }
+
+    /// What it counted so far.
+    pub fn counts(&self) -> ControllerCounts {
+        self.counts
+    }
+
+    fn read(&mut self) {
+        let mut fresh = false;
+        for _ in 0..MAX_FRAMES_PER_TICK {
+            let Ok(Some(r)) = self.bus.recv() else {
+                break;
+            };
+            let Event::Frame(frame) = r.event else {
+                continue;
+            };
+            let Some(map) = self
+                .profile
+                .outputs()
+                .iter()
+                .find(|m| m.id() == frame.can_id())
+            else {
+                continue;
+            };
+            let mut v = OutputValues::default();
+            if map.decode(&frame, &mut v.0).is_err() {
+                self.counts.bad_frames += 1;
+                continue;
+            }
+            let mode = v.get(Output::Mode);
+            if !mode.is_nan() {
+                let running = crate::plant::PlantMode::from_code(mode)
+                    == Some(crate::plant::PlantMode::Running);
+                if self.running && !running {
+                    self.pid = ActiveBarPid::new(self.settings);
+                }
+                self.running = running;
+            }
+            if !map.carries(Output::RollAngle.index()) {
+                continue;
+            }
+            let rate = v.get(Output::RollRate);
+            self.roll = (
+                v.get(Output::RollAngle).to_radians(),
+                if rate.is_nan() {
+                    0.0
+                } else {
+                    rate.to_radians()
+                },
+            );
+            self.counts.roll_frames += 1;
+            fresh = true;
+        }
+        self.silent_ticks = match (fresh, self.silent_ticks) {
+            (true, _) => Some(0),
+            (false, Some(n)) => Some(n + 1),
+            (false, None) => None,
+        };
+    }
+}
+
+impl<R> TickHandler<R> for ControllerOnBus {
+    fn tick(&mut self, _tick: &TickInfo, _log: &mut LogSink<R>) -> Flow {
+        self.read();
+        let stale = match (self.silent_ticks, self.timeout_ticks) {
+            (None, _) => true,
+            (Some(n), Some(limit)) => n > limit,
+            (Some(_), None) => false,
+        };
+        if stale && !self.fail_safe {
+            self.counts.fail_safe_entries += u64::from(self.silent_ticks.is_some());
+            self.pid = ActiveBarPid::new(self.settings);
+        }
+        self.fail_safe = stale;
+        let torque = if stale || !self.running {
+            [0.0; 2]
+        } else {
+            self.pid.update(self.roll.0, self.roll.1, self.tick_s)
+        };
+        self.counts.max_torque_nm = self
+            .counts
+            .max_torque_nm
+            .max(torque[0].abs())
+            .max(torque[1].abs());
+        self.command.set(Input::BarTorqueFront, torque[0]);
+        self.command.set(Input::BarTorqueRear, torque[1]);
+        self.counter = self.counter.wrapping_add(1);
+        for &k in &self.abar {
+            let frame = self.profile.inputs()[k].encode(&self.command.0, self.counter, 0);
+            if self.bus.send(&frame).is_err() {
+                self.counts.send_errors += 1;
+            }
+            self.counts.abar_sent += 1;
+        }
+        Flow::Continue
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::can::transport::VirtualBus;
+
+    #[test]
+    fn counter_rolls_on_roll_state_and_falls_back_when_it_stops() {
+        let profile = Arc::new(BusProfile::embedded().unwrap());
+        let name = format!("controller-test-{}", std::process::id());
+        let mut plant = VirtualBus::open(Some(&name), &IdFilter::all());
+        let bus = VirtualBus::open(Some(&name), &ControllerOnBus::filter(&profile));
+        let pid = crate::config::load_ecu(None).unwrap();
+        let mut c =
+            ControllerOnBus::new(Arc::clone(&profile), Box::new(bus), pid, Some(0.02)).unwrap();
+        let roll_map = &profile.outputs()[c.roll_message];
+        let mut v = OutputValues::default();
+        v.set(Output::RollAngle, 3.0);
+        v.set(Output::RollRate, 0.0);
+        let info = TickInfo {
+            index: 0,
+            release: 0,
+            deadline_ns: 0,
+            wake_ns: 0,
+            lateness_ns: 0,
+            period_ns: 5_000_000,
+            skipped: 0,
+            catch_up: false,
+            backlog: 0,
+            reanchored: false,
+            overrun: false,
+        };
+        let torque = |plant: &mut VirtualBus| {
+            let mut last = None;
+            while let Ok(Some(r)) = plant.recv() {
+                if let Event::Frame(f) = r.event {
+                    let mut iv = InputValues::default();
+                    if profile.inputs()[1].decode(&f, &mut iv.0).is_ok() {
+                        last = Some(iv.get(Input::BarTorqueFront));
+                    }
+                }
+            }
+            last
+        };
+        let status = profile.output_message(Output::Mode).unwrap();
+        let mut running = OutputValues::default();
+        running.set(Output::Mode, 1.0);
+        plant
+            .send(&profile.outputs()[status].encode(&running.0, 0, 0))
+            .unwrap();
+        for k in 0..10 {
+            plant.send(&roll_map.encode(&v.0, k, 0)).unwrap();
+            TickHandler::<()>::tick(&mut c, &info, &mut LogSink::none());
+        }
+        let t = torque(&mut plant).unwrap();
+        assert!(t < -100.0, "3 deg of roll asks for negative torque: {t}");
+        // ROLL_STATE stops: after 20 ms (4 ticks of 5 ms) the torque is zero.
+        for _ in 0..6 {
+            TickHandler::<()>::tick(&mut c, &info, &mut LogSink::none());
+        }
+        assert_eq!(torque(&mut plant), Some(0.0));
+        assert_eq!(c.counts().fail_safe_entries, 1);
+    }
+}

@@ -1,0 +1,282 @@
+//! Running one case in real time, as on a bench: the plant (`rollplant run`, with the case's
+//! faults) and rollplant's driver (PLANT_CTRL and the steering along the rule) each in their own
+//! real-time loop, phase-locked as in `rollplant bench`, on a real bus. The ECU under test is
+//! another process on that bus (`--ecu-cmd`) or one rollplant plays in the driver's loop.
+//!
+//! The metrics come from the plant's own record: its CSV (the state of every tick) and its
+//! candump log (every frame it read and sent), read back after the run.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::Context;
+
+use super::metrics::RunRecord;
+use super::run::{BuiltinEcu, CampaignBus, CaseRun, push_sample};
+use super::suite::Case;
+use crate::bench::{
+    Case as EcuCase, Controller, EcuOnBus, EcuPlan, SessionBus, SessionPhase, ecu_rt_options,
+    run_session, start_plant,
+};
+use crate::bus::FaultBits;
+use crate::bus::profile::BusArgs;
+use crate::bus::quantity::{Input, InputValues};
+use crate::bus::supervision::RejectKind;
+use crate::can::candump::{Direction, read_log};
+use crate::can::transport::TransportArgs;
+use crate::model::Outputs;
+use crate::plant::inject::Injector;
+use crate::plant::{RunArgs, run_command};
+use crate::rt::{Clock, MonotonicClock, RtArgs};
+
+/// The bus and set-up of a real-time campaign.
+#[derive(Debug, Clone)]
+pub struct RealTime {
+    /// The bus.
+    pub transport: TransportArgs,
+    /// The bus profile as given (the plant loads it again).
+    pub bus_args: BusArgs,
+    /// Real-time set-up of the plant loop (the driver's runs one priority below).
+    pub rt: RtArgs,
+    /// The ECU under test is another process: the driver sends no ABAR_CMD.
+    pub external_ecu: bool,
+}
+
+/// Runs `case` in real time; the plant's CSV and candump log go to `work`.
+pub fn run_case_realtime(
+    case: &Case,
+    bus: &CampaignBus,
+    setup: &RealTime,
+    work: &Path,
+    stem: &str,
+) -> anyhow::Result<CaseRun> {
+    let csv = work.join(format!("{stem}.plant.csv"));
+    let candump = work.join(format!("{stem}.plant.log"));
+    let anchor_ns = MonotonicClock::new().now_ns();
+    let dt = crate::config::load_plant(bus.config.as_deref())?.dt;
+    let period_ns = (dt * 1e9).round() as u64;
+    let run_args = RunArgs {
+        transport: setup.transport.clone(),
+        bus: setup.bus_args.clone(),
+        config: bus.config.clone(),
+        vehicle: bus.vehicle.clone(),
+        speed_kmh: Some(case.speed_kmh),
+        bar: Some(case.bar),
+        duration: None,
+        csv: Some(csv.clone()),
+        candump: Some(candump.clone()),
+        json: false,
+        rt: setup.rt.clone(),
+        live: crate::live::LiveArgs::default(),
+        phase_anchor_ns: Some(anchor_ns),
+        inject: Some(Injector::new(
+            case.faults.iter().map(|(_, s)| *s).collect(),
+            case.seed,
+        )),
+    };
+    let plant_stop = Arc::new(AtomicBool::new(false));
+    let (_, plant) = start_plant(run_args, Arc::clone(&plant_stop))?;
+
+    let builtin = (!setup.external_ecu).then_some(bus.ecu);
+    let pid = match builtin {
+        Some(BuiltinEcu::BuiltinPid | BuiltinEcu::WeakPid) => Some(crate::config::load_ecu(None)?),
+        _ => None,
+    };
+    let plan = EcuPlan {
+        rule: case.rule.clone(),
+        speed: case.speed_kmh / 3.6,
+        bar: case.bar,
+        pid,
+        duration_s: case.duration_s,
+        connect_timeout_s: 2.0,
+        send_abar: matches!(builtin, Some(BuiltinEcu::BuiltinPid | BuiltinEcu::WeakPid)),
+        roll_timeout_s: match builtin {
+            Some(BuiltinEcu::WeakPid) => None,
+            _ => Some(crate::bench::ROLL_TIMEOUT_S),
+        },
+    };
+    let ecu_case = EcuCase {
+        maneuver: case.rule.name.clone(),
+        speed_kmh: case.speed_kmh,
+        bar: case.bar,
+        controller: if plan.pid.is_some() {
+            Controller::Pid
+        } else {
+            Controller::None
+        },
+        duration_s: case.duration_s,
+    };
+    let profile = Arc::clone(&bus.profile);
+    let driver = setup
+        .transport
+        .open(&EcuOnBus::filter(&profile))
+        .map_err(anyhow::Error::from)
+        .and_then(|transport| {
+            let session = SessionBus {
+                transport,
+                name: setup.transport.interface.to_string(),
+                interface: setup
+                    .transport
+                    .channel
+                    .clone()
+                    .unwrap_or_else(|| setup.transport.interface.to_string()),
+                profile: Arc::clone(&profile),
+            };
+            run_session(
+                plan,
+                ecu_case,
+                session,
+                None,
+                ecu_rt_options(&setup.rt, None, None),
+                SessionPhase::after_plant(anchor_ns, period_ns, 0.5),
+                Arc::new(AtomicBool::new(false)),
+                |_| {},
+            )
+        });
+    plant_stop.store(true, Ordering::Release);
+    let summary = plant
+        .join()
+        .map_err(|_| anyhow::anyhow!("the plant thread panicked"))??;
+    let report = driver?;
+
+    let samples = read_samples(&csv)?;
+    let log = std::fs::read_to_string(&candump)
+        .with_context(|| format!("cannot read {}", candump.display()))?;
+    let records = read_log(log.as_bytes())?;
+    let start_ns = run_start_ns(&records, &profile);
+    let abar_id = profile
+        .input_message(Input::BarTorqueFront)
+        .map(|k| profile.inputs()[k].id());
+    let abar_times_s = records
+        .iter()
+        .filter(|r| r.direction == Some(Direction::Received) && Some(r.frame.can_id()) == abar_id)
+        .filter(|r| r.timestamp_ns >= start_ns)
+        .map(|r| (r.timestamp_ns - start_ns) as f64 * 1e-9)
+        .collect();
+    let faults = faults_in_run(&records, &profile, start_ns);
+    let rejected = RejectKind::ALL
+        .iter()
+        .zip(&summary.rejected)
+        .map(|(k, (_, n))| (k.name().to_owned(), *n))
+        .collect();
+    let vehicle = match &bus.vehicle {
+        Some(p) => crate::config::load_vehicle_for_step(p, dt)?,
+        None => crate::model::VehicleParams::paper(),
+    };
+    Ok(CaseRun {
+        record: RunRecord {
+            samples,
+            abar_times_s,
+            faults,
+            rejected,
+            round_trip_us: report.latency_us,
+            rollover_roll_rad: vehicle.body.rollover_roll_rad,
+        },
+        frames: records.iter().map(|r| (r.timestamp_ns, r.frame)).collect(),
+        incomplete: (!report.complete).then(|| match report.plant_lost_at_s {
+            Some(t) => format!("plant lost at {t:.3} s"),
+            None => "the run did not reach its duration".to_owned(),
+        }),
+    })
+}
+
+/// The plant's CSV read back as samples: the run after the driver's last reset.
+fn read_samples(path: &Path) -> anyhow::Result<Vec<crate::sim::Sample>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut samples = Vec::new();
+    for (k, line) in text.lines().enumerate().skip(1) {
+        let v: Vec<f64> = line
+            .split(',')
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("{}:{}: not a row of numbers", path.display(), k + 1))?;
+        anyhow::ensure!(
+            v.len() >= 21,
+            "{}:{}: {} columns",
+            path.display(),
+            k + 1,
+            v.len()
+        );
+        let rad = f64::to_radians;
+        let out = Outputs {
+            road_wheel_angle: rad(v[1]),
+            roll: rad(v[2]),
+            roll_rate: rad(v[3]),
+            pitch: rad(v[4]),
+            lateral_accel: v[5],
+            speed: v[6] / 3.6,
+            sideslip: rad(v[7]),
+            yaw_rate: rad(v[8]),
+            x: v[9],
+            y: v[10],
+            wheel_load: [v[11], v[12], v[13], v[14]],
+            load_transfer_ratio: [v[15], v[16]],
+            bar_force: [v[17], v[18]],
+            bar_torque: [v[19], v[20]],
+            ..Default::default()
+        };
+        push_sample(&mut samples, v[0], out);
+    }
+    Ok(samples)
+}
+
+/// The faults the plant reported in its status frames from `start_ns` on (the start-up before
+/// the driver's reset, when commands had not begun, is not part of the run).
+fn faults_in_run(
+    records: &[crate::can::candump::LogRecord],
+    profile: &crate::bus::BusProfile,
+    start_ns: u64,
+) -> FaultBits {
+    let mut faults = FaultBits::NONE;
+    for r in records
+        .iter()
+        .filter(|r| r.direction == Some(Direction::Transmitted) && r.timestamp_ns > start_ns)
+    {
+        let Some(map) = profile
+            .outputs()
+            .iter()
+            .find(|m| m.id() == r.frame.can_id())
+        else {
+            continue;
+        };
+        let mut v = crate::bus::quantity::OutputValues::default();
+        if map.decode(&r.frame, &mut v.0).is_ok() {
+            faults |= crate::plant::faults_from_values(&v);
+        }
+    }
+    faults
+}
+
+/// When the run started, on the log's clock: the first Run command the plant read after the
+/// driver's last Reset (0 if there is none).
+fn run_start_ns(
+    records: &[crate::can::candump::LogRecord],
+    profile: &crate::bus::BusProfile,
+) -> u64 {
+    let Some(k) = profile.input_message(Input::RunCommand) else {
+        return 0;
+    };
+    let map = &profile.inputs()[k];
+    let mut start = 0;
+    let mut reset = false;
+    for r in records {
+        if r.direction != Some(Direction::Received) || r.frame.can_id() != map.id() {
+            continue;
+        }
+        let mut v = InputValues::default();
+        if map.decode(&r.frame, &mut v.0).is_err() {
+            continue;
+        }
+        match v.get(Input::RunCommand) {
+            c if c == run_command::RESET => reset = true,
+            c if c == run_command::RUN && reset => {
+                start = r.timestamp_ns;
+                reset = false;
+            }
+            _ => {}
+        }
+    }
+    start
+}
