@@ -38,8 +38,6 @@ pub struct ControllerCounts {
 pub struct ControllerOnBus {
     profile: Arc<BusProfile>,
     bus: Box<dyn Transport>,
-    /// The output message carrying the roll angle and rate.
-    roll_message: usize,
     /// The input messages carrying the bar torques.
     abar: Vec<usize>,
     settings: PidSettings,
@@ -66,9 +64,9 @@ impl ControllerOnBus {
         settings: PidSettings,
         roll_timeout_s: Option<f64>,
     ) -> anyhow::Result<Self> {
-        let roll_message = profile
-            .output_message(Output::RollAngle)
-            .ok_or_else(|| anyhow::anyhow!("the bus profile carries no roll angle"))?;
+        if profile.output_message(Output::RollAngle).is_none() {
+            anyhow::bail!("the bus profile carries no roll angle");
+        }
         let abar: Vec<usize> = [Input::BarTorqueFront, Input::BarTorqueRear]
             .iter()
             .filter_map(|q| profile.input_message(*q))
@@ -80,7 +78,6 @@ impl ControllerOnBus {
         };
         let tick_s = profile.inputs()[first].period().as_secs_f64();
         Ok(Self {
-            roll_message,
             abar,
             pid: ActiveBarPid::new(settings),
             settings,
@@ -219,7 +216,7 @@ mod tests {
         let pid = crate::config::load_ecu(None).unwrap();
         let mut c =
             ControllerOnBus::new(Arc::clone(&profile), Box::new(bus), pid, Some(0.02)).unwrap();
-        let roll_map = &profile.outputs()[c.roll_message];
+        let roll_map = &profile.outputs()[profile.output_message(Output::RollAngle).unwrap()];
         let mut v = OutputValues::default();
         v.set(Output::RollAngle, 3.0);
         v.set(Output::RollRate, 0.0);
