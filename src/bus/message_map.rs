@@ -74,6 +74,9 @@ pub struct Protected {
     pub counter: SignalLayout,
     /// Values the counter takes.
     pub modulo: u64,
+    /// The largest counter step accepted as "no frame lost", as AUTOSAR E2E's MaxDeltaCounter
+    /// (1..modulo-1; default 1: every frame must step the counter by exactly one).
+    pub max_delta: u64,
 }
 
 /// Why a frame did not decode.

@@ -20,6 +20,7 @@
 //! counter = "Counter"
 //! checksum = "Checksum"
 //! data_id = 0                            # autosar_p1; autosar_p2 takes data_ids = [16 values]
+//! max_delta_counter = 1                  # largest counter step accepted (AUTOSAR MaxDeltaCounter)
 //! [messages."ROLL_STATE"]
 //! period_s = 0.001                       # overrides GenMsgCycleTime
 //! ```
@@ -131,6 +132,8 @@ struct E2eFile {
     data_id: u16,
     #[serde(default)]
     data_ids: Option<Vec<u8>>,
+    #[serde(default)]
+    max_delta_counter: Option<i64>,
 }
 
 #[derive(Deserialize)]
@@ -720,10 +723,26 @@ impl<'a> Builder<'a> {
             data_id: e.data_id,
             data_ids,
         };
+        let modulo = protection.counter_modulo(counter.bits());
+        let max_delta = match e.max_delta_counter {
+            None => 1,
+            Some(d) if d >= 1 && (d as u64) < modulo => d as u64,
+            Some(d) => {
+                return Err(self.err(
+                    &format!("{key}.max_delta_counter"),
+                    format!(
+                        "{d} is outside [1, {}]: the counter {counter_name} takes {modulo} \
+                         values, and a step of 0 is a repeat",
+                        modulo.saturating_sub(1)
+                    ),
+                ));
+            }
+        };
         Ok(Some(Protected {
             protection,
             counter,
-            modulo: protection.counter_modulo(counter.bits()),
+            modulo,
+            max_delta,
         }))
     }
 
@@ -1016,6 +1035,16 @@ mod tests {
                 "[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[e2e.CMD]\nprofile = \"crc8_sae_j1850\"\ncounter = \"Counter\"\n",
                 "e2e.\"CMD\".checksum",
                 "needs the checksum",
+            ),
+            (
+                "[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[e2e.CMD]\nprofile = \"crc8_sae_j1850\"\ncounter = \"Counter\"\nchecksum = \"Crc\"\nmax_delta_counter = 16\n",
+                "e2e.\"CMD\".max_delta_counter",
+                "16 is outside [1, 15]",
+            ),
+            (
+                "[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[e2e.CMD]\nprofile = \"crc8_sae_j1850\"\ncounter = \"Counter\"\nchecksum = \"Crc\"\nmax_delta_counter = 0\n",
+                "e2e.\"CMD\".max_delta_counter",
+                "0 is outside [1, 15]",
             ),
             (
                 "[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n[inputs.bar_torque_front_nm]\nsignal = \"CMD.Angle\"\n",

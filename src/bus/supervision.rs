@@ -2,21 +2,30 @@
 //! decoded into input values or rejected with a reason, counted by kind, and raised as a fault
 //! bit for the next status frame.
 //!
-//! Pure: time comes in as `now_ns` (any monotonic nanosecond clock; pass the frame's receive
-//! timestamp when the transport has one, else the time it was read). State is sized when the
-//! supervisor is built; after that no allocation and no panics on any frame or any sequence of
-//! times (time going backwards included).
+//! Pure: time comes in as `now_ns`, the frame's *arrival time* (any monotonic nanosecond clock;
+//! the plant passes [`crate::can::transport::Received::arrival_ns`], the kernel's receive
+//! timestamp on `CLOCK_MONOTONIC`, or the time it was read when there is none), and timeouts
+//! are checked at the time of the step ([`RxSupervisor::check_timeouts`]). Judging by arrival
+//! time, not by the time the plant got round to reading, keeps the plant's own stalls out of
+//! the verdicts: frames that arrived 1 ms apart are 1 ms apart however late they are read.
+//! State is sized when the supervisor is built; after that no allocation and no panics on any
+//! frame or any sequence of times (time going backwards included).
 //!
 //! Checks, in order, each ending the frame's journey when it fails:
 //! 1. identifier: one of the profile's input messages, else `UnknownId`;
-//! 2. rate: at most `flood_rate_factor` times the message's nominal rate, with a burst allowance
-//!    of `flood_burst` frames (a generic cell-rate algorithm, so a loop stall that delivers a few
-//!    queued frames at once is not a flood but a sender at 10x is, within a few ms), else
-//!    `Flood`; the excess is dropped before any other work;
+//! 2. rate: at most `flood_rate_factor` times the message's nominal rate by arrival time, with
+//!    a burst allowance of `flood_burst` frames (a generic cell-rate algorithm: a backlog read
+//!    at once after a plant stall arrived at the sender's rate and is not a flood, a sender at
+//!    10x is one within a few ms), else `Flood`; the excess is dropped before any other work;
 //! 3. length (and classic/FD format) as in the DBC, else `WrongDlc`;
 //! 4. protected messages: the checksum of the message's E2E profile, else `BadChecksum`; then
-//!    the counter must step by one: a repeat is `CounterFrozen`, another step `CounterJump` (the
-//!    next frame is judged against the jumped-to value, so one lost frame costs one rejection);
+//!    the counter must step by 1 up to the profile's `max_delta_counter` (AUTOSAR E2E's
+//!    MaxDeltaCounter, default 1): a repeat is `CounterFrozen`, a larger step `CounterJump`. A
+//!    step that looks continuous after an arrival gap longer than `modulo − 1` periods of the
+//!    message (15 for a 4-bit counter: the counter has wrapped, e.g. 16 frames lost) is a
+//!    `CounterJump` too, which closes the 16·k alias of a 4-bit counter. Either way the next
+//!    frame is judged against the jumped-to value, so one loss costs one rejection (a gap
+//!    longer than the timeout is a timeout and a resynchronisation instead, below);
 //! 5. every mapped signal within its DBC `[min|max]`, and every code (run command, bar mode) a
 //!    value the plant knows, else `OutOfRange`.
 //!
@@ -255,6 +264,11 @@ impl RxCounts {
 #[derive(Debug, Clone)]
 struct Channel {
     map: MessageMap,
+    /// An arrival gap longer than this with a counter step that looks continuous means the
+    /// counter wrapped: `(modulo - 1)` periods (`None`: no period, or not protected).
+    wrap_gap_ns: Option<u64>,
+    /// Arrival time of the frame whose counter is `last_counter`.
+    last_counter_ns: Option<u64>,
     emission_ns: u64,
     tolerance_ns: u64,
     /// Theoretical arrival time of the rate limiter.
@@ -277,8 +291,14 @@ impl Channel {
             .filter_map(|q| profile.input_timeout(*q))
             .map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
             .min();
+        let wrap_gap_ns = map
+            .protected()
+            .filter(|_| period_ns > 0)
+            .map(|p| period_ns.saturating_mul(p.modulo.saturating_sub(1).max(1)));
         Self {
             map: map.clone(),
+            wrap_gap_ns,
+            last_counter_ns: None,
             emission_ns,
             tolerance_ns: emission_ns.saturating_mul(u64::from(config.flood_burst)),
             tat_ns: 0,
@@ -379,25 +399,31 @@ impl RxSupervisor {
             },
         })?;
         if let (Some(counter), Some(p)) = (ch.map.counter_of(frame), ch.map.protected()) {
-            let Some(previous) = ch.last_counter else {
+            let (Some(previous), Some(previous_ns)) = (ch.last_counter, ch.last_counter_ns) else {
                 ch.last_counter = Some(counter);
+                ch.last_counter_ns = Some(now_ns);
                 return Err(Rejection::Synchronising { message, counter });
             };
-            match e2e::counter_step(previous, counter, p.modulo) {
-                CounterStep::Next => {}
+            let gap_ns = now_ns.saturating_sub(previous_ns);
+            let step = match e2e::counter_step(previous, counter, p.modulo) {
+                CounterStep::Next => Some(1),
                 CounterStep::Repeated => {
+                    // The counter stood at this value now: the gap counts from here.
+                    ch.last_counter_ns = Some(now_ns);
                     return Err(Rejection::CounterFrozen { message, counter });
                 }
-                CounterStep::Jumped { .. } => {
-                    ch.last_counter = Some(counter);
-                    return Err(Rejection::CounterJump {
-                        message,
-                        previous,
-                        counter,
-                    });
-                }
-            }
+                CounterStep::Jumped { lost } => Some(lost + 1).filter(|&d| d <= p.max_delta),
+            };
             ch.last_counter = Some(counter);
+            ch.last_counter_ns = Some(now_ns);
+            let wrapped = ch.wrap_gap_ns.is_some_and(|g| gap_ns > g);
+            if step.is_none() || wrapped {
+                return Err(Rejection::CounterJump {
+                    message,
+                    previous,
+                    counter,
+                });
+            }
         }
         let mut scratch = InputValues::default();
         ch.map.decode(frame, &mut scratch.0).map_err(|e| match e {
@@ -478,6 +504,7 @@ impl RxSupervisor {
             if !ch.timed_out {
                 ch.timed_out = true;
                 ch.last_counter = None;
+                ch.last_counter_ns = None;
                 self.counts.timeouts[k] += 1;
             }
             if ch.required_since_ns.is_some() {
@@ -748,6 +775,100 @@ mod tests {
     }
 
     #[test]
+    fn a_backlog_after_a_plant_stall_is_judged_by_arrival_and_is_not_a_flood() {
+        let (p, mut sup) = setup();
+        sup.set_required(STEER, true, 0);
+        // 100 frames that arrived 1 ms apart while the plant was stopped, all read at 100 ms
+        // but judged at their arrival times: every one but the first (held) is accepted.
+        for i in 0..100u64 {
+            let r = accept(&mut sup, &steer(&p, 1.0, i), i * MS);
+            assert!(r.is_ok() || i == 0, "{i}: {r:?}");
+        }
+        let mut out = false;
+        sup.check_timeouts(100 * MS, |_| out = true);
+        assert!(!out, "timed out");
+        assert_eq!(sup.counts().rejected_total(), 0);
+        assert!(sup.take_window_faults().is_empty());
+        // The same backlog stamped with one read time (what the plant did before it used arrival
+        // times) floods: the check above is what tells them apart.
+        let (p, mut sup) = setup();
+        for i in 0..100u64 {
+            let _ = accept(&mut sup, &steer(&p, 1.0, i), 100 * MS);
+        }
+        assert!(sup.counts().rejected(RejectKind::Flood) > 50);
+    }
+
+    #[test]
+    fn sixteen_lost_frames_with_a_continuous_looking_counter_are_a_counter_jump() {
+        let (p, mut sup) = setup();
+        let _ = accept(&mut sup, &steer(&p, 0.0, 0), 0);
+        assert!(accept(&mut sup, &steer(&p, 0.0, 1), MS).is_ok());
+        // Frames 2..=17 lost (16 of them): frame 18 carries counter 2, one step on from 1 in
+        // 4 bits, and arrives 17 ms after frame 1.
+        assert_eq!(
+            accept(&mut sup, &steer(&p, 0.0, 18), 18 * MS),
+            Err(Rejection::CounterJump {
+                message: STEER,
+                previous: 1,
+                counter: 2
+            })
+        );
+        // Judged against the jumped-to value: the next frame is accepted.
+        assert!(accept(&mut sup, &steer(&p, 0.0, 19), 19 * MS).is_ok());
+        // A 16 ms gap is beyond 15 periods too; a 15 ms gap with a step of one is not (the
+        // sender paused without losing a frame, as far as a 4-bit counter can tell).
+        assert_eq!(
+            accept(&mut sup, &steer(&p, 0.0, 20), 35 * MS)
+                .unwrap_err()
+                .kind(),
+            RejectKind::CounterJump
+        );
+        assert!(accept(&mut sup, &steer(&p, 0.0, 21), 50 * MS).is_ok());
+        assert_eq!(sup.counts().rejected(RejectKind::CounterJump), 2);
+        assert_eq!(sup.counts().accepted(STEER), 3);
+    }
+
+    #[test]
+    fn max_delta_counter_two_accepts_a_step_of_two_and_no_more() {
+        let profile_with = |delta: u64| {
+            let text = super::super::profile::DEFAULT_PROFILE.replace(
+                "[e2e.\"STEER_CMD\"]\n",
+                &format!("[e2e.\"STEER_CMD\"]\nmax_delta_counter = {delta}\n"),
+            );
+            BusProfile::from_parts("test.toml", &text, "dbc", crate::can::dbc::EMBEDDED_DBC)
+                .unwrap()
+        };
+        let p = profile_with(2);
+        assert_eq!(p.inputs()[STEER].protected().unwrap().max_delta, 2);
+        let mut sup = RxSupervisor::new(&p, RxConfig::default());
+        let _ = accept(&mut sup, &steer(&p, 0.0, 0), 0);
+        assert!(accept(&mut sup, &steer(&p, 0.0, 1), MS).is_ok());
+        // One lost frame: a step of 2, accepted.
+        assert_eq!(accept(&mut sup, &steer(&p, 0.0, 3), 3 * MS), Ok(STEER));
+        // Two lost: a step of 3, a jump.
+        assert_eq!(
+            accept(&mut sup, &steer(&p, 0.0, 6), 6 * MS)
+                .unwrap_err()
+                .kind(),
+            RejectKind::CounterJump
+        );
+        // Across the wrap: 15 -> 1 is a step of 2.
+        assert!(accept(&mut sup, &steer(&p, 0.0, 15), 15 * MS).is_err());
+        assert!(accept(&mut sup, &steer(&p, 0.0, 17), 17 * MS).is_ok());
+        // The default (1) rejects the step of 2.
+        let p = profile_with(1);
+        let mut sup = RxSupervisor::new(&p, RxConfig::default());
+        let _ = accept(&mut sup, &steer(&p, 0.0, 0), 0);
+        assert!(accept(&mut sup, &steer(&p, 0.0, 1), MS).is_ok());
+        assert_eq!(
+            accept(&mut sup, &steer(&p, 0.0, 3), 3 * MS)
+                .unwrap_err()
+                .kind(),
+            RejectKind::CounterJump
+        );
+    }
+
+    #[test]
     fn time_going_backwards_does_not_panic() {
         let (p, mut sup) = setup();
         let _ = accept(&mut sup, &steer(&p, 0.0, 15), 10 * MS);
@@ -757,5 +878,13 @@ mod tests {
         sup.check_timeouts(0, |_| {});
         let _ = accept(&mut sup, &steer(&p, 0.0, 2), u64::MAX);
         sup.check_timeouts(u64::MAX, |_| {});
+        // Arrival times that go back and forth around the counter-gap limit.
+        for (i, t) in [0, 40 * MS, 3 * MS, u64::MAX - 1, 1, 17 * MS, 0]
+            .iter()
+            .enumerate()
+        {
+            let _ = accept(&mut sup, &steer(&p, 0.0, 3 + i as u64), *t);
+            sup.check_timeouts(t / 2, |_| {});
+        }
     }
 }

@@ -134,9 +134,16 @@ pub struct Counters {
     pub error_kinds: [u64; ErrorKind::COUNT],
     /// Frames dropped on send because the queue was full (ENOBUFS or EAGAIN from the kernel).
     pub queue_full_drops: u64,
-    /// Frames lost before this endpoint read them because its receive queue was full
-    /// (the virtual bus; the kernels drop such frames without telling this socket).
+    /// Frames lost before this endpoint read them because its receive queue was full (the
+    /// virtual bus).
     pub rx_overruns: u64,
+    /// Frames or datagrams the kernel dropped because this socket's receive queue was full
+    /// (socketcan, udp_multicast: the increments of the `SO_RXQ_OVFL` count that comes with
+    /// each received item, so drops show once the next item is read).
+    pub rx_overflow_drops: u64,
+    /// The socket's receive buffer as the kernel granted it, bytes (`SO_RCVBUF` read back; 0
+    /// where there is none, the virtual bus).
+    pub rx_buffer_bytes: u64,
     /// Input not for the plant: IDs outside the filter, remote frames.
     pub ignored: u64,
     /// Our own datagrams coming back (udp_multicast loops them back to the sender).

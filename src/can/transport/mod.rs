@@ -5,7 +5,17 @@
 //! machines without kernel CAN) and `virtual` (in-process). The loop polls [`Transport::recv`]
 //! until it returns `Ok(None)` and calls [`Transport::send`] for each frame it publishes; neither
 //! blocks, and neither allocates after [`open`].
+//!
+//! Every received item carries its arrival time on `CLOCK_MONOTONIC` ([`Received::arrival_ns`],
+//! the clock of the real-time loop): the kernel's receive timestamp converted once
+//! ([`ArrivalClock`]) on `socketcan` and `udp_multicast`, the send time on the virtual bus.
+//!
+//! Junk (malformed input, IDs outside the filter, remote frames, our own datagrams) is skipped
+//! and counted inside `recv`, against a budget the caller passes ([`Transport::recv_within`]):
+//! the plant's loop gives each tick a junk budget of its own beside its frame budget, so junk
+//! never ends a tick's reading early while commands are still waiting behind it.
 
+mod arrival;
 mod counters;
 mod error;
 mod filter;
@@ -20,6 +30,7 @@ use std::time::SystemTime;
 
 use crate::can::Frame;
 
+pub use self::arrival::{ArrivalClock, monotonic_ns};
 pub use self::counters::{BusError, Counters, ErrorKind};
 pub use self::error::{NoCanReason, OpenError, RecvError, SendError};
 pub use self::filter::IdFilter;
@@ -92,6 +103,10 @@ pub struct Received {
     pub event: Event,
     /// When it was received (the kernel's socket timestamp, `CLOCK_REALTIME`), if known.
     pub timestamp: Option<SystemTime>,
+    /// When it arrived, on `CLOCK_MONOTONIC` in ns (the real-time loop's clock): the kernel's
+    /// timestamp converted by [`ArrivalClock`] (socketcan, udp_multicast), the send time (the
+    /// virtual bus), or the time it was read when there is no timestamp.
+    pub arrival_ns: u64,
 }
 
 /// A CAN bus endpoint the real-time loop can poll.
@@ -102,9 +117,19 @@ pub struct Received {
 /// malformed is counted in [`Counters`] and skipped, never returned as an error.
 pub trait Transport: Send {
     /// Returns the next received frame or error notification, or `Ok(None)` when nothing is
-    /// waiting. Skips at most a bounded number of ignored or malformed inputs per call, so a flood
-    /// of junk cannot hold the loop; the rest is read on the next call.
-    fn recv(&mut self) -> Result<Option<Received>, RecvError>;
+    /// waiting. Skips at most [`RECV_JUNK_BUDGET`] ignored or malformed inputs per call, so a
+    /// flood of junk cannot hold the caller; the rest is read on the next call. A loop that must
+    /// tell "nothing waiting" from "junk budget spent" uses [`Transport::recv_within`].
+    fn recv(&mut self) -> Result<Option<Received>, RecvError> {
+        let mut budget = RECV_JUNK_BUDGET;
+        self.recv_within(&mut budget)
+    }
+
+    /// As [`Transport::recv`], skipping junk (input counted as ignored, malformed or an own echo)
+    /// only while `junk_budget` lasts: each skipped input takes one from it, and when it reaches
+    /// 0 the call returns `Ok(None)` with the rest still queued (the caller sees the budget at 0
+    /// and knows the queue was not empty).
+    fn recv_within(&mut self, junk_budget: &mut u32) -> Result<Option<Received>, RecvError>;
 
     /// Queues a frame for sending. A full queue drops the frame, counts it in
     /// [`Counters::queue_full_drops`] and returns [`SendError::QueueFull`] at once.
@@ -117,8 +142,8 @@ pub trait Transport: Send {
     fn interface(&self) -> Interface;
 }
 
-/// Most ignored or malformed inputs one `recv` call skips before it yields to the loop.
-pub const MAX_SKIPPED_PER_RECV: usize = 64;
+/// Most ignored or malformed inputs one [`Transport::recv`] call skips before it returns.
+pub const RECV_JUNK_BUDGET: u32 = 1024;
 
 /// Opens a transport by python-can's interface name and channel.
 ///

@@ -12,17 +12,27 @@
 //! fall back to filtering here. Error frames are enabled and counted by kind from their
 //! `socketcan::errors` class bits ([`BusError`], which also decodes them with the crate for
 //! reports). The error state indicator of a received FD frame is not kept.
+//!
+//! Receiving is our own `recvmsg` (nix) on the socket, into a buffer and a control-message
+//! buffer allocated when the socket is opened: the crate's `read_frame_with_timestamps` gives
+//! the timestamp but not the `SO_RXQ_OVFL` drop count. Each frame carries the kernel's receive
+//! timestamp (SO_TIMESTAMPNS) converted to `CLOCK_MONOTONIC` ([`ArrivalClock`]); the increments
+//! of the kernel's drop count (frames lost on a full receive queue) are counted in
+//! [`Counters::rx_overflow_drops`].
 
 use std::io;
+use std::os::fd::AsRawFd;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
+use nix::sys::socket::{ControlMessageOwned, MsgFlags, recvmsg, setsockopt, sockopt};
 use socketcan::{
-    CanAnyFrame, CanDataFrame, CanFdFrame, CanFdSocket, CanFilter, EmbeddedFrame, ExtendedId, Id,
-    Socket, SocketOptions, StandardId,
+    CanDataFrame, CanFdFrame, CanFdSocket, CanFilter, EmbeddedFrame, ExtendedId, Id, Socket,
+    SocketOptions, StandardId,
 };
 
 use super::{
-    BusError, Counters, Event, IdFilter, Interface, MAX_SKIPPED_PER_RECV, NoCanReason, OpenError,
-    Received, RecvError, SendError, Transport,
+    ArrivalClock, BusError, Counters, Event, IdFilter, Interface, NoCanReason, OpenError, Received,
+    RecvError, SendError, Transport,
 };
 use crate::can::{CanId, Frame};
 
@@ -52,7 +62,20 @@ pub struct SocketCan {
     /// The interface's MTU when opened (16 classic, 72 CAN FD), for the FD send error.
     mtu: Option<u32>,
     counters: Counters,
+    /// One `struct canfd_frame` (CANFD_MTU bytes; a classic frame fills the first CAN_MTU).
+    buf: [u8; CANFD_MTU],
+    cmsg_buf: Vec<u8>,
+    arrival: ArrivalClock,
+    /// The kernel's cumulative drop count as last seen (SO_RXQ_OVFL).
+    kernel_drops: u32,
 }
+
+/// `sizeof(struct can_frame)`.
+const CAN_MTU: usize = 16;
+/// `sizeof(struct canfd_frame)`.
+const CANFD_MTU: usize = 72;
+/// `CANFD_BRS` in `canfd_frame.flags`.
+const CANFD_BRS: u8 = 0x01;
 
 impl SocketCan {
     /// Opens interface `channel` (`can0`, `vcan0`) and reads only the IDs in `filter`.
@@ -87,12 +110,71 @@ impl SocketCan {
         }
         sock.set_error_filter_accept_all().map_err(io_err)?;
         sock.set_recv_timestamp(true).map_err(io_err)?;
+        setsockopt(&sock, sockopt::RxqOvfl, &1).map_err(|e| io_err(e.into()))?;
+        let rcvbuf = nix::sys::socket::getsockopt(&sock, sockopt::RcvBuf).unwrap_or(0);
         Ok(Self {
             sock,
             filter: filter.clone(),
             mtu: interface_mtu(channel),
-            counters: Counters::default(),
+            counters: Counters {
+                rx_buffer_bytes: rcvbuf as u64,
+                ..Counters::default()
+            },
+            buf: [0; CANFD_MTU],
+            cmsg_buf: nix::cmsg_space!(nix::sys::time::TimeSpec, u32),
+            arrival: ArrivalClock::new(),
+            kernel_drops: 0,
         })
+    }
+
+    /// Sets the socket's receive buffer (`SO_RCVBUF`; the kernel doubles the request and keeps
+    /// it within `net.core.rmem_max` and its minimum) and returns what it granted, bytes.
+    pub fn set_recv_buffer(&mut self, bytes: usize) -> io::Result<usize> {
+        setsockopt(&self.sock, sockopt::RcvBuf, &bytes)?;
+        let granted = nix::sys::socket::getsockopt(&self.sock, sockopt::RcvBuf)?;
+        self.counters.rx_buffer_bytes = granted as u64;
+        Ok(granted)
+    }
+
+    /// One `recvmsg`: the frame's length, and its timestamp if the kernel gave one.
+    fn read_raw(&mut self) -> io::Result<(usize, Option<SystemTime>)> {
+        let fd = self.sock.as_raw_fd();
+        let mut iov = [io::IoSliceMut::new(&mut self.buf[..])];
+        let msg = recvmsg::<()>(
+            fd,
+            &mut iov,
+            Some(&mut self.cmsg_buf),
+            MsgFlags::MSG_DONTWAIT,
+        )?;
+        let mut timestamp = None;
+        let mut drops = None;
+        if let Ok(cmsgs) = msg.cmsgs() {
+            for c in cmsgs {
+                match c {
+                    ControlMessageOwned::ScmTimestampns(ts) => {
+                        timestamp = Some(
+                            UNIX_EPOCH
+                                + Duration::new(
+                                    ts.tv_sec().max(0) as u64,
+                                    ts.tv_nsec().clamp(0, 999_999_999) as u32,
+                                ),
+                        )
+                    }
+                    ControlMessageOwned::RxqOvfl(n) => drops = Some(n),
+                    _ => {}
+                }
+            }
+        }
+        if let Some(n) = drops {
+            self.counters.rx_overflow_drops += u64::from(n.wrapping_sub(self.kernel_drops));
+            self.kernel_drops = n;
+        }
+        let truncated = msg.flags.contains(MsgFlags::MSG_TRUNC);
+        let n = msg.bytes;
+        if truncated {
+            return Err(io::ErrorKind::InvalidData.into());
+        }
+        Ok((n, timestamp))
     }
 
     /// The interface's MTU as read when it was opened: 16 carries classic CAN only, 72 CAN FD too.
@@ -116,17 +198,55 @@ fn interface_mtu(channel: &str) -> Option<u32> {
     .ok()
 }
 
-/// Our frame from the kernel's, or `None` for what [`Frame`] cannot hold (no such data frame
-/// comes from the kernel: its lengths are checked there).
-fn from_kernel(id: Id, data: &[u8], fd: Option<bool>) -> Option<Frame> {
-    let id = match id {
-        Id::Standard(s) => CanId::standard(s.as_raw())?,
-        Id::Extended(e) => CanId::extended(e.as_raw())?,
+/// What one datagram of a raw CAN socket holds.
+#[derive(Debug, PartialEq)]
+enum Kernel {
+    Data(Frame),
+    Remote,
+    Error(BusError),
+    /// Neither CAN_MTU nor CANFD_MTU long, or a length [`Frame`] cannot hold (no such data
+    /// frame comes from the kernel: its lengths are checked there).
+    Malformed,
+}
+
+/// Decodes a `struct can_frame` (CAN_MTU bytes) or `struct canfd_frame` (CANFD_MTU bytes), as
+/// linux/can.h lays them out: `can_id` (native endian, with the EFF/RTR/ERR flags), the length,
+/// the FD flags, two reserved bytes, the data from byte 8.
+fn parse_kernel_frame(b: &[u8]) -> Kernel {
+    let fd = match b.len() {
+        CAN_MTU => false,
+        CANFD_MTU => true,
+        _ => return Kernel::Malformed,
     };
-    match fd {
-        None => Frame::classic(id, data).ok(),
-        Some(brs) => Frame::fd(id, data, brs).ok(),
+    let raw = u32::from_ne_bytes([b[0], b[1], b[2], b[3]]);
+    let len = usize::from(b[4]);
+    if raw & libc::CAN_ERR_FLAG != 0 {
+        let mut data = [0u8; 8];
+        data.copy_from_slice(&b[8..16]);
+        return Kernel::Error(BusError {
+            class: raw & libc::CAN_ERR_MASK,
+            data,
+        });
     }
+    if raw & libc::CAN_RTR_FLAG != 0 {
+        return Kernel::Remote;
+    }
+    let id = if raw & libc::CAN_EFF_FLAG != 0 {
+        CanId::extended(raw & libc::CAN_EFF_MASK)
+    } else {
+        CanId::standard((raw & libc::CAN_SFF_MASK) as u16)
+    };
+    let Some(id) = id else {
+        return Kernel::Malformed;
+    };
+    let frame = if fd {
+        b.get(8..8 + len)
+            .and_then(|d| Frame::fd(id, d, b[5] & CANFD_BRS != 0).ok())
+    } else {
+        b.get(8..8 + len.min(8))
+            .and_then(|d| Frame::classic(id, d).ok())
+    };
+    frame.map_or(Kernel::Malformed, Kernel::Data)
 }
 
 fn to_kernel_id(id: CanId) -> Option<Id> {
@@ -162,16 +282,19 @@ fn no_can_reason(channel: &str) -> NoCanReason {
 }
 
 impl Transport for SocketCan {
-    fn recv(&mut self) -> Result<Option<Received>, RecvError> {
-        for _ in 0..MAX_SKIPPED_PER_RECV {
-            let (frame, ts) = match self.sock.read_frame_with_timestamps() {
+    fn recv_within(&mut self, junk_budget: &mut u32) -> Result<Option<Received>, RecvError> {
+        while *junk_budget > 0 {
+            let (n, ts) = match self.read_raw() {
                 Ok(r) => r,
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(None),
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-                // A datagram neither CAN_MTU nor CANFD_MTU long (CAN XL, say), or a truncated
-                // control message.
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {
+                    *junk_budget -= 1;
+                    continue;
+                }
+                // Truncated: longer than CANFD_MTU (CAN XL, say).
                 Err(e) if e.kind() == io::ErrorKind::InvalidData => {
                     self.counters.malformed += 1;
+                    *junk_budget -= 1;
                     continue;
                 }
                 Err(e) => {
@@ -179,42 +302,28 @@ impl Transport for SocketCan {
                     return Err(RecvError(e));
                 }
             };
-            let data = match &frame {
-                CanAnyFrame::Normal(d) => from_kernel(d.id(), d.data(), None),
-                // The error state indicator is not kept (Frame has no field for it).
-                CanAnyFrame::Fd(d) => from_kernel(d.id(), d.data(), Some(d.is_brs())),
-                CanAnyFrame::Remote(_) => {
-                    self.counters.ignored += 1;
-                    continue;
+            let arrival_ns = self.arrival.arrival_ns(ts);
+            match parse_kernel_frame(&self.buf[..n]) {
+                Kernel::Data(f) if self.filter.contains(f.can_id()) => {
+                    self.counters.frames_in += 1;
+                    return Ok(Some(Received {
+                        event: Event::Frame(f),
+                        timestamp: ts,
+                        arrival_ns,
+                    }));
                 }
-                CanAnyFrame::Error(e) => {
-                    let mut data = [0u8; 8];
-                    let n = e.data().len().min(8);
-                    data[..n].copy_from_slice(&e.data()[..n]);
-                    let err = BusError {
-                        class: e.error_bits(),
-                        data,
-                    };
+                Kernel::Error(err) => {
                     self.counters.count_error(&err);
                     return Ok(Some(Received {
                         event: Event::Error(err),
-                        timestamp: ts.socket,
+                        timestamp: ts,
+                        arrival_ns,
                     }));
                 }
-            };
-            let Some(f) = data else {
-                self.counters.malformed += 1;
-                continue;
-            };
-            if !self.filter.contains(f.can_id()) {
-                self.counters.ignored += 1;
-                continue;
+                Kernel::Data(_) | Kernel::Remote => self.counters.ignored += 1,
+                Kernel::Malformed => self.counters.malformed += 1,
             }
-            self.counters.frames_in += 1;
-            return Ok(Some(Received {
-                event: Event::Frame(f),
-                timestamp: ts.socket,
-            }));
+            *junk_budget -= 1;
         }
         Ok(None)
     }
@@ -262,6 +371,50 @@ impl Transport for SocketCan {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn kernel_bytes(can_id: u32, len: u8, flags: u8, data: &[u8], mtu: usize) -> Vec<u8> {
+        let mut b = vec![0u8; mtu];
+        b[..4].copy_from_slice(&can_id.to_ne_bytes());
+        b[4] = len;
+        b[5] = flags;
+        b[8..8 + data.len()].copy_from_slice(data);
+        b
+    }
+
+    #[test]
+    fn parses_the_kernels_frame_layouts() {
+        let f = parse_kernel_frame(&kernel_bytes(0x123, 3, 0, &[1, 2, 3], CAN_MTU));
+        assert_eq!(f, Kernel::Data(Frame::new(0x123, &[1, 2, 3]).unwrap()));
+        let ext = 0x1ABC_DEF0 | libc::CAN_EFF_FLAG;
+        let data: Vec<u8> = (0..64).collect();
+        let Kernel::Data(fd) =
+            parse_kernel_frame(&kernel_bytes(ext, 64, CANFD_BRS, &data, CANFD_MTU))
+        else {
+            panic!("FD frame");
+        };
+        assert!(fd.is_fd() && fd.bitrate_switch() && fd.can_id().is_extended());
+        assert_eq!(fd.data(), &data[..]);
+        assert_eq!(
+            parse_kernel_frame(&kernel_bytes(0x10 | libc::CAN_RTR_FLAG, 0, 0, &[], CAN_MTU)),
+            Kernel::Remote
+        );
+        let Kernel::Error(e) = parse_kernel_frame(&kernel_bytes(
+            0x004 | libc::CAN_ERR_FLAG,
+            8,
+            0,
+            &[0, 4, 0, 0, 0, 0, 0, 0],
+            CAN_MTU,
+        )) else {
+            panic!("error frame");
+        };
+        assert_eq!((e.class, e.data[1]), (0x004, 4));
+        assert_eq!(parse_kernel_frame(&[0u8; 20]), Kernel::Malformed);
+        // An FD length that is not one of the FD lengths.
+        assert_eq!(
+            parse_kernel_frame(&kernel_bytes(0x1, 9, 0, &[0; 9], CANFD_MTU)),
+            Kernel::Malformed
+        );
+    }
 
     /// Runs where kernel CAN is absent (these build machines): the error must say so plainly.
     /// Where CAN exists, the same path is checked for real by tests/kernel_can.rs.

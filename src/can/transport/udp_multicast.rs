@@ -5,7 +5,12 @@
 //! Sockets are set up as python-can sets up its own (bus.py): bound to the port on all addresses
 //! with SO_REUSEADDR and SO_REUSEPORT (so python-can, `cantools monitor`, `can.logger` and
 //! rollplant share it on one host), the group joined on the interface the routing table picks,
-//! TTL / hop limit 1, kernel receive timestamps (SO_TIMESTAMPNS).
+//! TTL / hop limit 1, kernel receive timestamps (SO_TIMESTAMPNS, converted to `CLOCK_MONOTONIC`
+//! by [`ArrivalClock`]). The receive socket asks for a [`RECV_BUFFER_BYTES`] buffer
+//! (SO_RCVBUFFORCE where allowed, else SO_RCVBUF, which the kernel caps at
+//! `net.core.rmem_max`); [`UdpMulticast::recv_buffer_bytes`] and [`Counters::rx_buffer_bytes`]
+//! say what it granted. SO_RXQ_OVFL is on: datagrams the kernel dropped on a full receive queue
+//! are counted in [`Counters::rx_overflow_drops`].
 //!
 //! Own datagrams: multicast loops a datagram back to every local member, the sender included
 //! (IP_MULTICAST_LOOP must stay on, or python-can on the same host would not hear us). We send
@@ -28,13 +33,15 @@ use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 use std::os::fd::AsRawFd;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use nix::sys::socket::{ControlMessageOwned, MsgFlags, SockaddrStorage, recvmsg};
+use nix::sys::socket::{
+    ControlMessageOwned, MsgFlags, SockaddrStorage, recvmsg, setsockopt, sockopt,
+};
 use socket2::{Domain, Protocol, SockAddr, Socket, Type};
 
 use super::udp_wire::{self, Decoded, MAX_DATAGRAM_OUT};
 use super::{
-    Counters, Event, IdFilter, Interface, MAX_SKIPPED_PER_RECV, OpenError, Received, RecvError,
-    SendError, Transport,
+    ArrivalClock, Counters, Event, IdFilter, Interface, OpenError, Received, RecvError, SendError,
+    Transport,
 };
 use crate::can::Frame;
 
@@ -51,6 +58,10 @@ pub const DEFAULT_GROUP_V4: Ipv4Addr = Ipv4Addr::new(239, 74, 163, 2);
 const MAX_DATAGRAM_IN: usize = 4096;
 /// python-can's default hop limit / TTL: the datagrams stay on the local link.
 const HOP_LIMIT: u32 = 1;
+/// The receive buffer asked for: about 2 s of a 1 kHz command stream beside a junk flood of
+/// thousands of datagrams per second (each datagram costs the buffer its whole skb, ~1-2 KiB
+/// on loopback), so that a plant stall of a few hundred ms loses nothing.
+pub const RECV_BUFFER_BYTES: usize = 8 << 20;
 
 /// A python-can-compatible `udp_multicast` endpoint.
 pub struct UdpMulticast {
@@ -64,6 +75,9 @@ pub struct UdpMulticast {
     rx_buf: Box<[u8; MAX_DATAGRAM_IN]>,
     tx_buf: [u8; MAX_DATAGRAM_OUT],
     cmsg_buf: Vec<u8>,
+    arrival: ArrivalClock,
+    /// The kernel's cumulative drop count as last seen (SO_RXQ_OVFL).
+    kernel_drops: u32,
 }
 
 impl std::fmt::Debug for UdpMulticast {
@@ -94,6 +108,7 @@ impl UdpMulticast {
             source,
         };
         let rx = rx_socket(group).map_err(io_err)?;
+        let granted = set_recv_buffer(&rx, RECV_BUFFER_BYTES).map_err(io_err)?;
         let tx = tx_socket(group).map_err(io_err)?;
         let own = tx
             .local_addr()
@@ -106,11 +121,30 @@ impl UdpMulticast {
             own,
             group,
             filter: filter.clone(),
-            counters: Counters::default(),
+            counters: Counters {
+                rx_buffer_bytes: granted as u64,
+                ..Counters::default()
+            },
             rx_buf: Box::new([0; MAX_DATAGRAM_IN]),
             tx_buf: [0; MAX_DATAGRAM_OUT],
-            cmsg_buf: nix::cmsg_space!(nix::sys::time::TimeSpec),
+            cmsg_buf: nix::cmsg_space!(nix::sys::time::TimeSpec, u32),
+            arrival: ArrivalClock::new(),
+            kernel_drops: 0,
         })
+    }
+
+    /// Sets the receive buffer (asks for `bytes`; see the module doc) and returns what the
+    /// kernel granted, in bytes as `SO_RCVBUF` reads back (the kernel doubles the request for
+    /// its bookkeeping).
+    pub fn set_recv_buffer(&mut self, bytes: usize) -> io::Result<usize> {
+        let granted = set_recv_buffer(&self.rx, bytes)?;
+        self.counters.rx_buffer_bytes = granted as u64;
+        Ok(granted)
+    }
+
+    /// The receive buffer the kernel granted, bytes (as `SO_RCVBUF` reads back).
+    pub fn recv_buffer_bytes(&self) -> usize {
+        self.counters.rx_buffer_bytes as usize
     }
 
     /// The group and port this endpoint joined.
@@ -143,18 +177,28 @@ impl UdpMulticast {
                 }
             };
             let mut timestamp = None;
+            let mut drops = None;
             if let Ok(cmsgs) = msg.cmsgs() {
                 for c in cmsgs {
-                    if let ControlMessageOwned::ScmTimestampns(ts) = c {
-                        timestamp = Some(
-                            UNIX_EPOCH
-                                + Duration::new(
-                                    ts.tv_sec().max(0) as u64,
-                                    ts.tv_nsec().clamp(0, 999_999_999) as u32,
-                                ),
-                        );
+                    match c {
+                        ControlMessageOwned::ScmTimestampns(ts) => {
+                            timestamp = Some(
+                                UNIX_EPOCH
+                                    + Duration::new(
+                                        ts.tv_sec().max(0) as u64,
+                                        ts.tv_nsec().clamp(0, 999_999_999) as u32,
+                                    ),
+                            );
+                        }
+                        ControlMessageOwned::RxqOvfl(n) => drops = Some(n),
+                        _ => {}
                     }
                 }
+            }
+            if let Some(n) = drops {
+                // Cumulative since the socket was created; count what is new.
+                self.counters.rx_overflow_drops += u64::from(n.wrapping_sub(self.kernel_drops));
+                self.kernel_drops = n;
             }
             (
                 msg.bytes,
@@ -189,7 +233,12 @@ impl UdpMulticast {
                 return Ok(Some(Step::Skip));
             }
         };
-        Ok(Some(Step::Got(Received { event, timestamp })))
+        let arrival_ns = self.arrival.arrival_ns(timestamp);
+        Ok(Some(Step::Got(Received {
+            event,
+            timestamp,
+            arrival_ns,
+        })))
     }
 }
 
@@ -235,20 +284,8 @@ fn rx_socket(group: SocketAddr) -> io::Result<Socket> {
     s.set_reuse_address(true)?;
     s.set_reuse_port(true)?;
     s.set_nonblocking(true)?;
-    // SAFETY: setsockopt with a valid int option value on a socket we own.
-    let on: libc::c_int = 1;
-    let rc = unsafe {
-        libc::setsockopt(
-            s.as_raw_fd(),
-            libc::SOL_SOCKET,
-            libc::SO_TIMESTAMPNS,
-            (&on as *const libc::c_int).cast(),
-            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
-        )
-    };
-    if rc != 0 {
-        return Err(io::Error::last_os_error());
-    }
+    setsockopt(&s, sockopt::ReceiveTimestampns, &true)?;
+    setsockopt(&s, sockopt::RxqOvfl, &1)?;
     match group.ip() {
         IpAddr::V4(g) => {
             s.bind(&SockAddr::from(SocketAddr::new(
@@ -273,6 +310,15 @@ fn rx_socket(group: SocketAddr) -> io::Result<Socket> {
     Ok(s)
 }
 
+/// Asks for a receive buffer of `bytes` (SO_RCVBUFFORCE, which needs CAP_NET_ADMIN, else
+/// SO_RCVBUF, capped by `net.core.rmem_max`); returns what SO_RCVBUF reads back.
+fn set_recv_buffer(s: &Socket, bytes: usize) -> io::Result<usize> {
+    if setsockopt(s, sockopt::RcvBufForce, &bytes).is_err() {
+        setsockopt(s, sockopt::RcvBuf, &bytes)?;
+    }
+    Ok(nix::sys::socket::getsockopt(s, sockopt::RcvBuf)?)
+}
+
 fn tx_socket(group: SocketAddr) -> io::Result<Socket> {
     let s = Socket::new(domain(group), Type::DGRAM, Some(Protocol::UDP))?;
     match group {
@@ -292,12 +338,12 @@ fn tx_socket(group: SocketAddr) -> io::Result<Socket> {
 }
 
 impl Transport for UdpMulticast {
-    fn recv(&mut self) -> Result<Option<Received>, RecvError> {
-        for _ in 0..MAX_SKIPPED_PER_RECV {
+    fn recv_within(&mut self, junk_budget: &mut u32) -> Result<Option<Received>, RecvError> {
+        while *junk_budget > 0 {
             match self.recv_one()? {
                 None => return Ok(None),
                 Some(Step::Got(r)) => return Ok(Some(r)),
-                Some(Step::Skip) => continue,
+                Some(Step::Skip) => *junk_budget -= 1,
             }
         }
         Ok(None)

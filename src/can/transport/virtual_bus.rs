@@ -6,6 +6,8 @@
 //! when a receiver's queue is full the frame is dropped for that receiver and counted in the
 //! receiver's [`Counters::rx_overruns`], as a CAN controller counts an RX overflow, while the
 //! sender carries on as on a real bus.
+//!
+//! A received frame's [`Received::arrival_ns`] is its send time on `CLOCK_MONOTONIC`.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -14,7 +16,9 @@ use std::time::SystemTime;
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 
-use super::{Counters, Event, IdFilter, Interface, Received, RecvError, SendError, Transport};
+use super::{
+    Counters, Event, IdFilter, Interface, Received, RecvError, SendError, Transport, monotonic_ns,
+};
 use crate::can::Frame;
 
 /// Receive queue length of an endpoint opened with [`VirtualBus::open`]: one second of a busy
@@ -115,7 +119,8 @@ impl Drop for VirtualBus {
 }
 
 impl Transport for VirtualBus {
-    fn recv(&mut self) -> Result<Option<Received>, RecvError> {
+    fn recv_within(&mut self, _junk_budget: &mut u32) -> Result<Option<Received>, RecvError> {
+        // Nothing is skipped here: the filter is applied when a frame is sent.
         match self.queue.try_recv() {
             Ok(r) => {
                 self.counters.frames_in += 1;
@@ -126,9 +131,11 @@ impl Transport for VirtualBus {
     }
 
     fn send(&mut self, frame: &Frame) -> Result<(), SendError> {
+        // Timed when sent: the virtual bus delivers at once, so that is its arrival time.
         let item = Received {
             event: Event::Frame(*frame),
             timestamp: Some(SystemTime::now()),
+            arrival_ns: monotonic_ns(),
         };
         for p in self.bus.peers().iter() {
             if p.id == self.id || !p.filter.contains(frame.can_id()) {
