@@ -60,7 +60,7 @@ fn lockstep_on(profile: Arc<BusProfile>, rule: &str, controller: Controller) -> 
     );
     let plant = plant_from(Arc::clone(&profile), None, None, Some(75.0), Some(case.bar)).unwrap();
     let plant_bus = VirtualBus::open(Some(&channel), &command_filter(&profile));
-    let mut plant = PlantOnBus::new(plant, Box::new(plant_bus));
+    let mut plant = PlantOnBus::timed_at_read(plant, Box::new(plant_bus));
     let ecu_bus = VirtualBus::open(Some(&channel), &EcuOnBus::filter(&profile));
     let mut ecu = Some(EcuOnBus::new(plan, profile, Box::new(ecu_bus)).unwrap());
     // The ECU ticks at its steering message's period: every `every` plant ticks.

@@ -40,7 +40,7 @@ fn run(overrun: OverrunSetting, stall_ns: u64, channel: &str) -> Run {
     );
     let plant_end = VirtualBus::open(Some(channel), &command_filter(&bus.profile));
     let mut ecu = VirtualBus::open(Some(channel), &IdFilter::all());
-    let mut on_bus = PlantOnBus::new(plant, Box::new(plant_end));
+    let mut on_bus = PlantOnBus::timed_at_read(plant, Box::new(plant_end));
     let config = LoopConfig {
         releases: Some(RELEASES),
         overrun: overrun_policy(overrun, P),

@@ -184,8 +184,10 @@ fn bad_frames_are_counted_raised_and_change_nothing() {
     let short = Frame::new(0x100, &[1, 2, 3]).unwrap();
     let unknown = Frame::new(0x7FF, &[0; 8]).unwrap();
     let frames = [bad_crc, too_far, short, unknown];
+    // Right after the good stream: a 4-bit counter that steps on after a silence longer than
+    // 15 periods would be a CounterJump, whatever else is wrong with the frame.
     let sent = run(&mut p, 100, 101, |k| {
-        if k == 150 { frames.to_vec() } else { vec![] }
+        if k == 101 { frames.to_vec() } else { vec![] }
     });
     assert!(
         (p.inputs().road_wheel_angle - 1f64.to_radians()).abs() < 1e-6,

@@ -164,11 +164,14 @@ fn foreign_and_malformed_datagrams_are_counted_not_returned() {
 }
 
 #[test]
-fn a_flood_of_junk_cannot_hold_one_recv_call() {
-    if !netns::enter("a_flood_of_junk_cannot_hold_one_recv_call") {
+fn junk_is_skipped_within_the_callers_budget_and_the_frame_behind_it_is_read() {
+    if !netns::enter("junk_is_skipped_within_the_callers_budget_and_the_frame_behind_it_is_read") {
         return;
     }
     let mut plant = UdpMulticast::open_channel(Some("239.74.163.2"), &IdFilter::all()).unwrap();
+    // The kernel turns receive timestamps on a few ms after the first socket asks for them
+    // (a deferred static-key switch); until then a datagram is stamped when it is read.
+    std::thread::sleep(Duration::from_millis(50));
     let other = UdpSocket::bind("127.0.0.1:0").unwrap();
     for _ in 0..200 {
         other.send_to(&[0xc1; 40], plant.group()).unwrap();
@@ -177,15 +180,79 @@ fn a_flood_of_junk_cannot_hold_one_recv_call() {
         .send_to(&python_msg(0x55, false, false, &[1]), plant.group())
         .unwrap();
     std::thread::sleep(Duration::from_millis(100));
-    // One call skips a bounded number of bad datagrams, then yields to the loop.
-    assert!(plant.recv().unwrap().is_none());
-    assert_eq!(
-        plant.counters().malformed,
-        rollplant::can::transport::MAX_SKIPPED_PER_RECV as u64
-    );
-    let got = recv_n(&mut plant, 1);
-    assert_eq!(frames(&got), [frame(0x55, &[1])]);
+    // A budget of 64: the call skips 64 bad datagrams, spends the budget and returns.
+    let mut budget = 64;
+    assert!(plant.recv_within(&mut budget).unwrap().is_none());
+    assert_eq!(budget, 0, "budget spent: the queue was not empty");
+    assert_eq!(plant.counters().malformed, 64);
+    // A budget that covers the rest: the frame behind the junk in the same call.
+    let mut budget = 1000;
+    let got = plant.recv_within(&mut budget).unwrap().expect("the frame");
+    assert_eq!(got.event, Event::Frame(frame(0x55, &[1])));
+    assert_eq!(budget, 1000 - 136);
     assert_eq!(plant.counters().malformed, 200);
+    // Kernel arrival times: on CLOCK_MONOTONIC, before the read and within the 100 ms sleep.
+    let now = rollplant::can::transport::monotonic_ns();
+    assert!(
+        got.arrival_ns <= now && now - got.arrival_ns < 2_000_000_000,
+        "{got:?} {now}"
+    );
+    assert!(
+        now - got.arrival_ns >= 90_000_000,
+        "arrived before the 100 ms sleep: {got:?} {now}"
+    );
+    let granted = plant.recv_buffer_bytes();
+    println!("receive buffer granted: {granted} bytes");
+    assert!(granted >= 1 << 20, "receive buffer {granted} bytes");
+}
+
+#[test]
+fn a_full_receive_queue_is_counted_as_kernel_drops() {
+    if !netns::enter("a_full_receive_queue_is_counted_as_kernel_drops") {
+        return;
+    }
+    let mut plant = UdpMulticast::open_channel(Some("239.74.163.2"), &IdFilter::all()).unwrap();
+    let granted = plant.set_recv_buffer(4096).unwrap();
+    let other = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let sent = 2000u64;
+    for i in 0..sent {
+        other
+            .send_to(
+                &python_msg(0x55, false, false, &(i as u32).to_le_bytes()),
+                plant.group(),
+            )
+            .unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    let mut read = 0u64;
+    while plant.recv().unwrap().is_some() {
+        read += 1;
+    }
+    // The kernel's drop count rides on the datagrams queued after the drops: the next one
+    // brings it.
+    other
+        .send_to(&python_msg(0x55, false, false, &[0xFF]), plant.group())
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(20));
+    while plant.recv().unwrap().is_some() {
+        read += 1;
+    }
+    let sent = sent + 1;
+    let c = plant.counters();
+    println!(
+        "receive buffer {granted} bytes: {read} of {sent} datagrams read, {} kernel drops",
+        c.rx_overflow_drops
+    );
+    assert!(
+        read < sent,
+        "nothing dropped: the test did not overflow the queue"
+    );
+    assert!(read > 0);
+    assert_eq!(
+        read + c.rx_overflow_drops,
+        sent,
+        "every datagram read or counted"
+    );
 }
 
 #[test]

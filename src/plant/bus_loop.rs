@@ -1,13 +1,32 @@
 //! The plant on a bus, as the real-time loop's tick handler.
+//!
+//! Each tick reads what arrived, judges every frame at its arrival time, steps the plant and
+//! sends what is due. Times are on the loop's clock: with [`PlantOnBus::new`] the transport's
+//! arrival times ([`Received::arrival_ns`], `CLOCK_MONOTONIC`, the clock of
+//! `rt::MonotonicClock`); with [`PlantOnBus::timed_at_read`] (a loop on another clock, such as
+//! lockstep's manual one) the time of the tick that reads the frame.
+//!
+//! The step's time: a tick with more releases right behind it (a late tick with a backlog, or a
+//! catch-up tick that is not the last) reads only what had arrived by its own release time
+//! (`TickInfo::deadline_ns`); the first frame that arrived later waits in a one-frame slot for
+//! the step whose release time it precedes. Any other tick reads everything that has arrived by
+//! its wake-up. Within a step frames apply in arrival order, so the newest valid command wins;
+//! the timeouts are checked at the step's time, so a catch-up after a stall is not a timeout.
 
 use super::core::{Plant, TickRecord, TickTiming};
 use crate::can::Frame;
-use crate::can::transport::{Event, Transport};
+use crate::can::transport::{Counters, Event, Received, Transport};
 use crate::rt::{Flow, LogSink, TickHandler, TickInfo};
 
-/// Most frames read from the bus in one tick; the rest wait for the next tick, so that a flood
-/// cannot stall the loop.
+/// Most frames (commands and error frames) read from the bus in one tick; the rest wait for
+/// the next tick, so that a flood cannot stall the loop.
 pub const MAX_FRAMES_PER_TICK: usize = 256;
+
+/// Most junk inputs (malformed datagrams, IDs outside the filter, our own datagrams) skipped in
+/// one tick, counted apart from [`MAX_FRAMES_PER_TICK`]: junk never uses up the frames' budget,
+/// and up to this much of it in a tick does not hold back the commands queued behind it. At
+/// about 1 to 2 us per skipped datagram this bounds the tick's junk work to about 1 ms.
+pub const JUNK_PER_TICK: u32 = 1024;
 
 /// What the loop hands to the logging thread.
 // Records are copied into the channel's preallocated slots; boxing the tick would allocate on
@@ -32,6 +51,15 @@ pub struct BusErrors {
     pub send: u64,
 }
 
+/// Which clock the frames' times are on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Arrivals {
+    /// The transport's arrival times (`CLOCK_MONOTONIC`: the real loop's clock).
+    Transport,
+    /// The time of the tick that reads them (for loops on another clock).
+    ReadTime,
+}
+
 /// The plant and its bus: each tick reads what arrived, ticks the plant, sends what is due.
 pub struct PlantOnBus {
     /// The plant.
@@ -40,33 +68,100 @@ pub struct PlantOnBus {
     pub bus: Box<dyn Transport>,
     /// Transport errors.
     pub errors: BusErrors,
+    arrivals: Arrivals,
+    /// A frame read that arrived after the step's time, with its arrival time: the next step's.
+    pending: Option<(u64, Frame)>,
+    /// Receive-queue drops seen in the transport's counters so far.
+    drops_seen: u64,
 }
 
 impl PlantOnBus {
-    /// The plant on `bus`.
+    /// The plant on `bus`, judging frames at the transport's arrival times (on
+    /// `CLOCK_MONOTONIC`, as the real-time loop's `MonotonicClock`).
     pub fn new(plant: Plant, bus: Box<dyn Transport>) -> Self {
         Self {
             plant,
             bus,
             errors: BusErrors::default(),
+            arrivals: Arrivals::Transport,
+            pending: None,
+            drops_seen: 0,
         }
     }
 
-    /// One tick at loop time `now_ns` with the loop's timing of it.
-    pub fn step(
+    /// The plant on `bus` on a loop whose clock is not `CLOCK_MONOTONIC` (lockstep's manual
+    /// clock): frames are timed at the step that reads them, as the transport's times would
+    /// mean nothing on that clock.
+    pub fn timed_at_read(plant: Plant, bus: Box<dyn Transport>) -> Self {
+        Self {
+            arrivals: Arrivals::ReadTime,
+            ..Self::new(plant, bus)
+        }
+    }
+
+    /// The time up to which tick `tick` reads arrivals (see the module doc), ns on the loop's
+    /// clock.
+    pub fn step_time(tick: &TickInfo) -> u64 {
+        if tick.backlog > 0 || tick.catch_up {
+            tick.deadline_ns.min(tick.wake_ns)
+        } else {
+            tick.wake_ns
+        }
+    }
+
+    fn arrival_of(&self, r: &Received, step_ns: u64) -> u64 {
+        match self.arrivals {
+            Arrivals::Transport => r.arrival_ns,
+            Arrivals::ReadTime => step_ns,
+        }
+    }
+
+    fn apply(
         &mut self,
-        now_ns: u64,
-        timing: TickTiming,
+        frame: &Frame,
+        arrival_ns: u64,
+        step_ns: u64,
         log: &mut LogSink<LogRecord>,
-    ) -> TickRecord {
-        for _ in 0..MAX_FRAMES_PER_TICK {
-            match self.bus.recv() {
+    ) {
+        self.plant.receive(frame, arrival_ns);
+        // Logged at the step's time: a log's ticks are runs of one time (replay groups by it).
+        log.send(LogRecord::FrameIn(step_ns, *frame));
+    }
+
+    /// One tick of the loop: reads what arrived by the step's time ([`Self::step_time`]), steps
+    /// the plant, sends what is due.
+    pub fn step(&mut self, tick: &TickInfo, log: &mut LogSink<LogRecord>) -> TickRecord {
+        let step_ns = Self::step_time(tick);
+        let mut frames = 0;
+        let mut junk = JUNK_PER_TICK;
+        let mut more = true;
+        if let Some((arrival, frame)) = self.pending {
+            if arrival <= step_ns {
+                self.pending = None;
+                self.apply(&frame, arrival, step_ns, log);
+                frames += 1;
+            } else {
+                more = false;
+            }
+        }
+        while more && frames < MAX_FRAMES_PER_TICK && junk > 0 {
+            match self.bus.recv_within(&mut junk) {
                 Ok(Some(received)) => match received.event {
                     Event::Frame(frame) => {
-                        self.plant.receive(&frame, now_ns);
-                        log.send(LogRecord::FrameIn(now_ns, frame));
+                        let arrival = self.arrival_of(&received, step_ns);
+                        if arrival > step_ns {
+                            self.pending = Some((arrival, frame));
+                            break;
+                        }
+                        self.apply(&frame, arrival, step_ns, log);
+                        frames += 1;
                     }
-                    Event::Error(_) => self.plant.note_error_frames(1),
+                    // Error frames count against the junk budget: a babbling controller cannot
+                    // take the commands' share.
+                    Event::Error(_) => {
+                        self.plant.note_error_frames(1);
+                        junk = junk.saturating_sub(1);
+                    }
                 },
                 Ok(None) => break,
                 Err(_) => {
@@ -75,16 +170,30 @@ impl PlantOnBus {
                 }
             }
         }
+        let drops = dropped(&self.bus.counters());
+        if drops > self.drops_seen {
+            let new = drops - self.drops_seen;
+            self.plant
+                .note_rx_drops(u32::try_from(new).unwrap_or(u32::MAX));
+            self.drops_seen = drops;
+        }
+        let timing = TickTiming::from(tick);
         let (bus, errors) = (&mut self.bus, &mut self.errors);
-        let record = self.plant.tick(now_ns, timing, &mut |frame| {
+        let record = self.plant.tick(step_ns, timing, &mut |frame| {
             if bus.send(frame).is_err() {
                 errors.send += 1;
             }
-            log.send(LogRecord::FrameOut(now_ns, *frame));
+            log.send(LogRecord::FrameOut(step_ns, *frame));
         });
         log.send(LogRecord::Tick(record));
         record
     }
+}
+
+/// Frames lost before the plant could read them: the kernel's receive-queue drops
+/// (`SO_RXQ_OVFL`) and the virtual bus's full queue.
+fn dropped(c: &Counters) -> u64 {
+    c.rx_overflow_drops.saturating_add(c.rx_overruns)
 }
 
 impl From<&TickInfo> for TickTiming {
@@ -100,7 +209,7 @@ impl From<&TickInfo> for TickTiming {
 
 impl TickHandler<LogRecord> for PlantOnBus {
     fn tick(&mut self, tick: &TickInfo, log: &mut LogSink<LogRecord>) -> Flow {
-        self.step(tick.wake_ns, TickTiming::from(tick), log);
+        self.step(tick, log);
         Flow::Continue
     }
 }

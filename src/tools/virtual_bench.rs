@@ -3,7 +3,7 @@
 
 use super::jitter::Workload;
 use crate::can::transport::Transport;
-use crate::plant::{PlantOnBus, TickTiming};
+use crate::plant::PlantOnBus;
 use crate::rt::{LogSink, TickInfo};
 
 /// The work of one tick of a bench on the in-process virtual bus, for `rollplant jitter`: an ECU
@@ -37,7 +37,7 @@ pub fn virtual_bench_workload() -> anyhow::Result<Workload> {
         let t = (tick.model_time_ns() % 8_000_000_000) as f64 * 1e-9;
         values.set(Input::RoadWheelAngle, rule.angle_at(t).to_degrees());
         let _ = ecu.send(&steer.encode(&values.0, counter, 0));
-        on_bus.step(tick.wake_ns, TickTiming::from(tick), &mut log);
+        on_bus.step(tick, &mut log);
         while let Ok(Some(_)) = ecu.recv() {}
     }))
 }

@@ -1,0 +1,190 @@
+//! The plant judges and applies commands by their arrival times, on an injected clock: a stall
+//! followed by a backlog is caught up step by step, each step applying what had arrived by its
+//! own release time, with no Flood, no CounterJump and no timeout; within one step the newest
+//! valid command wins.
+
+mod common;
+
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+
+use common::bus::Bus;
+use rollplant::bus::supervision::RejectKind;
+use rollplant::can::Frame;
+use rollplant::can::transport::{
+    Counters, Event, Interface, Received, RecvError, SendError, Transport,
+};
+use rollplant::config::{OverrunSetting, load_plant};
+use rollplant::model::{Vehicle, VehicleParams};
+use rollplant::plant::{LogRecord, Plant, PlantOnBus, TickRecord, overrun_policy};
+use rollplant::rt::{Clock, Flow, LogSink, LoopConfig, ManualClock, TickInfo, lockstep_runner};
+
+const MS: u64 = 1_000_000;
+
+/// A bus whose frames arrive at scripted times on the loop's (manual) clock: `recv` hands out
+/// those that have arrived by the clock's now, as a kernel queue would after a stall.
+struct ScriptedBus {
+    clock: ManualClock,
+    frames: Vec<(u64, Frame)>,
+    next: usize,
+    counters: Counters,
+}
+
+impl Transport for ScriptedBus {
+    fn recv_within(&mut self, _junk: &mut u32) -> Result<Option<Received>, RecvError> {
+        let Some(&(arrival_ns, frame)) = self.frames.get(self.next) else {
+            return Ok(None);
+        };
+        if arrival_ns > self.clock.now_ns() {
+            return Ok(None);
+        }
+        self.next += 1;
+        self.counters.frames_in += 1;
+        Ok(Some(Received {
+            event: Event::Frame(frame),
+            timestamp: None,
+            arrival_ns,
+        }))
+    }
+
+    fn send(&mut self, _frame: &Frame) -> Result<(), SendError> {
+        Ok(())
+    }
+
+    fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    fn interface(&self) -> Interface {
+        Interface::Virtual
+    }
+}
+
+const STALL_AT: u64 = 300;
+const RELEASES: u64 = 400;
+
+/// The steering the ECU sends in ms `k`: 0 deg before the stall, then 1, 2, ... 10 deg.
+fn angle_of(k: u64) -> f64 {
+    (k + 1).saturating_sub(STALL_AT).min(10) as f64
+}
+
+/// STEER_CMD every 1 ms, arriving half a period after each release (counter k mod 16), with a
+/// 10.3 ms stall of the plant at release STALL_AT; `timed_at_read` as the plant did before
+/// arrival times. Returns the tick records by release.
+fn run(timed_at_read: bool) -> (Vec<(TickInfo, TickRecord)>, Plant) {
+    let bus = Bus::new();
+    let settings = load_plant(None).unwrap();
+    assert!(matches!(settings.overrun, OverrunSetting::CatchUp { .. }));
+    let plant = Plant::new(
+        Vehicle::new(VehicleParams::paper()),
+        Arc::clone(&bus.profile),
+        settings,
+    );
+    let config = LoopConfig {
+        releases: Some(RELEASES),
+        overrun: overrun_policy(settings.overrun, MS),
+        ..LoopConfig::default()
+    };
+    let mut runner = lockstep_runner(&config).unwrap();
+    let clock = runner.clock().clone();
+    let frames = (0..RELEASES)
+        .map(|k| (k * MS + MS / 2, bus.steer(angle_of(k), k % 16)))
+        .collect();
+    let scripted = ScriptedBus {
+        clock: clock.clone(),
+        frames,
+        next: 0,
+        counters: Counters::default(),
+    };
+    let mut on_bus = if timed_at_read {
+        PlantOnBus::timed_at_read(plant, Box::new(scripted))
+    } else {
+        PlantOnBus::new(plant, Box::new(scripted))
+    };
+    let records = Mutex::new(Vec::new());
+    let mut handler = |t: &TickInfo, log: &mut LogSink<LogRecord>| {
+        if t.release + 1 == STALL_AT {
+            clock.delay_next_wake(10 * MS + 3 * MS / 10);
+        }
+        let r = on_bus.step(t, log);
+        records.lock().unwrap().push((*t, r));
+        Flow::Continue
+    };
+    runner.run(&mut handler, &mut LogSink::none(), &AtomicBool::new(false));
+    (records.into_inner().unwrap(), on_bus.plant)
+}
+
+#[test]
+fn catch_up_steps_apply_the_commands_that_had_arrived_by_their_release_times() {
+    let (records, plant) = run(false);
+    let stalled: Vec<_> = records
+        .iter()
+        .filter(|(t, _)| (STALL_AT..=STALL_AT + 10).contains(&t.release))
+        .collect();
+    assert_eq!(stalled.len(), 11);
+    // All eleven ran at one wake-up, 10.3 ms after release STALL_AT: the late tick and ten
+    // catch-up steps.
+    assert!(
+        stalled
+            .iter()
+            .all(|(t, _)| t.wake_ns == stalled[0].0.wake_ns)
+    );
+    assert_eq!(stalled.iter().filter(|(t, _)| t.catch_up).count(), 10);
+    for (t, r) in &stalled {
+        let k = t.release - STALL_AT;
+        let applied_deg = r.inputs.road_wheel_angle.to_degrees();
+        assert!(
+            (applied_deg - k as f64).abs() < 1e-9,
+            "step {k} after the stall applied {applied_deg} deg, not {k}"
+        );
+        assert!(!r.steer_timed_out, "step {k}: timed out");
+    }
+    // Every command after the first (held to prove the counter alive) accepted: no Flood, no
+    // CounterJump, no timeout after start.
+    let c = plant.counters();
+    assert_eq!(c.rx.rejected_total(), 0, "{:?}", c.rx);
+    assert_eq!(c.rx.rejected(RejectKind::Flood), 0);
+    // The first was held; the last arrives after the last release.
+    assert_eq!(c.rx.accepted(0), RELEASES - 2);
+    assert_eq!(c.rx.timeouts(0), 0);
+    // The last tick's angle: the rule's last.
+    let (_, last) = records.last().unwrap();
+    assert!((last.inputs.road_wheel_angle.to_degrees() - 10.0).abs() < 1e-9);
+}
+
+/// The control: timed at the read (what the plant did before), the late tick reads the whole
+/// backlog at once and applies its newest (10 deg) in the first step, and the flood limit is
+/// what keeps the backlog from being worse. This shows the test above can fail.
+#[test]
+fn timed_at_the_read_the_whole_backlog_lands_in_the_first_step() {
+    let (records, _) = run(true);
+    let (_, first) = records.iter().find(|(t, _)| t.release == STALL_AT).unwrap();
+    assert!((first.inputs.road_wheel_angle.to_degrees() - 10.0).abs() < 1e-9);
+}
+
+#[test]
+fn within_one_step_the_newest_valid_command_wins() {
+    let bus = Bus::new();
+    let settings = load_plant(None).unwrap();
+    let mut plant = Plant::new(
+        Vehicle::new(VehicleParams::paper()),
+        Arc::clone(&bus.profile),
+        settings,
+    );
+    // Proof of life, then three frames read in one step: 2 deg, 3 deg, and a corrupt 7 deg.
+    plant.receive(&bus.steer(1.0, 0), MS);
+    plant.receive(&bus.steer(1.0, 1), 2 * MS);
+    plant.receive(&bus.steer(2.0, 2), 3 * MS);
+    plant.receive(&bus.steer(3.0, 3), 3 * MS + 100_000);
+    let mut bad = [0u8; 8];
+    bad.copy_from_slice(bus.steer(7.0, 4).data());
+    bad[7] ^= 0x5A;
+    plant.receive(&Frame::new(0x100, &bad).unwrap(), 3 * MS + 200_000);
+    let r = plant.tick(4 * MS, Default::default(), &mut |_| {});
+    assert!(
+        (r.inputs.road_wheel_angle.to_degrees() - 3.0).abs() < 1e-9,
+        "{} deg",
+        r.inputs.road_wheel_angle.to_degrees()
+    );
+    assert_eq!(plant.counters().rx.rejected(RejectKind::BadChecksum), 1);
+}
