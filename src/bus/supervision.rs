@@ -460,6 +460,16 @@ impl RxSupervisor {
         Ok(message)
     }
 
+    /// Forgets every message's counter, as after a timeout: the next frame of each protected
+    /// message is held until its successor steps on from it. For frames lost on the plant's
+    /// side (a full receive queue), which are not the sender's counter jumps.
+    pub fn resynchronise(&mut self) {
+        for ch in &mut self.channels {
+            ch.last_counter = None;
+            ch.last_counter_ns = None;
+        }
+    }
+
     /// Counts error frames that the transport reported, and raises `ErrorFrame`.
     pub fn note_error_frames(&mut self, count: u64) {
         if count > 0 {

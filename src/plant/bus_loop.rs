@@ -15,7 +15,7 @@
 
 use super::core::{Plant, TickRecord, TickTiming};
 use crate::can::Frame;
-use crate::can::transport::{Counters, Event, Received, Transport};
+use crate::can::transport::{Event, Received, Transport};
 use crate::rt::{Flow, LogSink, TickHandler, TickInfo};
 
 /// Most frames (commands and error frames) read from the bus in one tick; the rest wait for
@@ -128,6 +128,21 @@ impl PlantOnBus {
         log.send(LogRecord::FrameIn(step_ns, *frame));
     }
 
+    /// Frames lost on a full receive queue since the last look: counted as the plant's drops
+    /// (RxOverflow, RxDrops), and the counters of the commands start over, so that the step
+    /// the loss leaves in a counter is not blamed on the ECU as a CounterJump (the next frame
+    /// of each protected message is held until its successor proves the counter alive).
+    fn note_drops(&mut self) {
+        let drops = self.bus.rx_drops();
+        if drops > self.drops_seen {
+            let new = drops - self.drops_seen;
+            self.plant
+                .note_rx_drops(u32::try_from(new).unwrap_or(u32::MAX));
+            self.plant.resynchronise();
+            self.drops_seen = drops;
+        }
+    }
+
     /// One tick of the loop: reads what arrived by the step's time ([`Self::step_time`]), steps
     /// the plant, sends what is due.
     pub fn step(&mut self, tick: &TickInfo, log: &mut LogSink<LogRecord>) -> TickRecord {
@@ -148,6 +163,7 @@ impl PlantOnBus {
             match self.bus.recv_within(&mut junk) {
                 Ok(Some(received)) => match received.event {
                     Event::Frame(frame) => {
+                        self.note_drops();
                         let arrival = self.arrival_of(&received, step_ns);
                         if arrival > step_ns {
                             self.pending = Some((arrival, frame));
@@ -170,13 +186,7 @@ impl PlantOnBus {
                 }
             }
         }
-        let drops = dropped(&self.bus.counters());
-        if drops > self.drops_seen {
-            let new = drops - self.drops_seen;
-            self.plant
-                .note_rx_drops(u32::try_from(new).unwrap_or(u32::MAX));
-            self.drops_seen = drops;
-        }
+        self.note_drops();
         let timing = TickTiming::from(tick);
         let (bus, errors) = (&mut self.bus, &mut self.errors);
         let record = self.plant.tick(step_ns, timing, &mut |frame| {
@@ -188,12 +198,6 @@ impl PlantOnBus {
         log.send(LogRecord::Tick(record));
         record
     }
-}
-
-/// Frames lost before the plant could read them: the kernel's receive-queue drops
-/// (`SO_RXQ_OVFL`) and the virtual bus's full queue.
-fn dropped(c: &Counters) -> u64 {
-    c.rx_overflow_drops.saturating_add(c.rx_overruns)
 }
 
 impl From<&TickInfo> for TickTiming {

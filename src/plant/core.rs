@@ -338,6 +338,13 @@ impl Plant {
         }
     }
 
+    /// Forgets the commands' counters after frames were lost before the plant read them: the
+    /// next frame of each protected message is held (synchronising, no fault) and its
+    /// successor accepted, so a loss of the plant's own is not a CounterJump of the ECU's.
+    pub fn resynchronise(&mut self) {
+        self.rx.resynchronise();
+    }
+
     /// Counts error frames the transport reported.
     pub fn note_error_frames(&mut self, count: u64) {
         self.rx.note_error_frames(count);

@@ -69,9 +69,10 @@ pub struct RunArgs {
 /// Its keys: the loop's `ticks`, `overruns`, `caught_up_steps`, `skipped_releases`,
 /// `reanchors`, `max_model_lag_s`, `model_time_s`, `wall_time_s` and percentiles (from
 /// [`LoopTiming`], at the top level); `frames_in`, `frames_out` and `timeouts` as
-/// `[message, count]` pairs, `rejected` as `[kind, count]` pairs, `error_frames`,
+/// `[message, count]` pairs, `rejected` as `[kind, count]` pairs, `error_frames`, `rx_drops`,
 /// `faults_seen`, the transport's counters under `transport` (`malformed`, `ignored`,
-/// `queue_full_drops`, ...), the loop's transport call errors under `bus_errors` (`send`,
+/// `queue_full_drops`, `rx_overflow_drops` (frames the kernel dropped on the plant's full
+/// receive queue), `rx_buffer_bytes`, ...), the loop's transport call errors under `bus_errors` (`send`,
 /// `recv`) and `log_dropped`.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
@@ -92,6 +93,10 @@ pub struct RunSummary {
     pub timeouts: Vec<(String, u64)>,
     /// Every fault raised.
     pub faults_seen: String,
+    /// Frames lost before the plant read them: the kernel's receive-queue drops
+    /// (`transport.rx_overflow_drops`, SO_RXQ_OVFL) plus the virtual bus's queue overruns. The
+    /// plant's losses, never counted as the ECU's counter jumps.
+    pub rx_drops: u64,
     /// Transport counters.
     pub transport: Counters,
     /// Transport call errors.
@@ -131,6 +136,7 @@ impl RunSummary {
             error_frames: c.rx.error_frames(),
             timeouts: per_input(&|k| c.rx.timeouts(k)),
             faults_seen: format!("{:?}", c.faults_seen),
+            rx_drops: transport.rx_overflow_drops + transport.rx_overruns,
             transport,
             bus_errors,
             log_dropped,
@@ -157,7 +163,9 @@ impl RunSummary {
             "ticks {} (overruns {}, caught-up steps {}, skipped releases {}, re-anchorings {})\n\
              model time    {:.3} s at wall time {:.3} s (largest lag {:.3} ms)\n\
              lateness      {}\nperiod jitter {}\nstep time     {}\n\
-             frames in     {} (bus: {} in, {} ignored, {} malformed; {} held until their counter advanced)\nrejected      {}\nframes out    {} (bus: {} out, {} queue-full drops, {} send errors)\n\
+             frames in     {} (bus: {} in, {} ignored, {} malformed; {} held until their counter advanced)\n\
+             rx drops      {} (the kernel's full receive queue, receive buffer {} bytes; {} virtual-queue overruns): the plant's losses, not the ECU's\n\
+             rejected      {}\nframes out    {} (bus: {} out, {} queue-full drops, {} send errors)\n\
              error frames  {}\ntimeouts      {}\nfaults seen   {}\nlog records dropped {}\n",
             self.timing.ticks,
             self.timing.overruns,
@@ -175,6 +183,9 @@ impl RunSummary {
             t.ignored,
             t.malformed,
             self.synchronising,
+            t.rx_overflow_drops,
+            t.rx_buffer_bytes,
+            t.rx_overruns,
             list(&self.rejected),
             list(&self.frames_out),
             t.frames_out,

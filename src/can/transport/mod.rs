@@ -138,6 +138,15 @@ pub trait Transport: Send {
     /// What went in and out so far.
     fn counters(&self) -> Counters;
 
+    /// Frames lost so far before they could be read, on a full receive queue: the kernel's
+    /// (`SO_RXQ_OVFL`, [`Counters::rx_overflow_drops`]) and the virtual bus's
+    /// ([`Counters::rx_overruns`]). A kernel drop count comes with the item queued after the
+    /// drops, so this grows as that item is returned by `recv`.
+    fn rx_drops(&self) -> u64 {
+        let c = self.counters();
+        c.rx_overflow_drops.saturating_add(c.rx_overruns)
+    }
+
     /// Which kind of transport this is.
     fn interface(&self) -> Interface;
 }
