@@ -161,6 +161,140 @@ fn reads_cansend_frames_through_the_kernel_id_filter() {
 }
 
 #[test]
+fn frames_carry_kernel_timestamps_converted_to_the_loops_clock() {
+    let Some(_vcan) = kernel_can("frames_carry_kernel_timestamps_converted_to_the_loops_clock")
+    else {
+        return;
+    };
+    use rollplant::can::transport::monotonic_ns;
+    let mut plant = SocketCan::open(VCAN, &only(&[0x100, 0x123])).unwrap();
+    let mut ecu = SocketCan::open(VCAN, &only(&[0x7FF])).unwrap();
+    // The kernel switches receive timestamps on a little after the first socket asks.
+    std::thread::sleep(Duration::from_millis(50));
+    // Our own sends, each between two readings of CLOCK_MONOTONIC: vcan delivers inside the
+    // send call, so each arrival lies between them (give or take the offset's error, < 50 us).
+    let mut windows = Vec::new();
+    for i in 0..50u16 {
+        let before = monotonic_ns();
+        ecu.send(&frame(0x100, &i.to_le_bytes())).unwrap();
+        windows.push((before, monotonic_ns()));
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    std::thread::sleep(Duration::from_millis(20));
+    let got = recv_n(&mut plant, 50);
+    assert_eq!(got.len(), 50);
+    let slack = 50_000;
+    let mut worst = 0u64;
+    for (r, (before, after)) in got.iter().zip(&windows) {
+        assert!(r.timestamp.is_some(), "kernel timestamp");
+        assert!(
+            r.arrival_ns + slack >= *before && r.arrival_ns <= after + slack,
+            "arrival {} outside its send window [{before}, {after}]",
+            r.arrival_ns
+        );
+        worst = worst.max(r.arrival_ns.abs_diff(*before));
+    }
+    assert!(got.windows(2).all(|w| w[0].arrival_ns < w[1].arrival_ns));
+    // Read 20 ms after the last send: the arrival is the kernel's time, not the read's.
+    let read_lag = monotonic_ns() - got.last().unwrap().arrival_ns;
+    assert!(read_lag >= 15_000_000, "read lag {read_lag} ns");
+    // A cangen burst (1 ms gaps): increasing arrivals within the run of cangen.
+    let before = monotonic_ns();
+    run(
+        "cangen",
+        &[VCAN, "-g", "1", "-n", "20", "-I", "123", "-L", "8"],
+    );
+    let after = monotonic_ns();
+    let burst = recv_n(&mut plant, 20);
+    assert_eq!(burst.len(), 20);
+    assert!(burst.windows(2).all(|w| w[0].arrival_ns < w[1].arrival_ns));
+    assert!(
+        burst
+            .iter()
+            .all(|r| (before..=after).contains(&r.arrival_ns))
+    );
+    let span = burst[19].arrival_ns - burst[0].arrival_ns;
+    assert!(span >= 19_000_000, "20 frames 1 ms apart span {span} ns");
+    println!(
+        "arrival minus the time before the send: worst {:.1} us; cangen burst span {:.1} ms",
+        worst as f64 / 1e3,
+        span as f64 / 1e6
+    );
+}
+
+#[test]
+fn an_overflowing_receive_queue_is_counted_as_rx_overflow_drops_without_allocating() {
+    let Some(_vcan) = kernel_can(
+        "an_overflowing_receive_queue_is_counted_as_rx_overflow_drops_without_allocating",
+    ) else {
+        return;
+    };
+    let mut plant = SocketCan::open(VCAN, &only(&[0x100])).unwrap();
+    let granted = plant.set_recv_buffer(1024).unwrap();
+    // A reference socket read all along in a thread: what the bus carried.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let reference = {
+        let mut r = SocketCan::open(VCAN, &only(&[0x100])).unwrap();
+        let stop = std::sync::Arc::clone(&stop);
+        std::thread::spawn(move || {
+            let mut n = 0u64;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                while let Some(_f) = r.recv().unwrap() {
+                    n += 1;
+                }
+            }
+            while let Some(_f) = r.recv().unwrap() {
+                n += 1;
+            }
+            (n, r.counters().rx_overflow_drops)
+        })
+    };
+    // The plant's socket is not read while cangen sends 20000 frames back to back (-i: on
+    // past a full TX queue, so fewer may go out; the reference counts what did).
+    run(
+        "cangen",
+        &[VCAN, "-g", "0", "-n", "20000", "-I", "100", "-L", "8", "-i"],
+    );
+    let mut read = 0u64;
+    let mut drain = |plant: &mut SocketCan| {
+        alloc_count::allocations_in(|| {
+            while let Some(_r) = plant.recv().unwrap() {
+                read += 1;
+            }
+        })
+    };
+    let mut allocs = drain(&mut plant);
+    // The drop count rides on the frames queued after the drops: one more, now that the queue
+    // has room, brings it.
+    run("cansend", &[VCAN, "100#FF"]);
+    std::thread::sleep(Duration::from_millis(50));
+    allocs += drain(&mut plant);
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let (ref_read, ref_drops) = reference.join().unwrap();
+    // What the bus carried: the reference socket's reads plus its own counted drops (under
+    // emulation its thread does not always keep up).
+    let on_bus = ref_read + ref_drops;
+    let c = plant.counters();
+    println!(
+        "receive buffer {granted} bytes: {on_bus} frames on the bus (reference socket: {ref_read} \
+         read, {ref_drops} dropped), plant socket: {read} read, {} counted as kernel drops",
+        c.rx_overflow_drops
+    );
+    assert_eq!(allocs, 0, "the recvmsg path allocated");
+    assert!(
+        (10_000..=20_001).contains(&on_bus),
+        "{on_bus} frames on the bus: cangen's up to 20000 and the one cansend"
+    );
+    assert!(c.rx_overflow_drops > 0, "no drops counted");
+    assert_eq!(
+        read + c.rx_overflow_drops,
+        on_bus,
+        "every frame read or counted as dropped"
+    );
+    assert_eq!(c.rx_buffer_bytes, granted as u64);
+}
+
+#[test]
 fn socketcan_paths_do_not_allocate() {
     let Some(_vcan) = kernel_can("socketcan_paths_do_not_allocate") else {
         return;
@@ -568,6 +702,53 @@ fn rejected(summary: &serde_json::Value) -> u64 {
         .sum()
 }
 
+/// Under emulation the ECU does not keep time either: it skips releases and sends its next
+/// frame with the next counter after a pause. A pause of more than 15 periods with a counter
+/// that steps by one is a CounterJump by arrival time (the 4-bit counter may have wrapped);
+/// candump's kernel timestamps give the ECU's gaps as they arrived. Every jump must be one of
+/// those pauses (give or take 0.1 ms at the 15 ms edge), and every pause must have a verdict: a
+/// jump, or a resynchronisation (a held frame) when the message timed out first (beyond 50 ms
+/// since its last *accepted* frame, which a run of jumps also reaches). Returns the plant's
+/// CounterJumps.
+fn jumps_are_the_ecus_pauses(plant: &serde_json::Value, bus: &[String]) -> u64 {
+    let gaps = steer_gaps(bus);
+    let jumps = count(&plant["rejected"], "counter jump");
+    let sure = gaps
+        .iter()
+        .filter(|&&g| g > 15_100_000 && g < 49_000_000)
+        .count() as u64;
+    let maybe = gaps.iter().filter(|&&g| g > 14_900_000).count() as u64;
+    let held = plant["synchronising"].as_u64().unwrap();
+    println!(
+        "STEER_CMD arrival gaps (candump): {sure} in (15.1, 49) ms, {maybe} over 14.9 ms; plant \
+         CounterJumps {jumps}, held {held}, timeouts {}",
+        plant["timeouts"]
+    );
+    assert!(
+        jumps <= maybe,
+        "{jumps} CounterJumps for {maybe} ECU pauses: {plant}"
+    );
+    assert!(
+        jumps + held >= sure,
+        "{sure} ECU pauses but {jumps} CounterJumps and {held} held frames: {plant}"
+    );
+    jumps
+}
+
+/// The arrival gaps between consecutive STEER_CMD (0x100) frames of a candump log, ns.
+fn steer_gaps(lines: &[String]) -> Vec<u64> {
+    let times: Vec<u64> = lines
+        .iter()
+        .filter_map(|l| parse_line(l).ok())
+        .filter(|r| r.frame.id() == 0x100)
+        .map(|r| r.timestamp_ns)
+        .collect();
+    times
+        .windows(2)
+        .map(|w| w[1].saturating_sub(w[0]))
+        .collect()
+}
+
 /// Frames of a candump log by identifier (`(ts) vcan0 ID#DATA`, optionally ` R`/` T`).
 fn ids(lines: &[String]) -> std::collections::BTreeMap<u16, u64> {
     let mut by_id = std::collections::BTreeMap::new();
@@ -632,12 +813,20 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
     );
     assert_eq!(report["complete"], true);
     assert_eq!(report["bad_frames"], 0);
-    assert_eq!(rejected(&summary), 0, "{summary}");
+    let jumps = jumps_are_the_ecus_pauses(&summary, &bus);
+    assert_eq!(rejected(&summary), jumps, "no other rejection: {summary}");
     let steer_sent = count(&report["frames_sent"], "STEER_CMD");
-    // Every STEER_CMD sent was accepted, or held as the first of a resynchronisation (at start
-    // and after a timeout: emulation stalls the plant now and then).
+    // Every STEER_CMD sent was accepted, rejected as a jump after a pause, or held as the first
+    // of a resynchronisation (at start and after a timeout: emulation stalls the plant now and
+    // then).
     let held = summary["synchronising"].as_u64().unwrap();
-    assert_eq!(count(&summary["frames_in"], "STEER_CMD") + held, steer_sent);
+    assert_eq!(
+        count(&summary["frames_in"], "STEER_CMD")
+            + held
+            + jumps
+            + summary["rx_drops"].as_u64().unwrap(),
+        steer_sent
+    );
     assert!(held >= 1, "the first frame is held");
     // candump saw every frame both sides sent.
     assert_eq!(seen.get(&0x100).copied(), Some(steer_sent));
@@ -649,7 +838,7 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
         seen.get(&0x200).copied(),
         Some(count(&summary["frames_out"], "ROLL_STATE"))
     );
-    assert_eq!(seen.len(), 8, "every message but ABAR_CMD (passive bar)");
+    assert_eq!(seen.len(), 9, "every message but ABAR_CMD (passive bar)");
 
     // 2. canplayer replays the steering the ECU recorded (its T lines) into a fresh plant.
     let recorded = std::fs::read_to_string(&record).unwrap();
@@ -699,7 +888,13 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
     let accepted = count(&summary["frames_in"], "STEER_CMD");
     let burst = count(&summary["rejected"], "flood") + count(&summary["rejected"], "counter jump");
     let held = summary["synchronising"].as_u64().unwrap();
-    assert_eq!(accepted + rejected(&summary) + held, steer_lines);
+    // Frames the kernel dropped on the plant's full receive queue are counted as its drops.
+    let drops = summary["rx_drops"].as_u64().unwrap();
+    println!(
+        "kernel drops {drops} (receive buffer {} bytes)",
+        summary["transport"]["rx_buffer_bytes"]
+    );
+    assert_eq!(accepted + rejected(&summary) + held + drops, steer_lines);
     assert_eq!(rejected(&summary), burst, "{summary}");
     assert!(
         accepted * 10 > steer_lines * 9,
@@ -863,6 +1058,7 @@ fn bench_runs_over_vcan0_when_it_exists() {
     let Some(_vcan) = kernel_can("bench_runs_over_vcan0_when_it_exists") else {
         return;
     };
+    let capture = Capture::start(VCAN);
     let out = Command::new(env!("CARGO_BIN_EXE_rollplant"))
         .args([
             "bench",
@@ -888,5 +1084,6 @@ fn bench_runs_over_vcan0_when_it_exists() {
     );
     assert_eq!(r["bus"], "socketcan vcan0 (vcan0 exists)");
     assert_eq!(r["ecu"]["complete"], true);
-    assert_eq!(rejected(&r["plant"]), 0);
+    let jumps = jumps_are_the_ecus_pauses(&r["plant"], &capture.stop());
+    assert_eq!(rejected(&r["plant"]), jumps, "{}", r["plant"]);
 }

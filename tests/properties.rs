@@ -119,6 +119,28 @@ proptest! {
         let _ = sup.take_window_faults();
     }
 
+    /// Arrival times in any order (a transport's timestamps can step back: a clock offset
+    /// re-measured, frames from two sockets), with counters that step by one, and
+    /// resynchronisations between: no panic, and every frame is counted once.
+    #[test]
+    fn supervisor_takes_arrival_times_in_any_order(
+        times in prop::collection::vec((any::<u64>(), any::<bool>()), 1..200),
+    ) {
+        let mut sup = RxSupervisor::new(profile(), RxConfig::default());
+        for (i, (t, resync)) in times.iter().enumerate() {
+            let mut d = [0u8; 8];
+            d[6] = (i % 16) as u8;
+            protect(&mut d);
+            let _ = sup.accept(&Frame::new(0x100, &d).unwrap(), *t, &mut InputValues::default());
+            sup.check_timeouts(t.wrapping_mul(3), |_| {});
+            if *resync {
+                sup.resynchronise();
+            }
+        }
+        let c = sup.counts();
+        prop_assert_eq!(c.accepted(0) + c.rejected_total() + c.synchronising(), times.len() as u64);
+    }
+
     /// With a good CRC and counter, a STEER_CMD is accepted exactly when its raw angle, read
     /// here from the bits independently of the codec, is within +-40 deg.
     #[test]

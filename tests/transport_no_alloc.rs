@@ -135,3 +135,51 @@ fn fd_and_extended_frames_do_not_allocate() {
         assert_eq!(allocs, 0, "{channel:?}");
     }
 }
+
+/// The receive path that reads the kernel's drop count (SO_RXQ_OVFL) and converts receive
+/// timestamps: a receive queue too small for a burst, read with junk budgets.
+#[test]
+fn udp_drop_counting_and_junk_budget_paths_do_not_allocate() {
+    if !netns::enter("udp_drop_counting_and_junk_budget_paths_do_not_allocate") {
+        return;
+    }
+    let mut plant = rollplant::can::transport::UdpMulticast::open_channel(
+        Some("239.74.163.2"),
+        &IdFilter::all(),
+    )
+    .unwrap();
+    plant.set_recv_buffer(4096).unwrap();
+    let mut ecu = open(
+        Interface::UdpMulticast,
+        Some("239.74.163.2"),
+        &IdFilter::all(),
+    )
+    .unwrap();
+    let junk = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let mut got = 0u64;
+    let allocs = allocations_in(|| {
+        for round in 0..20u32 {
+            for i in 0..100 {
+                ecu.send(&classic(round * 100 + i)).unwrap();
+                junk.send_to(&[0xc1; 40], plant.group()).unwrap();
+            }
+            std::thread::sleep(std::time::Duration::from_millis(2));
+            loop {
+                let mut budget = 16;
+                match plant.recv_within(&mut budget).unwrap() {
+                    Some(_) => got += 1,
+                    None if budget == 0 => continue,
+                    None => break,
+                }
+            }
+        }
+    });
+    let c = plant.counters();
+    println!(
+        "{got} read, {} kernel drops, {} malformed",
+        c.rx_overflow_drops, c.malformed
+    );
+    assert!(c.rx_overflow_drops > 0, "the queue did not overflow");
+    assert!(got > 0);
+    assert_eq!(allocs, 0);
+}

@@ -18,7 +18,9 @@
 //! the timestamp but not the `SO_RXQ_OVFL` drop count. Each frame carries the kernel's receive
 //! timestamp (SO_TIMESTAMPNS) converted to `CLOCK_MONOTONIC` ([`ArrivalClock`]); the increments
 //! of the kernel's drop count (frames lost on a full receive queue) are counted in
-//! [`Counters::rx_overflow_drops`].
+//! [`Counters::rx_overflow_drops`]. The receive buffer asked for is the udp transport's
+//! (`RECV_BUFFER_BYTES`, 8 MiB; SO_RCVBUFFORCE where allowed, else SO_RCVBUF within
+//! `net.core.rmem_max`); [`Counters::rx_buffer_bytes`] says what the kernel granted.
 
 use std::io;
 use std::os::fd::AsRawFd;
@@ -111,6 +113,12 @@ impl SocketCan {
         sock.set_error_filter_accept_all().map_err(io_err)?;
         sock.set_recv_timestamp(true).map_err(io_err)?;
         setsockopt(&sock, sockopt::RxqOvfl, &1).map_err(|e| io_err(e.into()))?;
+        // As large a receive buffer as the udp transport's: a plant stall of a few hundred ms
+        // on a busy bus loses nothing (SO_RCVBUFFORCE where allowed, else within rmem_max).
+        let bytes = super::udp_multicast::RECV_BUFFER_BYTES;
+        if setsockopt(&sock, sockopt::RcvBufForce, &bytes).is_err() {
+            setsockopt(&sock, sockopt::RcvBuf, &bytes).map_err(|e| io_err(e.into()))?;
+        }
         let rcvbuf = nix::sys::socket::getsockopt(&sock, sockopt::RcvBuf).unwrap_or(0);
         Ok(Self {
             sock,
