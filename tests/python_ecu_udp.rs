@@ -85,10 +85,19 @@ fn python_can_ecu_drives_rollplant_run_through_paper_fig5() {
             .sum()
     };
     if r["attempts"] == 1 {
+        // Python is no real-time sender: each of its own pauses of more than 15 periods (it
+        // sends on with the next counter) is a CounterJump by arrival time; nothing else.
+        let pauses = r["python_pauses_over_14ms_all"].as_u64().unwrap();
+        let jumps = rejected(Some("counter jump"));
         assert_eq!(
             rejected(None),
-            0,
-            "the plant rejected frames python-can sent"
+            jumps,
+            "the plant rejected frames python-can sent: {}",
+            summary["rejected"]
+        );
+        assert!(
+            jumps <= pauses,
+            "{jumps} CounterJumps, but Python paused for more than 14 ms only {pauses} times"
         );
     } else {
         // A discarded attempt's stall: the plant's flood limit dropped part of the backlog and

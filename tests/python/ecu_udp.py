@@ -26,6 +26,10 @@ sample, which command the plant had applied. Two checks:
   shifts the run in time and leaves its maximum alone; an uneven one (Python's sleep jitter, a
   stall) changes it by at most that much.
 
+Python's own pauses of more than 14 ms between two STEER_CMD are counted: each may explain one
+status window with CounterJump (the plant judges by arrival time, and a pause of more than 15
+periods with a counter that steps by one looks like a wrapped counter); any other fault fails.
+
 A run in which the plant read 16 or more commands in one tick (its loop stalled for 16 ms or
 more; in the test's user namespace it runs without SCHED_FIFO) is discarded and the manoeuvre
 played again, up to 4 attempts, each discarded one reported: the 4-bit echo cannot say which of
@@ -69,6 +73,7 @@ class Ecu:
         self.counter = 15
         self.seq = 0
         self.bad = 0
+        self.tx_times = []  # time.monotonic() of each STEER_CMD sent, by sequence number
 
     def send(self, name, signals):
         data = bytearray(self.db.encode_message(name, signals, scaling=True, strict=True))
@@ -83,6 +88,7 @@ class Ecu:
         # The value the plant decodes, as cantools reads it back from the bytes.
         applied = self.db.decode_message("STEER_CMD", data)["RoadWheelAngle"]
         self.events.append(("tx", self.seq, self.counter, rule_tick, applied))
+        self.tx_times.append(time.monotonic())
         self.seq += 1
         return self.seq - 1
 
@@ -264,8 +270,16 @@ def main() -> int:
     faults = {name: sum(s[k] for s in statuses) for k, name in
               ((2, "CommandTimeout"), (3, "BadChecksum"), (4, "CounterJump"), (5, "CounterFrozen"),
                (6, "Flood"))}
-    if any(faults.values()):
-        fail.append(f"the plant raised faults during the run: {faults}")
+    # Python is no real-time sender: after a late tick it sends on with the next counter. The
+    # plant judges by arrival time, and a pause of more than 15 periods with a counter that steps
+    # by one is a CounterJump (its 4-bit counter may have wrapped): each such pause of ours may
+    # explain one window with CounterJump; any other fault, or more jumps, fails.
+    times = ecu.tx_times[run_seq:]
+    pauses = sum(1 for a, b in zip(times, times[1:]) if b - a > 0.014)
+    unexplained = dict(faults, CounterJump=max(0, faults["CounterJump"] - pauses))
+    if any(unexplained.values()):
+        fail.append(f"the plant raised faults during the run: {faults} "
+                    f"(Python paused for more than 14 ms {pauses} times)")
 
     # Exact check: the model driven by the steering the plant applied.
     os.makedirs(args.out, exist_ok=True)
@@ -308,6 +322,9 @@ def main() -> int:
         "bad_frames": ecu.bad,
         "steer_cmd_sent": ecu.seq,
         "python_late_ticks": late,
+        "python_pauses_over_14ms": pauses,
+        "python_pauses_over_14ms_all": sum(
+            1 for a, b in zip(ecu.tx_times, ecu.tx_times[1:]) if b - a > 0.014),
         "attempts": len(discarded) + 1,
         "discarded": discarded,
         "worst_roll_vs_applied_deg": worst_roll,
