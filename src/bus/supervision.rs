@@ -5,7 +5,8 @@
 //! Pure: time comes in as `now_ns`, the frame's *arrival time* (any monotonic nanosecond clock;
 //! the plant passes [`crate::can::transport::Received::arrival_ns`], the kernel's receive
 //! timestamp on `CLOCK_MONOTONIC`, or the time it was read when there is none), and timeouts
-//! are checked at the time of the step ([`RxSupervisor::check_timeouts`]). Judging by arrival
+//! are checked at the time of the step ([`RxSupervisor::check_timeouts`]), counting from the
+//! step that applied the last valid frame ([`RxSupervisor::accept_arrived`]). Judging by arrival
 //! time, not by the time the plant got round to reading, keeps the plant's own stalls out of
 //! the verdicts: frames that arrived 1 ms apart are 1 ms apart however late they are read.
 //! State is sized when the supervisor is built; after that no allocation and no panics on any
@@ -360,7 +361,22 @@ impl RxSupervisor {
         now_ns: u64,
         values: &mut InputValues,
     ) -> Result<usize, Rejection> {
-        let result = self.judge(frame, now_ns, values);
+        self.accept_arrived(frame, now_ns, now_ns, values)
+    }
+
+    /// As [`accept`](Self::accept) for a frame that arrived at `arrival_ns` and is applied by
+    /// the step at `step_ns` (the first step whose time is not before its arrival): rate and
+    /// counter are judged at the arrival time, and a timeout counts from the step that applied
+    /// the last valid frame. That is the same within a step, and it is what a lockstep replay of
+    /// the log (which records the step's time) can reproduce exactly.
+    pub fn accept_arrived(
+        &mut self,
+        frame: &Frame,
+        arrival_ns: u64,
+        step_ns: u64,
+        values: &mut InputValues,
+    ) -> Result<usize, Rejection> {
+        let result = self.judge(frame, arrival_ns, step_ns, values);
         match &result {
             Ok(k) => self.counts.accepted[*k] += 1,
             Err(Rejection::Synchronising { .. }) => self.counts.synchronising += 1,
@@ -377,6 +393,7 @@ impl RxSupervisor {
         &mut self,
         frame: &Frame,
         now_ns: u64,
+        step_ns: u64,
         values: &mut InputValues,
     ) -> Result<usize, Rejection> {
         let id = frame.can_id();
@@ -455,7 +472,7 @@ impl RxSupervisor {
                 *slot = v;
             }
         }
-        ch.last_accepted_ns = Some(now_ns);
+        ch.last_accepted_ns = Some(step_ns);
         ch.timed_out = false;
         Ok(message)
     }

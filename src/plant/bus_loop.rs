@@ -11,7 +11,11 @@
 //! (`TickInfo::deadline_ns`); the first frame that arrived later waits in a one-frame slot for
 //! the step whose release time it precedes. Any other tick reads everything that has arrived by
 //! its wake-up. Within a step frames apply in arrival order, so the newest valid command wins;
-//! the timeouts are checked at the step's time, so a catch-up after a stall is not a timeout.
+//! the timeouts are checked at the step's time, counting from the step that applied the last
+//! valid frame, so a catch-up after a stall is not a timeout. The log records each frame with
+//! the time of the step that read it, so a lockstep replay sees the same steps and timeouts;
+//! the rate and counter verdicts, made at arrival times the log does not keep, replay the same
+//! unless one hinged on less than a step (a sender pause within a step of 15 periods).
 
 use super::core::{Plant, TickRecord, TickTiming};
 use crate::can::Frame;
@@ -123,7 +127,7 @@ impl PlantOnBus {
         step_ns: u64,
         log: &mut LogSink<LogRecord>,
     ) {
-        self.plant.receive(frame, arrival_ns);
+        self.plant.receive_arrived(frame, arrival_ns, step_ns);
         // Logged at the step's time: a log's ticks are runs of one time (replay groups by it).
         log.send(LogRecord::FrameIn(step_ns, *frame));
     }

@@ -284,7 +284,16 @@ impl Plant {
     /// Judges one received frame at time `now_ns` and applies it if valid. A rejected frame is
     /// counted and raised in the next status frame; it changes nothing else.
     pub fn receive(&mut self, frame: &Frame, now_ns: u64) {
-        let Ok(k) = self.rx.accept(frame, now_ns, &mut self.received) else {
+        self.receive_arrived(frame, now_ns, now_ns);
+    }
+
+    /// As [`receive`](Self::receive) for a frame that arrived at `arrival_ns`, applied by the
+    /// step at `now_ns` (see `RxSupervisor::accept_arrived`).
+    pub fn receive_arrived(&mut self, frame: &Frame, arrival_ns: u64, now_ns: u64) {
+        let Ok(k) = self
+            .rx
+            .accept_arrived(frame, arrival_ns, now_ns, &mut self.received)
+        else {
             return;
         };
         let profile = Arc::clone(&self.profile);
