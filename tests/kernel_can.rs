@@ -896,9 +896,22 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
     );
     assert_eq!(accepted + rejected(&summary) + held + drops, steer_lines);
     assert_eq!(rejected(&summary), burst, "{summary}");
+    // canplayer also keeps the recorded ECU's pauses (it skipped releases under emulation):
+    // each pause of more than 15 periods is a CounterJump by arrival time, as in part 1. Every
+    // jump is one of those pauses or follows a flood drop.
+    let jumps = count(&summary["rejected"], "counter jump");
+    let floods = count(&summary["rejected"], "flood");
+    let pauses = steer_gaps(&bus).iter().filter(|&&g| g > 14_900_000).count() as u64;
+    println!(
+        "replayed STEER_CMD pauses over 14.9 ms: {pauses}; CounterJumps {jumps}, floods {floods}"
+    );
     assert!(
-        accepted * 10 > steer_lines * 9,
-        "most of the steering was applied"
+        jumps <= pauses + floods,
+        "{jumps} jumps, {pauses} pauses, {floods} floods"
+    );
+    assert!(
+        (accepted + jumps) * 10 > steer_lines * 9,
+        "most of the steering was applied (or rejected only after the recorded pauses)"
     );
     assert!(
         max_roll > 1.0,
