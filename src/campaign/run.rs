@@ -91,7 +91,7 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
     let dt = plant.settings().dt;
     let rollover_roll_rad = plant.vehicle().params().body.rollover_roll_rad;
     let plant_bus = VirtualBus::open(Some(channel), &command_filter(&profile));
-    let mut plant = PlantOnBus::new(plant, Box::new(plant_bus));
+    let mut plant = PlantOnBus::timed_at_read(plant, Box::new(plant_bus));
     let mut monitor = VirtualBus::open(Some(channel), &IdFilter::all());
 
     let pid = match bus.ecu {
@@ -140,7 +140,7 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
             };
             flow = ecu.tick(&ecu_tick, &mut ecu_log);
         }
-        let record = plant.step(t.wake_ns, crate::plant::TickTiming::from(t), &mut plant_log);
+        let record = plant.step(t, &mut plant_log);
         last_faults = record.faults;
         if record.mode == crate::plant::PlantMode::Running
             && push_sample(&mut samples, record.model_time_s, record.out)

@@ -287,13 +287,22 @@ impl Plant {
     /// Judges one received frame at time `now_ns` and applies it if valid. A rejected frame is
     /// counted and raised in the next status frame; it changes nothing else.
     pub fn receive(&mut self, frame: &Frame, now_ns: u64) {
+        self.receive_arrived(frame, now_ns, now_ns);
+    }
+
+    /// As [`receive`](Self::receive) for a frame that arrived at `arrival_ns`, applied by the
+    /// step at `now_ns` (see `RxSupervisor::accept_arrived`).
+    pub fn receive_arrived(&mut self, frame: &Frame, arrival_ns: u64, now_ns: u64) {
         if self.inject.steering_lost()
             && let Some(k) = self.routes.steer
             && self.profile.inputs()[k].id() == frame.can_id()
         {
             return;
         }
-        let Ok(k) = self.rx.accept(frame, now_ns, &mut self.received) else {
+        let Ok(k) = self
+            .rx
+            .accept_arrived(frame, arrival_ns, now_ns, &mut self.received)
+        else {
             return;
         };
         let profile = Arc::clone(&self.profile);
@@ -350,6 +359,13 @@ impl Plant {
             self.window_faults |= FaultBits::RX_OVERFLOW;
             self.window_rx_drops = self.window_rx_drops.saturating_add(count);
         }
+    }
+
+    /// Forgets the commands' counters after frames were lost before the plant read them: the
+    /// next frame of each protected message is held (synchronising, no fault) and its
+    /// successor accepted, so a loss of the plant's own is not a CounterJump of the ECU's.
+    pub fn resynchronise(&mut self) {
+        self.rx.resynchronise();
     }
 
     /// Counts error frames the transport reported.
