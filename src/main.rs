@@ -208,6 +208,15 @@ struct RolledOver(f64);
 /// The exit status of a run that rolled over.
 const EXIT_ROLLED_OVER: u8 = 3;
 
+/// A run whose logs could not all be written: it ran to its end and printed its summary, but a
+/// log (CSV, candump, MCAP) is incomplete; exit status 4.
+#[derive(Debug, thiserror::Error)]
+#[error("the run is complete but {0}")]
+struct LogIncomplete(String);
+
+/// The exit status of a run with an incomplete log.
+const EXIT_LOG_INCOMPLETE: u8 = 4;
+
 fn main() -> std::process::ExitCode {
     match run_cli() {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -215,6 +224,8 @@ fn main() -> std::process::ExitCode {
             eprintln!("error: {}", error_text(&e));
             if e.downcast_ref::<RolledOver>().is_some() {
                 std::process::ExitCode::from(EXIT_ROLLED_OVER)
+            } else if e.downcast_ref::<LogIncomplete>().is_some() {
+                std::process::ExitCode::from(EXIT_LOG_INCOMPLETE)
             } else {
                 std::process::ExitCode::FAILURE
             }
@@ -364,6 +375,13 @@ fn run_cmd(a: rollplant::plant::RunArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print!("{}", summary.text());
+    }
+    if !summary.log_errors.is_empty() {
+        return Err(LogIncomplete(format!(
+            "a log is incomplete: {}",
+            summary.log_errors.join("; ")
+        ))
+        .into());
     }
     Ok(())
 }

@@ -18,6 +18,7 @@ use crossbeam_channel::{Sender, TrySendError};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 
 /// Records each recorder's channel holds.
@@ -156,8 +157,10 @@ pub struct RecorderCounts {
     pub written: u64,
     /// Records dropped because the recorder fell behind.
     pub dropped: u64,
-    /// Writes that failed (UDP sends refused; an MCAP write error ends the run with an error).
+    /// Writes that failed (UDP sends refused; the first MCAP write error closes the recording).
     pub errors: u64,
+    /// Why the recording stopped being written, if it did (it is incomplete).
+    pub failed: Option<String>,
 }
 
 /// What the recorders did, for the run's summary.
@@ -185,6 +188,17 @@ impl LiveSummary {
         }
         s
     }
+
+    /// The recordings that could not be written, one line each.
+    pub fn failures(&self) -> Vec<String> {
+        [
+            ("MCAP recording", &self.mcap),
+            ("PlotJuggler stream", &self.plotjuggler),
+        ]
+        .into_iter()
+        .filter_map(|(name, c)| Some(format!("{name}: {}", c.as_ref()?.failed.as_ref()?)))
+        .collect()
+    }
 }
 
 /// A recorder: consumes items on its own thread.
@@ -201,28 +215,48 @@ struct Worker {
     tx: Sender<Item>,
     dropped: u64,
     frames: bool,
-    handle: JoinHandle<Result<RecorderCounts, String>>,
+    handle: JoinHandle<RecorderCounts>,
 }
 
 impl Worker {
-    fn spawn(name: &str, frames: bool, mut sink: Box<dyn Sink>) -> anyhow::Result<Self> {
+    /// Starts recorder `sink` on its own thread; a write that fails is warned about at once
+    /// and sets `failed_flag` (the loop raises LogWriteError), and the recording is then left
+    /// alone (incomplete) while the run goes on.
+    fn spawn(
+        name: &str,
+        what: &'static str,
+        frames: bool,
+        mut sink: Box<dyn Sink>,
+        failed_flag: Arc<AtomicBool>,
+    ) -> anyhow::Result<Self> {
         let (tx, rx) = crossbeam_channel::bounded::<Item>(CHANNEL_CAPACITY);
         let handle = std::thread::Builder::new()
             .name(name.into())
             .spawn(move || {
                 let mut failed = None;
+                let fail = |e: String| {
+                    eprintln!(
+                        "warning: writing the {what} failed: {e}; the run goes on without it (it is incomplete)"
+                    );
+                    failed_flag.store(true, Ordering::Relaxed);
+                    Some(e)
+                };
                 // Keep draining after a failure, so the sender never waits on a dead recorder.
                 for item in rx.iter() {
                     if failed.is_none()
                         && let Err(e) = sink.record(&item)
                     {
-                        failed = Some(e);
+                        failed = fail(e);
                     }
                 }
-                let finished = sink.finish();
-                match failed.or(finished.err()) {
-                    Some(e) => Err(e),
-                    None => Ok(sink.counts()),
+                if failed.is_none()
+                    && let Err(e) = sink.finish()
+                {
+                    failed = fail(e);
+                }
+                RecorderCounts {
+                    failed,
+                    ..sink.counts()
                 }
             })
             .with_context(|| format!("cannot start the {name} thread"))?;
@@ -246,8 +280,7 @@ impl Worker {
         let mut counts = self
             .handle
             .join()
-            .map_err(|_| anyhow::anyhow!("the {what} thread panicked"))?
-            .map_err(|e| anyhow::anyhow!("{what}: {e}"))?;
+            .map_err(|_| anyhow::anyhow!("the {what} thread panicked"))?;
         counts.dropped += self.dropped;
         Ok(counts)
     }
@@ -267,12 +300,14 @@ pub struct Live {
 impl Live {
     /// Starts the recorders `args` asks for (None when it asks for none), for a loop of period
     /// `dt` s speaking `profile`; `clock_offset_ns` is added to loop times. Files and sockets are
-    /// opened here, so a bad path or address fails before the run starts.
+    /// opened here, so a bad path or address fails before the run starts. A recording that
+    /// cannot be written later sets `failed` (see [`LiveSummary::failures`]).
     pub fn start(
         args: &LiveArgs,
         profile: &Arc<BusProfile>,
         dt: f64,
         clock_offset_ns: i128,
+        failed: Arc<AtomicBool>,
     ) -> anyhow::Result<Option<Self>> {
         if !args.any() {
             return Ok(None);
@@ -281,16 +316,20 @@ impl Live {
         let mcap = match &args.mcap {
             Some(path) => Some(Worker::spawn(
                 "rec-mcap",
+                "MCAP recording",
                 true,
                 Box::new(mcap_file::McapRecorder::create(path, profile)?),
+                Arc::clone(&failed),
             )?),
             None => None,
         };
         let plotjuggler = match &args.plotjuggler {
             Some(addr) => Some(Worker::spawn(
                 "rec-plotjuggler",
+                "PlotJuggler stream",
                 false,
                 Box::new(plotjuggler::PlotJuggler::connect(addr)?),
+                failed,
             )?),
             None => None,
         };
@@ -344,8 +383,8 @@ impl Live {
         }
     }
 
-    /// Closes the channels, waits for the recorders to finish and returns their counts; an
-    /// MCAP write error is an error.
+    /// Closes the channels, waits for the recorders to finish and returns their counts (with
+    /// what failed, if anything did).
     pub fn finish(self) -> anyhow::Result<LiveSummary> {
         Ok(LiveSummary {
             rate_hz: self.rate_hz,

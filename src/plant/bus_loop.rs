@@ -1,8 +1,12 @@
 //! The plant on a bus, as the real-time loop's tick handler.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use super::core::{Plant, TickRecord, TickTiming};
+use crate::bus::FaultBits;
 use crate::can::Frame;
-use crate::can::transport::{Event, Transport};
+use crate::can::transport::{Event, IdFilter, Transport};
 use crate::rt::{Flow, LogSink, TickHandler, TickInfo};
 
 /// Most frames read from the bus in one tick; the rest wait for the next tick, so that a flood
@@ -21,6 +25,9 @@ pub enum LogRecord {
     FrameIn(u64, Frame),
     /// A frame the plant sent, with the loop's time, ns.
     FrameOut(u64, Frame),
+    /// A frame with one of the plant's own output IDs that the plant did not send (another node
+    /// publishes on it), with the loop's time, ns: the logging thread warns once per ID.
+    Conflict(u64, Frame),
 }
 
 /// Transport errors seen by the loop (the transport's own counters have the details).
@@ -40,16 +47,58 @@ pub struct PlantOnBus {
     pub bus: Box<dyn Transport>,
     /// Transport errors.
     pub errors: BusErrors,
+    /// Set by the logging side when a log could not be written: raises LogWriteError in every
+    /// tick from then on (that log stays incomplete).
+    pub log_failed: Arc<AtomicBool>,
+    /// The plant's own output IDs: one of them arriving is a bus conflict.
+    outputs: IdFilter,
+    /// Conflicting frames by output message (the profile's order).
+    conflicts: Vec<u64>,
 }
 
 impl PlantOnBus {
     /// The plant on `bus`.
     pub fn new(plant: Plant, bus: Box<dyn Transport>) -> Self {
+        let outputs = plant.profile().outputs();
+        let ids: Vec<_> = outputs.iter().map(|m| m.id()).collect();
         Self {
+            conflicts: vec![0; outputs.len()],
+            outputs: IdFilter::only(&ids),
             plant,
             bus,
             errors: BusErrors::default(),
+            log_failed: Arc::new(AtomicBool::new(false)),
         }
+    }
+
+    /// Frames received with one of the plant's output IDs, by output message: each one a
+    /// frame another node sent on the plant's identifiers (the transports never return the
+    /// plant's own frames).
+    pub fn conflicts(&self) -> Vec<(String, u64)> {
+        let profile = self.plant.profile();
+        profile
+            .outputs()
+            .iter()
+            .zip(&self.conflicts)
+            .map(|(m, &n)| (m.name().to_owned(), n))
+            .collect()
+    }
+
+    /// A frame on one of the plant's output IDs: counted, raised and handed to the logging
+    /// thread, never applied.
+    fn conflict(&mut self, frame: &Frame, now_ns: u64, log: &mut LogSink<LogRecord>) {
+        let id = frame.can_id();
+        if let Some(k) = self
+            .plant
+            .profile()
+            .outputs()
+            .iter()
+            .position(|m| m.id() == id)
+        {
+            self.conflicts[k] += 1;
+        }
+        self.plant.raise(FaultBits::BUS_CONFLICT);
+        log.send(LogRecord::Conflict(now_ns, *frame));
     }
 
     /// One tick at loop time `now_ns` with the loop's timing of it.
@@ -62,6 +111,9 @@ impl PlantOnBus {
         for _ in 0..MAX_FRAMES_PER_TICK {
             match self.bus.recv() {
                 Ok(Some(received)) => match received.event {
+                    Event::Frame(frame) if self.outputs.contains(frame.can_id()) => {
+                        self.conflict(&frame, now_ns, log);
+                    }
                     Event::Frame(frame) => {
                         self.plant.receive(&frame, now_ns);
                         log.send(LogRecord::FrameIn(now_ns, frame));
@@ -74,6 +126,12 @@ impl PlantOnBus {
                     break;
                 }
             }
+        }
+        if self.bus.lost() {
+            self.plant.raise(FaultBits::BUS_LOST);
+        }
+        if self.log_failed.load(Ordering::Relaxed) {
+            self.plant.raise(FaultBits::LOG_WRITE_ERROR);
         }
         let (bus, errors) = (&mut self.bus, &mut self.errors);
         let record = self.plant.tick(now_ns, timing, &mut |frame| {

@@ -23,4 +23,4 @@ pub use publish::{
     Publisher, Status, faults_from_values, offline_frames, output_values, outputs_from_values,
 };
 pub use replay::{ReplayError, ReplayReport, replay};
-pub use run::{RunArgs, RunSummary, command_filter, overrun_policy, plant_from, run};
+pub use run::{RunArgs, RunSummary, command_filter, overrun_policy, plant_filter, plant_from, run};

@@ -6,7 +6,8 @@ use crate::bus::BusProfile;
 use crate::bus::profile::BusArgs;
 use crate::bus::supervision::RejectKind;
 use crate::can::candump::{CandumpWriter, Direction, LogRecord as CandumpRecord};
-use crate::can::transport::{Counters, IdFilter, TransportArgs};
+use crate::can::transport::{Counters, IdFilter, Outages, TransportArgs};
+use crate::can::{CanId, Frame};
 use crate::config::OverrunSetting;
 use crate::model::{BarMode, Vehicle, VehicleParams};
 use crate::report::{csv_header, write_csv_row};
@@ -17,7 +18,7 @@ use serde::Serialize;
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 /// Records the logging channel holds: about 4 s of a busy 1 kHz loop.
@@ -72,7 +73,9 @@ pub struct RunArgs {
 /// `[message, count]` pairs, `rejected` as `[kind, count]` pairs, `error_frames`,
 /// `faults_seen`, the transport's counters under `transport` (`malformed`, `ignored`,
 /// `queue_full_drops`, ...), the loop's transport call errors under `bus_errors` (`send`,
-/// `recv`) and `log_dropped`.
+/// `recv`), `log_dropped`, `bus_conflicts` as `[message, count]` pairs, `outages` (`count`,
+/// `total_s`, `longest_s`, `ongoing`, `frames_not_sent`, `reopen_failures`) and `log_errors`
+/// (one line per log that could not be written).
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
     /// The loop's timing (its fields sit at the top level of the JSON).
@@ -100,6 +103,13 @@ pub struct RunSummary {
     pub log_dropped: u64,
     /// What the recorders and streams wrote and dropped.
     pub live: crate::live::LiveSummary,
+    /// Frames another node sent on the plant's output IDs, per output message (BusConflict).
+    pub bus_conflicts: Vec<(String, u64)>,
+    /// Times the bus was lost (interface gone, down, bus-off) and for how long (BusLost).
+    pub outages: Outages,
+    /// Logs that could not be written, one line each (LogWriteError): those logs are
+    /// incomplete, and `rollplant run` exits with status 4.
+    pub log_errors: Vec<String>,
 }
 
 impl RunSummary {
@@ -135,6 +145,9 @@ impl RunSummary {
             bus_errors,
             log_dropped,
             live: Default::default(),
+            bus_conflicts: Vec::new(),
+            outages: Outages::default(),
+            log_errors: Vec::new(),
         }
     }
 
@@ -158,7 +171,8 @@ impl RunSummary {
              model time    {:.3} s at wall time {:.3} s (largest lag {:.3} ms)\n\
              lateness      {}\nperiod jitter {}\nstep time     {}\n\
              frames in     {} (bus: {} in, {} ignored, {} malformed; {} held until their counter advanced)\nrejected      {}\nframes out    {} (bus: {} out, {} queue-full drops, {} send errors)\n\
-             error frames  {}\ntimeouts      {}\nfaults seen   {}\nlog records dropped {}\n",
+             error frames  {}\ntimeouts      {}\nfaults seen   {}\nbus conflicts {} (frames from another node on the plant's output IDs)\n\
+             bus outages   {}\nlog records dropped {}\n",
             self.timing.ticks,
             self.timing.overruns,
             self.timing.caught_up_steps,
@@ -183,8 +197,15 @@ impl RunSummary {
             self.error_frames,
             list(&self.timeouts),
             self.faults_seen,
+            list(&self.bus_conflicts),
+            self.outages.text(),
             self.log_dropped,
         ) + &self.live.text()
+            + &self
+                .log_errors
+                .iter()
+                .map(|e| format!("LOG INCOMPLETE: {e}\n"))
+                .collect::<String>()
     }
 }
 
@@ -232,70 +253,147 @@ pub fn command_filter(profile: &BusProfile) -> IdFilter {
     IdFilter::only(&ids)
 }
 
+/// The plant's filter: its input IDs (the commands it reads) and its output IDs (a frame on one
+/// of those that the plant did not send is a bus conflict; the transports never return the
+/// plant's own frames).
+pub fn plant_filter(profile: &BusProfile) -> IdFilter {
+    let ids: Vec<_> = profile
+        .inputs()
+        .iter()
+        .chain(profile.outputs())
+        .map(|m| m.id())
+        .collect();
+    IdFilter::only(&ids)
+}
+
+/// One log file the logging thread writes, with its path for the warnings.
+struct LogFile<W> {
+    path: PathBuf,
+    out: W,
+}
+
+type CsvLog = LogFile<std::io::BufWriter<std::fs::File>>;
+type CandumpLog = LogFile<CandumpWriter<std::io::BufWriter<std::fs::File>>>;
+
 /// Writes what the loop logs: CSV of the state, candump of the frames. Runs on the logging thread.
+///
+/// A log that cannot be written is warned about at once (stderr), closed and left alone for the
+/// rest of the run, and `log_failed` tells the loop (LogWriteError); the other logs go on.
 struct Recorder {
-    csv: Option<std::io::BufWriter<std::fs::File>>,
-    candump: Option<CandumpWriter<std::io::BufWriter<std::fs::File>>>,
+    csv: Option<CsvLog>,
+    candump: Option<CandumpLog>,
     interface: String,
     /// CLOCK_REALTIME minus CLOCK_MONOTONIC at start, ns: candump logs carry wall-clock times.
     realtime_offset_ns: i128,
-    failed: Option<String>,
+    /// What failed, one line per log.
+    failed: Vec<String>,
+    log_failed: Arc<AtomicBool>,
     live: Option<crate::live::Live>,
+    profile: Arc<BusProfile>,
+    /// Output IDs another node was warned about (each once).
+    conflicts_warned: Vec<CanId>,
 }
 
-fn create(path: &PathBuf) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
-    Ok(std::io::BufWriter::new(
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
-    ))
+fn create(path: &PathBuf) -> anyhow::Result<CsvLog> {
+    Ok(LogFile {
+        path: path.clone(),
+        out: std::io::BufWriter::new(
+            std::fs::File::create(path)
+                .with_context(|| format!("cannot create {}", path.display()))?,
+        ),
+    })
 }
 
 impl Recorder {
-    fn consume(&mut self, record: LogRecord) {
-        if let Some(live) = &mut self.live {
-            live.consume(live_record(&record));
+    /// A log failed: warn now, note it, tell the loop.
+    fn fail(&mut self, what: &str, path: &std::path::Path, e: &std::io::Error) {
+        let line = format!("{what} log {}: {e}", path.display());
+        eprintln!(
+            "warning: writing the {line}; the run goes on without that log (it is incomplete)"
+        );
+        self.failed.push(line);
+        self.log_failed.store(true, Ordering::Relaxed);
+    }
+
+    fn warn_conflict(&mut self, frame: &Frame) {
+        let id = frame.can_id();
+        if self.conflicts_warned.contains(&id) {
+            return;
         }
-        let result = match record {
-            LogRecord::Tick(t) => match &mut self.csv {
-                Some(w) => write_csv_row(
-                    w,
-                    &Sample {
+        self.conflicts_warned.push(id);
+        let name = self
+            .profile
+            .outputs()
+            .iter()
+            .find(|m| m.id() == id)
+            .map_or("?", |m| m.name());
+        eprintln!(
+            "warning: another node sends 0x{id} {name}, one of this plant's outputs (a second plant?)"
+        );
+    }
+
+    fn consume(&mut self, record: LogRecord) {
+        if let LogRecord::Conflict(_, frame) = record {
+            self.warn_conflict(&frame);
+            return;
+        }
+        if let (Some(live), Some(r)) = (&mut self.live, live_record(&record)) {
+            live.consume(r);
+        }
+        match record {
+            LogRecord::Tick(t) => {
+                if let Some(w) = &mut self.csv {
+                    let sample = Sample {
                         time: t.model_time_s,
                         out: t.out,
-                    },
-                ),
-                None => Ok(()),
-            },
-            LogRecord::FrameIn(ns, frame) | LogRecord::FrameOut(ns, frame) => {
-                match &mut self.candump {
-                    Some(w) => {
-                        let direction = if matches!(record, LogRecord::FrameIn(..)) {
-                            Direction::Received
-                        } else {
-                            Direction::Transmitted
-                        };
-                        let timestamp_ns = (i128::from(ns) + self.realtime_offset_ns).max(0) as u64;
-                        w.write_record(&CandumpRecord {
-                            timestamp_ns,
-                            interface: self.interface.clone(),
-                            frame,
-                            direction: Some(direction),
-                        })
+                    };
+                    if let Err(e) = write_csv_row(&mut w.out, &sample) {
+                        let w = self.csv.take().expect("csv log");
+                        self.fail("CSV", &w.path, &e);
                     }
-                    None => Ok(()),
                 }
             }
-        };
-        if let Err(e) = result
-            && self.failed.is_none()
+            LogRecord::FrameIn(ns, frame) | LogRecord::FrameOut(ns, frame) => {
+                if let Some(w) = &mut self.candump {
+                    let direction = if matches!(record, LogRecord::FrameIn(..)) {
+                        Direction::Received
+                    } else {
+                        Direction::Transmitted
+                    };
+                    let timestamp_ns = (i128::from(ns) + self.realtime_offset_ns).max(0) as u64;
+                    if let Err(e) = w.out.write_record(&CandumpRecord {
+                        timestamp_ns,
+                        interface: self.interface.clone(),
+                        frame,
+                        direction: Some(direction),
+                    }) {
+                        let w = self.candump.take().expect("candump log");
+                        self.fail("candump", &w.path, &e);
+                    }
+                }
+            }
+            LogRecord::Conflict(..) => {}
+        }
+    }
+
+    /// Flushes the logs that are still open; a flush that fails counts as a failed log.
+    fn flush(&mut self) {
+        if let Some(mut w) = self.csv.take()
+            && let Err(e) = w.out.flush()
         {
-            self.failed = Some(e.to_string());
+            self.fail("CSV", &w.path, &e);
+        }
+        if let Some(w) = self.candump.take()
+            && let Err(e) = w.out.into_inner().and_then(|mut b| b.flush())
+        {
+            self.fail("candump", &w.path, &e);
         }
     }
 }
 
-fn live_record(record: &LogRecord) -> crate::live::LiveRecord {
+fn live_record(record: &LogRecord) -> Option<crate::live::LiveRecord> {
     use crate::live::{LiveRecord, LiveSample};
-    match *record {
+    Some(match *record {
         LogRecord::Tick(t) => LiveRecord::Tick(LiveSample {
             tick: t.tick,
             now_ns: t.now_ns,
@@ -312,7 +410,8 @@ fn live_record(record: &LogRecord) -> crate::live::LiveRecord {
         }),
         LogRecord::FrameIn(ns, f) => LiveRecord::FrameIn(ns, f),
         LogRecord::FrameOut(ns, f) => LiveRecord::FrameOut(ns, f),
-    }
+        LogRecord::Conflict(..) => return None,
+    })
 }
 
 fn clock_ns(clock: libc::clockid_t) -> i128 {
@@ -346,18 +445,20 @@ pub fn run(
         Some(d) => bail!("--duration {d} s must be a positive number of seconds"),
         None => None,
     };
-    let bus = args.transport.open(&command_filter(&profile))?;
+    let bus = args.transport.open_reconnecting(&plant_filter(&profile))?;
     let interface = args
         .transport
         .channel
         .clone()
         .unwrap_or_else(|| args.transport.interface.to_string());
     let realtime_offset_ns = clock_ns(libc::CLOCK_REALTIME) - clock_ns(libc::CLOCK_MONOTONIC);
+    let log_failed = Arc::new(AtomicBool::new(false));
     let live = crate::live::Live::start(
         &args.live,
         &profile,
         plant_period(&plant),
         realtime_offset_ns,
+        Arc::clone(&log_failed),
     )?;
     let mut recorder = Recorder {
         csv: args.csv.as_ref().map(create).transpose()?,
@@ -366,14 +467,23 @@ pub fn run(
             .as_ref()
             .map(create)
             .transpose()?
-            .map(CandumpWriter::new),
+            .map(|f| LogFile {
+                path: f.path,
+                out: CandumpWriter::new(f.out),
+            }),
         interface: interface.clone(),
         realtime_offset_ns,
-        failed: None,
+        failed: Vec::new(),
+        log_failed: Arc::clone(&log_failed),
         live,
+        profile: Arc::clone(&profile),
+        conflicts_warned: Vec::new(),
     };
-    if let Some(w) = &mut recorder.csv {
-        writeln!(w, "{}", csv_header())?;
+    if let Some(w) = &mut recorder.csv
+        && let Err(e) = writeln!(w.out, "{}", csv_header())
+    {
+        let w = recorder.csv.take().expect("csv log");
+        recorder.fail("CSV", &w.path, &e);
     }
     let recorder = Arc::new(std::sync::Mutex::new(recorder));
     let sink_recorder = Arc::clone(&recorder);
@@ -386,7 +496,8 @@ pub fn run(
         overrun: overrun_policy(plant.settings().overrun, period_ns),
         ..LoopConfig::default()
     };
-    let handler = PlantOnBus::new(plant, bus);
+    let mut handler = PlantOnBus::new(plant, bus);
+    handler.log_failed = log_failed;
     let (setup, join) = rt::spawn_loop(
         args.rt.options(),
         args.rt.clock(),
@@ -404,15 +515,7 @@ pub fn run(
         .map_err(|_| anyhow::anyhow!("the loop thread panicked"))??;
     log_thread.join()?;
     let mut rec = recorder.lock().expect("recorder lock");
-    if let Some(e) = rec.failed.take() {
-        bail!("writing the logs failed: {e}");
-    }
-    if let Some(w) = rec.csv.as_mut() {
-        w.flush()?;
-    }
-    if let Some(w) = rec.candump.take() {
-        w.into_inner()?.flush()?;
-    }
+    rec.flush();
     let live = rec.live.take().map(|l| l.finish()).transpose()?;
     let h = &outcome.handler;
     let mut summary = RunSummary::new(
@@ -423,7 +526,11 @@ pub fn run(
         h.errors,
         outcome.log_dropped,
     );
+    summary.bus_conflicts = h.conflicts();
+    summary.outages = h.bus.outages();
     summary.live = live.unwrap_or_default();
+    summary.log_errors = std::mem::take(&mut rec.failed);
+    summary.log_errors.extend(summary.live.failures());
     Ok(summary)
 }
 

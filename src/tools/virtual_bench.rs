@@ -21,7 +21,7 @@ pub fn virtual_bench_workload() -> anyhow::Result<Workload> {
         Some(crate::model::BarMode::Passive),
     )?;
     let channel = format!("rollplant-jitter-{}", std::process::id());
-    let bus = VirtualBus::open(Some(&channel), &crate::plant::command_filter(&profile));
+    let bus = VirtualBus::open(Some(&channel), &crate::plant::plant_filter(&profile));
     let mut ecu = VirtualBus::open(Some(&channel), &IdFilter::all());
     let steer = profile
         .input_message(Input::RoadWheelAngle)

@@ -9,6 +9,7 @@
 mod counters;
 mod error;
 mod filter;
+mod reconnect;
 mod socketcan;
 mod udp_multicast;
 mod udp_wire;
@@ -23,6 +24,9 @@ use crate::can::Frame;
 pub use self::counters::{BusError, Counters, ErrorKind};
 pub use self::error::{NoCanReason, OpenError, RecvError, SendError};
 pub use self::filter::IdFilter;
+pub use self::reconnect::{
+    Opener, Outages, RETRY as REOPEN_PERIOD, Reconnecting, is_lost, open_reconnecting,
+};
 pub use self::socketcan::SocketCan;
 pub use self::udp_multicast::{DEFAULT_GROUP_V4, DEFAULT_GROUP_V6, DEFAULT_PORT, UdpMulticast};
 pub use self::virtual_bus::{DEFAULT_QUEUE_LEN, VirtualBus};
@@ -115,6 +119,17 @@ pub trait Transport: Send {
 
     /// Which kind of transport this is.
     fn interface(&self) -> Interface;
+
+    /// Whether the bus is lost right now (interface gone, down or bus-off; see [`Reconnecting`]).
+    /// Plain endpoints are never lost: their errors are returned as they come.
+    fn lost(&self) -> bool {
+        false
+    }
+
+    /// The outages so far (none for a plain endpoint).
+    fn outages(&self) -> Outages {
+        Outages::default()
+    }
 }
 
 /// Most ignored or malformed inputs one `recv` call skips before it yields to the loop.
@@ -158,6 +173,12 @@ impl TransportArgs {
     /// Opens the transport these options name.
     pub fn open(&self, filter: &IdFilter) -> Result<Box<dyn Transport>, OpenError> {
         open(self.interface, self.channel.as_deref(), filter)
+    }
+
+    /// Opens the transport these options name, reopening it when its interface is lost
+    /// ([`open_reconnecting`]).
+    pub fn open_reconnecting(&self, filter: &IdFilter) -> Result<Box<dyn Transport>, OpenError> {
+        open_reconnecting(self.interface, self.channel.as_deref(), filter)
     }
 }
 
