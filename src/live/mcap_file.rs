@@ -65,7 +65,7 @@ impl McapRecorder {
                 },
                 &self.buf,
             )
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| error_text(&e))?;
         self.counts.written += 1;
         Ok(())
     }
@@ -97,11 +97,22 @@ impl Sink for McapRecorder {
     }
 
     fn finish(&mut self) -> Result<(), String> {
-        self.writer.finish().map_err(|e| e.to_string())?;
+        self.writer.finish().map_err(|e| error_text(&e))?;
         Ok(())
     }
 
     fn counts(&self) -> RecorderCounts {
         self.counts.clone()
     }
+}
+
+/// The error with its causes (the mcap crate's own text leaves out the OS error).
+fn error_text(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        text = format!("{text}: {s}");
+        source = s.source();
+    }
+    text
 }

@@ -224,7 +224,7 @@ impl Worker {
     /// alone (incomplete) while the run goes on.
     fn spawn(
         name: &str,
-        what: &'static str,
+        what: String,
         frames: bool,
         mut sink: Box<dyn Sink>,
         failed_flag: Arc<AtomicBool>,
@@ -316,7 +316,7 @@ impl Live {
         let mcap = match &args.mcap {
             Some(path) => Some(Worker::spawn(
                 "rec-mcap",
-                "MCAP recording",
+                format!("MCAP recording {}", path.display()),
                 true,
                 Box::new(mcap_file::McapRecorder::create(path, profile)?),
                 Arc::clone(&failed),
@@ -326,7 +326,7 @@ impl Live {
         let plotjuggler = match &args.plotjuggler {
             Some(addr) => Some(Worker::spawn(
                 "rec-plotjuggler",
-                "PlotJuggler stream",
+                format!("PlotJuggler stream to {addr}"),
                 false,
                 Box::new(plotjuggler::PlotJuggler::connect(addr)?),
                 failed,
