@@ -10,8 +10,18 @@ static ALLOC: alloc_count::Counting = alloc_count::Counting;
 
 use alloc_count::allocations_in;
 use common::netns;
-use rollplant::can::transport::{IdFilter, Interface, Transport, open};
+use rollplant::can::transport::{
+    Counters, IdFilter, Interface, Opener, Received, Reconnecting, RecvError, SendError, Transport,
+    open,
+};
 use rollplant::can::{CanId, Frame};
+use rollplant::config::load_plant;
+use rollplant::model::{Vehicle, VehicleParams};
+use rollplant::plant::{LogRecord, Plant, PlantOnBus, TickTiming, plant_filter};
+use rollplant::rt::LogSink;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 /// Round `i`'s classic frame with a standard ID.
 fn classic(i: u32) -> Frame {
@@ -134,4 +144,111 @@ fn fd_and_extended_frames_do_not_allocate() {
         assert_eq!(a.counters().malformed, 0, "{channel:?}");
         assert_eq!(allocs, 0, "{channel:?}");
     }
+}
+
+/// A virtual endpoint whose interface can be pulled: once `gone` is set, recv fails with ENODEV
+/// and send with ENXIO, as a SocketCAN socket does after `ip link del`.
+struct Pullable {
+    inner: Box<dyn Transport>,
+    gone: Arc<AtomicBool>,
+}
+
+impl Transport for Pullable {
+    fn recv(&mut self) -> Result<Option<Received>, RecvError> {
+        if self.gone.load(Ordering::Relaxed) {
+            return Err(RecvError(std::io::Error::from_raw_os_error(libc::ENODEV)));
+        }
+        self.inner.recv()
+    }
+    fn send(&mut self, frame: &Frame) -> Result<(), SendError> {
+        if self.gone.load(Ordering::Relaxed) {
+            return Err(SendError::Io(std::io::Error::from_raw_os_error(
+                libc::ENXIO,
+            )));
+        }
+        self.inner.send(frame)
+    }
+    fn counters(&self) -> Counters {
+        self.inner.counters()
+    }
+    fn interface(&self) -> Interface {
+        Interface::Virtual
+    }
+}
+
+/// The plant on the reconnecting wrapper, ticked as the loop ticks it, with an ECU on the bus:
+/// no allocation on this (the loop's) thread, neither while connected nor through an outage
+/// (loss, ticks while lost, the new endpoint taken over). Opening the new endpoint and freeing
+/// the dead one allocate on the wrapper's helper thread, which this counter does not see.
+#[test]
+fn the_plant_on_the_reconnecting_wrapper_does_not_allocate_through_an_outage() {
+    let channel = "noalloc-reconnect";
+    let bus = common::bus::Bus::new();
+    let filter = plant_filter(&bus.profile);
+    let gone = Arc::new(AtomicBool::new(false));
+    let first = Box::new(Pullable {
+        inner: open(Interface::Virtual, Some(channel), &filter).unwrap(),
+        gone: Arc::clone(&gone),
+    });
+    let reopen_filter = filter.clone();
+    let reopened = Arc::new(AtomicBool::new(false));
+    let reopened_flag = Arc::clone(&reopened);
+    let opener: Opener = Box::new(move || {
+        reopened_flag.store(true, Ordering::Relaxed);
+        Ok(Box::new(Pullable {
+            inner: open(Interface::Virtual, Some(channel), &reopen_filter)?,
+            gone: Arc::new(AtomicBool::new(false)),
+        }) as Box<dyn Transport>)
+    });
+    let wrapper = Reconnecting::new(first, opener, Duration::from_millis(20)).unwrap();
+    let plant = Plant::new(
+        Vehicle::new(VehicleParams::paper()),
+        Arc::clone(&bus.profile),
+        load_plant(None).unwrap(),
+    );
+    let mut on_bus = PlantOnBus::new(plant, Box::new(wrapper));
+    let mut ecu = open(Interface::Virtual, Some(channel), &IdFilter::all()).unwrap();
+    let mut log = LogSink::<LogRecord>::none();
+    let (mut lost_ticks, mut heard, mut heard_after) = (0u64, 0u64, 0u64);
+    let mut back_at = None;
+    let allocs = allocations_in(|| {
+        for tick in 0..3_000u64 {
+            if tick == 1_000 {
+                gone.store(true, Ordering::Relaxed);
+            }
+            let _ = ecu.send(&bus.steer(1.0, tick));
+            let now = tick * 1_000_000;
+            on_bus.step(now, TickTiming::default(), &mut log);
+            if on_bus.bus.lost() {
+                lost_ticks += 1;
+            } else if tick > 1_000 && back_at.is_none() {
+                back_at = Some(tick);
+            }
+            while let Some(_r) = ecu.recv().unwrap() {
+                heard += 1;
+                if back_at.is_some() {
+                    heard_after += 1;
+                }
+            }
+            // Real time, as the loop runs: the helper reopens after its retry period.
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    });
+    let o = on_bus.bus.outages();
+    println!("outage: {lost_ticks} ticks lost, back at tick {back_at:?}, {o:?}");
+    assert!(reopened.load(Ordering::Relaxed), "the helper reopened");
+    assert_eq!(o.count, 1, "{o:?}");
+    assert!(!o.ongoing && lost_ticks > 0 && back_at.is_some(), "{o:?}");
+    assert!(
+        heard_after > 1_000,
+        "publishing resumed: {heard_after} of {heard}"
+    );
+    assert!(
+        on_bus
+            .plant
+            .counters()
+            .faults_seen
+            .contains(rollplant::bus::FaultBits::BUS_LOST)
+    );
+    assert_eq!(allocs, 0, "allocations on the loop thread");
 }

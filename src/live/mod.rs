@@ -534,7 +534,16 @@ mod tests {
             rate_hz: 1000.0,
             clock_offset_ns: 0,
             status: Status::default(),
-            mcap: Some(Worker::spawn("stuck", true, Box::new(stuck)).unwrap()),
+            mcap: Some(
+                Worker::spawn(
+                    "stuck",
+                    "stuck recorder".into(),
+                    true,
+                    Box::new(stuck),
+                    Arc::new(AtomicBool::new(false)),
+                )
+                .unwrap(),
+            ),
             plotjuggler: None,
         };
         let n = CHANNEL_CAPACITY as u64 + 1000;

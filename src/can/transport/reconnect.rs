@@ -477,12 +477,11 @@ mod tests {
         (Reconnecting::new(first, opener, retry).unwrap(), calls)
     }
 
-    /// Calls recv and send every millisecond until `done` or 5 s (a liveness bound).
+    /// Calls recv every millisecond, as the loop does, until `done` or 5 s (a liveness bound).
     fn poll_until(w: &mut Reconnecting, done: impl Fn(&Reconnecting) -> bool) -> Duration {
         let start = Instant::now();
         while !done(w) && start.elapsed() < Duration::from_secs(5) {
             let _ = w.recv();
-            let _ = w.send(&frame());
             std::thread::sleep(Duration::from_millis(1));
         }
         assert!(
