@@ -1,0 +1,161 @@
+//! `rollplant run` over udp_multicast survives the loss of its network interface: with the veth
+//! that carries python-can's default IPv6 group deleted and created again (`ip link del` / `add`,
+//! as a USB adapter is unplugged and plugged back; in a private network namespace, see
+//! common/netns.rs), the plant keeps its loop, raises BusLost, reopens every 100 ms without
+//! blocking the loop and resumes publishing once the interface is back; the summary counts the
+//! outage. (SocketCAN: tests/kernel_can.rs, in the VM.)
+//!
+//! A link that only goes down (`ip link set down`, carrier lost) while a route to the group
+//! remains gives no send error at all (measured here: the datagrams go out over the veth's other
+//! end); the plant cannot see that, and this test does not pretend it does.
+
+mod common;
+
+use std::process::{Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant, SystemTime};
+
+use common::netns;
+use rollplant::can::transport::{Event, IdFilter, Interface, open};
+
+fn ip(args: &[&str]) {
+    let st = Command::new("ip")
+        .args(args)
+        .status()
+        .expect("ip (iproute2)");
+    assert!(st.success(), "ip {args:?}: {st}");
+}
+
+/// Listens on the default group in its own thread, reopening after each `reopen` message (its
+/// own socket loses the group when the link goes down); sends each frame's arrival time.
+fn listener(reopen: mpsc::Receiver<()>, frames: mpsc::Sender<SystemTime>) {
+    std::thread::spawn(move || {
+        let mut bus = open(Interface::UdpMulticast, None, &IdFilter::all()).unwrap();
+        loop {
+            match reopen.try_recv() {
+                Ok(()) => {
+                    let deadline = Instant::now() + Duration::from_secs(5);
+                    bus = loop {
+                        match open(Interface::UdpMulticast, None, &IdFilter::all()) {
+                            Ok(b) => break b,
+                            Err(e) if Instant::now() > deadline => panic!("listener: {e}"),
+                            Err(_) => std::thread::sleep(Duration::from_millis(5)),
+                        }
+                    };
+                }
+                Err(mpsc::TryRecvError::Disconnected) => return,
+                Err(mpsc::TryRecvError::Empty) => {}
+            }
+            match bus.recv() {
+                Ok(Some(r)) if matches!(r.event, Event::Frame(_)) => {
+                    let _ = frames.send(r.timestamp.unwrap_or_else(SystemTime::now));
+                }
+                _ => std::thread::sleep(Duration::from_micros(200)),
+            }
+        }
+    });
+}
+
+#[test]
+fn udp_multicast_run_survives_its_interface_being_deleted_and_added_again() {
+    let test = "udp_multicast_run_survives_its_interface_being_deleted_and_added_again";
+    if !netns::enter(test) {
+        return;
+    }
+    let (reopen_tx, reopen_rx) = mpsc::channel();
+    let (frames_tx, frames) = mpsc::channel();
+    listener(reopen_rx, frames_tx);
+    let plant = Command::new(env!("CARGO_BIN_EXE_rollplant"))
+        .args([
+            "run",
+            "--interface",
+            "udp_multicast",
+            "--duration",
+            "4",
+            "--json",
+        ])
+        .args(["--no-fifo", "--no-mlock", "--no-dma-latency"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start rollplant run");
+    std::thread::sleep(Duration::from_millis(1000));
+    let down_at = SystemTime::now();
+    ip(&["link", "del", "rp0"]);
+    std::thread::sleep(Duration::from_millis(800));
+    // Back, as common/netns.rs made it.
+    ip(&["link", "add", "rp0", "type", "veth", "peer", "name", "rp1"]);
+    let st = Command::new("sysctl")
+        .args([
+            "-qw",
+            "net.ipv6.conf.rp0.accept_dad=0",
+            "net.ipv6.conf.rp1.accept_dad=0",
+        ])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    ip(&[
+        "-6",
+        "addr",
+        "add",
+        "fd00:726f:6c6c::1/64",
+        "dev",
+        "rp0",
+        "nodad",
+    ]);
+    ip(&["link", "set", "rp1", "up"]);
+    ip(&["link", "set", "rp0", "up"]);
+    // The link is back when the kernel says so (the veth comes up asynchronously).
+    let deadline = Instant::now() + Duration::from_secs(2);
+    // (/sys shows the host's namespace here: ask `ip`.)
+    let is_up = || {
+        let out = Command::new("ip")
+            .args(["-br", "link", "show", "rp0"])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout)
+            .split_whitespace()
+            .nth(1)
+            == Some("UP")
+    };
+    while !is_up() {
+        assert!(Instant::now() < deadline, "rp0 did not come up");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let up_at = SystemTime::now();
+    reopen_tx.send(()).unwrap();
+    let out = plant.wait_with_output().unwrap();
+    drop(reopen_tx);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stderr}");
+    assert!(out.status.success(), "rollplant run: {}", out.status);
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let o = &s["outages"];
+    println!("outages: {o}");
+    assert!(o["count"].as_u64().unwrap() >= 1, "{s}");
+    assert_eq!(o["ongoing"], false, "{o}");
+    assert!(
+        s["faults_seen"].as_str().unwrap().contains("BusLost"),
+        "{s}"
+    );
+    // The loop kept its time through the outage: every tick of the 4 s ran.
+    assert!(s["ticks"].as_u64().unwrap() >= 3_990, "{s}");
+    let times: Vec<SystemTime> = frames.try_iter().collect();
+    let before = times.iter().filter(|t| **t < down_at).count();
+    let first_after = times
+        .iter()
+        .filter(|t| **t >= up_at)
+        .min()
+        .expect("frames after the link came back");
+    let resumed_ms = first_after.duration_since(up_at).unwrap().as_secs_f64() * 1e3;
+    let longest = o["longest_s"].as_f64().unwrap();
+    println!(
+        "interface gone 800 ms: plant outage {:.0} ms (longest), first frame {resumed_ms:.1} ms after the link was up; {before} frames before",
+        longest * 1e3
+    );
+    assert!(before > 500);
+    assert!(
+        resumed_ms <= 200.0,
+        "resumed {resumed_ms} ms after the link was up"
+    );
+}
