@@ -890,3 +890,250 @@ fn bench_runs_over_vcan0_when_it_exists() {
     assert_eq!(r["ecu"]["complete"], true);
     assert_eq!(rejected(&r["plant"]), 0);
 }
+
+#[path = "common/bus.rs"]
+#[allow(dead_code)]
+mod bus;
+
+/// A bus-side candump that restarts when the interface goes away (candump exits on ENODEV), so
+/// that its log shows the gap and the first frames after the interface's return.
+struct RestartingCandump {
+    child: std::process::Child,
+    path: PathBuf,
+}
+
+impl RestartingCandump {
+    fn start(path: PathBuf) -> Self {
+        use std::os::unix::process::CommandExt;
+        let out = std::fs::File::create(&path).unwrap();
+        let child = Command::new("sh")
+            .args([
+                "-c",
+                // Not faster: under emulation a tight restart loop starves the guest.
+                &format!("while :; do candump -L -r 16777216 {VCAN} 2>/dev/null; sleep 0.05; done"),
+            ])
+            .stdout(out)
+            .process_group(0)
+            .spawn()
+            .expect("sh and candump (can-utils)");
+        Self { child, path }
+    }
+
+    /// Stops the loop and its candump; returns (wall-clock time s, id) of every frame.
+    fn stop(mut self) -> Vec<(f64, u32)> {
+        std::thread::sleep(Duration::from_millis(200));
+        // SAFETY: kill(2) on the process group of a child we started.
+        unsafe { libc::kill(-(self.child.id() as libc::pid_t), libc::SIGTERM) };
+        let _ = self.child.wait();
+        std::fs::read_to_string(&self.path)
+            .unwrap()
+            .lines()
+            .filter_map(|l| {
+                let r = parse_line(l).ok()?;
+                Some((r.timestamp_ns as f64 * 1e-9, r.frame.can_id().raw()))
+            })
+            .collect()
+    }
+}
+
+fn wall_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64()
+}
+
+/// `rollplant run` on vcan0, commanded by an ECU thread (STEER_CMD at 1 ms with counter and
+/// checksum, on the reconnecting transport too): vcan0 is set down and up, deleted and added
+/// again, and an error frame reports bus-off. The plant keeps its loop, counts three outages,
+/// the bus-side candump shows the gaps, and publishing resumes within 200 ms of the interface's
+/// return each time; steering timed out during each outage and was applied again after it.
+#[test]
+fn plant_on_vcan0_survives_down_up_delete_readd_and_bus_off() {
+    let test = "plant_on_vcan0_survives_down_up_delete_readd_and_bus_off";
+    let Some(_vcan) = kernel_can(test) else {
+        return;
+    };
+    let dir = log_dir();
+    let capture = RestartingCandump::start(dir.join("interface-loss-vcan0.log"));
+    std::thread::sleep(Duration::from_millis(300));
+    let plant_log = dir.join("interface-loss-plant.log");
+    let plant = start_plant(&["--candump", plant_log.to_str().unwrap()]);
+    let stop_ecu = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let ecu = {
+        let stop = std::sync::Arc::clone(&stop_ecu);
+        std::thread::spawn(move || {
+            let b = bus::Bus::new();
+            let mut t = rollplant::can::transport::open_reconnecting(
+                rollplant::can::transport::Interface::Socketcan,
+                Some(VCAN),
+                &only(&[]),
+            )
+            .unwrap();
+            let mut counter = 0u64;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let _ = t.send(&b.steer(2.0, counter));
+                counter += 1;
+                while let Ok(Some(_)) = t.recv() {}
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            t.outages()
+        })
+    };
+    // An observer with its own reconnecting socket that retries every 2 ms (not the plant's
+    // 100 ms), so that it is back before the plant and sees the plant's first frames.
+    let observer = {
+        let stop = std::sync::Arc::clone(&stop_ecu);
+        std::thread::spawn(move || {
+            let plant_ids = only(&[0x200, 0x201, 0x202, 0x203, 0x204, 0x205, 0x206]);
+            let first = Box::new(SocketCan::open(VCAN, &plant_ids).unwrap());
+            let opener: rollplant::can::transport::Opener = Box::new(move || {
+                let carrier = std::fs::read_to_string(format!("/sys/class/net/{VCAN}/carrier"));
+                if !carrier.is_ok_and(|c| c.trim() == "1") {
+                    return Err(OpenError::ChannelRequired(
+                        rollplant::can::transport::Interface::Socketcan,
+                    ));
+                }
+                Ok(Box::new(SocketCan::open(VCAN, &plant_ids)?) as Box<dyn Transport>)
+            });
+            let mut t = rollplant::can::transport::Reconnecting::new(
+                first,
+                opener,
+                Duration::from_millis(2),
+            )
+            .unwrap();
+            let mut times = Vec::new();
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                match t.recv() {
+                    Ok(Some(r)) if matches!(r.event, Event::Frame(_)) => times.push(
+                        r.timestamp
+                            .unwrap()
+                            .duration_since(std::time::UNIX_EPOCH)
+                            .unwrap()
+                            .as_secs_f64(),
+                    ),
+                    Ok(Some(_)) => {}
+                    _ => std::thread::sleep(Duration::from_micros(500)),
+                }
+            }
+            times
+        })
+    };
+    // The plant is up once its frames show on the bus (under emulation it takes a while).
+    let mut watch = SocketCan::open(VCAN, &only(&[0x200])).unwrap();
+    assert_eq!(recv_n(&mut watch, 1).len(), 1, "the plant publishes");
+    drop(watch);
+    let mut returns = Vec::new();
+    std::thread::sleep(Duration::from_millis(500));
+    // Bus-off as a controller reports it: CAN_ERR_BUSOFF (0x040) in an error frame. vcan has a
+    // carrier throughout: the interface is back once cansend has sent it, and the plant is
+    // back with its first reopen, 100 ms later.
+    let lost_at = wall_s();
+    run("cansend", &[VCAN, "20000040#0000000000000000"]);
+    returns.push(("bus-off", lost_at, wall_s()));
+    std::thread::sleep(Duration::from_millis(1500));
+    let lost_at = wall_s();
+    run("ip", &["link", "set", VCAN, "down"]);
+    std::thread::sleep(Duration::from_millis(500));
+    run("ip", &["link", "set", VCAN, "up"]);
+    returns.push(("down/up", lost_at, wall_s()));
+    std::thread::sleep(Duration::from_millis(2000));
+    let lost_at = wall_s();
+    run("ip", &["link", "del", VCAN]);
+    std::thread::sleep(Duration::from_millis(500));
+    run("ip", &["link", "add", "dev", VCAN, "type", "vcan"]);
+    run("ip", &["link", "set", "up", VCAN]);
+    returns.push(("del/add", lost_at, wall_s()));
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: kill(2) on the pid of a child we started and have not reaped.
+    unsafe { libc::kill(plant.id() as libc::pid_t, libc::SIGINT) };
+    let out = plant.wait_with_output().unwrap();
+    stop_ecu.store(true, std::sync::atomic::Ordering::Relaxed);
+    let ecu_outages = ecu.join().unwrap();
+    let plant_frames = observer.join().unwrap();
+    let frames = capture.stop();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("rollplant run stderr:\n{stderr}");
+    assert!(
+        out.status.success(),
+        "rollplant run: {}\n{stderr}",
+        out.status
+    );
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let o = &s["outages"];
+    println!("plant outages: {o}\nECU outages: {ecu_outages:?}");
+    assert_eq!(o["count"].as_u64(), Some(3), "{s}");
+    assert_eq!(o["ongoing"], false, "{o}");
+    assert!(
+        s["faults_seen"].as_str().unwrap().contains("BusLost"),
+        "{s}"
+    );
+    // The loop went on through the outages (under emulation it cannot keep time: it skips
+    // releases, and wall time is what counts).
+    let ticks = s["ticks"].as_u64().unwrap() + s["skipped_releases"].as_u64().unwrap();
+    let wall = s["wall_time_s"].as_f64().unwrap();
+    assert!(ticks as f64 >= wall * 1e3 * 0.99, "{s}");
+    // Steering fell back on each outage (a timeout each) and came back after it.
+    let timeouts = count(&s["timeouts"], "STEER_CMD");
+    assert!(timeouts >= 3, "{s}");
+    // The plant's frames (0x200-0x206) as the bus-side candump saw them: the gaps.
+    let logged: Vec<f64> = frames
+        .iter()
+        .filter(|(_, id)| (0x200..=0x206).contains(id))
+        .map(|(t, _)| *t)
+        .collect();
+    assert!(
+        plant_frames.len() > 5_000,
+        "{} plant frames",
+        plant_frames.len()
+    );
+    for (what, lost_at, back_at) in returns {
+        let last_before = plant_frames
+            .iter()
+            .copied()
+            .filter(|t| *t <= lost_at + 0.05)
+            .fold(f64::NAN, f64::max);
+        let first_after = plant_frames
+            .iter()
+            .copied()
+            .find(|t| *t > back_at)
+            .unwrap_or_else(|| panic!("{what}: no plant frame after the interface came back"));
+        // The longest silence overlapping the outage, in the candump log and as the observer
+        // saw it.
+        let gap_in = |times: &[f64]| {
+            times
+                .windows(2)
+                .filter(|w| w[1] >= lost_at && w[0] <= back_at + 0.3)
+                .map(|w| w[1] - w[0])
+                .fold(0.0, f64::max)
+        };
+        let (gap, seen_gap) = (gap_in(&logged), gap_in(&plant_frames));
+        let resumed_ms = (first_after - back_at) * 1e3;
+        println!(
+            "{what}: lost at {lost_at:.3}, back at {back_at:.3} (wall clock s); bus gap {:.0} ms in the candump log ({:.0} ms seen by the observer), publishing resumed {resumed_ms:.1} ms after the interface's return (last frame {:.1} ms after the loss began)",
+            gap * 1e3,
+            seen_gap * 1e3,
+            (last_before - lost_at) * 1e3
+        );
+        if what == "bus-off" {
+            // The interface never left: the silence is the one reopen period (with some slack
+            // for the emulated machine).
+            assert!((0.09..=0.3).contains(&seen_gap), "{what}: {seen_gap} s");
+            assert!(
+                gap >= 0.09,
+                "{what}: the candump log shows the gap ({gap} s)"
+            );
+        } else {
+            assert!(resumed_ms <= 200.0, "{what}: resumed after {resumed_ms} ms");
+            // The interface was away for at least the 500 ms between the two commands.
+            assert!(
+                gap >= 0.45,
+                "{what}: the candump log shows the gap ({gap} s)"
+            );
+            assert!(
+                seen_gap >= 0.45,
+                "{what}: the observer saw the gap ({seen_gap} s)"
+            );
+        }
+    }
+}

@@ -34,6 +34,30 @@ pub const RETRY: Duration = Duration::from_millis(100);
 /// Opens a new endpoint; called on the helper thread only.
 pub type Opener = Box<dyn FnMut() -> Result<Box<dyn Transport>, OpenError> + Send>;
 
+/// Takes the helper thread's reports (bus lost and why, back after how long); called on the
+/// helper thread only, never on the loop's.
+pub type Reporter = Box<dyn FnMut(&str) + Send>;
+
+/// Why the bus was lost.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Cause {
+    /// A receive or send call failed with this errno.
+    Errno(i32),
+    /// The controller reported bus-off.
+    BusOff,
+}
+
+impl std::fmt::Display for Cause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Cause::Errno(e) => write!(f, "{}", io::Error::from_raw_os_error(*e)),
+            Cause::BusOff => f.write_str("the controller went bus-off"),
+        }
+    }
+}
+
+type Dead = (Box<dyn Transport>, Cause);
+
 /// The outages of a reconnecting transport.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Outages {
@@ -85,7 +109,7 @@ pub struct Reconnecting {
     interface: Interface,
     /// Dead endpoints, to the helper (which drops them and starts reopening). `None` only in
     /// `drop`.
-    dead: Option<Sender<Box<dyn Transport>>>,
+    dead: Option<Sender<Dead>>,
     /// New endpoints, from the helper.
     fresh: Receiver<Box<dyn Transport>>,
     helper: Option<JoinHandle<()>>,
@@ -112,14 +136,25 @@ impl Reconnecting {
     /// Wraps `first`; when it is lost, the helper thread calls `open` every `retry` until it
     /// gives a new endpoint.
     pub fn new(first: Box<dyn Transport>, open: Opener, retry: Duration) -> io::Result<Self> {
+        Self::reporting(first, open, retry, None)
+    }
+
+    /// Like [`Reconnecting::new`], and the helper thread tells `report` when the bus is lost
+    /// (why, and why the first attempt to reopen failed) and when it is back.
+    pub fn reporting(
+        first: Box<dyn Transport>,
+        open: Opener,
+        retry: Duration,
+        report: Option<Reporter>,
+    ) -> io::Result<Self> {
         let interface = first.interface();
-        let (dead_tx, dead_rx) = crossbeam_channel::bounded::<Box<dyn Transport>>(1);
+        let (dead_tx, dead_rx) = crossbeam_channel::bounded::<Dead>(1);
         let (fresh_tx, fresh_rx) = crossbeam_channel::bounded::<Box<dyn Transport>>(1);
         let reopen_failures = Arc::new(AtomicU64::new(0));
         let failures = Arc::clone(&reopen_failures);
         let helper = std::thread::Builder::new()
             .name("bus-reopen".into())
-            .spawn(move || helper(open, retry, &dead_rx, &fresh_tx, &failures))?;
+            .spawn(move || helper(open, retry, report, &dead_rx, &fresh_tx, &failures))?;
         Ok(Self {
             inner: Some(first),
             interface,
@@ -137,7 +172,7 @@ impl Reconnecting {
     }
 
     /// The bus is lost: the endpoint goes to the helper, and the outage starts now.
-    fn lose(&mut self) {
+    fn lose(&mut self, cause: Cause) {
         let Some(t) = self.inner.take() else {
             return;
         };
@@ -148,7 +183,7 @@ impl Reconnecting {
             // Capacity 1 and at most one dead endpoint in flight (the next one can only die
             // after the helper handed over its replacement); if the helper is gone the endpoint
             // comes back here and is dropped (freed, not allocated).
-            let _ = dead.try_send(t);
+            let _ = dead.try_send((t, cause));
         }
     }
 
@@ -171,12 +206,24 @@ impl Reconnecting {
 fn helper(
     mut open: Opener,
     retry: Duration,
-    dead: &Receiver<Box<dyn Transport>>,
+    mut report: Option<Reporter>,
+    dead: &Receiver<Dead>,
     fresh: &Sender<Box<dyn Transport>>,
     failures: &AtomicU64,
 ) {
-    while let Ok(t) = dead.recv() {
+    let mut say = |text: &str| {
+        if let Some(r) = &mut report {
+            r(text)
+        }
+    };
+    while let Ok((t, cause)) = dead.recv() {
+        let since = Instant::now();
         drop(t);
+        say(&format!(
+            "bus lost ({cause}): BusLost raised, reopening every {} ms",
+            retry.as_millis()
+        ));
+        let mut attempts = 0u64;
         loop {
             match dead.recv_timeout(retry) {
                 Err(RecvTimeoutError::Timeout) => {}
@@ -185,14 +232,22 @@ fn helper(
                 Err(RecvTimeoutError::Disconnected) => return,
                 Ok(t) => drop(t),
             }
+            attempts += 1;
             match open() {
                 Ok(t) => {
                     if fresh.send(t).is_err() {
                         return;
                     }
+                    say(&format!(
+                        "bus back after {:.3} s ({attempts} attempts to reopen)",
+                        since.elapsed().as_secs_f64()
+                    ));
                     break;
                 }
-                Err(_) => {
+                Err(e) => {
+                    if attempts == 1 {
+                        say(&format!("cannot reopen yet: {e}"));
+                    }
                     failures.fetch_add(1, Ordering::Relaxed);
                 }
             }
@@ -219,14 +274,14 @@ impl Transport for Reconnecting {
         };
         match t.recv() {
             Err(RecvError(e)) if is_lost(&e) => {
-                self.lose();
+                self.lose(Cause::Errno(e.raw_os_error().unwrap_or(0)));
                 Ok(None)
             }
             Ok(Some(r)) => {
                 if let Event::Error(e) = r.event
                     && e.is(ErrorKind::BusOff)
                 {
-                    self.lose();
+                    self.lose(Cause::BusOff);
                 }
                 Ok(Some(r))
             }
@@ -242,7 +297,7 @@ impl Transport for Reconnecting {
         };
         match t.send(frame) {
             Err(SendError::Io(e)) if is_lost(&e) => {
-                self.lose();
+                self.lose(Cause::Errno(e.raw_os_error().unwrap_or(0)));
                 self.frames_not_sent += 1;
                 Err(SendError::Io(e))
             }
@@ -359,8 +414,10 @@ pub fn open_reconnecting(
         channel: channel.unwrap_or_default().to_owned(),
         source,
     };
+    let name = format!("{interface} {}", channel.unwrap_or("(default)"));
+    let report: Reporter = Box::new(move |text: &str| eprintln!("warning: {name}: {text}"));
     Ok(Box::new(
-        Reconnecting::new(first, opener, RETRY).map_err(spawn_err)?,
+        Reconnecting::reporting(first, opener, RETRY, Some(report)).map_err(spawn_err)?,
     ))
 }
 
