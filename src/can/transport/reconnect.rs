@@ -444,7 +444,7 @@ mod tests {
     }
 
     impl Fake {
-        fn new(script: Vec<Step>, sent: &Arc<Mutex<Vec<Frame>>>) -> Box<dyn Transport> {
+        fn boxed(script: Vec<Step>, sent: &Arc<Mutex<Vec<Frame>>>) -> Box<dyn Transport> {
             Box::new(Self {
                 script: script.into(),
                 sent: Arc::clone(sent),
@@ -553,8 +553,8 @@ mod tests {
     #[test]
     fn a_lost_interface_is_reopened_after_failed_attempts() {
         let sent = Arc::new(Mutex::new(Vec::new()));
-        let first = Fake::new(vec![Step::RecvErr(libc::ENODEV)], &sent);
-        let second = Fake::new(vec![], &sent);
+        let first = Fake::boxed(vec![Step::RecvErr(libc::ENODEV)], &sent);
+        let second = Fake::boxed(vec![], &sent);
         let retry = Duration::from_millis(20);
         let (mut w, calls) = wrapper(first, 3, vec![second], retry);
         assert!(!w.lost());
@@ -593,7 +593,7 @@ mod tests {
     #[test]
     fn send_errors_that_mean_a_lost_interface_start_an_outage_others_do_not() {
         let sent = Arc::new(Mutex::new(Vec::new()));
-        let first = Fake::new(
+        let first = Fake::boxed(
             vec![
                 Step::SendErr(libc::ENOBUFS),
                 Step::SendErr(libc::EINVAL),
@@ -604,7 +604,7 @@ mod tests {
         let (mut w, _) = wrapper(
             first,
             0,
-            vec![Fake::new(vec![Step::SendErr(libc::ENETDOWN)], &sent)],
+            vec![Fake::boxed(vec![Step::SendErr(libc::ENETDOWN)], &sent)],
             Duration::from_millis(10),
         );
         assert!(matches!(w.send(&frame()), Err(SendError::QueueFull)));
@@ -623,11 +623,11 @@ mod tests {
     #[test]
     fn bus_off_is_an_outage_and_the_error_frame_is_still_reported() {
         let sent = Arc::new(Mutex::new(Vec::new()));
-        let first = Fake::new(vec![Step::RecvBusOff], &sent);
+        let first = Fake::boxed(vec![Step::RecvBusOff], &sent);
         let (mut w, _) = wrapper(
             first,
             1,
-            vec![Fake::new(vec![], &sent)],
+            vec![Fake::boxed(vec![], &sent)],
             Duration::from_millis(10),
         );
         let r = w.recv().unwrap().expect("the error frame");
@@ -641,7 +641,7 @@ mod tests {
     #[test]
     fn dropping_the_wrapper_during_an_outage_ends_the_helper() {
         let sent = Arc::new(Mutex::new(Vec::new()));
-        let first = Fake::new(vec![Step::RecvErr(libc::ENETDOWN)], &sent);
+        let first = Fake::boxed(vec![Step::RecvErr(libc::ENETDOWN)], &sent);
         let (mut w, _) = wrapper(first, u32::MAX, vec![], Duration::from_millis(10));
         let _ = w.recv();
         assert!(w.lost());
