@@ -15,8 +15,12 @@ use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant, SystemTime};
 
+use common::bus::Bus;
 use common::netns;
+use rollplant::bus::FaultBits;
+use rollplant::can::Frame;
 use rollplant::can::transport::{Event, IdFilter, Interface, open};
+use rollplant::plant::faults_from_values;
 
 fn ip(args: &[&str]) {
     let st = Command::new("ip")
@@ -27,8 +31,8 @@ fn ip(args: &[&str]) {
 }
 
 /// Listens on the default group in its own thread, reopening after each `reopen` message (its
-/// own socket loses the group when the link goes down); sends each frame's arrival time.
-fn listener(reopen: mpsc::Receiver<()>, frames: mpsc::Sender<SystemTime>) {
+/// own socket loses the group when the link goes down); sends each frame with its arrival time.
+fn listener(reopen: mpsc::Receiver<()>, frames: mpsc::Sender<(SystemTime, Frame)>) {
     std::thread::spawn(move || {
         let mut bus = open(Interface::UdpMulticast, None, &IdFilter::all()).unwrap();
         loop {
@@ -47,8 +51,10 @@ fn listener(reopen: mpsc::Receiver<()>, frames: mpsc::Sender<SystemTime>) {
                 Err(mpsc::TryRecvError::Empty) => {}
             }
             match bus.recv() {
-                Ok(Some(r)) if matches!(r.event, Event::Frame(_)) => {
-                    let _ = frames.send(r.timestamp.unwrap_or_else(SystemTime::now));
+                Ok(Some(r)) => {
+                    if let Event::Frame(f) = r.event {
+                        let _ = frames.send((r.timestamp.unwrap_or_else(SystemTime::now), f));
+                    }
                 }
                 _ => std::thread::sleep(Duration::from_micros(200)),
             }
@@ -140,7 +146,33 @@ fn udp_multicast_run_survives_its_interface_being_deleted_and_added_again() {
     );
     // The loop kept its time through the outage: every tick of the 4 s ran.
     assert!(s["ticks"].as_u64().unwrap() >= 3_990, "{s}");
-    let times: Vec<SystemTime> = frames.try_iter().collect();
+    let received: Vec<(SystemTime, Frame)> = frames.try_iter().collect();
+    let times: Vec<SystemTime> = received.iter().map(|(t, _)| *t).collect();
+    // The first PLANT_HEALTH after the interface's return says BusLost (its window held the
+    // outage); none before the loss did.
+    let bus = Bus::new();
+    let health = |f: &Frame| {
+        let (name, v) = bus.output(f)?;
+        (name == "PLANT_HEALTH").then(|| faults_from_values(&v).contains(FaultBits::BUS_LOST))
+    };
+    let before_loss: Vec<bool> = received
+        .iter()
+        .filter(|(t, _)| *t < down_at)
+        .filter_map(|(_, f)| health(f))
+        .collect();
+    assert!(
+        before_loss.len() >= 5 && before_loss.iter().all(|l| !l),
+        "{before_loss:?}"
+    );
+    let first_health_after = received
+        .iter()
+        .filter(|(t, _)| *t >= up_at)
+        .find_map(|(_, f)| health(f));
+    assert_eq!(
+        first_health_after,
+        Some(true),
+        "BusLost in PLANT_HEALTH after the outage"
+    );
     let before = times.iter().filter(|t| **t < down_at).count();
     let first_after = times
         .iter()

@@ -1,7 +1,7 @@
 //! A transport that survives the loss of its interface: [`Reconnecting`] wraps a SocketCAN or
 //! `udp_multicast` endpoint and, when the interface disappears (ENODEV, ENXIO), goes down
 //! (ENETDOWN), loses its route (ENETUNREACH, EADDRNOTAVAIL) or the controller reports bus-off
-//! (an error frame with `CAN_ERR_BUSOFF`), hands the dead endpoint to a helper thread, which
+//! (a SocketCAN error frame with `CAN_ERR_BUSOFF`), hands the dead endpoint to a helper thread, which
 //! drops it and opens a new one every [`RETRY`] until that works, then hands it back through a
 //! channel.
 //!
@@ -278,8 +278,11 @@ impl Transport for Reconnecting {
                 Ok(None)
             }
             Ok(Some(r)) => {
+                // Only the kernel's error frames come from our own controller; an error frame
+                // on udp_multicast is another node's report about its own.
                 if let Event::Error(e) = r.event
                     && e.is(ErrorKind::BusOff)
+                    && self.interface == Interface::Socketcan
                 {
                     self.lose(Cause::BusOff);
                 }
