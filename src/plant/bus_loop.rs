@@ -17,9 +17,13 @@
 //! the rate and counter verdicts, made at arrival times the log does not keep, replay the same
 //! unless one hinged on less than a step (a sender pause within a step of 15 periods).
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use super::core::{Plant, TickRecord, TickTiming};
+use crate::bus::FaultBits;
 use crate::can::Frame;
-use crate::can::transport::{Event, Received, Transport};
+use crate::can::transport::{Event, IdFilter, Received, Transport};
 use crate::rt::{Flow, LogSink, TickHandler, TickInfo};
 
 /// Most frames (commands and error frames) read from the bus in one tick; the rest wait for
@@ -44,6 +48,9 @@ pub enum LogRecord {
     FrameIn(u64, Frame),
     /// A frame the plant sent, with the loop's time, ns.
     FrameOut(u64, Frame),
+    /// A frame with one of the plant's own output IDs that the plant did not send (another node
+    /// publishes on it), with the loop's time, ns: the logging thread warns once per ID.
+    Conflict(u64, Frame),
 }
 
 /// Transport errors seen by the loop (the transport's own counters have the details).
@@ -77,20 +84,62 @@ pub struct PlantOnBus {
     pending: Option<(u64, Frame)>,
     /// Receive-queue drops seen in the transport's counters so far.
     drops_seen: u64,
+    /// Set by the logging side when a log could not be written: raises LogWriteError in every
+    /// tick from then on (that log stays incomplete).
+    pub log_failed: Arc<AtomicBool>,
+    /// The plant's own output IDs: one of them arriving is a bus conflict.
+    outputs: IdFilter,
+    /// Conflicting frames by output message (the profile's order).
+    conflicts: Vec<u64>,
 }
 
 impl PlantOnBus {
     /// The plant on `bus`, judging frames at the transport's arrival times (on
     /// `CLOCK_MONOTONIC`, as the real-time loop's `MonotonicClock`).
     pub fn new(plant: Plant, bus: Box<dyn Transport>) -> Self {
+        let outputs = plant.profile().outputs();
+        let ids: Vec<_> = outputs.iter().map(|m| m.id()).collect();
         Self {
+            conflicts: vec![0; outputs.len()],
+            outputs: IdFilter::only(&ids),
             plant,
             bus,
             errors: BusErrors::default(),
             arrivals: Arrivals::Transport,
             pending: None,
             drops_seen: 0,
+            log_failed: Arc::new(AtomicBool::new(false)),
         }
+    }
+
+    /// Frames received with one of the plant's output IDs, by output message: each one a
+    /// frame another node sent on the plant's identifiers (the transports never return the
+    /// plant's own frames).
+    pub fn conflicts(&self) -> Vec<(String, u64)> {
+        let profile = self.plant.profile();
+        profile
+            .outputs()
+            .iter()
+            .zip(&self.conflicts)
+            .map(|(m, &n)| (m.name().to_owned(), n))
+            .collect()
+    }
+
+    /// A frame on one of the plant's output IDs: counted, raised and handed to the logging
+    /// thread, never applied.
+    fn conflict(&mut self, frame: &Frame, now_ns: u64, log: &mut LogSink<LogRecord>) {
+        let id = frame.can_id();
+        if let Some(k) = self
+            .plant
+            .profile()
+            .outputs()
+            .iter()
+            .position(|m| m.id() == id)
+        {
+            self.conflicts[k] += 1;
+        }
+        self.plant.raise(FaultBits::BUS_CONFLICT);
+        log.send(LogRecord::Conflict(now_ns, *frame));
     }
 
     /// The plant on `bus` on a loop whose clock is not `CLOCK_MONOTONIC` (lockstep's manual
@@ -166,6 +215,9 @@ impl PlantOnBus {
         while more && frames < MAX_FRAMES_PER_TICK && junk > 0 {
             match self.bus.recv_within(&mut junk) {
                 Ok(Some(received)) => match received.event {
+                    Event::Frame(frame) if self.outputs.contains(frame.can_id()) => {
+                        self.conflict(&frame, step_ns, log);
+                    }
                     Event::Frame(frame) => {
                         self.note_drops();
                         let arrival = self.arrival_of(&received, step_ns);
@@ -192,6 +244,12 @@ impl PlantOnBus {
         }
         self.note_drops();
         let timing = TickTiming::from(tick);
+        if self.bus.lost() {
+            self.plant.raise(FaultBits::BUS_LOST);
+        }
+        if self.log_failed.load(Ordering::Relaxed) {
+            self.plant.raise(FaultBits::LOG_WRITE_ERROR);
+        }
         let (bus, errors) = (&mut self.bus, &mut self.errors);
         let record = self.plant.tick(step_ns, timing, &mut |frame| {
             if bus.send(frame).is_err() {

@@ -40,6 +40,25 @@ pub struct TickInfo {
 }
 
 impl TickInfo {
+    /// A tick that woke exactly at its release `at_ns` on a grid of `period_ns` from 0, with
+    /// nothing skipped or due behind it: what a lockstep loop or a test hands a handler.
+    pub fn on_time(at_ns: u64, period_ns: u64) -> Self {
+        let index = at_ns / period_ns.max(1);
+        Self {
+            index,
+            release: index,
+            deadline_ns: at_ns,
+            wake_ns: at_ns,
+            lateness_ns: 0,
+            period_ns,
+            skipped: 0,
+            catch_up: false,
+            backlog: 0,
+            reanchored: false,
+            overrun: false,
+        }
+    }
+
     /// Whether this tick woke more than one period late without being a catch-up tick already
     /// accounted for (see the field [`TickInfo::overrun`]).
     pub fn overrun(&self) -> bool {
