@@ -329,7 +329,7 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
             path,
             &profile,
             (a.foxglove_rate, settings.dt),
-            vehicle.params().body.rollover_roll_rad,
+            vehicle.params(),
             &samples,
             inputs,
             &frames,

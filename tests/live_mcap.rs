@@ -13,12 +13,14 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-const TOPICS: [&str; 5] = [
+const TOPICS: [&str; 7] = [
     "/vehicle/state",
     "/vehicle/wheels",
     "/vehicle/inputs",
     "/plant/status",
     "/can/frames",
+    "/vehicle/scene",
+    "/tf",
 ];
 
 #[derive(Parser)]
@@ -71,7 +73,54 @@ fn read_mcap(path: &std::path::Path) -> BTreeMap<String, Vec<(u64, Value)>> {
     let names: BTreeSet<_> = summary.channels.values().map(|c| c.topic.clone()).collect();
     assert_eq!(names, TOPICS.iter().map(|t| t.to_string()).collect());
     assert!(summary.channels.values().all(|c| c.schema.is_some()));
+    // The 3D scene's topics carry Foxglove's well-known schema names, so its 3D panel draws them.
+    for c in summary.channels.values() {
+        let want = match c.topic.as_str() {
+            "/vehicle/scene" => "foxglove.SceneUpdate",
+            "/tf" => "foxglove.FrameTransform",
+            _ => continue,
+        };
+        assert_eq!(c.schema.as_ref().unwrap().name, want);
+    }
     topics
+}
+
+/// `/tf` is world -> body with the state's roll, pitch and yaw at the same log time; the scene
+/// has the body box, four wheels with load arrows and, every 0.5 s, the trajectory.
+fn check_scene(topics: &BTreeMap<String, Vec<(u64, Value)>>) {
+    let state = &topics["/vehicle/state"];
+    for ((t0, s), ((t1, tf), (t2, scene))) in state
+        .iter()
+        .zip(topics["/tf"].iter().zip(&topics["/vehicle/scene"]))
+    {
+        assert_eq!((t0, t0), (t1, t2));
+        assert_eq!(tf["parent_frame_id"], "world");
+        assert_eq!(tf["child_frame_id"], "body");
+        let q = |k: &str| tf["rotation"][k].as_f64().unwrap();
+        let (w, x, y, z) = (q("w"), q("x"), q("y"), q("z"));
+        let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
+        let pitch = -(2.0 * (w * y - z * x)).asin();
+        let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+        for (got, key) in [(roll, "roll_deg"), (pitch, "pitch_deg"), (yaw, "yaw_deg")] {
+            let want = s[key].as_f64().unwrap();
+            assert!((got.to_degrees() - want).abs() < 1e-6, "{key}: {got} vs {want}");
+        }
+        assert_eq!(tf["translation"]["x"], s["x_m"]);
+        let entities = scene["entities"].as_array().unwrap();
+        let wheels = entities.iter().find(|e| e["id"] == "wheels").unwrap();
+        assert_eq!(wheels["cylinders"].as_array().unwrap().len(), 4);
+        assert_eq!(wheels["arrows"].as_array().unwrap().len(), 4);
+        assert!(entities.iter().any(|e| e["id"] == "body"));
+    }
+    let tracks = topics["/vehicle/scene"]
+        .iter()
+        .filter(|(_, m)| m["entities"].as_array().unwrap().iter().any(|e| e["id"] == "trajectory"))
+        .count();
+    let span_s = state.last().unwrap().1["time_s"].as_f64().unwrap();
+    assert!(
+        (tracks as f64 - span_s / 0.5).abs() <= 1.5,
+        "{tracks} trajectories in {span_s} s: one every 0.5 s"
+    );
 }
 
 fn csv_rows(path: &std::path::Path) -> Vec<Vec<String>> {
@@ -135,9 +184,16 @@ fn bench_recording_holds_every_sample_and_frame() {
     for (k, (_, m)) in state.iter().enumerate() {
         assert_eq!(m["tick"].as_u64(), Some(4 * k as u64));
     }
-    for t in ["/vehicle/wheels", "/vehicle/inputs", "/plant/status"] {
+    for t in [
+        "/vehicle/wheels",
+        "/vehicle/inputs",
+        "/plant/status",
+        "/vehicle/scene",
+        "/tf",
+    ] {
         assert_eq!(topics[t].len(), state.len(), "{t}");
     }
+    check_scene(&topics);
 
     // Roll equal to the CSV's (one row per tick) at the CSV's precision; time likewise.
     let rows = csv_rows(&csv);
@@ -216,7 +272,7 @@ fn simulate_recording_matches_its_csv() {
         &path,
         &profile,
         (100.0, settings.dt),
-        vehicle.params().body.rollover_roll_rad,
+        vehicle.params(),
         &samples,
         Inputs::new(settings.bar_mode, settings.speed),
         &frames,
@@ -227,7 +283,7 @@ fn simulate_recording_matches_its_csv() {
     // 3001 samples (0 to 3 s) at 100 Hz: steps 0, 10, ..., 3000.
     assert_eq!(state.len(), 301);
     assert_eq!(topics["/can/frames"].len(), frames.len());
-    assert_eq!(counts.written as usize, 4 * 301 + frames.len());
+    assert_eq!(counts.written as usize, 6 * 301 + frames.len());
     let mut csv = Vec::new();
     rollplant::report::write_csv(&mut csv, &samples).unwrap();
     let rows: Vec<Vec<String>> = String::from_utf8(csv)

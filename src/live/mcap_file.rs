@@ -1,6 +1,7 @@
 //! The MCAP recorder: JSON messages with JSON schemas, LZ4-compressed chunks (the `mcap` crate).
 
 use super::messages::{FrameDecoder, SampleMessages, TopicId, topics};
+use super::scene::{Geometry, Scene};
 use super::{Item, RecorderCounts, Sink};
 use crate::bus::BusProfile;
 use anyhow::Context;
@@ -15,13 +16,15 @@ pub struct McapRecorder {
     channels: Vec<u16>,
     sequence: Vec<u32>,
     decoder: FrameDecoder,
+    scene: Scene,
     counts: RecorderCounts,
     buf: Vec<u8>,
 }
 
 impl McapRecorder {
-    /// Creates `path` and writes the schemas and channels.
-    pub fn create(path: &Path, profile: &BusProfile) -> anyhow::Result<Self> {
+    /// Creates `path` and writes the schemas and channels; the 3D scene draws a vehicle of
+    /// `geometry`.
+    pub fn create(path: &Path, profile: &BusProfile, geometry: Geometry) -> anyhow::Result<Self> {
         let file = std::fs::File::create(path)
             .with_context(|| format!("cannot create {}", path.display()))?;
         let mut writer = mcap::WriteOptions::new()
@@ -40,6 +43,7 @@ impl McapRecorder {
             writer,
             channels,
             decoder: FrameDecoder::new(profile),
+            scene: Scene::new(geometry),
             counts: RecorderCounts::default(),
             buf: Vec::with_capacity(1024),
         })
@@ -83,7 +87,10 @@ impl Sink for McapRecorder {
                 self.write(TopicId::State, *log_time_ns, &m.state)?;
                 self.write(TopicId::Wheels, *log_time_ns, &m.wheels)?;
                 self.write(TopicId::Inputs, *log_time_ns, &m.inputs)?;
-                self.write(TopicId::Status, *log_time_ns, &m.status)
+                self.write(TopicId::Status, *log_time_ns, &m.status)?;
+                let (scene, tf) = self.scene.update(sample, *log_time_ns);
+                self.write(TopicId::Tf, *log_time_ns, &tf)?;
+                self.write(TopicId::Scene, *log_time_ns, &scene)
             }
             Item::Frame {
                 log_time_ns,

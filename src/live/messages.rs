@@ -179,13 +179,18 @@ pub struct Topic {
     pub schema: Vec<u8>,
 }
 
-/// The five topics, in the order of [`TopicId`].
+/// The seven topics, in the order of [`TopicId`].
 pub fn topics() -> Vec<Topic> {
     fn t<T: JsonSchema>(topic: &'static str, schema_name: &'static str) -> Topic {
+        // Inlined (no `$ref`s): viewers read the field types straight from the schema.
+        let schema = schemars::generate::SchemaSettings::default()
+            .with(|s| s.inline_subschemas = true)
+            .into_generator()
+            .into_root_schema_for::<T>();
         Topic {
             topic,
             schema_name,
-            schema: serde_json::to_vec(&schemars::schema_for!(T)).expect("a schema serialises"),
+            schema: serde_json::to_vec(&schema).expect("a schema serialises"),
         }
     }
     vec![
@@ -194,6 +199,8 @@ pub fn topics() -> Vec<Topic> {
         t::<VehicleInputs>("/vehicle/inputs", "rollplant.VehicleInputs"),
         t::<PlantStatus>("/plant/status", "rollplant.PlantStatus"),
         t::<CanFrame>("/can/frames", "rollplant.CanFrame"),
+        t::<super::scene::SceneUpdate>("/vehicle/scene", "foxglove.SceneUpdate"),
+        t::<super::scene::FrameTransform>("/tf", "foxglove.FrameTransform"),
     ]
 }
 
@@ -210,7 +217,14 @@ pub enum TopicId {
     Status = 3,
     /// `/can/frames`.
     Frames = 4,
+    /// `/vehicle/scene`.
+    Scene = 5,
+    /// `/tf`.
+    Tf = 6,
 }
+
+/// The number of topics.
+pub const TOPIC_COUNT: usize = 7;
 
 /// The four per-sample messages of a sample.
 pub struct SampleMessages {

@@ -1,24 +1,30 @@
-//! Watching a run: the plant's samples and frames recorded to an MCAP file (`--mcap`) and
-//! streamed to PlotJuggler over UDP (`--plotjuggler`).
+//! Watching a run: the plant's samples and frames recorded to an MCAP file (`--mcap`), served
+//! live to Foxglove over its WebSocket protocol (`--foxglove`) and streamed to PlotJuggler over
+//! UDP (`--plotjuggler`).
 //!
 //! The loop never sees any of this. The logging thread hands each record to [`Live::consume`],
 //! which decimates the ticks to the sample rate (`--foxglove-rate`) and passes samples and
 //! frames to one thread per recorder over bounded channels with `try_send`: a recorder that falls
 //! behind loses records, counted in [`LiveSummary`], and never delays the logging thread.
 
+pub mod foxglove_ws;
 pub mod mcap_file;
 pub mod messages;
 pub mod plotjuggler;
+pub mod scene;
 
 use crate::bus::{BusProfile, FaultBits};
 use crate::can::Frame;
-use crate::model::{Inputs, Outputs};
+use crate::model::{Inputs, Outputs, VehicleParams};
 use anyhow::{Context, bail};
 use crossbeam_channel::{Sender, TrySendError};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::thread::JoinHandle;
+
+/// Where `--foxglove` without an address listens.
+pub const DEFAULT_FOXGLOVE: &str = "127.0.0.1:8765";
 
 /// Records each recorder's channel holds.
 const CHANNEL_CAPACITY: usize = 16_384;
@@ -27,9 +33,14 @@ const CHANNEL_CAPACITY: usize = 16_384;
 #[derive(Debug, Clone, clap::Args)]
 pub struct LiveArgs {
     /// Record the run as an MCAP file (topics /vehicle/state, /vehicle/wheels, /vehicle/inputs,
-    /// /plant/status at the sample rate, /can/frames: every frame in and out).
+    /// /plant/status, /vehicle/scene, /tf at the sample rate, /can/frames: every frame in and
+    /// out).
     #[arg(long, value_name = "FILE")]
     pub mcap: Option<PathBuf>,
+    /// Serve the same topics live over the Foxglove WebSocket protocol on ADDR (HOST:PORT,
+    /// default 127.0.0.1:8765); open ws://ADDR in Foxglove.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = DEFAULT_FOXGLOVE)]
+    pub foxglove: Option<String>,
     /// Sample rate of the recording and the streams, Hz; it must divide the loop rate.
     #[arg(long, value_name = "HZ", default_value_t = 100.0)]
     pub foxglove_rate: f64,
@@ -42,6 +53,7 @@ impl Default for LiveArgs {
     fn default() -> Self {
         Self {
             mcap: None,
+            foxglove: None,
             foxglove_rate: 100.0,
             plotjuggler: None,
         }
@@ -51,7 +63,7 @@ impl Default for LiveArgs {
 impl LiveArgs {
     /// Whether anything is to be recorded or streamed.
     pub fn any(&self) -> bool {
-        self.mcap.is_some() || self.plotjuggler.is_some()
+        self.mcap.is_some() || self.foxglove.is_some() || self.plotjuggler.is_some()
     }
 }
 
@@ -156,8 +168,11 @@ pub struct RecorderCounts {
     pub written: u64,
     /// Records dropped because the recorder fell behind.
     pub dropped: u64,
-    /// Writes that failed (UDP sends refused; an MCAP write error ends the run with an error).
+    /// Writes that failed (UDP sends refused; viewers whose connection failed or was refused;
+    /// an MCAP write error ends the run with an error).
     pub errors: u64,
+    /// Viewers that connected (the Foxglove server; 0 for the others).
+    pub clients: u64,
 }
 
 /// What the recorders did, for the run's summary.
@@ -167,6 +182,8 @@ pub struct LiveSummary {
     pub rate_hz: f64,
     /// The MCAP recording.
     pub mcap: Option<RecorderCounts>,
+    /// The Foxglove server (messages written to viewers, summed over them).
+    pub foxglove: Option<RecorderCounts>,
     /// The PlotJuggler stream.
     pub plotjuggler: Option<RecorderCounts>,
 }
@@ -175,12 +192,20 @@ impl LiveSummary {
     /// One line per recorder, empty when there is none.
     pub fn text(&self) -> String {
         let mut s = String::new();
-        for (name, c) in [("mcap", &self.mcap), ("plotjuggler", &self.plotjuggler)] {
+        for (name, c) in [
+            ("mcap", &self.mcap),
+            ("foxglove", &self.foxglove),
+            ("plotjuggler", &self.plotjuggler),
+        ] {
             if let Some(c) = c {
                 s.push_str(&format!(
-                    "{name:<13} {} messages at {} Hz, {} dropped, {} errors\n",
+                    "{name:<13} {} messages at {} Hz, {} dropped, {} errors",
                     c.written, self.rate_hz, c.dropped, c.errors
                 ));
+                if name == "foxglove" {
+                    s.push_str(&format!(", {} viewers", c.clients));
+                }
+                s.push('\n');
             }
         }
         s
@@ -261,16 +286,20 @@ pub struct Live {
     clock_offset_ns: i128,
     status: Status,
     mcap: Option<Worker>,
+    foxglove: Option<Worker>,
+    foxglove_addr: Option<std::net::SocketAddr>,
     plotjuggler: Option<Worker>,
 }
 
 impl Live {
     /// Starts the recorders `args` asks for (None when it asks for none), for a loop of period
-    /// `dt` s speaking `profile`; `clock_offset_ns` is added to loop times. Files and sockets are
-    /// opened here, so a bad path or address fails before the run starts.
+    /// `dt` s speaking `profile`, of a vehicle of `params` (the 3D scene's geometry);
+    /// `clock_offset_ns` is added to loop times. Files and sockets are opened here, so a bad
+    /// path or address fails before the run starts.
     pub fn start(
         args: &LiveArgs,
         profile: &Arc<BusProfile>,
+        params: &VehicleParams,
         dt: f64,
         clock_offset_ns: i128,
     ) -> anyhow::Result<Option<Self>> {
@@ -278,13 +307,25 @@ impl Live {
             return Ok(None);
         }
         let decimation = decimation(args.foxglove_rate, dt)?;
+        let geometry = scene::Geometry::of(params);
         let mcap = match &args.mcap {
             Some(path) => Some(Worker::spawn(
                 "rec-mcap",
                 true,
-                Box::new(mcap_file::McapRecorder::create(path, profile)?),
+                Box::new(mcap_file::McapRecorder::create(path, profile, geometry)?),
             )?),
             None => None,
+        };
+        let (foxglove, foxglove_addr) = match &args.foxglove {
+            Some(addr) => {
+                let server = foxglove_ws::FoxgloveServer::bind(addr, profile, geometry)?;
+                let at = server.local_addr();
+                (
+                    Some(Worker::spawn("rec-foxglove", true, Box::new(server))?),
+                    Some(at),
+                )
+            }
+            None => (None, None),
         };
         let plotjuggler = match &args.plotjuggler {
             Some(addr) => Some(Worker::spawn(
@@ -300,8 +341,21 @@ impl Live {
             clock_offset_ns,
             status: Status::default(),
             mcap,
+            foxglove,
+            foxglove_addr,
             plotjuggler,
         }))
+    }
+
+    /// What is being recorded or served where, one line each (for the set-up report).
+    pub fn describe(&self) -> String {
+        let mut s = String::new();
+        if let Some(a) = self.foxglove_addr {
+            s.push_str(&format!(
+                "foxglove: serving ws://{a} (Foxglove: Open connection, Foxglove WebSocket)\n"
+            ));
+        }
+        s
     }
 
     fn clock(&self, ns: u64) -> u64 {
@@ -334,7 +388,7 @@ impl Live {
             },
         };
         let is_frame = matches!(item, Item::Frame { .. });
-        for w in [&mut self.mcap, &mut self.plotjuggler]
+        for w in [&mut self.mcap, &mut self.foxglove, &mut self.plotjuggler]
             .into_iter()
             .flatten()
         {
@@ -353,6 +407,10 @@ impl Live {
                 .mcap
                 .map(|w| w.finish("the MCAP recording"))
                 .transpose()?,
+            foxglove: self
+                .foxglove
+                .map(|w| w.finish("the Foxglove server"))
+                .transpose()?,
             plotjuggler: self
                 .plotjuggler
                 .map(|w| w.finish("the PlotJuggler stream"))
@@ -363,19 +421,19 @@ impl Live {
 
 /// Writes an offline run (`simulate`) as MCAP: `samples` one per step of `dt` (decimated to
 /// `rate_hz`), with the inputs `inputs` (the rule's steering is in each sample's outputs) and
-/// `frames` the plant would have published, at model time; `rollover_roll` is the vehicle's
-/// rollover roll angle, rad.
+/// `frames` the plant would have published, at model time, for a vehicle of `params`.
 pub fn write_offline_mcap(
     path: &std::path::Path,
     profile: &Arc<BusProfile>,
     (rate_hz, dt): (f64, f64),
-    rollover_roll: f64,
+    params: &VehicleParams,
     samples: &[crate::sim::Sample],
     inputs: Inputs,
     frames: &[(u64, Frame)],
 ) -> anyhow::Result<RecorderCounts> {
     let n = decimation(rate_hz, dt)?;
-    let mut rec = mcap_file::McapRecorder::create(path, profile)?;
+    let rollover_roll = params.body.rollover_roll_rad;
+    let mut rec = mcap_file::McapRecorder::create(path, profile, scene::Geometry::of(params))?;
     let mut frames = frames.iter().peekable();
     let fail = |e: String| anyhow::anyhow!("writing {}: {e}", path.display());
     for (tick, s) in samples.iter().enumerate() {
@@ -496,6 +554,8 @@ mod tests {
             clock_offset_ns: 0,
             status: Status::default(),
             mcap: Some(Worker::spawn("stuck", true, Box::new(stuck)).unwrap()),
+            foxglove: None,
+            foxglove_addr: None,
             plotjuggler: None,
         };
         let n = CHANNEL_CAPACITY as u64 + 1000;

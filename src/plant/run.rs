@@ -59,7 +59,7 @@ pub struct RunArgs {
     /// Real-time set-up.
     #[command(flatten)]
     pub rt: RtArgs,
-    /// Recording and streaming (MCAP, PlotJuggler).
+    /// Recording and streaming (MCAP, Foxglove, PlotJuggler).
     #[command(flatten)]
     pub live: crate::live::LiveArgs,
 }
@@ -356,9 +356,11 @@ pub fn run(
     let live = crate::live::Live::start(
         &args.live,
         &profile,
+        plant.vehicle().params(),
         plant_period(&plant),
         realtime_offset_ns,
     )?;
+    let live_setup = live.as_ref().map(|l| l.describe()).unwrap_or_default();
     let mut recorder = Recorder {
         csv: args.csv.as_ref().map(create).transpose()?,
         candump: args
@@ -396,7 +398,7 @@ pub fn run(
         stop,
     )?;
     on_setup(&format!(
-        "{setup}bus: {} {interface}",
+        "{setup}{live_setup}bus: {} {interface}",
         args.transport.interface
     ));
     let outcome = join
