@@ -1,20 +1,21 @@
 #!/usr/bin/env bash
 # Creates the project's Python environment (.venv at the repo root) with the checkers the test
 # suite uses: cantools (DBC parse/encode/decode), python-can (candump log reader, buses),
-# msgpack (python-can's udp_multicast needs it but does not declare it) and autosar-e2e (AUTOSAR E2E
-# profiles 1 and 2, the independent check of the plant's E2E checksums).
+# msgpack (python-can's udp_multicast needs it but does not declare it), autosar-e2e (AUTOSAR E2E
+# profiles 1 and 2, the independent check of the plant's E2E checksums) and websockets (the
+# Foxglove WebSocket viewer of tests/live_foxglove.rs).
 # Idempotent: a .venv that already has exactly these pins is left alone.
 # Usage: scripts/python-env.sh            (prints the venv's python path on its last line)
 set -euo pipefail
 
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="$repo/.venv"
-pins=(cantools==45.1.0 python-can==4.6.1 msgpack==1.2.4 autosar-e2e==1.0.0)
+pins=(cantools==45.1.0 python-can==4.6.1 msgpack==1.2.4 autosar-e2e==1.0.0 websockets==17.4)
 stamp="$venv/.rollplant-pins"
 want="${pins[*]}"
 
 if [[ -x "$venv/bin/python" && -f "$stamp" && "$(cat "$stamp")" == "$want" ]] \
-    && "$venv/bin/python" -c 'import cantools, can, msgpack, e2e' 2>/dev/null; then
+    && "$venv/bin/python" -c 'import cantools, can, msgpack, e2e, websockets' 2>/dev/null; then
     echo "python-env: $venv is up to date ($want)" >&2
     echo "$venv/bin/python"
     exit 0

@@ -46,7 +46,10 @@ fn bench(channel: &str, extra: &[&str]) -> BenchReport {
     let mut argv = vec!["bench", "--interface", "virtual", "--channel", channel];
     argv.extend_from_slice(extra);
     let args = Cli::parse_from(argv).bench;
-    run_bench(&args, Arc::new(AtomicBool::new(false)), |s| eprintln!("{s}")).unwrap()
+    run_bench(&args, Arc::new(AtomicBool::new(false)), |s| {
+        eprintln!("{s}")
+    })
+    .unwrap()
 }
 
 fn csv_rows(path: &std::path::Path) -> Vec<Vec<f64>> {
@@ -81,6 +84,20 @@ fn a_viewer_gets_every_topic_and_the_plants_values_at_the_rate() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("spawn the python viewer");
+    let mut viewer = viewer;
+    let mut stderr = std::io::BufReader::new(viewer.stderr.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut stderr, &mut line).unwrap();
+    assert_eq!(
+        line.trim(),
+        "ready",
+        "the viewer did not start (is `websockets` installed? run scripts/python-env.sh)"
+    );
+    let stderr = std::thread::spawn(move || {
+        let mut rest = String::new();
+        let _ = stderr.read_to_string(&mut rest);
+        rest
+    });
     let rate = 100.0;
     let report = bench(
         &format!("live-fox-{}", std::process::id()),
@@ -97,11 +114,8 @@ fn a_viewer_gets_every_topic_and_the_plants_values_at_the_rate() {
     );
     println!("{}", report.text());
     let out = viewer.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "the viewer failed (is `websockets` installed? run scripts/python-env.sh):\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stderr = stderr.join().unwrap();
+    assert!(out.status.success(), "the viewer failed:\n{stderr}");
     let got: Value = serde_json::from_slice(&out.stdout).unwrap();
 
     // The handshake picked the protocol's subprotocol; serverInfo first, then advertise.
@@ -125,7 +139,11 @@ fn a_viewer_gets_every_topic_and_the_plants_values_at_the_rate() {
         let schema: Value = serde_json::from_str(c["schema"].as_str().unwrap()).unwrap();
         assert!(schema["properties"].is_object(), "{topic}: {schema}");
     }
-    assert!(got["others"].as_array().unwrap().is_empty(), "{}", got["others"]);
+    assert!(
+        got["others"].as_array().unwrap().is_empty(),
+        "{}",
+        got["others"]
+    );
 
     let mut by_sub: BTreeMap<u64, Vec<(u64, Value)>> = BTreeMap::new();
     for m in got["messages"].as_array().unwrap() {
@@ -147,7 +165,11 @@ fn a_viewer_gets_every_topic_and_the_plants_values_at_the_rate() {
     let ticks = report.plant.timing.ticks;
     let expected = ticks as f64 / (1000.0 / rate);
     let n = state.len() as f64;
-    println!("{n} /vehicle/state messages, {expected:.1} expected ({ticks} ticks)");
+    println!(
+        "{n} /vehicle/state messages, {expected:.1} expected ({ticks} ticks), ticks {} to {}",
+        state[0].1["tick"],
+        state.last().unwrap().1["tick"]
+    );
     assert!(
         (n - expected).abs() <= 0.03 * expected,
         "{n} messages, {expected:.1} expected"
@@ -162,11 +184,13 @@ fn a_viewer_gets_every_topic_and_the_plants_values_at_the_rate() {
     }
     // Timestamps are wall-clock ns, 10 ms apart on average.
     let span_s = (state.last().unwrap().0 - state[0].0) as f64 * 1e-9;
-    let span_ticks =
-        (state.last().unwrap().1["tick"].as_u64().unwrap() - state[0].1["tick"].as_u64().unwrap())
-            as f64
-            * 1e-3;
-    assert!((span_s - span_ticks).abs() < 0.05, "{span_s} s over {span_ticks} s of ticks");
+    let span_ticks = (state.last().unwrap().1["tick"].as_u64().unwrap()
+        - state[0].1["tick"].as_u64().unwrap()) as f64
+        * 1e-3;
+    assert!(
+        (span_s - span_ticks).abs() < 0.05,
+        "{span_s} s over {span_ticks} s of ticks"
+    );
     let now_ns = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap()
@@ -226,7 +250,10 @@ fn a_viewer_gets_every_topic_and_the_plants_values_at_the_rate() {
             .unwrap()
             .clone();
         assert_eq!(arrows.len(), 4);
-        for (a, key) in arrows.iter().zip(["load_fl_n", "load_fr_n", "load_rl_n", "load_rr_n"]) {
+        for (a, key) in arrows
+            .iter()
+            .zip(["load_fl_n", "load_fr_n", "load_rl_n", "load_rr_n"])
+        {
             let len = a["shaft_length"].as_f64().unwrap();
             let load = w.1[key].as_f64().unwrap();
             assert!((len - load * rollplant::live::scene::ARROW_M_PER_N).abs() < 1e-9);
@@ -237,16 +264,27 @@ fn a_viewer_gets_every_topic_and_the_plants_values_at_the_rate() {
         .flat_map(|(_, m)| m["entities"].as_array().unwrap())
         .filter(|e| e["id"] == "trajectory")
         .collect();
-    assert!(trajectories.len() >= 5, "the trajectory is re-sent every 0.5 s");
+    assert!(
+        trajectories.len() >= 5,
+        "the trajectory is re-sent every 0.5 s"
+    );
     let last = trajectories.last().unwrap()["lines"][0]["points"]
         .as_array()
         .unwrap();
     assert!(last.len() >= 25, "a point every 0.1 s: {}", last.len());
 
-    let fox = report.plant.live.foxglove.as_ref().expect("a foxglove summary");
+    let fox = report
+        .plant
+        .live
+        .foxglove
+        .as_ref()
+        .expect("a foxglove summary");
     assert!(fox.clients >= 1);
     assert_eq!(fox.dropped, 0, "a reading viewer loses nothing");
-    assert_eq!(fox.written as usize, got["messages"].as_array().unwrap().len());
+    assert_eq!(
+        fox.written as usize,
+        got["messages"].as_array().unwrap().len()
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -255,8 +293,8 @@ fn a_viewer_gets_every_topic_and_the_plants_values_at_the_rate() {
 fn stalled_viewer(addr: &str) -> TcpStream {
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
     let stream = loop {
-        let socket = socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::STREAM, None)
-            .unwrap();
+        let socket =
+            socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::STREAM, None).unwrap();
         socket.set_recv_buffer_size(4096).unwrap();
         let to: std::net::SocketAddr = addr.parse().unwrap();
         match socket.connect(&to.into()) {
@@ -327,13 +365,19 @@ fn a_stalled_viewer_delays_no_tick() {
     let dir = std::env::temp_dir().join(format!("rollplant-live-stall-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let mcap = dir.join("run.mcap");
-    let duration = "4";
+    // The measurement of the README's figures is this test with more and longer rounds:
+    // ROLLPLANT_STALL_ROUNDS=5 ROLLPLANT_STALL_DURATION=10 (default 2 rounds of 4 s).
+    let env = |k: &str, d: u32| std::env::var(k).map_or(d, |v| v.parse().expect(k));
+    let rounds = env("ROLLPLANT_STALL_ROUNDS", 2);
+    let duration_s = env("ROLLPLANT_STALL_DURATION", 4);
+    let duration = duration_s.to_string();
+    let duration = duration.as_str();
     let mut clean = Vec::new();
     let mut stalled = Vec::new();
     let mut dropped = Vec::new();
-    // Interleaved, in one sitting: clean, stalled, clean, stalled; the better of each pair of
-    // runs is compared, so one noisy run of another session on the machine does not decide.
-    for round in 0..2 {
+    // Interleaved, in one sitting: clean, stalled, clean, stalled, ...; the best of each kind
+    // is compared, so one noisy run of another session on the machine does not decide.
+    for round in 0..rounds {
         let r = bench(
             &format!("live-clean-{}-{round}", std::process::id()),
             &["--duration", duration],
@@ -372,7 +416,7 @@ fn a_stalled_viewer_delays_no_tick() {
         assert_eq!(r.plant.log_dropped, 0);
         // The run ends on time: its loop ran its ticks, and the server did not hold it up
         // (the bench's own set-up, the offline run, takes well under these 3 s).
-        assert!(wall < 4.0 + 3.0, "{wall} s");
+        assert!(wall < f64::from(duration_s) + 3.0, "{wall} s");
         drop(held);
         dropped.push(fox.dropped);
         stalled.push(timing(&r));
@@ -391,24 +435,124 @@ fn a_stalled_viewer_delays_no_tick() {
         best(&clean, |t| t.lateness_p99),
         best(&stalled, |t| t.lateness_p99),
     );
-    let (c_step, s_step) = (
-        best(&clean, |t| t.step_p99),
-        best(&stalled, |t| t.step_p99),
-    );
+    let (c_step, s_step) = (best(&clean, |t| t.step_p99), best(&stalled, |t| t.step_p99));
     println!(
         "best p99 lateness {c_late:.1} vs {s_late:.1} us (ratio {:.2}); best p99 step {c_step:.1} \
          vs {s_step:.1} us (ratio {:.2}); dropped {dropped:?}",
         s_late / c_late,
         s_step / c_step
     );
+    let median = |v: &[Timing], f: fn(&Timing) -> f64| {
+        let mut x: Vec<f64> = v.iter().map(f).collect();
+        x.sort_by(f64::total_cmp);
+        x[x.len() / 2]
+    };
+    for (what, f) in [
+        (
+            "lateness p99",
+            (|t: &Timing| t.lateness_p99) as fn(&Timing) -> f64,
+        ),
+        ("lateness p99.9", |t: &Timing| t.lateness_p999),
+        ("step p99", |t: &Timing| t.step_p99),
+    ] {
+        let (c, s) = (median(&clean, f), median(&stalled, f));
+        println!(
+            "median {what}: {c:.1} us without, {s:.1} us with (ratio {:.2})",
+            s / c
+        );
+    }
     // Twice the clean run plus 100 us: the run-to-run spread of p99 lateness on this shared
     // 2-core machine is tens of us; 100 us is a tenth of the 1 ms period, far from an overrun.
     // A viewer that held up the logging thread or the loop would show up as overruns and
     // lateness of whole periods, which this bound catches.
-    assert!(s_late <= 2.0 * c_late + 100.0, "lateness p99 {s_late} vs {c_late} us");
-    assert!(s_step <= 2.0 * c_step + 100.0, "step p99 {s_step} vs {c_step} us");
+    assert!(
+        s_late <= 2.0 * c_late + 100.0,
+        "lateness p99 {s_late} vs {c_late} us"
+    );
+    assert!(
+        s_step <= 2.0 * c_step + 100.0,
+        "step p99 {s_step} vs {c_step} us"
+    );
     for (c, s) in clean.iter().zip(&stalled) {
         assert!(s.ticks + 5 >= c.ticks, "the stalled run ran its ticks");
     }
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The shipped Foxglove layout: every panel of the layout tree is configured, and every topic
+/// and field it plots or shows is one the plant publishes, by the schemas it advertises.
+#[test]
+fn the_layout_shows_what_the_plant_publishes() {
+    let text =
+        std::fs::read_to_string(common::repo().join("foxglove/rollplant-layout.json")).unwrap();
+    let layout: Value = serde_json::from_str(&text).unwrap();
+    let schemas: BTreeMap<&str, Value> = rollplant::live::messages::topics()
+        .into_iter()
+        .map(|t| (t.topic, serde_json::from_slice(&t.schema).unwrap()))
+        .collect();
+    fn leaves(node: &Value, out: &mut Vec<String>) {
+        match node {
+            Value::String(id) => out.push(id.clone()),
+            Value::Object(o) => {
+                assert!(["row", "column"].contains(&o["direction"].as_str().unwrap()));
+                leaves(&o["first"], out);
+                leaves(&o["second"], out);
+            }
+            other => panic!("not a layout node: {other}"),
+        }
+    }
+    let mut ids = Vec::new();
+    leaves(&layout["layout"], &mut ids);
+    let config = layout["configById"].as_object().unwrap();
+    assert_eq!(
+        ids.len(),
+        config.len(),
+        "every configured panel is laid out"
+    );
+    let mut kinds = BTreeMap::new();
+    for id in &ids {
+        let c = &config[id.as_str()];
+        let kind = id.split('!').next().unwrap();
+        *kinds.entry(kind).or_insert(0) += 1;
+        match kind {
+            "Plot" => {
+                for p in c["paths"].as_array().unwrap() {
+                    let path = p["value"].as_str().unwrap();
+                    let (topic, field) = path.split_once('.').unwrap();
+                    let schema = schemas.get(topic).unwrap_or_else(|| panic!("{path}"));
+                    assert!(schema["properties"][field].is_object(), "{path}");
+                    assert_eq!(schema["properties"][field]["type"], "number", "{path}");
+                }
+            }
+            "Table" => assert!(schemas.contains_key(c["topicPath"].as_str().unwrap())),
+            "3D" => {
+                assert_eq!(c["followTf"], "body");
+                for topic in c["topics"].as_object().unwrap().keys() {
+                    assert!(schemas.contains_key(topic.as_str()), "{topic}");
+                }
+            }
+            other => panic!("unexpected panel {other}"),
+        }
+    }
+    assert_eq!(
+        kinds,
+        BTreeMap::from([("3D", 1), ("Plot", 4), ("Table", 1)])
+    );
+    // The plots: roll, wheel loads, steering, bar torque.
+    let plotted: Vec<&str> = ids
+        .iter()
+        .filter(|id| id.starts_with("Plot!"))
+        .flat_map(|id| config[id.as_str()]["paths"].as_array().unwrap())
+        .map(|p| p["value"].as_str().unwrap())
+        .collect();
+    for want in [
+        "/vehicle/state.roll_deg",
+        "/vehicle/wheels.load_fl_n",
+        "/vehicle/wheels.load_rr_n",
+        "/vehicle/inputs.road_wheel_angle_deg",
+        "/vehicle/inputs.bar_torque_front_nm",
+    ] {
+        assert!(plotted.contains(&want), "{want} not plotted");
+    }
+    assert_eq!(config["Table!status"]["topicPath"], "/plant/status");
 }

@@ -103,7 +103,10 @@ fn check_scene(topics: &BTreeMap<String, Vec<(u64, Value)>>) {
         let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
         for (got, key) in [(roll, "roll_deg"), (pitch, "pitch_deg"), (yaw, "yaw_deg")] {
             let want = s[key].as_f64().unwrap();
-            assert!((got.to_degrees() - want).abs() < 1e-6, "{key}: {got} vs {want}");
+            assert!(
+                (got.to_degrees() - want).abs() < 1e-6,
+                "{key}: {got} vs {want}"
+            );
         }
         assert_eq!(tf["translation"]["x"], s["x_m"]);
         let entities = scene["entities"].as_array().unwrap();
@@ -114,7 +117,13 @@ fn check_scene(topics: &BTreeMap<String, Vec<(u64, Value)>>) {
     }
     let tracks = topics["/vehicle/scene"]
         .iter()
-        .filter(|(_, m)| m["entities"].as_array().unwrap().iter().any(|e| e["id"] == "trajectory"))
+        .filter(|(_, m)| {
+            m["entities"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|e| e["id"] == "trajectory")
+        })
         .count();
     let span_s = state.last().unwrap().1["time_s"].as_f64().unwrap();
     assert!(

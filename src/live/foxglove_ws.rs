@@ -414,9 +414,7 @@ fn serve(stream: TcpStream, shared: &Shared, join_tx: &Sender<Viewer>, hello: &[
         }
     }
     // The messages still queued are lost with the viewer.
-    shared
-        .dropped
-        .fetch_add(rx.len() as u64, Ordering::Relaxed);
+    shared.dropped.fetch_add(rx.len() as u64, Ordering::Relaxed);
     drop(rx);
     if alive {
         // The run is over: what is buffered goes out, then a close frame, for as long as the

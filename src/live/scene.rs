@@ -565,6 +565,108 @@ mod tests {
         assert!(close(rotate(&q, [1.0, 0.0, 0.0]), [0.0, 0.0, 1.0]));
     }
 
+    /// The field names of Foxglove's schemas of the same names (foxglove/schemas).
+    #[test]
+    fn the_schemas_have_foxgloves_field_names() {
+        let topics = crate::live::messages::topics();
+        let schema = |topic: &str| -> serde_json::Value {
+            let t = topics.iter().find(|t| t.topic == topic).unwrap();
+            serde_json::from_slice(&t.schema).unwrap()
+        };
+        let keys = |v: &serde_json::Value| -> Vec<String> {
+            let mut k: Vec<String> = v["properties"]
+                .as_object()
+                .unwrap()
+                .keys()
+                .cloned()
+                .collect();
+            k.sort();
+            k
+        };
+        let sorted = |v: &[&str]| -> Vec<String> {
+            let mut k: Vec<String> = v.iter().map(|s| s.to_string()).collect();
+            k.sort();
+            k
+        };
+        let tf = schema("/tf");
+        assert_eq!(
+            keys(&tf),
+            sorted(&[
+                "timestamp",
+                "parent_frame_id",
+                "child_frame_id",
+                "translation",
+                "rotation"
+            ])
+        );
+        assert_eq!(
+            keys(&tf["properties"]["timestamp"]),
+            sorted(&["sec", "nsec"])
+        );
+        assert_eq!(
+            keys(&tf["properties"]["rotation"]),
+            sorted(&["x", "y", "z", "w"])
+        );
+        let scene = schema("/vehicle/scene");
+        assert_eq!(keys(&scene), sorted(&["deletions", "entities"]));
+        let entity = &scene["properties"]["entities"]["items"];
+        assert_eq!(
+            keys(entity),
+            sorted(&[
+                "timestamp",
+                "frame_id",
+                "id",
+                "lifetime",
+                "frame_locked",
+                "metadata",
+                "arrows",
+                "cubes",
+                "spheres",
+                "cylinders",
+                "lines",
+                "triangles",
+                "texts",
+                "models",
+            ])
+        );
+        let item = |k: &str| &entity["properties"][k]["items"];
+        assert_eq!(
+            keys(item("arrows")),
+            sorted(&[
+                "pose",
+                "shaft_length",
+                "shaft_diameter",
+                "head_length",
+                "head_diameter",
+                "color"
+            ])
+        );
+        assert_eq!(keys(item("cubes")), sorted(&["pose", "size", "color"]));
+        assert_eq!(
+            keys(item("cylinders")),
+            sorted(&["pose", "size", "bottom_scale", "top_scale", "color"])
+        );
+        assert_eq!(
+            keys(item("lines")),
+            sorted(&[
+                "type",
+                "pose",
+                "thickness",
+                "scale_invariant",
+                "points",
+                "color",
+                "colors",
+                "indices",
+            ])
+        );
+        assert_eq!(
+            keys(&item("cubes")["properties"]["color"]),
+            sorted(&["r", "g", "b", "a"])
+        );
+        // Inlined: no references for a viewer to resolve.
+        assert!(!String::from_utf8_lossy(&topics[5].schema).contains("$ref"));
+    }
+
     #[test]
     fn the_trajectory_stays_bounded_and_spans_the_run() {
         let mut scene = Scene::new(Geometry::of(&VehicleParams::paper()));
@@ -603,6 +705,9 @@ mod tests {
         assert!(points.len() <= TRAJECTORY_MAX_POINTS);
         assert!(points.len() > TRAJECTORY_MAX_POINTS / 2);
         assert_eq!(points[0].x, 0.0);
-        assert!(points.last().unwrap().x > 99_000.0, "the last re-send reaches the end");
+        assert!(
+            points.last().unwrap().x > 99_000.0,
+            "the last re-send reaches the end"
+        );
     }
 }

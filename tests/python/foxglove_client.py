@@ -4,7 +4,7 @@ Foxglove SDK, and not the server's WebSocket library.
 
 Usage: foxglove_client.py URL TIMEOUT_S TOPIC=SUBSCRIPTION_ID...
 
-Connects (retrying until TIMEOUT_S while the server is not up yet), offering the subprotocol
+Prints `ready` on stderr once loaded, then connects (retrying until TIMEOUT_S while the server is not up yet), offering the subprotocol
 `foxglove.websocket.v1`, reads `serverInfo` and `advertise`, subscribes to the named topics with
 the given subscription ids and collects every binary `messageData` (opcode 0x01: u32 LE
 subscription id, u64 LE timestamp, payload) until the server closes the connection or
@@ -28,6 +28,8 @@ def main():
     url, timeout = sys.argv[1], float(sys.argv[2])
     wanted = dict(a.split("=") for a in sys.argv[3:])
     deadline = time.monotonic() + timeout
+    # Imports done: the caller may start the server now.
+    print("ready", file=sys.stderr, flush=True)
     ws = None
     while ws is None:
         try:
