@@ -344,8 +344,10 @@ fn stalled_viewer(addr: &str) -> TcpStream {
 }
 
 struct Timing {
+    lateness_p50: f64,
     lateness_p99: f64,
     lateness_p999: f64,
+    step_p50: f64,
     step_p99: f64,
     ticks: u64,
 }
@@ -353,8 +355,10 @@ struct Timing {
 fn timing(r: &BenchReport) -> Timing {
     let t = &r.plant.timing;
     Timing {
+        lateness_p50: t.lateness_us.p50,
         lateness_p99: t.lateness_us.p99,
         lateness_p999: t.lateness_us.p999,
+        step_p50: t.step_us.p50,
         step_p99: t.step_us.p99,
         ticks: t.ticks,
     }
@@ -422,12 +426,12 @@ fn a_stalled_viewer_delays_no_tick() {
         stalled.push(timing(&r));
     }
     let best = |v: &[Timing], f: fn(&Timing) -> f64| v.iter().map(f).fold(f64::INFINITY, f64::min);
-    println!("                 lateness p99   p99.9   step p99 (us)   ticks");
+    println!("                 lateness p50      p99    p99.9   step p50      p99 (us)   ticks");
     for (name, v) in [("without viewer", &clean), ("stalled viewer", &stalled)] {
         for t in v.iter() {
             println!(
-                "{name}    {:>8.1} {:>8.1} {:>10.1}   {}",
-                t.lateness_p99, t.lateness_p999, t.step_p99, t.ticks
+                "{name}    {:>8.1} {:>8.1} {:>8.1} {:>10.1} {:>8.1}   {}",
+                t.lateness_p50, t.lateness_p99, t.lateness_p999, t.step_p50, t.step_p99, t.ticks
             );
         }
     }
@@ -449,10 +453,12 @@ fn a_stalled_viewer_delays_no_tick() {
     };
     for (what, f) in [
         (
-            "lateness p99",
-            (|t: &Timing| t.lateness_p99) as fn(&Timing) -> f64,
+            "lateness p50",
+            (|t: &Timing| t.lateness_p50) as fn(&Timing) -> f64,
         ),
+        ("lateness p99", |t: &Timing| t.lateness_p99),
         ("lateness p99.9", |t: &Timing| t.lateness_p999),
+        ("step p50", |t: &Timing| t.step_p50),
         ("step p99", |t: &Timing| t.step_p99),
     ] {
         let (c, s) = (median(&clean, f), median(&stalled, f));
