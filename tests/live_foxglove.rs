@@ -479,8 +479,12 @@ fn a_stalled_viewer_delays_no_tick() {
         s_step <= 2.0 * c_step + 100.0,
         "step p99 {s_step} vs {c_step} us"
     );
-    for (c, s) in clean.iter().zip(&stalled) {
-        assert!(s.ticks + 5 >= c.ticks, "the stalled run ran its ticks");
+    for s in &stalled {
+        assert!(
+            s.ticks >= u64::from(duration_s) * 1000,
+            "the stalled run ran its {duration_s} s: {} ticks",
+            s.ticks
+        );
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

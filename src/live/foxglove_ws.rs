@@ -8,7 +8,8 @@
 //! takes connections; one thread per viewer does the handshake, sends `serverInfo` and
 //! `advertise`, reads `subscribe`/`unsubscribe` and writes `messageData` on a non-blocking socket
 //! with a bounded write buffer. A viewer that does not read fills its socket, then its write
-//! buffer, then its queue: its messages are dropped and counted, and nothing else waits for it.
+//! buffer: it is then congested, and its messages are dropped and counted (without being
+//! serialised for it) until its buffer has drained; nothing else waits for it.
 //!
 //! Per the protocol: channel ids are the topic's index plus one; a `messageData` frame is the
 //! opcode 0x01, the subscription id (u32 LE), the message's log time (u64 LE, ns) and the JSON.
@@ -71,6 +72,8 @@ impl Subscriptions {
 struct Viewer {
     tx: Sender<Outgoing>,
     subs: Arc<Subscriptions>,
+    /// Its connection's write buffer is full (set and cleared by its thread).
+    congested: Arc<AtomicBool>,
     /// Its thread has ended.
     gone: bool,
 }
@@ -140,27 +143,37 @@ impl FoxgloveServer {
         self.addr
     }
 
-    /// Serialises `message` once and queues it for every viewer subscribed to `topic`.
+    /// Serialises `message` once and queues it for every viewer subscribed to `topic`; a
+    /// congested viewer (its buffers full) loses it without it being serialised for it.
     fn publish(&mut self, topic: TopicId, log_time_ns: u64, message: &impl serde::Serialize) {
         let k = topic as usize;
-        if !self.viewers.iter().any(|v| v.subs.id(k).is_some()) {
-            return;
-        }
-        self.buf.clear();
-        if serde_json::to_writer(&mut self.buf, message).is_err() {
-            self.shared.errors.fetch_add(1, Ordering::Relaxed);
-            return;
-        }
-        let payload: Arc<[u8]> = Arc::from(&self.buf[..]);
+        let mut payload: Option<Arc<[u8]>> = None;
         let mut gone = false;
         for v in &mut self.viewers {
             if v.subs.id(k).is_none() {
                 continue;
             }
+            if v.congested.load(Ordering::Acquire) {
+                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+                continue;
+            }
+            let payload = match &payload {
+                Some(p) => Arc::clone(p),
+                None => {
+                    self.buf.clear();
+                    if serde_json::to_writer(&mut self.buf, message).is_err() {
+                        self.shared.errors.fetch_add(1, Ordering::Relaxed);
+                        return;
+                    }
+                    let p: Arc<[u8]> = Arc::from(&self.buf[..]);
+                    payload = Some(Arc::clone(&p));
+                    p
+                }
+            };
             let out = Outgoing {
                 topic: k,
                 log_time_ns,
-                payload: Arc::clone(&payload),
+                payload,
             };
             match v.tx.try_send(out) {
                 Ok(()) => {}
@@ -322,6 +335,7 @@ fn serve(stream: TcpStream, shared: &Shared, join_tx: &Sender<Viewer>, hello: &[
     };
     shared.clients.fetch_add(1, Ordering::Relaxed);
     let subs = Arc::new(Subscriptions::new());
+    let congested = Arc::new(AtomicBool::new(false));
     let (tx, rx) = crossbeam_channel::bounded::<Outgoing>(CLIENT_QUEUE);
     let mut alive = hello
         .iter()
@@ -331,6 +345,7 @@ fn serve(stream: TcpStream, shared: &Shared, join_tx: &Sender<Viewer>, hello: &[
             .try_send(Viewer {
                 tx,
                 subs: Arc::clone(&subs),
+                congested: Arc::clone(&congested),
                 gone: false,
             })
             .is_err()
@@ -371,6 +386,7 @@ fn serve(stream: TcpStream, shared: &Shared, join_tx: &Sender<Viewer>, hello: &[
                     }
                     Written::Full => {
                         shared.dropped.fetch_add(1, Ordering::Relaxed);
+                        congested.store(true, Ordering::Release);
                     }
                     Written::Failed => {
                         alive = false;
@@ -391,7 +407,8 @@ fn serve(stream: TcpStream, shared: &Shared, join_tx: &Sender<Viewer>, hello: &[
             break;
         }
         match ws.flush() {
-            Ok(()) => {}
+            // All written out: the viewer reads again.
+            Ok(()) => congested.store(false, Ordering::Release),
             Err(tungstenite::Error::Io(e)) if e.kind() == std::io::ErrorKind::WouldBlock => {}
             Err(_) => break,
         }
