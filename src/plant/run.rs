@@ -60,7 +60,7 @@ pub struct RunArgs {
     /// Real-time set-up.
     #[command(flatten)]
     pub rt: RtArgs,
-    /// Recording and streaming (MCAP, PlotJuggler).
+    /// Recording and streaming (MCAP, Foxglove, PlotJuggler).
     #[command(flatten)]
     pub live: crate::live::LiveArgs,
     /// Puts the loop's releases on a phase grid of CLOCK_MONOTONIC (see
@@ -477,10 +477,12 @@ pub fn run(
     let live = crate::live::Live::start(
         &args.live,
         &profile,
+        plant.vehicle().params(),
         plant_period(&plant),
         realtime_offset_ns,
         Arc::clone(&log_failed),
     )?;
+    let live_setup = live.as_ref().map(|l| l.describe()).unwrap_or_default();
     let mut recorder = Recorder {
         csv: args.csv.as_ref().map(create).transpose()?,
         candump: args
@@ -529,7 +531,7 @@ pub fn run(
         stop,
     )?;
     on_setup(&format!(
-        "{setup}bus: {} {interface}",
+        "{setup}{live_setup}bus: {} {interface}",
         args.transport.interface
     ));
     let outcome = join
