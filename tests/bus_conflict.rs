@@ -275,3 +275,23 @@ fn one_rollplant_run_alone_on_a_udp_group_never_raises_bus_conflict() {
     assert_eq!(total, 0, "{s}");
     assert!(s["transport"]["own_echoes"].as_u64().unwrap() > 500, "{s}");
 }
+
+/// A frame of an identifier the plant neither reads nor sends is skipped by the transport and
+/// raises UnknownId (PLANT_STATUS), and a plant that sees none does not raise it.
+#[test]
+fn frames_of_unknown_ids_raise_unknown_id() {
+    let bus = Bus::new();
+    let channel = "bus-unknown-id";
+    let (mut a, _) = plant_on(channel, &bus);
+    let mut other = VirtualBus::open(Some(channel), &IdFilter::all());
+    let mut log = LogSink::<LogRecord>::none();
+    let mut faults = |a: &mut PlantOnBus, from: u64| {
+        (from..from + 100).fold(FaultBits::NONE, |f, tick| {
+            f | a.step(&TickInfo::on_time(tick * MS, MS), &mut log).faults
+        })
+    };
+    assert!(!faults(&mut a, 0).contains(FaultBits::UNKNOWN_ID));
+    other.send(&Frame::new(0x7AB, &[1, 2, 3]).unwrap()).unwrap();
+    assert!(faults(&mut a, 100).contains(FaultBits::UNKNOWN_ID));
+    assert_eq!(a.bus.counters().ignored, 1);
+}

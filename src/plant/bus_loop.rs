@@ -84,6 +84,8 @@ pub struct PlantOnBus {
     pending: Option<(u64, Frame)>,
     /// Receive-queue drops seen in the transport's counters so far.
     drops_seen: u64,
+    /// Inputs of IDs outside the plant's filter the transport counted so far.
+    ignored_seen: u64,
     /// Set by the logging side when a log could not be written: raises LogWriteError in every
     /// tick from then on (that log stays incomplete).
     pub log_failed: Arc<AtomicBool>,
@@ -108,6 +110,7 @@ impl PlantOnBus {
             arrivals: Arrivals::Transport,
             pending: None,
             drops_seen: 0,
+            ignored_seen: 0,
             log_failed: Arc::new(AtomicBool::new(false)),
         }
     }
@@ -243,6 +246,13 @@ impl PlantOnBus {
             }
         }
         self.note_drops();
+        // Frames of IDs the plant does not read are skipped by the transport (the kernel's
+        // filter drops them before they are seen on socketcan); the ones it saw raise UnknownId.
+        let ignored = self.bus.counters().ignored;
+        if ignored > self.ignored_seen {
+            self.plant.raise(FaultBits::UNKNOWN_ID);
+            self.ignored_seen = ignored;
+        }
         let timing = TickTiming::from(tick);
         if self.bus.lost() {
             self.plant.raise(FaultBits::BUS_LOST);
