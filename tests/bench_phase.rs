@@ -4,8 +4,9 @@
 //!
 //! In each of 5 runs the round-trip p50 lies between 0.4 and 0.7 of a period, and its p99 is no
 //! worse than p50 plus the p99 wake-up latency that cyclictest (the kernel's own loop, at the
-//! plant's priority and CPU) measures in the same sitting: the round trip adds nothing of its own
-//! beyond the half period and the plant's wake-up.
+//! plant's priority and CPU) measures in the same sitting, right before and right after that run
+//! (the larger of the two: the machine is shared, and its load changes from second to second):
+//! the round trip adds nothing of its own beyond the half period and the plant's wake-up.
 
 use clap::Parser;
 use rollplant::bench::{BenchArgs, run_bench};
@@ -24,12 +25,12 @@ const PERIOD_US: f64 = 1000.0;
 const RUNS: usize = 5;
 
 /// cyclictest's p99 wake-up latency, us, at the plant loop's settings (SCHED_FIFO 80, the last
-/// CPU, mlockall, cpu_dma_latency held), over 3 s.
+/// CPU, mlockall, cpu_dma_latency held), over 1.5 s.
 fn cyclictest_p99_us() -> f64 {
     let settings = CyclictestSettings {
         program: "cyclictest".into(),
         interval_us: 1000,
-        loops: 3000,
+        loops: 1500,
         fifo_priority: Some(80),
         cpu: CpuPin::Last.resolve(),
         lock_memory: true,
@@ -44,7 +45,7 @@ fn cyclictest_p99_us() -> f64 {
 
 #[test]
 fn round_trip_is_half_a_period_in_every_run() {
-    let before = cyclictest_p99_us();
+    let mut cyclictest = vec![cyclictest_p99_us()];
     let mut runs = Vec::new();
     for k in 0..RUNS {
         let channel = format!("bench-phase-{}-{k}", std::process::id());
@@ -68,21 +69,20 @@ fn round_trip_is_half_a_period_in_every_run() {
             t.lateness_us.p50, t.lateness_us.p99, t.step_us.p50, t.step_us.p99
         );
         runs.push((l.p50, l.p99));
+        cyclictest.push(cyclictest_p99_us());
     }
-    let after = cyclictest_p99_us();
-    let cyclictest = before.max(after);
-    println!(
-        "cyclictest p99 wake-up latency: {before:.1} us before the runs, {after:.1} us after \
-         (the larger is the allowance)"
-    );
     for (k, (p50, p99)) in runs.iter().enumerate() {
         println!(
-            "run {k}: round trip p50 {p50:.1} us ({:.2} period), p99 {p99:.1} us (p50 + {:.1})",
+            "run {k}: round trip p50 {p50:.1} us ({:.2} period), p99 {p99:.1} us (p50 + {:.1}); \
+             cyclictest p99 {:.1} us before, {:.1} us after",
             p50 / PERIOD_US,
-            p99 - p50
+            p99 - p50,
+            cyclictest[k],
+            cyclictest[k + 1]
         );
     }
     for (k, (p50, p99)) in runs.iter().enumerate() {
+        let cyclictest = cyclictest[k].max(cyclictest[k + 1]);
         assert!(
             (0.4 * PERIOD_US..=0.7 * PERIOD_US).contains(p50),
             "run {k}: round-trip p50 {p50:.1} us is not within 0.4-0.7 of the period: {runs:?}"

@@ -16,7 +16,8 @@ use rollplant::bus::FaultBits;
 use rollplant::can::Frame;
 use rollplant::can::candump::{Direction, read_log};
 use rollplant::can::transport::{
-    Counters, IdFilter, Interface, Received, RecvError, SendError, Transport, VirtualBus,
+    Counters, IdFilter, Interface, Received, RecvError, SendError, Transport, UdpMulticast,
+    VirtualBus,
 };
 use rollplant::config::load_plant;
 use rollplant::model::{Vehicle, VehicleParams};
@@ -277,16 +278,28 @@ fn one_rollplant_run_alone_on_a_udp_group_never_raises_bus_conflict() {
 }
 
 /// A frame of an identifier the plant neither reads nor sends is skipped by the transport and
-/// raises UnknownId (PLANT_STATUS), and a plant that sees none does not raise it.
+/// raises UnknownId, and a plant that sees none does not raise it. Over udp_multicast, whose
+/// filter runs in the plant's process (socketcan's kernel filter and the virtual bus drop such
+/// frames before the plant could see them).
 #[test]
 fn frames_of_unknown_ids_raise_unknown_id() {
+    if !netns::enter("frames_of_unknown_ids_raise_unknown_id") {
+        return;
+    }
     let bus = Bus::new();
-    let channel = "bus-unknown-id";
-    let (mut a, _) = plant_on(channel, &bus);
-    let mut other = VirtualBus::open(Some(channel), &IdFilter::all());
+    let group = Some("239.74.163.2");
+    let plant = Plant::new(
+        Vehicle::new(VehicleParams::paper()),
+        Arc::clone(&bus.profile),
+        load_plant(None).unwrap(),
+    );
+    let udp = UdpMulticast::open_channel(group, &plant_filter(&bus.profile)).unwrap();
+    let mut a = PlantOnBus::timed_at_read(plant, Box::new(udp));
+    let mut other = UdpMulticast::open_channel(group, &IdFilter::all()).unwrap();
     let mut log = LogSink::<LogRecord>::none();
     let mut faults = |a: &mut PlantOnBus, from: u64| {
         (from..from + 100).fold(FaultBits::NONE, |f, tick| {
+            std::thread::sleep(std::time::Duration::from_micros(100));
             f | a.step(&TickInfo::on_time(tick * MS, MS), &mut log).faults
         })
     };

@@ -220,19 +220,7 @@ mod tests {
         let mut v = OutputValues::default();
         v.set(Output::RollAngle, 3.0);
         v.set(Output::RollRate, 0.0);
-        let info = TickInfo {
-            index: 0,
-            release: 0,
-            deadline_ns: 0,
-            wake_ns: 0,
-            lateness_ns: 0,
-            period_ns: 5_000_000,
-            skipped: 0,
-            catch_up: false,
-            backlog: 0,
-            reanchored: false,
-            overrun: false,
-        };
+        let info = TickInfo::on_time(0, 5_000_000);
         let torque = |plant: &mut VirtualBus| {
             let mut last = None;
             while let Ok(Some(r)) = plant.recv() {
