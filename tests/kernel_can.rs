@@ -857,6 +857,10 @@ fn plant_on_vcan0_against_rollplant_ecu_then_canplayer() {
     let mut watch = SocketCan::open(VCAN, &only(&[0x200])).unwrap();
     assert_eq!(recv_n(&mut watch, 1).len(), 1, "the plant publishes");
     run("canplayer", &["-I", steering_log.to_str().unwrap()]);
+    // The plant reads in real time, and under emulation it can be some ticks behind when
+    // canplayer's last frame is on the bus: let it read the queue before it is stopped, or the
+    // frames still queued would be missing from its counts.
+    std::thread::sleep(Duration::from_millis(500));
     let summary = stop_plant(plant);
     let bus = capture.stop();
     std::fs::write(dir.join("canplayer-vcan0.log"), bus.join("\n") + "\n").unwrap();
