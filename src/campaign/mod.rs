@@ -255,6 +255,10 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
         runs.insert(case.name.clone(), (run, t0.elapsed().as_secs_f64()));
     }
     let ecu_output = ecu_process.map(EcuProcess::stop);
+    if args.report.is_none() {
+        // Only the report keeps the plant's logs; without one they were scratch.
+        let _ = std::fs::remove_dir_all(&work);
+    }
     let records: HashMap<String, metrics::RunRecord> = runs
         .iter()
         .map(|(n, (r, _))| (n.clone(), r.record.clone()))
