@@ -100,10 +100,11 @@ pub struct Injector {
 #[derive(Debug, Clone)]
 struct Active {
     s: Scheduled,
-    /// Values of the fault's start: frozen outputs, the stuck torque, the frozen counter.
+    /// What the fault holds since it became active (cleared when it ends): the frozen outputs,
+    /// the stuck torque, the frozen counter value or the jump's offset so far.
     held: Option<OutputValues>,
-    torque: [f64; 2],
-    counter: u64,
+    torque: Option<[f64; 2]>,
+    counter: Option<u64>,
     on: bool,
 }
 
@@ -125,8 +126,8 @@ impl Injector {
                 .map(|s| Active {
                     s,
                     held: None,
-                    torque: [0.0; 2],
-                    counter: 0,
+                    torque: None,
+                    counter: None,
                     on: false,
                 })
                 .collect(),
@@ -154,7 +155,7 @@ impl Injector {
             let on = (a.s.from_step..a.s.to_step).contains(&step);
             if on != a.on {
                 a.on = on;
-                a.held = None;
+                (a.held, a.torque, a.counter) = (None, None, None);
             }
             any |= on;
         }
@@ -175,13 +176,7 @@ impl Injector {
                 continue;
             };
             match f {
-                TorqueFault::Stuck => {
-                    if a.held.is_none() {
-                        a.held = Some(OutputValues::default());
-                        a.torque = cmd;
-                    }
-                    t = a.torque;
-                }
+                TorqueFault::Stuck => t = *a.torque.get_or_insert(cmd),
                 TorqueFault::Limit(max) => t = t.map(|x| x.clamp(-max, max)),
                 TorqueFault::Reversed => t = t.map(|x| -x),
             }
@@ -255,14 +250,12 @@ impl Injector {
         for a in self.faults.iter_mut().filter(|a| a.on) {
             match a.s.fault {
                 Fault::Counter(m, CounterFault::Frozen) | Fault::Freeze(m, true) if m == k => {
-                    if a.counter == 0 {
-                        a.counter = next + 1;
-                    }
-                    c = a.counter - 1;
+                    c = *a.counter.get_or_insert(next);
                 }
                 Fault::Counter(m, CounterFault::Jump(by)) if m == k => {
-                    a.counter += by;
-                    c = next.wrapping_add(a.counter);
+                    let offset = a.counter.unwrap_or(0) + by;
+                    a.counter = Some(offset);
+                    c = next.wrapping_add(offset);
                 }
                 _ => {}
             }
