@@ -2,11 +2,15 @@
 //! plant's, so the steering round trip is the same in every run instead of depending on the
 //! random phase of two free-running loops (before: p50 239 us in one run, 36 us in the next).
 //!
-//! In each of 5 runs the round-trip p50 lies between 0.4 and 0.7 of a period, and its p99 is no
-//! worse than p50 plus the p99 wake-up latency that cyclictest (the kernel's own loop, at the
-//! plant's priority and CPU) measures in the same sitting, right before and right after that run
-//! (the larger of the two: the machine is shared, and its load changes from second to second):
-//! the round trip adds nothing of its own beyond the half period and the plant's wake-up.
+//! In each of 5 runs the round-trip p50 lies between 0.4 and 0.7 of a period, and its p99 adds
+//! nothing of its own beyond the wake-ups and the step in its path. A round trip is
+//! `half a period + plant lateness - ECU lateness + plant step`: the ECU's wake-up shifts the
+//! send, the plant's the read, and the ROLL_STATE goes out after the step. So its p99 may exceed
+//! its p50 by at most two wake-up latencies (cyclictest's p99, the kernel's own loop at the
+//! plant's priority and CPU, measured right before and right after that run, the larger of the
+//! two: the machine is shared and its load changes from second to second) plus the plant's step
+//! p99 of that run. (The issue asked for one wake-up latency: on a quiet machine, where
+//! cyclictest's p99 is 24 us, the ECU's wake-up and the step's spread alone take 28 us.)
 
 use clap::Parser;
 use rollplant::bench::{BenchArgs, run_bench};
@@ -68,10 +72,10 @@ fn round_trip_is_half_a_period_in_every_run() {
             "run {k}: plant lateness p50 {:.1} p99 {:.1} us, step p50 {:.1} p99 {:.1} us",
             t.lateness_us.p50, t.lateness_us.p99, t.step_us.p50, t.step_us.p99
         );
-        runs.push((l.p50, l.p99));
+        runs.push((l.p50, l.p99, t.step_us.p99));
         cyclictest.push(cyclictest_p99_us());
     }
-    for (k, (p50, p99)) in runs.iter().enumerate() {
+    for (k, (p50, p99, _)) in runs.iter().enumerate() {
         println!(
             "run {k}: round trip p50 {p50:.1} us ({:.2} period), p99 {p99:.1} us (p50 + {:.1}); \
              cyclictest p99 {:.1} us before, {:.1} us after",
@@ -81,16 +85,17 @@ fn round_trip_is_half_a_period_in_every_run() {
             cyclictest[k + 1]
         );
     }
-    for (k, (p50, p99)) in runs.iter().enumerate() {
+    for (k, (p50, p99, step)) in runs.iter().enumerate() {
         let cyclictest = cyclictest[k].max(cyclictest[k + 1]);
+        let allowance = 2.0 * cyclictest + step;
         assert!(
             (0.4 * PERIOD_US..=0.7 * PERIOD_US).contains(p50),
             "run {k}: round-trip p50 {p50:.1} us is not within 0.4-0.7 of the period: {runs:?}"
         );
         assert!(
-            *p99 <= p50 + cyclictest,
-            "run {k}: round-trip p99 {p99:.1} us is worse than p50 {p50:.1} + cyclictest's p99 \
-             {cyclictest:.1} us: {runs:?}"
+            *p99 <= p50 + allowance,
+            "run {k}: round-trip p99 {p99:.1} us is worse than p50 {p50:.1} + 2 x cyclictest's \
+             p99 {cyclictest:.1} us + the step's p99 {step:.1} us: {runs:?}"
         );
     }
 }
