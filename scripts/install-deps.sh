@@ -7,7 +7,9 @@ cd "$(dirname "$0")/.."
 
 packages=(pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core)
 if [[ "${1:-}" == "--test" ]]; then
-  packages+=(python3-venv can-utils)  # can-utils: log2asc in tests/candump_tools.rs
+  # can-utils: log2asc in tests/candump_tools.rs; chromium: the screenshot of `rollplant test`'s
+  # HTML report in tests/campaign.rs
+  packages+=(python3-venv can-utils chromium)
 fi
 
 missing=()

@@ -8,6 +8,7 @@
 //!   the nominal ones. Exit status 1 both times.
 //! - Lockstep runs give identical metrics run to run.
 //! - Bad suite files are clear errors naming file, key and reason (exit status 2).
+//! - The HTML report renders in a headless Chromium (a screenshot).
 //! - In real time, the python-can ECU passes the shipped suite, and the metrics stay within the
 //!   documented tolerances of the lockstep run.
 
@@ -328,4 +329,50 @@ fn the_python_ecu_passes_the_suite_in_real_time_over_udp_multicast() {
         };
         assert!((rt - ls).abs() <= tolerance, "{case}: {rt} vs {ls} deg");
     }
+}
+
+/// The HTML report opens in a headless Chromium and renders its table and plots: the screenshot
+/// is a 1280x2400 PNG of far more than a blank page or the table alone. Measured once: a page
+/// with only a heading 14.7 kB, this report without its images 76 kB, with them 463 kB.
+#[test]
+fn the_html_report_renders_in_headless_chromium() {
+    let dir = scratch("chromium");
+    let out = rollplant(&[
+        "test",
+        "hil-config/tests/smoke.toml",
+        "--lockstep",
+        "--report",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let png = dir.join("index.png");
+    let shot = Command::new("chromium")
+        .args([
+            "--headless=new",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            "--window-size=1280,2400",
+        ])
+        .arg(format!("--screenshot={}", png.display()))
+        .arg(format!("file://{}", dir.join("index.html").display()))
+        .output()
+        .unwrap_or_else(|e| {
+            panic!("cannot run chromium ({e}): scripts/install-deps.sh --test installs it")
+        });
+    assert!(
+        shot.status.success(),
+        "{}",
+        String::from_utf8_lossy(&shot.stderr)
+    );
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    let be = |k: usize| u32::from_be_bytes(bytes[k..k + 4].try_into().unwrap());
+    assert_eq!((be(16), be(20)), (1280, 2400), "width and height in IHDR");
+    println!("screenshot {}: {} bytes", png.display(), bytes.len());
+    assert!(
+        bytes.len() > 200_000,
+        "{} bytes: the page looks empty",
+        bytes.len()
+    );
 }
