@@ -20,6 +20,7 @@ mod counters;
 mod error;
 mod filter;
 mod reconnect;
+mod recv_meta;
 mod socketcan;
 mod udp_multicast;
 mod udp_wire;

@@ -24,14 +24,15 @@
 
 use std::io;
 use std::os::fd::AsRawFd;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::SystemTime;
 
-use nix::sys::socket::{ControlMessageOwned, MsgFlags, recvmsg, setsockopt, sockopt};
+use nix::sys::socket::{MsgFlags, recvmsg, setsockopt, sockopt};
 use socketcan::{
     CanDataFrame, CanFdFrame, CanFdSocket, CanFilter, EmbeddedFrame, ExtendedId, Id, Socket,
     SocketOptions, StandardId,
 };
 
+use super::recv_meta;
 use super::{
     ArrivalClock, BusError, Counters, Event, IdFilter, Interface, NoCanReason, OpenError, Received,
     RecvError, SendError, Transport,
@@ -154,29 +155,8 @@ impl SocketCan {
             Some(&mut self.cmsg_buf),
             MsgFlags::MSG_DONTWAIT,
         )?;
-        let mut timestamp = None;
-        let mut drops = None;
-        if let Ok(cmsgs) = msg.cmsgs() {
-            for c in cmsgs {
-                match c {
-                    ControlMessageOwned::ScmTimestampns(ts) => {
-                        timestamp = Some(
-                            UNIX_EPOCH
-                                + Duration::new(
-                                    ts.tv_sec().max(0) as u64,
-                                    ts.tv_nsec().clamp(0, 999_999_999) as u32,
-                                ),
-                        )
-                    }
-                    ControlMessageOwned::RxqOvfl(n) => drops = Some(n),
-                    _ => {}
-                }
-            }
-        }
-        if let Some(n) = drops {
-            self.counters.rx_overflow_drops += u64::from(n.wrapping_sub(self.kernel_drops));
-            self.kernel_drops = n;
-        }
+        let (timestamp, drops) = recv_meta::parse(&msg);
+        recv_meta::count_drops(&mut self.counters, &mut self.kernel_drops, drops);
         let truncated = msg.flags.contains(MsgFlags::MSG_TRUNC);
         let n = msg.bytes;
         if truncated {

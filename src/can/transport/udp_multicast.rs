@@ -31,13 +31,12 @@
 use std::io;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 use std::os::fd::AsRawFd;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::SystemTime;
 
-use nix::sys::socket::{
-    ControlMessageOwned, MsgFlags, SockaddrStorage, recvmsg, setsockopt, sockopt,
-};
+use nix::sys::socket::{MsgFlags, SockaddrStorage, recvmsg, setsockopt, sockopt};
 use socket2::{Domain, Protocol, SockAddr, Socket, Type};
 
+use super::recv_meta;
 use super::udp_wire::{self, Decoded, MAX_DATAGRAM_OUT};
 use super::{
     ArrivalClock, Counters, Event, IdFilter, Interface, OpenError, Received, RecvError, SendError,
@@ -176,30 +175,8 @@ impl UdpMulticast {
                     return Err(RecvError(io::Error::from(e)));
                 }
             };
-            let mut timestamp = None;
-            let mut drops = None;
-            if let Ok(cmsgs) = msg.cmsgs() {
-                for c in cmsgs {
-                    match c {
-                        ControlMessageOwned::ScmTimestampns(ts) => {
-                            timestamp = Some(
-                                UNIX_EPOCH
-                                    + Duration::new(
-                                        ts.tv_sec().max(0) as u64,
-                                        ts.tv_nsec().clamp(0, 999_999_999) as u32,
-                                    ),
-                            );
-                        }
-                        ControlMessageOwned::RxqOvfl(n) => drops = Some(n),
-                        _ => {}
-                    }
-                }
-            }
-            if let Some(n) = drops {
-                // Cumulative since the socket was created; count what is new.
-                self.counters.rx_overflow_drops += u64::from(n.wrapping_sub(self.kernel_drops));
-                self.kernel_drops = n;
-            }
+            let (timestamp, drops) = recv_meta::parse(&msg);
+            recv_meta::count_drops(&mut self.counters, &mut self.kernel_drops, drops);
             (
                 msg.bytes,
                 msg.flags.contains(MsgFlags::MSG_TRUNC),
