@@ -13,11 +13,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::Context;
 
 use super::metrics::RunRecord;
-use super::run::{BuiltinEcu, CampaignBus, CaseRun, push_sample};
+use super::run::{CampaignBus, CaseRun, driver_plan, push_sample};
 use super::suite::Case;
 use crate::bench::{
-    Case as EcuCase, Controller, EcuOnBus, EcuPlan, SessionBus, SessionPhase, ecu_rt_options,
-    run_session, start_plant,
+    Case as EcuCase, Controller, EcuOnBus, SessionBus, SessionPhase, ecu_rt_options, run_session,
+    start_plant,
 };
 use crate::bus::FaultBits;
 use crate::bus::profile::BusArgs;
@@ -78,24 +78,7 @@ pub fn run_case_realtime(
     let plant_stop = Arc::new(AtomicBool::new(false));
     let (_, plant) = start_plant(run_args, Arc::clone(&plant_stop))?;
 
-    let builtin = (!setup.external_ecu).then_some(bus.ecu);
-    let pid = match builtin {
-        Some(BuiltinEcu::BuiltinPid | BuiltinEcu::WeakPid) => Some(crate::config::load_ecu(None)?),
-        _ => None,
-    };
-    let plan = EcuPlan {
-        rule: case.rule.clone(),
-        speed: case.speed_kmh / 3.6,
-        bar: case.bar,
-        pid,
-        duration_s: case.duration_s,
-        connect_timeout_s: 2.0,
-        send_abar: matches!(builtin, Some(BuiltinEcu::BuiltinPid | BuiltinEcu::WeakPid)),
-        roll_timeout_s: match builtin {
-            Some(BuiltinEcu::WeakPid) => None,
-            _ => Some(crate::bench::ROLL_TIMEOUT_S),
-        },
-    };
+    let plan = driver_plan(case, (!setup.external_ecu).then_some(bus.ecu), 2.0)?;
     let ecu_case = EcuCase {
         maneuver: case.rule.name.clone(),
         speed_kmh: case.speed_kmh,

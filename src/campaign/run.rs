@@ -57,6 +57,33 @@ pub struct CaseRun {
     pub incomplete: Option<String>,
 }
 
+/// What rollplant's driver plays for `case`: the steering rule and PLANT_CTRL, and the ECU under
+/// test in the same loop when rollplant plays it (`ecu`; `None`: another node sends ABAR_CMD).
+pub fn driver_plan(
+    case: &Case,
+    ecu: Option<BuiltinEcu>,
+    connect_timeout_s: f64,
+) -> anyhow::Result<EcuPlan> {
+    let controls = matches!(ecu, Some(BuiltinEcu::BuiltinPid | BuiltinEcu::WeakPid));
+    Ok(EcuPlan {
+        rule: case.rule.clone(),
+        speed: case.speed_kmh / 3.6,
+        bar: case.bar,
+        pid: if controls {
+            Some(crate::config::load_ecu(None)?)
+        } else {
+            None
+        },
+        duration_s: case.duration_s,
+        connect_timeout_s,
+        send_abar: controls,
+        roll_timeout_s: match ecu {
+            Some(BuiltinEcu::WeakPid) => None,
+            _ => Some(crate::bench::ROLL_TIMEOUT_S),
+        },
+    })
+}
+
 /// Adds the outputs at model time `time` to a run's samples: a time before the last one is a
 /// reset (the driver resets the plant before the run), which starts the run afresh and returns
 /// true.
@@ -94,23 +121,7 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
     let mut plant = PlantOnBus::timed_at_read(plant, Box::new(plant_bus));
     let mut monitor = VirtualBus::open(Some(channel), &IdFilter::all());
 
-    let pid = match bus.ecu {
-        BuiltinEcu::BuiltinPid | BuiltinEcu::WeakPid => Some(crate::config::load_ecu(None)?),
-        BuiltinEcu::Silent => None,
-    };
-    let plan = EcuPlan {
-        rule: case.rule.clone(),
-        speed: case.speed_kmh / 3.6,
-        bar: case.bar,
-        pid,
-        duration_s: case.duration_s,
-        connect_timeout_s: 1.0,
-        send_abar: bus.ecu != BuiltinEcu::Silent,
-        roll_timeout_s: match bus.ecu {
-            BuiltinEcu::WeakPid => None,
-            _ => Some(crate::bench::ROLL_TIMEOUT_S),
-        },
-    };
+    let plan = driver_plan(case, Some(bus.ecu), 1.0)?;
     let ecu_bus = VirtualBus::open(Some(channel), &EcuOnBus::filter(&profile));
     let mut ecu = EcuOnBus::new(plan, Arc::clone(&profile), Box::new(ecu_bus))?;
     let every = ((ecu.tick_s() / dt).round() as u64).max(1);
