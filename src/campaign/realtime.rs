@@ -21,7 +21,7 @@ use crate::bench::{
 };
 use crate::bus::FaultBits;
 use crate::bus::profile::BusArgs;
-use crate::bus::quantity::{Input, InputValues};
+use crate::bus::quantity::Input;
 use crate::bus::supervision::RejectKind;
 use crate::can::candump::{Direction, read_log};
 use crate::can::transport::TransportArgs;
@@ -212,24 +212,13 @@ fn faults_in_run(
     profile: &crate::bus::BusProfile,
     start_ns: u64,
 ) -> FaultBits {
-    let mut faults = FaultBits::NONE;
-    for r in records
+    records
         .iter()
         .filter(|r| r.direction == Some(Direction::Transmitted) && r.timestamp_ns > start_ns)
-    {
-        let Some(map) = profile
-            .outputs()
-            .iter()
-            .find(|m| m.id() == r.frame.can_id())
-        else {
-            continue;
-        };
-        let mut v = crate::bus::quantity::OutputValues::default();
-        if map.decode(&r.frame, &mut v.0).is_ok() {
-            faults |= crate::plant::faults_from_values(&v);
-        }
-    }
-    faults
+        .filter_map(|r| profile.decode_output(&r.frame))
+        .fold(FaultBits::NONE, |f, (_, v)| {
+            f | crate::plant::faults_from_values(&v)
+        })
 }
 
 /// When the run started, on the log's clock: the first Run command the plant read after the
@@ -238,20 +227,15 @@ fn run_start_ns(
     records: &[crate::can::candump::LogRecord],
     profile: &crate::bus::BusProfile,
 ) -> u64 {
-    let Some(k) = profile.input_message(Input::RunCommand) else {
-        return 0;
-    };
-    let map = &profile.inputs()[k];
     let mut start = 0;
     let mut reset = false;
     for r in records {
-        if r.direction != Some(Direction::Received) || r.frame.can_id() != map.id() {
+        if r.direction != Some(Direction::Received) {
             continue;
         }
-        let mut v = InputValues::default();
-        if map.decode(&r.frame, &mut v.0).is_err() {
+        let Some((_, v)) = profile.decode_input(&r.frame) else {
             continue;
-        }
+        };
         match v.get(Input::RunCommand) {
             c if c == run_command::RESET => reset = true,
             c if c == run_command::RUN && reset => {
