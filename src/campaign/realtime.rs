@@ -25,7 +25,6 @@ use crate::bus::quantity::Input;
 use crate::bus::supervision::RejectKind;
 use crate::can::candump::{Direction, read_log};
 use crate::can::transport::TransportArgs;
-use crate::model::Outputs;
 use crate::plant::inject::Injector;
 use crate::plant::{RunArgs, run_command};
 use crate::rt::{Clock, MonotonicClock, RtArgs};
@@ -170,37 +169,9 @@ fn read_samples(path: &Path) -> anyhow::Result<Vec<crate::sim::Sample>> {
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut samples = Vec::new();
     for (k, line) in text.lines().enumerate().skip(1) {
-        let v: Vec<f64> = line
-            .split(',')
-            .map(str::parse)
-            .collect::<Result<_, _>>()
-            .with_context(|| format!("{}:{}: not a row of numbers", path.display(), k + 1))?;
-        anyhow::ensure!(
-            v.len() >= 21,
-            "{}:{}: {} columns",
-            path.display(),
-            k + 1,
-            v.len()
-        );
-        let rad = f64::to_radians;
-        let out = Outputs {
-            road_wheel_angle: rad(v[1]),
-            roll: rad(v[2]),
-            roll_rate: rad(v[3]),
-            pitch: rad(v[4]),
-            lateral_accel: v[5],
-            speed: v[6] / 3.6,
-            sideslip: rad(v[7]),
-            yaw_rate: rad(v[8]),
-            x: v[9],
-            y: v[10],
-            wheel_load: [v[11], v[12], v[13], v[14]],
-            load_transfer_ratio: [v[15], v[16]],
-            bar_force: [v[17], v[18]],
-            bar_torque: [v[19], v[20]],
-            ..Default::default()
-        };
-        push_sample(&mut samples, v[0], out);
+        let s = crate::report::parse_csv_row(line)
+            .map_err(|e| anyhow::anyhow!("{}:{}: {e}", path.display(), k + 1))?;
+        push_sample(&mut samples, s.time, s.out);
     }
     Ok(samples)
 }

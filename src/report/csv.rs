@@ -22,6 +22,37 @@ pub fn csv_header() -> &'static str {
     HEADER
 }
 
+/// Reads back a row [`write_csv_row`] wrote (to its rounding), or says why it is not one.
+pub fn parse_csv_row(line: &str) -> Result<Sample, String> {
+    let v: Vec<f64> = line
+        .split(',')
+        .map(str::parse)
+        .collect::<Result<_, _>>()
+        .map_err(|_| "not a row of numbers".to_owned())?;
+    if v.len() != 21 {
+        return Err(format!("{} columns, not 21", v.len()));
+    }
+    let rad = f64::to_radians;
+    let out = crate::model::Outputs {
+        road_wheel_angle: rad(v[1]),
+        roll: rad(v[2]),
+        roll_rate: rad(v[3]),
+        pitch: rad(v[4]),
+        lateral_accel: v[5],
+        speed: v[6] / 3.6,
+        sideslip: rad(v[7]),
+        yaw_rate: rad(v[8]),
+        x: v[9],
+        y: v[10],
+        wheel_load: [v[11], v[12], v[13], v[14]],
+        load_transfer_ratio: [v[15], v[16]],
+        bar_force: [v[17], v[18]],
+        bar_torque: [v[19], v[20]],
+        ..Default::default()
+    };
+    Ok(Sample { time: v[0], out })
+}
+
 /// Writes one sample as a CSV row.
 pub fn write_csv_row(w: &mut impl Write, s: &Sample) -> std::io::Result<()> {
     let o = &s.out;
@@ -51,4 +82,33 @@ pub fn write_csv_row(w: &mut impl Write, s: &Sample) -> std::io::Result<()> {
         o.bar_torque[0],
         o.bar_torque[1],
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_row_reads_back_to_its_rounding_and_junk_is_refused() {
+        let out = crate::model::Outputs {
+            roll: 0.1,
+            roll_rate: -0.2,
+            speed: 20.0,
+            x: 12.5,
+            wheel_load: [4000.0, 4100.0, 3900.0, 3800.0],
+            bar_torque: [-1500.0, -1000.0],
+            ..Default::default()
+        };
+        let mut row = Vec::new();
+        write_csv_row(&mut row, &Sample { time: 1.25, out }).unwrap();
+        let back = parse_csv_row(std::str::from_utf8(&row).unwrap().trim()).unwrap();
+        assert_eq!(back.time, 1.25);
+        assert!((back.out.roll - 0.1).abs() < 1e-6);
+        assert!((back.out.roll_rate + 0.2).abs() < 1e-6);
+        assert!((back.out.speed - 20.0).abs() < 1e-3);
+        assert_eq!(back.out.wheel_load, out.wheel_load);
+        assert_eq!(back.out.bar_torque, out.bar_torque);
+        assert!(parse_csv_row("1,2,x").is_err());
+        assert!(parse_csv_row("1,2,3").unwrap_err().contains("3 columns"));
+    }
 }
