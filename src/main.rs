@@ -55,6 +55,9 @@ enum BusCommand {
         /// The profile (TOML), e.g. hil-config/bus/rollplant.toml.
         profile: PathBuf,
     },
+    /// List the quantities a profile can map (with their numbers, FAULT_CTRL's Target for the
+    /// signal faults) and the fault kinds (with FAULT_CTRL's Kind codes).
+    Quantities,
 }
 
 #[derive(clap::Args)]
@@ -198,6 +201,10 @@ struct ReplayArgs {
     /// Bar mode the run started with.
     #[arg(long, value_enum)]
     bar: Option<BarMode>,
+    /// The run took faults over the bus (`run --allow-fault-injection`): replay its
+    /// FAULT_CTRL frames too.
+    #[arg(long)]
+    allow_fault_injection: bool,
     /// The bus profile the run used.
     #[command(flatten)]
     bus: rollplant::bus::profile::BusArgs,
@@ -308,6 +315,10 @@ fn run_cli() -> anyhow::Result<()> {
         Command::Bus(BusCommand::Check { profile }) => {
             let p = rollplant::bus::BusProfile::load(Some(&profile))?;
             print!("{}", p.report());
+            Ok(())
+        }
+        Command::Bus(BusCommand::Quantities) => {
+            print!("{}", rollplant::plant::fault_ctrl::catalogue_text());
             Ok(())
         }
         Command::Test(a) => test_cmd(a),
@@ -456,6 +467,9 @@ fn replay_cmd(a: ReplayArgs) -> anyhow::Result<()> {
         a.speed_kmh,
         a.bar,
     )?;
+    if a.allow_fault_injection {
+        plant.allow_fault_injection().map_err(anyhow::Error::msg)?;
+    }
     let file =
         std::fs::File::open(&a.log).with_context(|| format!("cannot open {}", a.log.display()))?;
     let log = rollplant::can::candump::read_log(std::io::BufReader::new(file))?;

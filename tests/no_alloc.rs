@@ -130,9 +130,43 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
     values.set(Input::RunCommand, 1.0);
     values.set(Input::BarTorqueFront, 10.0);
     values.set(Input::BarTorqueRear, -10.0);
+    // Faults set over the bus mid-run (where the profile leaves FAULT_CTRL's ID free).
+    let faults = plant.allow_fault_injection().is_ok();
+    let fault_frames = |i: u64| -> Vec<Frame> {
+        use rollplant::plant::fault_ctrl::FaultCtrl;
+        use rollplant::plant::inject::FaultKind;
+        let set = |slot, kind, target, value| FaultCtrl::Set {
+            slot,
+            kind,
+            target,
+            value,
+        };
+        let when = |slot, start_ms, duration_ms| FaultCtrl::Schedule {
+            slot,
+            start_ms,
+            duration_ms,
+        };
+        let roll = Output::RollAngle.index() as u16;
+        match i {
+            500 => vec![set(0, FaultKind::Bias, roll, 2.0), when(0, 600, 300)],
+            1000 => vec![set(1, FaultKind::Latency, 0, 20.0), when(1, 1000, 0)],
+            1500 => vec![set(2, FaultKind::TorqueLag, 0, 0.2), when(2, 1500, 500)],
+            2000 => vec![FaultCtrl::Clear { slot: 1 }],
+            _ => vec![],
+        }
+        .iter()
+        .map(FaultCtrl::encode)
+        .collect()
+    };
+    let fault_frames: Vec<Vec<Frame>> = (0..3_000)
+        .map(|i| if faults { fault_frames(i) } else { vec![] })
+        .collect();
     let mut sent = 0u64;
     let before = allocations();
     for i in 0..3_000u64 {
+        for f in &fault_frames[i as usize] {
+            plant.receive(f, i * 1_000_000);
+        }
         values.set(
             Input::RoadWheelAngle,
             rule.angle_at(i as f64 * 1e-3).to_degrees(),
@@ -161,6 +195,9 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
     // The first steering frame is held until the second shows its counter advancing.
     assert_eq!(rx.accepted(0), 3_000 / steer_every - 1, "{rx:?}");
     assert_eq!(rx.rejected_total(), 0, "{rx:?}");
+    if faults {
+        assert_eq!(plant.counters().fault_ctrl.applied, 7);
+    }
     assert!(
         plant.state().roll.abs() > 0.01,
         "the plant was steered: roll {} rad, steering {} rad",

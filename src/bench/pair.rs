@@ -214,6 +214,7 @@ pub fn run_bench(
         csv: args.plant_csv.clone(),
         candump: args.plant_candump.clone(),
         json: false,
+        allow_fault_injection: false,
         rt: args.rt.clone(),
         live: args.live.clone(),
         phase_anchor_ns: Some(anchor_ns),

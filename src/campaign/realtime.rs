@@ -66,6 +66,7 @@ pub fn run_case_realtime(
         csv: Some(csv.clone()),
         candump: Some(candump.clone()),
         json: false,
+        allow_fault_injection: false,
         rt: setup.rt.clone(),
         live: crate::live::LiveArgs::default(),
         phase_anchor_ns: Some(anchor_ns),

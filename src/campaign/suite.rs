@@ -44,7 +44,7 @@ use crate::bus::BusProfile;
 use crate::bus::quantity::Output;
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
-use crate::plant::inject::{CounterFault, Fault, Scheduled, SignalFault, TorqueFault};
+use crate::plant::inject::{Fault, FaultError, FaultKind, Scheduled, Target, TargetKind};
 
 /// A suite that cannot be used: file, key, reason.
 #[derive(Debug, thiserror::Error)]
@@ -96,14 +96,15 @@ pub struct Case {
 pub struct FaultSpec {
     /// `drop`, `freeze`, `freeze_counter` (the counter freezes too), `bias`, `scale`, `stuck`,
     /// `noise`, `latency`, `wrong_checksum`, `counter_frozen`, `counter_jump`,
-    /// `torque_stuck`, `torque_limit`, `torque_reversed`, `bus_off`, `steering_lost`.
+    /// `torque_stuck`, `torque_limit`, `torque_reversed`, `torque_lag`, `bus_off`,
+    /// `steering_lost` (see [`FaultKind`]).
     pub kind: String,
     /// Output message (drop, freeze, wrong_checksum, counter_*).
     pub message: Option<String>,
     /// Output quantity (bias, scale, stuck, noise), e.g. `roll_angle_deg`.
     pub signal: Option<String>,
     /// The fault's value: bias, factor, stuck value, noise sigma (the signal's bus unit),
-    /// latency (ms), counter jump, torque limit (N m).
+    /// latency (ms), counter jump, torque limit (N m), actuator time constant (s).
     pub value: Option<f64>,
     /// Start, s of model time.
     pub from_s: f64,
@@ -293,117 +294,53 @@ fn load_rule(maneuver: &str, dir: Option<&Path>) -> Result<SteeringRule, String>
 type KeyError = (&'static str, String);
 
 fn fault_of(f: &FaultSpec, profile: &BusProfile) -> Result<Fault, KeyError> {
-    let message = || -> Result<usize, KeyError> {
-        let name = f
-            .message
-            .as_deref()
-            .ok_or(("message", format!("`{}` needs a message", f.kind)))?;
-        profile
-            .outputs()
-            .iter()
-            .position(|m| m.name() == name)
-            .ok_or_else(|| {
-                let known: Vec<_> = profile.outputs().iter().map(|m| m.name()).collect();
-                (
-                    "message",
-                    format!(
-                        "`{name}` is not a message the plant sends ({})",
-                        known.join(", ")
-                    ),
-                )
-            })
-    };
-    let protected = |k: usize| -> Result<usize, KeyError> {
-        if profile.outputs()[k].protected().is_some() {
-            Ok(k)
-        } else {
-            Err((
-                "message",
-                format!(
-                    "`{}` has no counter and checksum to corrupt",
-                    profile.outputs()[k].name()
-                ),
-            ))
-        }
-    };
-    let value = || -> Result<f64, KeyError> {
-        f.value
-            .filter(|v| v.is_finite())
-            .ok_or(("value", format!("`{}` needs a finite value", f.kind)))
-    };
-    let signal = || -> Result<Output, KeyError> {
-        let name = f
-            .signal
-            .as_deref()
-            .ok_or(("signal", format!("`{}` needs a signal", f.kind)))?;
-        let q = Output::from_name(name).ok_or((
-            "signal",
-            format!("`{name}` is not an output quantity (e.g. roll_angle_deg, wheel_load_fl_n)"),
-        ))?;
-        if profile.output_message(q).is_none() {
-            return Err((
+    let kind = FaultKind::from_name(&f.kind).ok_or_else(|| {
+        let known: Vec<_> = FaultKind::ALL.iter().map(|k| k.name()).collect();
+        (
+            "kind",
+            format!("`{}` is not a fault kind ({})", f.kind, known.join(", ")),
+        )
+    })?;
+    let target = match kind.target() {
+        TargetKind::Message | TargetKind::ProtectedMessage => match f.message.as_deref() {
+            None => Target::Nothing,
+            Some(name) => Target::Message(
+                profile
+                    .outputs()
+                    .iter()
+                    .position(|m| m.name() == name)
+                    .ok_or_else(|| {
+                        let known: Vec<_> = profile.outputs().iter().map(|m| m.name()).collect();
+                        (
+                            "message",
+                            format!(
+                                "`{name}` is not a message the plant sends ({})",
+                                known.join(", ")
+                            ),
+                        )
+                    })?,
+            ),
+        },
+        TargetKind::Signal => match f.signal.as_deref() {
+            None => Target::Nothing,
+            Some(name) => Target::Signal(Output::from_name(name).ok_or((
                 "signal",
-                format!("`{name}` is not carried by this bus profile"),
-            ));
-        }
-        Ok(q)
-    };
-    let positive = |v: f64, what: &str| -> Result<f64, KeyError> {
-        if v > 0.0 {
-            Ok(v)
-        } else {
-            Err(("value", format!("{what} must be positive, not {v}")))
-        }
-    };
-    Ok(match f.kind.as_str() {
-        "drop" => Fault::Drop(message()?),
-        "freeze" => Fault::Freeze(message()?, false),
-        "freeze_counter" => Fault::Freeze(message()?, true),
-        "bias" => Fault::Signal(signal()?, SignalFault::Bias(value()?)),
-        "scale" => Fault::Signal(signal()?, SignalFault::Scale(value()?)),
-        "stuck" => Fault::Signal(signal()?, SignalFault::Stuck(value()?)),
-        "noise" => Fault::Signal(
-            signal()?,
-            SignalFault::Noise(positive(value()?, "a noise sigma")?),
-        ),
-        "latency" => {
-            let ms = positive(value()?, "a latency")?;
-            if ms > crate::plant::inject::MAX_LATENCY_STEPS as f64 {
-                return Err((
-                    "value",
-                    format!(
-                        "{ms} ms is more than the {} ms the plant can delay",
-                        crate::plant::inject::MAX_LATENCY_STEPS
-                    ),
-                ));
-            }
-            Fault::Latency(ms.round() as u64)
-        }
-        "wrong_checksum" => Fault::WrongChecksum(protected(message()?)?),
-        "counter_frozen" => Fault::Counter(protected(message()?)?, CounterFault::Frozen),
-        "counter_jump" => {
-            let by = positive(value()?, "a counter jump")?;
-            Fault::Counter(
-                protected(message()?)?,
-                CounterFault::Jump(by.round() as u64),
-            )
-        }
-        "torque_stuck" => Fault::Torque(TorqueFault::Stuck),
-        "torque_limit" => Fault::Torque(TorqueFault::Limit(positive(value()?, "a torque limit")?)),
-        "torque_reversed" => Fault::Torque(TorqueFault::Reversed),
-        "bus_off" => Fault::BusOff,
-        "steering_lost" => Fault::SteeringLost,
-        other => {
-            return Err((
-                "kind",
                 format!(
-                    "`{other}` is not a fault kind (drop, freeze, freeze_counter, bias, scale, \
-                     stuck, noise, latency, wrong_checksum, counter_frozen, counter_jump, \
-                     torque_stuck, torque_limit, torque_reversed, bus_off, steering_lost)"
+                    "`{name}` is not an output quantity (e.g. roll_angle_deg, wheel_load_fl_n)"
                 ),
-            ));
-        }
-    })
+            ))?),
+        },
+        TargetKind::Nothing => Target::Nothing,
+    };
+    kind.build(target, f.value.unwrap_or(f64::NAN), profile)
+        .map_err(|e| {
+            let named = match (e, &f.message, &f.signal) {
+                (FaultError::NotProtected, Some(m), _) => format!("`{m}`: {e}"),
+                (FaultError::NotCarried, _, Some(q)) => format!("`{q}`: {e}"),
+                _ => e.to_string(),
+            };
+            (e.key(), named)
+        })
 }
 
 fn check_expect(e: &Expect, cases: &HashSet<String>, duration_s: f64) -> Result<(), KeyError> {

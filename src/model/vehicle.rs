@@ -157,6 +157,14 @@ impl Vehicle {
         self
     }
 
+    /// Makes the active-bar actuators' first-order lag `tau_s` s (a fault: a slow actuator), or
+    /// the parameters' `active_bar.time_constant_s` again with `None`. [`params`](Self::params)
+    /// keeps the nominal value.
+    pub fn set_actuator_lag(&mut self, tau_s: Option<f64>) {
+        let tau = tau_s.unwrap_or(self.params.active_bar.time_constant_s);
+        self.inv.actuator_time_constant = 1.0 / tau;
+    }
+
     /// Whether the step runs the AVX2 build of the right-hand side (detected in [`Vehicle::new`]).
     pub fn uses_avx2(&self) -> bool {
         self.avx2

@@ -2,12 +2,13 @@
 
 use std::sync::Arc;
 
+use super::fault_ctrl::{self, FaultCtrl};
 use super::inject::Injector;
 use super::publish::{Publisher, Status, output_values};
 use crate::bus::quantity::{Input, InputValues};
 use crate::bus::supervision::{RejectKind, RxConfig, RxCounts, RxSupervisor};
 use crate::bus::{BusProfile, FaultBits};
-use crate::can::Frame;
+use crate::can::{CanId, Frame};
 use crate::config::{PlantSettings, SteerFallback};
 use crate::model::{BarMode, Drive, Inputs, Outputs, State, Vehicle, rk4_step};
 
@@ -129,6 +130,19 @@ pub struct PlantCounters {
     pub faults_seen: FaultBits,
     /// Ticks executed.
     pub ticks: u64,
+    /// FAULT_CTRL frames taken, refused and found invalid.
+    pub fault_ctrl: FaultCtrlCounts,
+}
+
+/// What became of the FAULT_CTRL frames the plant read.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FaultCtrlCounts {
+    /// Frames taken (a slot set, scheduled or cleared).
+    pub applied: u64,
+    /// Frames refused: the plant was not started with `--allow-fault-injection`.
+    pub refused: u64,
+    /// Frames not taken because they were malformed or named no fault of this plant.
+    pub invalid: u64,
 }
 
 /// Which input messages carry what, resolved at start.
@@ -167,6 +181,11 @@ pub struct Plant {
     window_rx_drops: u32,
     faults_seen: FaultBits,
     inject: Injector,
+    /// The actuators' time constant a lag fault has set, s (`None`: the vehicle's own).
+    actuator_lag: Option<f64>,
+    /// FAULT_CTRL's identifier, unless the profile uses it for a message of its own.
+    fault_ctrl_id: Option<CanId>,
+    fault_ctrl: FaultCtrlCounts,
 }
 
 /// The steering counter echoed before any steering command was accepted: the value before 0,
@@ -185,6 +204,7 @@ impl Plant {
         if let Some(k) = routes.steer {
             rx.set_required(k, true, 0);
         }
+        let fault_ctrl_id = fault_ctrl::fault_ctrl_free(&profile).then(fault_ctrl::fault_ctrl_id);
         let mut plant = Self {
             publisher: Publisher::new(&profile, settings.dt),
             vehicle,
@@ -208,6 +228,9 @@ impl Plant {
             window_rx_drops: 0,
             faults_seen: FaultBits::NONE,
             inject: Injector::default(),
+            actuator_lag: None,
+            fault_ctrl_id,
+            fault_ctrl: FaultCtrlCounts::default(),
         };
         plant.set_bar_mode(settings.bar_mode, 0);
         if !settings.hold_speed {
@@ -258,6 +281,7 @@ impl Plant {
             sent: self.publisher.sent(&self.profile),
             faults_seen: self.faults_seen | self.window_faults,
             ticks: self.tick,
+            fault_ctrl: self.fault_ctrl,
         }
     }
 
@@ -293,6 +317,10 @@ impl Plant {
     /// As [`receive`](Self::receive) for a frame that arrived at `arrival_ns`, applied by the
     /// step at `now_ns` (see `RxSupervisor::accept_arrived`).
     pub fn receive_arrived(&mut self, frame: &Frame, arrival_ns: u64, now_ns: u64) {
+        if Some(frame.can_id()) == self.fault_ctrl_id {
+            self.fault_control(frame);
+            return;
+        }
         if self.inject.steering_lost()
             && let Some(k) = self.routes.steer
             && self.profile.inputs()[k].id() == frame.can_id()
@@ -343,8 +371,66 @@ impl Plant {
     }
 
     /// Schedules faults to inject (replacing any schedule): see [`Injector`].
-    pub fn inject(&mut self, injector: Injector) {
+    pub fn inject(&mut self, mut injector: Injector) {
+        if self.inject.accepts_remote() {
+            injector.accept_remote();
+        }
         self.inject = injector;
+    }
+
+    /// Takes faults over the bus from now on (FAULT_CTRL, see [`fault_ctrl`]); without this the
+    /// plant refuses and counts them. Fails if the profile uses FAULT_CTRL's identifier.
+    pub fn allow_fault_injection(&mut self) -> Result<(), String> {
+        if self.fault_ctrl_id.is_none() {
+            return Err(format!(
+                "the bus profile uses {} for a message of its own: FAULT_CTRL cannot be read",
+                fault_ctrl::fault_ctrl_id()
+            ));
+        }
+        self.inject.accept_remote();
+        Ok(())
+    }
+
+    /// Whether the plant takes faults over the bus.
+    pub fn allows_fault_injection(&self) -> bool {
+        self.inject.accepts_remote()
+    }
+
+    fn fault_control(&mut self, frame: &Frame) {
+        if !self.inject.accepts_remote() {
+            self.fault_ctrl.refused += 1;
+            return;
+        }
+        let dt = self.settings.dt;
+        let step = |ms: u32| (f64::from(ms) * 1e-3 / dt).round() as u64;
+        let taken = FaultCtrl::decode(frame).and_then(|c| match c {
+            FaultCtrl::Clear { slot } => Ok(self.inject.clear_slot(slot)?),
+            FaultCtrl::Set {
+                slot,
+                kind,
+                target,
+                value,
+            } => {
+                let fault = FaultCtrl::fault(kind, target, value, &self.profile)?;
+                Ok(self.inject.set_slot(slot, fault)?)
+            }
+            FaultCtrl::Schedule {
+                slot,
+                start_ms,
+                duration_ms,
+            } => {
+                let from = step(start_ms);
+                let to = match duration_ms {
+                    0 => u64::MAX,
+                    d => from + step(d).max(1),
+                };
+                Ok(self.inject.schedule_slot(slot, from, to)?)
+            }
+        });
+        match taken {
+            Ok(()) => self.fault_ctrl.applied += 1,
+            Err(_) => self.fault_ctrl.invalid += 1,
+        }
     }
 
     /// Raises faults found outside the plant (the bus, the logs) in the current status window.
@@ -407,6 +493,11 @@ impl Plant {
 
         if self.inject.at(self.model_tick) {
             self.window_faults |= FaultBits::INJECTED_FAULT;
+        }
+        let lag = self.inject.actuator_lag();
+        if lag != self.actuator_lag {
+            self.vehicle.set_actuator_lag(lag);
+            self.actuator_lag = lag;
         }
         let mut stepped = self.inputs;
         stepped.bar_torque_cmd = self.inject.torque(self.inputs.bar_torque_cmd);

@@ -46,6 +46,9 @@ pub enum TorqueFault {
     Limit(f64),
     /// The sign is reversed.
     Reversed,
+    /// The actuators' first-order lag has this time constant, s, instead of the vehicle's
+    /// `active_bar.time_constant_s` (a slow or worn actuator).
+    Lag(f64),
 }
 
 /// One fault.
@@ -86,8 +89,278 @@ pub struct Scheduled {
 /// Most model steps of injected latency (the history is preallocated).
 pub const MAX_LATENCY_STEPS: u64 = 500;
 
+/// Longest actuator time constant a lag fault may set, s.
+pub const MAX_LAG_S: f64 = 10.0;
+
+/// Slots for faults set over the bus (FAULT_CTRL), each holding one fault.
+pub const REMOTE_SLOTS: usize = 8;
+
+macro_rules! fault_kinds {
+    ($($(#[$doc:meta])* $var:ident = $code:literal, $name:literal, $target:ident;)*) => {
+        /// The kinds of fault: by name in suite files, by code in FAULT_CTRL's `Kind` (code 0
+        /// there clears a slot).
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub enum FaultKind { $($(#[$doc])* $var = $code,)* }
+
+        impl FaultKind {
+            /// Every kind, in code order.
+            pub const ALL: &'static [Self] = &[$(Self::$var,)*];
+
+            /// Its name in suite files.
+            pub fn name(self) -> &'static str {
+                match self { $(Self::$var => $name,)* }
+            }
+
+            /// What it acts on.
+            pub fn target(self) -> TargetKind {
+                match self { $(Self::$var => TargetKind::$target,)* }
+            }
+        }
+    };
+}
+
+fault_kinds! {
+    /// An output message is not sent.
+    Drop = 1, "drop", Message;
+    /// An output message repeats its values; its counter runs on.
+    Freeze = 2, "freeze", Message;
+    /// An output message repeats its values and its counter.
+    FreezeCounter = 3, "freeze_counter", Message;
+    /// An output quantity reads `value` more (its bus unit).
+    Bias = 4, "bias", Signal;
+    /// An output quantity is multiplied by `value`.
+    Scale = 5, "scale", Signal;
+    /// An output quantity reads `value`.
+    Stuck = 6, "stuck", Signal;
+    /// An output quantity gets gaussian noise of sigma `value`.
+    Noise = 7, "noise", Signal;
+    /// Every output goes out `value` ms late.
+    Latency = 8, "latency", Nothing;
+    /// A protected output message has a wrong checksum.
+    WrongChecksum = 9, "wrong_checksum", ProtectedMessage;
+    /// A protected output message repeats its counter.
+    CounterFrozen = 10, "counter_frozen", ProtectedMessage;
+    /// A protected output message's counter steps `value` extra each frame.
+    CounterJump = 11, "counter_jump", ProtectedMessage;
+    /// The bar torque stays at the command of the fault's start.
+    TorqueStuck = 12, "torque_stuck", Nothing;
+    /// The bar torque is limited to +-`value` N m.
+    TorqueLimit = 13, "torque_limit", Nothing;
+    /// The bar torque's sign is reversed.
+    TorqueReversed = 14, "torque_reversed", Nothing;
+    /// The bar actuators' lag has the time constant `value` s.
+    TorqueLag = 15, "torque_lag", Nothing;
+    /// No plant frame at all.
+    BusOff = 16, "bus_off", Nothing;
+    /// The plant ignores the steering frames.
+    SteeringLost = 17, "steering_lost", Nothing;
+}
+
+/// What a kind of fault acts on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TargetKind {
+    /// An output message.
+    Message,
+    /// An output message with a counter and checksum.
+    ProtectedMessage,
+    /// An output quantity.
+    Signal,
+    /// The plant as a whole.
+    Nothing,
+}
+
+/// What a fault acts on, resolved against the profile.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Target {
+    /// Output message `k` of the profile.
+    Message(usize),
+    /// An output quantity.
+    Signal(Output),
+    /// Nothing in particular.
+    Nothing,
+}
+
+/// Why a fault cannot be built. The key is the suite file's field at fault.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum FaultError {
+    /// The kind needs an output message.
+    #[error("`{0}` needs a message")]
+    NeedsMessage(&'static str),
+    /// The kind needs an output quantity.
+    #[error("`{0}` needs a signal")]
+    NeedsSignal(&'static str),
+    /// The message has no counter and checksum.
+    #[error("the message has no counter and checksum to corrupt")]
+    NotProtected,
+    /// The profile does not carry the quantity.
+    #[error("the signal is not carried by this bus profile")]
+    NotCarried,
+    /// The kind needs a finite value.
+    #[error("`{0}` needs a finite value")]
+    NeedsValue(&'static str),
+    /// The value is out of the kind's range.
+    #[error("{what} must be in {range}, not {value}")]
+    OutOfRange {
+        /// What the value is.
+        what: &'static str,
+        /// The range, as text.
+        range: &'static str,
+        /// The value given.
+        value: f64,
+    },
+}
+
+impl FaultError {
+    /// The suite file's key the error is about.
+    pub fn key(&self) -> &'static str {
+        match self {
+            Self::NeedsMessage(_) | Self::NotProtected => "message",
+            Self::NeedsSignal(_) | Self::NotCarried => "signal",
+            Self::NeedsValue(_) | Self::OutOfRange { .. } => "value",
+        }
+    }
+}
+
+impl FaultKind {
+    /// The kind named `name` in a suite file.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.iter().copied().find(|k| k.name() == name)
+    }
+
+    /// The kind of FAULT_CTRL code `code` (0, clear, is no kind).
+    pub fn from_code(code: u8) -> Option<Self> {
+        Self::ALL.iter().copied().find(|k| *k as u8 == code)
+    }
+
+    /// Its FAULT_CTRL code.
+    pub fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// The fault of this kind on `target` with `value` (NaN when none is given), checked
+    /// against `profile`. Allocates nothing: the plant builds faults from FAULT_CTRL frames in
+    /// its step.
+    pub fn build(
+        self,
+        target: Target,
+        value: f64,
+        profile: &crate::bus::BusProfile,
+    ) -> Result<Fault, FaultError> {
+        let message = || match (self.target(), target) {
+            (TargetKind::ProtectedMessage, Target::Message(k))
+                if profile.outputs()[k].protected().is_none() =>
+            {
+                Err(FaultError::NotProtected)
+            }
+            (_, Target::Message(k)) => Ok(k),
+            _ => Err(FaultError::NeedsMessage(self.name())),
+        };
+        let signal = || match target {
+            Target::Signal(q) if profile.output_message(q).is_none() => Err(FaultError::NotCarried),
+            Target::Signal(q) => Ok(q),
+            _ => Err(FaultError::NeedsSignal(self.name())),
+        };
+        let finite = || {
+            if value.is_finite() {
+                Ok(value)
+            } else {
+                Err(FaultError::NeedsValue(self.name()))
+            }
+        };
+        let within = |what, range, lo: f64, hi: f64| {
+            let v = finite()?;
+            if v > lo && v <= hi {
+                Ok(v)
+            } else {
+                Err(FaultError::OutOfRange {
+                    what,
+                    range,
+                    value: v,
+                })
+            }
+        };
+        Ok(match self {
+            Self::Drop => Fault::Drop(message()?),
+            Self::Freeze => Fault::Freeze(message()?, false),
+            Self::FreezeCounter => Fault::Freeze(message()?, true),
+            Self::Bias => Fault::Signal(signal()?, SignalFault::Bias(finite()?)),
+            Self::Scale => Fault::Signal(signal()?, SignalFault::Scale(finite()?)),
+            Self::Stuck => Fault::Signal(signal()?, SignalFault::Stuck(finite()?)),
+            Self::Noise => Fault::Signal(
+                signal()?,
+                SignalFault::Noise(within("a noise sigma", "(0, inf)", 0.0, f64::MAX)?),
+            ),
+            Self::Latency => Fault::Latency(
+                within("a latency, ms,", "(0, 500]", 0.0, MAX_LATENCY_STEPS as f64)?.round() as u64,
+            ),
+            Self::WrongChecksum => Fault::WrongChecksum(message()?),
+            Self::CounterFrozen => Fault::Counter(message()?, CounterFault::Frozen),
+            Self::CounterJump => Fault::Counter(
+                message()?,
+                CounterFault::Jump(within("a counter jump", "(0, 1e6]", 0.0, 1e6)?.round() as u64),
+            ),
+            Self::TorqueStuck => Fault::Torque(TorqueFault::Stuck),
+            Self::TorqueLimit => Fault::Torque(TorqueFault::Limit(within(
+                "a torque limit, N m,",
+                "(0, inf)",
+                0.0,
+                f64::MAX,
+            )?)),
+            Self::TorqueReversed => Fault::Torque(TorqueFault::Reversed),
+            Self::TorqueLag => Fault::Torque(TorqueFault::Lag(within(
+                "a time constant, s,",
+                "(0, 10]",
+                0.0,
+                MAX_LAG_S,
+            )?)),
+            Self::BusOff => Fault::BusOff,
+            Self::SteeringLost => Fault::SteeringLost,
+        })
+    }
+}
+
+impl Fault {
+    /// Its kind, target and value (NaN when it has none): what [`FaultKind::build`] builds it
+    /// from.
+    pub fn parts(&self) -> (FaultKind, Target, f64) {
+        let nan = f64::NAN;
+        match *self {
+            Self::Drop(k) => (FaultKind::Drop, Target::Message(k), nan),
+            Self::Freeze(k, false) => (FaultKind::Freeze, Target::Message(k), nan),
+            Self::Freeze(k, true) => (FaultKind::FreezeCounter, Target::Message(k), nan),
+            Self::Signal(q, f) => {
+                let (kind, v) = match f {
+                    SignalFault::Bias(v) => (FaultKind::Bias, v),
+                    SignalFault::Scale(v) => (FaultKind::Scale, v),
+                    SignalFault::Stuck(v) => (FaultKind::Stuck, v),
+                    SignalFault::Noise(v) => (FaultKind::Noise, v),
+                };
+                (kind, Target::Signal(q), v)
+            }
+            Self::Latency(d) => (FaultKind::Latency, Target::Nothing, d as f64),
+            Self::WrongChecksum(k) => (FaultKind::WrongChecksum, Target::Message(k), nan),
+            Self::Counter(k, CounterFault::Frozen) => {
+                (FaultKind::CounterFrozen, Target::Message(k), nan)
+            }
+            Self::Counter(k, CounterFault::Jump(by)) => {
+                (FaultKind::CounterJump, Target::Message(k), by as f64)
+            }
+            Self::Torque(TorqueFault::Stuck) => (FaultKind::TorqueStuck, Target::Nothing, nan),
+            Self::Torque(TorqueFault::Limit(v)) => (FaultKind::TorqueLimit, Target::Nothing, v),
+            Self::Torque(TorqueFault::Reversed) => {
+                (FaultKind::TorqueReversed, Target::Nothing, nan)
+            }
+            Self::Torque(TorqueFault::Lag(v)) => (FaultKind::TorqueLag, Target::Nothing, v),
+            Self::BusOff => (FaultKind::BusOff, Target::Nothing, nan),
+            Self::SteeringLost => (FaultKind::SteeringLost, Target::Nothing, nan),
+        }
+    }
+}
+
 /// The schedule and what its faults hold while active. Built before the run; no allocation in
-/// the step.
+/// the step. With [`accept_remote`](Self::accept_remote) it also holds faults set over the bus
+/// (FAULT_CTRL) in [`REMOTE_SLOTS`] slots: a slot is first set (its fault), then scheduled (its
+/// window), and acts like a scheduled fault from then on.
 #[derive(Debug, Clone)]
 pub struct Injector {
     faults: Vec<Active>,
@@ -95,17 +368,50 @@ pub struct Injector {
     /// The outputs of the last `MAX_LATENCY_STEPS` steps, for injected latency (empty without).
     history: Vec<OutputValues>,
     step: u64,
+    /// The fault each remote slot is set to (scheduled or not).
+    remote: [Option<Fault>; REMOTE_SLOTS],
+    /// Whether faults come over the bus too ([`Injector::accept_remote`]).
+    accepts_remote: bool,
 }
 
 #[derive(Debug, Clone)]
 struct Active {
     s: Scheduled,
+    /// The remote slot that scheduled it, if one did.
+    slot: Option<usize>,
     /// What the fault holds since it became active (cleared when it ends): the frozen outputs,
     /// the stuck torque, the frozen counter value or the jump's offset so far.
     held: Option<OutputValues>,
     torque: Option<[f64; 2]>,
     counter: Option<u64>,
     on: bool,
+}
+
+impl Active {
+    fn new(s: Scheduled, slot: Option<usize>) -> Self {
+        Self {
+            s,
+            slot,
+            held: None,
+            torque: None,
+            counter: None,
+            on: false,
+        }
+    }
+}
+
+/// Why a remote slot cannot be scheduled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum SlotError {
+    /// The slot number is not below [`REMOTE_SLOTS`].
+    #[error("there is no fault slot {0}")]
+    NoSuchSlot(usize),
+    /// The slot was scheduled before a fault was set in it.
+    #[error("fault slot {0} has no fault to schedule")]
+    Empty(usize),
+    /// The injector does not take faults over the bus.
+    #[error("the plant takes no faults over the bus")]
+    NotAccepted,
 }
 
 impl Default for Injector {
@@ -120,30 +426,104 @@ impl Injector {
         let latency = schedule
             .iter()
             .any(|s| matches!(s.fault, Fault::Latency(_)));
-        Self {
-            faults: schedule
-                .into_iter()
-                .map(|s| Active {
-                    s,
-                    held: None,
-                    torque: None,
-                    counter: None,
-                    on: false,
-                })
-                .collect(),
+        let mut i = Self {
+            faults: schedule.into_iter().map(|s| Active::new(s, None)).collect(),
             rng: SmallRng::seed_from_u64(seed),
-            history: if latency {
-                vec![OutputValues::default(); MAX_LATENCY_STEPS as usize + 1]
-            } else {
-                Vec::new()
-            },
+            history: Vec::new(),
             step: 0,
+            remote: [None; REMOTE_SLOTS],
+            accepts_remote: false,
+        };
+        if latency {
+            i.keep_history();
+        }
+        i
+    }
+
+    fn keep_history(&mut self) {
+        if self.history.is_empty() {
+            self.history = vec![OutputValues::default(); MAX_LATENCY_STEPS as usize + 1];
         }
     }
 
-    /// Whether the schedule has any fault.
+    /// Makes room for faults set over the bus: preallocates what they may need (the slots'
+    /// entries and the latency history), so that setting one in the step allocates nothing.
+    pub fn accept_remote(&mut self) {
+        self.keep_history();
+        self.faults.reserve(REMOTE_SLOTS);
+        self.accepts_remote = true;
+    }
+
+    /// Whether the injector takes faults over the bus.
+    pub fn accepts_remote(&self) -> bool {
+        self.accepts_remote
+    }
+
+    /// Sets remote slot `slot` to `fault`, not yet scheduled (a scheduled fault in it ends).
+    pub fn set_slot(&mut self, slot: usize, fault: Fault) -> Result<(), SlotError> {
+        if !self.accepts_remote {
+            return Err(SlotError::NotAccepted);
+        }
+        self.clear_slot(slot)?;
+        self.remote[slot] = Some(fault);
+        Ok(())
+    }
+
+    /// Schedules remote slot `slot`'s fault over model steps `[from_step, to_step)`.
+    pub fn schedule_slot(
+        &mut self,
+        slot: usize,
+        from_step: u64,
+        to_step: u64,
+    ) -> Result<(), SlotError> {
+        if !self.accepts_remote {
+            return Err(SlotError::NotAccepted);
+        }
+        let fault = self
+            .remote
+            .get(slot)
+            .ok_or(SlotError::NoSuchSlot(slot))?
+            .ok_or(SlotError::Empty(slot))?;
+        self.faults.retain(|a| a.slot != Some(slot));
+        self.faults.push(Active::new(
+            Scheduled {
+                fault,
+                from_step,
+                to_step,
+            },
+            Some(slot),
+        ));
+        Ok(())
+    }
+
+    /// Empties remote slot `slot`: its fault ends now.
+    pub fn clear_slot(&mut self, slot: usize) -> Result<(), SlotError> {
+        *self
+            .remote
+            .get_mut(slot)
+            .ok_or(SlotError::NoSuchSlot(slot))? = None;
+        self.faults.retain(|a| a.slot != Some(slot));
+        Ok(())
+    }
+
+    /// Empties every remote slot (a plant reset): the scheduled faults stay.
+    pub fn clear_remote(&mut self) {
+        self.remote = [None; REMOTE_SLOTS];
+        self.faults.retain(|a| a.slot.is_none());
+    }
+
+    /// Whether the published values go through [`sensors`](Self::sensors): there is a fault,
+    /// or a latency history to keep.
     pub fn is_empty(&self) -> bool {
-        self.faults.is_empty()
+        self.faults.is_empty() && self.history.is_empty()
+    }
+
+    /// The actuators' time constant an active lag fault sets, s.
+    pub fn actuator_lag(&self) -> Option<f64> {
+        self.active().find_map(|a| match a.s.fault {
+            Fault::Torque(TorqueFault::Lag(tau)) => Some(tau),
+            _ => None,
+        })
     }
 
     /// Moves to model step `step` (the step the tick runs, or the last one when not running):
@@ -179,6 +559,7 @@ impl Injector {
                 TorqueFault::Stuck => t = *a.torque.get_or_insert(cmd),
                 TorqueFault::Limit(max) => t = t.map(|x| x.clamp(-max, max)),
                 TorqueFault::Reversed => t = t.map(|x| -x),
+                TorqueFault::Lag(_) => {}
             }
         }
         t

@@ -57,6 +57,10 @@ pub struct RunArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Take faults to inject over the bus (FAULT_CTRL, 0x110), from a test campaign or script
+    /// in another process; without it the plant refuses and counts them.
+    #[arg(long)]
+    pub allow_fault_injection: bool,
     /// Real-time set-up.
     #[command(flatten)]
     pub rt: RtArgs,
@@ -82,7 +86,8 @@ pub struct RunArgs {
 /// `queue_full_drops`, `rx_overflow_drops` (frames the kernel dropped on the plant's full
 /// receive queue), `rx_buffer_bytes`, ...), the loop's transport call errors under `bus_errors`
 /// (`send`, `recv`), `log_dropped`, `bus_conflicts` as `[message, count]` pairs, `outages`
-/// (`count`, `total_s`, `longest_s`, `ongoing`, `frames_not_sent`, `reopen_failures`) and
+/// (`count`, `total_s`, `longest_s`, `ongoing`, `frames_not_sent`, `reopen_failures`),
+/// `fault_ctrl` (`applied`, `refused`, `invalid`: the FAULT_CTRL frames read) and
 /// `log_errors` (one line per log that could not be written).
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
@@ -119,6 +124,8 @@ pub struct RunSummary {
     pub bus_conflicts: Vec<(String, u64)>,
     /// Times the bus was lost (interface gone, down, bus-off) and for how long (BusLost).
     pub outages: Outages,
+    /// What became of the FAULT_CTRL frames read (refused without `--allow-fault-injection`).
+    pub fault_ctrl: super::FaultCtrlCounts,
     /// Logs that could not be written, one line each (LogWriteError): those logs are
     /// incomplete, and `rollplant run` exits with status 4.
     pub log_errors: Vec<String>,
@@ -160,6 +167,7 @@ impl RunSummary {
             live: Default::default(),
             bus_conflicts: Vec::new(),
             outages: Outages::default(),
+            fault_ctrl: c.fault_ctrl,
             log_errors: Vec::new(),
         }
     }
@@ -187,7 +195,7 @@ impl RunSummary {
              rx drops      {} (the kernel's full receive queue, receive buffer {} bytes; {} virtual-queue overruns): the plant's losses, not the ECU's\n\
              rejected      {}\nframes out    {} (bus: {} out, {} queue-full drops, {} send errors)\n\
              error frames  {}\ntimeouts      {}\nfaults seen   {}\nbus conflicts {} (frames from another node on the plant's output IDs)\n\
-             bus outages   {}\nlog records dropped {}\n",
+             bus outages   {}\nfault control {} applied, {} refused (the plant takes them with --allow-fault-injection), {} invalid\nlog records dropped {}\n",
             self.timing.ticks,
             self.timing.overruns,
             self.timing.caught_up_steps,
@@ -217,6 +225,9 @@ impl RunSummary {
             self.faults_seen,
             list(&self.bus_conflicts),
             self.outages.text(),
+            self.fault_ctrl.applied,
+            self.fault_ctrl.refused,
+            self.fault_ctrl.invalid,
             self.log_dropped,
         ) + &self.live.text()
             + &self
@@ -265,10 +276,20 @@ pub fn plant_from(
     Ok(Plant::new(Vehicle::new(params), profile, settings))
 }
 
-/// The IDs the plant reads: its profile's input messages.
+/// The IDs the plant reads: its profile's input messages, and FAULT_CTRL unless the profile
+/// uses its identifier.
 pub fn command_filter(profile: &BusProfile) -> IdFilter {
-    let ids: Vec<_> = profile.inputs().iter().map(|m| m.id()).collect();
+    let ids: Vec<_> = profile
+        .inputs()
+        .iter()
+        .map(|m| m.id())
+        .chain(fault_ctrl(profile))
+        .collect();
     IdFilter::only(&ids)
+}
+
+fn fault_ctrl(profile: &BusProfile) -> Option<crate::can::CanId> {
+    super::fault_ctrl::fault_ctrl_free(profile).then(super::fault_ctrl::fault_ctrl_id)
 }
 
 /// The plant's filter: its input IDs (the commands it reads) and its output IDs (a frame on one
@@ -280,6 +301,7 @@ pub fn plant_filter(profile: &BusProfile) -> IdFilter {
         .iter()
         .chain(profile.outputs())
         .map(|m| m.id())
+        .chain(fault_ctrl(profile))
         .collect();
     IdFilter::only(&ids)
 }
@@ -457,6 +479,9 @@ pub fn run(
         args.speed_kmh,
         args.bar,
     )?;
+    if args.allow_fault_injection {
+        plant.allow_fault_injection().map_err(anyhow::Error::msg)?;
+    }
     if let Some(inject) = &args.inject {
         plant.inject(inject.clone());
     }
