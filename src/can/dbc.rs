@@ -588,7 +588,7 @@ mod tests {
     #[test]
     fn embedded_dbc_loads_with_periods() {
         let db = Database::embedded().unwrap();
-        assert_eq!(db.messages().len(), 10);
+        assert_eq!(db.messages().len(), 11);
         let steer = db.message("STEER_CMD").unwrap();
         assert_eq!(steer.id(), CanId::standard(0x100).unwrap());
         assert_eq!(steer.len(), 8);
