@@ -14,14 +14,14 @@ const INSIDE: &str = "ROLLPLANT_TEST_IN_NETNS";
 /// Linux does not deliver IPv6 multicast sent over `lo` (the datagram leaves, Udp6InDatagrams
 /// stays 0), so IPv6 goes over a veth pair, as it goes over eth0 on a normal host. The link comes
 /// up asynchronously: joining the IPv6 group before it is up fails with ENODEV (seen in CI on a
-/// loaded machine), so the set-up waits for it (up to 2 s).
+/// loaded machine), so the set-up waits for it (up to 2 s; `ip`, since /sys is the host's in the namespace).
 const SETUP: &str = "set -e; ip link set lo up; ip link set lo multicast on; \
      ip route add 224.0.0.0/4 dev lo; \
      ip link add rp0 type veth peer name rp1; \
      sysctl -qw net.ipv6.conf.rp0.accept_dad=0 net.ipv6.conf.rp1.accept_dad=0; \
      ip -6 addr add fd00:726f:6c6c::1/64 dev rp0 nodad; \
      ip link set rp1 up; ip link set rp0 up; \
-     for i in $(seq 100); do [ \"$(cat /sys/class/net/rp0/operstate)\" = up ] && break; sleep 0.02; done; \
+     for i in $(seq 100); do ip -o link show rp0 | grep -q 'state UP' && break; sleep 0.02; done; \
      exec \"$@\"";
 
 /// Returns true in the namespace (run the test body); otherwise re-runs test `name` of this binary

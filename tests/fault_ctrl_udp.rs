@@ -1,0 +1,86 @@
+//! A user's test script (tests/python/fault_ctrl_udp.py: python-can on udp_multicast, cantools
+//! encoding FAULT_CTRL from dbc/rollplant.dbc) injects a +2 deg bias on RollAngle into a
+//! running `rollplant run`: with `--allow-fault-injection` the plant's ROLL_STATE reads it in
+//! the window, and only there, and PLANT_HEALTH shows InjectedFault; without the flag the plant
+//! refuses both frames, counts them in its summary and publishes its own roll. Runs in its own
+//! network namespace (see common/netns.rs).
+
+mod common;
+
+use std::process::{Command, Stdio};
+
+use common::netns;
+
+const GROUP: &str = "239.74.163.7";
+
+fn run(allow: bool) -> (serde_json::Value, serde_json::Value) {
+    let bin = env!("CARGO_BIN_EXE_rollplant");
+    let mut plant = Command::new(bin);
+    plant
+        .args(["run", "--interface", "udp_multicast", "--channel", GROUP])
+        .args(["--speed-kmh", "60", "--duration", "4", "--json"]);
+    if allow {
+        plant.arg("--allow-fault-injection");
+    }
+    let plant = plant
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start rollplant run");
+    let script = Command::new(common::python())
+        .arg(common::repo().join("tests/python/fault_ctrl_udp.py"))
+        .args(["--channel", GROUP, "--rollplant", bin])
+        .arg("--dbc")
+        .arg(common::dbc_path())
+        .output()
+        .expect("run the python script");
+    let plant = plant.wait_with_output().unwrap();
+    assert!(
+        script.status.success(),
+        "the python script failed: {}",
+        String::from_utf8_lossy(&script.stderr)
+    );
+    assert!(
+        plant.status.success(),
+        "rollplant run: {}\n{}",
+        plant.status,
+        String::from_utf8_lossy(&plant.stderr)
+    );
+    let seen: serde_json::Value =
+        serde_json::from_slice(&script.stdout).expect("JSON from the script");
+    let summary: serde_json::Value = serde_json::from_slice(&plant.stdout).expect("run --json");
+    println!(
+        "allow {allow}: script {seen}\n  plant fault_ctrl {}",
+        summary["fault_ctrl"]
+    );
+    (seen, summary)
+}
+
+#[test]
+fn a_python_script_injects_a_fault_into_a_running_plant_only_when_allowed() {
+    if !netns::enter("a_python_script_injects_a_fault_into_a_running_plant_only_when_allowed") {
+        return;
+    }
+    let (seen, summary) = run(true);
+    let n = |k: &str| seen[k].as_u64().unwrap();
+    assert_eq!(summary["fault_ctrl"]["applied"], 2);
+    assert_eq!(summary["fault_ctrl"]["refused"], 0);
+    // ROLL_STATE every 1 ms over the 490 ms inside the window: python-can may lose a few of
+    // them, so at least 90 % must be there, and every one read must carry the bias.
+    assert!(n("in_window") >= 441, "{seen}");
+    assert_eq!(n("in_window_biased"), n("in_window"), "{seen}");
+    assert!(n("outside") > 400, "{seen}");
+    assert_eq!(n("outside_biased"), 0, "{seen}");
+    assert_eq!(seen["injected_fault_seen"], true);
+
+    let (seen, summary) = run(false);
+    assert_eq!(summary["fault_ctrl"]["refused"], 2);
+    assert_eq!(summary["fault_ctrl"]["applied"], 0);
+    assert!(n("in_window") > 0);
+    let (biased, injected) = (
+        seen["in_window_biased"].as_u64().unwrap(),
+        &seen["injected_fault_seen"],
+    );
+    assert_eq!(biased, 0, "{seen}");
+    assert_eq!(injected, false);
+}
