@@ -11,6 +11,9 @@
 //! - The HTML report renders in a headless Chromium (a screenshot).
 //! - In real time, the python-can ECU passes the shipped suite, and the metrics stay within the
 //!   documented tolerances of the lockstep run.
+//! - Against a plant in another process (`--plant external`, faults by FAULT_CTRL, metrics from
+//!   the bus) the built-in PID passes the suite within the same tolerances; a plant started
+//!   without `--allow-fault-injection` leaves a fault case incomplete, naming the flag.
 
 mod common;
 
@@ -375,4 +378,138 @@ fn the_html_report_renders_in_headless_chromium() {
         "{} bytes: the page looks empty",
         bytes.len()
     );
+}
+
+/// `--plant external`: the suite against a `rollplant run` in another process, the faults sent
+/// as FAULT_CTRL and the metrics read from the bus. With `--allow-fault-injection` the built-in
+/// PID passes every case and the max roll matches lockstep within the real-time tolerances;
+/// without it, a fault case is incomplete, naming the flag.
+#[test]
+fn the_suite_runs_against_a_plant_in_another_process() {
+    if !common::netns::enter("the_suite_runs_against_a_plant_in_another_process") {
+        return;
+    }
+    const GROUP: &str = "239.74.163.11";
+    let no_rt = [
+        "--no-fifo",
+        "--no-mlock",
+        "--no-affinity",
+        "--no-dma-latency",
+    ];
+    let start_plant = |allow: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_rollplant"));
+        c.current_dir(common::repo())
+            .args([
+                "run",
+                "--interface",
+                "udp_multicast",
+                "--channel",
+                GROUP,
+                "--json",
+            ])
+            .args(no_rt)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped());
+        if allow {
+            c.arg("--allow-fault-injection");
+        }
+        let p = c.spawn().expect("start rollplant run");
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        p
+    };
+    let test = |only: Option<&str>| {
+        let mut args = vec![
+            "test",
+            SUITE,
+            "--plant",
+            "external",
+            "--interface",
+            "udp_multicast",
+            "--channel",
+            GROUP,
+            "--json",
+        ];
+        args.extend(no_rt);
+        if let Some(o) = only {
+            args.extend(["--only", o]);
+        }
+        rollplant(&args)
+    };
+
+    let plant = start_plant(true);
+    let out = test(None);
+    let plant = common::stop_like_ctrl_c(plant);
+    let v = json_of(&out);
+    for c in v["cases"].as_array().unwrap() {
+        for k in c["checks"].as_array().unwrap() {
+            println!(
+                "{} {}: {} = {}",
+                c["name"], k["metric"], k["measured"], k["limit"]
+            );
+        }
+    }
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&plant.stdout).unwrap();
+    // Per case every slot cleared, then two frames per fault (four fault cases, one each).
+    let cases = v["cases"].as_array().unwrap().len() as u64;
+    assert_eq!(summary["fault_ctrl"]["applied"], 8 * cases + 2 * 4);
+    assert_eq!(summary["fault_ctrl"]["invalid"], 0);
+
+    let lockstep = json_of(&rollplant(&["test", SUITE, "--lockstep", "--json"]));
+    let max_roll = |v: &serde_json::Value, case: &str| {
+        v["cases"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["name"] == case)
+            .and_then(|c| {
+                c["checks"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|k| k["metric"] == "max_roll_deg")
+            })
+            .map(|k| k["measured"].as_f64().unwrap())
+            .unwrap()
+    };
+    for case in ["fig5-75-passive", "fig5-60-active", "fig5-75-active"] {
+        let (ext, ls) = (max_roll(&v, case), max_roll(&lockstep, case));
+        println!("{case}: max roll {ext:.3} deg from the bus, {ls:.3} deg in lockstep");
+        // The bus carries RollAngle in 0.005 deg steps; the active cases add the PID's timing.
+        let tolerance = if case.ends_with("passive") {
+            0.01
+        } else {
+            0.15
+        };
+        assert!((ext - ls).abs() <= tolerance, "{case}: {ext} vs {ls} deg");
+    }
+
+    let plant = start_plant(false);
+    let out = test(Some("roll-angle-biased"));
+    let plant = common::stop_like_ctrl_c(plant);
+    let v = json_of(&out);
+    assert_eq!(out.status.code(), Some(1));
+    let case = &v["cases"][0];
+    assert_eq!(case["name"], "roll-angle-biased");
+    assert!(
+        case["incomplete"]
+            .as_str()
+            .unwrap_or("")
+            .contains("--allow-fault-injection"),
+        "{case}"
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&plant.stdout).unwrap();
+    // Every slot cleared per case run (the case it is measured against runs too), and its
+    // fault's two frames: all refused.
+    let refused = summary["fault_ctrl"]["refused"].as_u64().unwrap();
+    assert!(
+        refused >= 8 + 2 && (refused - 2) % 8 == 0,
+        "{refused} refused"
+    );
+    assert_eq!(summary["fault_ctrl"]["applied"], 0);
 }

@@ -161,6 +161,9 @@ pub struct RunRecord {
     pub round_trip_us: Percentiles,
     /// The vehicle's rollover roll angle, rad.
     pub rollover_roll_rad: f64,
+    /// Metrics this record cannot give (a run measured from the bus: the plant's rejection
+    /// counts, quantities the profile does not carry): they measure nothing.
+    pub unmeasured: Vec<String>,
 }
 
 /// A measured value.
@@ -210,7 +213,7 @@ impl RunRecord {
         against: Option<&RunRecord>,
     ) -> Option<Value> {
         let w = self.window(from_s, to_s);
-        if w.is_empty() {
+        if w.is_empty() || self.unmeasured.iter().any(|m| m == name) {
             return None;
         }
         let s = Summary::of_vehicle(w, self.rollover_roll_rad);

@@ -30,6 +30,15 @@ pub use verdict::{Check, judge};
 
 use crate::bus::profile::BusArgs;
 
+/// Where the plant of a campaign runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlantSide {
+    /// In rollplant's process, with the case's faults scheduled in it.
+    InProcess,
+    /// Another process on the bus.
+    External,
+}
+
 /// Options of `rollplant test`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct TestArgs {
@@ -47,6 +56,16 @@ pub struct TestArgs {
     /// The ECU under test is already on the bus (rollplant sends no ABAR_CMD).
     #[arg(long, conflicts_with_all = ["lockstep", "ecu_cmd"])]
     pub external_ecu: bool,
+    /// Where the plant runs: in this process (default), or `external`, already on the bus
+    /// (`rollplant run --allow-fault-injection`): the faults then go to it as FAULT_CTRL, and
+    /// the metrics come from the frames on the bus.
+    #[arg(
+        long,
+        value_enum,
+        default_value = "in-process",
+        conflicts_with = "lockstep"
+    )]
+    pub plant: PlantSide,
     /// Run each case in lockstep (plant and built-in ECU stepped together, no clock): as fast as
     /// the model allows, identical run to run.
     #[arg(long)]
@@ -201,6 +220,14 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
     if args.lockstep && args.transport.interface != crate::can::transport::Interface::Virtual {
         anyhow::bail!("--lockstep runs on the in-process virtual bus: drop --interface");
     }
+    if args.plant == PlantSide::External
+        && args.transport.interface == crate::can::transport::Interface::Virtual
+    {
+        anyhow::bail!(
+            "--plant external needs a bus another process shares: --interface udp_multicast or \
+             socketcan"
+        );
+    }
     let work = match &args.report {
         Some(dir) => dir.clone(),
         None => std::env::temp_dir().join(format!("rollplant-test-{}", std::process::id())),
@@ -233,6 +260,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
                 bus_args: args.bus.clone(),
                 rt: args.rt.clone(),
                 external_ecu: external,
+                external_plant: args.plant == PlantSide::External,
             };
             realtime::run_case_realtime(case, &bus, &setup, &work, &html::file_stem(&case.name))
         };
@@ -292,9 +320,14 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
             "lockstep (plant and ECU stepped together on a manual clock, virtual bus)".into()
         } else {
             format!(
-                "real time on {} {}",
+                "real time on {} {}{}",
                 args.transport.interface,
-                args.transport.channel.as_deref().unwrap_or("(in-process)")
+                args.transport.channel.as_deref().unwrap_or("(in-process)"),
+                if args.plant == PlantSide::External {
+                    ", the plant another process (faults by FAULT_CTRL, metrics from the bus)"
+                } else {
+                    ""
+                }
             )
         },
         ecu_output,

@@ -191,6 +191,7 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
             rejected,
             round_trip_us,
             rollover_roll_rad,
+            unmeasured: Vec::new(),
         },
         frames,
         incomplete,
