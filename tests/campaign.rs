@@ -508,7 +508,7 @@ fn the_suite_runs_against_a_plant_in_another_process() {
     // fault's two frames: all refused.
     let refused = summary["fault_ctrl"]["refused"].as_u64().unwrap();
     assert!(
-        refused >= 8 + 2 && (refused - 2) % 8 == 0,
+        refused >= 8 + 2 && (refused - 2).is_multiple_of(8),
         "{refused} refused"
     );
     assert_eq!(summary["fault_ctrl"]["applied"], 0);

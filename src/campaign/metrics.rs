@@ -318,6 +318,7 @@ mod tests {
             rejected: vec![("Flood".into(), 2), ("CounterJump".into(), 1)],
             round_trip_us: Percentiles::default(),
             rollover_roll_rad: 30f64.to_radians(),
+            unmeasured: Vec::new(),
         }
     }
 

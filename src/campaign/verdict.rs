@@ -164,6 +164,7 @@ mod tests {
             rejected: Vec::new(),
             round_trip_us: Percentiles::default(),
             rollover_roll_rad: 0.5,
+            unmeasured: Vec::new(),
         }
     }
 

@@ -369,7 +369,7 @@ pub struct Injector {
     history: Vec<OutputValues>,
     step: u64,
     /// The fault each remote slot is set to (scheduled or not).
-    remote: [Option<Fault>; REMOTE_SLOTS],
+    remote: Box<[Option<Fault>; REMOTE_SLOTS]>,
     /// Whether faults come over the bus too ([`Injector::accept_remote`]).
     accepts_remote: bool,
 }
@@ -431,7 +431,7 @@ impl Injector {
             rng: SmallRng::seed_from_u64(seed),
             history: Vec::new(),
             step: 0,
-            remote: [None; REMOTE_SLOTS],
+            remote: Box::new([None; REMOTE_SLOTS]),
             accepts_remote: false,
         };
         if latency {
@@ -504,12 +504,6 @@ impl Injector {
             .ok_or(SlotError::NoSuchSlot(slot))? = None;
         self.faults.retain(|a| a.slot != Some(slot));
         Ok(())
-    }
-
-    /// Empties every remote slot (a plant reset): the scheduled faults stay.
-    pub fn clear_remote(&mut self) {
-        self.remote = [None; REMOTE_SLOTS];
-        self.faults.retain(|a| a.slot.is_none());
     }
 
     /// Whether the published values go through [`sensors`](Self::sensors): there is a fault,
