@@ -85,7 +85,7 @@ fn the_builtin_pid_passes_the_shipped_suite_with_junit_and_html_reports() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(text.contains("10 passed, 0 failed"), "{text}");
+    assert!(text.contains("11 passed, 0 failed"), "{text}");
 
     // A standard JUnit parser reads the counts.
     let check = r#"
@@ -97,8 +97,8 @@ assert len(suites) == 1, suites
 s = suites[0]
 print(s.name, s.tests, s.failures, s.errors, s.skipped)
 cases = list(s)
-assert s.tests == 10 and s.failures == 0 and s.errors == 0, (s.tests, s.failures)
-assert len(cases) == 10 and all(c.is_passed for c in cases)
+assert s.tests == 11 and s.failures == 0 and s.errors == 0, (s.tests, s.failures)
+assert len(cases) == 11 and all(c.is_passed for c in cases)
 assert all(c.system_out and "ok" in c.system_out for c in cases)
 "#;
     let py = Command::new(common::python())
@@ -114,7 +114,7 @@ assert all(c.system_out and "ok" in c.system_out for c in cases)
 
     let index = std::fs::read_to_string(report.join("index.html")).unwrap();
     assert!(index.contains("<table id=\"cases\">"));
-    assert!(index.contains("10 passed, 0 failed"));
+    assert!(index.contains("11 passed, 0 failed"));
     for case in ["fig5-75-active", "roll-state-dropped", "steering-lost"] {
         assert!(
             index.contains(&format!("<img src=\"{case}.svg\"")),
@@ -455,9 +455,9 @@ fn the_suite_runs_against_a_plant_in_another_process() {
         String::from_utf8_lossy(&out.stderr)
     );
     let summary: serde_json::Value = serde_json::from_slice(&plant.stdout).unwrap();
-    // Per case every slot cleared, then two frames per fault (four fault cases, one each).
+    // Per case every slot cleared, then two frames per fault (five fault cases, one each).
     let cases = v["cases"].as_array().unwrap().len() as u64;
-    assert_eq!(summary["fault_ctrl"]["applied"], 8 * cases + 2 * 4);
+    assert_eq!(summary["fault_ctrl"]["applied"], 8 * cases + 2 * 5);
     assert_eq!(summary["fault_ctrl"]["invalid"], 0);
 
     let lockstep = json_of(&rollplant(&["test", SUITE, "--lockstep", "--json"]));
