@@ -1352,3 +1352,70 @@ fn plant_on_vcan0_survives_down_up_delete_readd_and_bus_off() {
         }
     }
 }
+
+/// FAULT_CTRL by can-utils' cansend through the plant's kernel ID filter: with
+/// `--allow-fault-injection` a stuck RollAngle of 7.5 deg (slot 0, until cleared) shows in the
+/// ROLL_STATE frames candump sees; without it the plant refuses and counts both frames and
+/// publishes its own roll.
+#[test]
+fn fault_ctrl_by_cansend_reaches_the_plant_through_its_kernel_filter() {
+    let test = "fault_ctrl_by_cansend_reaches_the_plant_through_its_kernel_filter";
+    let Some(_vcan) = kernel_can(test) else {
+        return;
+    };
+    // Page What: slot 0, Kind 6 (Stuck), Target 0 (roll_angle_deg), Value 7.5f32 (0x40F00000).
+    // Page When: slot 0, Start 0, Duration 0 (until cleared).
+    let what = "110#0006000000 00F040".replace(' ', "");
+    let when = "110#0800000000000000";
+    // RollAngle 7.5 deg in 0.005 deg steps: raw 1500, bytes DC 05.
+    let stuck = |bus: &[String]| {
+        bus.iter()
+            .filter_map(|l| parse_line(l).ok())
+            .filter(|r| r.frame.id() == 0x200)
+            .filter(|r| r.frame.data()[..2] == [0xDC, 0x05])
+            .count()
+    };
+    for allow in [true, false] {
+        let capture = Capture::start(VCAN);
+        let plant = start_plant(if allow {
+            &["--allow-fault-injection"]
+        } else {
+            &[]
+        });
+        // Once the plant publishes (its socket and filter are in place), the two frames.
+        let mut bus = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while !bus.iter().any(|l: &String| l.contains(" 200#")) {
+            assert!(
+                Instant::now() < deadline,
+                "no ROLL_STATE from the plant in 30 s"
+            );
+            if let Ok(l) = capture.lines.recv_timeout(Duration::from_millis(100)) {
+                bus.push(l);
+            }
+        }
+        run("cansend", &[VCAN, &what]);
+        run("cansend", &[VCAN, when]);
+        std::thread::sleep(Duration::from_millis(500));
+        let summary = stop_plant(plant);
+        bus.extend(capture.stop());
+        let (applied, refused) = (
+            summary["fault_ctrl"]["applied"].as_u64().unwrap(),
+            summary["fault_ctrl"]["refused"].as_u64().unwrap(),
+        );
+        println!(
+            "allow {allow}: {} ROLL_STATE frames at 7.5 deg; fault_ctrl {}",
+            stuck(&bus),
+            summary["fault_ctrl"]
+        );
+        if allow {
+            assert_eq!((applied, refused), (2, 0));
+            // ROLL_STATE every 1 ms for the 0.5 s after the frames: under emulation the loop
+            // keeps far less than every tick, so at least 50 frames.
+            assert!(stuck(&bus) >= 50, "{} frames at 7.5 deg", stuck(&bus));
+        } else {
+            assert_eq!((applied, refused), (0, 2));
+            assert_eq!(stuck(&bus), 0);
+        }
+    }
+}
