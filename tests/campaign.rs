@@ -513,3 +513,74 @@ fn the_suite_runs_against_a_plant_in_another_process() {
     );
     assert_eq!(summary["fault_ctrl"]["applied"], 0);
 }
+
+/// A real-time campaign watched live: a Foxglove viewer connected before the suite gets the
+/// first case's /vehicle/state at 100 Hz (the server closes at the case's end; a viewer
+/// reconnects), and `--mcap FILE` leaves one MCAP per case.
+#[test]
+fn a_real_time_campaign_is_served_to_foxglove_and_recorded_per_case() {
+    let dir = scratch("live");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let addr = format!("127.0.0.1:{port}");
+    let mut viewer = Command::new(common::python())
+        .arg(common::repo().join("tests/python/foxglove_client.py"))
+        .args([&format!("ws://{addr}"), "30", "/vehicle/state=1"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn the python viewer");
+    let mut stderr = std::io::BufReader::new(viewer.stderr.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut stderr, &mut line).unwrap();
+    assert_eq!(line.trim(), "ready", "the viewer did not start");
+    let mcap = dir.join("run.mcap");
+    let out = rollplant(&[
+        "test",
+        "hil-config/tests/smoke.toml",
+        "--foxglove",
+        &addr,
+        "--mcap",
+        mcap.to_str().unwrap(),
+        "--no-fifo",
+        "--no-mlock",
+        "--no-affinity",
+        "--no-dma-latency",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let seen = viewer.wait_with_output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&seen.stdout).expect("viewer JSON");
+    let states = v["messages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|m| m[0] == 1)
+        .count();
+    println!("the viewer got {states} /vehicle/state messages of the first case");
+    // 100 Hz over the 2.5 s case (plus the driver's reset phase before it).
+    assert!(states >= 240, "{states} /vehicle/state messages");
+    for case in ["fig5-75-passive", "fig5-75-active-roll-dropped"] {
+        let file = dir.join(format!("run-{case}.mcap"));
+        let bytes = std::fs::read(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        assert!(
+            bytes.starts_with(b"\x89MCAP0\r\n"),
+            "{} is no MCAP",
+            file.display()
+        );
+        assert!(
+            bytes.len() > 100_000,
+            "{}: {} bytes",
+            file.display(),
+            bytes.len()
+        );
+    }
+}

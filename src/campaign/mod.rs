@@ -76,6 +76,11 @@ pub struct TestArgs {
     /// Real-time set-up of the plant loop (the driver's runs one priority below).
     #[command(flatten)]
     pub rt: crate::rt::RtArgs,
+    /// Watching the campaign (real time, in-process plant): each case's plant serves Foxglove
+    /// and PlotJuggler in turn (a viewer reconnects at each case) and records `--mcap FILE` as
+    /// FILE with the case's name added (`run.mcap` -> `run-fig5-75-active.mcap`).
+    #[command(flatten)]
+    pub live: crate::live::LiveArgs,
     /// The bus profile.
     #[command(flatten)]
     pub bus: BusArgs,
@@ -220,6 +225,12 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
     if args.lockstep && args.transport.interface != crate::can::transport::Interface::Virtual {
         anyhow::bail!("--lockstep runs on the in-process virtual bus: drop --interface");
     }
+    if args.live.any() && (args.lockstep || args.plant == PlantSide::External) {
+        anyhow::bail!(
+            "--mcap, --foxglove and --plotjuggler watch the in-process plant of a real-time run: \
+             drop --lockstep and --plant external (an external plant takes them itself)"
+        );
+    }
     if args.plant == PlantSide::External
         && args.transport.interface == crate::can::transport::Interface::Virtual
     {
@@ -261,6 +272,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
                 rt: args.rt.clone(),
                 external_ecu: external,
                 external_plant: args.plant == PlantSide::External,
+                live: args.live.clone(),
             };
             realtime::run_case_realtime(case, &bus, &setup, &work, &html::file_stem(&case.name))
         };

@@ -48,6 +48,8 @@ pub struct RealTime {
     /// The plant is another process (`rollplant run --allow-fault-injection` on the same bus):
     /// the case's faults go to it as FAULT_CTRL frames, and the metrics come from the bus.
     pub external_plant: bool,
+    /// Recording and streaming of the in-process plant (an MCAP file per case).
+    pub live: crate::live::LiveArgs,
 }
 
 /// Runs `case` in real time; the plant's CSV and candump log go to `work`.
@@ -79,7 +81,10 @@ pub fn run_case_realtime(
         json: false,
         allow_fault_injection: false,
         rt: setup.rt.clone(),
-        live: crate::live::LiveArgs::default(),
+        live: crate::live::LiveArgs {
+            mcap: setup.live.mcap.as_deref().map(|p| per_case(p, stem)),
+            ..setup.live.clone()
+        },
         phase_anchor_ns: Some(anchor_ns),
         inject: Some(Injector::new(
             case.faults.iter().map(|(_, s)| *s).collect(),
@@ -143,6 +148,16 @@ pub fn run_case_realtime(
             None => "the run did not reach its duration".to_owned(),
         }),
     })
+}
+
+/// `path` with `-stem` before its extension: `run.mcap` -> `run-fig5-75-active.mcap`.
+fn per_case(path: &Path, stem: &str) -> std::path::PathBuf {
+    let name = match (path.file_stem(), path.extension()) {
+        (Some(s), Some(e)) => format!("{}-{stem}.{}", s.to_string_lossy(), e.to_string_lossy()),
+        (Some(s), None) => format!("{}-{stem}", s.to_string_lossy()),
+        _ => format!("{stem}.mcap"),
+    };
+    path.with_file_name(name)
 }
 
 /// Plays rollplant's driver for `case` (and the built-in ECU unless another process is the ECU)
