@@ -166,6 +166,15 @@ pub struct RunRecord {
     pub unmeasured: Vec<String>,
 }
 
+/// The `rejected_<kind>` metrics and the rejection kind (`RejectKind::name`) each counts.
+pub const REJECTED: [(&str, &str); 5] = [
+    ("rejected_flood", "Flood"),
+    ("rejected_bad_checksum", "BadChecksum"),
+    ("rejected_counter_jump", "CounterJump"),
+    ("rejected_counter_frozen", "CounterFrozen"),
+    ("rejected_out_of_range", "OutOfRange"),
+];
+
 /// A measured value.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
@@ -266,11 +275,7 @@ impl RunRecord {
                     .collect(),
             ),
             "rejected_frames" => n(rejected("")),
-            "rejected_flood" => n(rejected("Flood")),
-            "rejected_bad_checksum" => n(rejected("BadChecksum")),
-            "rejected_counter_jump" => n(rejected("CounterJump")),
-            "rejected_counter_frozen" => n(rejected("CounterFrozen")),
-            "rejected_out_of_range" => n(rejected("OutOfRange")),
+            m if let Some((_, kind)) = REJECTED.iter().find(|(r, _)| *r == m) => n(rejected(kind)),
             "round_trip_p50_us" => n(self.round_trip_us.p50),
             "round_trip_p99_us" => n(self.round_trip_us.p99),
             "rolled_over" => n(if s.rolled_over_at_s.is_some() {

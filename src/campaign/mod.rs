@@ -3,11 +3,13 @@
 //! the ECU under test, and ends in a verdict. Reports: text, JSON, JUnit XML, and an HTML report
 //! with a plot per case and the candump log of each.
 //!
-//! Two ways to run: in real time on a bus, the plant in-process and the ECU under test another
-//! process (`--ecu-cmd`, or whatever is on the bus) or one rollplant plays ([`BuiltinEcu`]); or
-//! `--lockstep`, plant and a built-in ECU stepped together on a manual clock, deterministic and as
-//! fast as the model allows.
+//! Three ways to run: in real time on a bus, the plant in-process and the ECU under test another
+//! process (`--ecu-cmd`, or whatever is on the bus) or one rollplant plays ([`BuiltinEcu`]); the
+//! same against a plant in another process (`--plant external`: faults by FAULT_CTRL, metrics
+//! from the bus); or `--lockstep`, plant and a built-in ECU stepped together on a manual clock,
+//! deterministic and as fast as the model allows.
 
+mod external;
 pub mod html;
 pub mod junit;
 pub mod metrics;

@@ -4,7 +4,8 @@
 //! another process on that bus (`--ecu-cmd`) or one rollplant plays in the driver's loop.
 //!
 //! The metrics come from the plant's own record: its CSV (the state of every tick) and its
-//! candump log (every frame it read and sent), read back after the run.
+//! candump log (every frame it read and sent), read back after the run. A plant in another
+//! process is [`super::external`]'s.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -22,15 +23,11 @@ use crate::bench::{
 use crate::bus::FaultBits;
 use crate::bus::profile::BusArgs;
 use crate::bus::quantity::Input;
-use crate::bus::quantity::{Output, OutputValues};
 use crate::bus::supervision::RejectKind;
 use crate::can::Frame;
 use crate::can::candump::{Direction, read_log};
 use crate::can::transport::TransportArgs;
-use crate::can::transport::{Event, IdFilter};
-use crate::plant::fault_ctrl::FaultCtrl;
 use crate::plant::inject::Injector;
-use crate::plant::inject::REMOTE_SLOTS;
 use crate::plant::{RunArgs, run_command};
 use crate::rt::{Clock, MonotonicClock, RtArgs};
 
@@ -61,7 +58,7 @@ pub fn run_case_realtime(
     stem: &str,
 ) -> anyhow::Result<CaseRun> {
     if setup.external_plant {
-        return run_case_external(case, bus, setup);
+        return super::external::run_case_external(case, bus, setup);
     }
     let csv = work.join(format!("{stem}.plant.csv"));
     let candump = work.join(format!("{stem}.plant.log"));
@@ -162,7 +159,7 @@ fn per_case(path: &Path, stem: &str) -> std::path::PathBuf {
 
 /// Plays rollplant's driver for `case` (and the built-in ECU unless another process is the ECU)
 /// until the run's end.
-fn drive(
+pub(super) fn drive(
     case: &Case,
     bus: &CampaignBus,
     setup: &RealTime,
@@ -209,222 +206,6 @@ fn drive(
         })
 }
 
-/// Runs `case` against a plant another process runs: sends the case's faults as FAULT_CTRL
-/// (every slot cleared first), drives the run, and measures it from what a monitor on the bus
-/// saw (the plant's outputs, sample and hold at each RollAngle frame, on the monitor's arrival
-/// times from the driver's Run command on).
-fn run_case_external(case: &Case, bus: &CampaignBus, setup: &RealTime) -> anyhow::Result<CaseRun> {
-    let dt = crate::config::load_plant(bus.config.as_deref())?.dt;
-    let period_ns = (dt * 1e9).round() as u64;
-    let profile = Arc::clone(&bus.profile);
-    if case.faults.len() > REMOTE_SLOTS {
-        anyhow::bail!(
-            "{} faults: a plant in another process takes at most {REMOTE_SLOTS}",
-            case.faults.len()
-        );
-    }
-    let mut frames = Vec::new();
-    for slot in 0..REMOTE_SLOTS {
-        frames.push(FaultCtrl::Clear { slot });
-    }
-    for (slot, (_, s)) in case.faults.iter().enumerate() {
-        frames.extend(FaultCtrl::for_scheduled(slot, s, &profile, dt)?);
-    }
-    let mut sender = setup.transport.open(&IdFilter::only(&[]))?;
-    for f in &frames {
-        sender
-            .send(&f.encode())
-            .map_err(|e| anyhow::anyhow!("cannot send FAULT_CTRL: {e}"))?;
-    }
-
-    let monitor_stop = Arc::new(AtomicBool::new(false));
-    let mut monitor_bus = setup.transport.open(&IdFilter::all())?;
-    let stop = Arc::clone(&monitor_stop);
-    let monitor = std::thread::spawn(move || {
-        let mut seen = Vec::with_capacity(1 << 16);
-        while !stop.load(Ordering::Acquire) {
-            match monitor_bus.recv() {
-                Ok(Some(r)) => {
-                    if let Event::Frame(f) = r.event {
-                        seen.push((r.arrival_ns, f));
-                    }
-                }
-                Ok(None) => std::thread::sleep(std::time::Duration::from_micros(100)),
-                Err(_) => std::thread::sleep(std::time::Duration::from_millis(1)),
-            }
-        }
-        seen
-    });
-    let anchor_ns = MonotonicClock::new().now_ns();
-    let report = drive(
-        case,
-        bus,
-        setup,
-        SessionPhase::after_plant(anchor_ns, period_ns, 0.5),
-    );
-    monitor_stop.store(true, Ordering::Release);
-    let seen = monitor
-        .join()
-        .map_err(|_| anyhow::anyhow!("the bus monitor panicked"))?;
-    let report = report?;
-
-    let inputs = seen.iter().map(|(t, f)| (*t, f));
-    let start_ns = run_start_ns(inputs.clone(), &profile);
-    let abar_id = profile
-        .input_message(Input::BarTorqueFront)
-        .map(|k| profile.inputs()[k].id());
-    let after = |t: u64| t >= start_ns;
-    let abar_times_s = seen
-        .iter()
-        .filter(|(t, f)| Some(f.can_id()) == abar_id && after(*t))
-        .map(|(t, _)| (t - start_ns) as f64 * 1e-9)
-        .collect();
-    // One sample per plant step that put a frame on the bus (on the step grid: the arrival's
-    // jitter is below half a period), holding each quantity's last value; the bus carries no
-    // sample for a step it carried no frame of (BusOff).
-    let mut samples = Vec::new();
-    let mut held = OutputValues::default();
-    let mut step_of_held = None;
-    // Where the plant does not publish the delivered bar torque, the commanded one stands in.
-    let torque_from_cmd = profile.output_message(Output::BarTorqueFront).is_none();
-    for (t, f) in seen.iter().filter(|(t, _)| after(*t)) {
-        if torque_from_cmd && let Some((_, v)) = profile.decode_input(f) {
-            for (i, o) in [
-                (Input::BarTorqueFront, Output::BarTorqueFront),
-                (Input::BarTorqueRear, Output::BarTorqueRear),
-            ] {
-                if v.get(i).is_finite() {
-                    held.set(o, v.get(i));
-                }
-            }
-        }
-        let Some((_, v)) = profile.decode_output(f) else {
-            continue;
-        };
-        let step = ((t - start_ns) as f64 / period_ns as f64).round();
-        if let Some(previous) = step_of_held.filter(|p| *p != step) {
-            push_sample(&mut samples, previous * dt, outputs_of(&held));
-        }
-        step_of_held = Some(step);
-        for q in Output::ALL {
-            if v.get(*q).is_finite() {
-                held.set(*q, v.get(*q));
-            }
-        }
-    }
-    if let Some(last) = step_of_held {
-        push_sample(&mut samples, last * dt, outputs_of(&held));
-    }
-    let faults = faults_in_run(inputs, &profile, start_ns);
-    let vehicle = match &bus.vehicle {
-        Some(p) => crate::config::load_vehicle_for_step(p, dt)?,
-        None => crate::model::VehicleParams::paper(),
-    };
-    // The bus has no rejection counts, but every rejection raises its kind's bit in the next
-    // status window: a kind whose bit never came up had none; one that did, an unknown number.
-    let mut unmeasured = unmeasured_from_bus(&profile);
-    let mut rejected = Vec::new();
-    for k in RejectKind::ALL {
-        if faults.contains(k.fault()) {
-            unmeasured.push(format!("rejected_{}", snake(k.name())));
-            unmeasured.push("rejected_frames".to_owned());
-        } else {
-            rejected.push((k.name().to_owned(), 0));
-        }
-    }
-    let incomplete = if !report.complete {
-        Some(match report.plant_lost_at_s {
-            Some(t) => format!("plant lost at {t:.3} s"),
-            None => "the run did not reach its duration".to_owned(),
-        })
-    } else if !case.faults.is_empty() && !faults.contains(FaultBits::INJECTED_FAULT) {
-        Some(
-            "the plant never showed InjectedFault: start it with --allow-fault-injection"
-                .to_owned(),
-        )
-    } else {
-        None
-    };
-    Ok(CaseRun {
-        record: RunRecord {
-            samples,
-            abar_times_s,
-            faults,
-            rejected,
-            round_trip_us: report.latency_us,
-            rollover_roll_rad: vehicle.body.rollover_roll_rad,
-            unmeasured,
-        },
-        frames: seen,
-        incomplete,
-    })
-}
-
-/// The metrics a run measured from the bus cannot give: those of quantities the profile does
-/// not carry. (The bar torque, when the plant does not publish it, is ABAR_CMD's command.)
-fn unmeasured_from_bus(profile: &crate::bus::BusProfile) -> Vec<String> {
-    let missing = |qs: &[Output]| qs.iter().any(|q| profile.output_message(*q).is_none());
-    use Output::*;
-    let needs: [(&[&str], &[Output]); 7] = [
-        (
-            &["max_roll_deg", "max_roll_diff_deg", "rolled_over"],
-            &[RollAngle],
-        ),
-        (&["max_roll_rate_dps"], &[RollRate]),
-        (
-            &["min_wheel_load_n", "min_wheel_load_wheel", "lift_off_s"],
-            &[WheelLoadFl, WheelLoadFr, WheelLoadRl, WheelLoadRr],
-        ),
-        (&["max_ltr_front"], &[LoadTransferFront]),
-        (&["max_ltr_rear"], &[LoadTransferRear]),
-        (&["max_lateral_accel_mps2"], &[LateralAccel]),
-        (&["final_x_m", "final_y_m"], &[PositionX, PositionY]),
-    ];
-    needs
-        .iter()
-        .filter(|(_, qs)| missing(qs))
-        .flat_map(|(ms, _)| ms.iter().map(|m| (*m).to_owned()))
-        .collect()
-}
-
-/// `BadChecksum` as a metric's name has it: `bad_checksum`.
-fn snake(name: &str) -> String {
-    let mut out = String::new();
-    for (i, c) in name.chars().enumerate() {
-        if c.is_uppercase() && i > 0 {
-            out.push('_');
-        }
-        out.push(c.to_ascii_lowercase());
-    }
-    out
-}
-
-/// The plant's outputs as the bus carries them (bus units) back in SI: the quantities the
-/// campaign's metrics read.
-fn outputs_of(v: &OutputValues) -> crate::model::Outputs {
-    let rad = |q| v.get(q).to_radians();
-    crate::model::Outputs {
-        roll: rad(Output::RollAngle),
-        roll_rate: rad(Output::RollRate),
-        lateral_accel: v.get(Output::LateralAccel),
-        wheel_load: [
-            Output::WheelLoadFl,
-            Output::WheelLoadFr,
-            Output::WheelLoadRl,
-            Output::WheelLoadRr,
-        ]
-        .map(|q| v.get(q)),
-        load_transfer_ratio: [Output::LoadTransferFront, Output::LoadTransferRear]
-            .map(|q| v.get(q)),
-        x: v.get(Output::PositionX),
-        y: v.get(Output::PositionY),
-        bar_torque: [Output::BarTorqueFront, Output::BarTorqueRear].map(|q| v.get(q)),
-        road_wheel_angle: rad(Output::RoadWheelAngle),
-        speed: v.get(Output::Speed) / 3.6,
-        ..Default::default()
-    }
-}
-
 /// The plant's CSV read back as samples: the run after the driver's last reset.
 fn read_samples(path: &Path) -> anyhow::Result<Vec<crate::sim::Sample>> {
     let text =
@@ -441,7 +222,7 @@ fn read_samples(path: &Path) -> anyhow::Result<Vec<crate::sim::Sample>> {
 /// The faults the plant reported in its status frames from `start_ns` on (the start-up before
 /// the driver's reset, when commands had not begun, is not part of the run). `frames`: every
 /// frame seen, with its time.
-fn faults_in_run<'a>(
+pub(super) fn faults_in_run<'a>(
     frames: impl Iterator<Item = (u64, &'a Frame)>,
     profile: &crate::bus::BusProfile,
     start_ns: u64,
@@ -456,7 +237,7 @@ fn faults_in_run<'a>(
 
 /// When the run started, on the frames' clock: the first Run command after the driver's last
 /// Reset (0 if there is none).
-fn run_start_ns<'a>(
+pub(super) fn run_start_ns<'a>(
     frames: impl Iterator<Item = (u64, &'a Frame)>,
     profile: &crate::bus::BusProfile,
 ) -> u64 {

@@ -324,6 +324,32 @@ mod tests {
         );
     }
 
+    /// The DBC's value table of Kind is [`FaultKind`]'s: the same codes, the same names.
+    #[test]
+    fn the_dbc_names_every_fault_kind() {
+        let db = crate::can::dbc::Database::parse(EMBEDDED_DBC).unwrap();
+        let kind = db.message("FAULT_CTRL").unwrap().signal("Kind").unwrap();
+        let snake = |camel: &str| {
+            camel
+                .chars()
+                .enumerate()
+                .fold(String::new(), |mut s, (i, c)| {
+                    if c.is_uppercase() && i > 0 {
+                        s.push('_');
+                    }
+                    s.push(c.to_ascii_lowercase());
+                    s
+                })
+        };
+        let table: Vec<(i64, String)> = kind.value_names().to_vec();
+        assert_eq!(table[0], (0, "Clear".to_owned()));
+        assert_eq!(table.len(), FaultKind::ALL.len() + 1);
+        for (code, name) in &table[1..] {
+            let k = FaultKind::from_code(*code as u8).unwrap_or_else(|| panic!("code {code}"));
+            assert_eq!(snake(name), k.name(), "code {code}");
+        }
+    }
+
     #[test]
     fn a_suite_fault_goes_over_the_bus_and_back() {
         let p = profile();

@@ -1,0 +1,231 @@
+//! Running one case against a plant another process runs (`rollplant test --plant external`,
+//! the plant a `rollplant run --allow-fault-injection` on the same bus): the case's faults go to
+//! it as FAULT_CTRL frames, rollplant's driver plays the case as in [`super::realtime`], and the
+//! metrics come from what a monitor on the bus saw, since the plant's own record is not ours.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use super::metrics::RunRecord;
+use super::realtime::{RealTime, drive, faults_in_run, run_start_ns};
+use super::run::{CampaignBus, CaseRun, push_sample};
+use super::suite::Case;
+use crate::bench::SessionPhase;
+use crate::bus::FaultBits;
+use crate::bus::quantity::{Input, Output, OutputValues};
+use crate::bus::supervision::RejectKind;
+use crate::can::transport::{Event, IdFilter};
+use crate::plant::fault_ctrl::FaultCtrl;
+use crate::plant::inject::REMOTE_SLOTS;
+use crate::rt::{Clock, MonotonicClock};
+
+/// Runs `case` against a plant another process runs: sends the case's faults as FAULT_CTRL
+/// (every slot cleared first), drives the run, and measures it from what a monitor on the bus
+/// saw (the plant's outputs held from frame to frame, one sample per plant step, on the
+/// monitor's arrival times from the driver's Run command on).
+pub fn run_case_external(
+    case: &Case,
+    bus: &CampaignBus,
+    setup: &RealTime,
+) -> anyhow::Result<CaseRun> {
+    let dt = crate::config::load_plant(bus.config.as_deref())?.dt;
+    let period_ns = (dt * 1e9).round() as u64;
+    let profile = Arc::clone(&bus.profile);
+    if case.faults.len() > REMOTE_SLOTS {
+        anyhow::bail!(
+            "{} faults: a plant in another process takes at most {REMOTE_SLOTS}",
+            case.faults.len()
+        );
+    }
+    let mut frames = Vec::new();
+    for slot in 0..REMOTE_SLOTS {
+        frames.push(FaultCtrl::Clear { slot });
+    }
+    for (slot, (_, s)) in case.faults.iter().enumerate() {
+        frames.extend(FaultCtrl::for_scheduled(slot, s, &profile, dt)?);
+    }
+    let mut sender = setup.transport.open(&IdFilter::only(&[]))?;
+    for f in &frames {
+        sender
+            .send(&f.encode())
+            .map_err(|e| anyhow::anyhow!("cannot send FAULT_CTRL: {e}"))?;
+    }
+
+    let monitor_stop = Arc::new(AtomicBool::new(false));
+    let mut monitor_bus = setup.transport.open(&IdFilter::all())?;
+    let stop = Arc::clone(&monitor_stop);
+    let monitor = std::thread::spawn(move || {
+        let mut seen = Vec::with_capacity(1 << 16);
+        while !stop.load(Ordering::Acquire) {
+            match monitor_bus.recv() {
+                Ok(Some(r)) => {
+                    if let Event::Frame(f) = r.event {
+                        seen.push((r.arrival_ns, f));
+                    }
+                }
+                Ok(None) => std::thread::sleep(std::time::Duration::from_micros(100)),
+                Err(_) => std::thread::sleep(std::time::Duration::from_millis(1)),
+            }
+        }
+        seen
+    });
+    let anchor_ns = MonotonicClock::new().now_ns();
+    let report = drive(
+        case,
+        bus,
+        setup,
+        SessionPhase::after_plant(anchor_ns, period_ns, 0.5),
+    );
+    monitor_stop.store(true, Ordering::Release);
+    let seen = monitor
+        .join()
+        .map_err(|_| anyhow::anyhow!("the bus monitor panicked"))?;
+    let report = report?;
+
+    let inputs = seen.iter().map(|(t, f)| (*t, f));
+    let start_ns = run_start_ns(inputs.clone(), &profile);
+    let abar_id = profile
+        .input_message(Input::BarTorqueFront)
+        .map(|k| profile.inputs()[k].id());
+    let after = |t: u64| t >= start_ns;
+    let abar_times_s = seen
+        .iter()
+        .filter(|(t, f)| Some(f.can_id()) == abar_id && after(*t))
+        .map(|(t, _)| (t - start_ns) as f64 * 1e-9)
+        .collect();
+    // One sample per plant step that put a frame on the bus (on the step grid: the arrival's
+    // jitter is below half a period), holding each quantity's last value; the bus carries no
+    // sample for a step it carried no frame of (BusOff).
+    let mut samples = Vec::new();
+    let mut held = OutputValues::default();
+    let mut step_of_held = None;
+    // Where the plant does not publish the delivered bar torque, the commanded one stands in.
+    let torque_from_cmd = profile.output_message(Output::BarTorqueFront).is_none();
+    for (t, f) in seen.iter().filter(|(t, _)| after(*t)) {
+        if torque_from_cmd && let Some((_, v)) = profile.decode_input(f) {
+            for (i, o) in [
+                (Input::BarTorqueFront, Output::BarTorqueFront),
+                (Input::BarTorqueRear, Output::BarTorqueRear),
+            ] {
+                if v.get(i).is_finite() {
+                    held.set(o, v.get(i));
+                }
+            }
+        }
+        let Some((_, v)) = profile.decode_output(f) else {
+            continue;
+        };
+        let step = ((t - start_ns) as f64 / period_ns as f64).round();
+        if let Some(previous) = step_of_held.filter(|p| *p != step) {
+            push_sample(&mut samples, previous * dt, outputs_of(&held));
+        }
+        step_of_held = Some(step);
+        for q in Output::ALL {
+            if v.get(*q).is_finite() {
+                held.set(*q, v.get(*q));
+            }
+        }
+    }
+    if let Some(last) = step_of_held {
+        push_sample(&mut samples, last * dt, outputs_of(&held));
+    }
+    let faults = faults_in_run(inputs, &profile, start_ns);
+    let vehicle = match &bus.vehicle {
+        Some(p) => crate::config::load_vehicle_for_step(p, dt)?,
+        None => crate::model::VehicleParams::paper(),
+    };
+    // The bus has no rejection counts, but every rejection raises its kind's bit in the next
+    // status window: a kind whose bit never came up had none; one that did, an unknown number.
+    let mut unmeasured = unmeasured_from_bus(&profile);
+    let mut rejected = Vec::new();
+    for k in RejectKind::ALL {
+        if faults.contains(k.fault()) {
+            let metrics = super::metrics::REJECTED
+                .iter()
+                .filter(|(_, n)| *n == k.name());
+            unmeasured.extend(metrics.map(|(m, _)| (*m).to_owned()));
+            unmeasured.push("rejected_frames".to_owned());
+        } else {
+            rejected.push((k.name().to_owned(), 0));
+        }
+    }
+    let incomplete = if !report.complete {
+        Some(match report.plant_lost_at_s {
+            Some(t) => format!("plant lost at {t:.3} s"),
+            None => "the run did not reach its duration".to_owned(),
+        })
+    } else if !case.faults.is_empty() && !faults.contains(FaultBits::INJECTED_FAULT) {
+        Some(
+            "the plant never showed InjectedFault: start it with --allow-fault-injection"
+                .to_owned(),
+        )
+    } else {
+        None
+    };
+    Ok(CaseRun {
+        record: RunRecord {
+            samples,
+            abar_times_s,
+            faults,
+            rejected,
+            round_trip_us: report.latency_us,
+            rollover_roll_rad: vehicle.body.rollover_roll_rad,
+            unmeasured,
+        },
+        frames: seen,
+        incomplete,
+    })
+}
+
+/// The metrics a run measured from the bus cannot give: those of quantities the profile does
+/// not carry. (The bar torque, when the plant does not publish it, is ABAR_CMD's command.)
+fn unmeasured_from_bus(profile: &crate::bus::BusProfile) -> Vec<String> {
+    let missing = |qs: &[Output]| qs.iter().any(|q| profile.output_message(*q).is_none());
+    use Output::*;
+    let needs: [(&[&str], &[Output]); 7] = [
+        (
+            &["max_roll_deg", "max_roll_diff_deg", "rolled_over"],
+            &[RollAngle],
+        ),
+        (&["max_roll_rate_dps"], &[RollRate]),
+        (
+            &["min_wheel_load_n", "min_wheel_load_wheel", "lift_off_s"],
+            &[WheelLoadFl, WheelLoadFr, WheelLoadRl, WheelLoadRr],
+        ),
+        (&["max_ltr_front"], &[LoadTransferFront]),
+        (&["max_ltr_rear"], &[LoadTransferRear]),
+        (&["max_lateral_accel_mps2"], &[LateralAccel]),
+        (&["final_x_m", "final_y_m"], &[PositionX, PositionY]),
+    ];
+    needs
+        .iter()
+        .filter(|(_, qs)| missing(qs))
+        .flat_map(|(ms, _)| ms.iter().map(|m| (*m).to_owned()))
+        .collect()
+}
+
+/// The plant's outputs as the bus carries them (bus units) back in SI: the quantities the
+/// campaign's metrics read.
+fn outputs_of(v: &OutputValues) -> crate::model::Outputs {
+    let rad = |q| v.get(q).to_radians();
+    crate::model::Outputs {
+        roll: rad(Output::RollAngle),
+        roll_rate: rad(Output::RollRate),
+        lateral_accel: v.get(Output::LateralAccel),
+        wheel_load: [
+            Output::WheelLoadFl,
+            Output::WheelLoadFr,
+            Output::WheelLoadRl,
+            Output::WheelLoadRr,
+        ]
+        .map(|q| v.get(q)),
+        load_transfer_ratio: [Output::LoadTransferFront, Output::LoadTransferRear]
+            .map(|q| v.get(q)),
+        x: v.get(Output::PositionX),
+        y: v.get(Output::PositionY),
+        bar_torque: [Output::BarTorqueFront, Output::BarTorqueRear].map(|q| v.get(q)),
+        road_wheel_angle: rad(Output::RoadWheelAngle),
+        speed: v.get(Output::Speed) / 3.6,
+        ..Default::default()
+    }
+}
