@@ -391,11 +391,6 @@ impl Plant {
         Ok(())
     }
 
-    /// Whether the plant takes faults over the bus.
-    pub fn allows_fault_injection(&self) -> bool {
-        self.inject.accepts_remote()
-    }
-
     fn fault_control(&mut self, frame: &Frame) {
         if !self.inject.accepts_remote() {
             self.fault_ctrl.refused += 1;
