@@ -1,8 +1,9 @@
 //! A user's test script (tests/python/fault_ctrl_udp.py: python-can on udp_multicast, cantools
 //! encoding FAULT_CTRL from dbc/rollplant.dbc) injects a +2 deg bias on RollAngle into a
 //! running `rollplant run`: with `--allow-fault-injection` the plant's ROLL_STATE reads it in
-//! the window, and only there, and PLANT_HEALTH shows InjectedFault; without the flag the plant
-//! refuses both frames, counts them in its summary and publishes its own roll. Runs in its own
+//! the window, and only there, and PLANT_HEALTH shows InjectedFault, and a frame of no fault
+//! kind is counted as invalid with a warning naming why; without the flag the plant refuses
+//! every frame, counts them in its summary, warns once and publishes its own roll. Runs in its own
 //! network namespace (see common/netns.rs).
 
 mod common;
@@ -13,7 +14,7 @@ use common::netns;
 
 const GROUP: &str = "239.74.163.7";
 
-fn run(allow: bool) -> (serde_json::Value, serde_json::Value) {
+fn run(allow: bool) -> (serde_json::Value, serde_json::Value, String) {
     let bin = env!("CARGO_BIN_EXE_rollplant");
     let mut plant = Command::new(bin);
     plant
@@ -53,7 +54,11 @@ fn run(allow: bool) -> (serde_json::Value, serde_json::Value) {
         "allow {allow}: script {seen}\n  plant fault_ctrl {}",
         summary["fault_ctrl"]
     );
-    (seen, summary)
+    (
+        seen,
+        summary,
+        String::from_utf8_lossy(&plant.stderr).into_owned(),
+    )
 }
 
 #[test]
@@ -61,10 +66,15 @@ fn a_python_script_injects_a_fault_into_a_running_plant_only_when_allowed() {
     if !netns::enter("a_python_script_injects_a_fault_into_a_running_plant_only_when_allowed") {
         return;
     }
-    let (seen, summary) = run(true);
+    let (seen, summary, stderr) = run(true);
     let n = |k: &str| seen[k].as_u64().unwrap();
     assert_eq!(summary["fault_ctrl"]["applied"], 2);
     assert_eq!(summary["fault_ctrl"]["refused"], 0);
+    assert_eq!(summary["fault_ctrl"]["invalid"], 1);
+    assert!(
+        stderr.contains("a FAULT_CTRL frame was not taken: Kind 99 is no fault kind"),
+        "{stderr}"
+    );
     // ROLL_STATE every 1 ms over the 490 ms inside the window: python-can may lose a few of
     // them, so at least 90 % must be there, and every one read must carry the bias.
     assert!(n("in_window") >= 441, "{seen}");
@@ -73,8 +83,13 @@ fn a_python_script_injects_a_fault_into_a_running_plant_only_when_allowed() {
     assert_eq!(n("outside_biased"), 0, "{seen}");
     assert_eq!(seen["injected_fault_seen"], true);
 
-    let (seen, summary) = run(false);
-    assert_eq!(summary["fault_ctrl"]["refused"], 2);
+    let (seen, summary, stderr) = run(false);
+    assert_eq!(summary["fault_ctrl"]["refused"], 3);
+    assert_eq!(
+        stderr.matches("FAULT_CTRL refused").count(),
+        1,
+        "one warning for every refusal: {stderr}"
+    );
     assert_eq!(summary["fault_ctrl"]["applied"], 0);
     assert!(n("in_window") > 0);
     let (biased, injected) = (

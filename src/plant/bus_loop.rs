@@ -51,6 +51,8 @@ pub enum LogRecord {
     /// A frame with one of the plant's own output IDs that the plant did not send (another node
     /// publishes on it), with the loop's time, ns: the logging thread warns once per ID.
     Conflict(u64, Frame),
+    /// A FAULT_CTRL frame the plant did not take, and why: the logging thread warns.
+    FaultCtrlRejected(u64, super::FaultCtrlRejected),
 }
 
 /// Transport errors seen by the loop (the transport's own counters have the details).
@@ -182,6 +184,9 @@ impl PlantOnBus {
         self.plant.receive_arrived(frame, arrival_ns, step_ns);
         // Logged at the step's time: a log's ticks are runs of one time (replay groups by it).
         log.send(LogRecord::FrameIn(step_ns, *frame));
+        if let Some(why) = self.plant.take_fault_ctrl_rejected() {
+            log.send(LogRecord::FaultCtrlRejected(step_ns, why));
+        }
     }
 
     /// Frames lost on a full receive queue since the last look: counted as the plant's drops

@@ -186,6 +186,17 @@ pub struct Plant {
     /// FAULT_CTRL's identifier, unless the profile uses it for a message of its own.
     fault_ctrl_id: Option<CanId>,
     fault_ctrl: FaultCtrlCounts,
+    /// Why the last FAULT_CTRL frame was not taken, until the loop logs it.
+    fault_ctrl_rejected: Option<FaultCtrlRejected>,
+}
+
+/// Why a FAULT_CTRL frame was not taken, for the log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FaultCtrlRejected {
+    /// The plant was not started with `--allow-fault-injection`.
+    NotAllowed,
+    /// The frame was malformed or named no fault of this plant.
+    Invalid(fault_ctrl::FaultCtrlError),
 }
 
 /// The steering counter echoed before any steering command was accepted: the value before 0,
@@ -231,6 +242,7 @@ impl Plant {
             actuator_lag: None,
             fault_ctrl_id,
             fault_ctrl: FaultCtrlCounts::default(),
+            fault_ctrl_rejected: None,
         };
         plant.set_bar_mode(settings.bar_mode, 0);
         if !settings.hold_speed {
@@ -394,6 +406,7 @@ impl Plant {
     fn fault_control(&mut self, frame: &Frame) {
         if !self.inject.accepts_remote() {
             self.fault_ctrl.refused += 1;
+            self.fault_ctrl_rejected = Some(FaultCtrlRejected::NotAllowed);
             return;
         }
         let dt = self.settings.dt;
@@ -424,8 +437,16 @@ impl Plant {
         });
         match taken {
             Ok(()) => self.fault_ctrl.applied += 1,
-            Err(_) => self.fault_ctrl.invalid += 1,
+            Err(e) => {
+                self.fault_ctrl.invalid += 1;
+                self.fault_ctrl_rejected = Some(FaultCtrlRejected::Invalid(e));
+            }
         }
+    }
+
+    /// Why the last FAULT_CTRL frame was not taken, once (the loop logs it).
+    pub fn take_fault_ctrl_rejected(&mut self) -> Option<FaultCtrlRejected> {
+        self.fault_ctrl_rejected.take()
     }
 
     /// Raises faults found outside the plant (the bus, the logs) in the current status window.

@@ -75,13 +75,13 @@ pub enum FaultCtrl {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum FaultCtrlError {
     /// Not 8 data bytes of a classic frame.
-    #[error("FAULT_CTRL has 8 data bytes, not {0}")]
+    #[error("it has {0} data bytes, not 8")]
     WrongLength(usize),
     /// A Kind with no fault.
-    #[error("FAULT_CTRL Kind {0} is no fault kind")]
+    #[error("Kind {0} is no fault kind")]
     UnknownKind(u8),
     /// The Target names no output message or quantity of this plant.
-    #[error("FAULT_CTRL Target {0} is no output of this plant for that kind")]
+    #[error("Target {0} is no output of this plant for that kind")]
     UnknownTarget(u16),
     /// The fault is not valid (a value out of range, an unprotected message...).
     #[error(transparent)]

@@ -18,8 +18,8 @@ mod run;
 pub use crate::config::{OverrunSetting, PlantSettings, SteerFallback};
 pub use bus_loop::{BusErrors, LogRecord, MAX_FRAMES_PER_TICK, PlantOnBus};
 pub use core::{
-    FaultCtrlCounts, NO_STEER_YET, Plant, PlantCounters, PlantMode, TickRecord, TickTiming,
-    bar_mode_code, bar_mode_of_code, run_command,
+    FaultCtrlCounts, FaultCtrlRejected, NO_STEER_YET, Plant, PlantCounters, PlantMode, TickRecord,
+    TickTiming, bar_mode_code, bar_mode_of_code, run_command,
 };
 pub use publish::{
     Publisher, Status, faults_from_values, offline_frames, output_values, outputs_from_values,

@@ -332,7 +332,12 @@ struct Recorder {
     profile: Arc<BusProfile>,
     /// Output IDs another node was warned about (each once).
     conflicts_warned: Vec<CanId>,
+    fault_ctrl_refusal_warned: bool,
+    fault_ctrl_invalid_warned: u32,
 }
+
+/// Invalid FAULT_CTRL frames the logging thread warns about, one line each.
+const FAULT_CTRL_WARNINGS: u32 = 10;
 
 fn create(path: &PathBuf) -> anyhow::Result<CsvLog> {
     Ok(LogFile {
@@ -372,9 +377,41 @@ impl Recorder {
         );
     }
 
+    /// Warns about a FAULT_CTRL frame the plant did not take: a refusal once, each invalid frame
+    /// up to [`FAULT_CTRL_WARNINGS`] (the summary counts them all).
+    fn warn_fault_ctrl(&mut self, why: super::FaultCtrlRejected) {
+        match why {
+            super::FaultCtrlRejected::NotAllowed if !self.fault_ctrl_refusal_warned => {
+                self.fault_ctrl_refusal_warned = true;
+                eprintln!(
+                    "warning: FAULT_CTRL refused (and counted): this plant takes faults over the \
+                     bus only when started with --allow-fault-injection"
+                );
+            }
+            super::FaultCtrlRejected::NotAllowed => {}
+            super::FaultCtrlRejected::Invalid(e) => {
+                self.fault_ctrl_invalid_warned += 1;
+                match self.fault_ctrl_invalid_warned {
+                    n if n < FAULT_CTRL_WARNINGS => {
+                        eprintln!("warning: a FAULT_CTRL frame was not taken: {e}")
+                    }
+                    FAULT_CTRL_WARNINGS => eprintln!(
+                        "warning: a FAULT_CTRL frame was not taken: {e} (further ones are only \
+                         counted)"
+                    ),
+                    _ => {}
+                }
+            }
+        }
+    }
+
     fn consume(&mut self, record: LogRecord) {
         if let LogRecord::Conflict(_, frame) = record {
             self.warn_conflict(&frame);
+            return;
+        }
+        if let LogRecord::FaultCtrlRejected(_, why) = record {
+            self.warn_fault_ctrl(why);
             return;
         }
         if let (Some(live), Some(r)) = (&mut self.live, live_record(&record)) {
@@ -412,7 +449,7 @@ impl Recorder {
                     }
                 }
             }
-            LogRecord::Conflict(..) => {}
+            LogRecord::Conflict(..) | LogRecord::FaultCtrlRejected(..) => {}
         }
     }
 
@@ -450,7 +487,7 @@ fn live_record(record: &LogRecord) -> Option<crate::live::LiveRecord> {
         }),
         LogRecord::FrameIn(ns, f) => LiveRecord::FrameIn(ns, f),
         LogRecord::FrameOut(ns, f) => LiveRecord::FrameOut(ns, f),
-        LogRecord::Conflict(..) => return None,
+        LogRecord::Conflict(..) | LogRecord::FaultCtrlRejected(..) => return None,
     })
 }
 
@@ -526,6 +563,8 @@ pub fn run(
         live,
         profile: Arc::clone(&profile),
         conflicts_warned: Vec::new(),
+        fault_ctrl_refusal_warned: false,
+        fault_ctrl_invalid_warned: 0,
     };
     if let Some(w) = &mut recorder.csv
         && let Err(e) = writeln!(w.out, "{}", csv_header())

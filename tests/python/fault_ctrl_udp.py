@@ -9,6 +9,7 @@ number read from `rollplant bus quantities`.
 2. Sends FAULT_CTRL What (slot 2, Kind Bias, Target roll_angle_deg, Value +2 deg) and When (Start
    300 ms after that tick, Duration 0.5 s).
 3. Records ROLL_STATE's RollAngle and PLANT_HEALTH's InjectedFault for 1.5 s.
+4. Sends one FAULT_CTRL with Kind 99 (no fault): the plant must count it as invalid.
 
 Prints one JSON object: the ROLL_STATE frames read before, in and after the fault's window (by
 the plant's own TickCounter, interpolated from PLANT_STATUS), how many in the window read more
@@ -73,6 +74,9 @@ def main():
         elif m.arbitration_id == roll_state.frame_id:
             since += 1
             rolls.append((last_tick + since, roll_state.decode(m.data)["RollAngle"]))
+    # A frame no tester should send (Kind 99): the plant counts it as invalid and warns.
+    bus.send(can.Message(arbitration_id=ctrl.frame_id, data=bytes([0, 99, 0, 0, 0, 0, 0, 0]), is_extended_id=False))
+    time.sleep(0.1)
     bus.shutdown()
     window = [r for t, r in rolls if start_ms + 5 <= t < start_ms + 495]
     outside = [r for t, r in rolls if t < start_ms - 5 or t >= start_ms + 505]
