@@ -179,9 +179,13 @@ fn a_100_ms_sigstop_of_the_plant_is_caught_up_and_blamed_on_no_one() {
         "caught-up steps {caught_up} after a 100 ms stall"
     );
     assert_eq!(plant["reanchors"], 0);
+    // Caught up: without the catch-up the model would end the stall's 100 ms behind. The bound
+    // is a fifth of that, not a couple of periods: the end is one late wake-up of a shared
+    // machine (CI once ended 5.0 ms behind, with 139 steps caught up and no re-anchoring).
     let lag = plant["wall_time_s"].as_f64().unwrap() - plant["model_time_s"].as_f64().unwrap();
+    println!("model time {:.1} ms behind wall time at the end", lag * 1e3);
     assert!(
-        lag.abs() <= 0.002,
+        lag.abs() <= 0.02,
         "model time {lag} s behind wall time at the end"
     );
 }
