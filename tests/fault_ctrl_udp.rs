@@ -3,7 +3,9 @@
 //! running `rollplant run`: with `--allow-fault-injection` the plant's ROLL_STATE reads it in
 //! the window, and only there, and PLANT_HEALTH shows InjectedFault, and a frame of no fault
 //! kind is counted as invalid with a warning naming why; without the flag the plant refuses
-//! every frame, counts them in its summary, warns once and publishes its own roll. Runs in its own
+//! every frame, counts them in its summary, warns once and publishes its own roll. `rollplant
+//! replay --allow-fault-injection` reproduces the faulted run's log bit for bit; without the flag
+//! it does not. Runs in its own
 //! network namespace (see common/netns.rs).
 
 mod common;
@@ -14,12 +16,18 @@ use common::netns;
 
 const GROUP: &str = "239.74.163.7";
 
+fn candump_log(allow: bool) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fault-ctrl-{allow}.log"))
+}
+
 fn run(allow: bool) -> (serde_json::Value, serde_json::Value, String) {
     let bin = env!("CARGO_BIN_EXE_rollplant");
     let mut plant = Command::new(bin);
     plant
         .args(["run", "--interface", "udp_multicast", "--channel", GROUP])
-        .args(["--speed-kmh", "60", "--duration", "4", "--json"]);
+        .args(["--speed-kmh", "60", "--duration", "4", "--json"])
+        .arg("--candump")
+        .arg(candump_log(allow));
     if allow {
         plant.arg("--allow-fault-injection");
     }
@@ -82,6 +90,34 @@ fn a_python_script_injects_a_fault_into_a_running_plant_only_when_allowed() {
     assert!(n("outside") > 400, "{seen}");
     assert_eq!(n("outside_biased"), 0, "{seen}");
     assert_eq!(seen["injected_fault_seen"], true);
+
+    // The run's log replays bit for bit when the replay takes the FAULT_CTRL frames too, and
+    // not without them.
+    let replay = |allow: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_rollplant"));
+        c.args(["replay", "--speed-kmh", "60", "--log"])
+            .arg(candump_log(true));
+        if allow {
+            c.arg("--allow-fault-injection");
+        }
+        let out = c.output().unwrap();
+        println!(
+            "replay allow {allow}: {}",
+            String::from_utf8_lossy(&out.stdout)
+                .lines()
+                .next()
+                .unwrap_or("")
+        );
+        out.status.success()
+    };
+    assert!(
+        replay(true),
+        "the replay with the faults does not reproduce the run"
+    );
+    assert!(
+        !replay(false),
+        "a replay without the faults reproduces the faulted run"
+    );
 
     let (seen, summary, stderr) = run(false);
     assert_eq!(summary["fault_ctrl"]["refused"], 3);
