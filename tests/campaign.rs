@@ -305,6 +305,12 @@ fn the_python_ecu_passes_the_suite_in_real_time_over_udp_multicast() {
     );
     // Against the lockstep run of the built-in PID (the same law): the real-time metrics stay
     // within the tolerances the README documents.
+    assert_max_roll_as_in_lockstep(&v, "in real time");
+}
+
+/// The max roll of the passive and active fig5 cases in `v` is the lockstep run's within the
+/// documented tolerances: RollAngle's 0.005 deg steps, plus the PID's timing for the active ones.
+fn assert_max_roll_as_in_lockstep(v: &serde_json::Value, how: &str) {
     let lockstep = json_of(&rollplant(&["test", SUITE, "--lockstep", "--json"]));
     let max_roll = |v: &serde_json::Value, case: &str| {
         v["cases"]
@@ -323,8 +329,8 @@ fn the_python_ecu_passes_the_suite_in_real_time_over_udp_multicast() {
             .unwrap()
     };
     for case in ["fig5-75-passive", "fig5-60-active", "fig5-75-active"] {
-        let (rt, ls) = (max_roll(&v, case), max_roll(&lockstep, case));
-        println!("{case}: max roll {rt:.3} deg in real time, {ls:.3} deg in lockstep");
+        let (rt, ls) = (max_roll(v, case), max_roll(&lockstep, case));
+        println!("{case}: max roll {rt:.3} deg {how}, {ls:.3} deg in lockstep");
         let tolerance = if case.ends_with("passive") {
             0.01
         } else {
@@ -460,34 +466,7 @@ fn the_suite_runs_against_a_plant_in_another_process() {
     assert_eq!(summary["fault_ctrl"]["applied"], 8 * cases + 2 * 5);
     assert_eq!(summary["fault_ctrl"]["invalid"], 0);
 
-    let lockstep = json_of(&rollplant(&["test", SUITE, "--lockstep", "--json"]));
-    let max_roll = |v: &serde_json::Value, case: &str| {
-        v["cases"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|c| c["name"] == case)
-            .and_then(|c| {
-                c["checks"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .find(|k| k["metric"] == "max_roll_deg")
-            })
-            .map(|k| k["measured"].as_f64().unwrap())
-            .unwrap()
-    };
-    for case in ["fig5-75-passive", "fig5-60-active", "fig5-75-active"] {
-        let (ext, ls) = (max_roll(&v, case), max_roll(&lockstep, case));
-        println!("{case}: max roll {ext:.3} deg from the bus, {ls:.3} deg in lockstep");
-        // The bus carries RollAngle in 0.005 deg steps; the active cases add the PID's timing.
-        let tolerance = if case.ends_with("passive") {
-            0.01
-        } else {
-            0.15
-        };
-        assert!((ext - ls).abs() <= tolerance, "{case}: {ext} vs {ls} deg");
-    }
+    assert_max_roll_as_in_lockstep(&v, "from the bus");
 
     let plant = start_plant(false);
     let out = test(Some("roll-angle-biased"));

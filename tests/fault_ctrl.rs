@@ -52,6 +52,16 @@ fn run(p: &mut Plant, mut extra: impl FnMut(u64) -> Vec<Frame>) -> Vec<(u64, Fra
     sent
 }
 
+/// RollAngle of the ROLL_STATE sent in tick `k`, deg.
+fn roll_at(frames: &[(u64, Frame)], k: u64) -> f64 {
+    let bus = Bus::new();
+    frames
+        .iter()
+        .find_map(|(t, f)| (*t == k).then(|| bus.roll(f)).flatten())
+        .unwrap()
+        .angle_deg
+}
+
 fn over_the_bus(slot: usize, s: Scheduled) -> Vec<Frame> {
     let p = Bus::new().profile;
     FaultCtrl::for_scheduled(slot, &s, &p, 1e-3)
@@ -134,14 +144,6 @@ fn faults_over_the_bus_are_the_faults_of_a_suite_bit_for_bit() {
     let mut clean = plant(BarMode::Active);
     let clean_frames = run(&mut clean, |_| vec![]);
     let bus = Bus::new();
-    let roll_at = |frames: &[(u64, Frame)], k: u64| {
-        frames
-            .iter()
-            .find(|(t, f)| *t == k && bus.roll(f).is_some())
-            .and_then(|(_, f)| bus.roll(f))
-            .unwrap()
-            .angle_deg
-    };
     let bias = roll_at(&remote_frames, 250) - roll_at(&clean_frames, 250);
     assert!((bias - 2.0).abs() < 0.1, "roll bias {bias} deg");
     let injected = remote_frames
@@ -246,19 +248,11 @@ fn clearing_a_slot_ends_its_fault_now_and_a_reset_keeps_it() {
         600 => vec![FaultCtrl::Clear { slot: 6 }.encode()],
         _ => vec![],
     });
-    let roll_at = |k: u64| {
-        frames
-            .iter()
-            .find(|(t, f)| *t == k && bus.roll(f).is_some())
-            .and_then(|(_, f)| bus.roll(f))
-            .unwrap()
-            .angle_deg
-    };
-    assert!(roll_at(4).abs() < 1.0, "before: the model's roll");
-    assert_eq!(roll_at(6), 7.5);
-    assert_eq!(roll_at(400), 7.5, "the fault outlives the reset");
-    assert_eq!(roll_at(599), 7.5);
-    assert_ne!(roll_at(601), 7.5, "cleared at 600");
+    assert!(roll_at(&frames, 4).abs() < 1.0, "before: the model's roll");
+    assert_eq!(roll_at(&frames, 6), 7.5);
+    assert_eq!(roll_at(&frames, 400), 7.5, "the fault outlives the reset");
+    assert_eq!(roll_at(&frames, 599), 7.5);
+    assert_ne!(roll_at(&frames, 601), 7.5, "cleared at 600");
     assert_eq!(p.counters().fault_ctrl.applied, 3);
 }
 

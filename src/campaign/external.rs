@@ -7,7 +7,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::metrics::RunRecord;
-use super::realtime::{RealTime, drive, faults_in_run, run_start_ns};
+use super::realtime::{
+    RealTime, abar_times_s, drive, faults_in_run, incomplete, rollover_roll_rad, run_start_ns,
+};
 use super::run::{CampaignBus, CaseRun, push_sample};
 use super::suite::Case;
 use crate::bench::SessionPhase;
@@ -28,7 +30,7 @@ pub fn run_case_external(
     bus: &CampaignBus,
     setup: &RealTime,
 ) -> anyhow::Result<CaseRun> {
-    let dt = crate::config::load_plant(bus.config.as_deref())?.dt;
+    let dt = bus.dt;
     let period_ns = (dt * 1e9).round() as u64;
     let profile = Arc::clone(&bus.profile);
     if case.faults.len() > REMOTE_SLOTS {
@@ -84,15 +86,7 @@ pub fn run_case_external(
 
     let inputs = seen.iter().map(|(t, f)| (*t, f));
     let start_ns = run_start_ns(inputs.clone(), &profile);
-    let abar_id = profile
-        .input_message(Input::BarTorqueFront)
-        .map(|k| profile.inputs()[k].id());
-    let after = |t: u64| t >= start_ns;
-    let abar_times_s = seen
-        .iter()
-        .filter(|(t, f)| Some(f.can_id()) == abar_id && after(*t))
-        .map(|(t, _)| (t - start_ns) as f64 * 1e-9)
-        .collect();
+    let abar_times_s = abar_times_s(inputs.clone(), &profile, start_ns);
     // One sample per plant step that put a frame on the bus (on the step grid: the arrival's
     // jitter is below half a period), holding each quantity's last value; the bus carries no
     // sample for a step it carried no frame of (BusOff).
@@ -101,7 +95,7 @@ pub fn run_case_external(
     let mut step_of_held = None;
     // Where the plant does not publish the delivered bar torque, the commanded one stands in.
     let torque_from_cmd = profile.output_message(Output::BarTorqueFront).is_none();
-    for (t, f) in seen.iter().filter(|(t, _)| after(*t)) {
+    for (t, f) in seen.iter().filter(|(t, _)| *t >= start_ns) {
         if torque_from_cmd && let Some((_, v)) = profile.decode_input(f) {
             for (i, o) in [
                 (Input::BarTorqueFront, Output::BarTorqueFront),
@@ -130,10 +124,6 @@ pub fn run_case_external(
         push_sample(&mut samples, last * dt, outputs_of(&held));
     }
     let faults = faults_in_run(inputs, &profile, start_ns);
-    let vehicle = match &bus.vehicle {
-        Some(p) => crate::config::load_vehicle_for_step(p, dt)?,
-        None => crate::model::VehicleParams::paper(),
-    };
     // The bus has no rejection counts, but every rejection raises its kind's bit in the next
     // status window: a kind whose bit never came up had none; one that did, an unknown number.
     let mut unmeasured = unmeasured_from_bus(&profile);
@@ -149,19 +139,11 @@ pub fn run_case_external(
             rejected.push((k.name().to_owned(), 0));
         }
     }
-    let incomplete = if !report.complete {
-        Some(match report.plant_lost_at_s {
-            Some(t) => format!("plant lost at {t:.3} s"),
-            None => "the run did not reach its duration".to_owned(),
+    let incomplete = incomplete(&report).or_else(|| {
+        (!case.faults.is_empty() && !faults.contains(FaultBits::INJECTED_FAULT)).then(|| {
+            "the plant never showed InjectedFault: start it with --allow-fault-injection".to_owned()
         })
-    } else if !case.faults.is_empty() && !faults.contains(FaultBits::INJECTED_FAULT) {
-        Some(
-            "the plant never showed InjectedFault: start it with --allow-fault-injection"
-                .to_owned(),
-        )
-    } else {
-        None
-    };
+    });
     Ok(CaseRun {
         record: RunRecord {
             samples,
@@ -169,7 +151,7 @@ pub fn run_case_external(
             faults,
             rejected,
             round_trip_us: report.latency_us,
-            rollover_roll_rad: vehicle.body.rollover_roll_rad,
+            rollover_roll_rad: rollover_roll_rad(bus)?,
             unmeasured,
         },
         frames: seen,

@@ -193,6 +193,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
         profile,
         config: args.config.clone(),
         vehicle: args.vehicle.clone(),
+        dt,
         ecu: args.ecu,
     };
     let start = Instant::now();

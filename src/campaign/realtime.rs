@@ -25,7 +25,7 @@ use crate::bus::profile::BusArgs;
 use crate::bus::quantity::Input;
 use crate::bus::supervision::RejectKind;
 use crate::can::Frame;
-use crate::can::candump::{Direction, read_log};
+use crate::can::candump::read_log;
 use crate::can::transport::TransportArgs;
 use crate::plant::inject::Injector;
 use crate::plant::{RunArgs, run_command};
@@ -63,7 +63,7 @@ pub fn run_case_realtime(
     let csv = work.join(format!("{stem}.plant.csv"));
     let candump = work.join(format!("{stem}.plant.log"));
     let anchor_ns = MonotonicClock::new().now_ns();
-    let dt = crate::config::load_plant(bus.config.as_deref())?.dt;
+    let dt = bus.dt;
     let period_ns = (dt * 1e9).round() as u64;
     let run_args = RunArgs {
         transport: setup.transport.clone(),
@@ -110,25 +110,13 @@ pub fn run_case_realtime(
     let records = read_log(log.as_bytes())?;
     let logged = records.iter().map(|r| (r.timestamp_ns, &r.frame));
     let start_ns = run_start_ns(logged.clone(), &profile);
-    let abar_id = profile
-        .input_message(Input::BarTorqueFront)
-        .map(|k| profile.inputs()[k].id());
-    let abar_times_s = records
-        .iter()
-        .filter(|r| r.direction == Some(Direction::Received) && Some(r.frame.can_id()) == abar_id)
-        .filter(|r| r.timestamp_ns >= start_ns)
-        .map(|r| (r.timestamp_ns - start_ns) as f64 * 1e-9)
-        .collect();
+    let abar_times_s = abar_times_s(logged.clone(), &profile, start_ns);
     let faults = faults_in_run(logged, &profile, start_ns);
     let rejected = RejectKind::ALL
         .iter()
         .zip(&summary.rejected)
         .map(|(k, (_, n))| (k.name().to_owned(), *n))
         .collect();
-    let vehicle = match &bus.vehicle {
-        Some(p) => crate::config::load_vehicle_for_step(p, dt)?,
-        None => crate::model::VehicleParams::paper(),
-    };
     Ok(CaseRun {
         record: RunRecord {
             samples,
@@ -136,15 +124,44 @@ pub fn run_case_realtime(
             faults,
             rejected,
             round_trip_us: report.latency_us,
-            rollover_roll_rad: vehicle.body.rollover_roll_rad,
+            rollover_roll_rad: rollover_roll_rad(bus)?,
             unmeasured: Vec::new(),
         },
         frames: records.iter().map(|r| (r.timestamp_ns, r.frame)).collect(),
-        incomplete: (!report.complete).then(|| match report.plant_lost_at_s {
-            Some(t) => format!("plant lost at {t:.3} s"),
-            None => "the run did not reach its duration".to_owned(),
-        }),
+        incomplete: incomplete(&report),
     })
+}
+
+/// The campaign vehicle's rollover roll angle, rad.
+pub(super) fn rollover_roll_rad(bus: &CampaignBus) -> anyhow::Result<f64> {
+    let vehicle = match &bus.vehicle {
+        Some(p) => crate::config::load_vehicle_for_step(p, bus.dt)?,
+        None => crate::model::VehicleParams::paper(),
+    };
+    Ok(vehicle.body.rollover_roll_rad)
+}
+
+/// Why the driver's run did not complete, if it did not.
+pub(super) fn incomplete(report: &crate::bench::EcuReport) -> Option<String> {
+    (!report.complete).then(|| match report.plant_lost_at_s {
+        Some(t) => format!("plant lost at {t:.3} s"),
+        None => "the run did not reach its duration".to_owned(),
+    })
+}
+
+/// The times of the ABAR_CMD frames among `frames` from `start_ns` on, s after it.
+pub(super) fn abar_times_s<'a>(
+    frames: impl Iterator<Item = (u64, &'a Frame)>,
+    profile: &crate::bus::BusProfile,
+    start_ns: u64,
+) -> Vec<f64> {
+    let abar_id = profile
+        .input_message(Input::BarTorqueFront)
+        .map(|k| profile.inputs()[k].id());
+    frames
+        .filter(|(t, f)| Some(f.can_id()) == abar_id && *t >= start_ns)
+        .map(|(t, _)| (t - start_ns) as f64 * 1e-9)
+        .collect()
 }
 
 /// `path` with `-stem` before its extension: `run.mcap` -> `run-fig5-75-active.mcap`.

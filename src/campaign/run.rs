@@ -41,6 +41,8 @@ pub struct CampaignBus {
     pub config: Option<String>,
     /// Vehicle file (default the paper's).
     pub vehicle: Option<String>,
+    /// The plant's step (from the plant settings), s.
+    pub dt: f64,
     /// The ECU under test.
     pub ecu: BuiltinEcu,
 }
