@@ -8,8 +8,8 @@ cd "$(dirname "$0")/.."
 packages=(pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core)
 if [[ "${1:-}" == "--test" ]]; then
   # can-utils: log2asc in tests/candump_tools.rs; chromium: the screenshot of `rollplant test`'s
-  # HTML report in tests/campaign.rs
-  packages+=(python3-venv can-utils chromium)
+  # HTML report in tests/campaign.rs; stress-ng: the load of scripts/stress-tests.sh
+  packages+=(python3-venv can-utils chromium stress-ng)
 fi
 
 missing=()
@@ -23,3 +23,12 @@ if ((${#missing[@]})); then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 command -v cargo >/dev/null || { echo "install-deps: cargo not found; install Rust (https://rustup.rs)" >&2; exit 1; }
+
+if [[ "${1:-}" == "--test" ]]; then
+  # The test runner, pinned: .config/nextest.toml uses group(), which needs 0.9.133 or later.
+  nextest=0.9.143
+  if ! cargo nextest --version 2>/dev/null | grep -q "^cargo-nextest $nextest "; then
+    echo "install-deps: cargo install cargo-nextest $nextest (found: $(cargo nextest --version 2>/dev/null | head -1 || echo none))"
+    cargo install --locked cargo-nextest --version "$nextest"
+  fi
+fi

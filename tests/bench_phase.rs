@@ -2,18 +2,24 @@
 //! plant's, so the steering round trip is the same in every run instead of depending on the
 //! random phase of two free-running loops (before: p50 239 us in one run, 36 us in the next).
 //!
-//! In each of 5 runs the round-trip p50 lies between 0.4 and 0.7 of a period, and its p99 adds
-//! nothing of its own beyond the wake-ups and the step in its path. A round trip is
-//! `half a period + plant lateness - ECU lateness + plant step`: the ECU's wake-up shifts the
-//! send, the plant's the read, and the ROLL_STATE goes out after the step. So its p99 may exceed
-//! its p50 by at most two wake-up latencies (cyclictest's p99, the kernel's own loop at the
-//! plant's priority and CPU, measured right before and right after that run, the larger of the
-//! two: the machine is shared and its load changes from second to second) plus the plant's step
-//! p99 of that run. (The issue asked for one wake-up latency: on a quiet machine, where
-//! cyclictest's p99 is 24 us, the ECU's wake-up and the step's spread alone take 28 us.) The tail
-//! must hold in most runs (3 of 5), not in every one: cyclictest runs between the bench runs, and
-//! the machine is shared, so a burst of another tenant's load inside one 2 s run (seen in CI:
-//! p50 + 211 us with cyclictest at 43 us before and 35 us after) is not the bench's.
+//! A round trip is `half a period + plant lateness + plant step - ECU lateness - ECU send
+//! delay`: the plant applies a command at the first release after its arrival (whenever that
+//! tick wakes), the ECU's wake-up shifts the send, the plant's the ROLL_STATE, which goes out
+//! within the plant's step (the in-process bus stamps frames when sent). When the ECU wakes more
+//! than half a period late, its command misses the next release and waits for the one after:
+//! up to a whole period + plant lateness + plant step. So in every run, judged by both
+//! loops' own lateness and step times measured in that same run (the machine's load, whatever
+//! it was, is in them), and by the union bound on their percentiles:
+//! - the p50 lies between `half a period - (ECU lateness p99 + ECU step p99)` and
+//!   `half a period + plant lateness p99 + plant step p99` (the phase lock: a loop at another
+//!   phase falls outside);
+//! - the p99 is at most `half a period + plant lateness p99.9 + plant step p99.9` (plus half a
+//!   period when more than 0.1 % of the ECU's wake-ups were more than half a period late): the
+//!   round trip adds nothing of its own beyond the wake-ups and the step in its path.
+//!
+//! cyclictest's p99 (the kernel's own loop at the plant's priority and CPU) is measured before and
+//! after the runs and printed beside the loops' lateness, for the reader; nothing is judged
+//! against it (it runs outside the runs' seconds, so it cannot speak for them).
 
 use clap::Parser;
 use rollplant::bench::{BenchArgs, run_bench};
@@ -52,8 +58,8 @@ fn cyclictest_p99_us() -> f64 {
 
 #[test]
 fn round_trip_is_half_a_period_in_every_run() {
-    let mut cyclictest = vec![cyclictest_p99_us()];
-    let mut runs = Vec::new();
+    let before = cyclictest_p99_us();
+    let mut failures = Vec::new();
     for k in 0..RUNS {
         let channel = format!("bench-phase-{}-{k}", std::process::id());
         let args = Cli::parse_from([
@@ -69,45 +75,51 @@ fn round_trip_is_half_a_period_in_every_run() {
         let report = run_bench(&args, Arc::new(AtomicBool::new(false)), |_| {}).unwrap();
         assert!(report.ecu.complete, "{}", report.text());
         assert_eq!(report.ecu.phase.offset_periods, Some(0.5));
-        let l = report.ecu.latency_us;
-        let t = &report.plant.timing;
+        let rt = report.ecu.latency_us;
+        let (plant, ecu) = (&report.plant.timing, &report.ecu.ecu_loop);
+        let half = 0.5 * PERIOD_US;
+        let p50_low = half - (ecu.lateness_us.p99 + ecu.step_us.p99);
+        let p50_high = half + plant.lateness_us.p99 + plant.step_us.p99;
+        let ecu_late_often = ecu.lateness_us.p999 > half;
+        let p99_high = half
+            + plant.lateness_us.p999
+            + plant.step_us.p999
+            + if ecu_late_often { half } else { 0.0 };
         println!(
-            "run {k}: plant lateness p50 {:.1} p99 {:.1} us, step p50 {:.1} p99 {:.1} us",
-            t.lateness_us.p50, t.lateness_us.p99, t.step_us.p50, t.step_us.p99
+            "run {k}: round trip p50 {:.1} us ({:.2} period) within [{p50_low:.1}, {p50_high:.1}], \
+             p99 {:.1} us <= {p99_high:.1}; plant lateness p50/p99/p99.9 {:.1}/{:.1}/{:.1} us, \
+             step p99/p99.9 {:.1}/{:.1} us; ECU lateness p99/p99.9 {:.1}/{:.1} us, step p99 {:.1} us",
+            rt.p50,
+            rt.p50 / PERIOD_US,
+            rt.p99,
+            plant.lateness_us.p50,
+            plant.lateness_us.p99,
+            plant.lateness_us.p999,
+            plant.step_us.p99,
+            plant.step_us.p999,
+            ecu.lateness_us.p99,
+            ecu.lateness_us.p999,
+            ecu.step_us.p99,
         );
-        runs.push((l.p50, l.p99, t.step_us.p99));
-        cyclictest.push(cyclictest_p99_us());
+        if !(p50_low..=p50_high).contains(&rt.p50) {
+            failures.push(format!(
+                "run {k}: round-trip p50 {:.1} us outside [{p50_low:.1}, {p50_high:.1}] us, \
+                 which the loops' own wake-ups and steps explain",
+                rt.p50
+            ));
+        }
+        if rt.p99 > p99_high {
+            failures.push(format!(
+                "run {k}: round-trip p99 {:.1} us beyond the {p99_high:.1} us the plant's \
+                 wake-ups and steps explain",
+                rt.p99
+            ));
+        }
     }
-    for (k, (p50, p99, _)) in runs.iter().enumerate() {
-        println!(
-            "run {k}: round trip p50 {p50:.1} us ({:.2} period), p99 {p99:.1} us (p50 + {:.1}); \
-             cyclictest p99 {:.1} us before, {:.1} us after",
-            p50 / PERIOD_US,
-            p99 - p50,
-            cyclictest[k],
-            cyclictest[k + 1]
-        );
-    }
-    let mut tails_within = 0;
-    for (k, (p50, p99, step)) in runs.iter().enumerate() {
-        let cyclictest = cyclictest[k].max(cyclictest[k + 1]);
-        let allowance = 2.0 * cyclictest + step;
-        assert!(
-            (0.4 * PERIOD_US..=0.7 * PERIOD_US).contains(p50),
-            "run {k}: round-trip p50 {p50:.1} us is not within 0.4-0.7 of the period: {runs:?}"
-        );
-        let within = *p99 <= p50 + allowance;
-        println!(
-            "run {k}: p99 - p50 = {:.1} us, allowance 2 x {cyclictest:.1} + {step:.1} = \
-             {allowance:.1} us: {}",
-            p99 - p50,
-            if within { "within" } else { "beyond" }
-        );
-        tails_within += usize::from(within);
-    }
-    assert!(
-        tails_within > RUNS / 2,
-        "the round-trip p99 is within p50 + 2 x cyclictest's p99 + the step's p99 in only \
-         {tails_within} of {RUNS} runs: {runs:?}"
+    let after = cyclictest_p99_us();
+    println!(
+        "cyclictest p99 (FIFO 80, last CPU, 1.5 s): {before:.1} us before the runs, {after:.1} us \
+         after"
     );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -38,25 +38,15 @@ fn bench_over_udp_multicast() {
     .unwrap();
     println!("{}", r.text());
     assert!(r.ecu.complete);
-    assert_eq!((r.ecu.lost_roll_frames, r.ecu.bad_frames), (0, 0));
+    assert_eq!(r.ecu.bad_frames, 0);
     let n = &r.ecu.latency_counts;
     assert_eq!(
         n.echoed + n.overtaken + n.unanswered + n.pending,
         r.ecu.frames_sent[0].1
     );
-    assert_eq!(n.unanswered, 0);
-    // In the test's user namespace the loops run without SCHED_FIFO; a stall of 30 ms or more
-    // makes the plant's flood limit drop part of the backlog (and reject the frame after it for
-    // its counter jump). Nothing else may be rejected.
-    let rejected = |kinds: &[&str]| -> u64 {
-        r.plant
-            .rejected
-            .iter()
-            .filter(|(k, _)| kinds.is_empty() || kinds.contains(k))
-            .map(|(_, n)| n)
-            .sum()
-    };
-    assert_eq!(rejected(&[]), rejected(&["flood", "counter jump"]));
+    // In the test's user namespace the loops run without SCHED_FIFO: every rejection, lost
+    // ROLL_STATE and unanswered command must be explained by a stall the loops measured.
+    common::explain::assert_bench_consequences_explained(&r);
     let l = &r.ecu.latency_us;
     println!(
         "round trip over udp_multicast: p50 {:.1} us, p99 {:.1} us, max {:.1} us (target p99 <= 1200 us)",

@@ -5,7 +5,12 @@
 //! - The active-bar PID lowers the max roll against the passive bar alone.
 //! - Every STEER_CMD's round trip is accounted for.
 //!
-//! Runs take turns (one lock): two benches at once would share the two CPUs.
+//! - Every frame the plant rejected is explained by a stall of the ECU loop measured in the run.
+//!
+//! Runs take turns (one lock, and nextest's `realtime` group across processes): two benches at
+//! once would share the two CPUs.
+
+mod common;
 
 use clap::Parser;
 use rollplant::bench::{BenchArgs, BenchReport, run_bench};
@@ -46,15 +51,8 @@ fn bench(controller: &str) -> BenchReport {
     .unwrap();
     println!("{}", report.text());
     assert!(report.ecu.complete, "the run reached its duration");
-    assert_eq!(report.ecu.lost_roll_frames, 0);
     assert_eq!(report.ecu.bad_frames, 0);
-    let rejected: u64 = report.plant.rejected.iter().map(|(_, n)| n).sum();
-    assert_eq!(
-        rejected, 0,
-        "the plant rejected some of the ECU's frames: {:?} (a plant loop stall of 30 ms or more \
-         makes its flood limit drop the STEER_CMD backlog)",
-        report.plant.rejected
-    );
+    common::explain::assert_bench_consequences_explained(&report);
     report
 }
 
@@ -202,7 +200,7 @@ fn every_steering_round_trip_is_accounted_for() {
     let n = &r.ecu.latency_counts;
     let sent = r.ecu.frames_sent[0].1;
     assert_eq!(n.echoed + n.overtaken + n.unanswered + n.pending, sent);
-    assert_eq!(n.unanswered, 0);
+    // (Unanswered ones only after a plant stall: checked with the rejections in `bench`.)
     assert!(
         n.pending <= 2,
         "at most the last tick's commands wait: {n:?}"

@@ -71,8 +71,22 @@ fn python_can_ecu_drives_rollplant_run_through_paper_fig5() {
     );
     let r: serde_json::Value = serde_json::from_str(report.trim()).expect("JSON from the ECU");
     assert_eq!(r["samples"], r["expected_samples"]);
-    if r["attempts"] != 1 {
-        println!("NOTE: runs discarded for plant stalls: {}", r["discarded"]);
+    // The plant loop's own stalls, which explain what a stall of it does: 16 or more commands
+    // read in one tick (the exact check then stops there).
+    let plant_longest_ms = summary["stalls"]["longest"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["gap_ms"].as_f64().unwrap())
+        .fold(0.0, f64::max);
+    println!("the plant loop's longest stall: {plant_longest_ms:.1} ms");
+    if let Some(t) = r["exact_check_until_s"].as_f64() {
+        println!("the exact check stopped at {t} s: the plant read 16+ commands in one tick");
+        assert!(
+            plant_longest_ms >= 14.0,
+            "the plant read 16+ commands in one tick at {t} s, yet its loop never stalled for \
+             14 ms (longest {plant_longest_ms} ms)"
+        );
     }
     assert_eq!(r["bad_frames"], 0);
     let rejected = |kind: Option<&str>| -> u64 {
@@ -84,25 +98,19 @@ fn python_can_ecu_drives_rollplant_run_through_paper_fig5() {
             .map(|kv| kv[1].as_u64().unwrap())
             .sum()
     };
-    if r["attempts"] == 1 {
-        // Python is no real-time sender: each of its own pauses of more than 15 periods (it
-        // sends on with the next counter) is a CounterJump by arrival time; nothing else.
-        let pauses = r["python_pauses_over_14ms_all"].as_u64().unwrap();
-        let jumps = rejected(Some("counter jump"));
-        assert_eq!(
-            rejected(None),
-            jumps,
-            "the plant rejected frames python-can sent: {}",
-            summary["rejected"]
-        );
-        assert!(
-            jumps <= pauses,
-            "{jumps} CounterJumps, but Python paused for more than 14 ms only {pauses} times"
-        );
-    } else {
-        // A discarded attempt's stall: the plant's flood limit dropped part of the backlog and
-        // rejected the frame after it once for its counter jump; nothing else.
-        let stall = rejected(Some("flood")) + rejected(Some("counter jump"));
-        assert_eq!(rejected(None), stall, "{}", summary["rejected"]);
-    }
+    // Python is no real-time sender: each of its own pauses of more than 15 periods (it sends
+    // on with the next counter) is a CounterJump by arrival time; nothing else (a backlog after
+    // a plant stall arrived at Python's rate: no Flood, tests/arrival_udp.rs).
+    let pauses = r["python_pauses_over_14ms_all"].as_u64().unwrap();
+    let jumps = rejected(Some("counter jump"));
+    assert_eq!(
+        rejected(None),
+        jumps,
+        "the plant rejected frames python-can sent: {}",
+        summary["rejected"]
+    );
+    assert!(
+        jumps <= pauses,
+        "{jumps} CounterJumps, but Python paused for more than 14 ms only {pauses} times"
+    );
 }

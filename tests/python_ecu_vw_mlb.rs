@@ -97,7 +97,26 @@ fn a_python_can_ecu_on_the_vw_mlb_database_drives_the_plant() {
         .iter()
         .map(|kv| kv[1].as_u64().unwrap())
         .sum();
-    assert_eq!(rejected, 0, "{}", summary["rejected"]);
+    // Python is no real-time sender: a pause of more than 15 LWI_01 periods (150 ms, less 1 ms
+    // for where in its loop a send falls) with the counter stepping on is a CounterJump by
+    // arrival time, and each may cost one frame; nothing else may be rejected.
+    let jumps = summary["rejected"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|kv| kv[0] == "counter jump")
+        .map_or(0, |kv| kv[1].as_u64().unwrap());
+    let pauses = r["send_gaps_ms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|g| g.as_f64().unwrap() > 149.0)
+        .count() as u64;
+    assert_eq!(rejected, jumps, "{}", summary["rejected"]);
+    assert!(
+        jumps <= pauses,
+        "{jumps} CounterJumps, but Python paused for more than 149 ms only {pauses} times"
+    );
     let accepted = summary["frames_in"][0][1].as_u64().unwrap();
     let sent = r["sent"].as_u64().unwrap();
     assert_eq!(summary["frames_in"][0][0], "LWI_01");

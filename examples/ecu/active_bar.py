@@ -16,7 +16,11 @@ ROLLPLANT_CHANNEL, ROLLPLANT_DBC), or from the options:
         --channel 239.74.163.2 --ecu-cmd "python3 examples/ecu/active_bar.py"
 
 Gains, limit and front/rear split are read from hil-config/ecu.toml (the built-in PID's).
-Stops on SIGTERM or Ctrl-C and prints what it did.
+Stops on SIGTERM or Ctrl-C and prints what it did, and each of its own send gaps longer than
+14 ms with when it ended (CLOCK_MONOTONIC, the clock `rollplant test --json` gives each case's
+start and end on): Python is no real-time sender, and a gap of more than 15 ABAR_CMD periods
+with a continuous counter is a CounterJump at the plant, one of 250 ms a CommandTimeout. Those
+are this ECU's, not the plant's, and the gaps say when they happened.
 """
 
 import argparse
@@ -33,6 +37,7 @@ import cantools
 REPO = Path(__file__).resolve().parents[2]
 PERIOD_S = 0.005          # ABAR_CMD's GenMsgCycleTime
 ROLL_TIMEOUT_S = 0.020    # fail-safe: zero torque after this long without ROLL_STATE
+GAP_REPORTED_S = 0.014    # send gaps longer than this are listed at the end
 
 
 def crc8_sae_j1850(data: bytes) -> int:
@@ -98,6 +103,8 @@ def main() -> int:
     fail_safe = True
     counter = 15
     sent = rolls = bad = fail_safes = 0
+    last_send = None
+    gaps = []                 # (CLOCK_MONOTONIC at the send that ended it, gap s), over 14 ms
     next_t = time.monotonic()
     print(f"active_bar.py: {args.interface} {args.channel}, DBC {args.dbc}", flush=True)
     while not stop:
@@ -133,14 +140,20 @@ def main() -> int:
         data[7] = crc8_sae_j1850(bytes(data[:7]))
         bus.send(can.Message(arbitration_id=abar.frame_id, data=bytes(data), is_extended_id=False))
         sent += 1
+        sent_at = time.monotonic()
+        if last_send is not None and sent_at - last_send > GAP_REPORTED_S and len(gaps) < 10_000:
+            gaps.append((sent_at, sent_at - last_send))
+        last_send = sent_at
         next_t += PERIOD_S
         delay = next_t - time.monotonic()
         if delay > 0:
             time.sleep(delay)
         else:
             next_t = time.monotonic()  # late: skip to now rather than burst
+    for at, gap in gaps:
+        print(f"active_bar.py: send gap {gap * 1e3:.1} ms ending at CLOCK_MONOTONIC {at:.6} s")
     print(f"active_bar.py: {rolls} ROLL_STATE read ({bad} bad), {sent} ABAR_CMD sent, "
-          f"fail-safe {fail_safes} times", flush=True)
+          f"fail-safe {fail_safes} times, {len(gaps)} send gaps over 14 ms", flush=True)
     bus.shutdown()
     return 0
 

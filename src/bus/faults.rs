@@ -115,6 +115,17 @@ impl BitOrAssign for FaultBits {
     }
 }
 
+impl FaultBits {
+    /// The DBC signal names of the set bits, in bit order.
+    pub fn names(self) -> Vec<&'static str> {
+        Self::NAMED
+            .iter()
+            .filter(|(b, _)| self.contains(*b))
+            .map(|(_, name)| *name)
+            .collect()
+    }
+}
+
 /// The DBC signal names of the set bits, `|`-separated (`-` when empty).
 impl fmt::Debug for FaultBits {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {

@@ -10,7 +10,7 @@ use super::metrics::RunRecord;
 use super::realtime::{
     RealTime, abar_times_s, drive, faults_in_run, incomplete, rollover_roll_rad, run_start_ns,
 };
-use super::run::{CampaignBus, CaseRun, push_sample};
+use super::run::{BenchTiming, CampaignBus, CaseRun, push_sample};
 use super::suite::Case;
 use crate::bench::SessionPhase;
 use crate::bus::FaultBits;
@@ -71,7 +71,8 @@ pub fn run_case_external(
         }
         seen
     });
-    let anchor_ns = MonotonicClock::new().now_ns();
+    let clock = MonotonicClock::new();
+    let anchor_ns = clock.now_ns();
     let report = drive(
         case,
         bus,
@@ -93,16 +94,21 @@ pub fn run_case_external(
     let mut samples = Vec::new();
     let mut held = OutputValues::default();
     let mut step_of_held = None;
-    // Where the plant does not publish the delivered bar torque, the commanded one stands in.
+    // Where the plant does not publish the delivered bar torque, the commanded one stands in,
+    // from the first step whose frames arrive after the command: the plant reads a command at
+    // its next tick, so one that arrives after a step's frames (an ECU's answer to them) is not
+    // that step's torque.
     let torque_from_cmd = profile.output_message(Output::BarTorqueFront).is_none();
+    let torques = [
+        (Input::BarTorqueFront, Output::BarTorqueFront),
+        (Input::BarTorqueRear, Output::BarTorqueRear),
+    ];
+    let mut commanded = [None; 2];
     for (t, f) in seen.iter().filter(|(t, _)| *t >= start_ns) {
         if torque_from_cmd && let Some((_, v)) = profile.decode_input(f) {
-            for (i, o) in [
-                (Input::BarTorqueFront, Output::BarTorqueFront),
-                (Input::BarTorqueRear, Output::BarTorqueRear),
-            ] {
+            for (c, (i, _)) in commanded.iter_mut().zip(torques) {
                 if v.get(i).is_finite() {
-                    held.set(o, v.get(i));
+                    *c = Some(v.get(i));
                 }
             }
         }
@@ -110,8 +116,15 @@ pub fn run_case_external(
             continue;
         };
         let step = ((t - start_ns) as f64 / period_ns as f64).round();
-        if let Some(previous) = step_of_held.filter(|p| *p != step) {
-            push_sample(&mut samples, previous * dt, outputs_of(&held));
+        if step_of_held != Some(step) {
+            if let Some(previous) = step_of_held {
+                push_sample(&mut samples, previous * dt, outputs_of(&held));
+            }
+            for (c, (_, o)) in commanded.iter_mut().zip(torques) {
+                if let Some(x) = c.take() {
+                    held.set(o, x);
+                }
+            }
         }
         step_of_held = Some(step);
         for q in Output::ALL {
@@ -130,11 +143,17 @@ pub fn run_case_external(
     let mut rejected = Vec::new();
     for k in RejectKind::ALL {
         if faults.contains(k.fault()) {
+            let why = format!(
+                "the plant raised {} and the bus carries no count of its rejections",
+                k.name()
+            );
             let metrics = super::metrics::REJECTED
                 .iter()
                 .filter(|(_, n)| *n == k.name());
-            unmeasured.extend(metrics.map(|(m, _)| (*m).to_owned()));
-            unmeasured.push("rejected_frames".to_owned());
+            unmeasured.extend(metrics.map(|(m, _)| ((*m).to_owned(), why.clone())));
+            if !unmeasured.iter().any(|(m, _)| m == "rejected_frames") {
+                unmeasured.push(("rejected_frames".to_owned(), why));
+            }
         } else {
             rejected.push((k.name().to_owned(), 0));
         }
@@ -156,13 +175,23 @@ pub fn run_case_external(
         },
         frames: seen,
         incomplete,
+        timing: Some(BenchTiming {
+            monotonic_s: [anchor_ns, clock.now_ns()].map(|t| t as f64 * 1e-9),
+            driver: report.ecu_loop.clone(),
+            plant: None,
+        }),
     })
 }
 
-/// The metrics a run measured from the bus cannot give: those of quantities the profile does
-/// not carry. (The bar torque, when the plant does not publish it, is ABAR_CMD's command.)
-fn unmeasured_from_bus(profile: &crate::bus::BusProfile) -> Vec<String> {
-    let missing = |qs: &[Output]| qs.iter().any(|q| profile.output_message(*q).is_none());
+/// The metrics a run measured from the bus cannot give, with why: those of quantities the
+/// profile does not carry. (The bar torque, when the plant does not publish it, is ABAR_CMD's
+/// command.)
+fn unmeasured_from_bus(profile: &crate::bus::BusProfile) -> Vec<(String, String)> {
+    let missing = |qs: &[Output]| {
+        qs.iter()
+            .copied()
+            .find(|q| profile.output_message(*q).is_none())
+    };
     use Output::*;
     let needs: [(&[&str], &[Output]); 7] = [
         (
@@ -181,8 +210,11 @@ fn unmeasured_from_bus(profile: &crate::bus::BusProfile) -> Vec<String> {
     ];
     needs
         .iter()
-        .filter(|(_, qs)| missing(qs))
-        .flat_map(|(ms, _)| ms.iter().map(|m| (*m).to_owned()))
+        .filter_map(|(ms, qs)| Some((ms, missing(qs)?)))
+        .flat_map(|(ms, q)| {
+            let why = format!("the bus profile carries no {}", q.name());
+            ms.iter().map(move |m| ((*m).to_owned(), why.clone()))
+        })
         .collect()
 }
 

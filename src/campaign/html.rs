@@ -119,10 +119,11 @@ fn index(report: &CampaignReport) -> String {
                 h,
                 "<td class=\"{cls}\">{}</td><td class=\"{cls}\">{}</td><td class=\"{cls}\">{}</td></tr>",
                 escape(&check.metric),
-                check
-                    .measured
-                    .as_ref()
-                    .map_or("not measured".into(), |v| escape(&v.to_string())),
+                match (&check.measured, &check.not_measured) {
+                    (Some(v), _) => escape(&v.to_string()),
+                    (None, Some(why)) => format!("not measured: {}", escape(why)),
+                    (None, None) => "not measured".into(),
+                },
                 escape(&check.limit)
             );
         }

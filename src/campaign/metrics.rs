@@ -161,9 +161,9 @@ pub struct RunRecord {
     pub round_trip_us: Percentiles,
     /// The vehicle's rollover roll angle, rad.
     pub rollover_roll_rad: f64,
-    /// Metrics this record cannot give (a run measured from the bus: the plant's rejection
-    /// counts, quantities the profile does not carry): they measure nothing.
-    pub unmeasured: Vec<String>,
+    /// Metrics this record cannot give, each with why (a run measured from the bus: the plant's
+    /// rejection counts, quantities the profile does not carry): they measure nothing.
+    pub unmeasured: Vec<(String, String)>,
 }
 
 /// The `rejected_<kind>` metrics and the rejection kind (`RejectKind::name`) each counts.
@@ -213,17 +213,24 @@ impl RunRecord {
     }
 
     /// Metric `name` over `[from_s, to_s]`; `against` is the other case's record for a
-    /// difference metric. `None` for an unknown metric or an empty window.
+    /// difference metric. Not measured, with why: an unknown metric, an empty window, a metric
+    /// this record cannot give.
     pub fn measure(
         &self,
         name: &str,
         from_s: f64,
         to_s: f64,
         against: Option<&RunRecord>,
-    ) -> Option<Value> {
+    ) -> Result<Value, String> {
+        if let Some((_, why)) = self.unmeasured.iter().find(|(m, _)| m == name) {
+            return Err(why.clone());
+        }
         let w = self.window(from_s, to_s);
-        if w.is_empty() || self.unmeasured.iter().any(|m| m == name) {
-            return None;
+        if w.is_empty() {
+            return Err(format!(
+                "no sample in [{from_s}, {to_s}] s (the run has {} samples)",
+                self.samples.len()
+            ));
         }
         let s = Summary::of_vehicle(w, self.rollover_roll_rad);
         let max_abs =
@@ -247,7 +254,7 @@ impl RunRecord {
                 .sum::<f64>()
         };
         let n = Value::Number;
-        Some(match name {
+        Ok(match name {
             "max_roll_deg" => n(s.max_roll_deg),
             "max_roll_rate_dps" => n(max_abs(&|x| x.out.roll_rate).to_degrees()),
             "min_wheel_load_n" => n(s.min_wheel_load.load_n),
@@ -267,13 +274,9 @@ impl RunRecord {
                 n(max_abs(&|x| x.out.bar_torque[0]).max(max_abs(&|x| x.out.bar_torque[1])))
             }
             "first_abar_cmd_s" => n(abar.first().copied().unwrap_or(f64::INFINITY)),
-            "plant_faults" => Value::Faults(
-                FaultBits::NAMED
-                    .iter()
-                    .filter(|(b, _)| self.faults.contains(*b))
-                    .map(|(_, name)| (*name).to_owned())
-                    .collect(),
-            ),
+            "plant_faults" => {
+                Value::Faults(self.faults.names().into_iter().map(str::to_owned).collect())
+            }
             "rejected_frames" => n(rejected("")),
             m if let Some((_, kind)) = REJECTED.iter().find(|(r, _)| *r == m) => n(rejected(kind)),
             "round_trip_p50_us" => n(self.round_trip_us.p50),
@@ -284,14 +287,16 @@ impl RunRecord {
                 0.0
             }),
             "max_roll_diff_deg" => {
-                let other = against?.window(from_s, to_s);
+                let other = against
+                    .ok_or("the case it is measured against did not run")?
+                    .window(from_s, to_s);
                 n(w.iter()
                     .zip(other)
                     .map(|(a, b)| (a.out.roll - b.out.roll).abs())
                     .fold(0.0, f64::max)
                     .to_degrees())
             }
-            _ => return None,
+            _ => return Err(format!("no metric {name}")),
         })
     }
 }
@@ -331,8 +336,8 @@ mod tests {
     fn metrics_over_windows_and_against_another_run() {
         let a = record(&[0.0, 1.0, -3.0, 2.0, 0.5]);
         let b = record(&[0.0, 1.0, -2.0, 2.0, 0.0]);
-        let num = |v: Option<Value>| match v {
-            Some(Value::Number(x)) => x,
+        let num = |v: Result<Value, String>| match v {
+            Ok(Value::Number(x)) => x,
             other => panic!("{other:?}"),
         };
         assert!((num(a.measure("max_roll_deg", 0.0, 0.4, None)) - 3.0).abs() < 1e-9);
@@ -343,16 +348,27 @@ mod tests {
         assert_eq!(num(a.measure("rejected_frames", 0.0, 0.4, None)), 3.0);
         assert_eq!(
             a.measure("plant_faults", 0.0, 0.4, None),
-            Some(Value::Faults(vec![
+            Ok(Value::Faults(vec![
                 "CommandTimeout".into(),
                 "InjectedFault".into()
             ]))
         );
-        assert_eq!(a.measure("no_such_metric", 0.0, 0.4, None), None);
-        assert_eq!(a.measure("max_roll_deg", 5.0, 6.0, None), None);
+        assert_eq!(
+            a.measure("no_such_metric", 0.0, 0.4, None),
+            Err("no metric no_such_metric".into())
+        );
+        let empty = a.measure("max_roll_deg", 5.0, 6.0, None).unwrap_err();
+        assert!(empty.contains("no sample in [5, 6] s"), "{empty}");
         for (name, _, _) in METRICS {
             let v = a.measure(name, 0.0, 0.4, Some(&b));
-            assert!(v.is_some(), "{name}");
+            assert!(v.is_ok(), "{name}: {v:?}");
         }
+        let mut c = a.clone();
+        c.unmeasured
+            .push(("rejected_frames".into(), "the bus carries no count".into()));
+        assert_eq!(
+            c.measure("rejected_frames", 0.0, 0.4, None),
+            Err("the bus carries no count".into())
+        );
     }
 }

@@ -26,7 +26,7 @@ use std::time::Instant;
 use anyhow::Context;
 use serde::Serialize;
 
-pub use run::{BuiltinEcu, CampaignBus, CaseRun, run_case};
+pub use run::{BenchTiming, BuiltinEcu, CampaignBus, CaseRun, run_case};
 pub use suite::{Case, Suite, SuiteError, load_suite};
 pub use verdict::{Check, judge};
 
@@ -117,6 +117,13 @@ pub struct CaseResult {
     pub incomplete: Option<String>,
     /// Each expectation's outcome.
     pub checks: Vec<Check>,
+    /// The fault bits the plant raised in the run.
+    pub faults_seen: Vec<String>,
+    /// Frames the plant rejected, by kind (a run measured from the bus lists only the kinds it
+    /// can prove were 0: those whose status bit never came up).
+    pub rejected: Vec<(String, u64)>,
+    /// The timing of the loops rollplant ran for the case, their stalls included (real time).
+    pub bench: Option<BenchTiming>,
     /// The faults injected, as the suite wrote them.
     pub faults: Vec<suite::FaultSpec>,
     /// Model time of the run, s.
@@ -174,6 +181,9 @@ impl CampaignReport {
             }
             for k in c.checks.iter().filter(|k| !k.passed) {
                 t += &format!("     {}\n", k.line());
+            }
+            if let Some(b) = c.bench.as_ref().filter(|_| !c.passed) {
+                t += &format!("     {}\n", b.line());
             }
         }
         t += &format!(
@@ -316,6 +326,15 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
             passed,
             incomplete: run.incomplete.clone(),
             checks,
+            faults_seen: run
+                .record
+                .faults
+                .names()
+                .into_iter()
+                .map(str::to_owned)
+                .collect(),
+            rejected: run.record.rejected.clone(),
+            bench: run.timing.clone(),
             faults: case.faults.iter().map(|(f, _)| f.clone()).collect(),
             duration_s: case.duration_s,
             wall_s,

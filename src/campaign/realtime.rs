@@ -14,7 +14,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::Context;
 
 use super::metrics::RunRecord;
-use super::run::{CampaignBus, CaseRun, driver_plan, push_sample};
+use super::run::{BenchTiming, CampaignBus, CaseRun, driver_plan, push_sample};
 use super::suite::Case;
 use crate::bench::{
     Case as EcuCase, Controller, EcuOnBus, SessionBus, SessionPhase, ecu_rt_options, run_session,
@@ -62,7 +62,8 @@ pub fn run_case_realtime(
     }
     let csv = work.join(format!("{stem}.plant.csv"));
     let candump = work.join(format!("{stem}.plant.log"));
-    let anchor_ns = MonotonicClock::new().now_ns();
+    let clock = MonotonicClock::new();
+    let anchor_ns = clock.now_ns();
     let dt = bus.dt;
     let period_ns = (dt * 1e9).round() as u64;
     let run_args = RunArgs {
@@ -129,6 +130,11 @@ pub fn run_case_realtime(
         },
         frames: records.iter().map(|r| (r.timestamp_ns, r.frame)).collect(),
         incomplete: incomplete(&report),
+        timing: Some(BenchTiming {
+            monotonic_s: [anchor_ns, clock.now_ns()].map(|t| t as f64 * 1e-9),
+            driver: report.ecu_loop.clone(),
+            plant: Some(summary.timing.clone()),
+        }),
     })
 }
 

@@ -15,8 +15,9 @@ use crate::can::Frame;
 use crate::can::transport::{Event, IdFilter, Transport, VirtualBus};
 use crate::plant::inject::Injector;
 use crate::plant::{PlantOnBus, command_filter, plant_from};
-use crate::rt::{Flow, LogSink, LoopConfig, TickHandler, TickInfo, lockstep_runner};
+use crate::rt::{Flow, LogSink, LoopConfig, LoopTiming, TickHandler, TickInfo, lockstep_runner};
 use crate::sim::Sample;
+use serde::Serialize;
 
 /// The ECU under test, when rollplant plays it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -57,6 +58,42 @@ pub struct CaseRun {
     pub frames: Vec<(u64, Frame)>,
     /// Why the run did not complete, if it did not.
     pub incomplete: Option<String>,
+    /// The timing of the loops rollplant ran for the case (real time only).
+    pub timing: Option<BenchTiming>,
+}
+
+/// The timing of the loops rollplant ran for a real-time case, stalls included: what the bench's
+/// own stalls (not the ECU's) did to a run is told apart by them. A stall of the driver's loop
+/// longer than 14 ms may cost STEER_CMD a CounterJump (15 periods of a 4-bit counter), one longer
+/// than 50 ms a CommandTimeout; one of the plant's beyond its catch-up bound re-anchors it.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchTiming {
+    /// CLOCK_MONOTONIC at the case's start and end, s: to line up other processes' logs (an ECU
+    /// process's own stalls) with the case.
+    pub monotonic_s: [f64; 2],
+    /// The driver's loop: PLANT_CTRL, the steering, and the built-in ECU when rollplant plays it.
+    pub driver: LoopTiming,
+    /// The in-process plant's loop (none when the plant is another process).
+    pub plant: Option<LoopTiming>,
+}
+
+impl BenchTiming {
+    /// One line for a report: the loops' stalls.
+    pub fn line(&self) -> String {
+        let loop_line = |name: &str, t: &LoopTiming| {
+            format!(
+                "{name} loop {} stalls over 2 periods (longest {:.1} ms), {} re-anchorings",
+                t.stalls.count,
+                t.stalls.longest_ms(),
+                t.reanchors
+            )
+        };
+        let mut line = format!("bench: {}", loop_line("driver", &self.driver));
+        if let Some(p) = &self.plant {
+            line += &format!("; {}", loop_line("plant", p));
+        }
+        line
+    }
 }
 
 /// What rollplant's driver plays for `case`: the steering rule and PLANT_CTRL, and the ECU under
@@ -197,5 +234,6 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
         },
         frames,
         incomplete,
+        timing: None,
     })
 }

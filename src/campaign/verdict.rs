@@ -12,8 +12,11 @@ use super::suite::{Case, Expect};
 pub struct Check {
     /// The metric, with its window when it has one, e.g. `max_roll_deg [1.7, 3] s`.
     pub metric: String,
-    /// What was measured (`None`: the window or the compared case had no samples).
+    /// What was measured (`None`: see `not_measured`).
     pub measured: Option<Value>,
+    /// Why nothing was measured, when nothing was: the window or the compared case had no
+    /// samples, or the run cannot give the metric (from the bus: which status bit came up).
+    pub not_measured: Option<String>,
     /// The bound, as text: `<= 6`, `>= 1000`, `= RR`, `<= 70 % of fig5-75-passive (8.41)`.
     pub limit: String,
     /// Whether the bound held.
@@ -23,10 +26,11 @@ pub struct Check {
 impl Check {
     /// `metric = measured, limit`, as a JUnit failure message lists it.
     pub fn line(&self) -> String {
-        let measured = self
-            .measured
-            .as_ref()
-            .map_or("not measured".into(), |v| v.to_string());
+        let measured = match (&self.measured, &self.not_measured) {
+            (Some(v), _) => v.to_string(),
+            (None, Some(why)) => format!("not measured ({why})"),
+            (None, None) => "not measured".into(),
+        };
         format!("{} = {measured}, limit {}", self.metric, self.limit)
     }
 }
@@ -56,10 +60,12 @@ fn check(
     let measured = run.measure(&e.metric, from, to, against);
     let mut check = Check {
         metric,
-        measured: measured.clone(),
+        measured: measured.clone().ok(),
+        not_measured: measured.clone().err(),
         limit: String::new(),
         passed: false,
     };
+    let measured = measured.ok();
     if let Some(c) = &e.against {
         check.metric += &format!(" against {c}");
     }
@@ -106,7 +112,7 @@ fn check(
         let pct = e.by_percent.unwrap_or(0.0);
         let reference = others
             .get(other)
-            .and_then(|r| r.measure(&e.metric, from, to, None))
+            .and_then(|r| r.measure(&e.metric, from, to, None).ok())
             .and_then(|v| match v {
                 Value::Number(x) => Some(x),
                 _ => None,

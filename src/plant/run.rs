@@ -79,7 +79,8 @@ pub struct RunArgs {
 /// What `rollplant run` reports when it stops; `run --json` prints it as one JSON object.
 ///
 /// Its keys: the loop's `ticks`, `overruns`, `caught_up_steps`, `skipped_releases`,
-/// `reanchors`, `max_model_lag_s`, `model_time_s`, `wall_time_s` and percentiles (from
+/// `reanchors`, `max_model_lag_s`, `model_time_s`, `wall_time_s`, percentiles and `stalls`
+/// (`count`, and the `longest` with `end_s` and `gap_ms`: the loop's own stalls; from
 /// [`LoopTiming`], at the top level); `frames_in`, `frames_out` and `timeouts` as
 /// `[message, count]` pairs, `rejected` as `[kind, count]` pairs, `error_frames`, `rx_drops`,
 /// `faults_seen`, the transport's counters under `transport` (`malformed`, `ignored`,

@@ -41,6 +41,7 @@ mod log;
 mod os_setup;
 mod runner;
 mod schedule;
+mod stalls;
 pub(crate) mod stats;
 mod stop;
 
@@ -56,5 +57,6 @@ pub use runner::{
     Flow, LoopConfig, LoopJoin, LoopOutcome, Runner, StopReason, TickHandler, spawn_loop,
 };
 pub use schedule::{OverrunPolicy, Schedule, TickInfo, due_between, is_due};
+pub use stalls::{STALLS_KEPT, Stall, Stalls};
 pub use stats::{LoopStats, LoopTiming, Percentiles, ascii_histogram};
 pub use stop::stop_on_ctrl_c;

@@ -3,6 +3,7 @@
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
+use super::stalls::{StallLog, Stalls};
 use super::{RtError, TickInfo};
 
 /// Significant decimal digits kept by the histograms: 0.1 % resolution at any magnitude.
@@ -42,6 +43,8 @@ pub struct LoopStats {
     pub wall_time_ns: u64,
     /// Ticks whose handler finished after the next release's deadline.
     pub deadline_misses: u64,
+    /// Gaps of more than two periods between consecutive wake-ups.
+    pub stalls: StallLog,
 }
 
 /// The summary figures of one histogram, in microseconds.
@@ -95,6 +98,8 @@ pub struct LoopTiming {
     pub period_jitter_us: Percentiles,
     /// Tick execution time, us.
     pub step_us: Percentiles,
+    /// The loop's stalls: gaps of more than two periods between consecutive wake-ups.
+    pub stalls: Stalls,
 }
 
 impl LoopTiming {
@@ -112,6 +117,7 @@ impl LoopTiming {
             lateness_us: Percentiles::of(&stats.lateness),
             period_jitter_us: Percentiles::of(&stats.period_jitter),
             step_us: Percentiles::of(&stats.step),
+            stalls: Stalls::of(&stats.stalls),
         }
     }
 
@@ -119,7 +125,7 @@ impl LoopTiming {
     pub fn line(&self) -> String {
         let l = &self.lateness_us;
         format!(
-            "{} ticks, {} overruns ({} caught up, {} releases skipped, {} re-anchorings, max model lag {:.3} ms); lateness p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; step p99 {:.1} us",
+            "{} ticks, {} overruns ({} caught up, {} releases skipped, {} re-anchorings, max model lag {:.3} ms); lateness p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; step p99 {:.1} us; {} stalls over 2 periods (longest {:.1} ms)",
             self.ticks,
             self.overruns,
             self.caught_up_steps,
@@ -130,7 +136,9 @@ impl LoopTiming {
             l.p99,
             l.p999,
             l.max,
-            self.step_us.p99
+            self.step_us.p99,
+            self.stalls.count,
+            self.stalls.longest_ms()
         )
     }
 }
@@ -164,6 +172,7 @@ impl LoopStats {
             model_time_ns: 0,
             wall_time_ns: 0,
             deadline_misses: 0,
+            stalls: StallLog::default(),
         })
     }
 
@@ -176,6 +185,8 @@ impl LoopStats {
             let actual = tick.wake_ns.saturating_sub(previous);
             self.period_jitter
                 .saturating_record(actual.abs_diff(tick.period_ns));
+            self.stalls
+                .record(tick.wall_time_ns(), actual, tick.period_ns);
         }
         self.step
             .saturating_record(step_end_ns.saturating_sub(tick.wake_ns));
@@ -218,6 +229,7 @@ impl LoopStats {
         self.model_time_ns = other.model_time_ns;
         self.wall_time_ns = other.wall_time_ns;
         self.deadline_misses += other.deadline_misses;
+        self.stalls.merge(&other.stalls);
     }
 }
 

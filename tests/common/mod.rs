@@ -7,6 +7,7 @@
 #![allow(dead_code)]
 
 pub mod bus;
+pub mod explain;
 pub mod netns;
 
 use std::io::Write;

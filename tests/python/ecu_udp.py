@@ -30,10 +30,10 @@ Python's own pauses of more than 14 ms between two STEER_CMD are counted: each m
 status window with CounterJump (the plant judges by arrival time, and a pause of more than 15
 periods with a counter that steps by one looks like a wrapped counter); any other fault fails.
 
-A run in which the plant read 16 or more commands in one tick (its loop stalled for 16 ms or
-more; in the test's user namespace it runs without SCHED_FIFO) is discarded and the manoeuvre
-played again, up to 4 attempts, each discarded one reported: the 4-bit echo cannot say which of
-those commands the plant applied, and past about 30 of them the plant's flood limit drops some.
+The manoeuvre is played once. From a tick in which the plant read 16 or more commands at once
+(its loop stalled for 15 ms or more; in the test's user namespace it runs without SCHED_FIFO),
+the 4-bit echo cannot say which of them it applied: the exact check stops before it, and the
+report says where (`exact_check_until_s`).
 
 Prints one JSON object with the figures; exits 1 (with the reason on stderr) if a check fails.
 """
@@ -162,9 +162,6 @@ def simulate(rollplant, rule, speed, duration, csv_path):
                 for r in csv.DictReader(f)]
 
 
-ATTEMPTS = 4
-
-
 def run_once(ecu, angle_at, speed_kmh, last_index, period):
     """Resets the plant, then plays the rule until 300 ms past its end, on a 1 ms loop with
     absolute deadlines. Returns the run's first STEER_CMD sequence number (None if the plant
@@ -241,25 +238,20 @@ def main() -> int:
         return 1
     ecu.counter = echo
 
-    # 2. Reset until the plant reports Idle; 3. run. A run in which the plant read 16 or more
-    # commands in one tick (a stall of its loop, which in the test's user namespace runs without
-    # SCHED_FIFO) cannot be checked exactly: the 4-bit echo does not say which of them it applied,
-    # and past about 30 its flood limit drops some. Such a run is reported and run again.
-    discarded = []
-    for attempt in range(1, ATTEMPTS + 1):
-        first_event = len(ecu.events)
-        run_seq, late = run_once(ecu, angle_at, args.speed_kmh, last_index, period)
-        if run_seq is None:
-            return 1
-        events = ecu.events[first_event:]
-        samples, lost, ambiguous = samples_of(events, run_seq, last_index)
-        if ambiguous is None:
-            break
-        discarded.append(f"attempt {attempt}: the plant read 16+ STEER_CMD in one tick at "
-                         f"{ambiguous * period:.3f} s (a stall of its loop)")
-        print(f"NOTE: {discarded[-1]}; running the manoeuvre again", file=sys.stderr)
-    else:
-        fail.append(f"every attempt had a plant stall: {discarded}")
+    # 2. Reset until the plant reports Idle; 3. run, once. From a tick in which the plant read
+    # 16 or more commands at once (a stall of its loop, which in the test's user namespace runs
+    # without SCHED_FIFO), the 4-bit echo cannot say which of them it applied: the exact check
+    # covers the samples before it, and says where it stopped (the Rust side holds that to a
+    # stall the plant's loop measured).
+    first_event = len(ecu.events)
+    run_seq, late = run_once(ecu, angle_at, args.speed_kmh, last_index, period)
+    if run_seq is None:
+        return 1
+    events = ecu.events[first_event:]
+    samples, lost, ambiguous = samples_of(events, run_seq, last_index)
+    if ambiguous is not None:
+        print(f"NOTE: the plant read 16+ STEER_CMD in one tick at {ambiguous * period:.3f} s (a "
+              f"stall of its loop): the exact check stops there", file=sys.stderr)
     ecu.ctrl(0, args.speed_kmh, 1)
     bus.shutdown()
 
@@ -296,8 +288,9 @@ def main() -> int:
     # k + 1 (one step more than the run, so that the last sample has its counterpart).
     exact = simulate(args.rollplant, applied_rule, args.speed_kmh, args.duration + period,
                      os.path.join(args.out, "offline-applied.csv"))
-    worst_roll = max(abs(roll - exact[k + 1][1]) for k, roll, _, _, _ in samples)
-    worst_ay = max(abs(ay - exact[k + 1][2]) for k, _, ay, _, _ in samples)
+    exact_samples = [s for s in samples if ambiguous is None or s[0] < ambiguous]
+    worst_roll = max(abs(roll - exact[k + 1][1]) for k, roll, _, _, _ in exact_samples)
+    worst_ay = max(abs(ay - exact[k + 1][2]) for k, _, ay, _, _ in exact_samples)
     if worst_roll > 0.0025 + 1e-5:
         fail.append(f"RollAngle differs from the model with the applied steering by {worst_roll} deg")
     if worst_ay > 0.0005 + 1e-5:
@@ -325,8 +318,7 @@ def main() -> int:
         "python_pauses_over_14ms": pauses,
         "python_pauses_over_14ms_all": sum(
             1 for a, b in zip(ecu.tx_times, ecu.tx_times[1:]) if b - a > 0.014),
-        "attempts": len(discarded) + 1,
-        "discarded": discarded,
+        "exact_check_until_s": None if ambiguous is None else ambiguous * period,
         "worst_roll_vs_applied_deg": worst_roll,
         "worst_lateral_accel_vs_applied_mps2": worst_ay,
         "steer_lag_ticks": [min(lags), max(lags)],

@@ -59,6 +59,7 @@ def main():
 
     sent, counter = 0, 0
     roll, lat = [], []
+    gaps, last_sent = [], None  # send gaps longer than two periods, s (Python's own stalls)
     start = time.monotonic()
     next_send = start
     while True:
@@ -78,8 +79,13 @@ def main():
             e2e.p02.e2e_p02_protect(data, LWI_DATA_IDS, increment_counter=False)
             bus.send(can.Message(arbitration_id=lwi.frame_id, data=bytes(data), is_extended_id=False))
             sent += 1
+            sent_at = time.monotonic()
+            if last_sent is not None and sent_at - last_sent > 2 * a.period:
+                gaps.append(sent_at - last_sent)
+            last_sent = sent_at
             counter = (counter + 1) % 16
-            next_send += a.period
+            # Late: skip the missed periods (as an ECU's scheduler does), never send a burst.
+            next_send = max(next_send + a.period, sent_at - (sent_at - start) % a.period + a.period)
         msg = bus.recv(max(0.0, min(0.002, next_send - time.monotonic())))
         while msg is not None:
             if msg.arbitration_id == esp02.frame_id:
@@ -97,6 +103,7 @@ def main():
 
     print(json.dumps({
         "sent": sent,
+        "send_gaps_ms": [round(g * 1e3, 3) for g in gaps],
         "esp02": len(lat),
         "esp04": len(roll),
         "max_roll_deg": peak(roll),

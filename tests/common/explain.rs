@@ -1,0 +1,66 @@
+//! What a stall measured in a run explains, for the real-time tests: they assert that every
+//! rejection, lost frame and unanswered command of a run is one of its own loops' stalls
+//! explains, not that no stall happened (the machines are shared, and CI keeps a core busy).
+
+use rollplant::bench::BenchReport;
+
+/// Every frame the plant rejected is one that a stall of the ECU loop, measured in the same run,
+/// explains, and nothing else is rejected. A gap of more than 15 periods of a message with a
+/// continuous 4-bit counter is a CounterJump by design (the counter may have wrapped): STEER_CMD
+/// goes out every tick, ABAR_CMD every 5 ms, so an ECU stall longer than 14 ms may cost STEER_CMD
+/// one, and one longer than 74 ms ABAR_CMD one too (1 ms for where in its tick a send falls).
+/// No Flood (a stalled ECU skips its missed releases, it never bursts), no bad checksum, no
+/// frozen counter, nothing out of range: those would be the bench's bugs.
+///
+/// And the ROLL_STATE frames the ECU lost, and the steering commands left unanswered: the
+/// ECU's receive queue (1024 frames on the virtual bus, a 1 MiB socket buffer on udp_multicast)
+/// holds 256 ms of the plant's at most 4 frames per tick, and the round-trip meter waits for 64
+/// commands: only an ECU stall of 256 ms may lose a ROLL_STATE, only a plant stall of 60 ms (or
+/// a lost ROLL_STATE) leave a command unanswered.
+pub fn assert_bench_consequences_explained(report: &BenchReport) {
+    let rejected = |kind: &str| {
+        report
+            .plant
+            .rejected
+            .iter()
+            .filter(|(k, _)| kind.is_empty() || *k == kind)
+            .map(|(_, n)| n)
+            .sum::<u64>()
+    };
+    let stalls = &report.ecu.ecu_loop.stalls;
+    let explained = stalls.longer_than(0.014) + stalls.longer_than(0.074);
+    let jumps = rejected("counter jump");
+    println!(
+        "plant rejections {:?}; ECU loop stalls: {} over 2 periods, longest {:.1} ms, {} explain \
+         a CounterJump",
+        report.plant.rejected,
+        stalls.count,
+        stalls.longest_ms(),
+        explained
+    );
+    assert!(
+        jumps <= explained,
+        "{jumps} CounterJumps, but the ECU loop stalled long enough for only {explained}: {:?}",
+        stalls.longest
+    );
+    assert_eq!(
+        rejected(""),
+        jumps,
+        "rejections no ECU stall explains: {:?}",
+        report.plant.rejected
+    );
+    let plant_stalls = &report.plant.timing.stalls;
+    if stalls.longest_ms() < 256.0 {
+        assert_eq!(
+            report.ecu.lost_roll_frames, 0,
+            "ROLL_STATE lost, yet the ECU loop never stalled for 256 ms"
+        );
+        if plant_stalls.longest_ms() < 60.0 {
+            assert_eq!(
+                report.ecu.latency_counts.unanswered, 0,
+                "commands unanswered, yet the plant's loop never stalled for 60 ms: {:?}",
+                report.ecu.latency_counts
+            );
+        }
+    }
+}
