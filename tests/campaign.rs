@@ -17,6 +17,8 @@
 
 mod common;
 
+use rollplant::campaign::BenchTiming;
+use rollplant::rt::{LoopTiming, Stall, Stalls};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -296,146 +298,107 @@ fn the_python_ecu_passes_the_suite_in_real_time_over_udp_multicast() {
     assert_max_roll_as_in_lockstep(&v, "in real time", Some(&gaps), None);
 }
 
-/// The stalls measured in a real-time run that may explain its failures: rollplant's own loops
-/// (the driver, which sends STEER_CMD and, for the built-in ECU, ABAR_CMD; the plant) from the
-/// case's `bench` timing, and the ECU process's send gaps (examples/ecu/active_bar.py lists
-/// them on CLOCK_MONOTONIC) within the case's span.
-struct Stalls<'a> {
-    case: &'a serde_json::Value,
-    /// `(ended at, CLOCK_MONOTONIC s; gap, ms)` of the ECU process, when one ran.
-    ecu_gaps: Option<&'a [(f64, f64)]>,
-    /// The external plant's summary over the whole campaign (`rollplant run --json`): its
-    /// stalls cannot be placed in a case, so each counts for every case.
-    external_plant: Option<&'a serde_json::Value>,
+/// The stalls measured in a real-time case that may explain its failures: of the sender of
+/// STEER_CMD (the driver's loop), of the sender of ABAR_CMD (the driver's loop for the built-in
+/// ECU, else the ECU process's send gaps within the case's span on CLOCK_MONOTONIC, as
+/// examples/ecu/active_bar.py lists them), and of the plant (in-process: the case's; another
+/// process: its whole run's, which cannot be placed in a case).
+struct CaseStalls {
+    steer_sender: Stalls,
+    abar_sender: Stalls,
+    plant: Stalls,
+    plant_reanchors: u64,
 }
 
-/// The longest stall in a loop's `stalls` JSON, ms (0 without any).
-fn longest_ms(stalls: &serde_json::Value) -> f64 {
-    stalls["longest"]
-        .as_array()
-        .map(|v| {
-            v.iter()
-                .map(|x| x["gap_ms"].as_f64().unwrap())
-                .fold(0.0, f64::max)
-        })
-        .unwrap_or(0.0)
-}
-
-impl Stalls<'_> {
-    /// At most how many stalls of `which` loop were longer than `ms`.
-    fn of_loop(&self, which: &str, ms: f64) -> u64 {
-        let s = &self.case["bench"][which]["stalls"];
-        let longest = s["longest"].as_array().map(Vec::as_slice).unwrap_or(&[]);
-        let over = longest
-            .iter()
-            .filter(|x| x["gap_ms"].as_f64().unwrap() > ms)
-            .count() as u64;
-        let count = s["count"].as_u64().unwrap_or(0);
-        if over == longest.len() as u64 && count > over {
-            count
-        } else {
-            over
-        }
-    }
-
-    /// Gaps of the sender of ABAR_CMD longer than `ms`.
-    fn of_abar_sender(&self, ms: f64) -> u64 {
-        match self.ecu_gaps {
-            None => self.of_loop("driver", ms),
+impl CaseStalls {
+    fn of(
+        case: &serde_json::Value,
+        ecu_gaps: Option<&[(f64, f64)]>,
+        external_plant: Option<&serde_json::Value>,
+    ) -> Self {
+        let bench: BenchTiming = serde_json::from_value(case["bench"].clone())
+            .unwrap_or_else(|e| panic!("a real-time case has its bench timing ({e}): {case}"));
+        let [from, to] = bench.monotonic_s;
+        let abar_sender = match ecu_gaps {
+            None => bench.driver.stalls.clone(),
             Some(gaps) => {
-                let span = &self.case["bench"]["monotonic_s"];
-                let (from, to) = (span[0].as_f64().unwrap(), span[1].as_f64().unwrap());
-                gaps.iter()
-                    .filter(|(at, gap)| (from..=to).contains(at) && *gap > ms)
-                    .count() as u64
+                let longest: Vec<Stall> = gaps
+                    .iter()
+                    .filter(|(at, _)| (from..=to).contains(at))
+                    .map(|&(end_s, gap_ms)| Stall { end_s, gap_ms })
+                    .collect();
+                Stalls {
+                    count: longest.len() as u64,
+                    longest,
+                }
             }
+        };
+        let plant: LoopTiming = match external_plant {
+            Some(summary) => serde_json::from_value(summary.clone()).unwrap(),
+            None => bench.plant.expect("the in-process plant's timing"),
+        };
+        Self {
+            steer_sender: bench.driver.stalls,
+            abar_sender,
+            plant: plant.stalls,
+            plant_reanchors: plant.reanchors,
         }
     }
 
-    /// CounterJumps the senders' stalls explain: more than 15 periods of a 4-bit counter, with
-    /// 1 ms for where in its tick a send falls (STEER_CMD every 1 ms, ABAR_CMD every 5 ms).
+    /// CounterJumps the senders' stalls explain: a gap of more than 15 periods of a 4-bit
+    /// counter, less 1 ms for where in its tick a send falls (STEER_CMD every 1 ms, ABAR_CMD
+    /// every 5 ms).
     fn counter_jumps(&self) -> u64 {
-        self.of_loop("driver", 14.0) + self.of_abar_sender(74.0)
+        self.steer_sender.longer_than(0.014) + self.abar_sender.longer_than(0.074)
     }
 
     /// CommandTimeouts they explain (STEER_CMD's 50 ms, ABAR_CMD's 250 ms, 1 ms less).
     fn command_timeouts(&self) -> u64 {
-        self.of_loop("driver", 49.0) + self.of_abar_sender(249.0)
+        self.steer_sender.longer_than(0.049) + self.abar_sender.longer_than(0.249)
     }
 
-    /// Re-anchorings of the plant (a stall beyond its catch-up bound: RealTimeViolation).
-    fn plant_reanchors(&self) -> u64 {
-        let plant = self.external_plant.unwrap_or(&self.case["bench"]["plant"]);
-        plant["reanchors"].as_u64().unwrap_or(0)
-    }
-
-    /// The longest stall on the ECU's control path in the case, ms: the driver's (the built-in
-    /// ECU runs in it), the ECU process's, the in-process plant's (ROLL_STATE late).
+    /// The longest stall on the ECU's control path, ms: either sender's, or the plant's
+    /// (ROLL_STATE late).
     fn longest_on_control_path(&self) -> f64 {
-        let plant = self.external_plant.unwrap_or(&self.case["bench"]["plant"]);
-        let mut longest =
-            longest_ms(&self.case["bench"]["driver"]["stalls"]).max(longest_ms(&plant["stalls"]));
-        if let Some(gaps) = self.ecu_gaps {
-            let span = &self.case["bench"]["monotonic_s"];
-            let (from, to) = (span[0].as_f64().unwrap(), span[1].as_f64().unwrap());
-            for (at, gap) in gaps {
-                if (from..=to).contains(at) {
-                    longest = longest.max(*gap);
-                }
-            }
-        }
-        longest
+        [&self.steer_sender, &self.abar_sender, &self.plant]
+            .map(Stalls::longest_ms)
+            .into_iter()
+            .fold(0.0, f64::max)
     }
 
-    /// Why a failed check of the case is not explained by the stalls, if it is not.
-    fn unexplained(&self, check: &serde_json::Value) -> Option<String> {
+    /// Why a failed `check` of `case` is not explained by the stalls, if it is not: a rejection
+    /// count or a rejection fault bit (CounterJump only, as many as the senders' stalls explain),
+    /// an excluded fault bit (CounterJump, CommandTimeout, RealTimeViolation, each explained by
+    /// its stall). Nothing else is: a physical metric that fails is the ECU's or the plant's.
+    fn unexplained(&self, case: &serde_json::Value, check: &serde_json::Value) -> Option<String> {
         let metric = check["metric"].as_str().unwrap();
-        let rejected = |kind: &str| {
-            self.case["rejected"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .find(|kv| kv[0] == kind)
-                .and_then(|kv| kv[1].as_u64())
-        };
-        let faults: Vec<&str> = self.case["faults_seen"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|f| f.as_str().unwrap())
-            .collect();
+        let rejected: Vec<(String, u64)> =
+            serde_json::from_value(case["rejected"].clone()).unwrap();
+        let faults: Vec<String> = serde_json::from_value(case["faults_seen"].clone()).unwrap();
         let jumps = self.counter_jumps();
         let explains = |fault: &str| match fault {
             "CounterJump" => jumps > 0,
             "CommandTimeout" => self.command_timeouts() > 0,
-            "RealTimeViolation" => self.plant_reanchors() > 0,
+            "RealTimeViolation" => self.plant_reanchors > 0,
             _ => false,
         };
-        let line = format!(
-            "{metric} = {} ({}), limit {}; the loops' stalls explain {jumps} CounterJumps, {} \
-             CommandTimeouts, {} re-anchorings",
-            check["measured"],
-            check["not_measured"],
-            check["limit"],
-            self.command_timeouts(),
-            self.plant_reanchors()
-        );
         let ok = match metric {
             "rejected_frames" | "rejected_counter_jump" => match check["measured"].as_f64() {
-                // Counted (in-process plant): CounterJumps only, and no more than explained.
+                // Counted (the plant in-process): CounterJumps only, no more than explained.
                 Some(n) => {
-                    let cj = rejected("CounterJump").unwrap_or(0);
-                    let total: u64 = self.case["rejected"]
-                        .as_array()
-                        .unwrap()
-                        .iter()
-                        .map(|kv| kv[1].as_u64().unwrap())
-                        .sum();
-                    (n as u64 == cj || (metric == "rejected_frames" && total == cj)) && cj <= jumps
+                    let of = |kind: &str| {
+                        rejected
+                            .iter()
+                            .filter(|(k, _)| k == kind)
+                            .map(|(_, n)| n)
+                            .sum::<u64>()
+                    };
+                    let all: u64 = rejected.iter().map(|(_, n)| n).sum();
+                    all == of("CounterJump") && n as u64 <= jumps
                 }
-                // From the bus: which rejection bits came up. Only CounterJump, and explained.
+                // From the bus: the rejection bits that came up. CounterJump only, explained.
                 None => {
-                    let rejection_bits = [
+                    let kinds = [
                         "UnknownId",
                         "Flood",
                         "BadDlc",
@@ -446,8 +409,8 @@ impl Stalls<'_> {
                     ];
                     faults
                         .iter()
-                        .filter(|f| rejection_bits.contains(f))
-                        .all(|f| *f == "CounterJump")
+                        .filter(|f| kinds.contains(&f.as_str()))
+                        .all(|f| f == "CounterJump")
                         && jumps > 0
                 }
             },
@@ -461,19 +424,33 @@ impl Stalls<'_> {
                 !limit.contains("includes ")
                     && faults
                         .iter()
-                        .filter(|f| excluded.contains(f))
+                        .filter(|f| excluded.contains(&f.as_str()))
                         .all(|f| explains(f))
             }
             _ => false,
         };
-        (!ok).then_some(line)
+        (!ok).then(|| {
+            format!(
+                "{metric} = {} ({}), limit {}; the stalls explain {jumps} CounterJumps, {} \
+                 CommandTimeouts, {} re-anchorings; longest stalls: STEER_CMD's sender {:.1} ms, \
+                 ABAR_CMD's {:.1} ms, the plant's {:.1} ms",
+                check["measured"],
+                check["not_measured"],
+                check["limit"],
+                self.command_timeouts(),
+                self.plant_reanchors,
+                self.steer_sender.longest_ms(),
+                self.abar_sender.longest_ms(),
+                self.plant.longest_ms()
+            )
+        })
     }
 }
 
 /// A real-time campaign's verdicts on a shared machine: every case passed, or every check that
-/// failed is one the stalls measured in the same run explain (a rejection, a fault bit; see
-/// [`Stalls`]). Fails naming each case, check, measured value, limit, and why it was not
-/// measured when it was not. Returns the names of the cases that failed, explained.
+/// failed is one the stalls measured in the same run explain (see [`CaseStalls`]). Fails naming
+/// each case, check, measured value, limit, and why it was not measured when it was not, with
+/// the stalls. Returns the failed checks that were explained.
 fn assert_failures_explained(
     v: &serde_json::Value,
     ecu_gaps: Option<&[(f64, f64)]>,
@@ -486,11 +463,7 @@ fn assert_failures_explained(
             continue;
         }
         let name = case["name"].as_str().unwrap();
-        let stalls = Stalls {
-            case,
-            ecu_gaps,
-            external_plant,
-        };
+        let stalls = CaseStalls::of(case, ecu_gaps, external_plant);
         if let Some(why) = case["incomplete"].as_str() {
             unexplained.push(format!("{name}: incomplete: {why}"));
         }
@@ -498,8 +471,8 @@ fn assert_failures_explained(
             if check["passed"] == true {
                 continue;
             }
-            match stalls.unexplained(check) {
-                Some(why) => unexplained.push(format!("{name}: {why}; bench {}", case["bench"])),
+            match stalls.unexplained(case, check) {
+                Some(why) => unexplained.push(format!("{name}: {why}")),
                 None => explained.push(format!("{name}: {}", check["metric"])),
             }
         }
@@ -589,12 +562,7 @@ fn assert_max_roll_as_in_lockstep(
     for case in ["fig5-75-passive", "fig5-60-active", "fig5-75-active"] {
         let c = find(v, case);
         let (rt, ls) = (max_roll(&c), max_roll(&find(&lockstep, case)));
-        let stall = Stalls {
-            case: &c,
-            ecu_gaps,
-            external_plant,
-        }
-        .longest_on_control_path();
+        let stall = CaseStalls::of(&c, ecu_gaps, external_plant).longest_on_control_path();
         println!(
             "{case}: max roll {rt:.3} deg {how}, {ls:.3} deg in lockstep; longest stall on the \
              control path {stall:.1} ms"
@@ -723,7 +691,9 @@ fn the_suite_runs_against_a_plant_in_another_process() {
     println!(
         "the plant's loop: {} stalls over 2 periods, longest {:.1} ms, {} re-anchorings",
         summary["stalls"]["count"],
-        longest_ms(&summary["stalls"]),
+        serde_json::from_value::<Stalls>(summary["stalls"].clone())
+            .unwrap()
+            .longest_ms(),
         summary["reanchors"]
     );
     let failed = assert_failures_explained(&v, None, Some(&summary));
@@ -800,12 +770,15 @@ fn a_real_time_campaign_is_served_to_foxglove_and_recorded_per_case() {
         "--no-mlock",
         "--no-affinity",
         "--no-dma-latency",
+        "--json",
     ]);
+    let v = json_of(&out);
+    print_checks(&v);
+    let failed = assert_failures_explained(&v, None, None);
     assert_eq!(
         out.status.code(),
-        Some(0),
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
+        Some(if failed.is_empty() { 0 } else { 1 }),
+        "{}",
         String::from_utf8_lossy(&out.stderr)
     );
     let seen = viewer.wait_with_output().unwrap();
@@ -834,4 +807,78 @@ fn a_real_time_campaign_is_served_to_foxglove_and_recorded_per_case() {
             bytes.len()
         );
     }
+}
+
+/// A stall of the bench itself is measured and told apart from the ECU's failure: the whole
+/// `rollplant test` process (driver, built-in ECU and plant) is stopped with SIGSTOP for 80 ms
+/// every 400 ms of a real-time case that excludes CommandTimeout. The case fails on it, the
+/// case's `bench` timing shows driver stalls at least as long as the SIGSTOPs, and the failure
+/// is one those stalls explain (while `assert_failures_explained` still fails a check they do
+/// not explain: the same run's max roll, held to an impossible bound, stays unexplained).
+#[test]
+fn a_stall_of_the_bench_is_measured_and_explains_the_failure_it_caused() {
+    let dir = scratch("stall");
+    let suite = dir.join("stall.toml");
+    std::fs::write(
+        &suite,
+        "name = \"stall\"\n\n[[case]]\nname = \"fig5-75-passive\"\nmaneuver = \"paper-fig5\"\n\
+         speed_kmh = 75\nbar = \"passive\"\nduration_s = 2.5\n[[case.expect]]\n\
+         metric = \"plant_faults\"\nexcludes = [\"CommandTimeout\"]\n[[case.expect]]\n\
+         metric = \"max_roll_deg\"\nmax = 1.0\n",
+    )
+    .unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_rollplant"))
+        .current_dir(common::repo())
+        .args(["test", suite.to_str().unwrap(), "--json"])
+        .args([
+            "--no-fifo",
+            "--no-mlock",
+            "--no-affinity",
+            "--no-dma-latency",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id() as libc::pid_t;
+    let mut stops = 0;
+    let start = std::time::Instant::now();
+    // The case: the driver's listening and reset phases, then 2.5 s of model time.
+    while start.elapsed() < std::time::Duration::from_millis(3500) {
+        std::thread::sleep(std::time::Duration::from_millis(400));
+        // SAFETY: kill(2) on the pid of a child we started and have not reaped.
+        unsafe { libc::kill(pid, libc::SIGSTOP) };
+        std::thread::sleep(std::time::Duration::from_millis(80));
+        // SAFETY: as above.
+        unsafe { libc::kill(pid, libc::SIGCONT) };
+        stops += 1;
+    }
+    let out = child.wait_with_output().unwrap();
+    let v = json_of(&out);
+    print_checks(&v);
+    assert_eq!(out.status.code(), Some(1), "the case failed");
+    let case = &v["cases"][0];
+    let stalls = CaseStalls::of(case, None, None);
+    println!(
+        "{stops} SIGSTOPs of 80 ms; the driver's loop measured {} stalls, longest {:.1} ms",
+        stalls.steer_sender.count,
+        stalls.steer_sender.longest_ms()
+    );
+    assert!(
+        stalls.steer_sender.longer_than(0.079) >= 2,
+        "the driver's loop measured the SIGSTOPs: {:?}",
+        stalls.steer_sender
+    );
+    let timeout = &case["checks"][0];
+    assert_eq!(timeout["passed"], false, "{timeout}");
+    assert_eq!(stalls.unexplained(case, timeout), None, "{timeout}");
+    let roll = &case["checks"][1];
+    assert_eq!(roll["passed"], false);
+    let why = stalls
+        .unexplained(case, roll)
+        .expect("a physical metric is never explained");
+    assert!(
+        why.contains("max_roll_deg") && why.contains("limit"),
+        "{why}"
+    );
 }

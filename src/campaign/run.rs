@@ -17,7 +17,7 @@ use crate::plant::inject::Injector;
 use crate::plant::{PlantOnBus, command_filter, plant_from};
 use crate::rt::{Flow, LogSink, LoopConfig, LoopTiming, TickHandler, TickInfo, lockstep_runner};
 use crate::sim::Sample;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The ECU under test, when rollplant plays it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -66,7 +66,7 @@ pub struct CaseRun {
 /// own stalls (not the ECU's) did to a run is told apart by them. A stall of the driver's loop
 /// longer than 14 ms may cost STEER_CMD a CounterJump (15 periods of a 4-bit counter), one longer
 /// than 50 ms a CommandTimeout; one of the plant's beyond its catch-up bound re-anchors it.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BenchTiming {
     /// CLOCK_MONOTONIC at the case's start and end, s: to line up other processes' logs (an ECU
     /// process's own stalls) with the case.

@@ -7,7 +7,7 @@
 //! times out. Tests and reports judge those consequences against the stalls measured in the same
 //! run, never against the hope that no stall happened.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// How many stalls a run keeps: the longest ones (every stall is counted).
 pub const STALLS_KEPT: usize = 32;
@@ -90,7 +90,7 @@ impl StallLog {
 }
 
 /// One stall, for reports.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Stall {
     /// Wall time from the loop's first release to the wake-up that ended the stall, s.
     pub end_s: f64,
@@ -99,7 +99,7 @@ pub struct Stall {
 }
 
 /// A run's stalls in summary.
-#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Stalls {
     /// Gaps of more than two periods between consecutive wake-ups.
     pub count: u64,

@@ -1,7 +1,7 @@
 //! Per-tick timing histograms (preallocated), their percentiles and an ASCII rendering.
 
 use hdrhistogram::Histogram;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::stalls::{StallLog, Stalls};
 use super::{RtError, TickInfo};
@@ -48,7 +48,7 @@ pub struct LoopStats {
 }
 
 /// The summary figures of one histogram, in microseconds.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Percentiles {
     /// Median.
     pub p50: f64,
@@ -73,8 +73,9 @@ impl Percentiles {
     }
 }
 
-/// A loop's timing in summary: counts and percentiles (us), for reports.
-#[derive(Debug, Clone, Serialize)]
+/// A loop's timing in summary: counts and percentiles (us), for reports (and read back from
+/// them).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct LoopTiming {
     /// Ticks executed.
     pub ticks: u64,
