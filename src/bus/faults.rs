@@ -117,11 +117,11 @@ impl BitOrAssign for FaultBits {
 
 impl FaultBits {
     /// The DBC signal names of the set bits, in bit order.
-    pub fn names(self) -> Vec<&'static str> {
+    pub fn names(self) -> Vec<String> {
         Self::NAMED
             .iter()
             .filter(|(b, _)| self.contains(*b))
-            .map(|(_, name)| *name)
+            .map(|(_, name)| (*name).to_owned())
             .collect()
     }
 }

@@ -274,9 +274,7 @@ impl RunRecord {
                 n(max_abs(&|x| x.out.bar_torque[0]).max(max_abs(&|x| x.out.bar_torque[1])))
             }
             "first_abar_cmd_s" => n(abar.first().copied().unwrap_or(f64::INFINITY)),
-            "plant_faults" => {
-                Value::Faults(self.faults.names().into_iter().map(str::to_owned).collect())
-            }
+            "plant_faults" => Value::Faults(self.faults.names()),
             "rejected_frames" => n(rejected("")),
             m if let Some((_, kind)) = REJECTED.iter().find(|(r, _)| *r == m) => n(rejected(kind)),
             "round_trip_p50_us" => n(self.round_trip_us.p50),

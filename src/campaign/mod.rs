@@ -326,13 +326,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
             passed,
             incomplete: run.incomplete.clone(),
             checks,
-            faults_seen: run
-                .record
-                .faults
-                .names()
-                .into_iter()
-                .map(str::to_owned)
-                .collect(),
+            faults_seen: run.record.faults.names(),
             rejected: run.record.rejected.clone(),
             bench: run.timing.clone(),
             faults: case.faults.iter().map(|(f, _)| f.clone()).collect(),
