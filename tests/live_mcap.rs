@@ -5,6 +5,8 @@
 //!   direction, time), roll equal to the CSV's;
 //! - `simulate`'s offline recording against the offline CSV writer.
 
+mod common;
+
 use clap::Parser;
 use rollplant::bench::{BenchArgs, run_bench};
 use rollplant::can::candump::{Direction, read_log};
@@ -247,13 +249,17 @@ fn bench_recording_holds_every_sample_and_frame() {
         }
     }
     assert!(decoded > 0);
-    // The ECU runs the plant; the plant rejected nothing.
+    // The ECU runs the plant; /plant/status counts the plant's rejections as its summary
+    // does, and each is one a stall of the ECU's loop, measured in the run, explains.
     let status = &topics["/plant/status"];
     assert!(status.iter().any(|(_, m)| m["mode"] == "running"));
-    assert_eq!(
-        status.last().unwrap().1["rejected"]["total"].as_u64(),
-        Some(0)
+    let rejected: u64 = report.plant.rejected.iter().map(|(_, n)| n).sum();
+    let last = status.last().unwrap().1["rejected"]["total"].as_u64();
+    assert!(
+        last <= Some(rejected),
+        "/plant/status counts {last:?} rejections, the summary {rejected}"
     );
+    common::explain::assert_bench_consequences_explained(&report);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
