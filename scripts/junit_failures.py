@@ -16,9 +16,11 @@ PANIC = re.compile(r"panicked at ([^\n]+):\n(.*?)(?:\nnote: |\nstack backtrace:|
 
 def reason(case) -> str:
     text = "\n".join(filter(None, [case.system_err or "", case.system_out or ""]))
+    # The first panic is the test's own (a test re-run in a network namespace panics again
+    # outside it, saying only that it failed inside).
     found = PANIC.findall(text)
     if found:
-        where, what = found[-1]
+        where, what = found[0]
         return f"{what.strip()}\n(at {where})"
     for r in case.result:
         if r.message:

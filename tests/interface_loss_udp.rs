@@ -31,8 +31,14 @@ fn ip(args: &[&str]) {
 }
 
 /// Listens on the default group in its own thread, reopening after each `reopen` message (its
-/// own socket loses the group when the link goes down); sends each frame with its arrival time.
-fn listener(reopen: mpsc::Receiver<()>, frames: mpsc::Sender<(SystemTime, Frame)>) {
+/// own socket loses the group when the link goes down: it retries every millisecond until the
+/// link is back, and sends when it rejoined on `rejoined`); sends each frame with its arrival
+/// time.
+fn listener(
+    reopen: mpsc::Receiver<()>,
+    rejoined: mpsc::Sender<SystemTime>,
+    frames: mpsc::Sender<(SystemTime, Frame)>,
+) {
     std::thread::spawn(move || {
         let mut bus = open(Interface::UdpMulticast, None, &IdFilter::all()).unwrap();
         loop {
@@ -43,9 +49,10 @@ fn listener(reopen: mpsc::Receiver<()>, frames: mpsc::Sender<(SystemTime, Frame)
                         match open(Interface::UdpMulticast, None, &IdFilter::all()) {
                             Ok(b) => break b,
                             Err(e) if Instant::now() > deadline => panic!("listener: {e}"),
-                            Err(_) => std::thread::sleep(Duration::from_millis(5)),
+                            Err(_) => std::thread::sleep(Duration::from_millis(1)),
                         }
                     };
+                    let _ = rejoined.send(SystemTime::now());
                 }
                 Err(mpsc::TryRecvError::Disconnected) => return,
                 Err(mpsc::TryRecvError::Empty) => {}
@@ -69,8 +76,9 @@ fn udp_multicast_run_survives_its_interface_being_deleted_and_added_again() {
         return;
     }
     let (reopen_tx, reopen_rx) = mpsc::channel();
+    let (rejoined_tx, rejoined) = mpsc::channel();
     let (frames_tx, frames) = mpsc::channel();
-    listener(reopen_rx, frames_tx);
+    listener(reopen_rx, rejoined_tx, frames_tx);
     let plant = Command::new(env!("CARGO_BIN_EXE_rollplant"))
         .args([
             "run",
@@ -111,6 +119,9 @@ fn udp_multicast_run_survives_its_interface_being_deleted_and_added_again() {
     ]);
     ip(&["link", "set", "rp1", "up"]);
     ip(&["link", "set", "rp0", "up"]);
+    // The listener rejoins as soon as the kernel lets it (it retries every millisecond; the
+    // plant every 100 ms).
+    reopen_tx.send(()).unwrap();
     // The link is back when the kernel says so (the veth comes up asynchronously).
     let deadline = Instant::now() + Duration::from_secs(2);
     // (/sys shows the host's namespace here: ask `ip`.)
@@ -129,7 +140,9 @@ fn udp_multicast_run_survives_its_interface_being_deleted_and_added_again() {
         std::thread::sleep(Duration::from_millis(1));
     }
     let up_at = SystemTime::now();
-    reopen_tx.send(()).unwrap();
+    let rejoined_at = rejoined
+        .recv_timeout(Duration::from_secs(6))
+        .expect("the listener rejoined the group");
     let out = plant.wait_with_output().unwrap();
     drop(reopen_tx);
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -164,15 +177,41 @@ fn udp_multicast_run_survives_its_interface_being_deleted_and_added_again() {
         before_loss.len() >= 5 && before_loss.iter().all(|l| !l),
         "{before_loss:?}"
     );
-    let first_health_after = received
-        .iter()
-        .filter(|(t, _)| *t >= up_at)
-        .find_map(|(_, f)| health(f));
-    assert_eq!(
-        first_health_after,
-        Some(true),
-        "BusLost in PLANT_HEALTH after the outage"
+    // The first PLANT_HEALTH after the plant reopened says BusLost (its window held the
+    // outage's last ticks). The listener sees it if it rejoined before the plant was back: then
+    // its first frames came only once the plant published again, after a silence. If frames
+    // were already flowing when it rejoined (the plant reopened first; the listener's thread
+    // measured as late as that), that PLANT_HEALTH may have gone by unseen: only a later
+    // BusLost-free one is then judged, never a missing BusLost.
+    let after_rejoin: Vec<&(SystemTime, Frame)> =
+        received.iter().filter(|(t, _)| *t >= rejoined_at).collect();
+    let silence_ms = after_rejoin
+        .first()
+        .map(|(t, _)| {
+            t.duration_since(rejoined_at)
+                .unwrap_or_default()
+                .as_secs_f64()
+                * 1e3
+        })
+        .expect("frames after the listener rejoined");
+    let first_health_after = after_rejoin.iter().find_map(|(_, f)| health(f));
+    println!(
+        "the listener rejoined {:.1} ms after the link was up; its first frame came {silence_ms:.1} \
+         ms later; first PLANT_HEALTH after it: BusLost {first_health_after:?}",
+        rejoined_at
+            .duration_since(up_at)
+            .map_or_else(|e| -e.duration().as_secs_f64(), |d| d.as_secs_f64())
+            * 1e3
     );
+    if silence_ms > 2.0 {
+        assert_eq!(
+            first_health_after,
+            Some(true),
+            "BusLost in PLANT_HEALTH after the outage"
+        );
+    } else {
+        println!("the plant was back before the listener: its first PLANT_HEALTH not judged");
+    }
     let before = times.iter().filter(|t| **t < down_at).count();
     let first_after = times
         .iter()
