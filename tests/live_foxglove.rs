@@ -4,7 +4,7 @@
 //!   serverInfo, every topic advertised with its schema, `/vehicle/state` at the configured rate
 //!   for the whole run with the CSV's values, `/tf` and `/vehicle/scene` consistent with it;
 //! - a viewer that connects, subscribes to everything and never reads (a raw socket, by hand
-//!   here): the run keeps its timing (compared with runs without it, in the same sitting), ends
+//!   here): the loop's step time stays that of runs without it (same sitting), it ends
 //!   on time, and the server drops and counts.
 
 mod common;
@@ -467,14 +467,12 @@ fn a_stalled_viewer_delays_no_tick() {
             s / c
         );
     }
-    // Twice the clean run plus 100 us: the run-to-run spread of p99 lateness on this shared
-    // 2-core machine is tens of us; 100 us is a tenth of the 1 ms period, far from an overrun.
-    // A viewer that held up the logging thread or the loop would show up as overruns and
-    // lateness of whole periods, which this bound catches.
-    assert!(
-        s_late <= 2.0 * c_late + 100.0,
-        "lateness p99 {s_late} vs {c_late} us"
-    );
+    // What a viewer could do to a tick is hold up the loop's hand-off to the server (it never
+    // blocks: a bounded queue, dropped and counted when full): that shows as step time, the
+    // loop's own work, judged here against the runs without a viewer, twice the clean run's p99
+    // plus 100 us. Wake-up lateness is the machine's, not the viewer's: beside stress-ng a
+    // FIFO-80 loop pinned to its CPU stalled for 20-30 ms (tests/live_mcap.rs's run in one
+    // stress sitting), so its ratio between runs minutes apart is printed above, not judged.
     assert!(
         s_step <= 2.0 * c_step + 100.0,
         "step p99 {s_step} vs {c_step} us"
