@@ -369,8 +369,15 @@ impl CaseStalls {
     /// Why a failed `check` of `case` is not explained by the stalls, if it is not: a rejection
     /// count or a rejection fault bit (CounterJump only, as many as the senders' stalls explain),
     /// an excluded fault bit (CounterJump, CommandTimeout, RealTimeViolation, each explained by
-    /// its stall). Nothing else is: a physical metric that fails is the ECU's or the plant's.
-    fn unexplained(&self, case: &serde_json::Value, check: &serde_json::Value) -> Option<String> {
+    /// its stall); a physical metric only when the control path of the case, or of the case it
+    /// is measured against (`referenced_stall_ms`, its longest stall), stalled for more than the
+    /// PID's 20 ms fail-safe.
+    fn unexplained(
+        &self,
+        case: &serde_json::Value,
+        check: &serde_json::Value,
+        referenced_stall_ms: f64,
+    ) -> Option<String> {
         let metric = check["metric"].as_str().unwrap();
         let rejected: Vec<(String, u64)> =
             serde_json::from_value(case["rejected"].clone()).unwrap();
@@ -416,18 +423,27 @@ impl CaseStalls {
             },
             "plant_faults" => {
                 let limit = check["limit"].as_str().unwrap();
-                let excluded: Vec<&str> = limit
-                    .split(" and ")
-                    .filter_map(|p| p.strip_prefix("excludes "))
-                    .flat_map(|p| p.split('|'))
-                    .collect();
-                !limit.contains("includes ")
+                let listed = |how: &str| -> Vec<&str> {
+                    limit
+                        .split(" and ")
+                        .filter_map(|p| p.strip_prefix(how))
+                        .flat_map(|p| p.split('|'))
+                        .collect()
+                };
+                // The included faults were all raised (a missing one is never a stall's), and
+                // each excluded one that was is explained by its stall.
+                listed("includes ")
+                    .iter()
+                    .all(|f| faults.iter().any(|g| g == f))
                     && faults
                         .iter()
-                        .filter(|f| excluded.contains(&f.as_str()))
+                        .filter(|f| listed("excludes ").contains(&f.as_str()))
                         .all(|f| explains(f))
             }
-            _ => false,
+            // A physical metric: only when the ECU controlled late by more than its fail-safe's
+            // 20 ms, in one stall on the control path of this case or of the case it is
+            // measured against (as `assert_max_roll_as_in_lockstep` does not compare those).
+            _ => referenced_stall_ms.max(self.longest_on_control_path()) > 20.0,
         };
         (!ok).then(|| {
             format!(
@@ -464,6 +480,20 @@ fn assert_failures_explained(
         }
         let name = case["name"].as_str().unwrap();
         let stalls = CaseStalls::of(case, ecu_gaps, external_plant);
+        // The longest control-path stall of the cases a check names (`against X`, `% of X (`).
+        let referenced = |check: &serde_json::Value| {
+            let text = format!("{} {}", check["metric"], check["limit"]);
+            v["cases"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|c| {
+                    let n = c["name"].as_str().unwrap();
+                    text.contains(&format!("against {n}")) || text.contains(&format!("of {n} ("))
+                })
+                .map(|c| CaseStalls::of(c, ecu_gaps, external_plant).longest_on_control_path())
+                .fold(0.0, f64::max)
+        };
         if let Some(why) = case["incomplete"].as_str() {
             unexplained.push(format!("{name}: incomplete: {why}"));
         }
@@ -471,7 +501,7 @@ fn assert_failures_explained(
             if check["passed"] == true {
                 continue;
             }
-            match stalls.unexplained(case, check) {
+            match stalls.unexplained(case, check, referenced(check)) {
                 Some(why) => unexplained.push(format!("{name}: {why}")),
                 None => explained.push(format!("{name}: {}", check["metric"])),
             }
@@ -813,8 +843,7 @@ fn a_real_time_campaign_is_served_to_foxglove_and_recorded_per_case() {
 /// `rollplant test` process (driver, built-in ECU and plant) is stopped with SIGSTOP for 80 ms
 /// every 400 ms of a real-time case that excludes CommandTimeout. The case fails on it, the
 /// case's `bench` timing shows driver stalls at least as long as the SIGSTOPs, and the failure
-/// is one those stalls explain (while `assert_failures_explained` still fails a check they do
-/// not explain: the same run's max roll, held to an impossible bound, stays unexplained).
+/// is one those stalls explain; the same failures with no stall measured stay unexplained.
 #[test]
 fn a_stall_of_the_bench_is_measured_and_explains_the_failure_it_caused() {
     let dir = scratch("stall");
@@ -871,14 +900,27 @@ fn a_stall_of_the_bench_is_measured_and_explains_the_failure_it_caused() {
     );
     let timeout = &case["checks"][0];
     assert_eq!(timeout["passed"], false, "{timeout}");
-    assert_eq!(stalls.unexplained(case, timeout), None, "{timeout}");
+    assert_eq!(stalls.unexplained(case, timeout, 0.0), None, "{timeout}");
+    // A physical metric is explained only by a stall on the control path longer than 20 ms:
+    // the SIGSTOPs' 80 ms here. With no stall measured, both failures stay unexplained.
     let roll = &case["checks"][1];
     assert_eq!(roll["passed"], false);
-    let why = stalls
-        .unexplained(case, roll)
-        .expect("a physical metric is never explained");
+    assert_eq!(stalls.unexplained(case, roll, 0.0), None, "{roll}");
+    let calm = CaseStalls {
+        steer_sender: Stalls::default(),
+        abar_sender: Stalls::default(),
+        plant: Stalls::default(),
+        plant_reanchors: 0,
+    };
+    let why = calm
+        .unexplained(case, roll, 0.0)
+        .expect("no stall: the failed max roll stays unexplained");
     assert!(
         why.contains("max_roll_deg") && why.contains("limit"),
         "{why}"
+    );
+    assert!(
+        calm.unexplained(case, timeout, 0.0).is_some(),
+        "nor the timeout"
     );
 }
