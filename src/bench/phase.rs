@@ -79,7 +79,10 @@ const ALIGN_FRAMES: usize = 400;
 /// Each frame's arrival is its receive timestamp (the kernel's for socketcan and udp_multicast)
 /// moved from CLOCK_REALTIME to CLOCK_MONOTONIC, else the time it was read. The plant sends all
 /// its frames of a tick within microseconds of its release plus its step, so their arrival phase
-/// is the plant's release phase plus that small constant.
+/// is the plant's release phase plus that small constant, plus the plant's wake-up lateness.
+/// That lateness only ever delays: the phase taken is the arrivals' 10th percentile around
+/// their circular mean (the on-time ticks), not the mean, which a loaded plant's late wake-ups
+/// drag later (measured beside stress-ng: round trips of 391 and 406 us instead of about 500).
 pub fn align_to_plant(
     bus: &mut dyn Transport,
     period_ns: u64,
@@ -90,6 +93,7 @@ pub fn align_to_plant(
     let realtime_minus_monotonic = realtime_ns() as i128 - i128::from(clock.now_ns());
     let start = Instant::now();
     let (mut sin, mut cos, mut n) = (0.0_f64, 0.0_f64, 0_usize);
+    let mut phases_ns = Vec::with_capacity(ALIGN_FRAMES * 8);
     while n < ALIGN_FRAMES || start.elapsed() < Duration::from_millis(200) {
         if start.elapsed() > timeout {
             break;
@@ -100,6 +104,7 @@ pub fn align_to_plant(
                     Some(ts) => (system_ns(ts) as i128 - realtime_minus_monotonic).max(0) as u64,
                     None => clock.now_ns(),
                 };
+                phases_ns.push(at % period_ns);
                 let angle = std::f64::consts::TAU * (at % period_ns) as f64 / period_ns as f64;
                 sin += angle.sin();
                 cos += angle.cos();
@@ -116,7 +121,16 @@ pub fn align_to_plant(
         );
     }
     let mean = sin.atan2(cos).rem_euclid(std::f64::consts::TAU);
-    let arrival_ns = (mean / std::f64::consts::TAU * period_ns as f64).round() as u64 % period_ns;
+    let mean_ns = (mean / std::f64::consts::TAU * period_ns as f64).round() as i64;
+    // Each arrival relative to the mean, in [-P/2, P/2): the 10th percentile of those.
+    let p = period_ns as i64;
+    let mut around: Vec<i64> = phases_ns
+        .iter()
+        .map(|&x| (x as i64 - mean_ns + p / 2).rem_euclid(p) - p / 2)
+        .collect();
+    around.sort_unstable();
+    let early = around[around.len() / 10];
+    let arrival_ns = (mean_ns + early).rem_euclid(p) as u64;
     // How tightly the arrivals cluster: 1 when all share one phase, 0 when spread evenly.
     let concentration = sin.hypot(cos) / n as f64;
     Ok(SessionPhase {
@@ -124,8 +138,10 @@ pub fn align_to_plant(
         offset_periods: Some(offset),
         how: format!(
             "{offset:.2} period after the plant's frame arrivals (--align: {n} frames arrived \
-             at {:.0} us of the period, concentration {concentration:.2})",
-            arrival_ns as f64 / 1e3
+             at {:.0} us of the period, their 10th percentile; mean {:.0} us, concentration \
+             {concentration:.2})",
+            arrival_ns as f64 / 1e3,
+            mean_ns as f64 / 1e3
         ),
     })
 }
