@@ -6,9 +6,9 @@
 //! - `rollplant bench` runs both loops in one process on one CLOCK_MONOTONIC, so the ECU's
 //!   releases are put on the plant's grid shifted by a fraction of the period (default half);
 //! - `rollplant ecu --align` listens to the plant's frames first, estimates the phase of their
-//!   arrivals on its own clock (the 10th percentile around their circular mean, modulo the period of the plant's most frequent
-//!   message: 1 ms, the plant's tick, on rollplant's own bus), and anchors its releases that
-//!   fraction of that period later.
+//!   arrivals on its own clock (the 10th percentile around their circular mean, modulo the
+//!   period of the plant's most frequent message: 1 ms, the plant's tick, on rollplant's own
+//!   bus), and anchors its releases that fraction of that period later.
 
 use std::time::{Duration, Instant, SystemTime};
 
