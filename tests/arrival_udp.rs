@@ -180,12 +180,7 @@ fn a_100_ms_sigstop_of_the_plant_is_caught_up_and_blamed_on_no_one() {
     );
     // The catch-up bound is 250 ms: only a stall of the plant's loop longer than that (the
     // SIGSTOP and the machine's own delay together, measured by the loop) may re-anchor.
-    let longest_ms = plant["stalls"]["longest"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| s["gap_ms"].as_f64().unwrap())
-        .fold(0.0, f64::max);
+    let longest_ms = common::explain::stalls_of(&plant).longest_ms();
     println!("the plant loop's longest stall: {longest_ms:.1} ms");
     if longest_ms > 250.0 {
         println!(

@@ -345,11 +345,9 @@ impl CaseStalls {
         }
     }
 
-    /// CounterJumps the senders' stalls explain: a gap of more than 15 periods of a 4-bit
-    /// counter, less 1 ms for where in its tick a send falls (STEER_CMD every 1 ms, ABAR_CMD
-    /// every 5 ms).
+    /// CounterJumps the senders' stalls explain.
     fn counter_jumps(&self) -> u64 {
-        self.steer_sender.longer_than(0.014) + self.abar_sender.longer_than(0.074)
+        common::explain::counter_jumps_explained(&self.steer_sender, &self.abar_sender)
     }
 
     /// CommandTimeouts they explain (STEER_CMD's 50 ms, ABAR_CMD's 250 ms, 1 ms less).
@@ -721,9 +719,7 @@ fn the_suite_runs_against_a_plant_in_another_process() {
     println!(
         "the plant's loop: {} stalls over 2 periods, longest {:.1} ms, {} re-anchorings",
         summary["stalls"]["count"],
-        serde_json::from_value::<Stalls>(summary["stalls"].clone())
-            .unwrap()
-            .longest_ms(),
+        common::explain::stalls_of(&summary).longest_ms(),
         summary["reanchors"]
     );
     let failed = assert_failures_explained(&v, None, Some(&summary));

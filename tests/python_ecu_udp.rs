@@ -73,12 +73,7 @@ fn python_can_ecu_drives_rollplant_run_through_paper_fig5() {
     assert_eq!(r["samples"], r["expected_samples"]);
     // The plant loop's own stalls, which explain what a stall of it does: 16 or more commands
     // read in one tick (the exact check then stops there).
-    let plant_longest_ms = summary["stalls"]["longest"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| s["gap_ms"].as_f64().unwrap())
-        .fold(0.0, f64::max);
+    let plant_longest_ms = common::explain::stalls_of(&summary).longest_ms();
     println!("the plant loop's longest stall: {plant_longest_ms:.1} ms");
     if let Some(t) = r["exact_check_until_s"].as_f64() {
         println!("the exact check stopped at {t} s: the plant read 16+ commands in one tick");

@@ -3,6 +3,21 @@
 //! explains, not that no stall happened (the machines are shared, and CI keeps a core busy).
 
 use rollplant::bench::BenchReport;
+use rollplant::rt::Stalls;
+
+/// The loop's stalls of a `rollplant run --json` summary (or any JSON with `LoopTiming`'s
+/// `stalls`), read with rollplant's own type.
+pub fn stalls_of(summary: &serde_json::Value) -> Stalls {
+    serde_json::from_value(summary["stalls"].clone())
+        .unwrap_or_else(|e| panic!("no loop stalls in the summary ({e}): {summary}"))
+}
+
+/// CounterJumps the senders' stalls explain: a gap of more than 15 periods of a 4-bit counter
+/// is one by design (the counter may have wrapped), less 1 ms for where in its tick a send
+/// falls: STEER_CMD goes out every 1 ms (stalls over 14 ms), ABAR_CMD every 5 ms (over 74 ms).
+pub fn counter_jumps_explained(steer_sender: &Stalls, abar_sender: &Stalls) -> u64 {
+    steer_sender.longer_than(0.014) + abar_sender.longer_than(0.074)
+}
 
 /// Every frame the plant rejected is one that a stall of the ECU loop, measured in the same run,
 /// explains, and nothing else is rejected. A gap of more than 15 periods of a message with a
@@ -28,7 +43,8 @@ pub fn assert_bench_consequences_explained(report: &BenchReport) {
             .sum::<u64>()
     };
     let stalls = &report.ecu.ecu_loop.stalls;
-    let explained = stalls.longer_than(0.014) + stalls.longer_than(0.074);
+    // The ECU's one loop sends both.
+    let explained = counter_jumps_explained(stalls, stalls);
     let jumps = rejected("counter jump");
     println!(
         "plant rejections {:?}; ECU loop stalls: {} over 2 periods, longest {:.1} ms, {} explain \
