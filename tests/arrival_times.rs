@@ -9,6 +9,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
 use common::bus::Bus;
+use rollplant::bus::FaultBits;
 use rollplant::bus::supervision::RejectKind;
 use rollplant::can::Frame;
 use rollplant::can::transport::{
@@ -70,8 +71,9 @@ fn angle_of(k: u64) -> f64 {
 
 /// STEER_CMD every 1 ms, arriving half a period after each release (counter k mod 16), with a
 /// 10.3 ms stall of the plant at release STALL_AT; `timed_at_read` as the plant did before
-/// arrival times. Returns the tick records by release.
-fn run(timed_at_read: bool) -> (Vec<(TickInfo, TickRecord)>, Plant) {
+/// arrival times; `others` are more frames at their arrival times. Returns the tick records by
+/// release.
+fn run(timed_at_read: bool, others: &[(u64, Frame)]) -> (Vec<(TickInfo, TickRecord)>, Plant) {
     let bus = Bus::new();
     let settings = load_plant(None).unwrap();
     assert!(matches!(settings.overrun, OverrunSetting::CatchUp { .. }));
@@ -87,9 +89,11 @@ fn run(timed_at_read: bool) -> (Vec<(TickInfo, TickRecord)>, Plant) {
     };
     let mut runner = lockstep_runner(&config).unwrap();
     let clock = runner.clock().clone();
-    let frames = (0..RELEASES)
+    let mut frames: Vec<_> = (0..RELEASES)
         .map(|k| (k * MS + MS / 2, bus.steer(angle_of(k), k % 16)))
+        .chain(others.iter().copied())
         .collect();
+    frames.sort_by_key(|&(arrival, _)| arrival);
     let scripted = ScriptedBus {
         clock: clock.clone(),
         frames,
@@ -116,7 +120,7 @@ fn run(timed_at_read: bool) -> (Vec<(TickInfo, TickRecord)>, Plant) {
 
 #[test]
 fn catch_up_steps_apply_the_commands_that_had_arrived_by_their_release_times() {
-    let (records, plant) = run(false);
+    let (records, plant) = run(false, &[]);
     let stalled: Vec<_> = records
         .iter()
         .filter(|(t, _)| (STALL_AT..=STALL_AT + 10).contains(&t.release))
@@ -157,7 +161,7 @@ fn catch_up_steps_apply_the_commands_that_had_arrived_by_their_release_times() {
 /// what keeps the backlog from being worse. This shows the test above can fail.
 #[test]
 fn timed_at_the_read_the_whole_backlog_lands_in_the_first_step() {
-    let (records, _) = run(true);
+    let (records, _) = run(true, &[]);
     let (_, first) = records.iter().find(|(t, _)| t.release == STALL_AT).unwrap();
     assert!((first.inputs.road_wheel_angle.to_degrees() - 10.0).abs() < 1e-9);
 }
@@ -187,4 +191,27 @@ fn within_one_step_the_newest_valid_command_wins() {
         r.inputs.road_wheel_angle.to_degrees()
     );
     assert_eq!(plant.counters().rx.rejected(RejectKind::BadChecksum), 1);
+}
+
+/// A frame on one of the plant's own output IDs that arrived during a stall is a conflict from
+/// the catch-up step whose release time it precedes, not before: the plant's PLANT_HEALTH of
+/// the steps before it says nothing of a node that had not yet sent.
+#[test]
+fn a_conflicting_frame_that_arrived_during_a_stall_is_seen_by_the_step_it_precedes() {
+    let arrival = (STALL_AT + 5) * MS + MS / 4;
+    let other_plant = Frame::new(0x200, &[0; 8]).unwrap();
+    let (records, plant) = run(false, &[(arrival, other_plant)]);
+    let conflict = |t: &TickInfo, r: &TickRecord| {
+        let seen = r.faults.contains(FaultBits::BUS_CONFLICT);
+        assert_eq!(seen, t.release > STALL_AT + 5, "release {}", t.release);
+        seen
+    };
+    let seen = records.iter().filter(|(t, r)| conflict(t, r)).count();
+    assert!(seen > 0);
+    assert!(
+        plant
+            .counters()
+            .faults_seen
+            .contains(FaultBits::BUS_CONFLICT)
+    );
 }

@@ -57,7 +57,8 @@ fn plant_on(channel: &str, bus: &Bus) -> (PlantOnBus, Arc<Mutex<Vec<Frame>>>) {
         inner: VirtualBus::open(Some(channel), &plant_filter(&bus.profile)),
         sent: Arc::clone(&sent),
     };
-    (PlantOnBus::new(plant, Box::new(tap)), sent)
+    // The ticks here run on a manual clock: frames are timed at the tick that reads them.
+    (PlantOnBus::timed_at_read(plant, Box::new(tap)), sent)
 }
 
 /// Whether `f` is a PLANT_HEALTH frame with BusConflict set (None: not PLANT_HEALTH).

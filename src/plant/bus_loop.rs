@@ -174,6 +174,25 @@ impl PlantOnBus {
         }
     }
 
+    /// A frame that arrived by the step's time: a command is applied, one on the plant's own
+    /// output IDs is a conflict, judged at the same step as a command that arrived with it (a
+    /// catch-up step does not see it before it arrived). True for a command.
+    fn take(
+        &mut self,
+        frame: &Frame,
+        arrival_ns: u64,
+        step_ns: u64,
+        log: &mut LogSink<LogRecord>,
+    ) -> bool {
+        if self.outputs.contains(frame.can_id()) {
+            self.conflict(frame, step_ns, log);
+            return false;
+        }
+        self.note_drops();
+        self.apply(frame, arrival_ns, step_ns, log);
+        true
+    }
+
     fn apply(
         &mut self,
         frame: &Frame,
@@ -214,8 +233,7 @@ impl PlantOnBus {
         if let Some((arrival, frame)) = self.pending {
             if arrival <= step_ns {
                 self.pending = None;
-                self.apply(&frame, arrival, step_ns, log);
-                frames += 1;
+                frames += usize::from(self.take(&frame, arrival, step_ns, log));
             } else {
                 more = false;
             }
@@ -223,18 +241,13 @@ impl PlantOnBus {
         while more && frames < MAX_FRAMES_PER_TICK && junk > 0 {
             match self.bus.recv_within(&mut junk) {
                 Ok(Some(received)) => match received.event {
-                    Event::Frame(frame) if self.outputs.contains(frame.can_id()) => {
-                        self.conflict(&frame, step_ns, log);
-                    }
                     Event::Frame(frame) => {
-                        self.note_drops();
                         let arrival = self.arrival_of(&received, step_ns);
                         if arrival > step_ns {
                             self.pending = Some((arrival, frame));
                             break;
                         }
-                        self.apply(&frame, arrival, step_ns, log);
-                        frames += 1;
+                        frames += usize::from(self.take(&frame, arrival, step_ns, log));
                     }
                     // Error frames count against the junk budget: a babbling controller cannot
                     // take the commands' share.

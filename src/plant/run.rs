@@ -492,16 +492,6 @@ fn live_record(record: &LogRecord) -> Option<crate::live::LiveRecord> {
     })
 }
 
-fn clock_ns(clock: libc::clockid_t) -> i128 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes the timespec we pass; both clocks always exist on Linux.
-    unsafe { libc::clock_gettime(clock, &mut ts) };
-    i128::from(ts.tv_sec) * 1_000_000_000 + i128::from(ts.tv_nsec)
-}
-
 /// Runs the plant on the bus in real time until `stop` is set or the duration has passed.
 /// `on_setup` gets the real-time set-up report (and the bus name) before the first tick.
 pub fn run(
@@ -535,7 +525,9 @@ pub fn run(
         .channel
         .clone()
         .unwrap_or_else(|| args.transport.interface.to_string());
-    let realtime_offset_ns = clock_ns(libc::CLOCK_REALTIME) - clock_ns(libc::CLOCK_MONOTONIC);
+    // Measured as the transports measure theirs: the closest of three bracketed reads, so a
+    // preemption between the two clocks' reads cannot shift every logged time by its length.
+    let realtime_offset_ns = crate::can::transport::ArrivalClock::new().offset_ns();
     let log_failed = Arc::new(AtomicBool::new(false));
     let live = crate::live::Live::start(
         &args.live,
