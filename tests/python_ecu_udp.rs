@@ -29,6 +29,11 @@ fn python_can_ecu_drives_rollplant_run_through_paper_fig5() {
         .spawn()
         .expect("start rollplant run");
     let repo = common::repo();
+    let steer_timeout_s = common::bus::Bus::new()
+        .profile
+        .input_timeout(rollplant::bus::quantity::Input::RoadWheelAngle)
+        .expect("STEER_CMD is supervised")
+        .as_secs_f64();
     let ecu = Command::new(&py)
         .arg(repo.join("tests/python/ecu_udp.py"))
         .args(["--channel", GROUP])
@@ -45,6 +50,8 @@ fn python_can_ecu_drives_rollplant_run_through_paper_fig5() {
             "3",
         ])
         .args(["--rollplant", bin])
+        .arg("--steer-timeout-s")
+        .arg(steer_timeout_s.to_string())
         .arg("--out")
         .arg(&out)
         .output()
@@ -75,8 +82,15 @@ fn python_can_ecu_drives_rollplant_run_through_paper_fig5() {
     // read in one tick (the exact check then stops there).
     let plant_longest_ms = common::explain::stalls_of(&summary).longest_ms();
     println!("the plant loop's longest stall: {plant_longest_ms:.1} ms");
+    let python_timeouts = r["python_pauses_over_timeout_ms"].as_array().unwrap();
+    let stopped_by = r["exact_check_stopped_by"].as_str().unwrap_or_default();
     if let Some(t) = r["exact_check_until_s"].as_f64() {
-        println!("the exact check stopped at {t} s: the plant read 16+ commands in one tick");
+        println!("the exact check stopped at {t} s: {stopped_by}");
+    }
+    if stopped_by.starts_with("Python paused") {
+        // Measured by Python on its own clock, printed above with the length of each pause.
+        assert!(!python_timeouts.is_empty(), "{report}");
+    } else if let Some(t) = r["exact_check_until_s"].as_f64() {
         assert!(
             plant_longest_ms >= 14.0,
             "the plant read 16+ commands in one tick at {t} s, yet its loop never stalled for \

@@ -5,6 +5,7 @@ mod common;
 
 use clap::Parser;
 use common::bus::Bus;
+use rollplant::can::candump::Direction;
 use rollplant::can::transport::{IdFilter, Transport, VirtualBus};
 use rollplant::plant::{RunArgs, plant_from, replay, run};
 use std::sync::Arc;
@@ -32,7 +33,7 @@ fn realtime_ns() -> u64 {
 fn tick_times(records: &[rollplant::can::candump::LogRecord]) -> Vec<u64> {
     let mut times: Vec<u64> = records
         .iter()
-        .filter(|r| r.direction == Some(rollplant::can::candump::Direction::Transmitted))
+        .filter(|r| r.direction == Some(Direction::Transmitted))
         .map(|r| r.timestamp_ns)
         .collect();
     times.dedup();
@@ -72,12 +73,13 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
         let codec = Bus::new();
         let rule = rollplant::maneuver::named("paper-fig5").unwrap();
         let (start, mut counter, mut rolls) = (Instant::now(), 0u64, 0u64);
-        let mut sent_ns = Vec::with_capacity(4000);
+        let mut sent = Vec::with_capacity(4000);
         while !ecu_done.load(Ordering::Acquire) {
             counter += 1;
             let t = start.elapsed().as_secs_f64();
-            sent_ns.push(realtime_ns());
-            let _ = bus.send(&codec.steer(rule.angle_at(t).to_degrees(), counter));
+            let frame = codec.steer(rule.angle_at(t).to_degrees(), counter);
+            sent.push((realtime_ns(), frame));
+            let _ = bus.send(&frame);
             while let Ok(Some(r)) = bus.recv() {
                 if let rollplant::can::transport::Event::Frame(f) = r.event {
                     rolls += u64::from(codec.roll(&f).is_some());
@@ -85,11 +87,11 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
             }
             std::thread::sleep(Duration::from_micros(900));
         }
-        (rolls, sent_ns)
+        (rolls, sent)
     });
     let summary = run(&args, Arc::new(AtomicBool::new(false)), |_| {}).unwrap();
     done.store(true, Ordering::Release);
-    let (rolls, sent_ns) = ecu.join().unwrap();
+    let (rolls, sent) = ecu.join().unwrap();
     assert!(summary.timing.ticks > 500, "{}", summary.text());
     assert!(rolls > 500, "the ECU saw {rolls} ROLL_STATE frames");
     let steer_in = summary.frames_in[0].1;
@@ -152,33 +154,59 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
     assert_eq!(report.ticks, summary.timing.ticks);
     assert!(report.inputs >= steer_in);
     // The replay judges each frame at the time of the step that read it (the log keeps no
-    // arrival times), the run at its arrival time: a counter verdict that hinged on less than a
-    // step, a send gap within a step of 15 periods (the 4-bit counter's wrap bound,
-    // bus::supervision), may differ. The ECU thread measured its gaps: a mismatch must come at
-    // or after the step that read the frame ending such a gap.
-    let ambiguous: Vec<u64> = sent_ns
-        .windows(2)
-        .filter(|w| (14 * MS..=16 * MS).contains(&(w[1] - w[0])))
-        .map(|w| w[1])
-        .collect();
+    // arrival times), the run at its arrival time. Their counter verdicts differ where a
+    // frame's gap to the one before is longer than 15 periods (the 4-bit counter's wrap bound,
+    // bus::supervision) on one clock and not on the other: a sender pause within a step of the
+    // bound, frames queued across a sender pause and read in one step (at start, after a plant
+    // stall), a re-anchored plant reading frames sent 1 ms apart at steps far apart. The ECU
+    // thread timed its sends: a mismatch must come at or after such a frame.
+    let steer_id = Bus::new().steer(0.0, 0).can_id();
+    let bound = 15 * MS;
+    let mut sends = sent.iter();
+    let mut previous: Option<(u64, u64)> = None;
+    let mut unequal: Vec<(u64, String)> = Vec::new();
+    for r in records
+        .iter()
+        .filter(|r| r.direction == Some(Direction::Received) && r.frame.can_id() == steer_id)
+    {
+        let &(sent_ns, _) = sends
+            .find(|(_, f)| *f == r.frame)
+            .expect("every logged STEER_CMD was sent by the ECU thread, in order");
+        if let Some((sent_before, read_before)) = previous {
+            let (sent_gap, read_gap) = (sent_ns - sent_before, r.timestamp_ns - read_before);
+            if (sent_gap > bound) != (read_gap > bound) {
+                unequal.push((
+                    r.timestamp_ns,
+                    format!(
+                        "sent {} us, read {} us after the one before",
+                        sent_gap / 1000,
+                        read_gap / 1000
+                    ),
+                ));
+            }
+        }
+        previous = Some((sent_ns, r.timestamp_ns));
+    }
     println!(
-        "the ECU's send gaps within a step of 15 periods: {} (longest gap {:.1} ms)",
-        ambiguous.len(),
-        sent_ns.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0) as f64 * 1e-6
+        "STEER_CMD frames the replay may judge otherwise: {}",
+        unequal.len()
     );
+    for (at, why) in unequal.iter().take(5) {
+        println!("    at {:.3} s: {why}", *at as f64 * 1e-9);
+    }
     if let Some(&(tick, _, _)) = report.mismatches.first() {
         let times = tick_times(&records);
         assert_eq!(times.len() as u64, report.ticks, "every tick published");
         let tick_ns = times[tick as usize];
         assert!(
-            ambiguous.iter().any(|&end| end <= tick_ns + MS),
-            "{} outputs differ from tick {tick} on, yet no send gap of the ECU within a step of \
-             15 periods ended before it: {:?}",
+            unequal.iter().any(|&(at, _)| at <= tick_ns),
+            "{} outputs differ from tick {tick} on, yet no STEER_CMD up to it had a gap to the one \
+             before longer than 15 periods when sent and not when read, or the other way: {:?}",
             report.mismatch_count,
             report.mismatches
         );
         println!(
-            "{} outputs differ from tick {tick} on, after such a gap",
+            "{} outputs differ from tick {tick} on, after such a frame",
             report.mismatch_count
         );
     }

@@ -28,12 +28,16 @@ sample, which command the plant had applied. Two checks:
 
 Python's own pauses of more than 14 ms between two STEER_CMD are counted: each may explain one
 status window with CounterJump (the plant judges by arrival time, and a pause of more than 15
-periods with a counter that steps by one looks like a wrapped counter); any other fault fails.
+periods with a counter that steps by one looks like a wrapped counter); each pause longer than
+the STEER_CMD timeout (`--steer-timeout-s`, the profile's) may explain CommandTimeout in the
+status windows it overlaps; any other fault fails.
 
 The manoeuvre is played once. From a tick in which the plant read 16 or more commands at once
 (its loop stalled for 15 ms or more; in the test's user namespace it runs without SCHED_FIFO),
 the 4-bit echo cannot say which of them it applied: the exact check stops before it, and the
-report says where (`exact_check_until_s`).
+report says where (`exact_check_until_s`). It stops too at the first sample that applied the
+command sent before a pause longer than the timeout: the plant then steers by its fallback, which
+the echo does not name. `exact_check_stopped_by` says which.
 
 Prints one JSON object with the figures; exits 1 (with the reason on stderr) if a check fails.
 """
@@ -41,6 +45,7 @@ Prints one JSON object with the figures; exits 1 (with the reason on stderr) if 
 import argparse
 import csv
 import json
+import math
 import os
 import subprocess
 import sys
@@ -123,7 +128,8 @@ class Ecu:
 
 
 def samples_of(events, run_seq, last_index):
-    """The run's samples from the event log: (index, roll_deg, ay, applied_deg, rule_tick), the
+    """The run's samples from the event log: (index, roll_deg, ay, applied_deg, rule_tick,
+    applied_seq), the
     ROLL_STATE frames lost, and the index of the first sample whose echo was ambiguous (None)."""
     pending, applied, out, lost, ambiguous = [], None, [], 0, None
     index, next_counter = None, None
@@ -149,7 +155,7 @@ def samples_of(events, run_seq, last_index):
                 break
             if len(hits) > 1 and ambiguous is None:
                 ambiguous = index
-            out.append((index, roll, ay, applied[4], applied[3]))
+            out.append((index, roll, ay, applied[4], applied[3], applied[1]))
     return out, lost, ambiguous
 
 
@@ -216,6 +222,8 @@ def main() -> int:
     ap.add_argument("--duration", type=float, required=True)
     ap.add_argument("--rollplant", required=True, help="the rollplant binary, for the offline runs")
     ap.add_argument("--out", required=True, help="folder for the CSV files")
+    ap.add_argument("--steer-timeout-s", type=float, required=True,
+                    help="the plant's STEER_CMD timeout (its bus profile's timeout_s)")
     args = ap.parse_args()
 
     db = cantools.database.load_file(args.dbc)
@@ -268,10 +276,30 @@ def main() -> int:
     # explain one window with CounterJump; any other fault, or more jumps, fails.
     times = ecu.tx_times[run_seq:]
     pauses = sum(1 for a, b in zip(times, times[1:]) if b - a > 0.014)
-    unexplained = dict(faults, CounterJump=max(0, faults["CounterJump"] - pauses))
+    # A pause longer than the STEER_CMD timeout is a CommandTimeout at the plant, in every
+    # 100 ms status window it overlaps: ceil(p / 100 ms) + 1 at most.
+    timeouts = [(run_seq + k, b - a) for k, (a, b) in enumerate(zip(times, times[1:]))
+                if b - a > args.steer_timeout_s]
+    timeout_windows = sum(math.ceil(p / 0.1) + 1 for _, p in timeouts)
+    unexplained = dict(faults, CounterJump=max(0, faults["CounterJump"] - pauses),
+                       CommandTimeout=max(0, faults["CommandTimeout"] - timeout_windows))
     if any(unexplained.values()):
         fail.append(f"the plant raised faults during the run: {faults} "
-                    f"(Python paused for more than 14 ms {pauses} times)")
+                    f"(Python paused for more than 14 ms {pauses} times, longer than the "
+                    f"STEER_CMD timeout {len(timeouts)} times)")
+    # After a pause longer than the timeout the plant steers by its fallback, not by the
+    # echoed command: the exact check stops at the first sample that applied the command
+    # sent before such a pause.
+    stopped_by = None if ambiguous is None else "the plant read 16+ STEER_CMD in one tick"
+    if timeouts:
+        seq, p = timeouts[0]
+        first = next((s[0] for s in samples if s[5] >= seq), None)
+        if first is not None and (ambiguous is None or first < ambiguous):
+            ambiguous = first
+            stopped_by = (f"Python paused {p * 1e3:.1f} ms, longer than the STEER_CMD timeout, "
+                          f"after its command {seq}")
+            print(f"NOTE: {stopped_by}: the exact check stops at {first * period:.3f} s",
+                  file=sys.stderr)
 
     # Exact check: the model driven by the steering the plant applied.
     os.makedirs(args.out, exist_ok=True)
@@ -289,8 +317,10 @@ def main() -> int:
     exact = simulate(args.rollplant, applied_rule, args.speed_kmh, args.duration + period,
                      os.path.join(args.out, "offline-applied.csv"))
     exact_samples = [s for s in samples if ambiguous is None or s[0] < ambiguous]
-    worst_roll = max(abs(roll - exact[k + 1][1]) for k, roll, _, _, _ in exact_samples)
-    worst_ay = max(abs(ay - exact[k + 1][2]) for k, _, ay, _, _ in exact_samples)
+    worst_roll = max(abs(roll - exact[k + 1][1]) for k, roll, *_ in exact_samples)
+    worst_ay = max(abs(ay - exact[k + 1][2]) for k, _, ay, *_ in exact_samples)
+    misses = [k for k, roll, ay, *_ in exact_samples
+              if abs(roll - exact[k + 1][1]) > 0.0025 + 1e-5 or abs(ay - exact[k + 1][2]) > 0.0005 + 1e-5]
     if worst_roll > 0.0025 + 1e-5:
         fail.append(f"RollAngle differs from the model with the applied steering by {worst_roll} deg")
     if worst_ay > 0.0005 + 1e-5:
@@ -299,7 +329,7 @@ def main() -> int:
     # Against the offline run of the rule itself.
     nominal = simulate(args.rollplant, args.rule_name, args.speed_kmh, args.duration,
                        os.path.join(args.out, "offline-nominal.csv"))
-    lags = [k - rule_tick for k, _, _, _, rule_tick in samples]
+    lags = [k - rule_tick for k, _, _, _, rule_tick, _ in samples]
     spread = max(1, max(lags) - min(lags))
     roll_tick = max(abs(nominal[k + 1][1] - nominal[k][1]) for k in range(len(nominal) - 1))
     max_bench = max(abs(s[1]) for s in samples)
@@ -319,7 +349,13 @@ def main() -> int:
         "python_pauses_over_14ms_all": sum(
             1 for a, b in zip(ecu.tx_times, ecu.tx_times[1:]) if b - a > 0.014),
         "exact_check_until_s": None if ambiguous is None else ambiguous * period,
+        "exact_check_stopped_by": stopped_by,
+        "python_pauses_over_timeout_ms": [round(p * 1e3, 1) for _, p in timeouts],
         "worst_roll_vs_applied_deg": worst_roll,
+        "first_exact_miss_s": misses[0] * period if misses else None,
+        "python_pause_ends_s": [round((t - ecu.tx_times[run_seq]), 3) for t, p in
+                                zip(ecu.tx_times[run_seq + 1:], (b - a for a, b in zip(times, times[1:])))
+                                if p > 0.014],
         "worst_lateral_accel_vs_applied_mps2": worst_ay,
         "steer_lag_ticks": [min(lags), max(lags)],
         "max_roll_deg": max_bench,
