@@ -25,7 +25,7 @@ fn run(allow: bool) -> (serde_json::Value, serde_json::Value, String) {
     let mut plant = Command::new(bin);
     plant
         .args(["run", "--interface", "udp_multicast", "--channel", GROUP])
-        .args(["--speed-kmh", "60", "--duration", "4", "--json"])
+        .args(["--speed-kmh", "60", "--json"])
         .arg("--candump")
         .arg(candump_log(allow));
     if allow {
@@ -43,7 +43,9 @@ fn run(allow: bool) -> (serde_json::Value, serde_json::Value, String) {
         .arg(common::dbc_path())
         .output()
         .expect("run the python script");
-    let plant = plant.wait_with_output().unwrap();
+    // Stopped like Ctrl-C once the script is done (it waits until the plant has read its last
+    // frame): a run of fixed length could end before a slow-starting script sends it.
+    let plant = common::stop_like_ctrl_c(plant);
     assert!(
         script.status.success(),
         "the python script failed: {}",

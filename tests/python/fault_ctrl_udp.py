@@ -9,7 +9,8 @@ number read from `rollplant bus quantities`.
 2. Sends FAULT_CTRL What (slot 2, Kind Bias, Target roll_angle_deg, Value +2 deg) and When (Start
    300 ms after that tick, Duration 0.5 s).
 3. Records ROLL_STATE's RollAngle and PLANT_HEALTH's InjectedFault for 1.5 s.
-4. Sends one FAULT_CTRL with Kind 99 (no fault): the plant must count it as invalid.
+4. Sends one FAULT_CTRL with Kind 99 (no fault): the plant must count it as invalid. Waits for
+   two more PLANT_STATUS, so that the plant has read it before the test stops the plant.
 
 Prints one JSON object: the ROLL_STATE frames read before, in and after the fault's window (by
 the plant's own TickCounter, interpolated from PLANT_STATUS), how many in the window read more
@@ -76,7 +77,14 @@ def main():
             rolls.append((last_tick + since, roll_state.decode(m.data)["RollAngle"]))
     # A frame no tester should send (Kind 99): the plant counts it as invalid and warns.
     bus.send(can.Message(arbitration_id=ctrl.frame_id, data=bytes([0, 99, 0, 0, 0, 0, 0, 0]), is_extended_id=False))
-    time.sleep(0.1)
+    # The plant has read it once it published a PLANT_STATUS from a tick after the send: the
+    # second one from now (the first may have been on its way). The test stops the plant then.
+    statuses, deadline = 0, time.monotonic() + 10
+    while statuses < 2 and time.monotonic() < deadline:
+        m = bus.recv(0.1)
+        statuses += m is not None and m.arbitration_id == status.frame_id
+    if statuses < 2:
+        raise SystemExit("no PLANT_STATUS from the plant within 10 s of the last FAULT_CTRL")
     bus.shutdown()
     window = [r for t, r in rolls if start_ms + 5 <= t < start_ms + 495]
     outside = [r for t, r in rolls if t < start_ms - 5 or t >= start_ms + 505]
