@@ -157,8 +157,23 @@ fn udp_multicast_run_survives_its_interface_being_deleted_and_added_again() {
         s["faults_seen"].as_str().unwrap().contains("BusLost"),
         "{s}"
     );
-    // The loop kept its time through the outage: every tick of the 4 s ran.
-    assert!(s["ticks"].as_u64().unwrap() >= 3_990, "{s}");
+    // The loop kept its time through the outage: every release of the 4 s ran, or was skipped
+    // by a re-anchoring that a stall of the loop longer than the catch-up bound (50 ms, the
+    // default `loop.max_catch_up_s`) explains.
+    let (ticks, skipped) = (
+        s["ticks"].as_u64().unwrap(),
+        s["skipped_releases"].as_u64().unwrap(),
+    );
+    assert!(ticks + skipped >= 3_990, "{s}");
+    let stalls = common::explain::stalls_of(&s);
+    println!(
+        "ticks {ticks}, skipped releases {skipped}, longest loop stall {:.1} ms",
+        stalls.longest_ms()
+    );
+    assert!(
+        skipped == 0 || stalls.longer_than(0.05) > 0,
+        "{skipped} releases skipped, yet no stall of the loop was longer than 50 ms: {s}"
+    );
     let received: Vec<(SystemTime, Frame)> = frames.try_iter().collect();
     let times: Vec<SystemTime> = received.iter().map(|(t, _)| *t).collect();
     // The first PLANT_HEALTH after the interface's return says BusLost (its window held the

@@ -159,9 +159,23 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
     // bus::supervision) on one clock and not on the other: a sender pause within a step of the
     // bound, frames queued across a sender pause and read in one step (at start, after a plant
     // stall), a re-anchored plant reading frames sent 1 ms apart at steps far apart. The ECU
-    // thread timed its sends: a mismatch must come at or after such a frame.
+    // thread timed its sends: a mismatch must come at or after such a frame. The same for the
+    // rate verdict, a generic cell-rate algorithm (bus::supervision) run here on both clocks:
+    // frames queued and read in one step come at once on the replay's.
     let steer_id = Bus::new().steer(0.0, 0).can_id();
     let bound = 15 * MS;
+    let rx = rollplant::bus::supervision::RxConfig::default();
+    let emission = MS / u64::from(rx.flood_rate_factor); // STEER_CMD: every 1 ms (the DBC)
+    let tolerance = emission * u64::from(rx.flood_burst);
+    let conforms = |tat: &mut u64, now: u64| {
+        let t = (*tat).max(now);
+        let ok = t - now <= tolerance;
+        if ok {
+            *tat = t + emission;
+        }
+        ok
+    };
+    let (mut tat_sent, mut tat_read) = (0, 0);
     let mut sends = sent.iter();
     let mut previous: Option<(u64, u64)> = None;
     let mut unequal: Vec<(u64, String)> = Vec::new();
@@ -172,6 +186,12 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
         let &(sent_ns, _) = sends
             .find(|(_, f)| *f == r.frame)
             .expect("every logged STEER_CMD was sent by the ECU thread, in order");
+        if conforms(&mut tat_sent, sent_ns) != conforms(&mut tat_read, r.timestamp_ns) {
+            unequal.push((
+                r.timestamp_ns,
+                "a flood on one clock, not on the other".into(),
+            ));
+        }
         if let Some((sent_before, read_before)) = previous {
             let (sent_gap, read_gap) = (sent_ns - sent_before, r.timestamp_ns - read_before);
             if (sent_gap > bound) != (read_gap > bound) {
@@ -201,7 +221,8 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
         assert!(
             unequal.iter().any(|&(at, _)| at <= tick_ns),
             "{} outputs differ from tick {tick} on, yet no STEER_CMD up to it had a gap to the one \
-             before longer than 15 periods when sent and not when read, or the other way: {:?}",
+             before longer than 15 periods, or was a flood, when sent and not when read, or the \
+             other way: {:?}",
             report.mismatch_count,
             report.mismatches
         );
