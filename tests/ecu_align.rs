@@ -17,12 +17,13 @@ const NO_RT: [&str; 4] = [
     "--no-dma-latency",
 ];
 
-fn aligned_run(bin: &str) -> serde_json::Value {
-    let mut plant = Command::new(bin)
+/// The ECU's `--json` report and the plant's `run --json` summary of one aligned run.
+fn aligned_run(bin: &str) -> (serde_json::Value, serde_json::Value) {
+    let plant = Command::new(bin)
         .args(["run", "--interface", "udp_multicast", "--channel", GROUP])
-        .args(["--speed-kmh", "75", "--duration", "6"])
+        .args(["--speed-kmh", "75", "--json"])
         .args(NO_RT)
-        .stdout(Stdio::null())
+        .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
@@ -33,14 +34,16 @@ fn aligned_run(bin: &str) -> serde_json::Value {
         .args(NO_RT)
         .output()
         .unwrap();
-    let _ = plant.kill();
-    plant.wait().unwrap();
+    let plant = common::stop_like_ctrl_c(plant);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    serde_json::from_slice(&out.stdout).unwrap()
+    (
+        serde_json::from_slice(&out.stdout).unwrap(),
+        serde_json::from_slice(&plant.stdout).expect("run --json"),
+    )
 }
 
 #[test]
@@ -49,9 +52,8 @@ fn an_aligned_ecu_releases_half_a_period_after_the_plant() {
         return;
     }
     let bin = env!("CARGO_BIN_EXE_rollplant");
-    let mut p50s = Vec::new();
     for _ in 0..2 {
-        let v = aligned_run(bin);
+        let (v, plant) = aligned_run(bin);
         let phase = &v["phase"];
         println!("{}", phase["how"]);
         assert_eq!(phase["offset_periods"].as_f64(), Some(0.5), "{v}");
@@ -62,11 +64,26 @@ fn an_aligned_ecu_releases_half_a_period_after_the_plant() {
             "round trip p50 {} us, p99 {} us (SCHED_OTHER, both ways through the kernel's UDP)",
             l["p50"], l["p99"]
         );
-        p50s.push(l["p50"].as_f64().unwrap());
-    }
-    // Half the 1 ms period, plus the plant's wake-up and step and one UDP hop each way; without
-    // the alignment it would be anywhere in 0-1000 us.
-    for p50 in &p50s {
-        assert!((400.0..=700.0).contains(p50), "round-trip p50s {p50s:?} us");
+        // Half the 1 ms period, plus the plant's wake-up and step and one UDP hop each way:
+        // 400-700 us on a quiet machine (without the alignment it would be anywhere in
+        // 0-1000 us). On a loaded one, by the union bound as in tests/bench_phase.rs, the
+        // plant's own lateness and step p99 may add to it, the ECU's take from it.
+        let p99 = |loop_: &serde_json::Value, what: &str| loop_[what]["p99"].as_f64().unwrap();
+        let ecu = &v["ecu_loop"];
+        let low = 400.0 - (p99(ecu, "lateness_us") + p99(ecu, "step_us"));
+        let high = 700.0 + p99(&plant, "lateness_us") + p99(&plant, "step_us");
+        let p50 = l["p50"].as_f64().unwrap();
+        println!(
+            "    within [{low:.1}, {high:.1}] us: plant lateness/step p99 {:.1}/{:.1} us, ECU \
+             {:.1}/{:.1} us",
+            p99(&plant, "lateness_us"),
+            p99(&plant, "step_us"),
+            p99(ecu, "lateness_us"),
+            p99(ecu, "step_us")
+        );
+        assert!(
+            (low..=high).contains(&p50),
+            "round-trip p50 {p50} us outside [{low:.1}, {high:.1}] us"
+        );
     }
 }

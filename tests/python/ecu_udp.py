@@ -366,6 +366,14 @@ def main() -> int:
     }))
     for f in fail:
         print(f"FAIL: {f}", file=sys.stderr)
+    if fail:
+        # What a failed run saw, for its diagnosis: every sample beside the model's.
+        path = os.path.join(args.out, f"failed-{os.getpid()}.csv")
+        with open(path, "w") as f:
+            f.write("index,roll_deg,model_roll_deg,ay_mps2,model_ay_mps2,applied_deg,rule_tick,seq\n")
+            for k, roll, ay, deg, rule_tick, seq in samples:
+                f.write(f"{k},{roll},{exact[k + 1][1]},{ay},{exact[k + 1][2]},{deg},{rule_tick},{seq}\n")
+        print(f"the samples are in {path}", file=sys.stderr)
     return 1 if fail else 0
 
 
