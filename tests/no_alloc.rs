@@ -53,7 +53,7 @@ fn allocations() -> u64 {
 
 /// One loop tick's worth of codec work at tick `i` on the default bus; returns a value so
 /// nothing is optimised out.
-fn tick(bus: &Bus, sup: &mut RxSupervisor, values: &mut InputValues, i: u64) -> u64 {
+fn tick(bus: &Bus, sup: &mut RxSupervisor, i: u64) -> u64 {
     let now = i * 1_000_000;
     let c = i % 16;
     let angle = (i as f64 * 0.01).sin() * 30.0;
@@ -68,7 +68,7 @@ fn tick(bus: &Bus, sup: &mut RxSupervisor, values: &mut InputValues, i: u64) -> 
     let junk = Frame::new(0x100, &[0xFF; 5]).unwrap();
     let unknown = Frame::new(0x7AB, &[1, 2, 3]).unwrap();
     for f in [&steer, &abar, &ctrl, &junk, &unknown, &steer] {
-        match sup.accept(f, now, values) {
+        match sup.accept(f, now) {
             Ok(_) => sum += 1,
             Err(r) => sum += r.kind() as u64,
         }
@@ -95,14 +95,13 @@ fn the_codec_and_supervision_do_not_allocate() {
     let bus = Bus::new();
     let mut sup = RxSupervisor::new(&bus.profile, RxConfig::default());
     sup.set_required(0, true, 0);
-    let mut values = InputValues::default();
     let start_up = allocations();
     assert!(start_up > 0, "the counting allocator is not in use");
 
     let before = allocations();
     let mut sum = 0;
     for i in 0..5_000 {
-        sum += tick(&bus, &mut sup, &mut values, i);
+        sum += tick(&bus, &mut sup, i);
     }
     let during = allocations() - before;
     assert_eq!(

@@ -8,7 +8,7 @@ use std::sync::LazyLock;
 use proptest::prelude::*;
 use rollplant::bus::BusProfile;
 use rollplant::bus::quantity::{Input, InputValues, Output, OutputValues};
-use rollplant::bus::supervision::{RejectKind, RxConfig, RxSupervisor};
+use rollplant::bus::supervision::{Commands, RejectKind, RxConfig, RxSupervisor};
 use rollplant::can::candump::{CandumpWriter, parse_line, read_log};
 use rollplant::can::{Frame, e2e};
 
@@ -84,6 +84,20 @@ fn in_physical_range(v: &InputValues) -> bool {
         && code(Input::BarMode)
 }
 
+/// Every command an accepted frame carries within its physical range, in SI units (the
+/// limits converted, not the values, so that the comparison is exact at the limits).
+fn commands_in_physical_range(c: &Commands) -> bool {
+    let ok = |x: Option<f64>, lo: f64, hi: f64| x.is_none_or(|x| (lo..=hi).contains(&x));
+    let code = |x: Option<f64>| x.is_none_or(|x| [0.0, 1.0, 2.0].contains(&x));
+    let steer_max = STEER_MAX_DEG.to_radians();
+    ok(c.road_wheel_angle, -steer_max, steer_max)
+        && ok(c.bar_torque[0], -TORQUE_MAX, TORQUE_MAX)
+        && ok(c.bar_torque[1], -TORQUE_MAX, TORQUE_MAX)
+        && ok(c.speed_setpoint, 0.0, SPEED_MAX_KMH / 3.6)
+        && code(c.run_command)
+        && code(c.bar_mode)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(512))]
 
@@ -100,9 +114,9 @@ proptest! {
                 Event::Frame(f, dt) => {
                     now = now.wrapping_add(dt);
                     fed += 1;
-                    let mut v = InputValues::default();
-                    if sup.accept(&f, now, &mut v).is_ok() {
-                        prop_assert!(in_physical_range(&v), "{f} accepted as {v:?}");
+                    if let Ok(a) = sup.accept(&f, now) {
+                        let v = a.commands;
+                        prop_assert!(commands_in_physical_range(&v), "{f} accepted as {v:?}");
                     }
                 }
                 Event::Timeouts(dt) => {
@@ -131,7 +145,7 @@ proptest! {
             let mut d = [0u8; 8];
             d[6] = (i % 16) as u8;
             protect(&mut d);
-            let _ = sup.accept(&Frame::new(0x100, &d).unwrap(), *t, &mut InputValues::default());
+            let _ = sup.accept(&Frame::new(0x100, &d).unwrap(), *t);
             sup.check_timeouts(t.wrapping_mul(3), |_| {});
             if *resync {
                 sup.resynchronise();
@@ -156,13 +170,13 @@ proptest! {
             let f = Frame::new(0x100, &d).unwrap();
             let raw = i32::from_le_bytes([d[0], d[1], d[2] & 0x0F, 0]) << 12 >> 12;
             let deg = f64::from(raw) * 0.001;
-            let mut v = InputValues::default();
-            let result = sup.accept(&f, i as u64 * 1_000_000, &mut v);
+            let result = sup.accept(&f, i as u64 * 1_000_000);
             if i == 0 {
                 // Held until the next frame shows the counter advancing.
                 prop_assert_eq!(result.unwrap_err().kind(), RejectKind::Synchronising);
             } else if deg.abs() <= STEER_MAX_DEG {
-                let accepted = result == Ok(0) && (v.get(Input::RoadWheelAngle) - deg).abs() < 1e-9;
+                let angle = result.ok().filter(|a| a.message == 0).and_then(|a| a.commands.road_wheel_angle);
+                let accepted = angle.is_some_and(|rad| (rad.to_degrees() - deg).abs() < 1e-9);
                 prop_assert!(accepted, "{f} ({deg} deg) gave {result:?}");
             } else {
                 prop_assert_eq!(result.unwrap_err().kind(), RejectKind::OutOfRange);

@@ -229,8 +229,9 @@ impl MessageMap {
             .map(|p| p.counter.get_bits(frame.data()))
     }
 
-    /// Checks identifier, length and checksum.
-    pub fn check(&self, frame: &Frame) -> Result<(), DecodeError> {
+    /// Checks identifier, length and checksum (computing the checksum once); returns the
+    /// frame's counter if the message has one.
+    pub(super) fn check(&self, frame: &Frame) -> Result<Option<u64>, DecodeError> {
         if frame.can_id() != self.id {
             return Err(DecodeError::WrongId {
                 expected: self.id,
@@ -243,19 +244,30 @@ impl MessageMap {
                 found: frame.len() as u8,
             });
         }
-        if let Some(p) = &self.protected {
-            let counter = p.counter.get_bits(frame.data());
-            p.protection
-                .verify(frame.data(), counter)
-                .map_err(|(expected, found)| DecodeError::BadChecksum { expected, found })?;
-        }
-        Ok(())
+        let Some(p) = &self.protected else {
+            return Ok(None);
+        };
+        let counter = p.counter.get_bits(frame.data());
+        p.protection
+            .verify(frame.data(), counter)
+            .map_err(|(expected, found)| DecodeError::BadChecksum { expected, found })?;
+        Ok(Some(counter))
     }
 
     /// Decodes a frame into `values` (indexed by quantity slot): checks it, then writes every
     /// mapped signal present in it. On an out-of-range signal nothing is written.
     pub fn decode(&self, frame: &Frame, values: &mut [f64]) -> Result<(), DecodeError> {
         self.check(frame)?;
+        self.decode_checked(frame, values)
+    }
+
+    /// [`decode`](Self::decode) for a frame [`check`](Self::check) has passed: the signals'
+    /// ranges and values only, no checksum again.
+    pub(super) fn decode_checked(
+        &self,
+        frame: &Frame,
+        values: &mut [f64],
+    ) -> Result<(), DecodeError> {
         let data = frame.data();
         let page = self.switch.map(|s| s.get_bits(data));
         for b in &self.bindings {

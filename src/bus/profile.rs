@@ -285,6 +285,11 @@ impl BusProfile {
         self.inputs.iter().position(|m| m.carries(q.index()))
     }
 
+    /// The identifier of the input message that carries `q`, if mapped.
+    pub fn input_id(&self, q: Input) -> Option<CanId> {
+        self.input_message(q).map(|k| self.inputs[k].id())
+    }
+
     /// Index into [`outputs`](Self::outputs) of the first message that carries `q`, if mapped.
     pub fn output_message(&self, q: Output) -> Option<usize> {
         self.outputs.iter().position(|m| m.carries(q.index()))

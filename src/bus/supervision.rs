@@ -1,6 +1,7 @@
-//! Receive supervision of the ECU's commands: every frame that reaches the plant is either
-//! decoded into input values or rejected with a reason, counted by kind, and raised as a fault
-//! bit for the next status frame.
+//! Receive supervision of the ECU's commands, the plant's one receive pass: every frame that
+//! reaches the plant is either accepted, with what it carries in SI units ([`Commands`]) and its
+//! counter, or rejected with a reason, counted by kind, and raised as a fault bit for the next
+//! status frame ([`RxSupervisor::accept_arrived`]). Each checksum is computed once per frame.
 //!
 //! Pure: time comes in as `now_ns`, the frame's *arrival time* (any monotonic nanosecond clock;
 //! the plant passes [`crate::can::transport::Received::arrival_ns`], the kernel's receive
@@ -198,6 +199,51 @@ impl Rejection {
     }
 }
 
+/// What an accepted command frame carries, in SI units; `None` where the frame carries no
+/// value of the quantity (its message does not map it, or the signal is on another multiplexor
+/// page).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Commands {
+    /// Mean road-wheel angle, rad, positive to the left.
+    pub road_wheel_angle: Option<f64>,
+    /// Active-bar actuator torque command, front and rear, N m.
+    pub bar_torque: [Option<f64>; 2],
+    /// Longitudinal speed set-point, m/s.
+    pub speed_setpoint: Option<f64>,
+    /// Run command code (0 Pause, 1 Run, 2 Reset): a whole number within those.
+    pub run_command: Option<f64>,
+    /// Bar mode code (0 None, 1 Passive, 2 Active): a whole number within those.
+    pub bar_mode: Option<f64>,
+}
+
+impl Commands {
+    /// From decoded values in the quantities' edge units (NaN: not carried).
+    fn from_edge(v: &InputValues) -> Self {
+        let carried = |q: Input| Some(v.get(q)).filter(|x| !x.is_nan());
+        Self {
+            road_wheel_angle: carried(Input::RoadWheelAngle).map(f64::to_radians),
+            bar_torque: [
+                carried(Input::BarTorqueFront),
+                carried(Input::BarTorqueRear),
+            ],
+            speed_setpoint: carried(Input::SpeedSetpoint).map(|kmh| kmh / 3.6),
+            run_command: carried(Input::RunCommand),
+            bar_mode: carried(Input::BarMode),
+        }
+    }
+}
+
+/// A frame the supervisor accepted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Accepted {
+    /// Index of its message among the profile's input messages.
+    pub message: usize,
+    /// Its alive counter, if the message is protected.
+    pub counter: Option<u64>,
+    /// What it carries.
+    pub commands: Commands,
+}
+
 /// Limits of the supervision.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RxConfig {
@@ -353,32 +399,28 @@ impl RxSupervisor {
         }
     }
 
-    /// Judges one received frame; when it is accepted, writes the values it carries into
-    /// `values` (the others are left alone) and returns the index of its message.
-    pub fn accept(
-        &mut self,
-        frame: &Frame,
-        now_ns: u64,
-        values: &mut InputValues,
-    ) -> Result<usize, Rejection> {
-        self.accept_arrived(frame, now_ns, now_ns, values)
+    /// Judges one received frame at `now_ns` (arrival and step alike): see
+    /// [`accept_arrived`](Self::accept_arrived).
+    pub fn accept(&mut self, frame: &Frame, now_ns: u64) -> Result<Accepted, Rejection> {
+        self.accept_arrived(frame, now_ns, now_ns)
     }
 
-    /// As [`accept`](Self::accept) for a frame that arrived at `arrival_ns` and is applied by
-    /// the step at `step_ns` (the first step whose time is not before its arrival): rate and
-    /// counter are judged at the arrival time, and a timeout counts from the step that applied
-    /// the last valid frame. That is the same within a step, and it is what a lockstep replay of
-    /// the log (which records the step's time) can reproduce exactly.
+    /// The receive pass: judges one frame that arrived at `arrival_ns` and is applied by the
+    /// step at `step_ns` (the first step whose time is not before its arrival), counts the
+    /// verdict, and on acceptance returns what the frame carries in SI units with its counter.
+    /// Each checksum is computed once. Rate and counter are judged at the arrival time, and a
+    /// timeout counts from the step that applied the last valid frame. That is the same within
+    /// a step, and it is what a lockstep replay of the log (which records the step's time) can
+    /// reproduce exactly.
     pub fn accept_arrived(
         &mut self,
         frame: &Frame,
         arrival_ns: u64,
         step_ns: u64,
-        values: &mut InputValues,
-    ) -> Result<usize, Rejection> {
-        let result = self.judge(frame, arrival_ns, step_ns, values);
+    ) -> Result<Accepted, Rejection> {
+        let result = self.judge(frame, arrival_ns, step_ns);
         match &result {
-            Ok(k) => self.counts.accepted[*k] += 1,
+            Ok(a) => self.counts.accepted[a.message] += 1,
             Err(Rejection::Synchronising { .. }) => self.counts.synchronising += 1,
             Err(r) => {
                 let kind = r.kind();
@@ -389,13 +431,7 @@ impl RxSupervisor {
         result
     }
 
-    fn judge(
-        &mut self,
-        frame: &Frame,
-        now_ns: u64,
-        step_ns: u64,
-        values: &mut InputValues,
-    ) -> Result<usize, Rejection> {
+    fn judge(&mut self, frame: &Frame, now_ns: u64, step_ns: u64) -> Result<Accepted, Rejection> {
         let id = frame.can_id();
         let Some(message) = self.channels.iter().position(|c| c.map.id() == id) else {
             return Err(Rejection::UnknownId { id });
@@ -404,7 +440,7 @@ impl RxSupervisor {
         if !ch.conforms(now_ns) {
             return Err(Rejection::Flood { message });
         }
-        ch.map.check(frame).map_err(|e| match e {
+        let counter = ch.map.check(frame).map_err(|e| match e {
             DecodeError::BadChecksum { expected, found } => Rejection::BadChecksum {
                 message,
                 expected,
@@ -415,7 +451,7 @@ impl RxSupervisor {
                 len: frame.len() as u8,
             },
         })?;
-        if let (Some(counter), Some(p)) = (ch.map.counter_of(frame), ch.map.protected()) {
+        if let (Some(counter), Some(p)) = (counter, ch.map.protected()) {
             let (Some(previous), Some(previous_ns)) = (ch.last_counter, ch.last_counter_ns) else {
                 ch.last_counter = Some(counter);
                 ch.last_counter_ns = Some(now_ns);
@@ -442,22 +478,24 @@ impl RxSupervisor {
                 });
             }
         }
-        let mut scratch = InputValues::default();
-        ch.map.decode(frame, &mut scratch.0).map_err(|e| match e {
-            DecodeError::OutOfRange { signal, value } => Rejection::OutOfRange {
-                message,
-                signal,
-                value,
-            },
-            // Identifier, length and checksum were checked above.
-            _ => Rejection::WrongDlc {
-                message,
-                len: frame.len() as u8,
-            },
-        })?;
+        let mut values = InputValues::default();
+        ch.map
+            .decode_checked(frame, &mut values.0)
+            .map_err(|e| match e {
+                DecodeError::OutOfRange { signal, value } => Rejection::OutOfRange {
+                    message,
+                    signal,
+                    value,
+                },
+                // Identifier, length and checksum were checked above.
+                _ => Rejection::WrongDlc {
+                    message,
+                    len: frame.len() as u8,
+                },
+            })?;
         for b in &ch.map.bindings {
             let q = Input::ALL[b.quantity];
-            let v = scratch.0[b.quantity];
+            let v = values.0[b.quantity];
             let (lo, hi) = q.range();
             if q.kind() == Kind::Code && !v.is_nan() && (v.fract() != 0.0 || v < lo || v > hi) {
                 return Err(Rejection::OutOfRange {
@@ -467,14 +505,13 @@ impl RxSupervisor {
                 });
             }
         }
-        for (slot, v) in values.0.iter_mut().zip(scratch.0) {
-            if !v.is_nan() {
-                *slot = v;
-            }
-        }
         ch.last_accepted_ns = Some(step_ns);
         ch.timed_out = false;
-        Ok(message)
+        Ok(Accepted {
+            message,
+            counter,
+            commands: Commands::from_edge(&values),
+        })
     }
 
     /// Forgets every message's counter, as after a timeout: the next frame of each protected
@@ -574,7 +611,7 @@ mod tests {
     }
 
     fn accept(sup: &mut RxSupervisor, f: &Frame, t: u64) -> Result<usize, Rejection> {
-        sup.accept(f, t, &mut InputValues::default())
+        sup.accept(f, t).map(|a| a.message)
     }
 
     #[test]
@@ -588,16 +625,18 @@ mod tests {
     fn accepts_a_good_stream() {
         let (p, mut sup) = setup();
         for i in 0..100u64 {
-            let mut v = InputValues::default();
-            let r = sup.accept(&steer(&p, 5.0, i), i * MS, &mut v);
+            let r = sup.accept(&steer(&p, 5.0, i), i * MS);
             if i == 0 {
-                // Held: the first frame proves nothing yet.
+                // Held: the first frame proves nothing yet, and carries nothing.
                 assert_eq!(r.unwrap_err().kind(), RejectKind::Synchronising);
-                assert!(v.get(Input::RoadWheelAngle).is_nan());
                 continue;
             }
-            assert_eq!(r, Ok(STEER), "{i}");
-            assert!((v.get(Input::RoadWheelAngle) - 5.0).abs() < 1e-9);
+            let a = r.unwrap();
+            assert_eq!(a.message, STEER, "{i}");
+            assert_eq!(a.counter, Some(i % 16));
+            let deg = a.commands.road_wheel_angle.unwrap().to_degrees();
+            assert!((deg - 5.0).abs() < 1e-9);
+            assert_eq!(a.commands.bar_torque, [None; 2]);
         }
         assert_eq!(sup.counts().accepted(STEER), 99);
         assert_eq!(sup.counts().synchronising(), 1);
@@ -693,6 +732,104 @@ mod tests {
             | FaultBits::ERROR_FRAME;
         assert_eq!(faults, expected);
         assert!(sup.take_window_faults().is_empty(), "window not cleared");
+    }
+
+    #[test]
+    fn an_accepted_frame_carries_its_commands_in_si_units_and_its_counter() {
+        let (p, mut sup) = setup();
+        let mut v = InputValues::default();
+        v.set(Input::BarTorqueFront, 250.0);
+        v.set(Input::BarTorqueRear, -12.5);
+        let abar = |c: u64| p.inputs()[1].encode(&v.0, c, 0);
+        let _ = sup.accept(&abar(6), 0);
+        let a = sup.accept(&abar(7), 5 * MS).unwrap();
+        assert_eq!((a.message, a.counter), (1, Some(7)));
+        assert_eq!(
+            a.commands,
+            Commands {
+                bar_torque: [Some(250.0), Some(-12.5)],
+                ..Commands::default()
+            }
+        );
+        // Run, passive bar, 100 km/h (README): unprotected, no counter; the speed in m/s.
+        let ctrl = Frame::new(0x102, &[0x11, 0x10, 0x27]).unwrap();
+        let a = sup.accept(&ctrl, 10 * MS).unwrap();
+        assert_eq!((a.message, a.counter), (CTRL, None));
+        assert_eq!(
+            a.commands,
+            Commands {
+                speed_setpoint: Some(100.0 / 3.6),
+                run_command: Some(1.0),
+                bar_mode: Some(1.0),
+                ..Commands::default()
+            }
+        );
+        let _ = sup.accept(&steer(&p, -12.5, 3), 10 * MS);
+        let a = sup.accept(&steer(&p, -12.5, 4), 11 * MS).unwrap();
+        assert_eq!(a.commands.road_wheel_angle, Some((-12.5f64).to_radians()));
+    }
+
+    #[test]
+    fn each_checksum_is_computed_once_per_received_frame() {
+        let (p, mut sup) = setup();
+        let mut bad = [0u8; 8];
+        bad.copy_from_slice(steer(&p, 1.0, 3).data());
+        bad[7] ^= 0xFF;
+        let mut abar = InputValues::default();
+        abar.set(Input::BarTorqueFront, 100.0);
+        abar.set(Input::BarTorqueRear, -100.0);
+        let abar = |c: u64| p.inputs()[1].encode(&abar.0, c, 0);
+        // (frame, arrival, its verdict, the checksums its judgement may compute)
+        let frames = [
+            (steer(&p, 1.0, 0), 0, Err(RejectKind::Synchronising), 1),
+            (steer(&p, 1.0, 1), MS, Ok(STEER), 1),
+            (steer(&p, 90.0, 2), 2 * MS, Err(RejectKind::OutOfRange), 1),
+            (
+                Frame::new(0x100, &bad).unwrap(),
+                3 * MS,
+                Err(RejectKind::BadChecksum),
+                1,
+            ),
+            (steer(&p, 1.0, 2), 3 * MS, Err(RejectKind::CounterFrozen), 1),
+            (steer(&p, 1.0, 9), 4 * MS, Err(RejectKind::CounterJump), 1),
+            (steer(&p, -2.0, 10), 5 * MS, Ok(STEER), 1),
+            (abar(0), 5 * MS, Err(RejectKind::Synchronising), 1),
+            (abar(1), 10 * MS, Ok(1), 1),
+            (
+                Frame::new(0x102, &[0x11, 0x10, 0x27]).unwrap(),
+                10 * MS,
+                Ok(CTRL),
+                0,
+            ),
+            (
+                Frame::new(0x100, &[0; 5]).unwrap(),
+                11 * MS,
+                Err(RejectKind::WrongDlc),
+                0,
+            ),
+            (
+                Frame::new(0x7FF, &[1]).unwrap(),
+                11 * MS,
+                Err(RejectKind::UnknownId),
+                0,
+            ),
+        ];
+        for (k, (frame, t, verdict, checksums)) in frames.iter().enumerate() {
+            let before = e2e::checksums_computed();
+            let r = accept(&mut sup, frame, *t).map_err(|r| r.kind());
+            let computed = e2e::checksums_computed() - before;
+            assert_eq!(&r, verdict, "frame {k}: {frame}");
+            assert_eq!(computed, *checksums, "frame {k}: {frame} ({r:?})");
+        }
+        // A flood is dropped before any checksum.
+        let frame = steer(&p, 1.0, 11);
+        let before = e2e::checksums_computed();
+        for _ in 0..100 {
+            let _ = accept(&mut sup, &frame, 20 * MS);
+        }
+        let flooded = sup.counts().rejected(RejectKind::Flood);
+        assert!(flooded > 50, "{flooded}");
+        assert_eq!(e2e::checksums_computed() - before, 100 - flooded);
     }
 
     #[test]

@@ -21,6 +21,19 @@ const SAE_J1850: Crc<u8> = Crc::<u8>::new(&CRC_8_SAE_J1850);
 const P1: Crc<u8> = Crc::<u8>::new(&CRC_8_GSM_A);
 const P2: Crc<u8> = Crc::<u8>::new(&CRC_8_AUTOSAR);
 
+#[cfg(test)]
+thread_local! {
+    /// Checksums computed by [`Protection::checksum`] on this thread (unit tests only).
+    static COMPUTED: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+/// How many checksums [`Protection::checksum`] has computed on this thread: a test hook, in
+/// unit-test builds only, for tests that count the checksum work of a receive pass.
+#[cfg(test)]
+pub(crate) fn checksums_computed() -> u64 {
+    COMPUTED.with(std::cell::Cell::get)
+}
+
 /// Which checksum a protected message carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -78,6 +91,8 @@ impl Protection {
         let Some(k) = self.checksum_byte.filter(|&k| k < data.len()) else {
             return 0;
         };
+        #[cfg(test)]
+        COMPUTED.with(|c| c.set(c.get() + 1));
         let (before, rest) = data.split_at(k);
         let after = &rest[1..];
         match self.profile {

@@ -5,8 +5,8 @@ use std::sync::Arc;
 use super::fault_ctrl::{self, FaultCtrl};
 use super::inject::Injector;
 use super::publish::{Publisher, Status, output_values};
-use crate::bus::quantity::{Input, InputValues};
-use crate::bus::supervision::{RejectKind, RxConfig, RxCounts, RxSupervisor};
+use crate::bus::quantity::Input;
+use crate::bus::supervision::{Accepted, RejectKind, RxConfig, RxCounts, RxSupervisor};
 use crate::bus::{BusProfile, FaultBits};
 use crate::can::{CanId, Frame};
 use crate::config::{PlantSettings, SteerFallback};
@@ -149,6 +149,8 @@ pub struct FaultCtrlCounts {
 #[derive(Debug, Clone, Copy)]
 struct InputRoutes {
     steer: Option<usize>,
+    /// The steering message's identifier, for a steering-lost fault to drop it unread.
+    steer_id: Option<CanId>,
     bar_front: Option<usize>,
     bar_rear: Option<usize>,
 }
@@ -164,8 +166,6 @@ pub struct Plant {
     settings: PlantSettings,
     state: State,
     inputs: Inputs,
-    /// The latest accepted value of every input, in bus units (NaN until received).
-    received: InputValues,
     /// The last accepted road-wheel angle, rad.
     steer_target: f64,
     /// Counter of the last accepted steering command, echoed in the outputs.
@@ -208,6 +208,7 @@ impl Plant {
     pub fn new(vehicle: Vehicle, profile: Arc<BusProfile>, settings: PlantSettings) -> Self {
         let routes = InputRoutes {
             steer: profile.input_message(Input::RoadWheelAngle),
+            steer_id: profile.input_id(Input::RoadWheelAngle),
             bar_front: profile.input_message(Input::BarTorqueFront),
             bar_rear: profile.input_message(Input::BarTorqueRear),
         };
@@ -225,7 +226,6 @@ impl Plant {
             settings,
             state: State::straight(settings.speed),
             inputs: Inputs::new(settings.bar_mode, settings.speed),
-            received: InputValues::default(),
             steer_target: 0.0,
             steer_echo: u64::from(NO_STEER_YET),
             steer_accepted: 0,
@@ -333,42 +333,35 @@ impl Plant {
             self.fault_control(frame);
             return;
         }
-        if self.inject.steering_lost()
-            && let Some(k) = self.routes.steer
-            && self.profile.inputs()[k].id() == frame.can_id()
-        {
+        if self.inject.steering_lost() && self.routes.steer_id == Some(frame.can_id()) {
             return;
         }
-        let Ok(k) = self
-            .rx
-            .accept_arrived(frame, arrival_ns, now_ns, &mut self.received)
+        let Ok(Accepted {
+            counter, commands, ..
+        }) = self.rx.accept_arrived(frame, arrival_ns, now_ns)
         else {
             return;
         };
-        let profile = Arc::clone(&self.profile);
-        let map = &profile.inputs()[k];
-        let carries = |q: Input| map.carries(q.index());
-        if carries(Input::RoadWheelAngle) {
-            self.steer_target = self.received.get(Input::RoadWheelAngle).to_radians();
+        if let Some(angle) = commands.road_wheel_angle {
+            self.steer_target = angle;
             self.steer_accepted += 1;
-            self.steer_echo = map.counter_of(frame).unwrap_or(self.steer_accepted);
+            self.steer_echo = counter.unwrap_or(self.steer_accepted);
         }
-        if carries(Input::BarTorqueFront) {
-            self.inputs.bar_torque_cmd[0] = self.received.get(Input::BarTorqueFront);
+        for (axle, torque) in commands.bar_torque.into_iter().enumerate() {
+            if let Some(torque) = torque {
+                self.inputs.bar_torque_cmd[axle] = torque;
+            }
         }
-        if carries(Input::BarTorqueRear) {
-            self.inputs.bar_torque_cmd[1] = self.received.get(Input::BarTorqueRear);
-        }
-        if carries(Input::SpeedSetpoint) && self.settings.hold_speed {
-            self.inputs.drive = Drive::Hold(self.received.get(Input::SpeedSetpoint) / 3.6);
-        }
-        if carries(Input::BarMode)
-            && let Some(mode) = bar_mode_of_code(self.received.get(Input::BarMode))
+        if let Some(speed) = commands.speed_setpoint
+            && self.settings.hold_speed
         {
+            self.inputs.drive = Drive::Hold(speed);
+        }
+        if let Some(mode) = commands.bar_mode.and_then(bar_mode_of_code) {
             self.set_bar_mode(mode, now_ns);
         }
-        if carries(Input::RunCommand) {
-            match (self.received.get(Input::RunCommand), self.mode) {
+        if let Some(run) = commands.run_command {
+            match (run, self.mode) {
                 (run_command::RESET, _) => {
                     self.reset();
                     self.mode = PlantMode::Idle;
