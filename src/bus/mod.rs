@@ -2,7 +2,8 @@
 //!
 //! A bus profile ([`BusProfile`], `hil-config/bus/*.toml`) names a DBC and maps plant
 //! quantities ([`quantity`]) onto its signals; the mapped codec ([`MessageMap`]) encodes and
-//! decodes those messages with no allocation, [`supervision`] judges every received command,
+//! decodes those messages with no allocation, [`supervision`] is the one receive pass (every
+//! received command judged, decoded into SI units, each checksum computed once),
 //! and [`FaultBits`] are the faults the plant reports. The generic CAN machinery underneath
 //! (frames, DBC parsing, signal layouts, E2E checksums, logs, transports) is [`crate::can`].
 

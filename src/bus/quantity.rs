@@ -1,8 +1,9 @@
 //! The plant quantities a bus profile maps onto DBC signals, with fixed names and edge units.
 //!
 //! Names carry their unit (`roll_angle_deg`, `speed_kmh`): these are the values at the edge of
-//! the plant, in the units a CAN database uses. The plant converts to and from SI once, when it
-//! fills or reads a [`Values`] array; everything inside stays SI and radians.
+//! the plant, in the units a CAN database uses. They are converted to and from SI once: a
+//! received command by the receive pass ([`super::supervision::Commands`]), an output when the
+//! plant fills a [`Values`] array; everything inside stays SI and radians.
 
 /// How a quantity is written to its signal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -595,3 +595,35 @@ impl Plant {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bus::quantity::InputValues;
+    use crate::can::e2e;
+    use crate::config::load_plant;
+    use crate::model::VehicleParams;
+
+    #[test]
+    fn the_plant_computes_each_received_checksum_once() {
+        let profile = Arc::new(BusProfile::embedded().unwrap());
+        let mut plant = Plant::new(
+            Vehicle::new(VehicleParams::paper()),
+            Arc::clone(&profile),
+            load_plant(None).unwrap(),
+        );
+        let mut v = InputValues::default();
+        v.set(Input::RoadWheelAngle, 2.0);
+        let frames: Vec<Frame> = (0..20)
+            .map(|k| profile.inputs()[0].encode(&v.0, k, 0))
+            .collect();
+        let before = e2e::checksums_computed();
+        for (k, f) in (0u64..).zip(&frames) {
+            plant.receive(f, k * 1_000_000);
+        }
+        assert_eq!(e2e::checksums_computed() - before, 20);
+        assert_eq!(plant.counters().rx.accepted(0), 19);
+        assert_eq!(plant.steer_echo, 19 % 16);
+        assert!((plant.steer_target - 2.0f64.to_radians()).abs() < 1e-12);
+    }
+}
