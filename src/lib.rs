@@ -12,6 +12,7 @@ pub mod bench;
 pub mod bus;
 pub mod campaign;
 pub mod can;
+pub mod commands;
 pub mod config;
 pub mod live;
 pub mod maneuver;

@@ -22,7 +22,7 @@
 //! against it (it runs outside the runs' seconds, so it cannot speak for them).
 
 use clap::Parser;
-use rollplant::bench::{BenchArgs, run_bench};
+use rollplant::commands::bench::{BenchArgs, run_bench};
 use rollplant::rt::CpuPin;
 use rollplant::tools::CyclictestSettings;
 use std::sync::Arc;

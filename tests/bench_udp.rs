@@ -7,7 +7,7 @@ mod common;
 
 use clap::Parser;
 use common::netns;
-use rollplant::bench::{BenchArgs, run_bench};
+use rollplant::commands::bench::{BenchArgs, run_bench};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 

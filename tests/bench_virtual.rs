@@ -13,7 +13,7 @@
 mod common;
 
 use clap::Parser;
-use rollplant::bench::{BenchArgs, BenchReport, run_bench};
+use rollplant::commands::bench::{BenchArgs, BenchReport, run_bench};
 use rollplant::maneuver::SteeringRule;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
 use rollplant::sim::{SimSettings, simulate};
@@ -163,7 +163,7 @@ fn an_ecu_with_no_plant_on_its_bus_says_so() {
     #[derive(Parser)]
     struct EcuCli {
         #[command(flatten)]
-        ecu: rollplant::bench::EcuArgs,
+        ecu: rollplant::commands::ecu::EcuArgs,
     }
     let channel = format!("bench-test-{}-empty", std::process::id());
     let args = EcuCli::parse_from([
@@ -182,7 +182,8 @@ fn an_ecu_with_no_plant_on_its_bus_says_so() {
         "--no-dma-latency",
     ])
     .ecu;
-    let e = rollplant::bench::run_ecu(&args, Arc::new(AtomicBool::new(false)), |_| {}).unwrap_err();
+    let e = rollplant::commands::ecu::run_ecu(&args, Arc::new(AtomicBool::new(false)), |_| {})
+        .unwrap_err();
     let e = format!("{e:#}");
     assert!(
         e.contains("no plant on the bus") && e.contains("within 200 ms"),

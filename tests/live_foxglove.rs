@@ -10,7 +10,7 @@
 mod common;
 
 use clap::Parser;
-use rollplant::bench::{BenchArgs, BenchReport, run_bench};
+use rollplant::commands::bench::{BenchArgs, BenchReport, run_bench};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::io::{Read, Write};

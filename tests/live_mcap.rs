@@ -8,8 +8,8 @@
 mod common;
 
 use clap::Parser;
-use rollplant::bench::{BenchArgs, run_bench};
 use rollplant::can::candump::{Direction, read_log};
+use rollplant::commands::bench::{BenchArgs, run_bench};
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;

@@ -3,7 +3,7 @@
 //! tick of the run, time-stamped on the model's time grid.
 
 use clap::Parser;
-use rollplant::plant::RunArgs;
+use rollplant::commands::run::RunArgs;
 use serde_json::Value;
 use std::net::UdpSocket;
 use std::sync::Arc;
@@ -44,7 +44,7 @@ fn one_datagram_per_sample_with_the_plant_values() {
     ])
     .run;
     let plant = std::thread::spawn(move || {
-        rollplant::plant::run(&args, Arc::new(AtomicBool::new(false)), |_| {}).unwrap()
+        rollplant::commands::run::run(&args, Arc::new(AtomicBool::new(false)), |_| {}).unwrap()
     });
     let mut got = Vec::new();
     let mut buf = [0u8; 65536];

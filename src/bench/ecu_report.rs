@@ -1,15 +1,12 @@
 //! What an ECU session reports: the case, the run's summary from the decoded frames, the
 //! round-trip latency, the counts and the loop's timing, as text or JSON.
 
-use std::io::Write;
-
 use serde::Serialize;
 
 use super::controller::Controller;
 use super::latency::LatencyCounts;
 use super::phase::SessionPhase;
 use crate::model::BarMode;
-use crate::report::summary_text;
 use crate::rt::{LoopTiming, Percentiles};
 use crate::sim::{Sample, Summary};
 
@@ -99,7 +96,7 @@ impl EcuReport {
             self.bus
         );
         match &self.summary {
-            Some(s) => t += &summary_text(s),
+            Some(s) => t += &s.text(),
             None => t += "no samples: the plant never answered the run's steering\n",
         }
         if let Some(at) = self.plant_lost_at_s {
@@ -170,18 +167,5 @@ impl EcuReport {
             t += &format!("record: {} frames dropped\n", self.log_dropped);
         }
         t
-    }
-}
-
-impl EcuReport {
-    /// Prints the report (text or JSON) to stdout.
-    pub fn print(&self, json: bool) -> anyhow::Result<()> {
-        let mut out = std::io::stdout().lock();
-        if json {
-            writeln!(out, "{}", serde_json::to_string_pretty(self)?)?;
-        } else {
-            write!(out, "{}", self.text())?;
-        }
-        Ok(())
     }
 }

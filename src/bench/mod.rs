@@ -1,6 +1,6 @@
 //! The ECU side of the bench: a steering-rule player and an active stabilizer bar controller
-//! that talk to the plant over CAN exactly as an ECU would (`rollplant ecu`), and the plant and
-//! that ECU together in one process (`rollplant bench`).
+//! that talk to the plant over CAN exactly as an ECU would, in a session of their own real-time
+//! loop (`rollplant ecu`, and the ECU half of `rollplant bench` and `rollplant test`).
 //!
 //! The round-trip latency, a STEER_CMD to the first ROLL_STATE that reflects it, is defined at
 //! [`LatencyMeter`] by ROLL_STATE's `SteerCounterEcho`; the ECU's session (listen, reset, run) at
@@ -8,26 +8,18 @@
 
 mod controller;
 mod controller_on_bus;
-mod ecu;
 mod ecu_on_bus;
 mod ecu_report;
 mod latency;
 mod observer;
-mod pair;
 mod phase;
+mod session;
 
 pub use controller::{ActiveBarPid, Controller, PidSettings};
 pub use controller_on_bus::{ControllerCounts, ControllerOnBus};
-pub use ecu::{
-    EcuArgs, EcuRole, PlayArgs, ROLL_TIMEOUT_S, SessionBus, plan_from, run_controller, run_ecu,
-    run_session,
-};
 pub use ecu_on_bus::{EcuCounters, EcuError, EcuLog, EcuOnBus, EcuPlan};
 pub use ecu_report::{Case, EcuReport};
 pub use latency::{Applied, LatencyCounts, LatencyMeter};
 pub use observer::Observer;
-pub use pair::{
-    BENCH_VCAN, BenchArgs, BenchReport, PlantThread, choose_bus, ecu_rt_options, run_bench,
-    start_plant,
-};
-pub use phase::SessionPhase;
+pub use phase::{SessionPhase, align_to_plant, parse_offset};
+pub use session::{ROLL_TIMEOUT_S, SessionBus, ecu_rt_options, run_session};

@@ -1,15 +1,16 @@
 //! Running one case against a plant another process runs (`rollplant test --plant external`,
 //! the plant a `rollplant run --allow-fault-injection` on the same bus): the case's faults go to
-//! it as FAULT_CTRL frames, rollplant's driver plays the case as in [`super::realtime`], and the
-//! metrics come from what a monitor on the bus saw, since the plant's own record is not ours.
+//! it as FAULT_CTRL frames, rollplant's driver plays the case as in [`super::realtime`] (both
+//! through [`super::driver`]), and the metrics come from what a monitor on the bus saw, since
+//! the plant's own record is not ours.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use super::metrics::RunRecord;
-use super::realtime::{
+use super::driver::{
     RealTime, abar_times_s, drive, faults_in_run, incomplete, rollover_roll_rad, run_start_ns,
 };
+use super::metrics::RunRecord;
 use super::run::{BenchTiming, CampaignBus, CaseRun, push_sample};
 use super::suite::Case;
 use crate::bench::SessionPhase;

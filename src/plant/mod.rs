@@ -7,15 +7,17 @@
 //! step and publishes each message whose period (the bus profile's, else the DBC's
 //! `GenMsgCycleTime`) is due.
 
+mod build;
 mod bus_loop;
 mod core;
 pub mod fault_ctrl;
 pub mod inject;
 mod publish;
+pub mod realtime;
 mod replay;
-mod run;
 
 pub use crate::config::{OverrunSetting, PlantSettings, SteerFallback};
+pub use build::{command_filter, overrun_policy, plant_filter, plant_from};
 pub use bus_loop::{BusErrors, LogRecord, MAX_FRAMES_PER_TICK, PlantOnBus};
 pub use core::{
     FaultCtrlCounts, FaultCtrlRejected, NO_STEER_YET, Plant, PlantCounters, PlantMode, TickRecord,
@@ -24,5 +26,5 @@ pub use core::{
 pub use publish::{
     Publisher, Status, faults_from_values, offline_frames, output_values, outputs_from_values,
 };
+pub use realtime::{PlantSummary, RealTimeSettings, Recorder};
 pub use replay::{ReplayError, ReplayReport, replay};
-pub use run::{RunArgs, RunSummary, command_filter, overrun_policy, plant_filter, plant_from, run};

@@ -3,6 +3,7 @@
 use super::run::Sample;
 use crate::model::WHEEL_NAMES;
 use serde::Serialize;
+use std::fmt::Write;
 
 /// The lowest vertical load any wheel saw in a run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -97,5 +98,58 @@ impl Summary {
                 .find(|s| s.out.rolled_over(rollover_roll))
                 .map(|s| s.time),
         }
+    }
+
+    /// The summary as a bench engineer reads it.
+    pub fn text(&self) -> String {
+        let s = self;
+        let mut t = String::new();
+        if let Some(at) = s.rolled_over_at_s {
+            let _ = writeln!(
+                t,
+                "ROLLED OVER           at {at:.3} s (the run stops there)"
+            );
+        }
+        let w = &s.min_wheel_load;
+        let _ = writeln!(
+            t,
+            "max |roll|            {:8.3} deg   at {:.3} s",
+            s.max_roll_deg, s.max_roll_time_s
+        );
+        let _ = writeln!(
+            t,
+            "min wheel load        {:8.1} N     {} at {:.3} s{}",
+            w.load_n,
+            w.wheel,
+            w.time_s,
+            if s.wheel_lift_off {
+                "  (WHEEL LIFT-OFF)"
+            } else {
+                ""
+            }
+        );
+        let per_wheel: Vec<String> = WHEEL_NAMES
+            .iter()
+            .zip(s.min_load_per_wheel_n)
+            .map(|(n, l)| format!("{n} {l:.0}"))
+            .collect();
+        let _ = writeln!(t, "min load per wheel    {} N", per_wheel.join(", "));
+        let _ = writeln!(
+            t,
+            "max |lateral accel|   {:8.3} m/s^2 ({:.3} g)",
+            s.max_lateral_accel_mps2,
+            s.max_lateral_accel_mps2 / 9.81
+        );
+        let _ = writeln!(
+            t,
+            "max |load transfer|   front {:.3}, rear {:.3} (1 = lift-off)",
+            s.max_load_transfer_ratio[0], s.max_load_transfer_ratio[1]
+        );
+        let _ = writeln!(
+            t,
+            "final position        X {:.2} m, Y {:.2} m, speed {:.2} km/h",
+            s.final_position_m[0], s.final_position_m[1], s.final_speed_kmh
+        );
+        t
     }
 }

@@ -2,7 +2,7 @@
 //! rejection, lost frame and unanswered command of a run is one of its own loops' stalls
 //! explains, not that no stall happened (the machines are shared, and CI keeps a core busy).
 
-use rollplant::bench::BenchReport;
+use rollplant::commands::bench::BenchReport;
 use rollplant::rt::Stalls;
 
 /// The loop's stalls of a `rollplant run --json` summary (or any JSON with `LoopTiming`'s

@@ -1,8 +1,8 @@
 //! `rollplant ecu`: play the ECU against a plant on a bus, in real time, and report what came
 //! back: the run's summary (as `simulate` prints it, from the decoded frames), the round-trip
-//! latency and the ECU loop's timing.
+//! latency and the ECU loop's timing; or, with `--role controller`, only the active-bar
+//! controller.
 
-use std::io::Write;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
@@ -10,26 +10,17 @@ use std::time::Duration;
 
 use anyhow::{Context, bail};
 
-use super::controller::Controller;
-use super::ecu_on_bus::{EcuLog, EcuOnBus, EcuPlan};
-use super::ecu_report::{Case, EcuReport};
-use super::phase::{SessionPhase, align_to_plant, parse_offset};
-use crate::bus::BusProfile;
+use super::recorder::CandumpFile;
+use crate::bench::{
+    Case, Controller, ControllerCounts, ControllerOnBus, EcuLog, EcuOnBus, EcuPlan, EcuReport,
+    ROLL_TIMEOUT_S, SessionBus, SessionPhase, align_to_plant, run_session,
+};
 use crate::bus::profile::BusArgs;
-use crate::can::candump::{CandumpWriter, Direction, LogRecord};
-use crate::can::transport::{Transport, TransportArgs};
+use crate::can::candump::Direction;
+use crate::can::transport::TransportArgs;
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
-use crate::rt::LoopTiming;
 use crate::rt::{self, LoopConfig, RtArgs, RtOptions};
-use crate::sim::Summary;
-
-/// The built-in PID's fail-safe: zero torque when no ROLL_STATE arrived for this long, s
-/// (20 ROLL_STATE periods).
-pub const ROLL_TIMEOUT_S: f64 = 0.02;
-
-/// Frames the ECU's logging channel holds: about 4 s of both directions at the DBC's rates.
-const LOG_CAPACITY: usize = 32_768;
 
 /// What the ECU plays and records; shared by `rollplant ecu` and `rollplant bench`.
 #[derive(Debug, Clone, clap::Args)]
@@ -101,7 +92,7 @@ pub struct EcuArgs {
     /// periods after their arrivals (0.5 without a value), so that the round trip does not depend
     /// on the random phase of two free-running loops.
     #[arg(long, value_name = "PERIODS", num_args = 0..=1, default_missing_value = "0.5",
-          value_parser = parse_offset)]
+          value_parser = crate::bench::parse_offset)]
     pub align: Option<f64>,
 }
 
@@ -157,188 +148,6 @@ pub fn plan_from(
     Ok((plan, case))
 }
 
-/// Writes the ECU's frames as candump lines on the logging thread.
-struct Recorder {
-    writer: Option<CandumpWriter<std::io::BufWriter<std::fs::File>>>,
-    interface: String,
-    failed: Option<String>,
-}
-
-impl Recorder {
-    fn consume(&mut self, record: EcuLog) {
-        let (timestamp_ns, frame, direction) = match record {
-            EcuLog::In(t, f) => (t, f, Direction::Received),
-            EcuLog::Out(t, f) => (t, f, Direction::Transmitted),
-        };
-        let Some(writer) = &mut self.writer else {
-            return;
-        };
-        let r = writer.write_record(&LogRecord {
-            timestamp_ns,
-            interface: self.interface.clone(),
-            frame,
-            direction: Some(direction),
-        });
-        if let Err(e) = r
-            && self.failed.is_none()
-        {
-            self.failed = Some(e.to_string());
-        }
-    }
-}
-
-/// An open bus for an ECU session, with its names.
-pub struct SessionBus {
-    /// The transport.
-    pub transport: Box<dyn Transport>,
-    /// The bus as the report names it, e.g. `socketcan vcan0`.
-    pub name: String,
-    /// The interface name on the record's lines, e.g. `vcan0`.
-    pub interface: String,
-    /// The bus profile both sides speak.
-    pub profile: Arc<BusProfile>,
-}
-
-/// Runs one ECU session on an open bus, recording to `record` if given, its loop's releases
-/// placed by `phase`. `on_setup` gets the loop's real-time set-up report before the first tick.
-#[allow(clippy::too_many_arguments)]
-pub fn run_session(
-    plan: EcuPlan,
-    case: Case,
-    bus: SessionBus,
-    record: Option<&PathBuf>,
-    rt: RtOptions,
-    phase: SessionPhase,
-    stop: Arc<AtomicBool>,
-    on_setup: impl FnOnce(&str),
-) -> anyhow::Result<EcuReport> {
-    let handler = EcuOnBus::new(plan, bus.profile, bus.transport)?;
-    let period_ns = (handler.tick_s() * 1e9).round() as u64;
-    let recorder = match record {
-        Some(path) => {
-            let file = std::fs::File::create(path)
-                .with_context(|| format!("cannot create {}", path.display()))?;
-            Some(Arc::new(Mutex::new(Recorder {
-                writer: Some(CandumpWriter::new(std::io::BufWriter::new(file))),
-                interface: bus.interface.clone(),
-                failed: None,
-            })))
-        }
-        None => None,
-    };
-    let recording = recorder.is_some();
-    let (sink, log_thread) = match &recorder {
-        Some(r) => {
-            let r = Arc::clone(r);
-            let (sink, thread) =
-                rt::spawn_logger(LOG_CAPACITY, Duration::from_millis(2), move |rec| {
-                    r.lock().expect("recorder lock").consume(rec)
-                })?;
-            (sink, Some(thread))
-        }
-        None => (rt::LogSink::none(), None),
-    };
-    // The ECU sends along its rule by wall clock: after a stall it skips to where the rule is
-    // now rather than bursting the missed commands at the plant (see `EcuOnBus`).
-    let config = LoopConfig {
-        period_ns,
-        overrun: rt::OverrunPolicy::Skip,
-        phase_anchor_ns: phase.anchor_ns,
-        ..LoopConfig::default()
-    };
-    let (setup, join) = rt::spawn_loop(rt, rt::MonotonicClock::new(), config, handler, sink, stop)?;
-    on_setup(&format!("{setup}bus: {}", bus.name));
-    let outcome = join
-        .join()
-        .map_err(|_| anyhow::anyhow!("the ECU loop thread panicked"))??;
-    if let Some(t) = log_thread {
-        t.join()?;
-    }
-    if let Some(r) = recorder {
-        let mut r = r.lock().expect("recorder lock");
-        if let Some(e) = r.failed.take() {
-            bail!("writing the record failed: {e}");
-        }
-        if let Some(w) = r.writer.take() {
-            w.into_inner()?.flush()?;
-        }
-    }
-    let ecu = outcome.handler;
-    if let Some(e) = ecu.error() {
-        return Err(e.into());
-    }
-    let counters = ecu.counters();
-    let latency = ecu.latency();
-    let (latency_us, latency_counts) = (latency.percentiles(), latency.counts());
-    let expected_samples = ecu.expected_samples();
-    let complete = ecu.is_complete();
-    let plant_lost_at_s = ecu.plant_lost_at_s();
-    let lost_roll_frames = ecu.lost_roll_frames();
-    let steer_lag_ticks = ecu.steer_lag_ticks();
-    let ambiguous_samples = ecu.ambiguous_samples();
-    let not_on_bus = not_on_bus(ecu.profile());
-    let frames_sent = names(ecu.profile().inputs(), &counters.sent);
-    let frames_received = names(ecu.profile().outputs(), &counters.received);
-    let run = ecu.into_samples();
-    Ok(EcuReport {
-        case,
-        bus: bus.name,
-        summary: (!run.is_empty()).then(|| Summary::of(&run)),
-        not_on_bus,
-        samples: run.len(),
-        expected_samples,
-        complete,
-        plant_lost_at_s,
-        lost_roll_frames,
-        steer_lag_ticks,
-        ambiguous_samples,
-        latency_us,
-        latency_counts,
-        frames_sent,
-        frames_received,
-        bad_frames: counters.bad_frames,
-        bus_errors: counters.send_errors + counters.recv_errors,
-        error_frames: counters.error_frames,
-        plant_faults: match counters.plant_faults {
-            f if f == crate::bus::FaultBits::NONE => "none".to_owned(),
-            f => format!("{f:?}"),
-        },
-        plant_overruns: counters.plant_overruns,
-        ecu_loop: LoopTiming::of(&outcome.stats),
-        phase,
-        // Without a record the sink has no consumer and counts every record as dropped.
-        log_dropped: if recording { outcome.log_dropped } else { 0 },
-        run,
-    })
-}
-
-/// The summary's figures whose quantities `profile` does not carry.
-fn not_on_bus(profile: &BusProfile) -> Vec<&'static str> {
-    use crate::bus::quantity::Output as O;
-    let missing = |qs: &[O]| qs.iter().any(|q| profile.output_message(*q).is_none());
-    [
-        ("lateral acceleration", &[O::LateralAccel][..]),
-        ("wheel loads", &O::WHEEL_LOADS[..]),
-        (
-            "load transfer",
-            &[O::LoadTransferFront, O::LoadTransferRear][..],
-        ),
-        ("position", &[O::PositionX, O::PositionY][..]),
-        ("speed", &[O::Speed][..]),
-    ]
-    .into_iter()
-    .filter(|(_, qs)| missing(qs))
-    .map(|(name, _)| name)
-    .collect()
-}
-
-fn names(maps: &[crate::bus::MessageMap], counts: &[u64]) -> Vec<(String, u64)> {
-    maps.iter()
-        .zip(counts)
-        .map(|(m, n)| (m.name().to_owned(), *n))
-        .collect()
-}
-
 /// `rollplant ecu`: opens the bus and runs a session until the run is complete (or `stop`).
 pub fn run_ecu(
     args: &EcuArgs,
@@ -377,14 +186,14 @@ pub fn run_ecu(
             Some(c) => format!("{} {c}", args.transport.interface),
             None => format!("{} (default channel)", args.transport.interface),
         },
-        interface: channel,
         profile,
     };
-    let report = run_session(
+    let report = session(
         plan,
         case,
         bus,
-        args.play.record.as_ref(),
+        &channel,
+        &args.play,
         args.rt.options(),
         phase,
         stop,
@@ -406,14 +215,12 @@ pub fn run_controller(
     args: &EcuArgs,
     stop: Arc<AtomicBool>,
     on_setup: impl FnOnce(&str),
-) -> anyhow::Result<super::ControllerCounts> {
+) -> anyhow::Result<ControllerCounts> {
     let profile = Arc::new(args.bus.load()?);
-    let transport = args
-        .transport
-        .open(&super::ControllerOnBus::filter(&profile))?;
+    let transport = args.transport.open(&ControllerOnBus::filter(&profile))?;
     let pid = crate::config::load_ecu(args.play.ecu_config.as_deref())?;
     let timeout = (!args.weak).then_some(ROLL_TIMEOUT_S);
-    let handler = super::ControllerOnBus::new(profile, transport, pid, timeout)?;
+    let handler = ControllerOnBus::new(profile, transport, pid, timeout)?;
     let period_ns = (handler.tick_s() * 1e9).round() as u64;
     let config = LoopConfig {
         period_ns,
@@ -441,6 +248,92 @@ pub fn run_controller(
         .join()
         .map_err(|_| anyhow::anyhow!("the controller loop thread panicked"))??;
     Ok(outcome.handler.counts())
+}
+
+/// Runs an ECU session, recording its frames to `play.record` (lines naming `interface`) if
+/// asked: a record that could not be written fails the session.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn session(
+    plan: EcuPlan,
+    case: Case,
+    bus: SessionBus,
+    interface: &str,
+    play: &PlayArgs,
+    rt: RtOptions,
+    phase: SessionPhase,
+    stop: Arc<AtomicBool>,
+    on_setup: impl FnOnce(&str),
+) -> anyhow::Result<EcuReport> {
+    let Some(path) = &play.record else {
+        return run_session(plan, case, bus, None, rt, phase, stop, on_setup);
+    };
+    // The ECU's loop clock is CLOCK_MONOTONIC, and its record keeps those times.
+    let record = Arc::new(Mutex::new(Some(CandumpFile::create(path, interface, 0)?)));
+    let failed = Arc::new(Mutex::new(None::<String>));
+    let consume = {
+        let (record, failed) = (Arc::clone(&record), Arc::clone(&failed));
+        move |r: EcuLog| {
+            let (ns, frame, direction) = match r {
+                EcuLog::In(t, f) => (t, f, Direction::Received),
+                EcuLog::Out(t, f) => (t, f, Direction::Transmitted),
+            };
+            let mut record = record.lock().expect("record lock");
+            if let Some(w) = record.as_mut()
+                && let Err(e) = w.write(ns, frame, Some(direction))
+            {
+                *failed.lock().expect("record lock") = Some(e.to_string());
+                *record = None;
+            }
+        }
+    };
+    let report = run_session(
+        plan,
+        case,
+        bus,
+        Some(Box::new(consume)),
+        rt,
+        phase,
+        stop,
+        on_setup,
+    );
+    if let Some(e) = failed.lock().expect("record lock").take() {
+        bail!("writing the record failed: {e}");
+    }
+    if let Some(w) = record.lock().expect("record lock").take() {
+        w.finish()?;
+    }
+    report
+}
+
+/// `rollplant ecu`: the report as text or JSON (or the controller's counts); a run that did
+/// not reach its duration is an error.
+pub(super) fn command(a: EcuArgs) -> anyhow::Result<()> {
+    let stop = rt::stop_on_ctrl_c()?;
+    if a.role == EcuRole::Controller {
+        let counts = run_controller(&a, stop, |s| eprintln!("{s}"))?;
+        if a.play.json {
+            println!("{}", serde_json::to_string_pretty(&counts)?);
+        } else {
+            println!(
+                "controller: {} ROLL_STATE read ({} bad), {} ABAR_CMD sent ({} send errors), \
+                 fail-safe {} times, max torque {:.1} N m",
+                counts.roll_frames,
+                counts.bad_frames,
+                counts.abar_sent,
+                counts.send_errors,
+                counts.fail_safe_entries,
+                counts.max_torque_nm
+            );
+        }
+        return Ok(());
+    }
+    let r = run_ecu(&a, stop, |s| eprintln!("{s}"))?;
+    if a.play.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        print!("{}", r.text());
+    }
+    super::incomplete(r.complete, r.plant_lost_at_s)
 }
 
 #[cfg(test)]

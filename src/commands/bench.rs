@@ -7,21 +7,19 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use anyhow::Context;
 use serde::Serialize;
 
-use super::controller::Controller;
-use super::ecu::{PlayArgs, SessionBus, plan_from, run_session};
-use super::ecu_on_bus::EcuOnBus;
-use super::ecu_report::{Case, EcuReport};
-use super::phase::SessionPhase;
+use super::ecu::{PlayArgs, plan_from, session};
+use super::run::{RunArgs, RunSummary};
+use crate::bench::{
+    Case, Controller, EcuOnBus, EcuReport, SessionBus, SessionPhase, ecu_rt_options,
+};
 use crate::can::transport::{
     IdFilter, Interface, NoCanReason, OpenError, SocketCan, TransportArgs,
 };
 use crate::maneuver::SteeringRule;
 use crate::model::{Vehicle, VehicleParams};
-use crate::plant::{RunArgs, RunSummary};
-use crate::rt::{Clock, CpuPin, MonotonicClock, RtArgs, RtOptions};
+use crate::rt::{Clock, MonotonicClock, RtArgs};
 use crate::sim::{SimSettings, Summary, simulate};
 
 /// The SocketCAN interface the bench uses when it exists.
@@ -71,7 +69,7 @@ pub struct BenchArgs {
     pub ecu_cpu: Option<usize>,
     /// The ECU loop releases this many periods after the plant's (both run on one clock), so
     /// the round trip is the same in every run.
-    #[arg(long, value_name = "PERIODS", default_value = "0.5", value_parser = super::phase::parse_offset)]
+    #[arg(long, value_name = "PERIODS", default_value = "0.5", value_parser = crate::bench::parse_offset)]
     pub ecu_phase: f64,
     /// SCHED_FIFO priority of the ECU loop (default: one below the plant's, so that when both
     /// are due the plant runs first).
@@ -169,20 +167,6 @@ pub fn choose_bus(args: &BenchArgs) -> (TransportArgs, String) {
     }
 }
 
-/// The ECU loop's real-time set-up beside a plant set up by `plant`: on `cpu` (default another
-/// CPU than the plant's), at `priority` (default one below the plant's SCHED_FIFO priority).
-pub fn ecu_rt_options(plant: &RtArgs, cpu: Option<usize>, priority: Option<i32>) -> RtOptions {
-    let mut o = plant.options();
-    o.cpu = match (cpu, plant.options().cpu.resolve()) {
-        (Some(cpu), _) => CpuPin::Cpu(cpu),
-        (None, None) => CpuPin::None,
-        (None, Some(0)) => CpuPin::Last,
-        (None, Some(_)) => CpuPin::Cpu(0),
-    };
-    o.fifo_priority = o.fifo_priority.map(|p| priority.unwrap_or((p - 1).max(1)));
-    o
-}
-
 /// Runs the plant and the ECU together until the run is complete (or `stop`). `on_setup` gets
 /// each loop's set-up report.
 pub fn run_bench(
@@ -218,15 +202,14 @@ pub fn run_bench(
         rt: args.rt.clone(),
         live: args.live.clone(),
         phase_anchor_ns: Some(anchor_ns),
-        inject: None,
     };
     let plant_stop = Arc::new(AtomicBool::new(false));
-    let (setup, plant) = start_plant(run_args, Arc::clone(&plant_stop))?;
+    let (setup, plant) = super::run::start(run_args, Arc::clone(&plant_stop))?;
     on_setup(&format!("plant:\n{setup}"));
 
     let profile = Arc::new(args.bus.load()?);
     let ecu_bus = transport.open(&EcuOnBus::filter(&profile));
-    let ecu_rt = ecu_rt_options(&args.rt, args.ecu_cpu, args.ecu_priority);
+    let ecu_rt = ecu_rt_options(args.rt.options(), args.ecu_cpu, args.ecu_priority);
     let mut phase = SessionPhase::after_plant(anchor_ns, period_ns, args.ecu_phase);
     phase.how += &match (args.rt.options().fifo_priority, ecu_rt.fifo_priority) {
         (Some(p), Some(e)) => format!("; SCHED_FIFO priority plant {p}, ECU {e} (if granted)"),
@@ -236,14 +219,14 @@ pub fn run_bench(
         let bus = SessionBus {
             transport,
             name: bus_name.clone(),
-            interface: channel.clone(),
             profile,
         };
-        run_session(
+        session(
             plan,
             case,
             bus,
-            args.play.record.as_ref(),
+            &channel,
+            &args.play,
             ecu_rt,
             phase,
             stop,
@@ -263,39 +246,6 @@ pub fn run_bench(
     })
 }
 
-/// The plant's thread: `crate::plant::run` until `stop`.
-pub type PlantThread = std::thread::JoinHandle<anyhow::Result<RunSummary>>;
-
-/// Starts the plant (`rollplant run` with `run_args`) on its own thread until `stop`; returns
-/// once its loop runs, with its set-up report. If it fails to start, its error says why.
-pub fn start_plant(
-    run_args: RunArgs,
-    stop: Arc<AtomicBool>,
-) -> anyhow::Result<(String, PlantThread)> {
-    let (setup_tx, setup_rx) = crossbeam_channel::bounded::<String>(1);
-    let plant = std::thread::Builder::new()
-        .name("bench-plant".into())
-        .spawn(move || {
-            crate::plant::run(&run_args, stop, |s| {
-                let _ = setup_tx.send(s.to_owned());
-            })
-        })
-        .context("cannot start the plant thread")?;
-    // The plant's loop is running once its set-up report arrives; if the thread ends first, it
-    // failed to start and its error says why.
-    match setup_rx.recv() {
-        Ok(setup) => Ok((setup, plant)),
-        Err(_) => {
-            let e = plant
-                .join()
-                .map_err(|_| anyhow::anyhow!("the plant thread panicked"))?
-                .err()
-                .unwrap_or_else(|| anyhow::anyhow!("the plant ended before it started"));
-            Err(e.context("the plant did not start"))
-        }
-    }
-}
-
 /// The same case offline, as `rollplant simulate` runs it.
 fn offline(args: &BenchArgs, case: &Case, rule: SteeringRule) -> anyhow::Result<Summary> {
     let settings = crate::config::load_plant(args.config.as_deref())?;
@@ -312,4 +262,17 @@ fn offline(args: &BenchArgs, case: &Case, rule: SteeringRule) -> anyhow::Result<
     };
     let (samples, _) = simulate(&Vehicle::new(params), &rule, &sim)?;
     Ok(Summary::of(&samples))
+}
+
+/// `rollplant bench`: the report as text or JSON; a run that did not reach its duration is an
+/// error.
+pub(super) fn command(a: BenchArgs) -> anyhow::Result<()> {
+    let stop = crate::rt::stop_on_ctrl_c()?;
+    let r = run_bench(&a, stop, |s| eprintln!("{s}"))?;
+    if a.play.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        print!("{}", r.text());
+    }
+    super::incomplete(r.ecu.complete, r.ecu.plant_lost_at_s)
 }

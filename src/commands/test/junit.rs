@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use quick_junit::{NonSuccessKind, Report, TestCase, TestCaseStatus, TestSuite};
 
-use super::CampaignReport;
+use crate::campaign::CampaignReport;
 
 /// The JUnit XML document of `report`.
 pub fn junit_xml(report: &CampaignReport) -> anyhow::Result<String> {

@@ -3,13 +3,12 @@
 //! fault windows shaded, the limits drawn) and the candump log of the bus.
 
 use std::fmt::Write as _;
-use std::io::Write as _;
 use std::path::Path;
 
 use anyhow::Context;
 
-use super::{CampaignReport, CaseResult};
-use crate::can::candump::CandumpWriter;
+use crate::campaign::{CampaignReport, CaseResult};
+use crate::commands::recorder::CandumpFile;
 use crate::model::WHEEL_NAMES;
 use crate::report::{Panel, Series, plot_panels};
 
@@ -20,14 +19,11 @@ pub fn write_report(report: &CampaignReport, dir: &Path) -> anyhow::Result<()> {
         let stem = file_stem(&case.name);
         if let Some(run) = &case.run {
             plot_panels(&dir.join(format!("{stem}.svg")), &panels(case))?;
-            let path = dir.join(format!("{stem}.log"));
-            let file = std::fs::File::create(&path)
-                .with_context(|| format!("cannot create {}", path.display()))?;
-            let mut w = CandumpWriter::new(std::io::BufWriter::new(file));
+            let mut w = CandumpFile::create(&dir.join(format!("{stem}.log")), "vcan0", 0)?;
             for (t, f) in &run.frames {
-                w.write(*t, "vcan0", f)?;
+                w.write(*t, *f, None)?;
             }
-            w.into_inner()?.flush()?;
+            w.finish()?;
         }
     }
     let path = dir.join("index.html");

@@ -1,0 +1,55 @@
+//! The vehicle options the offline commands share (`simulate`, `reproduce`, `analyze`): the
+//! parameter file, its default, and the step RK4 must be able to take.
+
+use crate::model::{Vehicle, VehicleParams};
+use anyhow::bail;
+
+/// The vehicle and the step.
+#[derive(clap::Args)]
+pub struct ModelArgs {
+    /// Vehicle parameter file (default: the shipped hil-config/vehicle.toml).
+    #[arg(long, value_name = "FILE")]
+    pub vehicle: Option<String>,
+    /// Integration step, s.
+    #[arg(long, default_value_t = 0.001, value_name = "S")]
+    pub dt: f64,
+}
+
+impl ModelArgs {
+    pub(super) fn vehicle(&self) -> anyhow::Result<Vehicle> {
+        Ok(Vehicle::new(load_vehicle(
+            self.vehicle.as_deref(),
+            self.dt,
+        )?))
+    }
+}
+
+/// The shipped paper reading's name in reports.
+pub(super) const DEFAULT_VEHICLE: &str = "hil-config/vehicle.toml";
+
+/// The shipped physical-bar vehicle's name in reports.
+pub(super) const PHYSICAL_VEHICLE: &str = "hil-config/vehicle-physical.toml";
+
+/// The vehicle file at `path` (default: the embedded paper reading), refused if RK4 cannot
+/// step it at `dt`.
+pub(super) fn load_vehicle(path: Option<&str>, dt: f64) -> anyhow::Result<VehicleParams> {
+    if !(1e-5..=0.01).contains(&dt) {
+        bail!("--dt {dt} s is outside [0.00001, 0.01] s");
+    }
+    Ok(match path {
+        Some(path) => crate::config::load_vehicle_for_step(path, dt)?,
+        None => {
+            let p = VehicleParams::paper();
+            crate::config::check_steppable(DEFAULT_VEHICLE, &p, dt)?;
+            p
+        }
+    })
+}
+
+/// `d` if it is a run's duration rollplant takes: (0, 3600] s.
+pub(super) fn check_duration(d: f64) -> anyhow::Result<f64> {
+    if !(d > 0.0 && d <= 3600.0) {
+        bail!("--duration {d} s is outside (0, 3600] s");
+    }
+    Ok(d)
+}

@@ -1,0 +1,408 @@
+//! `rollplant test`: a campaign of a suite's cases against an ECU, its arguments checked, the
+//! ECU under test started (`--ecu-cmd`), the plant's logs and viewers handed to each real-time
+//! case, and the reports written: text, JSON, JUnit XML ([`junit`]) and an HTML report with a
+//! plot and the bus's candump log per case ([`html`]). Exit status 0 when every case passes, 1
+//! when any fails, 2 when the suite could not run.
+
+pub mod html;
+pub mod junit;
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use anyhow::Context;
+
+use super::recorder::{PlantRecorder, RecorderSettings};
+use super::{CasesFailed, SuiteNotRun};
+use crate::bus::profile::BusArgs;
+use crate::campaign::{
+    BuiltinEcu, CampaignBus, CampaignReport, Case, Mode, PlantLogs, RealTime, load_suite, run_cases,
+};
+use crate::can::transport::{Interface, TransportArgs};
+use crate::live::LiveArgs;
+use crate::plant::{Plant, Recorder};
+
+/// Where the plant of a campaign runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlantSide {
+    /// In rollplant's process, with the case's faults scheduled in it.
+    InProcess,
+    /// Another process on the bus.
+    External,
+}
+
+/// Options of `rollplant test`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TestArgs {
+    /// The suite file (TOML; see hil-config/tests/).
+    #[arg(value_name = "SUITE.toml")]
+    pub suite: PathBuf,
+    /// The ECU under test, played by rollplant (ignored with --ecu-cmd or --external-ecu).
+    #[arg(long, value_enum, default_value = "builtin-pid")]
+    pub ecu: BuiltinEcu,
+    /// Start the ECU under test as a child process for the suite (`sh -c CMD`; its environment
+    /// has ROLLPLANT_INTERFACE, ROLLPLANT_CHANNEL and ROLLPLANT_DBC); its output goes into the
+    /// report.
+    #[arg(long, value_name = "CMD", conflicts_with = "lockstep")]
+    pub ecu_cmd: Option<String>,
+    /// The ECU under test is already on the bus (rollplant sends no ABAR_CMD).
+    #[arg(long, conflicts_with_all = ["lockstep", "ecu_cmd"])]
+    pub external_ecu: bool,
+    /// Where the plant runs: in this process (default), or `external`, already on the bus
+    /// (`rollplant run --allow-fault-injection`): the faults then go to it as FAULT_CTRL, and
+    /// the metrics come from the frames on the bus.
+    #[arg(
+        long,
+        value_enum,
+        default_value = "in-process",
+        conflicts_with = "lockstep"
+    )]
+    pub plant: PlantSide,
+    /// Run each case in lockstep (plant and built-in ECU stepped together, no clock): as fast as
+    /// the model allows, identical run to run.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// The bus for real-time runs (default: the in-process virtual bus).
+    #[command(flatten)]
+    pub transport: TransportArgs,
+    /// Real-time set-up of the plant loop (the driver's runs one priority below).
+    #[command(flatten)]
+    pub rt: crate::rt::RtArgs,
+    /// Watching the campaign (real time, in-process plant): each case's plant serves Foxglove
+    /// and PlotJuggler in turn (a viewer reconnects at each case) and records `--mcap FILE` as
+    /// FILE with the case's name added (`run.mcap` -> `run-fig5-75-active.mcap`).
+    #[command(flatten)]
+    pub live: LiveArgs,
+    /// The bus profile.
+    #[command(flatten)]
+    pub bus: BusArgs,
+    /// Plant settings file (default: the shipped hil-config/plant.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<String>,
+    /// Vehicle parameter file (default: the paper's vehicle).
+    #[arg(long, value_name = "FILE")]
+    pub vehicle: Option<String>,
+    /// Write the verdicts as JUnit XML.
+    #[arg(long, value_name = "FILE")]
+    pub junit: Option<PathBuf>,
+    /// Write an HTML report (index.html, a plot and a candump log per case) into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
+    /// Run only the cases whose name contains this text.
+    #[arg(long, value_name = "NAME")]
+    pub only: Option<String>,
+    /// Print the results as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Loads the suite and runs its cases (those matching `--only`), then judges them.
+pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
+    let profile = Arc::new(args.bus.load()?);
+    let dt = crate::config::load_plant(args.config.as_deref())?.dt;
+    let suite = load_suite(&args.suite, &profile, dt)?;
+    let bus = CampaignBus {
+        profile,
+        config: args.config.clone(),
+        vehicle: args.vehicle.clone(),
+        dt,
+        ecu: args.ecu,
+    };
+    let start = Instant::now();
+    let selected: Vec<&Case> = suite
+        .cases
+        .iter()
+        .filter(|c| args.only.as_ref().is_none_or(|o| c.name.contains(o)))
+        .collect();
+    if selected.is_empty() {
+        anyhow::bail!(
+            "--only {}: no case of {} matches",
+            args.only.as_deref().unwrap_or(""),
+            suite.file
+        );
+    }
+    if args.lockstep && args.transport.interface != Interface::Virtual {
+        anyhow::bail!("--lockstep runs on the in-process virtual bus: drop --interface");
+    }
+    if args.live.any() && (args.lockstep || args.plant == PlantSide::External) {
+        anyhow::bail!(
+            "--mcap, --foxglove and --plotjuggler watch the in-process plant of a real-time run: \
+             drop --lockstep and --plant external (an external plant takes them itself)"
+        );
+    }
+    if args.plant == PlantSide::External && args.transport.interface == Interface::Virtual {
+        anyhow::bail!(
+            "--plant external needs a bus another process shares: --interface udp_multicast or \
+             socketcan"
+        );
+    }
+    let work = match &args.report {
+        Some(dir) => dir.clone(),
+        None => std::env::temp_dir().join(format!("rollplant-test-{}", std::process::id())),
+    };
+    std::fs::create_dir_all(&work).with_context(|| format!("cannot create {}", work.display()))?;
+    let mut ecu_process = match &args.ecu_cmd {
+        Some(cmd) => Some(EcuProcess::start(
+            cmd,
+            &args.transport,
+            &bus.profile,
+            &work,
+        )?),
+        None => None,
+    };
+    let mode = if args.lockstep {
+        Mode::Lockstep
+    } else {
+        Mode::RealTime(RealTime {
+            transport: args.transport.clone(),
+            rt: args.rt.options(),
+            clock: args.rt.clock(),
+            external_ecu: args.ecu_cmd.is_some() || args.external_ecu,
+            external_plant: args.plant == PlantSide::External,
+        })
+    };
+    let mut logs = CaseLogs {
+        // Only the report keeps the plant's logs.
+        dir: args.report.clone(),
+        live: args.live.clone(),
+        open: None,
+    };
+    let results = run_cases(
+        &suite,
+        &selected,
+        &bus,
+        &mode,
+        &mut logs,
+        &mut |case| match ecu_process.as_mut().and_then(EcuProcess::exited) {
+            Some(status) => {
+                let output = ecu_process.take().map(EcuProcess::stop).unwrap_or_default();
+                anyhow::bail!(
+                    "the ECU process ended during case {} ({status}): {output}",
+                    case.name
+                )
+            }
+            None => Ok(()),
+        },
+    );
+    let results = match results {
+        Ok(r) => r,
+        Err(e) => {
+            if let Some(p) = ecu_process.take() {
+                p.stop();
+            }
+            return Err(e);
+        }
+    };
+    let ecu_output = ecu_process.map(EcuProcess::stop);
+    if args.report.is_none() {
+        let _ = std::fs::remove_dir_all(&work);
+    }
+    let passed = results.cases.iter().filter(|c| c.passed).count();
+    Ok(CampaignReport {
+        suite: suite.name,
+        file: suite.file,
+        ecu: match (&args.ecu_cmd, args.external_ecu) {
+            (Some(cmd), _) => format!("`{cmd}`"),
+            (None, true) => "the ECU already on the bus".into(),
+            (None, false) => format!("{:?}", args.ecu),
+        },
+        mode: if args.lockstep {
+            "lockstep (plant and ECU stepped together on a manual clock, virtual bus)".into()
+        } else {
+            format!(
+                "real time on {} {}{}",
+                args.transport.interface,
+                args.transport.channel.as_deref().unwrap_or("(in-process)"),
+                if args.plant == PlantSide::External {
+                    ", the plant another process (faults by FAULT_CTRL, metrics from the bus)"
+                } else {
+                    ""
+                }
+            )
+        },
+        ecu_output,
+        failed: results.cases.len() - passed,
+        passed,
+        simulated_s: results.simulated_s,
+        wall_s: start.elapsed().as_secs_f64(),
+        cases: results.cases,
+    })
+}
+
+/// The in-process plant's logs of each real-time case: with `--report`, its CSV and candump log
+/// there (`NAME.plant.csv`, `NAME.plant.log`); its viewers, each case's MCAP file named after it.
+struct CaseLogs {
+    dir: Option<PathBuf>,
+    live: LiveArgs,
+    open: Option<Arc<Mutex<PlantRecorder>>>,
+}
+
+impl PlantLogs for CaseLogs {
+    fn start(&mut self, case: &Case, plant: &Plant, interface: &str) -> anyhow::Result<Recorder> {
+        let stem = html::file_stem(&case.name);
+        let settings = RecorderSettings {
+            csv: self
+                .dir
+                .as_ref()
+                .map(|d| d.join(format!("{stem}.plant.csv"))),
+            candump: self
+                .dir
+                .as_ref()
+                .map(|d| d.join(format!("{stem}.plant.log"))),
+            live: LiveArgs {
+                mcap: self.live.mcap.as_deref().map(|p| per_case(p, &stem)),
+                ..self.live.clone()
+            },
+        };
+        let recorder = Arc::new(Mutex::new(PlantRecorder::start(
+            &settings, plant, interface,
+        )?));
+        let hook = PlantRecorder::hook(&recorder);
+        self.open = Some(recorder);
+        Ok(hook)
+    }
+
+    fn finish(&mut self) -> anyhow::Result<()> {
+        if let Some(r) = self.open.take() {
+            r.lock().expect("recorder lock").finish()?;
+        }
+        Ok(())
+    }
+}
+
+/// `path` with `-stem` before its extension: `run.mcap` -> `run-fig5-75-active.mcap`.
+fn per_case(path: &Path, stem: &str) -> PathBuf {
+    let name = match (path.file_stem(), path.extension()) {
+        (Some(s), Some(e)) => format!("{}-{stem}.{}", s.to_string_lossy(), e.to_string_lossy()),
+        (Some(s), None) => format!("{}-{stem}", s.to_string_lossy()),
+        _ => format!("{stem}.mcap"),
+    };
+    path.with_file_name(name)
+}
+
+/// The report as text: a line per case, and each failed check.
+pub fn report_text(report: &CampaignReport) -> String {
+    let r = report;
+    {
+        let mut t = format!(
+            "suite {} ({}), ECU {}, {}\n",
+            r.suite, r.file, r.ecu, r.mode
+        );
+        for c in &r.cases {
+            t += &format!(
+                "{} {:<28} {} checks, {:.1} s in {:.2} s\n",
+                if c.passed { "PASS" } else { "FAIL" },
+                c.name,
+                c.checks.len(),
+                c.duration_s,
+                c.wall_s
+            );
+            if let Some(why) = &c.incomplete {
+                t += &format!("     incomplete: {why}\n");
+            }
+            for k in c.checks.iter().filter(|k| !k.passed) {
+                t += &format!("     {}\n", k.line());
+            }
+            if let Some(b) = c.bench.as_ref().filter(|_| !c.passed) {
+                t += &format!("     {}\n", b.line());
+            }
+        }
+        t += &format!(
+            "{} passed, {} failed; {:.1} s simulated in {:.2} s wall time\n",
+            r.passed, r.failed, r.simulated_s, r.wall_s
+        );
+        t
+    }
+}
+
+/// The ECU under test as a child process (`--ecu-cmd`), its output collected into a file.
+struct EcuProcess {
+    child: std::process::Child,
+    output: PathBuf,
+}
+
+impl EcuProcess {
+    /// Starts `cmd` with the bus in its environment; fails if it ends within its first 0.5 s.
+    fn start(
+        cmd: &str,
+        transport: &TransportArgs,
+        profile: &crate::bus::BusProfile,
+        work: &std::path::Path,
+    ) -> anyhow::Result<Self> {
+        let dbc = if profile.file() == crate::bus::profile::DEFAULT_PROFILE_PATH {
+            let path = work.join("rollplant.dbc");
+            std::fs::write(&path, crate::can::dbc::EMBEDDED_DBC)?;
+            path
+        } else {
+            PathBuf::from(profile.dbc_file())
+        };
+        let dbc = std::fs::canonicalize(&dbc).unwrap_or(dbc);
+        let output = work.join("ecu-output.txt");
+        let log = std::fs::File::create(&output)
+            .with_context(|| format!("cannot create {}", output.display()))?;
+        let child = std::process::Command::new("sh")
+            .args(["-c", &format!("exec {cmd}")])
+            .env("ROLLPLANT_INTERFACE", transport.interface.to_string())
+            .env(
+                "ROLLPLANT_CHANNEL",
+                transport.channel.clone().unwrap_or_default(),
+            )
+            .env("ROLLPLANT_DBC", &dbc)
+            .stdout(log.try_clone()?)
+            .stderr(log)
+            .spawn()
+            .with_context(|| format!("cannot start the ECU `{cmd}`"))?;
+        let mut p = Self { child, output };
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        if let Some(status) = p.exited() {
+            let out = p.stop();
+            anyhow::bail!("the ECU `{cmd}` ended at start ({status}): {out}");
+        }
+        Ok(p)
+    }
+
+    /// Its exit status, if it has ended.
+    fn exited(&mut self) -> Option<std::process::ExitStatus> {
+        self.child.try_wait().ok().flatten()
+    }
+
+    /// Stops it (SIGTERM, then SIGKILL after 2 s) and returns what it printed.
+    fn stop(mut self) -> String {
+        if self.exited().is_none() {
+            let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
+            let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
+            let deadline = Instant::now() + std::time::Duration::from_secs(2);
+            while self.exited().is_none() && Instant::now() < deadline {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+        std::fs::read_to_string(&self.output).unwrap_or_default()
+    }
+}
+
+/// `rollplant test`: the reports written, the results printed; exit status 1 when a case
+/// failed, 2 when the suite could not run.
+pub(super) fn command(a: TestArgs) -> anyhow::Result<()> {
+    let report = run_campaign(&a).map_err(|e| e.context(SuiteNotRun))?;
+    if let Some(path) = &a.junit {
+        let xml = junit::junit_xml(&report)?;
+        std::fs::write(path, xml)
+            .with_context(|| format!("cannot write {}", path.display()))
+            .map_err(|e| e.context(SuiteNotRun))?;
+    }
+    if let Some(dir) = &a.report {
+        html::write_report(&report, dir).map_err(|e| e.context(SuiteNotRun))?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", report_text(&report));
+    }
+    if report.failed > 0 {
+        return Err(CasesFailed(report.failed, report.cases.len()).into());
+    }
+    Ok(())
+}
