@@ -14,4 +14,4 @@ pub mod supervision;
 
 pub use faults::FaultBits;
 pub use message_map::{DecodeError, MessageMap, Protected};
-pub use profile::{BusArgs, BusProfile};
+pub use profile::BusProfile;

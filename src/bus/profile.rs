@@ -187,22 +187,6 @@ pub struct BusProfile {
     warnings: Vec<String>,
 }
 
-/// The `--bus PROFILE` option, shared by every command that speaks to a bus.
-#[derive(Debug, Clone, Default, PartialEq, Eq, clap::Args)]
-pub struct BusArgs {
-    /// Bus profile (TOML) mapping the plant onto a DBC (default: the compiled-in
-    /// hil-config/bus/rollplant.toml on dbc/rollplant.dbc).
-    #[arg(long = "bus", value_name = "PROFILE")]
-    pub profile: Option<PathBuf>,
-}
-
-impl BusArgs {
-    /// Loads the profile these options name.
-    pub fn load(&self) -> Result<BusProfile, ProfileError> {
-        BusProfile::load(self.profile.as_deref())
-    }
-}
-
 /// The steering ratio used when a profile gives none: 16:1, the ratio the shipped steering
 /// rules were generated with (`scripts/gen-maneuvers.py`).
 pub const DEFAULT_STEERING_RATIO: f64 = 16.0;

@@ -36,7 +36,7 @@ pub struct BenchArgs {
     pub channel: Option<String>,
     /// The bus profile (plant and ECU speak the same one).
     #[command(flatten)]
-    pub bus: crate::bus::profile::BusArgs,
+    pub bus: super::args::BusArgs,
     /// A named steering rule or a CSV file `time_s,road_wheel_angle_deg`.
     #[arg(long, default_value = "paper-fig5", value_name = "NAME|FILE")]
     pub maneuver: String,

@@ -10,12 +10,12 @@ use std::time::Duration;
 
 use anyhow::{Context, bail};
 
+use super::args::BusArgs;
 use super::recorder::CandumpFile;
 use crate::bench::{
     Case, Controller, ControllerCounts, ControllerOnBus, EcuLog, EcuOnBus, EcuPlan, EcuReport,
     ROLL_TIMEOUT_S, SessionBus, SessionPhase, align_to_plant, run_session,
 };
-use crate::bus::profile::BusArgs;
 use crate::can::candump::Direction;
 use crate::can::transport::TransportArgs;
 use crate::maneuver::SteeringRule;

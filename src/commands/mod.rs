@@ -4,6 +4,7 @@
 //! [`Cli`] and calls [`run`].
 
 pub mod analyze;
+pub mod args;
 pub mod bench;
 pub mod bus;
 pub mod ecu;

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 
-use crate::bus::profile::BusArgs;
+use super::args::BusArgs;
 use crate::model::BarMode;
 
 /// Options of `rollplant replay`.

@@ -2,8 +2,8 @@
 //! CSV, candump log and viewers recorded by the logging thread.
 
 use super::LogIncomplete;
+use super::args::BusArgs;
 use super::recorder::{PlantRecorder, RecorderSettings};
-use crate::bus::profile::BusArgs;
 use crate::can::transport::TransportArgs;
 use crate::live::{LiveArgs, LiveSummary};
 use crate::model::BarMode;

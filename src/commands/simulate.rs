@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 
 use super::RolledOver;
+use super::args::BusArgs;
 use super::model::{ModelArgs, check_duration};
 use super::recorder::CandumpFile;
-use crate::bus::profile::BusArgs;
 use crate::maneuver::SteeringRule;
 use crate::model::{BarMode, Vehicle};
 use crate::report;

@@ -13,9 +13,9 @@ use std::time::Instant;
 
 use anyhow::Context;
 
+use super::args::BusArgs;
 use super::recorder::{PlantRecorder, RecorderSettings};
 use super::{CasesFailed, SuiteNotRun};
-use crate::bus::profile::BusArgs;
 use crate::campaign::{
     BuiltinEcu, CampaignBus, CampaignReport, Case, Mode, PlantLogs, RealTime, load_suite, run_cases,
 };

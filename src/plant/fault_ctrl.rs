@@ -254,7 +254,7 @@ mod tests {
     use crate::can::dbc::EMBEDDED_DBC;
 
     fn profile() -> BusProfile {
-        crate::bus::profile::BusArgs::default().load().unwrap()
+        crate::bus::BusProfile::load(None).unwrap()
     }
 
     #[test]
