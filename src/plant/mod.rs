@@ -12,6 +12,7 @@ mod bus_loop;
 mod core;
 pub mod fault_ctrl;
 pub mod inject;
+mod mode;
 mod publish;
 pub mod realtime;
 mod replay;
@@ -20,9 +21,10 @@ pub use crate::config::{OverrunSetting, PlantSettings, SteerFallback};
 pub use build::{command_filter, overrun_policy, plant_filter, plant_from};
 pub use bus_loop::{BusErrors, LogRecord, MAX_FRAMES_PER_TICK, PlantOnBus};
 pub use core::{
-    FaultCtrlCounts, FaultCtrlRejected, NO_STEER_YET, Plant, PlantCounters, PlantMode, TickRecord,
-    TickTiming, bar_mode_code, bar_mode_of_code, run_command,
+    FaultCtrlCounts, FaultCtrlRejected, Plant, PlantCounters, TickRecord, TickTiming,
+    bar_mode_code, bar_mode_of_code, run_command,
 };
+pub use mode::{NO_STEER_YET, PlantMode};
 pub use publish::{
     Publisher, Status, faults_from_values, offline_frames, output_values, outputs_from_values,
 };

@@ -1,7 +1,7 @@
 //! Publishing the plant's state by the bus profile's message periods.
 
-use super::core::{NO_STEER_YET, PlantMode};
 use super::inject::Injector;
+use super::mode::{NO_STEER_YET, PlantMode};
 use crate::bus::quantity::{Output, OutputValues};
 use crate::bus::{BusProfile, FaultBits};
 use crate::can::Frame;
