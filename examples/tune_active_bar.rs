@@ -4,9 +4,9 @@
 //!
 //! `cargo run --release --example tune_active_bar`
 
-use rollplant::bench::{ActiveBarPid, PidSettings};
 use rollplant::bus::BusProfile;
 use rollplant::bus::quantity::{Input, InputValues, Output};
+use rollplant::ecu::{ActiveBarPid, PidSettings};
 use rollplant::maneuver::SteeringRule;
 use rollplant::plant::{TickTiming, plant_from};
 use std::sync::Arc;

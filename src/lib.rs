@@ -8,12 +8,12 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod analysis;
-pub mod bench;
 pub mod bus;
 pub mod campaign;
 pub mod can;
 pub mod commands;
 pub mod config;
+pub mod ecu;
 pub mod live;
 pub mod maneuver;
 pub mod model;

@@ -5,10 +5,10 @@
 
 use std::sync::atomic::AtomicBool;
 
-use rollplant::bench::{Controller, EcuOnBus};
 use rollplant::bus::BusProfile;
 use rollplant::can::transport::VirtualBus;
 use rollplant::commands::ecu::{PlayArgs, plan_from};
+use rollplant::ecu::{Controller, EcuOnBus};
 use rollplant::maneuver::SteeringRule;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
 use rollplant::plant::{PlantOnBus, command_filter, plant_from};

@@ -2,7 +2,7 @@
 //! accepted when it computed the frame, and that frame is the first whose content depends on the
 //! command: the frame carries the state after the step that applied it, so LateralAccel and
 //! RollRate move in it at once, and RollAngle as soon as the roll exceeds its 0.005 deg
-//! resolution. The bench's round-trip latency rests on this definition (src/bench/latency.rs).
+//! resolution. The bench's round-trip latency rests on this definition (src/ecu/latency.rs).
 
 mod common;
 

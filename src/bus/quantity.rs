@@ -5,6 +5,8 @@
 //! received command by the receive pass ([`super::supervision::Commands`]), an output when the
 //! plant fills a [`Values`] array; everything inside stays SI and radians.
 
+use crate::model::limits::{BAR_TORQUE_NM, SPEED_KMH};
+
 /// How a quantity is written to its signal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
@@ -69,11 +71,11 @@ catalogue! {
         /// `factor` = 1 / steering ratio).
         RoadWheelAngle = "road_wheel_angle_deg", "deg", Value, -40.0, 40.0;
         /// Front active-bar actuator torque, N m.
-        BarTorqueFront = "bar_torque_front_nm", "N m", Value, -3000.0, 3000.0;
+        BarTorqueFront = "bar_torque_front_nm", "N m", Value, BAR_TORQUE_NM.min, BAR_TORQUE_NM.max;
         /// Rear active-bar actuator torque, N m.
-        BarTorqueRear = "bar_torque_rear_nm", "N m", Value, -3000.0, 3000.0;
-        /// Longitudinal speed set-point, km/h.
-        SpeedSetpoint = "speed_setpoint_kmh", "km/h", Value, 0.0, 200.0;
+        BarTorqueRear = "bar_torque_rear_nm", "N m", Value, BAR_TORQUE_NM.min, BAR_TORQUE_NM.max;
+        /// Longitudinal speed set-point, km/h (0: stop).
+        SpeedSetpoint = "speed_setpoint_kmh", "km/h", Value, 0.0, SPEED_KMH.max;
         /// Run command: 0 Pause, 1 Run, 2 Reset.
         RunCommand = "run_command", "", Code, 0.0, 2.0;
         /// Bar mode: 0 None, 1 Passive, 2 Active.
@@ -135,9 +137,9 @@ catalogue! {
         /// Rear bar force at the wheel, N.
         BarForceRear = "bar_force_rear_n", "N", Value, -30000.0, 30000.0;
         /// Front active-bar torque delivered, N m.
-        BarTorqueFront = "bar_torque_front_nm", "N m", Value, -3000.0, 3000.0;
+        BarTorqueFront = "bar_torque_front_nm", "N m", Value, BAR_TORQUE_NM.min, BAR_TORQUE_NM.max;
         /// Rear active-bar torque delivered, N m.
-        BarTorqueRear = "bar_torque_rear_nm", "N m", Value, -3000.0, 3000.0;
+        BarTorqueRear = "bar_torque_rear_nm", "N m", Value, BAR_TORQUE_NM.min, BAR_TORQUE_NM.max;
         /// Front load transfer ratio (right - left) / (right + left), -1..1.
         LoadTransferFront = "load_transfer_front", "", Value, -1.0, 1.0;
         /// Rear load transfer ratio, -1..1.

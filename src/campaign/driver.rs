@@ -5,15 +5,15 @@
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-use super::run::{CampaignBus, driver_plan};
+use super::lockstep::{CampaignBus, driver_plan};
 use super::suite::Case;
-use crate::bench::{
-    Case as EcuCase, Controller, EcuOnBus, SessionBus, SessionPhase, ecu_rt_options, run_session,
-};
 use crate::bus::FaultBits;
 use crate::bus::quantity::Input;
 use crate::can::Frame;
 use crate::can::transport::TransportArgs;
+use crate::ecu::{
+    Case as EcuCase, Controller, EcuOnBus, SessionBus, SessionPhase, ecu_rt_options, run_session,
+};
 use crate::plant::run_command;
 use crate::rt::{MonotonicClock, RtOptions};
 
@@ -43,7 +43,7 @@ pub(super) fn rollover_roll_rad(bus: &CampaignBus) -> anyhow::Result<f64> {
 }
 
 /// Why the driver's run did not complete, if it did not.
-pub(super) fn incomplete(report: &crate::bench::EcuReport) -> Option<String> {
+pub(super) fn incomplete(report: &crate::ecu::EcuReport) -> Option<String> {
     (!report.complete).then(|| match report.plant_lost_at_s {
         Some(t) => format!("plant lost at {t:.3} s"),
         None => "the run did not reach its duration".to_owned(),
@@ -72,7 +72,7 @@ pub(super) fn drive(
     bus: &CampaignBus,
     setup: &RealTime,
     phase: SessionPhase,
-) -> anyhow::Result<crate::bench::EcuReport> {
+) -> anyhow::Result<crate::ecu::EcuReport> {
     let plan = driver_plan(case, (!setup.external_ecu).then_some(bus.ecu), 2.0)?;
     let ecu_case = EcuCase {
         maneuver: case.rule.name.clone(),

@@ -10,14 +10,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use super::driver::{
     RealTime, abar_times_s, drive, faults_in_run, incomplete, rollover_roll_rad, run_start_ns,
 };
+use super::lockstep::{BenchTiming, CampaignBus, CaseRun, push_sample};
 use super::metrics::RunRecord;
-use super::run::{BenchTiming, CampaignBus, CaseRun, push_sample};
 use super::suite::Case;
-use crate::bench::SessionPhase;
 use crate::bus::FaultBits;
 use crate::bus::quantity::{Input, Output, OutputValues};
 use crate::bus::supervision::RejectKind;
 use crate::can::transport::{Event, IdFilter};
+use crate::ecu::SessionPhase;
 use crate::plant::fault_ctrl::FaultCtrl;
 use crate::plant::inject::REMOTE_SLOTS;
 use crate::rt::{Clock, MonotonicClock};

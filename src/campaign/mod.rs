@@ -10,9 +10,9 @@
 
 mod driver;
 mod external;
+pub mod lockstep;
 pub mod metrics;
 mod realtime;
-pub mod run;
 pub mod suite;
 pub mod verdict;
 
@@ -22,7 +22,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 pub use driver::RealTime;
-pub use run::{BenchTiming, BuiltinEcu, CampaignBus, CaseRun, run_case};
+pub use lockstep::{BenchTiming, BuiltinEcu, CampaignBus, CaseRun, run_case};
 pub use suite::{Case, Suite, SuiteError, load_suite};
 pub use verdict::{Check, judge};
 

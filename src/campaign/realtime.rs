@@ -14,12 +14,12 @@ use super::PlantLogs;
 use super::driver::{
     RealTime, abar_times_s, drive, faults_in_run, incomplete, rollover_roll_rad, run_start_ns,
 };
+use super::lockstep::{BenchTiming, CampaignBus, CaseRun, push_sample};
 use super::metrics::RunRecord;
-use super::run::{BenchTiming, CampaignBus, CaseRun, push_sample};
 use super::suite::Case;
-use crate::bench::SessionPhase;
 use crate::bus::supervision::RejectKind;
 use crate::can::Frame;
+use crate::ecu::SessionPhase;
 use crate::plant::inject::Injector;
 use crate::plant::{LogRecord, RealTimeSettings, Recorder, plant_filter, plant_from, realtime};
 use crate::rt::{Clock, MonotonicClock};

@@ -44,6 +44,7 @@ use crate::bus::BusProfile;
 use crate::bus::quantity::Output;
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
+use crate::model::limits::SPEED_KMH;
 use crate::plant::inject::{Fault, FaultError, FaultKind, Scheduled, Target, TargetKind};
 
 /// A suite that cannot be used: file, key, reason.
@@ -215,12 +216,9 @@ pub fn parse_suite(
         let at = |k: &str| format!("case[{i}].{k}");
         let rule = load_rule(&c.maneuver, dir).map_err(|e| err(at("maneuver"), e))?;
         let speed_kmh = c.speed_kmh.or(rule.speed_kmh).unwrap_or(60.0);
-        if !(1.0..=200.0).contains(&speed_kmh) {
-            return Err(err(
-                at("speed_kmh"),
-                format!("{speed_kmh} is outside [1, 200] km/h"),
-            ));
-        }
+        SPEED_KMH
+            .check(speed_kmh)
+            .map_err(|e| err(at("speed_kmh"), e.to_string()))?;
         let bar = match c.bar.as_str() {
             "none" => BarMode::None,
             "passive" => BarMode::Passive,

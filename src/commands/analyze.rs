@@ -3,9 +3,8 @@
 
 use std::path::PathBuf;
 
-use anyhow::bail;
-
 use super::model::{DEFAULT_VEHICLE, PHYSICAL_VEHICLE, load_vehicle};
+use crate::model::limits::SPEED_KMH;
 use crate::model::{BarMode, Vehicle, VehicleParams};
 
 /// Options of `rollplant analyze`.
@@ -35,9 +34,9 @@ pub struct AnalyzeArgs {
 
 /// `rollplant analyze`.
 pub(super) fn command(a: AnalyzeArgs) -> anyhow::Result<()> {
-    if !(1.0..=250.0).contains(&a.speed_kmh) {
-        bail!("--speed-kmh {} is outside [1, 250] km/h", a.speed_kmh);
-    }
+    SPEED_KMH
+        .check(a.speed_kmh)
+        .map_err(|e| anyhow::anyhow!("--speed-kmh {e}"))?;
     let vehicles: Vec<(String, VehicleParams)> = if a.vehicle.is_empty() {
         let paper = load_vehicle(None, a.dt)?; // checks --dt's range too
         let physical = VehicleParams::physical();

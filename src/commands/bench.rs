@@ -11,12 +11,10 @@ use serde::Serialize;
 
 use super::ecu::{PlayArgs, plan_from, session};
 use super::run::{RunArgs, RunSummary};
-use crate::bench::{
-    Case, Controller, EcuOnBus, EcuReport, SessionBus, SessionPhase, ecu_rt_options,
-};
 use crate::can::transport::{
     IdFilter, Interface, NoCanReason, OpenError, SocketCan, TransportArgs,
 };
+use crate::ecu::{Case, Controller, EcuOnBus, EcuReport, SessionBus, SessionPhase, ecu_rt_options};
 use crate::maneuver::SteeringRule;
 use crate::model::{Vehicle, VehicleParams};
 use crate::rt::{Clock, MonotonicClock, RtArgs};
@@ -69,7 +67,7 @@ pub struct BenchArgs {
     pub ecu_cpu: Option<usize>,
     /// The ECU loop releases this many periods after the plant's (both run on one clock), so
     /// the round trip is the same in every run.
-    #[arg(long, value_name = "PERIODS", default_value = "0.5", value_parser = crate::bench::parse_offset)]
+    #[arg(long, value_name = "PERIODS", default_value = "0.5", value_parser = crate::ecu::parse_offset)]
     pub ecu_phase: f64,
     /// SCHED_FIFO priority of the ECU loop (default: one below the plant's, so that when both
     /// are due the plant runs first).

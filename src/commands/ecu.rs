@@ -12,14 +12,15 @@ use anyhow::{Context, bail};
 
 use super::args::BusArgs;
 use super::recorder::CandumpFile;
-use crate::bench::{
+use crate::can::candump::Direction;
+use crate::can::transport::TransportArgs;
+use crate::ecu::{
     Case, Controller, ControllerCounts, ControllerOnBus, EcuLog, EcuOnBus, EcuPlan, EcuReport,
     ROLL_TIMEOUT_S, SessionBus, SessionPhase, align_to_plant, run_session,
 };
-use crate::can::candump::Direction;
-use crate::can::transport::TransportArgs;
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
+use crate::model::limits::SPEED_KMH;
 use crate::rt::{self, LoopConfig, RtArgs, RtOptions};
 
 /// What the ECU plays and records; shared by `rollplant ecu` and `rollplant bench`.
@@ -92,7 +93,7 @@ pub struct EcuArgs {
     /// periods after their arrivals (0.5 without a value), so that the round trip does not depend
     /// on the random phase of two free-running loops.
     #[arg(long, value_name = "PERIODS", num_args = 0..=1, default_missing_value = "0.5",
-          value_parser = crate::bench::parse_offset)]
+          value_parser = crate::ecu::parse_offset)]
     pub align: Option<f64>,
 }
 
@@ -104,9 +105,9 @@ pub fn plan_from(
 ) -> anyhow::Result<(EcuPlan, Case)> {
     let rule = SteeringRule::load(maneuver)?;
     let speed_kmh = speed_kmh.or(rule.speed_kmh).unwrap_or(60.0);
-    if !(1.0..=200.0).contains(&speed_kmh) {
-        bail!("--speed-kmh {speed_kmh} is outside [1, 200] km/h");
-    }
+    SPEED_KMH
+        .check(speed_kmh)
+        .map_err(|e| anyhow::anyhow!("--speed-kmh {e}"))?;
     let bar = match (play.controller, play.bar) {
         (Controller::Pid, None | Some(BarMode::Active)) => BarMode::Active,
         (Controller::Pid, Some(b)) => {

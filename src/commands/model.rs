@@ -1,6 +1,7 @@
 //! The vehicle options the offline commands share (`simulate`, `reproduce`, `analyze`): the
 //! parameter file, its default, and the step RK4 must be able to take.
 
+use crate::model::limits::MODEL_STEP_S;
 use crate::model::{Vehicle, VehicleParams};
 use anyhow::bail;
 
@@ -33,9 +34,9 @@ pub(super) const PHYSICAL_VEHICLE: &str = "hil-config/vehicle-physical.toml";
 /// The vehicle file at `path` (default: the embedded paper reading), refused if RK4 cannot
 /// step it at `dt`.
 pub(super) fn load_vehicle(path: Option<&str>, dt: f64) -> anyhow::Result<VehicleParams> {
-    if !(1e-5..=0.01).contains(&dt) {
-        bail!("--dt {dt} s is outside [0.00001, 0.01] s");
-    }
+    MODEL_STEP_S
+        .check(dt)
+        .map_err(|e| anyhow::anyhow!("--dt {e}"))?;
     Ok(match path {
         Some(path) => crate::config::load_vehicle_for_step(path, dt)?,
         None => {

@@ -4,13 +4,14 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 
 use super::RolledOver;
 use super::args::BusArgs;
 use super::model::{ModelArgs, check_duration};
 use super::recorder::CandumpFile;
 use crate::maneuver::SteeringRule;
+use crate::model::limits::SPEED_KMH;
 use crate::model::{BarMode, Vehicle};
 use crate::report;
 use crate::sim::{SimSettings, Summary, simulate};
@@ -66,9 +67,9 @@ pub(super) fn command(a: SimulateArgs) -> anyhow::Result<()> {
     let vehicle = a.model.vehicle()?;
     let rule = SteeringRule::load(&a.maneuver)?;
     let speed_kmh = a.speed_kmh.or(rule.speed_kmh).unwrap_or(60.0);
-    if !(1.0..=250.0).contains(&speed_kmh) {
-        bail!("--speed-kmh {speed_kmh} is outside [1, 250] km/h");
-    }
+    SPEED_KMH
+        .check(speed_kmh)
+        .map_err(|e| anyhow::anyhow!("--speed-kmh {e}"))?;
     let settings = SimSettings {
         speed: speed_kmh / 3.6,
         bar_mode: a.bar,

@@ -1,6 +1,7 @@
 //! `hil-config/ecu.toml`: the active stabilizer bar ECU's gains, limit and axle split.
 
 use super::{ConfigError, check_range};
+use crate::model::limits::BAR_TORQUE_NM;
 use serde::Deserialize;
 
 /// Gains and limits of the active-bar PID (see `hil-config/ecu.toml`), in SI units.
@@ -90,8 +91,14 @@ pub fn parse_ecu(file: &str, text: &str) -> Result<PidSettings, ConfigError> {
             1e4,
             "N m s/deg",
         )? * per_deg,
-        // The DBC's BarTorqueFront/Rear range: a larger command would be rejected by the plant.
-        torque_limit_nm: check("limits.torque_nm", f.limits.torque_nm, 0.0, 3000.0, "N m")?,
+        // The bar torque command's range: a larger command would be rejected by the plant.
+        torque_limit_nm: check(
+            "limits.torque_nm",
+            f.limits.torque_nm,
+            0.0,
+            BAR_TORQUE_NM.max,
+            BAR_TORQUE_NM.unit,
+        )?,
         front_share: check(
             "split.front_share",
             f.split.front_share,

@@ -2,6 +2,7 @@
 
 use super::{ConfigError, check_range};
 use crate::model::BarMode;
+use crate::model::limits::{LOOP_PERIOD_S, Limit, SPEED_KMH};
 use serde::Deserialize;
 
 /// What the plant does with the steering when STEER_CMD times out.
@@ -122,7 +123,8 @@ pub fn parse_plant(file: &str, text: &str) -> Result<PlantSettings, ConfigError>
     let check = |key: &str, value: f64, min: f64, max: f64, unit: &'static str| {
         check_range(file, key, value, (min, max), unit)
     };
-    let dt = check("loop.period_s", f.loop_.period_s, 1e-4, 0.01, "s")?;
+    let within = |key: &str, value: f64, l: Limit| check(key, value, l.min, l.max, l.unit);
+    let dt = within("loop.period_s", f.loop_.period_s, LOOP_PERIOD_S)?;
     let max_catch_up_s = check(
         "loop.max_catch_up_s",
         f.loop_.max_catch_up_s,
@@ -136,7 +138,7 @@ pub fn parse_plant(file: &str, text: &str) -> Result<PlantSettings, ConfigError>
         },
         OverrunKind::Skip => OverrunSetting::Skip,
     };
-    let speed_kmh = check("start.speed_kmh", f.start.speed_kmh, 1.0, 200.0, "km/h")?;
+    let speed_kmh = within("start.speed_kmh", f.start.speed_kmh, SPEED_KMH)?;
     if let SteerFallback::RampToZero { rate_dps } = f.commands.fallback {
         check("commands.fallback.rate_dps", rate_dps, 0.1, 1000.0, "deg/s")?;
     }

@@ -9,6 +9,7 @@
 mod fastmath;
 mod integrator;
 mod io;
+pub mod limits;
 mod linear;
 mod low_speed;
 mod params;

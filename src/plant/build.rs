@@ -4,9 +4,9 @@ use super::core::Plant;
 use crate::bus::BusProfile;
 use crate::can::transport::IdFilter;
 use crate::config::OverrunSetting;
+use crate::model::limits::SPEED_KMH;
 use crate::model::{BarMode, Vehicle, VehicleParams};
 use crate::rt::OverrunPolicy;
-use anyhow::bail;
 use std::sync::Arc;
 
 /// Builds the plant the options describe, speaking `profile`.
@@ -19,10 +19,10 @@ pub fn plant_from(
 ) -> anyhow::Result<Plant> {
     let mut settings = crate::config::load_plant(config)?;
     if let Some(v) = speed_kmh {
-        if !(1.0..=200.0).contains(&v) {
-            bail!("--speed-kmh {v} is outside [1, 200] km/h");
-        }
-        settings.speed = v / 3.6;
+        settings.speed = SPEED_KMH
+            .check(v)
+            .map_err(|e| anyhow::anyhow!("--speed-kmh {e}"))?
+            / 3.6;
     }
     if let Some(b) = bar {
         settings.bar_mode = b;

@@ -3,12 +3,10 @@
 use hdrhistogram::Histogram;
 
 use crate::rt::Percentiles;
+use crate::rt::stats::{HISTOGRAM_MAX_NS, fixed_histogram};
 
 /// Commands awaiting their echo, at most.
 const PENDING: usize = 64;
-
-/// Latencies above this are clamped (10 s).
-const HISTOGRAM_MAX_NS: u64 = 10_000_000_000;
 
 #[derive(Debug, Clone, Copy, Default)]
 struct Pending {
@@ -97,8 +95,8 @@ impl LatencyMeter {
             ring: [Pending::default(); PENDING],
             head: 0,
             len: 0,
-            histogram: Histogram::new_with_bounds(1, HISTOGRAM_MAX_NS, 3)
-                .expect("fixed, valid histogram bounds"),
+            // Latencies above the loops' histogram range (10 s) are clamped.
+            histogram: fixed_histogram(HISTOGRAM_MAX_NS).expect("fixed, valid histogram bounds"),
             counts: LatencyCounts::default(),
         }
     }

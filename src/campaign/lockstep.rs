@@ -8,11 +8,11 @@ use std::sync::atomic::AtomicBool;
 
 use super::metrics::RunRecord;
 use super::suite::Case;
-use crate::bench::{EcuOnBus, EcuPlan};
 use crate::bus::BusProfile;
 use crate::bus::supervision::RejectKind;
 use crate::can::Frame;
 use crate::can::transport::{Event, IdFilter, Transport, VirtualBus};
+use crate::ecu::{EcuOnBus, EcuPlan};
 use crate::plant::inject::Injector;
 use crate::plant::{PlantOnBus, command_filter, plant_from};
 use crate::rt::{Flow, LogSink, LoopConfig, LoopTiming, TickHandler, TickInfo, lockstep_runner};
@@ -118,7 +118,7 @@ pub fn driver_plan(
         send_abar: controls,
         roll_timeout_s: match ecu {
             Some(BuiltinEcu::WeakPid) => None,
-            _ => Some(crate::bench::ROLL_TIMEOUT_S),
+            _ => Some(crate::ecu::ROLL_TIMEOUT_S),
         },
     })
 }
