@@ -14,7 +14,7 @@ use crate::can::Frame;
 use crate::can::transport::{Event, IdFilter, Transport, VirtualBus};
 use crate::ecu::{EcuOnBus, EcuPlan};
 use crate::plant::inject::Injector;
-use crate::plant::{PlantOnBus, command_filter, plant_from};
+use crate::plant::{Plant, PlantOnBus, command_filter, plant_from};
 use crate::rt::{Flow, LogSink, LoopConfig, LoopTiming, TickHandler, TickInfo, lockstep_runner};
 use crate::sim::Sample;
 use serde::{Deserialize, Serialize};
@@ -140,11 +140,10 @@ pub fn push_sample(samples: &mut Vec<Sample>, time: f64, out: crate::model::Outp
 /// Most ticks a case may take beyond its duration (the driver's listening and reset phases).
 const SETUP_TICKS: u64 = 5_000;
 
-/// Runs `case` in lockstep.
-pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result<CaseRun> {
-    let profile = Arc::clone(&bus.profile);
+/// The plant of `case` on `bus`'s settings: its speed and bar, its scheduled faults injected.
+pub(super) fn case_plant(case: &Case, bus: &CampaignBus) -> anyhow::Result<Plant> {
     let mut plant = plant_from(
-        Arc::clone(&profile),
+        Arc::clone(&bus.profile),
         bus.config.as_deref(),
         bus.vehicle.as_deref(),
         Some(case.speed_kmh),
@@ -154,6 +153,13 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
         case.faults.iter().map(|(_, s)| *s).collect(),
         case.seed,
     ));
+    Ok(plant)
+}
+
+/// Runs `case` in lockstep.
+pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result<CaseRun> {
+    let profile = Arc::clone(&bus.profile);
+    let plant = case_plant(case, bus)?;
     let dt = plant.settings().dt;
     let rollover_roll_rad = plant.vehicle().params().body.rollover_roll_rad;
     let plant_bus = VirtualBus::open(Some(channel), &command_filter(&profile));

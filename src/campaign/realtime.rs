@@ -14,14 +14,13 @@ use super::PlantLogs;
 use super::driver::{
     RealTime, abar_times_s, drive, faults_in_run, incomplete, rollover_roll_rad, run_start_ns,
 };
-use super::lockstep::{BenchTiming, CampaignBus, CaseRun, push_sample};
+use super::lockstep::{BenchTiming, CampaignBus, CaseRun, case_plant, push_sample};
 use super::metrics::RunRecord;
 use super::suite::Case;
 use crate::bus::supervision::RejectKind;
 use crate::can::Frame;
 use crate::ecu::SessionPhase;
-use crate::plant::inject::Injector;
-use crate::plant::{LogRecord, RealTimeSettings, Recorder, plant_filter, plant_from, realtime};
+use crate::plant::{LogRecord, RealTimeSettings, Recorder, plant_filter, realtime};
 use crate::rt::{Clock, MonotonicClock};
 use crate::sim::Sample;
 
@@ -45,17 +44,7 @@ pub fn run_case_realtime(
     let anchor_ns = clock.now_ns();
     let period_ns = (bus.dt * 1e9).round() as u64;
     let profile = Arc::clone(&bus.profile);
-    let mut plant = plant_from(
-        Arc::clone(&profile),
-        bus.config.as_deref(),
-        bus.vehicle.as_deref(),
-        Some(case.speed_kmh),
-        Some(case.bar),
-    )?;
-    plant.inject(Injector::new(
-        case.faults.iter().map(|(_, s)| *s).collect(),
-        case.seed,
-    ));
+    let plant = case_plant(case, bus)?;
     let plant_bus = setup.transport.open_reconnecting(&plant_filter(&profile))?;
     let interface = setup
         .transport
