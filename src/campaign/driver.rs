@@ -10,7 +10,7 @@ use super::suite::Case;
 use crate::bus::FaultBits;
 use crate::bus::quantity::Input;
 use crate::can::Frame;
-use crate::can::transport::TransportArgs;
+use crate::can::transport::Endpoint;
 use crate::ecu::{
     Case as EcuCase, Controller, EcuOnBus, SessionBus, SessionPhase, ecu_rt_options, run_session,
 };
@@ -21,7 +21,7 @@ use crate::rt::{MonotonicClock, RtOptions};
 #[derive(Debug, Clone)]
 pub struct RealTime {
     /// The bus.
-    pub transport: TransportArgs,
+    pub transport: Endpoint,
     /// Real-time set-up of the plant loop (the driver's runs one priority below).
     pub rt: RtOptions,
     /// The plant loop's clock (with its spin margin).

@@ -20,7 +20,7 @@ use crate::sim::Sample;
 use serde::{Deserialize, Serialize};
 
 /// The ECU under test, when rollplant plays it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum BuiltinEcu {
     /// The active-bar PID of `hil-config/ecu.toml`, with its fail-safe: zero torque when

@@ -9,15 +9,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use serde::Serialize;
 
+use super::args::{RtArgs, TransportArgs};
 use super::ecu::{PlayArgs, plan_from, session};
 use super::run::{RunArgs, RunSummary};
-use crate::can::transport::{
-    IdFilter, Interface, NoCanReason, OpenError, SocketCan, TransportArgs,
-};
+use crate::can::transport::{IdFilter, Interface, NoCanReason, OpenError, SocketCan};
 use crate::ecu::{Case, Controller, EcuOnBus, EcuReport, SessionBus, SessionPhase, ecu_rt_options};
 use crate::maneuver::SteeringRule;
 use crate::model::{Vehicle, VehicleParams};
-use crate::rt::{Clock, MonotonicClock, RtArgs};
+use crate::rt::{Clock, MonotonicClock};
 use crate::sim::{SimSettings, Summary, simulate};
 
 /// The SocketCAN interface the bench uses when it exists.
@@ -58,7 +57,7 @@ pub struct BenchArgs {
     pub plant_csv: Option<PathBuf>,
     /// Recording and streaming of the plant (MCAP, PlotJuggler).
     #[command(flatten)]
-    pub live: crate::live::LiveArgs,
+    pub live: super::args::LiveArgs,
     /// Real-time set-up of the plant loop (the ECU loop gets the same, on --ecu-cpu).
     #[command(flatten)]
     pub rt: RtArgs,
@@ -206,7 +205,7 @@ pub fn run_bench(
     on_setup(&format!("plant:\n{setup}"));
 
     let profile = Arc::new(args.bus.load()?);
-    let ecu_bus = transport.open(&EcuOnBus::filter(&profile));
+    let ecu_bus = transport.endpoint().open(&EcuOnBus::filter(&profile));
     let ecu_rt = ecu_rt_options(args.rt.options(), args.ecu_cpu, args.ecu_priority);
     let mut phase = SessionPhase::after_plant(anchor_ns, period_ns, args.ecu_phase);
     phase.how += &match (args.rt.options().fifo_priority, ecu_rt.fifo_priority) {

@@ -11,9 +11,10 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 
 use super::args::BusArgs;
+use super::args::RtArgs;
+use super::args::TransportArgs;
 use super::recorder::CandumpFile;
 use crate::can::candump::Direction;
-use crate::can::transport::TransportArgs;
 use crate::ecu::{
     Case, Controller, ControllerCounts, ControllerOnBus, EcuLog, EcuOnBus, EcuPlan, EcuReport,
     ROLL_TIMEOUT_S, SessionBus, SessionPhase, align_to_plant, run_session,
@@ -21,7 +22,7 @@ use crate::ecu::{
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
 use crate::model::limits::SPEED_KMH;
-use crate::rt::{self, LoopConfig, RtArgs, RtOptions};
+use crate::rt::{self, LoopConfig, RtOptions};
 
 /// What the ECU plays and records; shared by `rollplant ecu` and `rollplant bench`.
 #[derive(Debug, Clone, clap::Args)]
@@ -166,7 +167,10 @@ pub fn run_ecu(
         .channel
         .clone()
         .unwrap_or_else(|| args.transport.interface.to_string());
-    let mut transport = args.transport.open(&EcuOnBus::filter(&profile))?;
+    let mut transport = args
+        .transport
+        .endpoint()
+        .open(&EcuOnBus::filter(&profile))?;
     let phase = match args.align {
         Some(offset) => {
             // The plant's tick as the bus shows it: its most frequent message's period.
@@ -218,7 +222,10 @@ pub fn run_controller(
     on_setup: impl FnOnce(&str),
 ) -> anyhow::Result<ControllerCounts> {
     let profile = Arc::new(args.bus.load()?);
-    let transport = args.transport.open(&ControllerOnBus::filter(&profile))?;
+    let transport = args
+        .transport
+        .endpoint()
+        .open(&ControllerOnBus::filter(&profile))?;
     let pid = crate::config::load_ecu(args.play.ecu_config.as_deref())?;
     let timeout = (!args.weak).then_some(ROLL_TIMEOUT_S);
     let handler = ControllerOnBus::new(profile, transport, pid, timeout)?;

@@ -1,7 +1,7 @@
 //! The commands: one file per `rollplant` command, each with its clap arguments, its wiring of
 //! the rooms below, its text output and its exit status. The only room that knows clap, writes
 //! files by path (CSV, candump logs, reports) and starts viewers (`live`); `main.rs` parses
-//! [`Cli`] and calls [`run`].
+//! [`Cli`] and calls [`run()`].
 
 pub mod analyze;
 pub mod args;
@@ -16,6 +16,7 @@ pub mod reproduce;
 pub mod run;
 pub mod simulate;
 pub mod test;
+mod values;
 
 use anyhow::bail;
 use clap::{Parser, Subcommand};

@@ -6,7 +6,7 @@
 use crate::bus::BusProfile;
 use crate::can::candump::{CandumpWriter, Direction, LogRecord as CandumpRecord};
 use crate::can::{CanId, Frame};
-use crate::live::{Live, LiveArgs, LiveRecord, LiveSample, LiveSummary};
+use crate::live::{Live, LiveOptions, LiveRecord, LiveSample, LiveSummary};
 use crate::plant::{self, FaultCtrlRejected, LogRecord, Plant};
 use crate::report::{csv_header, write_csv_row};
 use crate::sim::Sample;
@@ -77,7 +77,7 @@ pub struct RecorderSettings {
     /// Every frame in (R) and out (T) as a candump log.
     pub candump: Option<PathBuf>,
     /// Recording and streaming (MCAP, Foxglove, PlotJuggler).
-    pub live: LiveArgs,
+    pub live: LiveOptions,
 }
 
 /// Invalid FAULT_CTRL frames the logging thread warns about, one line each.

@@ -3,12 +3,13 @@
 
 use super::LogIncomplete;
 use super::args::BusArgs;
+use super::args::LiveArgs;
+use super::args::RtArgs;
+use super::args::TransportArgs;
 use super::recorder::{PlantRecorder, RecorderSettings};
-use crate::can::transport::TransportArgs;
-use crate::live::{LiveArgs, LiveSummary};
+use crate::live::LiveSummary;
 use crate::model::BarMode;
 use crate::plant::{PlantSummary, RealTimeSettings, plant_filter, plant_from, realtime};
-use crate::rt::RtArgs;
 use anyhow::bail;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -124,7 +125,10 @@ pub fn run(
         Some(d) => bail!("--duration {d} s must be a positive number of seconds"),
         None => None,
     };
-    let bus = args.transport.open_reconnecting(&plant_filter(&profile))?;
+    let bus = args
+        .transport
+        .endpoint()
+        .open_reconnecting(&plant_filter(&profile))?;
     let interface = args
         .transport
         .channel
@@ -133,7 +137,7 @@ pub fn run(
     let logs = RecorderSettings {
         csv: args.csv.clone(),
         candump: args.candump.clone(),
-        live: args.live.clone(),
+        live: args.live.options(),
     };
     let recorder = PlantRecorder::start(&logs, &plant, &interface)?;
     let live_setup = recorder.describe();

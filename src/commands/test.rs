@@ -14,13 +14,15 @@ use std::time::Instant;
 use anyhow::Context;
 
 use super::args::BusArgs;
+use super::args::LiveArgs;
+use super::args::TransportArgs;
 use super::recorder::{PlantRecorder, RecorderSettings};
 use super::{CasesFailed, SuiteNotRun};
 use crate::campaign::{
     BuiltinEcu, CampaignBus, CampaignReport, Case, Mode, PlantLogs, RealTime, load_suite, run_cases,
 };
-use crate::can::transport::{Interface, TransportArgs};
-use crate::live::LiveArgs;
+use crate::can::transport::Interface;
+use crate::live::LiveOptions;
 use crate::plant::{Plant, Recorder};
 
 /// Where the plant of a campaign runs.
@@ -68,7 +70,7 @@ pub struct TestArgs {
     pub transport: TransportArgs,
     /// Real-time set-up of the plant loop (the driver's runs one priority below).
     #[command(flatten)]
-    pub rt: crate::rt::RtArgs,
+    pub rt: super::args::RtArgs,
     /// Watching the campaign (real time, in-process plant): each case's plant serves Foxglove
     /// and PlotJuggler in turn (a viewer reconnects at each case) and records `--mcap FILE` as
     /// FILE with the case's name added (`run.mcap` -> `run-fig5-75-active.mcap`).
@@ -125,7 +127,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
     if args.lockstep && args.transport.interface != Interface::Virtual {
         anyhow::bail!("--lockstep runs on the in-process virtual bus: drop --interface");
     }
-    if args.live.any() && (args.lockstep || args.plant == PlantSide::External) {
+    if args.live.options().any() && (args.lockstep || args.plant == PlantSide::External) {
         anyhow::bail!(
             "--mcap, --foxglove and --plotjuggler watch the in-process plant of a real-time run: \
              drop --lockstep and --plant external (an external plant takes them itself)"
@@ -155,7 +157,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
         Mode::Lockstep
     } else {
         Mode::RealTime(RealTime {
-            transport: args.transport.clone(),
+            transport: args.transport.endpoint(),
             rt: args.rt.options(),
             clock: args.rt.clock(),
             external_ecu: args.ecu_cmd.is_some() || args.external_ecu,
@@ -165,7 +167,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
     let mut logs = CaseLogs {
         // Only the report keeps the plant's logs.
         dir: args.report.clone(),
-        live: args.live.clone(),
+        live: args.live.options(),
         open: None,
     };
     let results = run_cases(
@@ -234,7 +236,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
 /// there (`NAME.plant.csv`, `NAME.plant.log`); its viewers, each case's MCAP file named after it.
 struct CaseLogs {
     dir: Option<PathBuf>,
-    live: LiveArgs,
+    live: LiveOptions,
     open: Option<Arc<Mutex<PlantRecorder>>>,
 }
 
@@ -250,7 +252,7 @@ impl PlantLogs for CaseLogs {
                 .dir
                 .as_ref()
                 .map(|d| d.join(format!("{stem}.plant.log"))),
-            live: LiveArgs {
+            live: LiveOptions {
                 mcap: self.live.mcap.as_deref().map(|p| per_case(p, &stem)),
                 ..self.live.clone()
             },

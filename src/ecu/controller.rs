@@ -8,7 +8,7 @@
 //! and the DBC's sign: positive bar torque lifts the left side).
 
 /// Which control law the ECU runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Controller {
     /// Steering only; with the active bar, ABAR_CMD carries zero torque (the actuator locked).

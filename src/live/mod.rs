@@ -30,38 +30,32 @@ pub const DEFAULT_FOXGLOVE: &str = "127.0.0.1:8765";
 /// Records each recorder's channel holds.
 const CHANNEL_CAPACITY: usize = 16_384;
 
-/// Options for watching a run.
-#[derive(Debug, Clone, clap::Args)]
-pub struct LiveArgs {
-    /// Record the run as an MCAP file (topics /vehicle/state, /vehicle/wheels, /vehicle/inputs,
-    /// /plant/status, /vehicle/scene, /tf at the sample rate, /can/frames: every frame in and
-    /// out).
-    #[arg(long, value_name = "FILE")]
+/// What to record or stream (the command line's `--mcap`, `--foxglove`, `--foxglove-rate`,
+/// `--plotjuggler`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveOptions {
+    /// Record the run as an MCAP file here.
     pub mcap: Option<PathBuf>,
-    /// Serve the same topics live over the Foxglove WebSocket protocol on ADDR (HOST:PORT,
-    /// default 127.0.0.1:8765); open ws://ADDR in Foxglove.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = DEFAULT_FOXGLOVE)]
+    /// Serve the topics over the Foxglove WebSocket protocol on this HOST:PORT.
     pub foxglove: Option<String>,
     /// Sample rate of the recording and the streams, Hz; it must divide the loop rate.
-    #[arg(long, value_name = "HZ", default_value_t = 100.0)]
-    pub foxglove_rate: f64,
-    /// Send one JSON object per sample over UDP to PlotJuggler's UDP server (JSON parser).
-    #[arg(long, value_name = "HOST:PORT")]
+    pub rate_hz: f64,
+    /// Send one JSON object per sample over UDP to PlotJuggler at this HOST:PORT.
     pub plotjuggler: Option<String>,
 }
 
-impl Default for LiveArgs {
+impl Default for LiveOptions {
     fn default() -> Self {
         Self {
             mcap: None,
             foxglove: None,
-            foxglove_rate: 100.0,
+            rate_hz: 100.0,
             plotjuggler: None,
         }
     }
 }
 
-impl LiveArgs {
+impl LiveOptions {
     /// Whether anything is to be recorded or streamed.
     pub fn any(&self) -> bool {
         self.mcap.is_some() || self.foxglove.is_some() || self.plotjuggler.is_some()
@@ -331,7 +325,7 @@ impl Live {
     /// path or address fails before the run starts. A recording that cannot be written later
     /// sets `failed` (see [`LiveSummary::failures`]).
     pub fn start(
-        args: &LiveArgs,
+        args: &LiveOptions,
         profile: &Arc<BusProfile>,
         params: &VehicleParams,
         dt: f64,
@@ -341,7 +335,7 @@ impl Live {
         if !args.any() {
             return Ok(None);
         }
-        let decimation = decimation(args.foxglove_rate, dt)?;
+        let decimation = decimation(args.rate_hz, dt)?;
         let geometry = scene::Geometry::of(params);
         let mcap = match &args.mcap {
             Some(path) => Some(Worker::spawn(
@@ -383,7 +377,7 @@ impl Live {
         };
         Ok(Some(Self {
             decimation,
-            rate_hz: args.foxglove_rate,
+            rate_hz: args.rate_hz,
             clock_offset_ns,
             status: Status::default(),
             mcap,

@@ -47,7 +47,7 @@ impl Limit {
 
 /// The vehicle's speed to run at (a start speed, a case's speed, the bus set-point), km/h: from
 /// 1 km/h (the model holds a car at rest through its low-speed blend, `low_speed.rs`, and the
-/// bus set-point may also be 0 to stop) to 200 km/h [ENG], well above the 60-80 km/h of the
+/// bus set-point may also be 0 to stop) to 200 km/h \[ENG\], well above the 60-80 km/h of the
 /// paper's cases and the standard manoeuvres (ISO 7401, FMVSS 126).
 pub const SPEED_KMH: Limit = Limit {
     min: 1.0,

@@ -33,7 +33,6 @@
 //! [`LoopStats`] counts caught-up steps, skipped releases and re-anchorings and keeps the
 //! largest lag.
 
-mod args;
 mod clock;
 mod error;
 mod lockstep;
@@ -45,7 +44,6 @@ mod stalls;
 pub(crate) mod stats;
 mod stop;
 
-pub use args::RtArgs;
 pub use clock::{Clock, ManualClock, MonotonicClock};
 pub use error::RtError;
 pub use lockstep::lockstep_runner;

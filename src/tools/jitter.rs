@@ -17,7 +17,7 @@ use super::{CyclictestRun, CyclictestSettings, write_svg_histograms};
 use crate::rt::RtError;
 use crate::rt::stats::{HISTOGRAM_MAX_NS, fixed_histogram};
 use crate::rt::{
-    Flow, LogSink, LoopConfig, LoopStats, OverrunPolicy, Percentiles, RtArgs, RtOptions,
+    Flow, LogSink, LoopConfig, LoopStats, MonotonicClock, OverrunPolicy, Percentiles, RtOptions,
     SetupReport, TickHandler, TickInfo, ascii_histogram, spawn_logger, spawn_loop,
 };
 use hdrhistogram::Histogram;
@@ -44,43 +44,32 @@ pub fn stand_in_workload() -> Workload {
     })
 }
 
-/// Options of `rollplant jitter`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct JitterArgs {
-    /// Length of each loop run (and of each cyclictest run), in seconds.
-    #[arg(long, default_value_t = 10.0)]
+/// What `rollplant jitter` measures and how it reports (the command line's `JitterArgs`).
+#[derive(Debug, Clone)]
+pub struct JitterSettings {
+    /// Length of each loop run (and of each cyclictest run), s.
     pub seconds: f64,
-    /// Loop period in microseconds.
-    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..))]
+    /// Loop period, us (at least 1).
     pub period_us: u64,
-    /// Real-time set-up.
-    #[command(flatten)]
-    pub rt: RtArgs,
-    /// Do not send a per-tick record to the logging thread (to see what logging costs).
-    #[arg(long)]
-    pub no_log: bool,
+    /// Real-time set-up of the loop (and of cyclictest).
+    pub rt: RtOptions,
+    /// The loop's clock, with its spin margin.
+    pub clock: MonotonicClock,
+    /// Send a per-tick record to the logging thread (off: to see what logging costs).
+    pub log_ticks: bool,
     /// Print one JSON object instead of the text report.
-    #[arg(long)]
     pub json: bool,
     /// Also write the histograms to this SVG file.
-    #[arg(long)]
     pub svg: Option<PathBuf>,
     /// Compare with cyclictest under matched settings, run alternately with the loop.
-    #[arg(long)]
     pub vs_cyclictest: bool,
-    /// Loop/cyclictest pairs with --vs-cyclictest.
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(3..))]
+    /// Loop/cyclictest pairs with `vs_cyclictest` (at least 3).
     pub pairs: u32,
     /// The cyclictest program.
-    #[arg(long, default_value = "cyclictest")]
     pub cyclictest: String,
 }
 
-impl JitterArgs {
-    fn rt_options(&self) -> RtOptions {
-        self.rt.options()
-    }
-
+impl JitterSettings {
     fn releases(&self) -> anyhow::Result<u64> {
         if !(self.seconds.is_finite() && self.seconds > 0.0) {
             bail!(
@@ -242,7 +231,7 @@ const LOG_CAPACITY: usize = 4_096;
 const LOG_POLL: Duration = Duration::from_millis(10);
 
 fn run_loop_once(
-    args: &JitterArgs,
+    args: &JitterSettings,
     releases: u64,
     workload: Workload,
     stop: &Arc<AtomicBool>,
@@ -255,19 +244,11 @@ fn run_loop_once(
         overrun: OverrunPolicy::Skip,
         ..LoopConfig::default()
     };
-    let clock = args.rt.clock();
     let handler = JitterHandler {
         workload,
-        log_ticks: !args.no_log,
+        log_ticks: args.log_ticks,
     };
-    let (setup, handle) = spawn_loop(
-        args.rt_options(),
-        clock,
-        config,
-        handler,
-        sink,
-        Arc::clone(stop),
-    )?;
+    let (setup, handle) = spawn_loop(args.rt, args.clock, config, handler, sink, Arc::clone(stop))?;
     let outcome = handle
         .join()
         .map_err(|_| anyhow::anyhow!("the loop thread panicked"))??;
@@ -295,12 +276,12 @@ fn pool_lateness(runs: &[CyclictestRun]) -> Result<Histogram<u64>, RtError> {
 /// `--json`) and returns it. `stop` (e.g. from [`crate::rt::stop_on_ctrl_c`]) ends the measurement at
 /// the next tick boundary.
 pub fn run(
-    args: &JitterArgs,
+    args: &JitterSettings,
     mut workload: Workload,
     stop: Arc<AtomicBool>,
 ) -> anyhow::Result<JitterReport> {
     let releases = args.releases()?;
-    let options = args.rt_options();
+    let options = &args.rt;
     let cyclictest = args.vs_cyclictest.then(|| CyclictestSettings {
         program: args.cyclictest.clone(),
         interval_us: args.period_us,
@@ -454,7 +435,7 @@ fn ratio_cell(r: Option<f64>) -> String {
     r.map_or_else(|| "-".to_string(), |x| format!("{x:.2}"))
 }
 
-fn text_report(args: &JitterArgs, expected_ticks: u64, report: &JitterReport) -> String {
+fn text_report(args: &JitterSettings, expected_ticks: u64, report: &JitterReport) -> String {
     let s = &report.summary;
     let st = &report.stats;
     let mut out = format!(
@@ -519,57 +500,29 @@ fn met(ok: bool) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rt::CpuPin;
-    use clap::Parser;
 
-    #[derive(Parser)]
-    struct Cli {
-        #[command(flatten)]
-        args: JitterArgs,
-    }
-
-    fn parse(line: &[&str]) -> Result<JitterArgs, clap::Error> {
-        Cli::try_parse_from(std::iter::once("jitter").chain(line.iter().copied())).map(|c| c.args)
-    }
-
-    #[test]
-    fn options_map_onto_the_rt_setup() {
-        let a = parse(&[]).unwrap();
-        assert_eq!(a.rt_options(), RtOptions::default());
-        let a = parse(&[
-            "--no-fifo",
-            "--no-mlock",
-            "--laptop",
-            "--no-affinity",
-            "--no-timer-slack",
-        ])
-        .unwrap();
-        let o = a.rt_options();
-        assert_eq!(
-            (o.fifo_priority, o.lock_memory, o.hold_dma_latency),
-            (None, false, false)
-        );
-        assert_eq!((o.cpu, o.timer_slack_ns), (CpuPin::None, None));
-        assert_eq!(
-            parse(&["--cpu", "0"]).unwrap().rt_options().cpu,
-            CpuPin::Cpu(0)
-        );
+    fn settings(seconds: f64) -> JitterSettings {
+        JitterSettings {
+            seconds,
+            period_us: 1000,
+            rt: RtOptions::default(),
+            clock: MonotonicClock::default(),
+            log_ticks: true,
+            json: false,
+            svg: None,
+            vs_cyclictest: false,
+            pairs: 3,
+            cyclictest: "cyclictest".to_owned(),
+        }
     }
 
     #[test]
-    fn bad_arguments_are_refused_clearly() {
-        assert!(parse(&["--priority", "0"]).is_err());
-        assert!(parse(&["--priority", "100"]).is_err());
-        assert!(parse(&["--period-us", "0"]).is_err());
-        assert!(parse(&["--pairs", "2"]).is_err(), "at least three pairs");
-        assert!(parse(&["--cpu", "1", "--no-affinity"]).is_err());
-        let e = parse(&["--seconds=-1"]).unwrap().releases().unwrap_err();
+    fn a_length_that_gives_no_whole_tick_is_refused_clearly() {
+        let e = settings(-1.0).releases().unwrap_err();
         assert!(e.to_string().contains("--seconds"), "{e}");
-        assert!(parse(&["--seconds", "NaN"]).unwrap().releases().is_err());
-        assert_eq!(
-            parse(&["--seconds", "0.5"]).unwrap().releases().unwrap(),
-            500
-        );
+        assert!(settings(f64::NAN).releases().is_err());
+        assert!(settings(1e-9).releases().is_err());
+        assert_eq!(settings(0.5).releases().unwrap(), 500);
     }
 
     #[test]

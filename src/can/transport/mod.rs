@@ -44,16 +44,14 @@ pub use self::udp_multicast::{DEFAULT_GROUP_V4, DEFAULT_GROUP_V6, DEFAULT_PORT, 
 pub use self::virtual_bus::{DEFAULT_QUEUE_LEN, VirtualBus};
 
 /// The transports, by python-can's interface names.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum Interface {
     /// The kernel's SocketCAN (`can0`, `vcan0`, ...).
-    #[value(name = "socketcan")]
     Socketcan,
     /// python-can's `udp_multicast` wire format: one msgpack datagram per frame.
-    #[value(name = "udp_multicast")]
     UdpMulticast,
     /// An in-process bus: endpoints on the same channel name hear each other.
-    #[value(name = "virtual")]
+    #[default]
     Virtual,
 }
 
@@ -193,25 +191,23 @@ pub fn open(
     })
 }
 
-/// The `--interface` / `--channel` options, as python-can's tools spell them.
-#[derive(Clone, Debug, PartialEq, Eq, clap::Args)]
-pub struct TransportArgs {
-    /// CAN interface, by python-can's names.
-    #[arg(long, value_enum, default_value_t = Interface::Virtual)]
+/// A bus to open: which transport, on which channel (python-can's `interface` and `channel`).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Endpoint {
+    /// The transport.
     pub interface: Interface,
-    /// Channel: SocketCAN interface (vcan0), multicast group (239.74.163.2) or virtual bus name.
-    #[arg(long)]
+    /// SocketCAN interface (`vcan0`), multicast group (`239.74.163.2`) or virtual bus name; the
+    /// transport's default when `None` (SocketCAN has none).
     pub channel: Option<String>,
 }
 
-impl TransportArgs {
-    /// Opens the transport these options name.
+impl Endpoint {
+    /// Opens this bus.
     pub fn open(&self, filter: &IdFilter) -> Result<Box<dyn Transport>, OpenError> {
         open(self.interface, self.channel.as_deref(), filter)
     }
 
-    /// Opens the transport these options name, reopening it when its interface is lost
-    /// ([`open_reconnecting`]).
+    /// Opens this bus, reopening it when its interface is lost ([`open_reconnecting`]).
     pub fn open_reconnecting(&self, filter: &IdFilter) -> Result<Box<dyn Transport>, OpenError> {
         open_reconnecting(self.interface, self.channel.as_deref(), filter)
     }
@@ -232,22 +228,6 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("socketcan, udp_multicast, virtual"), "{err}");
-    }
-
-    #[test]
-    fn clap_accepts_the_python_can_spelling() {
-        use clap::Parser;
-        #[derive(Parser)]
-        struct Cli {
-            #[command(flatten)]
-            t: TransportArgs,
-        }
-        let cli = Cli::try_parse_from(["x", "--interface", "udp_multicast"]).unwrap();
-        assert_eq!(cli.t.interface, Interface::UdpMulticast);
-        assert_eq!(cli.t.channel, None);
-        let cli = Cli::try_parse_from(["x", "--interface", "socketcan", "--channel", "vcan0"]);
-        assert_eq!(cli.unwrap().t.channel.as_deref(), Some("vcan0"));
-        assert!(Cli::try_parse_from(["x", "--interface", "slcan"]).is_err());
     }
 
     #[test]
