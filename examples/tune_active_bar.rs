@@ -6,9 +6,10 @@
 
 use rollplant::bus::BusProfile;
 use rollplant::bus::quantity::{Input, InputValues, Output};
+use rollplant::config::plant_from;
 use rollplant::ecu::{ActiveBarPid, PidSettings};
 use rollplant::maneuver::SteeringRule;
-use rollplant::plant::{TickTiming, plant_from};
+use rollplant::plant::TickTiming;
 use std::sync::Arc;
 
 fn run(s: Option<PidSettings>) -> (f64, f64, f64) {

@@ -15,9 +15,9 @@ use rollplant::can::Frame;
 use rollplant::can::transport::{
     Counters, Event, Interface, Received, RecvError, SendError, Transport,
 };
-use rollplant::config::{OverrunSetting, load_plant};
+use rollplant::config::load_plant;
 use rollplant::model::{Vehicle, VehicleParams};
-use rollplant::plant::{LogRecord, Plant, PlantOnBus, TickRecord, overrun_policy};
+use rollplant::plant::{LogRecord, OverrunSetting, Plant, PlantOnBus, TickRecord, overrun_policy};
 use rollplant::rt::{Clock, Flow, LogSink, LoopConfig, ManualClock, TickInfo, lockstep_runner};
 
 const MS: u64 = 1_000_000;

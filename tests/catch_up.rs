@@ -9,9 +9,11 @@ use std::sync::atomic::AtomicBool;
 use common::bus::{Bus, Status};
 use rollplant::bus::FaultBits;
 use rollplant::can::transport::{IdFilter, Transport, VirtualBus};
-use rollplant::config::{OverrunSetting, load_plant};
+use rollplant::config::load_plant;
 use rollplant::model::{Vehicle, VehicleParams};
-use rollplant::plant::{LogRecord, Plant, PlantOnBus, command_filter, overrun_policy};
+use rollplant::plant::{
+    LogRecord, OverrunSetting, Plant, PlantOnBus, command_filter, overrun_policy,
+};
 use rollplant::rt::{LogSink, LoopConfig, LoopStats, TickHandler, TickInfo, lockstep_runner};
 
 const P: u64 = 1_000_000;

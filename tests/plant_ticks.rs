@@ -123,7 +123,9 @@ fn steering_commands_drive_the_model_and_roll_state_reports_it() {
 
 #[test]
 fn a_steering_timeout_raises_the_fault_ramps_to_zero_and_recovers_cleanly() {
-    let mut p = plant(SteerFallback::RampToZero { rate_dps: 10.0 });
+    let mut p = plant(SteerFallback::RampToZero {
+        rate: 10f64.to_radians(),
+    });
     let mut ecu = Ecu::new();
     let bus = Bus::new();
     run(&mut p, 0, 500, |_| vec![ecu.steer(3.0)]);

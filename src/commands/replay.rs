@@ -37,7 +37,7 @@ pub struct ReplayArgs {
 
 /// `rollplant replay`.
 pub(super) fn command(a: ReplayArgs) -> anyhow::Result<()> {
-    let mut plant = crate::plant::plant_from(
+    let mut plant = crate::config::plant_from(
         std::sync::Arc::new(a.bus.load()?),
         a.config.as_deref(),
         a.vehicle.as_deref(),

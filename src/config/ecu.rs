@@ -1,23 +1,9 @@
 //! `hil-config/ecu.toml`: the active stabilizer bar ECU's gains, limit and axle split.
 
 use super::{ConfigError, check_range};
+use crate::ecu::PidSettings;
 use crate::model::limits::BAR_TORQUE_NM;
 use serde::Deserialize;
-
-/// Gains and limits of the active-bar PID (see `hil-config/ecu.toml`), in SI units.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PidSettings {
-    /// Proportional gain on the roll angle, N m/rad.
-    pub kp: f64,
-    /// Integral gain on the roll angle, N m/(rad s).
-    pub ki: f64,
-    /// Derivative gain on the roll rate, N m s/rad.
-    pub kd: f64,
-    /// Largest torque command per axle, N m.
-    pub torque_limit_nm: f64,
-    /// Share of the total counter-roll torque put on the front axle, 0..1.
-    pub front_share: f64,
-}
 
 /// The ECU settings file shipped with rollplant.
 pub const ECU_TOML: &str = include_str!("../../hil-config/ecu.toml");

@@ -1,4 +1,6 @@
-//! Loading and validating `hil-config/` files: parse, then check every value, then use.
+//! Loading and validating `hil-config/` files: parse, then check every value, then hand it to the
+//! subsystem that owns its settings type ([`crate::plant::PlantSettings`],
+//! [`crate::ecu::PidSettings`], [`crate::model::VehicleParams`]).
 //!
 //! Errors name the file, the key and the allowed range.
 
@@ -6,11 +8,8 @@ mod ecu;
 mod plant;
 mod vehicle;
 
-pub use ecu::{ECU_TOML, PidSettings, load_ecu, parse_ecu};
-pub use plant::{
-    DEFAULT_MAX_CATCH_UP_S, OverrunSetting, PLANT_TOML, PlantSettings, SteerFallback, load_plant,
-    parse_plant,
-};
+pub use ecu::{ECU_TOML, load_ecu, parse_ecu};
+pub use plant::{PLANT_TOML, load_plant, parse_plant, plant_from};
 pub use vehicle::{
     check_steppable, load_vehicle, load_vehicle_for_step, parse_vehicle, validate_vehicle,
 };

@@ -1,53 +1,14 @@
 //! `hil-config/plant.toml`: how the plant runs.
 
 use super::{ConfigError, check_range};
+use crate::bus::BusProfile;
 use crate::model::BarMode;
 use crate::model::limits::{LOOP_PERIOD_S, Limit, SPEED_KMH};
+use crate::model::{Vehicle, VehicleParams};
+use crate::plant::Plant;
+use crate::plant::{DEFAULT_MAX_CATCH_UP_S, OverrunSetting, PlantSettings, SteerFallback};
 use serde::Deserialize;
-
-/// What the plant does with the steering when STEER_CMD times out.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
-#[serde(rename_all = "snake_case", tag = "kind")]
-pub enum SteerFallback {
-    /// Keep the last valid road-wheel angle.
-    HoldLast,
-    /// Ramp the road-wheel angle to zero at `rate_dps` degrees per second.
-    RampToZero {
-        /// Ramp rate, deg/s.
-        rate_dps: f64,
-    },
-}
-
-/// What the plant's loop does after a late wake-up (`[loop] overrun` and `max_catch_up_s`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum OverrunSetting {
-    /// Run the missed steps back to back, at most `max_s` worth of them after one wake-up;
-    /// beyond that skip the rest, re-anchor and raise RealTimeViolation.
-    CatchUp {
-        /// Most model time caught up after one wake-up, s.
-        max_s: f64,
-    },
-    /// Skip the missed steps: model time falls behind wall time by them.
-    Skip,
-}
-
-/// Settings of one plant run (see `hil-config/plant.toml`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlantSettings {
-    /// Model step and loop period, s.
-    pub dt: f64,
-    /// Speed at start and after a reset, m/s.
-    pub speed: f64,
-    /// Bar mode at start (PLANT_CTRL may change it).
-    pub bar_mode: BarMode,
-    /// Hold the speed (true) or coast.
-    pub hold_speed: bool,
-    /// Steering while the steering command is timed out (the timeout itself is the bus
-    /// profile's `timeout_s`).
-    pub steer_fallback: SteerFallback,
-    /// What the loop does with the steps it woke too late for.
-    pub overrun: OverrunSetting,
-}
+use std::sync::Arc;
 
 /// The plant settings file shipped with rollplant.
 pub const PLANT_TOML: &str = include_str!("../../hil-config/plant.toml");
@@ -79,9 +40,6 @@ enum OverrunKind {
     Skip,
 }
 
-/// The catch-up bound when the file gives none: 50 ms (50 steps at 1 kHz).
-pub const DEFAULT_MAX_CATCH_UP_S: f64 = 0.05;
-
 fn default_max_catch_up_s() -> f64 {
     DEFAULT_MAX_CATCH_UP_S
 }
@@ -97,7 +55,14 @@ struct Start {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Commands {
-    fallback: SteerFallback,
+    fallback: Fallback,
+}
+
+#[derive(Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
+enum Fallback {
+    HoldLast,
+    RampToZero { rate_dps: f64 },
 }
 
 /// Reads and validates a plant settings file; `None` reads the shipped one.
@@ -139,17 +104,47 @@ pub fn parse_plant(file: &str, text: &str) -> Result<PlantSettings, ConfigError>
         OverrunKind::Skip => OverrunSetting::Skip,
     };
     let speed_kmh = within("start.speed_kmh", f.start.speed_kmh, SPEED_KMH)?;
-    if let SteerFallback::RampToZero { rate_dps } = f.commands.fallback {
-        check("commands.fallback.rate_dps", rate_dps, 0.1, 1000.0, "deg/s")?;
-    }
+    let steer_fallback = match f.commands.fallback {
+        Fallback::HoldLast => SteerFallback::HoldLast,
+        Fallback::RampToZero { rate_dps } => SteerFallback::RampToZero {
+            rate: check("commands.fallback.rate_dps", rate_dps, 0.1, 1000.0, "deg/s")?.to_radians(),
+        },
+    };
     Ok(PlantSettings {
         dt,
         speed: speed_kmh / 3.6,
         bar_mode: f.start.bar,
         hold_speed: f.start.hold_speed,
-        steer_fallback: f.commands.fallback,
+        steer_fallback,
         overrun,
     })
+}
+
+/// The plant of a settings file (`None`: the shipped one) and a vehicle file (`None`: the
+/// paper's car), speaking `profile`, with the speed (km/h) and bar asked for on the command line
+/// in place of the file's.
+pub fn plant_from(
+    profile: Arc<BusProfile>,
+    config: Option<&str>,
+    vehicle: Option<&str>,
+    speed_kmh: Option<f64>,
+    bar: Option<BarMode>,
+) -> anyhow::Result<Plant> {
+    let mut settings = load_plant(config)?;
+    if let Some(v) = speed_kmh {
+        settings.speed = SPEED_KMH
+            .check(v)
+            .map_err(|e| anyhow::anyhow!("--speed-kmh {e}"))?
+            / 3.6;
+    }
+    if let Some(b) = bar {
+        settings.bar_mode = b;
+    }
+    let params = match vehicle {
+        Some(path) => super::load_vehicle_for_step(path, settings.dt)?,
+        None => VehicleParams::paper(),
+    };
+    Ok(Plant::new(Vehicle::new(params), profile, settings))
 }
 
 #[cfg(test)]
@@ -162,7 +157,9 @@ mod tests {
         assert_eq!(s.dt, 0.001);
         assert_eq!(
             s.steer_fallback,
-            SteerFallback::RampToZero { rate_dps: 20.0 }
+            SteerFallback::RampToZero {
+                rate: 20f64.to_radians()
+            }
         );
         assert_eq!(s.bar_mode, BarMode::Passive);
         assert_eq!(s.overrun, OverrunSetting::CatchUp { max_s: 0.05 });

@@ -18,7 +18,24 @@ pub enum Controller {
     Pid,
 }
 
-pub use crate::config::PidSettings;
+/// Gains and limits of the active-bar PID, in SI units. `config::load_ecu` reads them from a file
+/// (`hil-config/ecu.toml`, in per-degree units; its values, chosen with `cargo run --release
+/// --example tune_active_bar` on paper-fig5 at 75 km/h, are the defaults quoted here).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PidSettings {
+    /// Proportional gain on the roll angle, N m/rad: default 600 N m/deg, within 0-1e5 N m/deg.
+    pub kp: f64,
+    /// Integral gain on the roll angle, N m/(rad s): default 1000 N m/(deg s), within 0-1e5.
+    pub ki: f64,
+    /// Derivative gain on the roll rate, N m s/rad: default 50 N m s/deg, within 0-1e4.
+    pub kd: f64,
+    /// Largest torque command per axle, N m: default 3000, within
+    /// [`crate::model::limits::BAR_TORQUE_NM`] (the DBC's BarTorque range and the actuator's
+    /// limit).
+    pub torque_limit_nm: f64,
+    /// Share of the total counter-roll torque put on the front axle, 0..1: default 0.6.
+    pub front_share: f64,
+}
 
 /// The PID's state: the integral of the roll angle, rad s.
 #[derive(Debug, Clone, Copy, PartialEq)]

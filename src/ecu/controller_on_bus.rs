@@ -213,7 +213,14 @@ mod tests {
         let name = format!("controller-test-{}", std::process::id());
         let mut plant = VirtualBus::open(Some(&name), &IdFilter::all());
         let bus = VirtualBus::open(Some(&name), &ControllerOnBus::filter(&profile));
-        let pid = crate::config::load_ecu(None).unwrap();
+        // The shipped hil-config/ecu.toml's gains.
+        let pid = crate::ecu::PidSettings {
+            kp: 600f64.to_degrees(),
+            ki: 1000f64.to_degrees(),
+            kd: 50f64.to_degrees(),
+            torque_limit_nm: 3000.0,
+            front_share: 0.6,
+        };
         let mut c =
             ControllerOnBus::new(Arc::clone(&profile), Box::new(bus), pid, Some(0.02)).unwrap();
         let roll_map = &profile.outputs()[profile.output_message(Output::RollAngle).unwrap()];

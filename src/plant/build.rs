@@ -1,38 +1,9 @@
-//! Building the plant from its files, and what it reads off the bus.
+//! What the plant reads off the bus, and its loop's overrun policy.
 
-use super::core::Plant;
+use super::settings::OverrunSetting;
 use crate::bus::BusProfile;
 use crate::can::transport::IdFilter;
-use crate::config::OverrunSetting;
-use crate::model::limits::SPEED_KMH;
-use crate::model::{BarMode, Vehicle, VehicleParams};
 use crate::rt::OverrunPolicy;
-use std::sync::Arc;
-
-/// Builds the plant the options describe, speaking `profile`.
-pub fn plant_from(
-    profile: Arc<BusProfile>,
-    config: Option<&str>,
-    vehicle: Option<&str>,
-    speed_kmh: Option<f64>,
-    bar: Option<BarMode>,
-) -> anyhow::Result<Plant> {
-    let mut settings = crate::config::load_plant(config)?;
-    if let Some(v) = speed_kmh {
-        settings.speed = SPEED_KMH
-            .check(v)
-            .map_err(|e| anyhow::anyhow!("--speed-kmh {e}"))?
-            / 3.6;
-    }
-    if let Some(b) = bar {
-        settings.bar_mode = b;
-    }
-    let params = match vehicle {
-        Some(path) => crate::config::load_vehicle_for_step(path, settings.dt)?,
-        None => VehicleParams::paper(),
-    };
-    Ok(Plant::new(Vehicle::new(params), profile, settings))
-}
 
 /// The IDs the plant reads: its profile's input messages, and FAULT_CTRL unless the profile
 /// uses its identifier.

@@ -6,11 +6,11 @@ use super::fault_ctrl::{self, FaultCtrl};
 use super::inject::Injector;
 use super::mode::{NO_STEER_YET, PlantMode};
 use super::publish::{Publisher, Status, output_values};
+use super::settings::{PlantSettings, SteerFallback};
 use crate::bus::quantity::Input;
 use crate::bus::supervision::{Accepted, RejectKind, RxConfig, RxCounts, RxSupervisor};
 use crate::bus::{BusProfile, FaultBits};
 use crate::can::{CanId, Frame};
-use crate::config::{PlantSettings, SteerFallback};
 use crate::model::{BarMode, Drive, Inputs, Outputs, State, Vehicle, rk4_step};
 
 /// The run commands' codes (the `run_command` input).
@@ -446,8 +446,8 @@ impl Plant {
         });
         self.inputs.road_wheel_angle = match (steer_timed_out, self.settings.steer_fallback) {
             (false, _) | (true, SteerFallback::HoldLast) => self.steer_target,
-            (true, SteerFallback::RampToZero { rate_dps }) => {
-                let step = rate_dps.to_radians() * self.settings.dt;
+            (true, SteerFallback::RampToZero { rate }) => {
+                let step = rate * self.settings.dt;
                 let current = self.inputs.road_wheel_angle;
                 let ramped = current - current.clamp(-step, step);
                 // Forget the old target so a resumed command is the only way back up.
@@ -562,7 +562,6 @@ mod tests {
     use super::*;
     use crate::bus::quantity::InputValues;
     use crate::can::e2e;
-    use crate::config::load_plant;
     use crate::model::VehicleParams;
 
     #[test]
@@ -571,7 +570,14 @@ mod tests {
         let mut plant = Plant::new(
             Vehicle::new(VehicleParams::paper()),
             Arc::clone(&profile),
-            load_plant(None).unwrap(),
+            PlantSettings {
+                dt: 0.001,
+                speed: 60.0 / 3.6,
+                bar_mode: crate::model::BarMode::Passive,
+                hold_speed: true,
+                steer_fallback: SteerFallback::HoldLast,
+                overrun: crate::plant::OverrunSetting::Skip,
+            },
         );
         let mut v = InputValues::default();
         v.set(Input::RoadWheelAngle, 2.0);

@@ -16,9 +16,9 @@ mod mode;
 mod publish;
 pub mod realtime;
 mod replay;
+mod settings;
 
-pub use crate::config::{OverrunSetting, PlantSettings, SteerFallback};
-pub use build::{command_filter, overrun_policy, plant_filter, plant_from};
+pub use build::{command_filter, overrun_policy, plant_filter};
 pub use bus_loop::{BusErrors, LogRecord, MAX_FRAMES_PER_TICK, PlantOnBus};
 pub use core::{
     FaultCtrlCounts, FaultCtrlRejected, Plant, PlantCounters, TickRecord, TickTiming,
@@ -30,3 +30,4 @@ pub use publish::{
 };
 pub use realtime::{PlantSummary, RealTimeSettings, Recorder};
 pub use replay::{ReplayError, ReplayReport, replay};
+pub use settings::{DEFAULT_MAX_CATCH_UP_S, OverrunSetting, PlantSettings, SteerFallback};

@@ -13,7 +13,7 @@ pub fn virtual_bench_workload() -> anyhow::Result<Workload> {
     use crate::bus::quantity::{Input, InputValues};
     use crate::can::transport::{IdFilter, VirtualBus};
     let profile = std::sync::Arc::new(crate::bus::BusProfile::embedded()?);
-    let plant = crate::plant::plant_from(
+    let plant = crate::config::plant_from(
         std::sync::Arc::clone(&profile),
         None,
         None,
