@@ -13,7 +13,7 @@ use std::path::PathBuf;
 
 use common::bus::Bus;
 use rollplant::bus::quantity::{Output, OutputValues};
-use rollplant::can::candump::{CandumpWriter, Direction, LogRecord, read_log};
+use rollplant::can::candump::{CandumpLine, CandumpWriter, Direction, read_log};
 use rollplant::can::{CanId, Frame};
 use serde_json::{Value, json};
 use socketcan::EmbeddedFrame;
@@ -151,7 +151,7 @@ fn rollplant_reads_python_can_logs() {
     for ((t, f), r) in frames.iter().zip(&ours) {
         assert_eq!(
             *r,
-            LogRecord {
+            CandumpLine {
                 timestamp_ns: t / 1000 * 1000,
                 interface: "vcan0".into(),
                 frame: *f,
@@ -409,7 +409,7 @@ fn rollplant_reads_python_can_extended_and_fd_logs() {
     for ((t, f), r) in frames.iter().zip(&ours) {
         assert_eq!(
             *r,
-            LogRecord {
+            CandumpLine {
                 timestamp_ns: t / 1000 * 1000,
                 interface: "vcan0".into(),
                 frame: *f,

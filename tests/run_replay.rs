@@ -32,7 +32,7 @@ fn realtime_ns() -> u64 {
 
 /// The time of each publishing tick of a log, in order: its sent frames' common time (as replay
 /// groups them). On this profile ROLL_STATE goes out every tick, so these are all the ticks.
-fn tick_times(records: &[rollplant::can::candump::LogRecord]) -> Vec<u64> {
+fn tick_times(records: &[rollplant::can::candump::CandumpLine]) -> Vec<u64> {
     let mut times: Vec<u64> = records
         .iter()
         .filter(|r| r.direction == Some(Direction::Transmitted))

@@ -12,7 +12,7 @@ use crate::bus::quantity::Input;
 use crate::can::Frame;
 use crate::can::transport::Endpoint;
 use crate::ecu::{
-    Case as EcuCase, Controller, EcuOnBus, SessionBus, SessionPhase, ecu_rt_options, run_session,
+    Controller, EcuOnBus, SessionBus, SessionCase, SessionPhase, ecu_rt_options, run_session,
 };
 use crate::plant::run_command;
 use crate::rt::{MonotonicClock, RtOptions};
@@ -74,7 +74,7 @@ pub(super) fn drive(
     phase: SessionPhase,
 ) -> anyhow::Result<crate::ecu::EcuReport> {
     let plan = driver_plan(case, (!setup.external_ecu).then_some(bus.ecu), 2.0)?;
-    let ecu_case = EcuCase {
+    let ecu_case = SessionCase {
         maneuver: case.rule.name.clone(),
         speed_kmh: case.speed_kmh,
         bar: case.bar,

@@ -47,7 +47,7 @@ pub enum Direction {
 
 /// One line of a candump log.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct LogRecord {
+pub struct CandumpLine {
     /// Time since the Unix epoch (or any epoch the writer used), ns. Logs carry microseconds.
     pub timestamp_ns: u64,
     /// Interface name, e.g. `vcan0`.
@@ -209,7 +209,7 @@ fn parse_frame(token: &str) -> Result<Frame, LineError> {
 }
 
 /// Parses one non-blank line.
-pub fn parse_line(line: &str) -> Result<LogRecord, LineError> {
+pub fn parse_line(line: &str) -> Result<CandumpLine, LineError> {
     let mut tokens = line.split_ascii_whitespace();
     let timestamp_ns = tokens
         .next()
@@ -227,7 +227,7 @@ pub fn parse_line(line: &str) -> Result<LogRecord, LineError> {
     if !rest.is_empty() {
         return Err(LineError::Trailing(rest.join(" ")));
     }
-    Ok(LogRecord {
+    Ok(CandumpLine {
         timestamp_ns,
         interface,
         frame,
@@ -262,7 +262,7 @@ impl fmt::Display for Line<'_> {
     }
 }
 
-impl LogRecord {
+impl CandumpLine {
     /// The record as one log line, without the newline.
     pub fn to_line(&self) -> String {
         Line {
@@ -295,7 +295,7 @@ impl<R: BufRead> CandumpReader<R> {
 }
 
 impl<R: BufRead> Iterator for CandumpReader<R> {
-    type Item = Result<LogRecord, CandumpError>;
+    type Item = Result<CandumpLine, CandumpError>;
 
     fn next(&mut self) -> Option<Self::Item> {
         loop {
@@ -315,7 +315,7 @@ impl<R: BufRead> Iterator for CandumpReader<R> {
 }
 
 /// Reads a whole log; the first bad line is the error.
-pub fn read_log(input: impl BufRead) -> Result<Vec<LogRecord>, CandumpError> {
+pub fn read_log(input: impl BufRead) -> Result<Vec<CandumpLine>, CandumpError> {
     CandumpReader::new(input).collect()
 }
 
@@ -343,7 +343,7 @@ impl<W: Write> CandumpWriter<W> {
     }
 
     /// Writes one record, with its direction field if it has one.
-    pub fn write_record(&mut self, record: &LogRecord) -> io::Result<()> {
+    pub fn write_record(&mut self, record: &CandumpLine) -> io::Result<()> {
         let line = Line {
             timestamp_ns: record.timestamp_ns,
             interface: &record.interface,

@@ -13,7 +13,9 @@ use super::args::{RtArgs, TransportArgs};
 use super::ecu::{PlayArgs, plan_from, session};
 use super::run::{RunArgs, RunSummary};
 use crate::can::transport::{IdFilter, Interface, NoCanReason, OpenError, SocketCan};
-use crate::ecu::{Case, Controller, EcuOnBus, EcuReport, SessionBus, SessionPhase, ecu_rt_options};
+use crate::ecu::{
+    Controller, EcuOnBus, EcuReport, SessionBus, SessionCase, SessionPhase, ecu_rt_options,
+};
 use crate::maneuver::SteeringRule;
 use crate::model::{Vehicle, VehicleParams};
 use crate::rt::{Clock, MonotonicClock};
@@ -244,7 +246,7 @@ pub fn run_bench(
 }
 
 /// The same case offline, as `rollplant simulate` runs it.
-fn offline(args: &BenchArgs, case: &Case, rule: SteeringRule) -> anyhow::Result<Summary> {
+fn offline(args: &BenchArgs, case: &SessionCase, rule: SteeringRule) -> anyhow::Result<Summary> {
     let settings = crate::config::load_plant(args.config.as_deref())?;
     let params = match &args.vehicle {
         Some(path) => crate::config::load_vehicle_for_step(path, settings.dt)?,

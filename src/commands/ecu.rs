@@ -16,8 +16,8 @@ use super::args::TransportArgs;
 use super::recorder::CandumpFile;
 use crate::can::candump::Direction;
 use crate::ecu::{
-    Case, Controller, ControllerCounts, ControllerOnBus, EcuLog, EcuOnBus, EcuPlan, EcuReport,
-    ROLL_TIMEOUT_S, SessionBus, SessionPhase, align_to_plant, run_session,
+    Controller, ControllerCounts, ControllerOnBus, EcuLog, EcuOnBus, EcuPlan, EcuReport,
+    ROLL_TIMEOUT_S, SessionBus, SessionCase, SessionPhase, align_to_plant, run_session,
 };
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
@@ -103,7 +103,7 @@ pub fn plan_from(
     maneuver: &str,
     speed_kmh: Option<f64>,
     play: &PlayArgs,
-) -> anyhow::Result<(EcuPlan, Case)> {
+) -> anyhow::Result<(EcuPlan, SessionCase)> {
     let rule = SteeringRule::load(maneuver)?;
     let speed_kmh = speed_kmh.or(rule.speed_kmh).unwrap_or(60.0);
     SPEED_KMH
@@ -130,7 +130,7 @@ pub fn plan_from(
         Controller::Pid => Some(crate::config::load_ecu(play.ecu_config.as_deref())?),
         Controller::None => None,
     };
-    let case = Case {
+    let case = SessionCase {
         maneuver: rule.name.clone(),
         speed_kmh,
         bar,
@@ -263,7 +263,7 @@ pub fn run_controller(
 #[allow(clippy::too_many_arguments)]
 pub(super) fn session(
     plan: EcuPlan,
-    case: Case,
+    case: SessionCase,
     bus: SessionBus,
     interface: &str,
     play: &PlayArgs,
@@ -361,7 +361,7 @@ mod tests {
         Cli::try_parse_from(all).unwrap().ecu
     }
 
-    fn plan(extra: &[&str]) -> anyhow::Result<(EcuPlan, Case)> {
+    fn plan(extra: &[&str]) -> anyhow::Result<(EcuPlan, SessionCase)> {
         let a = args(extra);
         plan_from(a.maneuver.as_deref().unwrap(), a.speed_kmh, &a.play)
     }

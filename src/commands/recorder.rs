@@ -4,7 +4,7 @@
 //! candump of the frames, the viewers (`live`), and the warnings the logging thread prints.
 
 use crate::bus::BusProfile;
-use crate::can::candump::{CandumpWriter, Direction, LogRecord as CandumpRecord};
+use crate::can::candump::{CandumpLine, CandumpWriter, Direction};
 use crate::can::{CanId, Frame};
 use crate::live::{Live, LiveOptions, LiveRecord, LiveSample, LiveSummary};
 use crate::plant::{self, FaultCtrlRejected, LogRecord, Plant};
@@ -50,7 +50,7 @@ impl CandumpFile {
         frame: Frame,
         direction: Option<Direction>,
     ) -> std::io::Result<()> {
-        self.out.write_record(&CandumpRecord {
+        self.out.write_record(&CandumpLine {
             timestamp_ns: (i128::from(ns) + self.offset_ns).max(0) as u64,
             interface: self.interface.clone(),
             frame,

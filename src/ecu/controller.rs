@@ -78,6 +78,87 @@ impl ActiveBarPid {
     }
 }
 
+/// The PID behind its fail-safe, as both ECU roles run it: fed each ROLL_STATE as it arrives
+/// ([`GuardedPid::roll`]) and asked for torque once per ABAR_CMD period
+/// ([`GuardedPid::torque`]). When ROLL_STATE has been silent for longer than the timeout (or
+/// before the first one) it commands zero torque, so that the bar acts passively, and it restarts
+/// the PID from rest: the integral of a stale roll is wrong. No timeout: no fail-safe (a weak ECU
+/// that keeps controlling on the last roll it read).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuardedPid {
+    settings: PidSettings,
+    pid: ActiveBarPid,
+    /// The latest roll angle (rad) and rate (rad/s).
+    roll: (f64, f64),
+    /// A roll arrived since the last torque.
+    fresh: bool,
+    /// Time since the last roll, ns; `None` before the first.
+    silent_ns: Option<u64>,
+    timeout_ns: Option<u64>,
+    fail_safe: bool,
+    fail_safe_entries: u64,
+}
+
+impl GuardedPid {
+    /// A controller at rest, with the fail-safe's timeout, s (`None`: none).
+    pub fn new(settings: PidSettings, roll_timeout_s: Option<f64>) -> Self {
+        Self {
+            settings,
+            pid: ActiveBarPid::new(settings),
+            roll: (0.0, 0.0),
+            fresh: false,
+            silent_ns: None,
+            timeout_ns: roll_timeout_s.map(|t| (t * 1e9).round() as u64),
+            fail_safe: false,
+            fail_safe_entries: 0,
+        }
+    }
+
+    /// A ROLL_STATE arrived: roll angle, rad, and rate, rad/s (a rate the frame does not carry,
+    /// NaN, reads 0).
+    pub fn roll(&mut self, angle: f64, rate: f64) {
+        self.roll = (angle, if rate.is_nan() { 0.0 } else { rate });
+        self.fresh = true;
+    }
+
+    /// Restarts the PID from rest (the plant was reset).
+    pub fn restart(&mut self) {
+        self.pid = ActiveBarPid::new(self.settings);
+    }
+
+    /// The torque per axle (front, rear), N m, for the period of `dt` s since the last call;
+    /// zero while the plant is not `running` or the roll is stale.
+    pub fn torque(&mut self, dt: f64, running: bool) -> [f64; 2] {
+        let dt_ns = (dt * 1e9).round() as u64;
+        self.silent_ns = match (self.fresh, self.silent_ns) {
+            (true, _) => Some(0),
+            (false, Some(n)) => Some(n.saturating_add(dt_ns)),
+            (false, None) => None,
+        };
+        self.fresh = false;
+        let stale = match (self.silent_ns, self.timeout_ns) {
+            (None, _) => true,
+            (Some(n), Some(limit)) => n > limit,
+            (Some(_), None) => false,
+        };
+        if stale && !self.fail_safe {
+            self.fail_safe_entries += u64::from(self.silent_ns.is_some());
+            self.restart();
+        }
+        self.fail_safe = stale;
+        if stale || !running {
+            [0.0; 2]
+        } else {
+            self.pid.update(self.roll.0, self.roll.1, dt)
+        }
+    }
+
+    /// Times the fail-safe took over after a ROLL_STATE had arrived.
+    pub fn fail_safe_entries(&self) -> u64 {
+        self.fail_safe_entries
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -115,6 +196,34 @@ mod tests {
         // Saturated all along, so the integral did not grow: back at zero roll the torque is
         // zero, not the integral of 5 s at 1 rad (which would hold the bar at its limit).
         assert_eq!(c.update(0.0, 0.0, 0.005), [0.0; 2]);
+    }
+
+    #[test]
+    fn the_fail_safe_zeroes_the_torque_after_the_timeout_and_restarts_from_rest() {
+        let settings = pid().settings;
+        let mut g = GuardedPid::new(settings, Some(0.02));
+        assert_eq!(g.torque(0.005, true), [0.0; 2], "no roll yet: fail-safe");
+        g.roll(0.05, f64::NAN);
+        let first = g.torque(0.005, true);
+        assert!(first[0] < 0.0, "{first:?}");
+        assert_eq!(g.fail_safe_entries(), 0, "the start is not an entry");
+        // Silent for 20 ms: still controlling on the last roll; past 20 ms: zero.
+        for _ in 0..4 {
+            assert!(g.torque(0.005, true)[0] < first[0], "the integral grows");
+        }
+        assert_eq!(g.torque(0.005, true), [0.0; 2]);
+        assert_eq!(g.fail_safe_entries(), 1);
+        // Back: from rest, so the first torque equals the very first one.
+        g.roll(0.05, 0.0);
+        assert_eq!(g.torque(0.005, true), first);
+        assert_eq!(g.torque(0.005, false), [0.0; 2], "not running");
+        // Without a timeout it keeps going on the last roll.
+        let mut weak = GuardedPid::new(settings, None);
+        weak.roll(0.05, 0.0);
+        for _ in 0..100 {
+            assert!(weak.torque(0.005, true)[0] < 0.0);
+        }
+        assert_eq!(weak.fail_safe_entries(), 0);
     }
 
     #[test]

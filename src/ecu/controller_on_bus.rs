@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use serde::Serialize;
 
-use super::controller::{ActiveBarPid, PidSettings};
+use super::controller::{GuardedPid, PidSettings};
 use crate::bus::BusProfile;
 use crate::bus::quantity::{Input, InputValues, Output, OutputValues};
 use crate::can::transport::{Event, IdFilter, Transport};
@@ -40,16 +40,10 @@ pub struct ControllerOnBus {
     bus: Box<dyn Transport>,
     /// The input messages carrying the bar torques.
     abar: Vec<usize>,
-    settings: PidSettings,
-    pid: ActiveBarPid,
-    roll: (f64, f64),
+    pid: GuardedPid,
     command: InputValues,
     counter: u64,
     tick_s: f64,
-    /// Ticks since the last ROLL_STATE; `None` before the first.
-    silent_ticks: Option<u64>,
-    timeout_ticks: Option<u64>,
-    fail_safe: bool,
     /// PLANT_STATUS last reported the plant Running.
     running: bool,
     counts: ControllerCounts,
@@ -79,15 +73,10 @@ impl ControllerOnBus {
         let tick_s = profile.inputs()[first].period().as_secs_f64();
         Ok(Self {
             abar,
-            pid: ActiveBarPid::new(settings),
-            settings,
-            roll: (0.0, 0.0),
+            pid: GuardedPid::new(settings, roll_timeout_s),
             command: InputValues::default(),
             counter: 0,
             tick_s,
-            silent_ticks: None,
-            timeout_ticks: roll_timeout_s.map(|t| (t / tick_s).ceil() as u64),
-            fail_safe: false,
             running: false,
             counts: ControllerCounts::default(),
             profile,
@@ -108,11 +97,13 @@ impl ControllerOnBus {
 
     /// What it counted so far.
     pub fn counts(&self) -> ControllerCounts {
-        self.counts
+        ControllerCounts {
+            fail_safe_entries: self.pid.fail_safe_entries(),
+            ..self.counts
+        }
     }
 
     fn read(&mut self) {
-        let mut fresh = false;
         for _ in 0..MAX_FRAMES_PER_TICK {
             let Ok(Some(r)) = self.bus.recv() else {
                 break;
@@ -138,51 +129,26 @@ impl ControllerOnBus {
                 let running = crate::plant::PlantMode::from_code(mode)
                     == Some(crate::plant::PlantMode::Running);
                 if self.running && !running {
-                    self.pid = ActiveBarPid::new(self.settings);
+                    self.pid.restart();
                 }
                 self.running = running;
             }
             if !map.carries(Output::RollAngle.index()) {
                 continue;
             }
-            let rate = v.get(Output::RollRate);
-            self.roll = (
+            self.pid.roll(
                 v.get(Output::RollAngle).to_radians(),
-                if rate.is_nan() {
-                    0.0
-                } else {
-                    rate.to_radians()
-                },
+                v.get(Output::RollRate).to_radians(),
             );
             self.counts.roll_frames += 1;
-            fresh = true;
         }
-        self.silent_ticks = match (fresh, self.silent_ticks) {
-            (true, _) => Some(0),
-            (false, Some(n)) => Some(n + 1),
-            (false, None) => None,
-        };
     }
 }
 
 impl<R> TickHandler<R> for ControllerOnBus {
     fn tick(&mut self, _tick: &TickInfo, _log: &mut LogSink<R>) -> Flow {
         self.read();
-        let stale = match (self.silent_ticks, self.timeout_ticks) {
-            (None, _) => true,
-            (Some(n), Some(limit)) => n > limit,
-            (Some(_), None) => false,
-        };
-        if stale && !self.fail_safe {
-            self.counts.fail_safe_entries += u64::from(self.silent_ticks.is_some());
-            self.pid = ActiveBarPid::new(self.settings);
-        }
-        self.fail_safe = stale;
-        let torque = if stale || !self.running {
-            [0.0; 2]
-        } else {
-            self.pid.update(self.roll.0, self.roll.1, self.tick_s)
-        };
+        let torque = self.pid.torque(self.tick_s, self.running);
         self.counts.max_torque_nm = self
             .counts
             .max_torque_nm

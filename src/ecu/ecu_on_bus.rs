@@ -4,7 +4,7 @@
 use std::sync::Arc;
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use super::controller::{ActiveBarPid, PidSettings};
+use super::controller::{GuardedPid, PidSettings};
 use super::latency::{Applied, LatencyMeter};
 use super::observer::Observer;
 use crate::bus::quantity::{Input, InputValues, Output, OutputValues};
@@ -163,7 +163,7 @@ pub struct EcuOnBus {
     senders: Vec<Sender>,
     command: InputValues,
     phase: Phase,
-    pid: Option<ActiveBarPid>,
+    pid: Option<GuardedPid>,
     latency: LatencyMeter,
     observer: Observer,
     counters: EcuCounters,
@@ -181,13 +181,6 @@ pub struct EcuOnBus {
     next_ctrl: u64,
     next_abar: u64,
     last_abar: Option<u64>,
-    roll: (f64, f64),
-    /// ROLL_STATE frames decoded.
-    roll_count: u64,
-    /// The count as last checked, and the release at which it last changed.
-    roll_mark: (u64, u64),
-    /// The PID is in its fail-safe (ROLL_STATE stale): zero torque.
-    fail_safe: bool,
     /// The latest sample index of the run and the release it arrived at.
     progress: (Option<u64>, u64),
     /// Run time at which the plant's last new frame arrived, when it then fell silent, s.
@@ -250,7 +243,7 @@ impl EcuOnBus {
         let can_reset = profile.input_message(Input::RunCommand).is_some()
             && profile.output_message(Output::Mode).is_some();
         Ok(Self {
-            pid: plan.pid.map(ActiveBarPid::new),
+            pid: plan.pid.map(|s| GuardedPid::new(s, plan.roll_timeout_s)),
             plan,
             bus,
             tick_s,
@@ -277,10 +270,6 @@ impl EcuOnBus {
             next_ctrl: 0,
             next_abar: 0,
             last_abar: None,
-            roll: (0.0, 0.0),
-            roll_count: 0,
-            roll_mark: (0, 0),
-            fail_safe: false,
             progress: (None, 0),
             lost_at_s: None,
         })
@@ -417,13 +406,11 @@ impl EcuOnBus {
 
     fn on_roll(&mut self, v: &OutputValues, counter: Option<(u64, u64)>, ts: u64) {
         let echo = v.get(Output::SteerCounterEcho);
-        self.roll_count += 1;
-        self.roll = (
-            v.get(Output::RollAngle).to_radians(),
-            v.get(Output::RollRate).to_radians(),
-        );
-        if self.roll.1.is_nan() {
-            self.roll.1 = 0.0;
+        if let Some(pid) = &mut self.pid {
+            pid.roll(
+                v.get(Output::RollAngle).to_radians(),
+                v.get(Output::RollRate).to_radians(),
+            );
         }
         if echo.is_nan() {
             self.applied = self.last_sent;
@@ -523,15 +510,9 @@ impl EcuOnBus {
         }
         let running = matches!(self.phase, Phase::Running { .. });
         let dt = self.last_abar.map_or(period, |last| release - last) as f64 * self.tick_s;
-        let stale = self.roll_is_stale(release);
-        if stale && !self.fail_safe {
-            // Restart from rest once ROLL_STATE is back: the integral of a stale roll is wrong.
-            self.pid = self.plan.pid.map(ActiveBarPid::new);
-        }
-        self.fail_safe = stale;
-        let torque = match (&mut self.pid, running && !stale) {
-            (Some(pid), true) => pid.update(self.roll.0, self.roll.1, dt),
-            _ => [0.0; 2],
+        let torque = match &mut self.pid {
+            Some(pid) => pid.torque(dt, running),
+            None => [0.0; 2],
         };
         self.command.set(Input::BarTorqueFront, torque[0]);
         self.command.set(Input::BarTorqueRear, torque[1]);
@@ -542,18 +523,6 @@ impl EcuOnBus {
         }
         self.last_abar = Some(release);
         self.next_abar = release + period;
-    }
-
-    /// Whether ROLL_STATE has been silent for longer than the plan's roll timeout (never with
-    /// none); counts the releases since the number of decoded ROLL_STATE last changed.
-    fn roll_is_stale(&mut self, release: u64) -> bool {
-        let Some(timeout_s) = self.plan.roll_timeout_s else {
-            return false;
-        };
-        if self.roll_count != self.roll_mark.0 {
-            self.roll_mark = (self.roll_count, release);
-        }
-        release.saturating_sub(self.roll_mark.1) as f64 * self.tick_s > timeout_s
     }
 
     fn ctrl_period(&self) -> u64 {

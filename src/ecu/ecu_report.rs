@@ -12,7 +12,7 @@ use crate::sim::{Sample, Summary};
 
 /// The case a session plays, in edge units, for the report.
 #[derive(Debug, Clone, Serialize)]
-pub struct Case {
+pub struct SessionCase {
     /// The rule's name.
     pub maneuver: String,
     /// Speed, km/h.
@@ -29,7 +29,7 @@ pub struct Case {
 #[derive(Debug, Clone, Serialize)]
 pub struct EcuReport {
     /// What was played.
-    pub case: Case,
+    pub case: SessionCase,
     /// The bus, as `interface channel`.
     pub bus: String,
     /// The run's summary from the decoded frames; `None` if no sample arrived.

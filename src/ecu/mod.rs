@@ -15,10 +15,10 @@ mod observer;
 mod phase;
 mod session;
 
-pub use controller::{ActiveBarPid, Controller, PidSettings};
+pub use controller::{ActiveBarPid, Controller, GuardedPid, PidSettings};
 pub use controller_on_bus::{ControllerCounts, ControllerOnBus};
 pub use ecu_on_bus::{EcuCounters, EcuError, EcuLog, EcuOnBus, EcuPlan};
-pub use ecu_report::{Case, EcuReport};
+pub use ecu_report::{EcuReport, SessionCase};
 pub use latency::{Applied, LatencyCounts, LatencyMeter};
 pub use observer::Observer;
 pub use phase::{SessionPhase, align_to_plant, parse_offset};

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use super::ecu_on_bus::{EcuLog, EcuOnBus, EcuPlan};
-use super::ecu_report::{Case, EcuReport};
+use super::ecu_report::{EcuReport, SessionCase};
 use super::phase::SessionPhase;
 use crate::bus::BusProfile;
 use crate::can::transport::Transport;
@@ -38,7 +38,7 @@ pub struct SessionBus {
 #[allow(clippy::too_many_arguments)]
 pub fn run_session(
     plan: EcuPlan,
-    case: Case,
+    case: SessionCase,
     bus: SessionBus,
     record: Option<Box<dyn FnMut(EcuLog) + Send>>,
     rt: RtOptions,

@@ -3,7 +3,7 @@
 //!
 //! Units are the bus's edge units, as in the CSV: degrees, deg/s, km/h, N, N m, m, m/s^2.
 
-use super::{LiveSample, Status};
+use super::{LiveSample, SampleTiming};
 use crate::bus::FaultBits;
 use crate::bus::supervision::RejectKind;
 use crate::can::Frame;
@@ -266,7 +266,7 @@ fn fault_names(bits: FaultBits) -> Vec<&'static str> {
 
 impl SampleMessages {
     /// The messages of one sample, with the status accumulated since the previous one.
-    pub fn of(s: &LiveSample, status: &Status) -> Self {
+    pub fn of(s: &LiveSample, status: &SampleTiming) -> Self {
         let o = &s.out;
         let (bar_mode, bar_mode_code) = bar_mode_name(s.inputs.bar_mode);
         let lifted = o.wheel_lifted();

@@ -125,7 +125,7 @@ pub enum LiveRecord {
 
 /// Loop timing accumulated up to a sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Status {
+pub struct SampleTiming {
     /// Overrun ticks so far.
     pub overruns: u64,
     /// Worst lateness since the previous sample, ns.
@@ -143,7 +143,7 @@ pub enum Item {
         /// The sample.
         sample: LiveSample,
         /// The timing up to it.
-        status: Status,
+        status: SampleTiming,
     },
     /// A frame.
     Frame {
@@ -311,7 +311,7 @@ pub struct Live {
     rate_hz: f64,
     /// Added to loop times to give the recording's clock (wall-clock time in a real-time run).
     clock_offset_ns: i128,
-    status: Status,
+    status: SampleTiming,
     mcap: Option<Worker>,
     foxglove: Option<Worker>,
     foxglove_addr: Option<std::net::SocketAddr>,
@@ -379,7 +379,7 @@ impl Live {
             decimation,
             rate_hz: args.rate_hz,
             clock_offset_ns,
-            status: Status::default(),
+            status: SampleTiming::default(),
             mcap,
             foxglove,
             foxglove_addr,
@@ -500,7 +500,7 @@ pub fn write_offline_mcap(
             rec.record(&Item::Sample {
                 log_time_ns: now_ns,
                 sample,
-                status: Status::default(),
+                status: SampleTiming::default(),
             })
             .map_err(fail)?;
         }
@@ -592,7 +592,7 @@ mod tests {
             decimation: 1,
             rate_hz: 1000.0,
             clock_offset_ns: 0,
-            status: Status::default(),
+            status: SampleTiming::default(),
             mcap: Some(
                 Worker::spawn(
                     "stuck",

@@ -24,7 +24,7 @@ use super::core::{Plant, TickTiming};
 use crate::bus::FaultBits;
 use crate::bus::quantity::{Output, OutputValues};
 use crate::can::Frame;
-use crate::can::candump::{Direction, LogRecord};
+use crate::can::candump::{CandumpLine, Direction};
 
 /// How a replay went.
 #[derive(Debug, Clone, PartialEq)]
@@ -138,7 +138,7 @@ fn step(plant: &mut Plant, at: u64, tick: u64, recorded: &[Frame], report: &mut 
 }
 
 /// Replays `log` into `plant` (set up as the recorded run was) and compares the outputs.
-pub fn replay(plant: &mut Plant, log: &[LogRecord]) -> Result<ReplayReport, ReplayError> {
+pub fn replay(plant: &mut Plant, log: &[CandumpLine]) -> Result<ReplayReport, ReplayError> {
     if let Some(k) = log.iter().position(|r| r.direction.is_none()) {
         return Err(ReplayError::NoDirection(k + 1));
     }
@@ -151,7 +151,7 @@ pub fn replay(plant: &mut Plant, log: &[LogRecord]) -> Result<ReplayReport, Repl
     };
     let period_ns = (plant.settings().dt * 1e9).round() as u64;
     // The log's ticks: runs of records with one time.
-    let mut groups: Vec<(u64, &[LogRecord])> = Vec::new();
+    let mut groups: Vec<(u64, &[CandumpLine])> = Vec::new();
     let mut rest = log;
     while let Some(first) = rest.first() {
         let t = first.timestamp_ns;
@@ -160,7 +160,7 @@ pub fn replay(plant: &mut Plant, log: &[LogRecord]) -> Result<ReplayReport, Repl
         groups.push((t, group));
         rest = tail;
     }
-    let publishes = |g: &[LogRecord]| {
+    let publishes = |g: &[CandumpLine]| {
         g.iter()
             .any(|r| r.direction == Some(Direction::Transmitted))
     };
