@@ -6,16 +6,15 @@
 //! - `rollplant bench` runs both loops in one process on one CLOCK_MONOTONIC, so the ECU's
 //!   releases are put on the plant's grid shifted by a fraction of the period (default half);
 //! - `rollplant ecu --align` listens to the plant's frames first, estimates the phase of their
-//!   arrivals on its own clock (the 10th percentile around their circular mean, modulo the
-//!   period of the plant's most frequent message: 1 ms, the plant's tick, on rollplant's own
-//!   bus), and anchors its releases that fraction of that period later.
+//!   arrivals on its own clock (modulo the period of the plant's most frequent message: 1 ms,
+//!   the plant's tick, on rollplant's own bus; the phase that makes their median lateness
+//!   smallest, [`on_time_phase`]), and anchors its releases that fraction of that period later.
 
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use crate::can::transport::{Event, Transport};
-use crate::rt::{Clock, MonotonicClock};
+use crate::can::transport::{ArrivalClock, Event, Transport};
 
 /// How an ECU session places its loop's releases.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -69,7 +68,7 @@ pub fn parse_offset(s: &str) -> Result<f64, String> {
     }
 }
 
-/// Frames the alignment averages over, at most.
+/// Frames the alignment looks at, at most.
 const ALIGN_FRAMES: usize = 400;
 
 /// Listens to the plant's frames on `bus` until `ALIGN_FRAMES` arrived (at least 0.2 s) or
@@ -77,82 +76,86 @@ const ALIGN_FRAMES: usize = 400;
 /// their arrivals, with the arrival phase itself. Frames read here are not played.
 ///
 /// Each frame's arrival is its receive timestamp (the kernel's for socketcan and udp_multicast)
-/// moved from CLOCK_REALTIME to CLOCK_MONOTONIC, else the time it was read. The plant sends all
-/// its frames of a tick within microseconds of its release plus its step, so their arrival phase
-/// is the plant's release phase plus that small constant, plus the plant's wake-up lateness.
-/// That lateness only ever delays: the phase taken is the arrivals' 10th percentile around
-/// their circular mean (the on-time ticks), not the mean, which a loaded plant's late wake-ups
-/// drag later (measured beside stress-ng: round trips of 391 and 406 us instead of about 500).
+/// moved from CLOCK_REALTIME to CLOCK_MONOTONIC as the transports move it ([`ArrivalClock`]),
+/// else the time it was read. The plant sends all its frames of a tick within microseconds of
+/// its release plus its step, so their arrival phase is the plant's release phase plus that
+/// small constant, plus the plant's wake-up lateness. That lateness only ever delays and
+/// spreads the late frames over the period (a frame most of a period late wraps round to look
+/// early), while the on-time ones share one phase; so the phase taken is where the arrivals are
+/// densest: the start of the shortest arc of the period that holds a tenth of them
+/// ([`on_time_phase`]). The 10th percentile around the circular mean, used before, was dragged
+/// round by the late ones beside stress-ng: 158 us before the sender's due time.
 pub fn align_to_plant(
     bus: &mut dyn Transport,
     period_ns: u64,
     offset: f64,
     timeout: Duration,
 ) -> anyhow::Result<SessionPhase> {
-    let clock = MonotonicClock::new();
-    let realtime_minus_monotonic = realtime_ns() as i128 - i128::from(clock.now_ns());
+    let mut clock = ArrivalClock::new();
     let start = Instant::now();
-    let (mut sin, mut cos, mut n) = (0.0_f64, 0.0_f64, 0_usize);
     let mut phases_ns = Vec::with_capacity(ALIGN_FRAMES * 8);
-    while n < ALIGN_FRAMES || start.elapsed() < Duration::from_millis(200) {
+    while phases_ns.len() < ALIGN_FRAMES || start.elapsed() < Duration::from_millis(200) {
         if start.elapsed() > timeout {
             break;
         }
         match bus.recv() {
             Ok(Some(r)) if matches!(r.event, Event::Frame(_)) => {
-                let at = match r.timestamp {
-                    Some(ts) => (system_ns(ts) as i128 - realtime_minus_monotonic).max(0) as u64,
-                    None => clock.now_ns(),
-                };
-                phases_ns.push(at % period_ns);
-                let angle = std::f64::consts::TAU * (at % period_ns) as f64 / period_ns as f64;
-                sin += angle.sin();
-                cos += angle.cos();
-                n += 1;
+                phases_ns.push(clock.arrival_ns(r.timestamp) % period_ns);
             }
             Ok(Some(_)) => {}
             Ok(None) | Err(_) => std::thread::sleep(Duration::from_micros(50)),
         }
     }
-    if n == 0 {
+    let Some(arc) = on_time_phase(&mut phases_ns, period_ns) else {
         anyhow::bail!(
             "--align: no frame from the plant within {:.1} s, nothing to align to",
             timeout.as_secs_f64()
         );
-    }
-    let mean = sin.atan2(cos).rem_euclid(std::f64::consts::TAU);
-    let mean_ns = (mean / std::f64::consts::TAU * period_ns as f64).round() as i64;
-    // Each arrival relative to the mean, in [-P/2, P/2): the 10th percentile of those.
-    let p = period_ns as i64;
-    let mut around: Vec<i64> = phases_ns
-        .iter()
-        .map(|&x| (x as i64 - mean_ns + p / 2).rem_euclid(p) - p / 2)
-        .collect();
-    around.sort_unstable();
-    let early = around[around.len() / 10];
-    let arrival_ns = (mean_ns + early).rem_euclid(p) as u64;
-    // How tightly the arrivals cluster: 1 when all share one phase, 0 when spread evenly.
-    let concentration = sin.hypot(cos) / n as f64;
+    };
     Ok(SessionPhase {
-        anchor_ns: Some(arrival_ns + offset_ns(offset, period_ns)),
+        anchor_ns: Some((arc.start_ns + offset_ns(offset, period_ns)) % period_ns),
         offset_periods: Some(offset),
         how: format!(
-            "{offset:.2} period after the plant's frame arrivals (--align: {n} frames arrived \
-             at {:.0} us of the period, their 10th percentile; mean {:.0} us, concentration \
-             {concentration:.2})",
-            arrival_ns as f64 / 1e3,
-            mean_ns as f64 / 1e3
+            "{offset:.2} period after the plant's frame arrivals (--align: {} frames arrived \
+             at {:.0} us of the period, the start of the shortest arc holding a tenth of them, \
+             {:.0} us long)",
+            phases_ns.len(),
+            arc.start_ns as f64 / 1e3,
+            arc.len_ns as f64 / 1e3
         ),
     })
 }
 
-fn realtime_ns() -> u64 {
-    system_ns(SystemTime::now())
+/// The shortest arc of the period holding a tenth of the arrivals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HalfArc {
+    /// Its start, ns into the period: the arrivals' phase.
+    pub start_ns: u64,
+    /// Its length, ns: the spread of the on-time arrivals.
+    pub len_ns: u64,
 }
 
-fn system_ns(t: SystemTime) -> u64 {
-    t.duration_since(SystemTime::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
+/// The shortest arc of the period (circular) that holds a tenth of `phases_ns` (each in
+/// `[0, period_ns)`; sorted here): where the arrivals are densest, the on-time ones when at least
+/// a tenth are on time. `None` without arrivals.
+pub fn on_time_phase(phases_ns: &mut [u64], period_ns: u64) -> Option<HalfArc> {
+    let n = phases_ns.len();
+    phases_ns.sort_unstable();
+    let share = n.div_ceil(10);
+    (0..n)
+        .map(|i| {
+            let (start, last) = (phases_ns[i], i + share - 1);
+            let len_ns = if last < n {
+                phases_ns[last] - start
+            } else {
+                phases_ns[last - n] + period_ns - start
+            };
+            HalfArc {
+                start_ns: start,
+                len_ns,
+            }
+        })
+        .min_by_key(|a| a.len_ns)
 }
 
 #[cfg(test)]
@@ -160,6 +163,7 @@ mod tests {
     use super::*;
     use crate::can::Frame;
     use crate::can::transport::{IdFilter, VirtualBus};
+    use crate::rt::{Clock, MonotonicClock};
 
     #[test]
     fn offsets_are_fractions_of_a_period() {
@@ -173,27 +177,106 @@ mod tests {
     }
 
     #[test]
+    fn the_on_time_phase_ignores_late_arrivals_however_late() {
+        let period = 1_000_000;
+        // 40 % on time at 300 us (within 5 us), 60 % late by up to 1.2 periods: a third of
+        // those wrap round to look early, which dragged a circular mean round.
+        let mut x: Vec<u64> = (0..1000u64)
+            .map(|k| {
+                let late = if k % 5 < 2 {
+                    k % 5_000
+                } else {
+                    (k * 7_919 % 1_000) * 1_200
+                };
+                (300_000 + late) % period
+            })
+            .collect();
+        let arc = on_time_phase(&mut x, period).unwrap();
+        assert!(
+            (300_000..300_001).contains(&arc.start_ns) && arc.len_ns < 1_000,
+            "{arc:?}"
+        );
+        // An arc across the period's end (a tenth of 5 is one arrival: any; of 20, two).
+        let mut y: Vec<u64> = (0..18).map(|k| 100_000 + k * 50_000).collect();
+        y.extend([999_000, 100]);
+        assert_eq!(
+            on_time_phase(&mut y, period),
+            Some(HalfArc {
+                start_ns: 999_000,
+                len_ns: 1_100
+            })
+        );
+        assert_eq!(on_time_phase(&mut [], period), None);
+    }
+
+    #[test]
     fn align_finds_the_phase_of_a_periodic_sender() {
-        // A sender on the virtual bus (which stamps the send time) at a fixed phase of 300 us.
+        // A sender on the virtual bus (which stamps the send time) due at 300 us of each
+        // period, at the plant's SCHED_FIFO priority where the system grants it. It measures
+        // when each send really was, so that whatever the machine's load delayed is measured,
+        // not tolerated: the phase found must be where at least a tenth of the sends were, and
+        // at the due time when at least a tenth were on time.
         let name = format!("align-test-{}", std::process::id());
         let mut plant = VirtualBus::open(Some(&name), &IdFilter::all());
         let mut ecu = VirtualBus::open(Some(&name), &IdFilter::all());
-        let period = 1_000_000;
+        let period = 1_000_000u64;
         let sender = std::thread::spawn(move || {
+            let (setup, _guard) = crate::rt::apply_rt_setup(&crate::rt::RtOptions {
+                fifo_priority: Some(80),
+                lock_memory: false,
+                cpu: crate::rt::CpuPin::None,
+                hold_dma_latency: false,
+                timer_slack_ns: Some(1),
+            });
+            let fifo = !setup.has_refusals();
             let clock = MonotonicClock::new();
             let frame = Frame::new(0x200, &[0; 8]).unwrap();
             let t0 = clock.now_ns() / period * period + 2 * period;
+            let mut sends = Vec::with_capacity(400);
             for k in 0..400 {
-                clock.sleep_until(t0 + k * period + 300_000);
+                let due = t0 + k * period + 300_000;
+                clock.sleep_until(due);
+                let before = clock.now_ns() - due;
                 plant.send(&frame).unwrap();
+                sends.push((before, clock.now_ns() - due));
             }
+            (fifo, sends)
         });
         let phase = align_to_plant(&mut ecu, period, 0.5, Duration::from_secs(5)).unwrap();
-        sender.join().unwrap();
-        let anchor = phase.anchor_ns.unwrap();
-        // 300 us + 500 us, within the sender's wake-up jitter on a loaded machine.
-        let err = anchor as i64 - 800_000;
-        assert!(err.abs() < 150_000, "anchor {anchor} ns: {}", phase.how);
+        let (fifo, sends) = sender.join().unwrap();
+        // The phase found, as lateness after the due time, in [0, P).
+        let found = (phase.anchor_ns.unwrap() + period - 500_000 - 300_000) % period;
+        // 20 us either side for the realtime-to-monotonic conversion of the bus's stamps
+        // (ArrivalClock's offset, from the closest of three bracketed reads: microseconds).
+        let slack = 20_000;
+        let near = |&(before, after): &(u64, u64)| {
+            let from = (before + period - slack % period) % period;
+            let width = after - before + 2 * slack;
+            width >= period || (found + period - from) % period <= width
+        };
+        let at_found = sends.iter().filter(|s| near(s)).count();
+        let on_time = sends.iter().filter(|s| s.1 < slack).count();
+        println!(
+            "found {found} ns after the due time; of {} sends (SCHED_FIFO {fifo}) {at_found} were \
+             there, {on_time} within {slack} ns of the due time: {}",
+            sends.len(),
+            phase.how
+        );
+        assert!(
+            at_found * 10 >= sends.len(),
+            "found {found} ns after the due time, where only {at_found} of {} sends were: {}",
+            sends.len(),
+            phase.how
+        );
+        if on_time * 10 >= sends.len() {
+            assert!(
+                found <= slack || found >= period - slack,
+                "{on_time} of {} sends were on time, yet the phase found is {found} ns after \
+                 the due time: {}",
+                sends.len(),
+                phase.how
+            );
+        }
     }
 
     #[test]
