@@ -8,7 +8,7 @@
 //! - `rollplant ecu --align` listens to the plant's frames first, estimates the phase of their
 //!   arrivals on its own clock (modulo the period of the plant's most frequent message: 1 ms,
 //!   the plant's tick, on rollplant's own bus; the phase that makes their median lateness
-//!   smallest, [`on_time_phase`]), and anchors its releases that fraction of that period later.
+//!   smallest, `on_time_phase`), and anchors its releases that fraction of that period later.
 
 use std::time::{Duration, Instant};
 
@@ -83,7 +83,7 @@ const ALIGN_FRAMES: usize = 400;
 /// spreads the late frames over the period (a frame most of a period late wraps round to look
 /// early), while the on-time ones share one phase; so the phase taken is where the arrivals are
 /// densest: the start of the shortest arc of the period that holds a tenth of them
-/// ([`on_time_phase`]). The 10th percentile around the circular mean, used before, was dragged
+/// (`on_time_phase`). The 10th percentile around the circular mean, used before, was dragged
 /// round by the late ones beside stress-ng: 158 us before the sender's due time.
 pub fn align_to_plant(
     bus: &mut dyn Transport,
