@@ -7,8 +7,8 @@
 //!   releases are put on the plant's grid shifted by a fraction of the period (default half);
 //! - `rollplant ecu --align` listens to the plant's frames first, estimates the phase of their
 //!   arrivals on its own clock (modulo the period of the plant's most frequent message: 1 ms,
-//!   the plant's tick, on rollplant's own bus; the phase that makes their median lateness
-//!   smallest, `on_time_phase`), and anchors its releases that fraction of that period later.
+//!   the plant's tick, on rollplant's own bus; where the arrivals are densest, the on-time
+//!   ones: `on_time_phase`), and anchors its releases that fraction of that period later.
 
 use std::time::{Duration, Instant};
 
