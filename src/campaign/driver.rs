@@ -125,6 +125,19 @@ pub(super) fn faults_in_run<'a>(
         })
 }
 
+/// When the first status frame after `start_ns` among `frames` carried Rollover, s after it.
+pub(super) fn rolled_over_in_run<'a>(
+    frames: impl Iterator<Item = (u64, &'a Frame)>,
+    profile: &crate::bus::BusProfile,
+    start_ns: u64,
+) -> Option<f64> {
+    frames
+        .filter(|(t, _)| *t > start_ns)
+        .filter_map(|(t, f)| Some((t, profile.decode_output(f)?.1)))
+        .find(|(_, v)| crate::plant::faults_from_values(v).contains(FaultBits::ROLLOVER))
+        .map(|(t, _)| (t - start_ns) as f64 * 1e-9)
+}
+
 /// When the run started, on the frames' clock: the first Run command after the driver's last
 /// Reset (0 if there is none).
 pub(super) fn run_start_ns<'a>(

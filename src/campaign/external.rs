@@ -8,7 +8,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::driver::{
-    RealTime, abar_times_s, drive, faults_in_run, incomplete, rollover_roll_rad, run_start_ns,
+    RealTime, abar_times_s, drive, faults_in_run, incomplete, rolled_over_in_run,
+    rollover_roll_rad, run_start_ns,
 };
 use super::lockstep::{BenchTiming, CampaignBus, CaseRun, push_sample};
 use super::metrics::RunRecord;
@@ -137,7 +138,7 @@ pub fn run_case_external(
     if let Some(last) = step_of_held {
         push_sample(&mut samples, last * dt, outputs_of(&held));
     }
-    let faults = faults_in_run(inputs, &profile, start_ns);
+    let faults = faults_in_run(inputs.clone(), &profile, start_ns);
     // The bus has no rejection counts, but every rejection raises its kind's bit in the next
     // status window: a kind whose bit never came up had none; one that did, an unknown number.
     let mut unmeasured = unmeasured_from_bus(&profile);
@@ -172,6 +173,7 @@ pub fn run_case_external(
             rejected,
             round_trip_us: report.latency_us,
             rollover_roll_rad: rollover_roll_rad(bus)?,
+            rolled_over_at_s: rolled_over_in_run(inputs, &profile, start_ns),
             unmeasured,
         },
         frames: seen,

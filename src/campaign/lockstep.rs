@@ -185,6 +185,7 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
     let mut frames = Vec::new();
     let mut abar_times_s = Vec::new();
     let mut last_faults = crate::bus::FaultBits::NONE;
+    let mut rolled_over_at_s = None;
     let (mut plant_log, mut ecu_log) = (LogSink::none(), LogSink::none());
     let mut handler = |t: &TickInfo, _: &mut LogSink<()>| {
         let mut flow = Flow::Continue;
@@ -199,10 +200,16 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
         }
         let record = plant.step(t, &mut plant_log);
         last_faults = record.faults;
-        if record.mode == crate::plant::PlantMode::Running
+        // Every step the model ran: the running ones and the one that rolled over (it leaves
+        // the plant Faulted); idle, paused and frozen ticks repeat a model time.
+        if record.mode != crate::plant::PlantMode::Idle
             && push_sample(&mut samples, record.model_time_s, record.out)
         {
             abar_times_s.clear();
+            rolled_over_at_s = None;
+        }
+        if rolled_over_at_s.is_none() && record.faults.contains(crate::bus::FaultBits::ROLLOVER) {
+            rolled_over_at_s = Some(record.model_time_s);
         }
         while let Ok(Some(r)) = monitor.recv() {
             if let Event::Frame(f) = r.event {
@@ -237,6 +244,7 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
             rejected,
             round_trip_us,
             rollover_roll_rad,
+            rolled_over_at_s,
             unmeasured: Vec::new(),
         },
         frames,

@@ -22,7 +22,7 @@ pub enum MetricKind {
 }
 
 /// Every metric: name (with its unit), kind, what it is.
-pub const METRICS: [(&str, MetricKind, &str); 24] = [
+pub const METRICS: [(&str, MetricKind, &str); 25] = [
     ("max_roll_deg", MetricKind::Number, "largest |roll angle|"),
     (
         "max_roll_rate_dps",
@@ -132,7 +132,12 @@ pub const METRICS: [(&str, MetricKind, &str); 24] = [
     (
         "rolled_over",
         MetricKind::Number,
-        "1 when the car rolled over, else 0",
+        "1 when the car rolled over (the plant's own check, every step), else 0",
+    ),
+    (
+        "rolled_over_at_s",
+        MetricKind::Number,
+        "model time the car rolled over (inf: it did not)",
     ),
     (
         "max_roll_diff_deg",
@@ -161,6 +166,10 @@ pub struct RunRecord {
     pub round_trip_us: Percentiles,
     /// The vehicle's rollover roll angle, rad.
     pub rollover_roll_rad: f64,
+    /// When the plant raised Rollover, model time s: its own check on every step, which the
+    /// samples can miss (the step that rolls over freezes the plant; a recording at a lower rate
+    /// falls between). From the bus, the time of the first status frame that carried it.
+    pub rolled_over_at_s: Option<f64>,
     /// Metrics this record cannot give, each with why (a run measured from the bus: the plant's
     /// rejection counts, quantities the profile does not carry): they measure nothing.
     pub unmeasured: Vec<(String, String)>,
@@ -253,6 +262,12 @@ impl RunRecord {
                 .map(|(_, n)| *n as f64)
                 .sum::<f64>()
         };
+        // A rolled-over plant stays frozen: a rollover before the window's end is one in it.
+        let from_plant = self.rolled_over_at_s.filter(|&t| t <= to_s + 1e-9);
+        let rolled_over_at = match (from_plant, s.rolled_over_at_s) {
+            (Some(p), Some(r)) => Some(p.min(r)),
+            (p, r) => p.or(r),
+        };
         let n = Value::Number;
         Ok(match name {
             "max_roll_deg" => n(s.max_roll_deg),
@@ -279,11 +294,8 @@ impl RunRecord {
             m if let Some((_, kind)) = REJECTED.iter().find(|(r, _)| *r == m) => n(rejected(kind)),
             "round_trip_p50_us" => n(self.round_trip_us.p50),
             "round_trip_p99_us" => n(self.round_trip_us.p99),
-            "rolled_over" => n(if s.rolled_over_at_s.is_some() {
-                1.0
-            } else {
-                0.0
-            }),
+            "rolled_over" => n(if rolled_over_at.is_some() { 1.0 } else { 0.0 }),
+            "rolled_over_at_s" => n(rolled_over_at.unwrap_or(f64::INFINITY)),
             "max_roll_diff_deg" => {
                 let other = against
                     .ok_or("the case it is measured against did not run")?
@@ -326,6 +338,7 @@ mod tests {
             rejected: vec![("Flood".into(), 2), ("CounterJump".into(), 1)],
             round_trip_us: Percentiles::default(),
             rollover_roll_rad: 30f64.to_radians(),
+            rolled_over_at_s: None,
             unmeasured: Vec::new(),
         }
     }

@@ -17,6 +17,7 @@ use super::driver::{
 use super::lockstep::{BenchTiming, CampaignBus, CaseRun, case_plant, push_sample};
 use super::metrics::RunRecord;
 use super::suite::Case;
+use crate::bus::FaultBits;
 use crate::bus::supervision::RejectKind;
 use crate::can::Frame;
 use crate::ecu::SessionPhase;
@@ -31,6 +32,8 @@ use crate::sim::Sample;
 struct Kept {
     samples: Vec<Sample>,
     frames: Vec<(u64, Frame)>,
+    /// When the plant raised Rollover, model time s.
+    rolled_over_at_s: Option<f64>,
 }
 
 /// Runs `case` in real time with the plant in this process, `logs` recording it too.
@@ -64,7 +67,12 @@ pub fn run_case_realtime(
                 let mut k = ours.lock().expect("record lock");
                 match r {
                     LogRecord::Tick(t) => {
-                        push_sample(&mut k.samples, t.model_time_s, t.out);
+                        if push_sample(&mut k.samples, t.model_time_s, t.out) {
+                            k.rolled_over_at_s = None;
+                        }
+                        if k.rolled_over_at_s.is_none() && t.faults.contains(FaultBits::ROLLOVER) {
+                            k.rolled_over_at_s = Some(t.model_time_s);
+                        }
                     }
                     LogRecord::FrameIn(ns, f) | LogRecord::FrameOut(ns, f) => k
                         .frames
@@ -104,7 +112,11 @@ pub fn run_case_realtime(
     logs.finish()?;
     let report = driver?;
 
-    let Kept { samples, frames } = std::mem::take(&mut *kept.lock().expect("record lock"));
+    let Kept {
+        samples,
+        frames,
+        rolled_over_at_s,
+    } = std::mem::take(&mut *kept.lock().expect("record lock"));
     let logged = frames.iter().map(|(t, f)| (*t, f));
     let start_ns = run_start_ns(logged.clone(), &profile);
     let abar_times_s = abar_times_s(logged.clone(), &profile, start_ns);
@@ -122,6 +134,7 @@ pub fn run_case_realtime(
             rejected,
             round_trip_us: report.latency_us,
             rollover_roll_rad: rollover_roll_rad(bus)?,
+            rolled_over_at_s,
             unmeasured: Vec::new(),
         },
         frames,

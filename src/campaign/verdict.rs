@@ -170,6 +170,7 @@ mod tests {
             rejected: Vec::new(),
             round_trip_us: Percentiles::default(),
             rollover_roll_rad: 0.5,
+            rolled_over_at_s: None,
             unmeasured: Vec::new(),
         }
     }

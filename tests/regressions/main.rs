@@ -1,0 +1,7 @@
+//! One file per defect a hostile tester found (issue 24), each named after what broke, each
+//! failing on the code before its fix: the rapier way of keeping regressions.
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod rollover_missed_by_the_verdict;
