@@ -249,7 +249,7 @@ pub fn parse_suite(
                     ),
                 ));
             }
-            let fault = fault_of(&f, profile).map_err(|(k, r)| err(key(k), r))?;
+            let fault = fault_of(&f, profile, dt).map_err(|(k, r)| err(key(k), r))?;
             let step = |s: f64| (s / dt).round() as u64;
             let scheduled = Scheduled {
                 fault,
@@ -291,7 +291,7 @@ fn load_rule(maneuver: &str, dir: Option<&Path>) -> Result<SteeringRule, String>
 
 type KeyError = (&'static str, String);
 
-fn fault_of(f: &FaultSpec, profile: &BusProfile) -> Result<Fault, KeyError> {
+fn fault_of(f: &FaultSpec, profile: &BusProfile, dt: f64) -> Result<Fault, KeyError> {
     let kind = FaultKind::from_name(&f.kind).ok_or_else(|| {
         let known: Vec<_> = FaultKind::ALL.iter().map(|k| k.name()).collect();
         (
@@ -330,7 +330,7 @@ fn fault_of(f: &FaultSpec, profile: &BusProfile) -> Result<Fault, KeyError> {
         },
         TargetKind::Nothing => Target::Nothing,
     };
-    kind.build(target, f.value.unwrap_or(f64::NAN), profile)
+    kind.build(target, f.value.unwrap_or(f64::NAN), profile, dt)
         .map_err(|e| {
             let named = match (e, &f.message, &f.signal) {
                 (FaultError::NotProtected, Some(m), _) => format!("`{m}`: {e}"),

@@ -202,6 +202,10 @@ impl Mode {
     }
 }
 
+/// RK4's stability limit on the negative real axis: a mode `-1/tau` is damped while the step is
+/// at most this many time constants `tau` ([`rk4_stable_step`]`(-1, 0)`).
+pub const RK4_STABLE_REAL: f64 = 2.785_293_563;
+
 /// The largest step h, s, for which RK4's amplification |R(h lambda)| stays at most 1 for every
 /// step up to h, where R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24 and lambda = `real` + i `imag`.
 /// On the negative real axis that is 2.785 / |lambda|, on the imaginary axis 2.828 / |lambda|.
@@ -361,7 +365,7 @@ mod tests {
     #[test]
     fn rk4_limits_on_the_axes() {
         // The textbook values: 2.7853 on the negative real axis, 2 sqrt 2 on the imaginary.
-        assert!((rk4_stable_step(-1.0, 0.0) - 2.785_293_563).abs() < 1e-6);
+        assert!((rk4_stable_step(-1.0, 0.0) - RK4_STABLE_REAL).abs() < 1e-6);
         assert!((rk4_stable_step(-1e-12, 100.0) * 100.0 - 8f64.sqrt()).abs() < 1e-6);
         assert_eq!(rk4_stable_step(1.0, 1.0), f64::INFINITY);
         assert_eq!(rk4_stable_step(0.0, 0.0), f64::INFINITY);

@@ -21,7 +21,7 @@ mod vehicle;
 
 pub use integrator::{NonFiniteState, rk4_step};
 pub use io::{BarMode, Drive, Inputs, Outputs};
-pub use linear::{INPUT_DIM, Linearization, Mode, ModeKind, rk4_stable_step};
+pub use linear::{INPUT_DIM, Linearization, Mode, ModeKind, RK4_STABLE_REAL, rk4_stable_step};
 pub use params::{
     ActiveBarParams, AxleParams, BarParams, BarTravel, BodyParams, PAPER_VEHICLE_TOML,
     PHYSICAL_VEHICLE_TOML, SpeedHoldParams, TireParams, VehicleParams,

@@ -373,7 +373,7 @@ impl Plant {
                 target,
                 value,
             } => {
-                let fault = FaultCtrl::fault(kind, target, value, &self.profile)?;
+                let fault = FaultCtrl::fault(kind, target, value, &self.profile, self.settings.dt)?;
                 Ok(self.inject.set_slot(slot, fault)?)
             }
             FaultCtrl::Schedule {

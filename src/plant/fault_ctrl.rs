@@ -191,12 +191,14 @@ impl FaultCtrl {
         ])
     }
 
-    /// The fault a Set frame gives on `profile`: its target resolved, its value checked.
+    /// The fault a Set frame gives on `profile`: its target resolved, its value checked (against
+    /// the plant's step `dt_s`, s, too).
     pub fn fault(
         kind: FaultKind,
         target: u16,
         value: f32,
         profile: &BusProfile,
+        dt_s: f64,
     ) -> Result<Fault, FaultCtrlError> {
         let unknown = FaultCtrlError::UnknownTarget(target);
         let resolved = match kind.target() {
@@ -215,7 +217,7 @@ impl FaultCtrl {
             }
             TargetKind::Nothing => Target::Nothing,
         };
-        Ok(kind.build(resolved, f64::from(value), profile)?)
+        Ok(kind.build(resolved, f64::from(value), profile, dt_s)?)
     }
 }
 
@@ -384,7 +386,10 @@ mod tests {
             else {
                 panic!("not a Set: {set:?}");
             };
-            assert_eq!(FaultCtrl::fault(kind, target, value, &p).unwrap(), fault);
+            assert_eq!(
+                FaultCtrl::fault(kind, target, value, &p, 0.001).unwrap(),
+                fault
+            );
             assert_eq!(
                 when,
                 FaultCtrl::Schedule {
@@ -409,11 +414,11 @@ mod tests {
             Err(FaultCtrlError::WrongLength(4))
         );
         assert_eq!(
-            FaultCtrl::fault(FaultKind::Drop, 0x7FF, 0.0, &p),
+            FaultCtrl::fault(FaultKind::Drop, 0x7FF, 0.0, &p, 0.001),
             Err(FaultCtrlError::UnknownTarget(0x7FF))
         );
         assert!(matches!(
-            FaultCtrl::fault(FaultKind::Latency, 0, 900.0, &p),
+            FaultCtrl::fault(FaultKind::Latency, 0, 900.0, &p, 0.001),
             Err(FaultCtrlError::Fault(FaultError::OutOfRange { .. }))
         ));
         assert!(fault_ctrl_free(&p));

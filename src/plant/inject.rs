@@ -14,6 +14,7 @@ use rand_distr::{Distribution, Normal};
 
 use crate::bus::quantity::{Output, OutputValues};
 use crate::can::Frame;
+use crate::model::RK4_STABLE_REAL;
 
 /// What a sensor fault does to one output quantity (in its bus unit: deg, N, km/h...).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -208,6 +209,20 @@ pub enum FaultError {
         /// The value given.
         value: f64,
     },
+    /// An actuator time constant the model's RK4 step cannot carry.
+    #[error(
+        "a time constant of {tau_s} s is below the {min_s:.3e} s the model's RK4 step of {dt_s} s \
+         can carry (RK4 damps a first-order lag only while the step is at most 2.785 time \
+         constants)"
+    )]
+    LagBelowStep {
+        /// The time constant given, s.
+        tau_s: f64,
+        /// The shortest the step carries, s.
+        min_s: f64,
+        /// The plant's step, s.
+        dt_s: f64,
+    },
 }
 
 impl FaultError {
@@ -216,7 +231,7 @@ impl FaultError {
         match self {
             Self::NeedsMessage(_) | Self::NotProtected => "message",
             Self::NeedsSignal(_) | Self::NotCarried => "signal",
-            Self::NeedsValue(_) | Self::OutOfRange { .. } => "value",
+            Self::NeedsValue(_) | Self::OutOfRange { .. } | Self::LagBelowStep { .. } => "value",
         }
     }
 }
@@ -238,13 +253,15 @@ impl FaultKind {
     }
 
     /// The fault of this kind on `target` with `value` (NaN when none is given), checked
-    /// against `profile`. Allocates nothing: the plant builds faults from FAULT_CTRL frames in
-    /// its step.
+    /// against `profile` and against the plant's step `dt_s`, s (an actuator lag the step cannot
+    /// integrate is refused). Allocates nothing: the plant builds faults from FAULT_CTRL frames
+    /// in its step.
     pub fn build(
         self,
         target: Target,
         value: f64,
         profile: &crate::bus::BusProfile,
+        dt_s: f64,
     ) -> Result<Fault, FaultError> {
         let message = || match (self.target(), target) {
             (TargetKind::ProtectedMessage, Target::Message(k))
@@ -307,12 +324,14 @@ impl FaultKind {
                 f64::MAX,
             )?)),
             Self::TorqueReversed => Fault::Torque(TorqueFault::Reversed),
-            Self::TorqueLag => Fault::Torque(TorqueFault::Lag(within(
-                "a time constant, s,",
-                "(0, 10]",
-                0.0,
-                MAX_LAG_S,
-            )?)),
+            Self::TorqueLag => {
+                let tau_s = within("a time constant, s,", "(0, 10]", 0.0, MAX_LAG_S)?;
+                let min_s = dt_s / RK4_STABLE_REAL;
+                if tau_s < min_s {
+                    return Err(FaultError::LagBelowStep { tau_s, min_s, dt_s });
+                }
+                Fault::Torque(TorqueFault::Lag(tau_s))
+            }
             Self::BusOff => Fault::BusOff,
             Self::SteeringLost => Fault::SteeringLost,
         })

@@ -4,4 +4,5 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod actuator_lag_below_the_step;
 mod rollover_missed_by_the_verdict;
