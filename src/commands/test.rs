@@ -43,9 +43,10 @@ pub struct TestArgs {
     /// The ECU under test, played by rollplant (ignored with --ecu-cmd or --external-ecu).
     #[arg(long, value_enum, default_value = "builtin-pid")]
     pub ecu: BuiltinEcu,
-    /// Start the ECU under test as a child process for the suite (`sh -c CMD`; its environment
-    /// has ROLLPLANT_INTERFACE, ROLLPLANT_CHANNEL and ROLLPLANT_DBC); its output goes into the
-    /// report.
+    /// Start the ECU under test as a child process for the suite (`sh -c CMD`, in a process
+    /// group of its own that gets SIGTERM at the end, SIGKILL 2 s later; its environment has
+    /// ROLLPLANT_INTERFACE, ROLLPLANT_CHANNEL and ROLLPLANT_DBC); the end of its output (64 KiB)
+    /// goes into the report.
     #[arg(long, value_name = "CMD", conflicts_with = "lockstep")]
     pub ecu_cmd: Option<String>,
     /// The ECU under test is already on the bus (rollplant sends no ABAR_CMD).
@@ -177,11 +178,12 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
         &mode,
         &mut logs,
         &mut |case| match ecu_process.as_mut().and_then(EcuProcess::exited) {
-            Some(status) => {
-                let output = ecu_process.take().map(EcuProcess::stop).unwrap_or_default();
+            Some(_) => {
+                let reason = ecu_process.take().map(|p| p.stop().reason());
                 anyhow::bail!(
-                    "the ECU process ended during case {} ({status}): {output}",
-                    case.name
+                    "the ECU process ended during case {} ({})",
+                    case.name,
+                    reason.unwrap_or_default()
                 )
             }
             None => Ok(()),
@@ -196,7 +198,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
             return Err(e);
         }
     };
-    let ecu_output = ecu_process.map(EcuProcess::stop);
+    let ecu_output = ecu_process.map(|p| p.stop().output);
     if args.report.is_none() {
         let _ = std::fs::remove_dir_all(&work);
     }
@@ -318,10 +320,42 @@ pub fn report_text(report: &CampaignReport) -> String {
     }
 }
 
-/// The ECU under test as a child process (`--ecu-cmd`), its output collected into a file.
+/// The ECU under test as a child process (`--ecu-cmd`): `sh -c CMD` in a process group of its
+/// own, its output collected into a file.
 struct EcuProcess {
     child: std::process::Child,
     output: PathBuf,
+}
+
+/// How long the ECU's process group has to end after SIGTERM before SIGKILL.
+const ECU_GRACE: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// At most this much of the end of the ECU's output goes into the report.
+const ECU_OUTPUT_KEPT: u64 = 64 * 1024;
+
+/// Lines of the end of the ECU's output in a one-line reason.
+const ECU_REASON_LINES: usize = 5;
+
+/// What an ended ECU process left.
+struct EcuEnded {
+    /// The shell's exit status (the command's, or the signal that ended it).
+    status: std::process::ExitStatus,
+    /// The end of its output (at most `ECU_OUTPUT_KEPT` bytes).
+    output: String,
+}
+
+impl EcuEnded {
+    /// The status and the last lines of the output, for a one-line reason.
+    fn reason(&self) -> String {
+        let lines: Vec<&str> = self.output.lines().collect();
+        let tail = lines[lines.len().saturating_sub(ECU_REASON_LINES)..].join(" | ");
+        let cut = if lines.len() > ECU_REASON_LINES {
+            format!("last {ECU_REASON_LINES} of {} lines: ", lines.len())
+        } else {
+            String::new()
+        };
+        format!("{}; {cut}{tail}", self.status)
+    }
 }
 
 impl EcuProcess {
@@ -332,6 +366,7 @@ impl EcuProcess {
         profile: &crate::bus::BusProfile,
         work: &std::path::Path,
     ) -> anyhow::Result<Self> {
+        use std::os::unix::process::CommandExt;
         let dbc = if profile.file() == crate::bus::profile::DEFAULT_PROFILE_PATH {
             let path = work.join("rollplant.dbc");
             std::fs::write(&path, crate::can::dbc::EMBEDDED_DBC)?;
@@ -344,7 +379,8 @@ impl EcuProcess {
         let log = std::fs::File::create(&output)
             .with_context(|| format!("cannot create {}", output.display()))?;
         let child = std::process::Command::new("sh")
-            .args(["-c", &format!("exec {cmd}")])
+            .args(["-c", cmd])
+            .process_group(0)
             .env("ROLLPLANT_INTERFACE", transport.interface.to_string())
             .env(
                 "ROLLPLANT_CHANNEL",
@@ -357,32 +393,58 @@ impl EcuProcess {
             .with_context(|| format!("cannot start the ECU `{cmd}`"))?;
         let mut p = Self { child, output };
         std::thread::sleep(std::time::Duration::from_millis(500));
-        if let Some(status) = p.exited() {
-            let out = p.stop();
-            anyhow::bail!("the ECU `{cmd}` ended at start ({status}): {out}");
+        if p.exited().is_some() {
+            anyhow::bail!("the ECU `{cmd}` ended at start ({})", p.stop().reason());
         }
         Ok(p)
     }
 
-    /// Its exit status, if it has ended.
+    /// Its exit status, if the shell has ended.
     fn exited(&mut self) -> Option<std::process::ExitStatus> {
         self.child.try_wait().ok().flatten()
     }
 
-    /// Stops it (SIGTERM, then SIGKILL after 2 s) and returns what it printed.
-    fn stop(mut self) -> String {
-        if self.exited().is_none() {
-            let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
-            let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
-            let deadline = Instant::now() + std::time::Duration::from_secs(2);
-            while self.exited().is_none() && Instant::now() < deadline {
-                std::thread::sleep(std::time::Duration::from_millis(20));
-            }
-            let _ = self.child.kill();
-            let _ = self.child.wait();
+    /// Ends its whole process group (SIGTERM, then SIGKILL after `ECU_GRACE`), so that no
+    /// process it started outlives the suite, and returns its status and output.
+    fn stop(mut self) -> EcuEnded {
+        use nix::sys::signal::{Signal, killpg};
+        let group = nix::unistd::Pid::from_raw(self.child.id() as i32);
+        let _ = killpg(group, Signal::SIGTERM);
+        let deadline = Instant::now() + ECU_GRACE;
+        let gone = |p: &mut Self| {
+            // The shell is reaped first: a zombie still counts as a member of the group.
+            p.exited().is_some() && killpg(group, None).is_err()
+        };
+        while !gone(&mut self) && Instant::now() < deadline {
+            std::thread::sleep(std::time::Duration::from_millis(20));
         }
-        std::fs::read_to_string(&self.output).unwrap_or_default()
+        let _ = killpg(group, Signal::SIGKILL);
+        let status = self.child.wait().unwrap_or_default();
+        EcuEnded {
+            status,
+            output: tail_of(&self.output, ECU_OUTPUT_KEPT),
+        }
     }
+}
+
+/// The last `max` bytes of the file at `path` (its start cut at a line break, and said so).
+fn tail_of(path: &std::path::Path, max: u64) -> String {
+    use std::io::{Read, Seek, SeekFrom};
+    let Ok(mut f) = std::fs::File::open(path) else {
+        return String::new();
+    };
+    let len = f.metadata().map_or(0, |m| m.len());
+    let from = len.saturating_sub(max);
+    let mut bytes = Vec::new();
+    if f.seek(SeekFrom::Start(from)).is_err() || f.read_to_end(&mut bytes).is_err() {
+        return String::new();
+    }
+    let text = String::from_utf8_lossy(&bytes);
+    if from == 0 {
+        return text.into_owned();
+    }
+    let rest = text.split_once('\n').map_or(&*text, |(_, r)| r);
+    format!("({from} bytes of output before this cut)\n{rest}")
 }
 
 /// `rollplant test`: the reports written, the results printed; exit status 1 when a case

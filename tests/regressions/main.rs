@@ -5,4 +5,5 @@
 mod common;
 
 mod actuator_lag_below_the_step;
+mod ecu_cmd_run_as_exec;
 mod rollover_missed_by_the_verdict;
