@@ -26,7 +26,7 @@
 //! Writing formats text, so it belongs off the real-time thread (hand it frames over a channel).
 
 use std::fmt;
-use std::io::{self, BufRead, Write};
+use std::io::{self, BufRead, Read, Write};
 
 use super::frame::{CLASSIC_MAX_LEN, CanId, FD_LENGTHS, FD_MAX_LEN, Frame, MAX_EXTENDED_ID};
 
@@ -114,10 +114,24 @@ pub enum CandumpError {
         /// What is wrong with it.
         error: LineError,
     },
+    /// A line is longer than any candump line can be (no newline in `max` bytes).
+    #[error(
+        "candump log line {line}: longer than {max} bytes without a line break (not a candump log?)"
+    )]
+    LineTooLong {
+        /// 1-based line number.
+        line: usize,
+        /// The longest line read, bytes.
+        max: usize,
+    },
     /// Reading failed.
     #[error("candump log: {0}")]
     Io(#[from] io::Error),
 }
+
+/// The longest line a reader takes, bytes: a CAN FD frame of 64 bytes with a timestamp, an
+/// interface name and a direction is under 200.
+pub const MAX_LINE_BYTES: usize = 4096;
 
 fn parse_timestamp(token: &str) -> Option<u64> {
     let inner = token.strip_prefix('(')?.strip_suffix(')')?;
@@ -300,9 +314,19 @@ impl<R: BufRead> Iterator for CandumpReader<R> {
     fn next(&mut self) -> Option<Self::Item> {
         loop {
             self.buf.clear();
-            match self.input.read_line(&mut self.buf) {
+            let mut bounded = (&mut self.input).take(MAX_LINE_BYTES as u64 + 1);
+            match bounded.read_line(&mut self.buf) {
                 Ok(0) => return None,
-                Ok(_) => self.line += 1,
+                Ok(n) => {
+                    self.line += 1;
+                    if n > MAX_LINE_BYTES && !self.buf.ends_with('\n') {
+                        let line = self.line;
+                        return Some(Err(CandumpError::LineTooLong {
+                            line,
+                            max: MAX_LINE_BYTES,
+                        }));
+                    }
+                }
                 Err(e) => return Some(Err(e.into())),
             }
             if self.buf.trim().is_empty() {

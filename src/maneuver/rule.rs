@@ -1,5 +1,6 @@
 //! Parsing, validating and sampling one steering rule.
 
+use std::io::Read;
 use std::path::Path;
 
 /// Largest road-wheel angle a rule may ask for, deg (the plant's physical steering limit).
@@ -71,10 +72,21 @@ pub enum ManeuverError {
         /// What is wrong.
         message: String,
     },
+    /// The file is larger than any steering rule (an endless device, a wrong file).
+    #[error("steering rule {path} is larger than {max} bytes (a rule is a CSV of time and angle)")]
+    TooLarge {
+        /// The file.
+        path: String,
+        /// The largest rule read, bytes.
+        max: u64,
+    },
     /// Not a named rule and not a file.
     #[error("unknown manoeuvre `{0}`: not a named rule ({names}) and no such file", names = NAMED_RULES.map(|(n, _)| n).join(", "))]
     Unknown(String),
 }
+
+/// The largest steering rule file read, bytes: a 1 kHz table of 1,000 s is about 20 MB.
+pub const MAX_RULE_BYTES: u64 = 64 << 20;
 
 /// The named rule `name`, if there is one.
 pub fn named(name: &str) -> Option<SteeringRule> {
@@ -94,10 +106,22 @@ impl SteeringRule {
         if !path.exists() {
             return Err(ManeuverError::Unknown(name_or_path.to_string()));
         }
-        let text = std::fs::read_to_string(path).map_err(|source| ManeuverError::Io {
+        let io = |source| ManeuverError::Io {
             path: name_or_path.to_string(),
             source,
-        })?;
+        };
+        let mut text = String::new();
+        std::fs::File::open(path)
+            .map_err(io)?
+            .take(MAX_RULE_BYTES + 1)
+            .read_to_string(&mut text)
+            .map_err(io)?;
+        if text.len() as u64 > MAX_RULE_BYTES {
+            return Err(ManeuverError::TooLarge {
+                path: name_or_path.to_string(),
+                max: MAX_RULE_BYTES,
+            });
+        }
         Self::parse(name_or_path, &text)
     }
 

@@ -6,4 +6,5 @@ mod common;
 
 mod actuator_lag_below_the_step;
 mod ecu_cmd_run_as_exec;
+mod endless_input_eats_memory;
 mod rollover_missed_by_the_verdict;
