@@ -163,8 +163,9 @@ struct RawCase {
     seed: u64,
     #[serde(default, rename = "fault")]
     faults: Vec<FaultSpec>,
-    #[serde(default)]
-    expect: Vec<Expect>,
+    /// Missing is an error (a case that checks nothing would count as a pass); `expect = []`
+    /// runs a case unchecked on purpose.
+    expect: Option<Vec<Expect>>,
 }
 
 /// Reads and checks a suite file; rules named by a relative CSV path are read from the suite's
@@ -258,7 +259,15 @@ pub fn parse_suite(
             };
             faults.push((f, scheduled));
         }
-        for (j, e) in c.expect.iter().enumerate() {
+        let Some(expect) = c.expect else {
+            return Err(err(
+                format!("case[{i}]"),
+                "has no [[case.expect]]: a case that checks nothing would pass whatever \
+                 happened (write `expect = []` to run it unchecked)"
+                    .to_owned(),
+            ));
+        };
+        for (j, e) in expect.iter().enumerate() {
             check_expect(e, &names, duration_s)
                 .map_err(|(k, r)| err(format!("case[{i}].expect[{j}].{k}"), r))?;
         }
@@ -270,7 +279,7 @@ pub fn parse_suite(
             duration_s,
             seed: c.seed,
             faults,
-            expect: c.expect,
+            expect,
         });
     }
     Ok(Suite {

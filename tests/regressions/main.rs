@@ -4,6 +4,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod a_case_without_expectations_passed;
 mod actuator_lag_below_the_step;
 mod ecu_cmd_run_as_exec;
 mod endless_input_eats_memory;
