@@ -41,7 +41,7 @@ use super::quantity::{Input, InputValues, Kind, Output, OutputValues, Values};
 use crate::can::dbc::{Database, DbcError, EMBEDDED_DBC, MessageDef};
 use crate::can::e2e::{Profile, Protection};
 use crate::can::{ByteOrder, ValueKind};
-use crate::can::{CanId, FD_MAX_LEN, Frame};
+use crate::can::{CanId, FD_MAX_LEN, Frame, SignalLayout};
 
 /// The default profile, as compiled into the binary.
 pub const DEFAULT_PROFILE: &str = include_str!("../../hil-config/bus/rollplant.toml");
@@ -348,7 +348,7 @@ impl BusProfile {
             };
             let _ = writeln!(
                 t,
-                "{:<3} {:<26} {:<24} {:>10} {:<30} {:<5} {:>25} {:>10} {:>6.0}ms {:>8} {}",
+                "{:<3} {:<26} {:<24} {:>10} {:<30} {:<5} {:>25} {:>10} {:>6}ms {:>8} {}",
                 if *input { "in" } else { "out" },
                 m.quantity,
                 format!("{}{}", m.message, if m.fd { " (FD)" } else { "" }),
@@ -357,11 +357,9 @@ impl BusProfile {
                 order,
                 format!("{:.4}..{:.4}", m.range.0, m.range.1),
                 resolution,
-                m.period.as_secs_f64() * 1e3,
-                m.timeout.map_or("-".to_owned(), |d| format!(
-                    "{:.0}ms",
-                    d.as_secs_f64() * 1e3
-                )),
+                millis(m.period),
+                m.timeout
+                    .map_or("-".to_owned(), |d| format!("{}ms", millis(d))),
                 m.unit,
             );
         }
@@ -777,6 +775,7 @@ impl<'a> Builder<'a> {
                 }
             }
             let protected = self.protection(f, def)?;
+            self.check_layout(f, def, pending, input, k, protected.as_ref())?;
             let mut template = [0u8; FD_MAX_LEN];
             let signs: Vec<_> = bindings.iter().filter_map(|b| b.sign).collect();
             for (i, s) in def.signals().iter().enumerate() {
@@ -822,6 +821,88 @@ impl<'a> Builder<'a> {
             });
         }
         Ok(maps)
+    }
+
+    /// Refuses mappings that cannot work on message `def` (index `k`): a counter that overlaps
+    /// the checksum, a quantity on the counter's or the checksum's bits (the plant would write
+    /// both), and a published multiplexor (its pages would never be sent).
+    fn check_layout(
+        &self,
+        f: &File,
+        def: &MessageDef,
+        pending: &[Pending],
+        input: bool,
+        k: usize,
+        protected: Option<&Protected>,
+    ) -> Result<(), ProfileError> {
+        let len = def.frame_len();
+        let ours = || {
+            pending
+                .iter()
+                .filter(|p| p.input == input && p.message == k)
+        };
+        for p in ours() {
+            let sig = &def.signals()[p.binding.signal];
+            if !input && sig.is_multiplexor() {
+                return Err(self.err(
+                    &p.key,
+                    format!(
+                        "{}.{} is the multiplexor of {}: the plant sets it to the page of each \
+                         frame it sends, so it cannot carry a quantity",
+                        def.name(),
+                        sig.name(),
+                        def.name()
+                    ),
+                ));
+            }
+        }
+        let Some(prot) = protected else {
+            return Ok(());
+        };
+        let key = format!("e2e.\"{}\"", def.name());
+        let counter = bit_mask(&prot.counter, len);
+        let checksum = prot.protection.checksum_byte.map(|b| {
+            let mut m = [0u8; FD_MAX_LEN];
+            m[b] = 0xFF;
+            m
+        });
+        let overlaps =
+            |a: &[u8; FD_MAX_LEN], b: &[u8; FD_MAX_LEN]| a.iter().zip(b).any(|(x, y)| x & y != 0);
+        if let Some(c) = &checksum
+            && overlaps(&counter, c)
+        {
+            return Err(self.err(
+                &format!("{key}.counter"),
+                format!(
+                    "{} overlaps the checksum {} (byte {}): the checksum would overwrite it",
+                    f.e2e[def.name()].counter.as_deref().unwrap_or_default(),
+                    f.e2e[def.name()].checksum.as_deref().unwrap_or_default(),
+                    prot.protection.checksum_byte.unwrap_or_default()
+                ),
+            ));
+        }
+        for p in ours() {
+            let data = bit_mask(&p.binding.layout, len);
+            let on = if overlaps(&data, &counter) {
+                Some("counter")
+            } else if checksum.as_ref().is_some_and(|c| overlaps(&data, c)) {
+                Some("checksum")
+            } else {
+                None
+            };
+            if let Some(what) = on {
+                return Err(self.err(
+                    &p.key,
+                    format!(
+                        "{}.{} shares bits with the {what} of {key}: one would overwrite the \
+                         other",
+                        def.name(),
+                        def.signals()[p.binding.signal].name()
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn build(mut self, f: File, dbc_file: &str) -> Result<BusProfile, ProfileError> {
@@ -910,6 +991,22 @@ impl<'a> Builder<'a> {
         };
         let inputs = self.assemble(&f, &pending, true)?;
         let outputs = self.assemble(&f, &pending, false)?;
+        if pending.is_empty() {
+            self.warnings.push(
+                "the profile maps no quantity: the plant would read and send nothing".to_owned(),
+            );
+        }
+        for m in inputs.iter().chain(&outputs) {
+            let ms = m.period.as_secs_f64() * 1e3;
+            if (ms - ms.round()).abs() > 1e-6 {
+                self.warnings.push(format!(
+                    "messages.\"{}\" period {ms} ms is not a whole number of milliseconds: a \
+                     plant stepping at 1 ms (hil-config/plant.toml) schedules it every {} ms",
+                    m.name,
+                    ms.round().max(1.0)
+                ));
+            }
+        }
         for p in pending.iter().filter(|p| p.input) {
             let period = inputs
                 .iter()
@@ -952,6 +1049,30 @@ impl<'a> Builder<'a> {
             warnings: self.warnings,
         })
     }
+}
+
+/// A duration in milliseconds, as short as it is exact to the microsecond (2, 1.5, 0.1).
+fn millis(d: Duration) -> String {
+    let us = d.as_micros();
+    if us % 1000 == 0 {
+        (us / 1000).to_string()
+    } else {
+        format!("{:.3}", us as f64 / 1e3)
+            .trim_end_matches('0')
+            .to_owned()
+    }
+}
+
+/// The bits `layout` takes in a frame of `len` bytes, as a byte mask.
+fn bit_mask(layout: &SignalLayout, len: usize) -> [u8; FD_MAX_LEN] {
+    let mut m = [0u8; FD_MAX_LEN];
+    let ones = if layout.bits() >= 64 {
+        u64::MAX
+    } else {
+        (1u64 << layout.bits()) - 1
+    };
+    layout.put_bits(&mut m[..len], ones);
+    m
 }
 
 #[cfg(test)]

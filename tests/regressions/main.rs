@@ -6,6 +6,7 @@ mod common;
 
 mod a_case_without_expectations_passed;
 mod actuator_lag_below_the_step;
+mod bus_check_passed_what_cannot_work;
 mod ecu_cmd_run_as_exec;
 mod endless_input_eats_memory;
 mod rollover_missed_by_the_verdict;
