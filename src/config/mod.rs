@@ -51,13 +51,15 @@ pub enum ConfigError {
     },
     /// Every value is in range, but RK4 cannot step the vehicle stably at the step asked for.
     #[error(
-        "{file}: RK4 cannot step this vehicle stably at dt = {dt_s} s: at rest its {mode} mode \
+        "{file}: RK4 cannot step this vehicle stably at dt = {dt_s} s: {at} its {mode} mode \
 ({frequency_hz:.1} Hz, damping ratio {damping_ratio:.3}) allows at most dt = {stable_step_s:.3e} s \
-(use a smaller --dt, or check the masses and stiffnesses)"
+(use a smaller --dt, or check the masses, inertias and stiffnesses)"
     )]
     Unsteppable {
         /// The file.
         file: String,
+        /// Where: "at rest" or "driving straight at N km/h".
+        at: String,
         /// The mode that limits the step.
         mode: &'static str,
         /// Its natural frequency, Hz.

@@ -1,6 +1,7 @@
 //! `hil-config/vehicle.toml`: the vehicle parameters.
 
 use super::{ConfigError, check_range};
+use crate::model::limits::SPEED_KMH;
 use crate::model::{AxleParams, BarMode, Inputs, State, Vehicle, VehicleParams};
 
 /// Reads, parses and validates a vehicle parameter file.
@@ -19,31 +20,58 @@ pub fn load_vehicle_for_step(path: &str, dt: f64) -> Result<VehicleParams, Confi
     Ok(params)
 }
 
+/// The speeds, km/h, at which [`check_steppable`] looks at the handling modes: every km/h up to
+/// 20 (the yaw and sideslip modes are fastest at low speed, where the tyres' forces act on a slow
+/// car), then every 10 km/h to the top of the speed range.
+fn checked_speeds_kmh() -> impl Iterator<Item = f64> {
+    (1..=20)
+        .map(f64::from)
+        .chain((3..=SPEED_KMH.max as u32 / 10).map(|k| f64::from(k * 10)))
+}
+
 /// Refuses a vehicle that RK4 cannot step stably at `dt` (s): every value may be in range and
-/// the combination still too stiff (a 1 kg unsprung mass on a 1e7 N/m tire hops at 500 Hz).
-/// The modes are those at rest (ride and actuators, with the bar and the actuator lag), from
-/// [`Vehicle::linearize`]; the error names the mode, its frequency and the largest stable step.
+/// the combination still too stiff (a 1 kg unsprung mass on a 1e7 N/m tire hops at 500 Hz, a
+/// small yaw inertia turns the yaw mode fast at low speed). The modes are those at rest (ride
+/// and actuators, with the bar and the actuator lag) and those driving straight at each speed
+/// of the plant's range (every mode of the motion), from [`Vehicle::linearize`]; the error names
+/// the mode, where, its frequency and the largest stable step.
 pub fn check_steppable(file: &str, p: &VehicleParams, dt: f64) -> Result<(), ConfigError> {
-    let modes = Vehicle::new(p.clone())
+    let vehicle = Vehicle::new(p.clone());
+    let no_modes = || ConfigError::NoModes {
+        file: file.to_string(),
+    };
+    let at_rest = vehicle
         .linearize(&State::straight(0.0), &Inputs::new(BarMode::Active, 0.0))
         .ride_modes()
-        .ok_or_else(|| ConfigError::NoModes {
-            file: file.to_string(),
-        })?;
-    let limiting = modes
-        .iter()
-        .min_by(|a, b| a.rk4_stable_step().total_cmp(&b.rk4_stable_step()));
-    match limiting {
-        Some(m) if dt.is_nan() || dt > m.rk4_stable_step() => Err(ConfigError::Unsteppable {
-            file: file.to_string(),
-            mode: m.kind.label(),
-            frequency_hz: m.natural_frequency_hz,
-            damping_ratio: m.damping_ratio,
-            stable_step_s: m.rk4_stable_step(),
-            dt_s: dt,
-        }),
-        _ => Ok(()),
+        .ok_or_else(no_modes)?;
+    let mut cases = vec![("at rest".to_owned(), at_rest)];
+    for kmh in checked_speeds_kmh() {
+        let v = kmh / 3.6;
+        let modes = vehicle
+            .linearize(&State::straight(v), &Inputs::new(BarMode::Active, v))
+            .modes()
+            .ok_or_else(no_modes)?;
+        cases.push((format!("driving straight at {kmh} km/h"), modes));
     }
+    for (at, modes) in cases {
+        let limiting = modes
+            .iter()
+            .min_by(|a, b| a.rk4_stable_step().total_cmp(&b.rk4_stable_step()));
+        if let Some(m) = limiting
+            && (dt.is_nan() || dt > m.rk4_stable_step())
+        {
+            return Err(ConfigError::Unsteppable {
+                file: file.to_string(),
+                at,
+                mode: m.kind.label(),
+                frequency_hz: m.natural_frequency_hz,
+                damping_ratio: m.damping_ratio,
+                stable_step_s: m.rk4_stable_step(),
+                dt_s: dt,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Parses and validates vehicle parameters; `file` names the source in errors.

@@ -10,3 +10,4 @@ mod bus_check_passed_what_cannot_work;
 mod ecu_cmd_run_as_exec;
 mod endless_input_eats_memory;
 mod rollover_missed_by_the_verdict;
+mod unstable_at_speed_accepted;
