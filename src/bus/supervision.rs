@@ -322,6 +322,9 @@ struct Channel {
     tat_ns: u64,
     /// No accepted frame for this long: timed out (`None`: not supervised).
     timeout_ns: Option<u64>,
+    /// The quantities with a timeout: only a frame carrying one of them (on a multiplexed
+    /// message, a frame of their page) keeps the message from timing out.
+    supervised: Vec<usize>,
     last_counter: Option<u64>,
     last_accepted_ns: Option<u64>,
     required_since_ns: Option<u64>,
@@ -332,10 +335,14 @@ impl Channel {
     fn new(map: &MessageMap, profile: &BusProfile, config: &RxConfig) -> Self {
         let period_ns = u64::try_from(map.period().as_nanos()).unwrap_or(u64::MAX);
         let emission_ns = (period_ns / u64::from(config.flood_rate_factor.max(1))).max(1);
-        let timeout_ns = Input::ALL
+        let supervised: Vec<usize> = Input::ALL
             .iter()
-            .filter(|q| map.carries(q.index()))
-            .filter_map(|q| profile.input_timeout(*q))
+            .filter(|q| map.carries(q.index()) && profile.input_timeout(**q).is_some())
+            .map(|q| q.index())
+            .collect();
+        let timeout_ns = supervised
+            .iter()
+            .filter_map(|&q| profile.input_timeout(Input::ALL[q]))
             .map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
             .min();
         let wrap_gap_ns = map
@@ -350,6 +357,7 @@ impl Channel {
             tolerance_ns: emission_ns.saturating_mul(u64::from(config.flood_burst)),
             tat_ns: 0,
             timeout_ns,
+            supervised,
             last_counter: None,
             last_accepted_ns: None,
             required_since_ns: None,
@@ -505,8 +513,12 @@ impl RxSupervisor {
                 });
             }
         }
-        ch.last_accepted_ns = Some(step_ns);
-        ch.timed_out = false;
+        // A frame of another page of a multiplexed message carries none of the supervised
+        // quantities: it is accepted, but it is no proof that they are fresh.
+        if ch.supervised.is_empty() || ch.supervised.iter().any(|&q| !values.0[q].is_nan()) {
+            ch.last_accepted_ns = Some(step_ns);
+            ch.timed_out = false;
+        }
         Ok(Accepted {
             message,
             counter,

@@ -5,6 +5,7 @@
 mod common;
 
 mod a_case_without_expectations_passed;
+mod a_multiplexed_input_held_a_stale_value;
 mod actuator_lag_below_the_step;
 mod bus_check_passed_what_cannot_work;
 mod ecu_cmd_run_as_exec;
