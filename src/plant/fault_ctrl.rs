@@ -74,9 +74,12 @@ pub enum FaultCtrl {
 /// Why a FAULT_CTRL frame is not taken.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum FaultCtrlError {
-    /// Not 8 data bytes of a classic frame.
+    /// Not 8 data bytes.
     #[error("it has {0} data bytes, not 8")]
     WrongLength(usize),
+    /// A CAN FD frame: FAULT_CTRL is a classic frame.
+    #[error("it is a CAN FD frame; FAULT_CTRL is a classic CAN frame of 8 data bytes")]
+    Fd,
     /// A Kind with no fault.
     #[error("Kind {0} is no fault kind")]
     UnknownKind(u8),
@@ -99,7 +102,10 @@ impl FaultCtrl {
     /// Reads a FAULT_CTRL frame's data bytes.
     pub fn decode(frame: &Frame) -> Result<Self, FaultCtrlError> {
         let d = frame.data();
-        if d.len() != 8 || frame.is_fd() {
+        if frame.is_fd() {
+            return Err(FaultCtrlError::Fd);
+        }
+        if d.len() != 8 {
             return Err(FaultCtrlError::WrongLength(d.len()));
         }
         let slot = usize::from(d[0] & 0x07);

@@ -10,5 +10,6 @@ mod actuator_lag_below_the_step;
 mod bus_check_passed_what_cannot_work;
 mod ecu_cmd_run_as_exec;
 mod endless_input_eats_memory;
+mod fd_fault_ctrl_said_8_not_8;
 mod rollover_missed_by_the_verdict;
 mod unstable_at_speed_accepted;
