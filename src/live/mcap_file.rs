@@ -12,6 +12,8 @@ use std::path::Path;
 
 /// Writes the topics of [`topics`] to an MCAP file.
 pub struct McapRecorder {
+    /// The file, for its errors.
+    path: std::path::PathBuf,
     writer: mcap::Writer<BufWriter<std::fs::File>>,
     channels: Vec<u16>,
     sequence: Vec<u32>,
@@ -34,11 +36,19 @@ impl McapRecorder {
             .create(BufWriter::new(file))
             .with_context(|| format!("cannot start the MCAP file {}", path.display()))?;
         let mut channels = Vec::new();
+        let cannot = || format!("cannot write the MCAP file {}", path.display());
         for t in topics() {
-            let schema = writer.add_schema(t.schema_name, "jsonschema", &t.schema)?;
-            channels.push(writer.add_channel(schema, t.topic, "json", &BTreeMap::new())?);
+            let schema = writer
+                .add_schema(t.schema_name, "jsonschema", &t.schema)
+                .with_context(cannot)?;
+            channels.push(
+                writer
+                    .add_channel(schema, t.topic, "json", &BTreeMap::new())
+                    .with_context(cannot)?,
+            );
         }
         Ok(Self {
+            path: path.to_owned(),
             sequence: vec![0; channels.len()],
             writer,
             channels,
@@ -69,7 +79,7 @@ impl McapRecorder {
                 },
                 &self.buf,
             )
-            .map_err(|e| error_text(&e))?;
+            .map_err(|e| self.error_text(&e))?;
         self.counts.written += 1;
         Ok(())
     }
@@ -104,7 +114,7 @@ impl Sink for McapRecorder {
     }
 
     fn finish(&mut self) -> Result<(), String> {
-        self.writer.finish().map_err(|e| error_text(&e))?;
+        self.writer.finish().map_err(|e| self.error_text(&e))?;
         Ok(())
     }
 
@@ -113,9 +123,15 @@ impl Sink for McapRecorder {
     }
 }
 
-/// The error with its causes (the mcap crate's own text leaves out the OS error).
-fn error_text(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
+impl McapRecorder {
+    /// The file, the error and its causes (the mcap crate's own text leaves out the OS error).
+    fn error_text(&self, e: &dyn std::error::Error) -> String {
+        error_text(&self.path, e)
+    }
+}
+
+fn error_text(path: &Path, e: &dyn std::error::Error) -> String {
+    let mut text = format!("{}: {e}", path.display());
     let mut source = e.source();
     while let Some(s) = source {
         text = format!("{text}: {s}");

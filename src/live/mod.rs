@@ -475,7 +475,8 @@ pub fn write_offline_mcap(
     let rollover_roll = params.body.rollover_roll_rad;
     let mut rec = mcap_file::McapRecorder::create(path, profile, scene::Geometry::of(params))?;
     let mut frames = frames.iter().peekable();
-    let fail = |e: String| anyhow::anyhow!("writing {}: {e}", path.display());
+    // The recorder's errors name the file.
+    let fail = |e: String| anyhow::anyhow!("cannot write the MCAP recording {e}");
     for (tick, s) in samples.iter().enumerate() {
         let now_ns = (s.time * 1e9).round() as u64;
         // The frames published at a step come after its sample, as in a real-time run's log.
