@@ -50,8 +50,20 @@ pub enum ReplayError {
     )]
     NoDirection(usize),
     /// No output frames at all.
-    #[error("the log has no frames sent by the plant (T)")]
+    #[error("the log has no frames sent by the plant (T): it is not a plant's log")]
     NoTicks,
+    /// A record is older than the one before it.
+    #[error(
+        "log record {record} is {back_us} us older than record {} before it: a plant's log only \
+         goes forward (a merged or edited log?)",
+        record - 1
+    )]
+    Backwards {
+        /// The record (1-based, counting records).
+        record: usize,
+        /// How much older, us.
+        back_us: u64,
+    },
 }
 
 /// Most mismatches kept for the report.
@@ -142,6 +154,21 @@ pub fn replay(plant: &mut Plant, log: &[CandumpLine]) -> Result<ReplayReport, Re
     if let Some(k) = log.iter().position(|r| r.direction.is_none()) {
         return Err(ReplayError::NoDirection(k + 1));
     }
+    if let Some(k) = log
+        .windows(2)
+        .position(|w| w[1].timestamp_ns < w[0].timestamp_ns)
+    {
+        return Err(ReplayError::Backwards {
+            record: k + 2,
+            back_us: (log[k].timestamp_ns - log[k + 1].timestamp_ns) / 1000,
+        });
+    }
+    if !log
+        .iter()
+        .any(|r| r.direction == Some(Direction::Transmitted))
+    {
+        return Err(ReplayError::NoTicks);
+    }
     let mut report = ReplayReport {
         ticks: 0,
         inputs: 0,
@@ -217,9 +244,6 @@ pub fn replay(plant: &mut Plant, log: &[CandumpLine]) -> Result<ReplayReport, Re
         if !recorded.is_empty() {
             anchor = Some((tick, t));
         }
-    }
-    if report.ticks == 0 {
-        return Err(ReplayError::NoTicks);
     }
     Ok(report)
 }
