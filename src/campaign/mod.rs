@@ -16,7 +16,7 @@ mod realtime;
 pub mod suite;
 pub mod verdict;
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
 use serde::Serialize;
@@ -52,7 +52,7 @@ pub struct CaseResult {
     pub duration_s: f64,
     /// Wall time the case took, s.
     pub wall_s: f64,
-    /// The run's record (for plots).
+    /// The run's record, for plots (kept only when asked: see [`run_cases`]).
     #[serde(skip)]
     pub run: Option<CaseRun>,
 }
@@ -111,6 +111,30 @@ impl PlantLogs for () {
     }
 }
 
+/// A run judged against `records` (the runs of the cases it names).
+fn result(
+    case: &Case,
+    run: CaseRun,
+    wall_s: f64,
+    records: &HashMap<String, metrics::RunRecord>,
+    keep_runs: bool,
+) -> CaseResult {
+    let checks = judge(case, &run.record, records);
+    CaseResult {
+        name: case.name.clone(),
+        passed: run.incomplete.is_none() && checks.iter().all(|c| c.passed),
+        incomplete: run.incomplete.clone(),
+        checks,
+        faults_seen: run.record.faults.names(),
+        rejected: run.record.rejected.clone(),
+        bench: run.timing.clone(),
+        faults: case.faults.iter().map(|(f, _)| f.clone()).collect(),
+        duration_s: case.duration_s,
+        wall_s,
+        run: keep_runs.then_some(run),
+    }
+}
+
 /// The cases a campaign ran, judged.
 #[derive(Debug, Clone)]
 pub struct CaseResults {
@@ -120,34 +144,41 @@ pub struct CaseResults {
     pub simulated_s: f64,
 }
 
+/// The other cases `case`'s expectations are measured against.
+fn references(case: &Case) -> impl Iterator<Item = &str> {
+    case.expect.iter().flat_map(|e| {
+        [&e.below_case, &e.not_above_case, &e.against]
+            .into_iter()
+            .filter_map(|r| r.as_deref())
+    })
+}
+
 /// Runs the `selected` cases of `suite` (and those their relative bounds name) one after
-/// another, then judges the selected ones. `after_case` is called after each case's run (an
-/// error there ends the campaign: an ECU process that ended, say); an error of a case's run
-/// ends it too, with the case's name.
+/// another, judging each as soon as the cases it is measured against have run. Memory stays
+/// bounded by one case's trace: a case's record is kept only while another case still needs it,
+/// and its trace (`CaseResult::run`, for plots) only with `keep_runs`. `after_case` is called
+/// after each case's run (an error there ends the campaign: an ECU process that ended, say); an
+/// error of a case's run ends it too, with the case's name.
 pub fn run_cases(
     suite: &Suite,
     selected: &[&Case],
     bus: &CampaignBus,
     mode: &Mode,
     logs: &mut dyn PlantLogs,
+    keep_runs: bool,
     after_case: &mut dyn FnMut(&Case) -> anyhow::Result<()>,
 ) -> anyhow::Result<CaseResults> {
+    let is_selected = |c: &Case| selected.iter().any(|s| s.name == c.name);
+    let referenced: HashSet<&str> = selected.iter().flat_map(|c| references(c)).collect();
     // Relative bounds need the cases they name: run those too, even if not selected.
     let needed: Vec<&Case> = suite
         .cases
         .iter()
-        .filter(|c| {
-            selected.iter().any(|s| s.name == c.name)
-                || selected.iter().any(|s| {
-                    s.expect.iter().any(|e| {
-                        [&e.below_case, &e.not_above_case, &e.against]
-                            .iter()
-                            .any(|r| r.as_deref() == Some(&c.name))
-                    })
-                })
-        })
+        .filter(|c| is_selected(c) || referenced.contains(c.name.as_str()))
         .collect();
-    let mut runs: HashMap<String, (CaseRun, f64)> = HashMap::new();
+    let mut records: HashMap<String, metrics::RunRecord> = HashMap::new();
+    let mut waiting: Vec<(&Case, CaseRun, f64)> = Vec::new();
+    let mut judged: HashMap<String, CaseResult> = HashMap::new();
     for (k, case) in needed.iter().enumerate() {
         let t0 = Instant::now();
         let run = match mode {
@@ -172,31 +203,28 @@ pub fn run_cases(
         };
         let run = run.map_err(|e| e.context(format!("case {}", case.name)))?;
         after_case(case)?;
-        runs.insert(case.name.clone(), (run, t0.elapsed().as_secs_f64()));
+        if referenced.contains(case.name.as_str()) {
+            records.insert(case.name.clone(), run.record.clone());
+        }
+        if is_selected(case) {
+            waiting.push((case, run, t0.elapsed().as_secs_f64()));
+        }
+        let (ready, still): (Vec<_>, Vec<_>) = waiting
+            .into_iter()
+            .partition(|(c, _, _)| references(c).all(|r| records.contains_key(r)));
+        waiting = still;
+        for (c, run, wall_s) in ready {
+            judged.insert(c.name.clone(), result(c, run, wall_s, &records, keep_runs));
+        }
     }
-    let records: HashMap<String, metrics::RunRecord> = runs
+    // A reference to a case that did not run is judged as such.
+    for (c, run, wall_s) in waiting {
+        judged.insert(c.name.clone(), result(c, run, wall_s, &records, keep_runs));
+    }
+    let cases = selected
         .iter()
-        .map(|(n, (r, _))| (n.clone(), r.record.clone()))
+        .filter_map(|c| judged.remove(&c.name))
         .collect();
-    let mut cases = Vec::new();
-    for case in selected {
-        let (run, wall_s) = runs[&case.name].clone();
-        let checks = judge(case, &run.record, &records);
-        let passed = run.incomplete.is_none() && checks.iter().all(|c| c.passed);
-        cases.push(CaseResult {
-            name: case.name.clone(),
-            passed,
-            incomplete: run.incomplete.clone(),
-            checks,
-            faults_seen: run.record.faults.names(),
-            rejected: run.record.rejected.clone(),
-            bench: run.timing.clone(),
-            faults: case.faults.iter().map(|(f, _)| f.clone()).collect(),
-            duration_s: case.duration_s,
-            wall_s,
-            run: Some(run),
-        });
-    }
     Ok(CaseResults {
         cases,
         simulated_s: needed.iter().map(|c| c.duration_s).sum(),

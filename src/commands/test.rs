@@ -177,6 +177,8 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
         &bus,
         &mode,
         &mut logs,
+        // Only the HTML report plots the traces: without one, memory stays one case's worth.
+        args.report.is_some(),
         &mut |case| match ecu_process.as_mut().and_then(EcuProcess::exited) {
             Some(_) => {
                 let reason = ecu_process.take().map(|p| p.stop().reason());

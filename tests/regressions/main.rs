@@ -12,6 +12,7 @@ mod ecu_cmd_run_as_exec;
 mod endless_input_eats_memory;
 mod fd_fault_ctrl_said_8_not_8;
 mod mcap_errors_did_not_name_the_file;
+mod memory_grew_with_the_cases;
 mod replay_named_no_line;
 mod rollover_missed_by_the_verdict;
 mod unstable_at_speed_accepted;
