@@ -44,8 +44,13 @@ const POLL: Duration = Duration::from_millis(5);
 const CLOSE_TIMEOUT: Duration = Duration::from_millis(500);
 /// The kernel's send buffer per viewer, bytes (fixed, so a stalled viewer holds little).
 const SOCKET_SEND_BUFFER: usize = 256 * 1024;
-/// How long a handshake may take.
+/// How long a handshake may take, in all: a connection that has not completed it by then is
+/// closed, however slowly it trickles bytes.
 const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(2);
+/// Connections still in their handshake, at most: a new one closes the oldest beyond this, so
+/// that connections that never handshake cannot keep a real viewer out (its handshake takes
+/// milliseconds).
+const MAX_PENDING: usize = MAX_CLIENTS / 2;
 
 /// One serialised message for the viewers subscribed to its channel.
 struct Outgoing {
@@ -86,6 +91,34 @@ struct Shared {
     dropped: AtomicU64,
     errors: AtomicU64,
     clients: AtomicU64,
+    /// The connections still in their handshake: (id, accepted at, a handle to close it).
+    pending: std::sync::Mutex<Vec<(u64, std::time::Instant, TcpStream)>>,
+}
+
+impl Shared {
+    /// Closes the pending handshakes past their deadline, and the oldest beyond `keep`.
+    fn close_pending(&self, keep: usize) {
+        let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
+        let now = std::time::Instant::now();
+        pending.retain(|(_, since, s)| {
+            let late = now.duration_since(*since) > HANDSHAKE_TIMEOUT;
+            if late {
+                let _ = s.shutdown(std::net::Shutdown::Both);
+            }
+            !late
+        });
+        while pending.len() > keep {
+            let (_, _, s) = pending.remove(0);
+            let _ = s.shutdown(std::net::Shutdown::Both);
+            self.errors.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// The handshake of connection `id` is over (done or failed).
+    fn handshake_over(&self, id: u64) {
+        let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
+        pending.retain(|(k, _, _)| *k != id);
+    }
 }
 
 /// The server: a [`Sink`] that serves what it is given to the connected viewers.
@@ -294,19 +327,34 @@ fn accept_loop(
     hello: Arc<[String; 2]>,
 ) {
     let mut threads: Vec<JoinHandle<()>> = Vec::new();
+    let mut next_id = 0u64;
     while !shared.stop.load(Ordering::Acquire) {
+        shared.close_pending(MAX_PENDING);
         match listener.accept() {
             Ok((stream, _)) => {
+                // Make room for this one's handshake first: the oldest pending one goes.
+                shared.close_pending(MAX_PENDING - 1);
                 threads.retain(|t| !t.is_finished());
                 if threads.len() >= MAX_CLIENTS {
                     shared.errors.fetch_add(1, Ordering::Relaxed);
                     drop(stream);
                     continue;
                 }
+                let Ok(handle) = stream.try_clone() else {
+                    shared.errors.fetch_add(1, Ordering::Relaxed);
+                    continue;
+                };
+                next_id += 1;
+                let id = next_id;
+                shared
+                    .pending
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .push((id, std::time::Instant::now(), handle));
                 let (sh, tx, hi) = (Arc::clone(&shared), join_tx.clone(), Arc::clone(&hello));
                 match std::thread::Builder::new()
                     .name("foxglove-viewer".into())
-                    .spawn(move || serve(stream, &sh, &tx, &hi))
+                    .spawn(move || serve(stream, id, &sh, &tx, &hi))
                 {
                     Ok(t) => threads.push(t),
                     Err(_) => {
@@ -329,8 +377,16 @@ fn accept_loop(
 }
 
 /// One viewer's connection, until it closes, fails or the server stops.
-fn serve(stream: TcpStream, shared: &Shared, join_tx: &Sender<Viewer>, hello: &[String; 2]) {
-    let Ok(mut ws) = handshake(stream) else {
+fn serve(
+    stream: TcpStream,
+    id: u64,
+    shared: &Shared,
+    join_tx: &Sender<Viewer>,
+    hello: &[String; 2],
+) {
+    let handshaken = handshake(stream);
+    shared.handshake_over(id);
+    let Ok(mut ws) = handshaken else {
         shared.errors.fetch_add(1, Ordering::Relaxed);
         return;
     };

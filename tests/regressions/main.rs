@@ -11,6 +11,7 @@ mod bus_check_passed_what_cannot_work;
 mod ecu_cmd_run_as_exec;
 mod endless_input_eats_memory;
 mod fd_fault_ctrl_said_8_not_8;
+mod idle_connections_locked_out_foxglove;
 mod mcap_errors_did_not_name_the_file;
 mod memory_grew_with_the_cases;
 mod replay_named_no_line;
