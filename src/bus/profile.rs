@@ -1054,7 +1054,7 @@ impl<'a> Builder<'a> {
 /// A duration in milliseconds, as short as it is exact to the microsecond (2, 1.5, 0.1).
 fn millis(d: Duration) -> String {
     let us = d.as_micros();
-    if us % 1000 == 0 {
+    if us.is_multiple_of(1000) {
         (us / 1000).to_string()
     } else {
         format!("{:.3}", us as f64 / 1e3)
