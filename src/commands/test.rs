@@ -112,6 +112,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
         dt,
         ecu: args.ecu,
     };
+    check_options(args)?;
     let start = Instant::now();
     let selected: Vec<&Case> = suite
         .cases
@@ -123,21 +124,6 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
             "--only {}: no case of {} matches",
             args.only.as_deref().unwrap_or(""),
             suite.file
-        );
-    }
-    if args.lockstep && args.transport.interface != Interface::Virtual {
-        anyhow::bail!("--lockstep runs on the in-process virtual bus: drop --interface");
-    }
-    if args.live.options().any() && (args.lockstep || args.plant == PlantSide::External) {
-        anyhow::bail!(
-            "--mcap, --foxglove and --plotjuggler watch the in-process plant of a real-time run: \
-             drop --lockstep and --plant external (an external plant takes them itself)"
-        );
-    }
-    if args.plant == PlantSide::External && args.transport.interface == Interface::Virtual {
-        anyhow::bail!(
-            "--plant external needs a bus another process shares: --interface udp_multicast or \
-             socketcan"
         );
     }
     let work = match &args.report {
@@ -154,17 +140,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
         )?),
         None => None,
     };
-    let mode = if args.lockstep {
-        Mode::Lockstep
-    } else {
-        Mode::RealTime(RealTime {
-            transport: args.transport.endpoint(),
-            rt: args.rt.options(),
-            clock: args.rt.clock(),
-            external_ecu: args.ecu_cmd.is_some() || args.external_ecu,
-            external_plant: args.plant == PlantSide::External,
-        })
-    };
+    let mode = mode_of(args);
     let mut logs = CaseLogs {
         // Only the report keeps the plant's logs.
         dir: args.report.clone(),
@@ -208,25 +184,8 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
     Ok(CampaignReport {
         suite: suite.name,
         file: suite.file,
-        ecu: match (&args.ecu_cmd, args.external_ecu) {
-            (Some(cmd), _) => format!("`{cmd}`"),
-            (None, true) => "the ECU already on the bus".into(),
-            (None, false) => format!("{:?}", args.ecu),
-        },
-        mode: if args.lockstep {
-            "lockstep (plant and ECU stepped together on a manual clock, virtual bus)".into()
-        } else {
-            format!(
-                "real time on {} {}{}",
-                args.transport.interface,
-                args.transport.channel.as_deref().unwrap_or("(in-process)"),
-                if args.plant == PlantSide::External {
-                    ", the plant another process (faults by FAULT_CTRL, metrics from the bus)"
-                } else {
-                    ""
-                }
-            )
-        },
+        ecu: ecu_text(args),
+        mode: mode_text(args),
         ecu_output,
         failed: results.cases.len() - passed,
         passed,
@@ -234,6 +193,68 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
         wall_s: start.elapsed().as_secs_f64(),
         cases: results.cases,
     })
+}
+
+/// Refuses option combinations that cannot run.
+fn check_options(args: &TestArgs) -> anyhow::Result<()> {
+    if args.lockstep && args.transport.interface != Interface::Virtual {
+        anyhow::bail!("--lockstep runs on the in-process virtual bus: drop --interface");
+    }
+    if args.live.options().any() && (args.lockstep || args.plant == PlantSide::External) {
+        anyhow::bail!(
+            "--mcap, --foxglove and --plotjuggler watch the in-process plant of a real-time run: \
+             drop --lockstep and --plant external (an external plant takes them itself)"
+        );
+    }
+    if args.plant == PlantSide::External && args.transport.interface == Interface::Virtual {
+        anyhow::bail!(
+            "--plant external needs a bus another process shares: --interface udp_multicast or \
+             socketcan"
+        );
+    }
+    Ok(())
+}
+
+/// How the cases run: lockstep, or in real time on the bus the options name.
+fn mode_of(args: &TestArgs) -> Mode {
+    if args.lockstep {
+        Mode::Lockstep
+    } else {
+        Mode::RealTime(RealTime {
+            transport: args.transport.endpoint(),
+            rt: args.rt.options(),
+            clock: args.rt.clock(),
+            external_ecu: args.ecu_cmd.is_some() || args.external_ecu,
+            external_plant: args.plant == PlantSide::External,
+        })
+    }
+}
+
+/// The ECU under test, for the report.
+fn ecu_text(args: &TestArgs) -> String {
+    match (&args.ecu_cmd, args.external_ecu) {
+        (Some(cmd), _) => format!("`{cmd}`"),
+        (None, true) => "the ECU already on the bus".into(),
+        (None, false) => format!("{:?}", args.ecu),
+    }
+}
+
+/// How the cases ran, for the report.
+fn mode_text(args: &TestArgs) -> String {
+    if args.lockstep {
+        "lockstep (plant and ECU stepped together on a manual clock, virtual bus)".into()
+    } else {
+        format!(
+            "real time on {} {}{}",
+            args.transport.interface,
+            args.transport.channel.as_deref().unwrap_or("(in-process)"),
+            if args.plant == PlantSide::External {
+                ", the plant another process (faults by FAULT_CTRL, metrics from the bus)"
+            } else {
+                ""
+            }
+        )
+    }
 }
 
 /// The in-process plant's logs of each real-time case: with `--report`, its CSV and candump log
