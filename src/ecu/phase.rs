@@ -215,7 +215,7 @@ mod tests {
         // period, at the plant's SCHED_FIFO priority where the system grants it. It measures
         // when each send really was, so that whatever the machine's load delayed is measured,
         // not tolerated: the phase found must be where at least a tenth of the sends were, and
-        // at the due time when at least a tenth were on time.
+        // where the same estimate puts the sender's own measurement of them.
         let name = format!("align-test-{}", std::process::id());
         let mut plant = VirtualBus::open(Some(&name), &IdFilter::all());
         let mut ecu = VirtualBus::open(Some(&name), &IdFilter::all());
@@ -268,15 +268,20 @@ mod tests {
             sends.len(),
             phase.how
         );
-        if on_time * 10 >= sends.len() {
-            assert!(
-                found <= slack || found >= period - slack,
-                "{on_time} of {} sends were on time, yet the phase found is {found} ns after \
-                 the due time: {}",
-                sends.len(),
-                phase.how
-            );
-        }
+        // The same estimate on the sender's own measurement of its sends (their lateness, mod
+        // P): the phase found from the bus's stamps must be that one.
+        let mut measured: Vec<u64> = sends.iter().map(|(b, a)| (b + a) / 2 % period).collect();
+        let truth = on_time_phase(&mut measured, period).unwrap();
+        let apart = (found + period - truth.start_ns) % period;
+        let apart = apart.min(period - apart);
+        assert!(
+            apart <= slack + truth.len_ns,
+            "found {found} ns after the due time, {apart} ns from where the sender measured its \
+             densest tenth of sends ({} ns, {} ns long): {}",
+            truth.start_ns,
+            truth.len_ns,
+            phase.how
+        );
     }
 
     #[test]
