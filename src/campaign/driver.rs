@@ -33,15 +33,6 @@ pub struct RealTime {
     pub external_plant: bool,
 }
 
-/// The campaign vehicle's rollover roll angle, rad.
-pub(super) fn rollover_roll_rad(bus: &CampaignBus) -> anyhow::Result<f64> {
-    let vehicle = match &bus.vehicle {
-        Some(p) => crate::config::load_vehicle_for_step(p, bus.dt)?,
-        None => crate::model::VehicleParams::paper(),
-    };
-    Ok(vehicle.body.rollover_roll_rad)
-}
-
 /// Why the driver's run did not complete, if it did not.
 pub(super) fn incomplete(report: &crate::ecu::EcuReport) -> Option<String> {
     (!report.complete).then(|| match report.plant_lost_at_s {

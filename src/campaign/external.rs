@@ -8,8 +8,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::driver::{
-    RealTime, abar_times_s, drive, faults_in_run, incomplete, rolled_over_in_run,
-    rollover_roll_rad, run_start_ns,
+    RealTime, abar_times_s, drive, faults_in_run, incomplete, rolled_over_in_run, run_start_ns,
 };
 use super::lockstep::{BenchTiming, CampaignBus, CaseRun, push_sample};
 use super::metrics::RunRecord;
@@ -32,7 +31,7 @@ pub fn run_case_external(
     bus: &CampaignBus,
     setup: &RealTime,
 ) -> anyhow::Result<CaseRun> {
-    let dt = bus.dt;
+    let dt = bus.dt();
     let period_ns = (dt * 1e9).round() as u64;
     let profile = Arc::clone(&bus.profile);
     if case.faults.len() > REMOTE_SLOTS {
@@ -172,7 +171,7 @@ pub fn run_case_external(
             faults,
             rejected,
             round_trip_us: report.latency_us,
-            rollover_roll_rad: rollover_roll_rad(bus)?,
+            rollover_roll_rad: bus.vehicle.body.rollover_roll_rad,
             rolled_over_at_s: rolled_over_in_run(inputs, &profile, start_ns),
             unmeasured,
         },

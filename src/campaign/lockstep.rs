@@ -12,10 +12,10 @@ use crate::bus::BusProfile;
 use crate::bus::supervision::RejectKind;
 use crate::can::Frame;
 use crate::can::transport::{Event, IdFilter, Transport, VirtualBus};
-use crate::config::plant_from;
 use crate::ecu::{EcuOnBus, EcuPlan};
+use crate::model::{Vehicle, VehicleParams};
 use crate::plant::inject::Injector;
-use crate::plant::{Plant, PlantOnBus, command_filter};
+use crate::plant::{Plant, PlantOnBus, PlantSettings, command_filter};
 use crate::rt::{Flow, LogSink, LoopConfig, LoopTiming, TickHandler, TickInfo, lockstep_runner};
 use crate::sim::Sample;
 use serde::{Deserialize, Serialize};
@@ -39,14 +39,19 @@ pub enum BuiltinEcu {
 pub struct CampaignBus {
     /// The bus profile.
     pub profile: Arc<BusProfile>,
-    /// Plant settings file (default the shipped one).
-    pub config: Option<String>,
-    /// Vehicle file (default the paper's).
-    pub vehicle: Option<String>,
-    /// The plant's step (from the plant settings), s.
-    pub dt: f64,
+    /// The plant's settings (each case sets its speed and bar), read once for the campaign.
+    pub settings: PlantSettings,
+    /// The vehicle, read and checked at the settings' step once for the campaign.
+    pub vehicle: VehicleParams,
     /// The ECU under test.
     pub ecu: BuiltinEcu,
+}
+
+impl CampaignBus {
+    /// The plant's step, s.
+    pub fn dt(&self) -> f64 {
+        self.settings.dt
+    }
 }
 
 /// What a case's run left: the record to measure, the frames seen on the bus (model time in ns
@@ -143,13 +148,17 @@ const SETUP_TICKS: u64 = 5_000;
 
 /// The plant of `case` on `bus`'s settings: its speed and bar, its scheduled faults injected.
 pub(super) fn case_plant(case: &Case, bus: &CampaignBus) -> anyhow::Result<Plant> {
-    let mut plant = plant_from(
+    let settings = PlantSettings {
+        // The suite checked the case's speed against SPEED_KMH.
+        speed: case.speed_kmh / 3.6,
+        bar_mode: case.bar,
+        ..bus.settings
+    };
+    let mut plant = Plant::new(
+        Vehicle::new(bus.vehicle.clone()),
         Arc::clone(&bus.profile),
-        bus.config.as_deref(),
-        bus.vehicle.as_deref(),
-        Some(case.speed_kmh),
-        Some(case.bar),
-    )?;
+        settings,
+    );
     plant.inject(Injector::new(
         case.faults.iter().map(|(_, s)| *s).collect(),
         case.seed,

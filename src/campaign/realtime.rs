@@ -11,9 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use super::PlantLogs;
-use super::driver::{
-    RealTime, abar_times_s, drive, faults_in_run, incomplete, rollover_roll_rad, run_start_ns,
-};
+use super::driver::{RealTime, abar_times_s, drive, faults_in_run, incomplete, run_start_ns};
 use super::lockstep::{BenchTiming, CampaignBus, CaseRun, case_plant, push_sample};
 use super::metrics::RunRecord;
 use super::suite::Case;
@@ -45,7 +43,7 @@ pub fn run_case_realtime(
 ) -> anyhow::Result<CaseRun> {
     let clock = MonotonicClock::new();
     let anchor_ns = clock.now_ns();
-    let period_ns = (bus.dt * 1e9).round() as u64;
+    let period_ns = (bus.dt() * 1e9).round() as u64;
     let profile = Arc::clone(&bus.profile);
     let plant = case_plant(case, bus)?;
     let plant_bus = setup.transport.open_reconnecting(&plant_filter(&profile))?;
@@ -133,7 +131,7 @@ pub fn run_case_realtime(
             faults,
             rejected,
             round_trip_us: report.latency_us,
-            rollover_roll_rad: rollover_roll_rad(bus)?,
+            rollover_roll_rad: bus.vehicle.body.rollover_roll_rad,
             rolled_over_at_s,
             unmeasured: Vec::new(),
         },

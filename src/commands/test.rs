@@ -103,13 +103,17 @@ pub struct TestArgs {
 /// Loads the suite and runs its cases (those matching `--only`), then judges them.
 pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
     let profile = Arc::new(args.bus.load()?);
-    let dt = crate::config::load_plant(args.config.as_deref())?.dt;
-    let suite = load_suite(&args.suite, &profile, dt)?;
+    let settings = crate::config::load_plant(args.config.as_deref())?;
+    let suite = load_suite(&args.suite, &profile, settings.dt)?;
+    // Read and checked once: the stability check takes a few milliseconds per vehicle.
+    let vehicle = match &args.vehicle {
+        Some(path) => crate::config::load_vehicle_for_step(path, settings.dt)?,
+        None => crate::model::VehicleParams::paper(),
+    };
     let bus = CampaignBus {
         profile,
-        config: args.config.clone(),
-        vehicle: args.vehicle.clone(),
-        dt,
+        settings,
+        vehicle,
         ecu: args.ecu,
     };
     check_options(args)?;
