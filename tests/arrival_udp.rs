@@ -164,13 +164,13 @@ fn a_100_ms_sigstop_of_the_plant_is_caught_up_and_blamed_on_no_one() {
         assert!(jumps <= 1);
     }
     assert_eq!(rejected, flood + jumps, "no other rejection");
-    // One timeout at start (the steering is required from the first tick, before the ECU's
-    // first frame), one at the end (the plant runs on 300 ms after the ECU stopped), and one
-    // per ECU pause beyond the 50 ms timeout: none for the stall.
+    // None at start (the steering is waiting until the ECU's first frame), one at the end (the
+    // plant runs on 300 ms after the ECU stopped), and one per ECU pause beyond the 50 ms
+    // timeout: none for the stall.
     let timeouts = pair(&plant, "timeouts", "STEER_CMD");
     assert_eq!(
         timeouts,
-        2 + count(&ecu, "gaps_over_50ms"),
+        1 + count(&ecu, "gaps_over_50ms"),
         "CommandTimeouts"
     );
     let caught_up = plant["caught_up_steps"].as_u64().unwrap();

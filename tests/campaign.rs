@@ -299,10 +299,11 @@ fn the_python_ecu_passes_the_suite_in_real_time_over_udp_multicast() {
 }
 
 /// The stalls measured in a real-time case that may explain its failures: of the sender of
-/// STEER_CMD (the driver's loop), of the sender of ABAR_CMD (the driver's loop for the built-in
-/// ECU, else the ECU process's send gaps within the case's span on CLOCK_MONOTONIC, as
+/// STEER_CMD (the driver's send gaps), of the sender of ABAR_CMD (the driver's send gaps for the
+/// built-in ECU, else the ECU process's within the case's span on CLOCK_MONOTONIC, as
 /// examples/ecu/active_bar.py lists them), and of the plant (in-process: the case's; another
-/// process: its whole run's, which cannot be placed in a case).
+/// process: its whole run's, which cannot be placed in a case). A send gap is the loop's wake-up
+/// gap plus how late within its tick the send went out: what the plant saw.
 struct CaseStalls {
     steer_sender: Stalls,
     abar_sender: Stalls,
@@ -319,8 +320,16 @@ impl CaseStalls {
         let bench: BenchTiming = serde_json::from_value(case["bench"].clone())
             .unwrap_or_else(|e| panic!("a real-time case has its bench timing ({e}): {case}"));
         let [from, to] = bench.monotonic_s;
+        let sent = |message: &str| {
+            bench
+                .driver_send_gaps
+                .iter()
+                .find(|(m, _)| m == message)
+                .map(|(_, g)| g.clone())
+                .unwrap_or_default()
+        };
         let abar_sender = match ecu_gaps {
-            None => bench.driver.stalls.clone(),
+            None => sent("ABAR_CMD"),
             Some(gaps) => {
                 let longest: Vec<Stall> = gaps
                     .iter()
@@ -338,7 +347,7 @@ impl CaseStalls {
             None => bench.plant.expect("the in-process plant's timing"),
         };
         Self {
-            steer_sender: bench.driver.stalls,
+            steer_sender: sent("STEER_CMD"),
             abar_sender,
             plant: plant.stalls,
             plant_reanchors: plant.reanchors,
@@ -352,7 +361,31 @@ impl CaseStalls {
 
     /// CommandTimeouts they explain (STEER_CMD's 50 ms, ABAR_CMD's 250 ms, 1 ms less).
     fn command_timeouts(&self) -> u64 {
-        self.steer_sender.longer_than(0.049) + self.abar_sender.longer_than(0.249)
+        self.steer_timeouts() + self.abar_timeouts()
+    }
+
+    fn steer_timeouts(&self) -> u64 {
+        self.steer_sender.longer_than(0.049)
+    }
+
+    fn abar_timeouts(&self) -> u64 {
+        self.abar_sender.longer_than(0.249)
+    }
+
+    /// Whether the CommandTimeouts of `case` are explained: each message's (in-process, the
+    /// plant counts them per message) no more than its sender's stalls beyond its timeout; from
+    /// the bus (which does not say which message timed out), either sender's.
+    fn explains_timeouts(&self, case: &serde_json::Value) -> bool {
+        let timeouts: Vec<(String, u64)> =
+            serde_json::from_value(case["timeouts"].clone()).unwrap();
+        if timeouts.is_empty() {
+            return self.command_timeouts() > 0;
+        }
+        timeouts.iter().all(|(message, n)| match message.as_str() {
+            "STEER_CMD" => *n <= self.steer_timeouts(),
+            "ABAR_CMD" => *n <= self.abar_timeouts(),
+            _ => *n == 0,
+        })
     }
 
     /// The longest stall on the ECU's control path, ms: either sender's, or the plant's
@@ -383,7 +416,7 @@ impl CaseStalls {
         let jumps = self.counter_jumps();
         let explains = |fault: &str| match fault {
             "CounterJump" => jumps > 0,
-            "CommandTimeout" => self.command_timeouts() > 0,
+            "CommandTimeout" => self.explains_timeouts(case),
             "RealTimeViolation" => self.plant_reanchors > 0,
             _ => false,
         };
@@ -445,13 +478,16 @@ impl CaseStalls {
         };
         (!ok).then(|| {
             format!(
-                "{metric} = {} ({}), limit {}; the stalls explain {jumps} CounterJumps, {} \
-                 CommandTimeouts, {} re-anchorings; longest stalls: STEER_CMD's sender {:.1} ms, \
-                 ABAR_CMD's {:.1} ms, the plant's {:.1} ms",
+                "{metric} = {} ({}), limit {}; timeouts {}; the stalls explain {jumps} \
+                 CounterJumps, {} CommandTimeouts of STEER_CMD and {} of ABAR_CMD, {} \
+                 re-anchorings; longest stalls: STEER_CMD's sender {:.1} ms, ABAR_CMD's {:.1} ms, \
+                 the plant's {:.1} ms",
                 check["measured"],
                 check["not_measured"],
                 check["limit"],
-                self.command_timeouts(),
+                case["timeouts"],
+                self.steer_timeouts(),
+                self.abar_timeouts(),
                 self.plant_reanchors,
                 self.steer_sender.longest_ms(),
                 self.abar_sender.longest_ms(),
@@ -838,7 +874,7 @@ fn a_real_time_campaign_is_served_to_foxglove_and_recorded_per_case() {
 /// A stall of the bench itself is measured and told apart from the ECU's failure: the whole
 /// `rollplant test` process (driver, built-in ECU and plant) is stopped with SIGSTOP for 80 ms
 /// every 400 ms of a real-time case that excludes CommandTimeout. The case fails on it, the
-/// case's `bench` timing shows driver stalls at least as long as the SIGSTOPs, and the failure
+/// case's `bench` timing shows send gaps at least as long as the SIGSTOPs, and the failure
 /// is one those stalls explain; the same failures with no stall measured stay unexplained.
 #[test]
 fn a_stall_of_the_bench_is_measured_and_explains_the_failure_it_caused() {
@@ -885,13 +921,13 @@ fn a_stall_of_the_bench_is_measured_and_explains_the_failure_it_caused() {
     let case = &v["cases"][0];
     let stalls = CaseStalls::of(case, None, None);
     println!(
-        "{stops} SIGSTOPs of 80 ms; the driver's loop measured {} stalls, longest {:.1} ms",
+        "{stops} SIGSTOPs of 80 ms; the driver's STEER_CMD sends measured {} gaps, longest {:.1} ms",
         stalls.steer_sender.count,
         stalls.steer_sender.longest_ms()
     );
     assert!(
         stalls.steer_sender.longer_than(0.079) >= 2,
-        "the driver's loop measured the SIGSTOPs: {:?}",
+        "the driver's sends measured the SIGSTOPs: {:?}",
         stalls.steer_sender
     );
     let timeout = &case["checks"][0];

@@ -108,11 +108,12 @@ fn a_stall_within_the_bound_is_caught_up_without_a_fault() {
         "a ROLL_STATE for every step, caught up or not"
     );
     assert!(violations(&r).is_empty(), "{:?}", violations(&r));
+    // No ECU: its commands are waiting, not timed out, so no status carries a fault (the test
+    // beyond the bound shows the fault word decoded, with RealTimeViolation in its window).
     assert!(
+        r.statuses.iter().all(|(_, s)| s.faults == FaultBits::NONE),
+        "{:?}",
         r.statuses
-            .iter()
-            .any(|(_, s)| s.faults.contains(FaultBits::COMMAND_TIMEOUT)),
-        "the fault word is decoded (no ECU: the steering times out)"
     );
 }
 

@@ -94,15 +94,10 @@ fn one_datagram_per_sample_with_the_plant_values() {
         assert_eq!(m["inputs"]["bar_mode"], "passive");
         assert_eq!(m["status"]["mode"], "running");
     }
-    // No ECU: the steering command times out and the status says so.
+    // No ECU: the steering command is waiting for its first frame, not timed out.
     let last = got.last().unwrap();
-    assert_eq!(last["inputs"]["steer_timed_out"], true);
-    assert!(
-        last["status"]["faults"]
-            .as_array()
-            .unwrap()
-            .contains(&Value::from("CommandTimeout"))
-    );
+    assert_eq!(last["inputs"]["steer_timed_out"], false);
+    assert_eq!(last["status"]["faults"], Value::Array(Vec::new()));
 }
 
 #[test]

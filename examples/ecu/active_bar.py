@@ -151,7 +151,7 @@ def main() -> int:
         else:
             next_t = time.monotonic()  # late: skip to now rather than burst
     for at, gap in gaps:
-        print(f"active_bar.py: send gap {gap * 1e3:.1} ms ending at CLOCK_MONOTONIC {at:.6} s")
+        print(f"active_bar.py: send gap {gap * 1e3:.1f} ms ending at CLOCK_MONOTONIC {at:.6} s")
     print(f"active_bar.py: {rolls} ROLL_STATE read ({bad} bad), {sent} ABAR_CMD sent, "
           f"fail-safe {fail_safes} times, {len(gaps)} send gaps over 14 ms", flush=True)
     bus.shutdown()

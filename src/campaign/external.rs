@@ -173,6 +173,7 @@ pub fn run_case_external(
             round_trip_us: report.latency_us,
             rollover_roll_rad: bus.vehicle.body.rollover_roll_rad,
             rolled_over_at_s: rolled_over_in_run(inputs, &profile, start_ns),
+            timeouts: Vec::new(),
             unmeasured,
         },
         frames: seen,
@@ -180,6 +181,7 @@ pub fn run_case_external(
         timing: Some(BenchTiming {
             monotonic_s: [anchor_ns, clock.now_ns()].map(|t| t as f64 * 1e-9),
             driver: report.ecu_loop.clone(),
+            driver_send_gaps: report.send_gaps.clone(),
             plant: None,
         }),
     })

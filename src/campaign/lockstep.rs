@@ -16,7 +16,9 @@ use crate::ecu::{EcuOnBus, EcuPlan};
 use crate::model::{Vehicle, VehicleParams};
 use crate::plant::inject::Injector;
 use crate::plant::{Plant, PlantOnBus, PlantSettings, command_filter};
-use crate::rt::{Flow, LogSink, LoopConfig, LoopTiming, TickHandler, TickInfo, lockstep_runner};
+use crate::rt::{
+    Flow, LogSink, LoopConfig, LoopTiming, Stalls, TickHandler, TickInfo, lockstep_runner,
+};
 use crate::sim::Sample;
 use serde::{Deserialize, Serialize};
 
@@ -79,6 +81,10 @@ pub struct BenchTiming {
     pub monotonic_s: [f64; 2],
     /// The driver's loop: PLANT_CTRL, the steering, and the built-in ECU when rollplant plays it.
     pub driver: LoopTiming,
+    /// Per message the driver sends, the gaps between its consecutive sends of more than two
+    /// periods (ends on CLOCK_REALTIME, s): a wake-up gap of the loop plus a send late within
+    /// its tick, which is what the plant sees.
+    pub driver_send_gaps: Vec<(String, Stalls)>,
     /// The in-process plant's loop (none when the plant is another process).
     pub plant: Option<LoopTiming>,
 }
@@ -254,6 +260,14 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
             round_trip_us,
             rollover_roll_rad,
             rolled_over_at_s,
+            timeouts: plant
+                .plant
+                .profile()
+                .inputs()
+                .iter()
+                .enumerate()
+                .map(|(k, m)| (m.name().to_owned(), counters.rx.timeouts(k)))
+                .collect(),
             unmeasured: Vec::new(),
         },
         frames,

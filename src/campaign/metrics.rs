@@ -162,6 +162,9 @@ pub struct RunRecord {
     pub faults: FaultBits,
     /// Frames the plant rejected, by kind name (`RejectKind::name`).
     pub rejected: Vec<(String, u64)>,
+    /// Timeouts per supervised input message, by name (from the bus: none, as the status
+    /// frames do not say which message timed out).
+    pub timeouts: Vec<(String, u64)>,
     /// The ECU's STEER_CMD round trips, us.
     pub round_trip_us: Percentiles,
     /// The vehicle's rollover roll angle, rad.
@@ -339,6 +342,7 @@ mod tests {
             round_trip_us: Percentiles::default(),
             rollover_roll_rad: 30f64.to_radians(),
             rolled_over_at_s: None,
+            timeouts: Vec::new(),
             unmeasured: Vec::new(),
         }
     }

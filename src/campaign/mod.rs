@@ -44,6 +44,8 @@ pub struct CaseResult {
     /// Frames the plant rejected, by kind (a run measured from the bus lists only the kinds it
     /// can prove were 0: those whose status bit never came up).
     pub rejected: Vec<(String, u64)>,
+    /// Timeouts per supervised input message (in-process plants only: from the bus, none).
+    pub timeouts: Vec<(String, u64)>,
     /// The timing of the loops rollplant ran for the case, their stalls included (real time).
     pub bench: Option<BenchTiming>,
     /// The faults injected, as the suite wrote them.
@@ -127,6 +129,7 @@ fn result(
         checks,
         faults_seen: run.record.faults.names(),
         rejected: run.record.rejected.clone(),
+        timeouts: run.record.timeouts.clone(),
         bench: run.timing.clone(),
         faults: case.faults.iter().map(|(f, _)| f.clone()).collect(),
         duration_s: case.duration_s,

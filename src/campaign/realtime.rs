@@ -133,6 +133,7 @@ pub fn run_case_realtime(
             round_trip_us: report.latency_us,
             rollover_roll_rad: bus.vehicle.body.rollover_roll_rad,
             rolled_over_at_s,
+            timeouts: summary.timeouts.clone(),
             unmeasured: Vec::new(),
         },
         frames,
@@ -140,6 +141,7 @@ pub fn run_case_realtime(
         timing: Some(BenchTiming {
             monotonic_s: [anchor_ns, clock.now_ns()].map(|t| t as f64 * 1e-9),
             driver: report.ecu_loop.clone(),
+            driver_send_gaps: report.send_gaps.clone(),
             plant: Some(summary.timing.clone()),
         }),
     })

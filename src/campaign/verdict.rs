@@ -171,6 +171,7 @@ mod tests {
             round_trip_us: Percentiles::default(),
             rollover_roll_rad: 0.5,
             rolled_over_at_s: None,
+            timeouts: Vec::new(),
             unmeasured: Vec::new(),
         }
     }

@@ -16,7 +16,7 @@ use crate::model::BarMode;
 use crate::plant::{
     MAX_FRAMES_PER_TICK, NO_STEER_YET, PlantMode, bar_mode_code, faults_from_values, run_command,
 };
-use crate::rt::{Flow, LogSink, TickHandler, TickInfo};
+use crate::rt::{Flow, LogSink, StallLog, Stalls, TickHandler, TickInfo};
 
 /// What the ECU plays.
 #[derive(Debug, Clone)]
@@ -97,13 +97,18 @@ enum Phase {
     Failed(EcuError),
 }
 
-/// What each input message carries, and its schedule in ECU ticks.
+/// What each input message carries, its schedule in ECU ticks, and the gaps between its sends.
 #[derive(Debug, Clone, Copy)]
 struct Sender {
     ctrl: bool,
     bar: bool,
     period_ticks: u64,
     counter: u64,
+    /// CLOCK_REALTIME of the last send, ns.
+    last_send_ns: Option<u64>,
+    /// Gaps between consecutive sends of more than two periods: what a receiver sees of the
+    /// ECU's stalls (a late wake-up, and a send late within its tick).
+    gaps: StallLog,
 }
 
 fn realtime_ns(t: SystemTime) -> u64 {
@@ -226,6 +231,8 @@ impl EcuOnBus {
                     period_ticks: ((m.period().as_secs_f64() / tick_s).round() as u64).max(1),
                     // The first frame carries counter 0.
                     counter: u64::MAX,
+                    last_send_ns: None,
+                    gaps: StallLog::default(),
                 }
             })
             .collect::<Vec<_>>();
@@ -308,6 +315,12 @@ impl EcuOnBus {
     /// Whether the run reached its duration.
     pub fn is_complete(&self) -> bool {
         self.observer.is_complete()
+    }
+
+    /// Per input message, its gaps between consecutive sends of more than two periods (their
+    /// ends on CLOCK_REALTIME, s).
+    pub fn send_gaps(&self) -> Vec<Stalls> {
+        self.senders.iter().map(|s| Stalls::of(&s.gaps)).collect()
     }
 
     /// The round-trip latency meter.
@@ -455,6 +468,11 @@ impl EcuOnBus {
         if self.bus.send(&frame).is_err() {
             self.counters.send_errors += 1;
         }
+        if let Some(last) = s.last_send_ns {
+            let period_ns = (s.period_ticks as f64 * self.tick_s * 1e9) as u64;
+            s.gaps.record(ts, ts.saturating_sub(last), period_ns);
+        }
+        s.last_send_ns = Some(ts);
         self.counters.sent[k] += 1;
         log.send(EcuLog::Out(ts, frame));
         ts

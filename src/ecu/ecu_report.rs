@@ -7,7 +7,7 @@ use super::controller::Controller;
 use super::latency::LatencyCounts;
 use super::phase::SessionPhase;
 use crate::model::BarMode;
-use crate::rt::{LoopTiming, Percentiles};
+use crate::rt::{LoopTiming, Percentiles, Stalls};
 use crate::sim::{Sample, Summary};
 
 /// The case a session plays, in edge units, for the report.
@@ -58,6 +58,9 @@ pub struct EcuReport {
     pub latency_counts: LatencyCounts,
     /// Frames sent per command message.
     pub frames_sent: Vec<(String, u64)>,
+    /// Per command message, the gaps between its consecutive sends of more than two of its
+    /// periods (their ends on CLOCK_REALTIME, s): what the plant saw of the ECU's stalls.
+    pub send_gaps: Vec<(String, Stalls)>,
     /// Frames received per plant message.
     pub frames_received: Vec<(String, u64)>,
     /// Frames that did not decode.
@@ -162,6 +165,20 @@ impl EcuReport {
             self.error_frames,
             self.ecu_loop.line(),
             self.phase.how,
+        );
+        let gaps: Vec<String> = self
+            .frames_sent
+            .iter()
+            .zip(&self.send_gaps)
+            .filter(|((_, sent), _)| *sent > 0)
+            .map(|((name, _), (_, g))| match g.count {
+                0 => format!("{name} 0"),
+                n => format!("{name} {n} (longest {:.1} ms)", g.longest_ms()),
+            })
+            .collect();
+        t += &format!(
+            "ECU send gaps         {} (over 2 periods between consecutive sends)\n",
+            gaps.join(", ")
         );
         if self.log_dropped > 0 {
             t += &format!("record: {} frames dropped\n", self.log_dropped);

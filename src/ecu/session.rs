@@ -91,6 +91,13 @@ pub fn run_session(
     let not_on_bus = not_on_bus(ecu.profile());
     let frames_sent = names(ecu.profile().inputs(), &counters.sent);
     let frames_received = names(ecu.profile().outputs(), &counters.received);
+    let send_gaps = ecu
+        .profile()
+        .inputs()
+        .iter()
+        .map(|m| m.name().to_owned())
+        .zip(ecu.send_gaps())
+        .collect();
     let run = ecu.into_samples();
     Ok(EcuReport {
         case,
@@ -107,6 +114,7 @@ pub fn run_session(
         latency_us,
         latency_counts,
         frames_sent,
+        send_gaps,
         frames_received,
         bad_frames: counters.bad_frames,
         bus_errors: counters.send_errors + counters.recv_errors,

@@ -173,10 +173,7 @@ impl Plant {
             bar_front: profile.input_message(Input::BarTorqueFront),
             bar_rear: profile.input_message(Input::BarTorqueRear),
         };
-        let mut rx = RxSupervisor::new(&profile, RxConfig::default());
-        if let Some(k) = routes.steer {
-            rx.set_required(k, true, 0);
-        }
+        let rx = RxSupervisor::new(&profile, RxConfig::default());
         let fault_ctrl_id = fault_ctrl::fault_ctrl_free(&profile).then(fault_ctrl::fault_ctrl_id);
         let mut plant = Self {
             publisher: Publisher::new(&profile, settings.dt),
@@ -205,7 +202,7 @@ impl Plant {
             fault_ctrl: FaultCtrlCounts::default(),
             fault_ctrl_rejected: None,
         };
-        plant.set_bar_mode(settings.bar_mode, 0);
+        plant.inputs.bar_mode = settings.bar_mode;
         if !settings.hold_speed {
             plant.inputs.drive = Drive::Coast;
         }
@@ -258,6 +255,8 @@ impl Plant {
         }
     }
 
+    /// Sets the bar mode asked for by PLANT_CTRL: the bar torques are required while it is
+    /// Active, from `now_ns` on.
     fn set_bar_mode(&mut self, mode: BarMode, now_ns: u64) {
         self.inputs.bar_mode = mode;
         let active = mode == BarMode::Active;
@@ -298,11 +297,19 @@ impl Plant {
             return;
         }
         let Ok(Accepted {
-            counter, commands, ..
+            message,
+            counter,
+            commands,
         }) = self.rx.accept_arrived(frame, arrival_ns, now_ns)
         else {
             return;
         };
+        // A command is waiting until its first frame, not timed out: it is required from then
+        // on (the bar torques also from the PLANT_CTRL that asks for the active bar).
+        let bar = [self.routes.bar_front, self.routes.bar_rear].contains(&Some(message));
+        if Some(message) == self.routes.steer || (bar && self.inputs.bar_mode == BarMode::Active) {
+            self.rx.set_required(message, true, arrival_ns);
+        }
         if let Some(angle) = commands.road_wheel_angle {
             self.steer_target = angle;
             self.steer_accepted += 1;
@@ -564,21 +571,70 @@ mod tests {
     use crate::can::e2e;
     use crate::model::VehicleParams;
 
-    #[test]
-    fn the_plant_computes_each_received_checksum_once() {
-        let profile = Arc::new(BusProfile::embedded().unwrap());
-        let mut plant = Plant::new(
+    fn plant(profile: &Arc<BusProfile>, bar_mode: BarMode) -> Plant {
+        Plant::new(
             Vehicle::new(VehicleParams::paper()),
-            Arc::clone(&profile),
+            Arc::clone(profile),
             PlantSettings {
                 dt: 0.001,
                 speed: 60.0 / 3.6,
-                bar_mode: crate::model::BarMode::Passive,
+                bar_mode,
                 hold_speed: true,
                 steer_fallback: SteerFallback::HoldLast,
                 overrun: crate::plant::OverrunSetting::Skip,
             },
+        )
+    }
+
+    /// A command is waiting until its first frame, not timed out (in real time the loop's
+    /// clock is CLOCK_MONOTONIC, hours after its zero): a plant just started, with the active
+    /// bar, reports no CommandTimeout however long the ECU takes to send. From its first frame
+    /// on, the steering times out after 50 ms; the bar torques from the first ABAR_CMD or the
+    /// PLANT_CTRL that asks for the active bar, after 250 ms.
+    #[test]
+    fn a_command_is_waiting_until_its_first_frame() {
+        let profile = Arc::new(BusProfile::embedded().unwrap());
+        let (steer, abar, ctrl) = (0, 1, 2);
+        let start_ns = 3_600 * 1_000_000_000;
+        let at = |ms: u64| start_ns + ms * 1_000_000;
+        let mut plant = plant(&profile, BarMode::Active);
+        let mut v = InputValues::default();
+        v.set(Input::RoadWheelAngle, 1.0);
+        v.set(Input::BarMode, bar_mode_code(BarMode::Active));
+        v.set(Input::RunCommand, run_command::RUN);
+        let tick = |plant: &mut Plant, ms: u64| {
+            plant.tick(at(ms), TickTiming::default(), &mut |_| {});
+            let rx = plant.counters().rx;
+            (rx.timeouts(steer), rx.timeouts(abar))
+        };
+        for ms in 0..1000 {
+            assert_eq!(tick(&mut plant, ms), (0, 0), "waiting, at {ms} ms");
+        }
+        // The first STEER_CMD synchronises the counter, the second is accepted at 1001 ms.
+        for (k, ms) in [(0, 1000), (1, 1001)] {
+            plant.receive(&profile.inputs()[steer].encode(&v.0, k, 0), at(ms));
+        }
+        plant.receive(&profile.inputs()[ctrl].encode(&v.0, 0, 0), at(1001));
+        for ms in 1001..=1051 {
+            assert_eq!(tick(&mut plant, ms), (0, 0), "at {ms} ms");
+        }
+        assert_eq!(tick(&mut plant, 1052), (1, 0));
+        for ms in 1053..=1251 {
+            assert_eq!(tick(&mut plant, ms), (1, 0), "at {ms} ms");
+        }
+        assert_eq!(tick(&mut plant, 1252), (1, 1));
+        assert!(
+            plant
+                .counters()
+                .faults_seen
+                .contains(FaultBits::COMMAND_TIMEOUT)
         );
+    }
+
+    #[test]
+    fn the_plant_computes_each_received_checksum_once() {
+        let profile = Arc::new(BusProfile::embedded().unwrap());
+        let mut plant = plant(&profile, BarMode::Passive);
         let mut v = InputValues::default();
         v.set(Input::RoadWheelAngle, 2.0);
         let frames: Vec<Frame> = (0..20)

@@ -55,6 +55,6 @@ pub use runner::{
     Flow, LoopConfig, LoopJoin, LoopOutcome, Runner, StopReason, TickHandler, spawn_loop,
 };
 pub use schedule::{OverrunPolicy, Schedule, TickInfo, due_between, is_due};
-pub use stalls::{STALLS_KEPT, Stall, Stalls};
+pub use stalls::{STALLS_KEPT, Stall, StallLog, Stalls};
 pub use stats::{LoopStats, LoopTiming, Percentiles, ascii_histogram};
 pub use stop::stop_on_ctrl_c;
