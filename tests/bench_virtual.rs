@@ -4,6 +4,7 @@
 //!   resolution plus one tick of delay (more when a skipped release made the delay uneven).
 //! - The active-bar PID lowers the max roll against the passive bar alone.
 //! - Every STEER_CMD's round trip is accounted for.
+//! - On a vehicle's own bus, no fault, and only what the bus carries is measured.
 //!
 //! - Every frame the plant rejected is explained by a stall of the ECU loop measured in the run.
 //!
@@ -30,10 +31,14 @@ struct Cli {
 }
 
 fn bench(controller: &str) -> BenchReport {
+    bench_on(controller, &[])
+}
+
+fn bench_on(controller: &str, more: &[&str]) -> BenchReport {
     static TURN: Mutex<()> = Mutex::new(());
     let _turn = TURN.lock().unwrap_or_else(|p| p.into_inner());
     let channel = format!("bench-test-{}-{controller}", std::process::id());
-    let args = Cli::parse_from([
+    let mut args = vec![
         "bench",
         "--interface",
         "virtual",
@@ -43,8 +48,9 @@ fn bench(controller: &str) -> BenchReport {
         DURATION,
         "--controller",
         controller,
-    ])
-    .bench;
+    ];
+    args.extend(more);
+    let args = Cli::parse_from(args).bench;
     let report = run_bench(&args, Arc::new(AtomicBool::new(false)), |s| {
         eprintln!("{s}")
     })
@@ -213,4 +219,34 @@ fn every_steering_round_trip_is_accounted_for() {
          (target p99 <= 1200 us: one 1 ms period plus 200 us; not asserted, timing is the machine's)",
         l.p50, l.p99, l.max
     );
+}
+
+/// A vehicle's own bus (vw-mlb: no wheel loads, no position, no steering counter echo): the run
+/// is normal, with no fault and no timeout that a pause of the ECU's sends does not explain (the
+/// steering waits for its first frame), and what the bus does not carry is named as not
+/// measured, never shown as a value.
+#[test]
+fn a_vehicle_bus_runs_without_faults_and_shows_only_what_it_measured() {
+    // `bench_on` asserted every CounterJump and timeout explained by a pause of the ECU's sends.
+    let r = bench_on("none", &["--bus", "hil-config/bus/vw-mlb.toml"]);
+    assert!(
+        r.ecu.plant_faults == "none"
+            || r.ecu
+                .plant_faults
+                .split('|')
+                .all(|f| ["CounterJump", "CommandTimeout"].contains(&f)),
+        "{}",
+        r.ecu.plant_faults
+    );
+    let ecu = r.ecu.text();
+    for unmeasured in ["min wheel load", "load transfer|", "final position", "p50"] {
+        assert!(!ecu.contains(unmeasured), "{unmeasured} shown:\n{ecu}");
+    }
+    for line in [
+        "not measured          wheel loads, load transfer, position (not on this bus)",
+        "steering lag          not measured (the bus carries no steering counter echo)",
+        "round trip            not measured (the bus carries no steering counter echo)",
+    ] {
+        assert!(ecu.contains(line), "no `{line}`:\n{ecu}");
+    }
 }

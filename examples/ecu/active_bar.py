@@ -31,8 +31,12 @@ import time
 import tomllib
 from pathlib import Path
 
-import can
-import cantools
+try:
+    import can
+    import cantools
+except ModuleNotFoundError as e:
+    sys.exit(f"active_bar.py: {e}: it needs python-can, msgpack and cantools; scripts/python-env.sh "
+             "makes .venv with them: run it with .venv/bin/python")
 
 REPO = Path(__file__).resolve().parents[2]
 PERIOD_S = 0.005          # ABAR_CMD's GenMsgCycleTime

@@ -19,7 +19,7 @@ use crate::ecu::{
 use crate::maneuver::SteeringRule;
 use crate::model::{Vehicle, VehicleParams};
 use crate::rt::{Clock, MonotonicClock};
-use crate::sim::{SimSettings, Summary, simulate};
+use crate::sim::{Figure, SimSettings, Summary, simulate};
 
 /// The SocketCAN interface the bench uses when it exists.
 pub const BENCH_VCAN: &str = "vcan0";
@@ -105,7 +105,7 @@ impl BenchReport {
                  max |roll|            {:>8.3} deg   {:.3} deg\n",
                 "bench", s.max_roll_deg, o.max_roll_deg,
             );
-            t += &if self.ecu.not_on_bus.contains(&"wheel loads") {
+            t += &if self.ecu.not_on_bus.contains(&Figure::WheelLoads) {
                 format!(
                     "min wheel load        {:>8}       {:.1} N ({}; not on this bus)\n",
                     "n/a", o.min_wheel_load.load_n, o.min_wheel_load.wheel,

@@ -323,6 +323,12 @@ impl EcuOnBus {
         self.senders.iter().map(|s| Stalls::of(&s.gaps)).collect()
     }
 
+    /// Whether the clock message carries the steering counter echo: without it the ECU cannot
+    /// tell which command a sample reflects, and measures neither round trips nor steering lag.
+    pub fn measures_round_trips(&self) -> bool {
+        self.profile.outputs()[self.clock].carries(Output::SteerCounterEcho.index())
+    }
+
     /// The round-trip latency meter.
     pub fn latency(&self) -> &LatencyMeter {
         &self.latency

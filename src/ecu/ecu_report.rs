@@ -8,7 +8,7 @@ use super::latency::LatencyCounts;
 use super::phase::SessionPhase;
 use crate::model::BarMode;
 use crate::rt::{LoopTiming, Percentiles, Stalls};
-use crate::sim::{Sample, Summary};
+use crate::sim::{Figure, Sample, Summary};
 
 /// The case a session plays, in edge units, for the report.
 #[derive(Debug, Clone, Serialize)]
@@ -34,8 +34,12 @@ pub struct EcuReport {
     pub bus: String,
     /// The run's summary from the decoded frames; `None` if no sample arrived.
     pub summary: Option<Summary>,
-    /// Figures of the summary the bus profile carries no signal for (they read 0 there).
-    pub not_on_bus: Vec<&'static str>,
+    /// Figures of the summary the bus profile carries no signal for: not measured (they read
+    /// 0 in `summary`, and the text leaves them out).
+    pub not_on_bus: Vec<Figure>,
+    /// Whether the clock message carries the steering counter echo: without it the round trip
+    /// and the steering lag are not measured (`latency_us` reads 0, `steer_lag_ticks` none).
+    pub steer_echo: bool,
     /// Samples received (one per plant tick of the run).
     pub samples: usize,
     /// Samples a complete run has.
@@ -99,18 +103,12 @@ impl EcuReport {
             self.bus
         );
         match &self.summary {
-            Some(s) => t += &s.text(),
+            Some(s) => t += &s.text_without(&self.not_on_bus),
             None => t += "no samples: the plant never answered the run's steering\n",
         }
         if let Some(at) = self.plant_lost_at_s {
             t += &format!(
                 "PLANT LOST            at {at:.3} s: no new frame for the connect timeout\n"
-            );
-        }
-        if !self.not_on_bus.is_empty() {
-            t += &format!(
-                "not on this bus       {} (the figures above read 0 for them)\n",
-                self.not_on_bus.join(", ")
             );
         }
         let p = &self.latency_us;
@@ -121,12 +119,43 @@ impl EcuReport {
                 .collect::<Vec<_>>()
                 .join(", ")
         };
+        let no_echo = "not measured (the bus carries no steering counter echo)";
+        let round_trip = if self.steer_echo {
+            format!(
+                "p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us over {} STEER_CMD ({} echoed, {} \
+                 read in one tick with a newer one, {} unanswered)\n\
+                 \x20                     (STEER_CMD sent -> receipt of the first ROLL_STATE the \
+                 plant computed after reading it)",
+                p.p50,
+                p.p99,
+                p.p999,
+                p.max,
+                n.echoed + n.overtaken,
+                n.echoed,
+                n.overtaken,
+                n.unanswered,
+            )
+        } else {
+            no_echo.to_owned()
+        };
+        let lag = match self.steer_lag_ticks {
+            _ if !self.steer_echo => no_echo.to_owned(),
+            Some((lo, hi)) => format!(
+                "{lo} to {hi} ticks (plant tick of each sample minus the rule tick of the command \
+                 it applied){}",
+                match self.ambiguous_samples {
+                    0 => String::new(),
+                    n => format!(
+                        "; {n} samples after a stall of 16+ ticks assume the newest command"
+                    ),
+                }
+            ),
+            None => "-".into(),
+        };
         t += &format!(
             "samples               {} of {}{}, {} ROLL_STATE frames lost\n\
-             steering lag          {}\n\
-             round trip            p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us over {} STEER_CMD \
-             ({} echoed, {} read in one tick with a newer one, {} unanswered)\n\
-             \x20                     (STEER_CMD sent -> receipt of the first ROLL_STATE the plant computed after reading it)\n\
+             steering lag          {lag}\n\
+             round trip            {round_trip}\n\
              plant during the run  faults {}, overruns reported {}\n\
              ECU sent              {}\n\
              ECU received          {} ({} bad, {} bus errors, {} error frames)\n\
@@ -136,26 +165,6 @@ impl EcuReport {
             self.expected_samples,
             if self.complete { "" } else { " (INCOMPLETE)" },
             self.lost_roll_frames,
-            match self.steer_lag_ticks {
-                Some((lo, hi)) => format!(
-                    "{lo} to {hi} ticks (plant tick of each sample minus the rule tick of the command it applied){}",
-                    match self.ambiguous_samples {
-                        0 => String::new(),
-                        n => format!(
-                            "; {n} samples after a stall of 16+ ticks assume the newest command"
-                        ),
-                    }
-                ),
-                None => "-".into(),
-            },
-            p.p50,
-            p.p99,
-            p.p999,
-            p.max,
-            n.echoed + n.overtaken,
-            n.echoed,
-            n.overtaken,
-            n.unanswered,
             self.plant_faults,
             self.plant_overruns,
             list(&self.frames_sent),

@@ -12,7 +12,7 @@ use crate::bus::BusProfile;
 use crate::can::transport::Transport;
 use crate::rt::LoopTiming;
 use crate::rt::{self, CpuPin, LoopConfig, RtOptions};
-use crate::sim::Summary;
+use crate::sim::{Figure, Summary};
 use std::time::Duration;
 
 /// The built-in PID's fail-safe: zero torque when no ROLL_STATE arrived for this long, s
@@ -89,6 +89,7 @@ pub fn run_session(
     let steer_lag_ticks = ecu.steer_lag_ticks();
     let ambiguous_samples = ecu.ambiguous_samples();
     let not_on_bus = not_on_bus(ecu.profile());
+    let steer_echo = ecu.measures_round_trips();
     let frames_sent = names(ecu.profile().inputs(), &counters.sent);
     let frames_received = names(ecu.profile().outputs(), &counters.received);
     let send_gaps = ecu
@@ -104,6 +105,7 @@ pub fn run_session(
         bus: bus.name,
         summary: (!run.is_empty()).then(|| Summary::of(&run)),
         not_on_bus,
+        steer_echo,
         samples: run.len(),
         expected_samples,
         complete,
@@ -133,22 +135,22 @@ pub fn run_session(
 }
 
 /// The summary's figures whose quantities `profile` does not carry.
-fn not_on_bus(profile: &BusProfile) -> Vec<&'static str> {
+fn not_on_bus(profile: &BusProfile) -> Vec<Figure> {
     use crate::bus::quantity::Output as O;
     let missing = |qs: &[O]| qs.iter().any(|q| profile.output_message(*q).is_none());
     [
-        ("lateral acceleration", &[O::LateralAccel][..]),
-        ("wheel loads", &O::WHEEL_LOADS[..]),
+        (Figure::LateralAccel, &[O::LateralAccel][..]),
+        (Figure::WheelLoads, &O::WHEEL_LOADS[..]),
         (
-            "load transfer",
+            Figure::LoadTransfer,
             &[O::LoadTransferFront, O::LoadTransferRear][..],
         ),
-        ("position", &[O::PositionX, O::PositionY][..]),
-        ("speed", &[O::Speed][..]),
+        (Figure::Position, &[O::PositionX, O::PositionY][..]),
+        (Figure::Speed, &[O::Speed][..]),
     ]
     .into_iter()
     .filter(|(_, qs)| missing(qs))
-    .map(|(name, _)| name)
+    .map(|(figure, _)| figure)
     .collect()
 }
 

@@ -4,4 +4,4 @@ mod run;
 mod summary;
 
 pub use run::{Sample, SimSettings, simulate};
-pub use summary::{Summary, WheelMin};
+pub use summary::{Figure, Summary, WheelMin};

@@ -16,6 +16,36 @@ pub struct WheelMin {
     pub time_s: f64,
 }
 
+/// The figures of a [`Summary`] beyond the roll angle: a run measured from a bus that does not
+/// carry a figure's quantities has no such figure, and its text leaves it out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Figure {
+    /// The largest lateral acceleration.
+    LateralAccel,
+    /// The wheel loads: the lowest, per wheel, and lift-off.
+    WheelLoads,
+    /// The load transfer ratios.
+    LoadTransfer,
+    /// The final position.
+    Position,
+    /// The final speed.
+    Speed,
+}
+
+impl Figure {
+    /// The figure's name in a report.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::LateralAccel => "lateral acceleration",
+            Self::WheelLoads => "wheel loads",
+            Self::LoadTransfer => "load transfer",
+            Self::Position => "position",
+            Self::Speed => "speed",
+        }
+    }
+}
+
 /// Summary of a run, in the units a bench engineer reads (degrees, N, m/s^2).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
@@ -102,7 +132,14 @@ impl Summary {
 
     /// The summary as a bench engineer reads it.
     pub fn text(&self) -> String {
+        self.text_without(&[])
+    }
+
+    /// [`Summary::text`] without the figures in `unmeasured` (a bus that does not carry them):
+    /// what was not measured is named, never shown as a value.
+    pub fn text_without(&self, unmeasured: &[Figure]) -> String {
         let s = self;
+        let has = |f: Figure| !unmeasured.contains(&f);
         let mut t = String::new();
         if let Some(at) = s.rolled_over_at_s {
             let _ = writeln!(
@@ -110,46 +147,75 @@ impl Summary {
                 "ROLLED OVER           at {at:.3} s (the run stops there)"
             );
         }
-        let w = &s.min_wheel_load;
         let _ = writeln!(
             t,
             "max |roll|            {:8.3} deg   at {:.3} s",
             s.max_roll_deg, s.max_roll_time_s
         );
-        let _ = writeln!(
-            t,
-            "min wheel load        {:8.1} N     {} at {:.3} s{}",
-            w.load_n,
-            w.wheel,
-            w.time_s,
-            if s.wheel_lift_off {
-                "  (WHEEL LIFT-OFF)"
-            } else {
-                ""
+        if has(Figure::WheelLoads) {
+            let w = &s.min_wheel_load;
+            let _ = writeln!(
+                t,
+                "min wheel load        {:8.1} N     {} at {:.3} s{}",
+                w.load_n,
+                w.wheel,
+                w.time_s,
+                if s.wheel_lift_off {
+                    "  (WHEEL LIFT-OFF)"
+                } else {
+                    ""
+                }
+            );
+            let per_wheel: Vec<String> = WHEEL_NAMES
+                .iter()
+                .zip(s.min_load_per_wheel_n)
+                .map(|(n, l)| format!("{n} {l:.0}"))
+                .collect();
+            let _ = writeln!(t, "min load per wheel    {} N", per_wheel.join(", "));
+        }
+        if has(Figure::LateralAccel) {
+            let _ = writeln!(
+                t,
+                "max |lateral accel|   {:8.3} m/s^2 ({:.3} g)",
+                s.max_lateral_accel_mps2,
+                s.max_lateral_accel_mps2 / 9.81
+            );
+        }
+        if has(Figure::LoadTransfer) {
+            let _ = writeln!(
+                t,
+                "max |load transfer|   front {:.3}, rear {:.3} (1 = lift-off)",
+                s.max_load_transfer_ratio[0], s.max_load_transfer_ratio[1]
+            );
+        }
+        let speed = format!("speed {:.2} km/h", s.final_speed_kmh);
+        match (has(Figure::Position), has(Figure::Speed)) {
+            (true, with_speed) => {
+                let _ = writeln!(
+                    t,
+                    "final position        X {:.2} m, Y {:.2} m{}",
+                    s.final_position_m[0],
+                    s.final_position_m[1],
+                    if with_speed {
+                        format!(", {speed}")
+                    } else {
+                        String::new()
+                    }
+                );
             }
-        );
-        let per_wheel: Vec<String> = WHEEL_NAMES
-            .iter()
-            .zip(s.min_load_per_wheel_n)
-            .map(|(n, l)| format!("{n} {l:.0}"))
-            .collect();
-        let _ = writeln!(t, "min load per wheel    {} N", per_wheel.join(", "));
-        let _ = writeln!(
-            t,
-            "max |lateral accel|   {:8.3} m/s^2 ({:.3} g)",
-            s.max_lateral_accel_mps2,
-            s.max_lateral_accel_mps2 / 9.81
-        );
-        let _ = writeln!(
-            t,
-            "max |load transfer|   front {:.3}, rear {:.3} (1 = lift-off)",
-            s.max_load_transfer_ratio[0], s.max_load_transfer_ratio[1]
-        );
-        let _ = writeln!(
-            t,
-            "final position        X {:.2} m, Y {:.2} m, speed {:.2} km/h",
-            s.final_position_m[0], s.final_position_m[1], s.final_speed_kmh
-        );
+            (false, true) => {
+                let _ = writeln!(t, "final                 {speed}");
+            }
+            (false, false) => {}
+        }
+        if !unmeasured.is_empty() {
+            let names: Vec<&str> = unmeasured.iter().map(|f| f.name()).collect();
+            let _ = writeln!(
+                t,
+                "not measured          {} (not on this bus)",
+                names.join(", ")
+            );
+        }
         t
     }
 }

@@ -19,12 +19,12 @@ pub fn counter_jumps_explained(steer_sender: &Stalls, abar_sender: &Stalls) -> u
     steer_sender.longer_than(0.014) + abar_sender.longer_than(0.074)
 }
 
-/// Every frame the plant rejected is one that a stall of the ECU loop, measured in the same run,
-/// explains, and nothing else is rejected. A gap of more than 15 periods of a message with a
-/// continuous 4-bit counter is a CounterJump by design (the counter may have wrapped): STEER_CMD
-/// goes out every tick, ABAR_CMD every 5 ms, so an ECU stall longer than 14 ms may cost STEER_CMD
-/// one, and one longer than 74 ms ABAR_CMD one too (1 ms for where in its tick a send falls).
-/// No Flood (a stalled ECU skips its missed releases, it never bursts), no bad checksum, no
+/// Every frame the plant rejected is one that a pause of the ECU's sends, measured in the same
+/// run, explains, and nothing else is rejected. A gap of more than 15 periods of a message with
+/// a continuous 4-bit counter is a CounterJump by design (the counter may have wrapped):
+/// STEER_CMD goes out every tick, ABAR_CMD every 5 ms, so a gap of its sends longer than 14 ms
+/// may cost STEER_CMD one, one longer than 74 ms ABAR_CMD one (1 ms for where in its tick a send
+/// falls). Every timeout is such a pause too, of the message's timeout. No Flood (a stalled ECU skips its missed releases, it never bursts), no bad checksum, no
 /// frozen counter, nothing out of range: those would be the bench's bugs.
 ///
 /// And the ROLL_STATE frames the ECU lost, and the steering commands left unanswered: the
@@ -43,21 +43,35 @@ pub fn assert_bench_consequences_explained(report: &BenchReport) {
             .sum::<u64>()
     };
     let stalls = &report.ecu.ecu_loop.stalls;
-    // The ECU's one loop sends both.
-    let explained = counter_jumps_explained(stalls, stalls);
+    let sent = |message: &str| {
+        report
+            .ecu
+            .send_gaps
+            .iter()
+            .find(|(m, _)| m == message)
+            .map(|(_, g)| g.clone())
+            .unwrap_or_default()
+    };
+    let (steer, abar) = (sent("STEER_CMD"), sent("ABAR_CMD"));
+    let explained = counter_jumps_explained(&steer, &abar);
     let jumps = rejected("counter jump");
     println!(
-        "plant rejections {:?}; ECU loop stalls: {} over 2 periods, longest {:.1} ms, {} explain \
-         a CounterJump",
+        "plant rejections {:?}, timeouts {:?}; ECU send gaps over 2 periods: STEER_CMD {} \
+         (longest {:.1} ms), ABAR_CMD {} (longest {:.1} ms), {} explain a CounterJump",
         report.plant.rejected,
-        stalls.count,
-        stalls.longest_ms(),
+        report.plant.timeouts,
+        steer.count,
+        steer.longest_ms(),
+        abar.count,
+        abar.longest_ms(),
         explained
     );
     assert!(
         jumps <= explained,
-        "{jumps} CounterJumps, but the ECU loop stalled long enough for only {explained}: {:?}",
-        stalls.longest
+        "{jumps} CounterJumps, but the ECU's sends paused long enough for only {explained}: \
+         STEER_CMD {:?}, ABAR_CMD {:?}",
+        steer.longest,
+        abar.longest
     );
     assert_eq!(
         rejected(""),
@@ -65,6 +79,20 @@ pub fn assert_bench_consequences_explained(report: &BenchReport) {
         "rejections no ECU stall explains: {:?}",
         report.plant.rejected
     );
+    // A timeout (none before a command's first frame) only after the ECU paused that message
+    // for its timeout (STEER_CMD 50 ms, ABAR_CMD 250 ms; 1 ms less for where in its tick the
+    // send fell).
+    for (message, n) in &report.plant.timeouts {
+        let explained = match message.as_str() {
+            "STEER_CMD" => steer.longer_than(0.049),
+            "ABAR_CMD" => abar.longer_than(0.249),
+            _ => 0,
+        };
+        assert!(
+            *n <= explained,
+            "{n} timeouts of {message}, but its sends paused for its timeout {explained} times"
+        );
+    }
     let plant_stalls = &report.plant.timing.stalls;
     if stalls.longest_ms() < 256.0 {
         assert_eq!(
