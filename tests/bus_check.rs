@@ -48,7 +48,7 @@ fn broken_profiles_fail_naming_file_key_and_reason() {
         (
             "no-dbc.toml",
             "dbc = \"missing.dbc\"\n".to_owned(),
-            "cannot read",
+            "`dbc = \"missing.dbc\"`: cannot read",
         ),
         (
             "bad-dbc.toml",

@@ -247,6 +247,15 @@ fn bad_suites_name_file_key_and_reason() {
         ),
     );
     assert!(err.contains("not a message the plant sends"), "{err}");
+    // A field missing in the second case: the case and the line of its table.
+    let err = bad_suite(
+        "missing",
+        &format!("{CASE}\n[[case]]\nname = \"b\"\nbar = \"passive\"\n"),
+    );
+    assert!(
+        err.contains("`case[1], line 8`") && err.contains("missing field `maneuver`"),
+        "{err}"
+    );
     let err = bad_suite("key", &format!("{CASE}colour = \"red\"\n"));
     assert!(err.contains("colour"), "{err}");
     assert!(Path::new(SUITE).is_relative());

@@ -60,6 +60,21 @@ pub enum ProfileError {
         /// Why.
         source: std::io::Error,
     },
+    /// The DBC the profile's `dbc` key names could not be read.
+    #[error(
+        "{file}: `dbc = \"{dbc}\"`: cannot read {path} (the path is relative to the profile's \
+         folder): {source}"
+    )]
+    DbcMissing {
+        /// The profile.
+        file: String,
+        /// The `dbc` key's value.
+        dbc: String,
+        /// The path it resolved to.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
     /// Not valid TOML, or keys the profile does not have.
     #[error("{file}: {source}")]
     Toml {
@@ -215,7 +230,13 @@ impl BusProfile {
             .parent()
             .unwrap_or_else(|| Path::new("."))
             .join(&dbc_name);
-        let dbc_text = read(&dbc_path)?;
+        let dbc_text =
+            std::fs::read_to_string(&dbc_path).map_err(|source| ProfileError::DbcMissing {
+                file: file.clone(),
+                dbc: dbc_name.clone(),
+                path: dbc_path.display().to_string(),
+                source,
+            })?;
         Self::from_parts(&file, &text, &dbc_path.display().to_string(), &dbc_text)
     }
 

@@ -196,7 +196,22 @@ pub fn parse_suite(
     let raw: RawSuite = toml::from_str(text).map_err(|e| {
         let key = e
             .span()
-            .map(|s| format!("line {}", text[..s.start].lines().count().max(1)))
+            .map(|s| {
+                // The line, and the case it is in (a missing field points at its table).
+                let before = &text[..s.start.min(text.len())];
+                let line = before.matches('\n').count() + 1;
+                let end = text[before.len()..]
+                    .find('\n')
+                    .map_or(text.len(), |n| before.len() + n);
+                let cases = text[..end]
+                    .lines()
+                    .filter(|l| l.trim() == "[[case]]")
+                    .count();
+                match cases {
+                    0 => format!("line {line}"),
+                    n => format!("case[{}], line {line}", n - 1),
+                }
+            })
             .unwrap_or_else(|| "-".into());
         err(key, e.message().to_owned())
     })?;

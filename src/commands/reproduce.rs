@@ -52,6 +52,12 @@ pub(super) fn command(a: ReproduceArgs) -> anyhow::Result<()> {
     std::fs::write(a.out.join("reproduce.json"), &json)?;
     if a.json {
         println!("{json}");
+        // stdout is the JSON; what was written beside it goes to stderr.
+        eprintln!(
+            "reproduce: wrote {} files into {} (figures 6-11, reproduce.md, reproduce.json)",
+            files.len() + 2,
+            a.out.display()
+        );
     } else {
         println!("Steering: {}\n", rule.label);
         if let Some(p) = &paper {

@@ -110,8 +110,11 @@ pub(super) fn command(a: SimulateArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         println!(
-            "{} at {speed_kmh} km/h, {:?} bar, {} s: {}",
-            rule.name, settings.bar_mode, settings.duration, rule.label
+            "{} at {speed_kmh} km/h, {}, {} s: {}",
+            rule.name,
+            settings.bar_mode.label(),
+            settings.duration,
+            rule.label
         );
         print!("{}", summary.text());
         println!(

@@ -322,10 +322,11 @@ pub fn report_text(report: &CampaignReport) -> String {
         );
         for c in &r.cases {
             t += &format!(
-                "{} {:<28} {} checks, {:.1} s in {:.2} s\n",
+                "{} {:<28} {} check{}, {:.1} s in {:.2} s\n",
                 if c.passed { "PASS" } else { "FAIL" },
                 c.name,
                 c.checks.len(),
+                if c.checks.len() == 1 { "" } else { "s" },
                 c.duration_s,
                 c.wall_s
             );

@@ -94,10 +94,10 @@ impl EcuReport {
         let c = &self.case;
         let lower = |d: &dyn std::fmt::Debug| format!("{d:?}").to_lowercase();
         let mut t = format!(
-            "ECU: {} at {} km/h, {} bar, controller {}, {} s, on {}\n",
+            "ECU: {} at {} km/h, {}, controller {}, {} s, on {}\n",
             c.maneuver,
             c.speed_kmh,
-            lower(&c.bar),
+            c.bar.label(),
             lower(&c.controller),
             c.duration_s,
             self.bus

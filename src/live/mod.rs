@@ -73,9 +73,23 @@ pub fn decimation(rate_hz: f64, dt: f64) -> anyhow::Result<u64> {
     }
     let n = (loop_hz / rate_hz).round();
     if ((loop_hz / rate_hz) - n).abs() > 1e-6 * n {
+        // The rates either side that do: one sample every n steps, or every n + 1.
+        let (lo, hi) = (
+            (loop_hz / rate_hz).ceil(),
+            (loop_hz / rate_hz).floor().max(1.0),
+        );
+        let hz = |steps: f64| {
+            let t = format!("{:.3}", loop_hz / steps);
+            let t = t.trim_end_matches('0').trim_end_matches('.');
+            match steps as u64 {
+                1 => format!("{t} Hz (every step)"),
+                n => format!("{t} Hz (every {n} steps)"),
+            }
+        };
         bail!(
-            "--foxglove-rate {rate_hz} Hz does not divide the loop rate {loop_hz} Hz (try {} Hz)",
-            loop_hz / n
+            "--foxglove-rate {rate_hz} Hz does not divide the loop rate {loop_hz} Hz: try {} or {}",
+            hz(hi),
+            hz(lo)
         );
     }
     Ok(n as u64)
@@ -200,7 +214,8 @@ impl LiveSummary {
                     c.written, self.rate_hz, c.dropped, c.errors
                 ));
                 if name == "foxglove" {
-                    s.push_str(&format!(", {} viewers", c.clients));
+                    let plural = if c.clients == 1 { "" } else { "s" };
+                    s.push_str(&format!(", {} viewer{plural}", c.clients));
                 }
                 s.push('\n');
             }

@@ -14,6 +14,17 @@ pub enum BarMode {
     Active,
 }
 
+impl BarMode {
+    /// The bar as a report names it: "no bar", "passive bar", "active bar".
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::None => "no bar",
+            Self::Passive => "passive bar",
+            Self::Active => "active bar",
+        }
+    }
+}
+
 /// How the car's speed is governed; the paper drives at a steady speed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Drive {
