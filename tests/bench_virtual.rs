@@ -239,7 +239,12 @@ fn a_vehicle_bus_runs_without_faults_and_shows_only_what_it_measured() {
         r.ecu.plant_faults
     );
     let ecu = r.ecu.text();
-    for unmeasured in ["min wheel load", "load transfer|", "final position", "p50"] {
+    for unmeasured in [
+        "min wheel load",
+        "load transfer|",
+        "final position",
+        "round trip            p50",
+    ] {
         assert!(!ecu.contains(unmeasured), "{unmeasured} shown:\n{ecu}");
     }
     for line in [

@@ -117,8 +117,13 @@ fn check_failed_run(o: &Outcome, what: &str) {
         "{s}"
     );
     assert_eq!(s["log_errors"].as_array().unwrap().len(), 1, "{s}");
-    // The run went on to its end.
-    assert!(s["ticks"].as_u64().unwrap() >= 2_900, "{s}");
+    // The run went on to its end: every release of its 3 s ticked, or was skipped by a
+    // re-anchoring after a stall the loop measured (a loaded machine stalled one run 664 ms).
+    let releases = s["ticks"].as_u64().unwrap() + s["skipped_releases"].as_u64().unwrap();
+    assert!(releases >= 2_900, "{s}");
+    if s["skipped_releases"].as_u64().unwrap() > 0 {
+        assert!(s["reanchors"].as_u64().unwrap() > 0, "{s}");
+    }
 }
 
 #[test]

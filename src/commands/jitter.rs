@@ -8,11 +8,12 @@ use crate::tools::jitter::JitterSettings;
 /// Options of `rollplant jitter`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct JitterArgs {
-    /// Length of each loop run (and of each cyclictest run), in seconds.
-    #[arg(long, default_value_t = 10.0)]
+    /// Length of each loop run (and of each cyclictest run), in seconds. With --vs-cyclictest
+    /// the command runs 2 x --pairs of them: about 6 x this with the default 3 pairs.
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
     pub seconds: f64,
-    /// Loop period in microseconds.
-    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..))]
+    /// Loop period in microseconds (at least 1).
+    #[arg(long, default_value_t = 1000, value_name = "US", value_parser = clap::value_parser!(u64).range(1..))]
     pub period_us: u64,
     /// Real-time set-up.
     #[command(flatten)]
@@ -29,8 +30,9 @@ pub struct JitterArgs {
     /// Compare with cyclictest under matched settings, run alternately with the loop.
     #[arg(long)]
     pub vs_cyclictest: bool,
-    /// Loop/cyclictest pairs with --vs-cyclictest.
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(3..))]
+    /// Loop/cyclictest pairs with --vs-cyclictest (at least 3: the order flips every pair, so a
+    /// load that grows or fades during the sitting hits both alike).
+    #[arg(long, default_value_t = 3, value_name = "N", value_parser = clap::value_parser!(u32).range(3..))]
     pub pairs: u32,
     /// The cyclictest program.
     #[arg(long, default_value = "cyclictest")]

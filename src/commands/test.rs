@@ -253,7 +253,8 @@ fn mode_text(args: &TestArgs) -> String {
             args.transport.interface,
             args.transport.channel.as_deref().unwrap_or("(in-process)"),
             if args.plant == PlantSide::External {
-                ", the plant another process (faults by FAULT_CTRL, metrics from the bus)"
+                ", the plant another process (faults by FAULT_CTRL; metrics from the bus, so a \
+                 sensor fault shows in them: what the ECU saw, not what the vehicle did)"
             } else {
                 ""
             }

@@ -491,7 +491,9 @@ impl EcuOnBus {
         let map = &self.profile.inputs()[self.steer];
         let counter = self.senders[self.steer].counter % map.protected().map_or(16, |p| p.modulo);
         let seq = self.seq;
-        self.latency.sent(seq, counter as u8, ts, angle, rule_tick);
+        if self.measures_round_trips() {
+            self.latency.sent(seq, counter as u8, ts, angle, rule_tick);
+        }
         self.last_sent = Some(Applied {
             seq,
             angle,
