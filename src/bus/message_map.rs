@@ -232,18 +232,7 @@ impl MessageMap {
     /// Checks identifier, length and checksum (computing the checksum once); returns the
     /// frame's counter if the message has one.
     pub(super) fn check(&self, frame: &Frame) -> Result<Option<u64>, DecodeError> {
-        if frame.can_id() != self.id {
-            return Err(DecodeError::WrongId {
-                expected: self.id,
-                found: frame.can_id(),
-            });
-        }
-        if frame.len() != self.frame_len || frame.is_fd() != self.fd {
-            return Err(DecodeError::WrongLength {
-                expected: self.frame_len as u8,
-                found: frame.len() as u8,
-            });
-        }
+        self.check_shape(frame)?;
         let Some(p) = &self.protected else {
             return Ok(None);
         };
@@ -259,6 +248,31 @@ impl MessageMap {
     pub fn decode(&self, frame: &Frame, values: &mut [f64]) -> Result<(), DecodeError> {
         self.check(frame)?;
         self.decode_checked(frame, values)
+    }
+
+    /// [`decode`](Self::decode) without the checksum: identifier and length checked, then the
+    /// signals, for a frame whose checksum does not matter (a report of what an edited frame
+    /// carries).
+    pub fn decode_unprotected(&self, frame: &Frame, values: &mut [f64]) -> Result<(), DecodeError> {
+        self.check_shape(frame)?;
+        self.decode_checked(frame, values)
+    }
+
+    /// Checks identifier and length.
+    fn check_shape(&self, frame: &Frame) -> Result<(), DecodeError> {
+        if frame.can_id() != self.id {
+            return Err(DecodeError::WrongId {
+                expected: self.id,
+                found: frame.can_id(),
+            });
+        }
+        if frame.len() != self.frame_len || frame.is_fd() != self.fd {
+            return Err(DecodeError::WrongLength {
+                expected: self.frame_len as u8,
+                found: frame.len() as u8,
+            });
+        }
+        Ok(())
     }
 
     /// [`decode`](Self::decode) for a frame [`check`](Self::check) has passed: the signals'

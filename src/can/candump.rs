@@ -306,6 +306,12 @@ impl<R: BufRead> CandumpReader<R> {
             buf: String::new(),
         }
     }
+
+    /// The 1-based line number of the last line read (blank lines count): after a record, its
+    /// line in the file.
+    pub fn line(&self) -> usize {
+        self.line
+    }
 }
 
 impl<R: BufRead> Iterator for CandumpReader<R> {

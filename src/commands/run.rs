@@ -44,7 +44,8 @@ pub struct RunArgs {
     /// Write the state of every tick as CSV.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
-    /// Write every frame in (R) and out (T) as a candump log.
+    /// Write every frame in (R) and out (T) as a candump log, and the run's start settings
+    /// beside it as FILE.replay.toml (what `rollplant replay` needs).
     #[arg(long, value_name = "FILE")]
     pub candump: Option<PathBuf>,
     /// Print the summary as JSON.
@@ -141,6 +142,25 @@ pub fn run(
         live: args.live.options(),
     };
     let recorder = PlantRecorder::start(&logs, &plant, &interface)?;
+    // What `rollplant replay` needs to set the plant up as this run did, beside a log that is a
+    // file (not beside /dev/stdout); without it the log still replays, given the options.
+    if let Some(log) = &args.candump
+        && std::fs::metadata(log).is_ok_and(|m| m.is_file())
+        && let Err(e) = super::replay::StartSettings::of(
+            &plant,
+            args.bus.profile.as_deref(),
+            args.config.as_deref(),
+            args.vehicle.as_deref(),
+            args.speed_kmh,
+            args.allow_fault_injection,
+        )
+        .write_beside(log)
+    {
+        eprintln!(
+            "warning: {e:#}; the run goes on, and replaying its log will need its start \
+             settings as options"
+        );
+    }
     let live_setup = recorder.describe();
     let recorder = Arc::new(Mutex::new(recorder));
     let settings = RealTimeSettings {

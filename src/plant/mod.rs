@@ -29,5 +29,7 @@ pub use publish::{
     Publisher, Status, faults_from_values, offline_frames, output_values, outputs_from_values,
 };
 pub use realtime::{PlantSummary, RealTimeSettings, Recorder};
-pub use replay::{ReplayError, ReplayReport, replay};
+pub use replay::{
+    Mismatch, ReplayError, ReplayReport, SignalDiff, differing_signals, output_name, replay,
+};
 pub use settings::{DEFAULT_MAX_CATCH_UP_S, OverrunSetting, PlantSettings, SteerFallback};
