@@ -134,6 +134,212 @@ assert all(c.system_out and "ok" in c.system_out for c in cases)
     // The fault window is shaded in the plot of a fault case (a filled rectangle).
     let svg = std::fs::read_to_string(report.join("roll-state-dropped.svg")).unwrap();
     assert!(svg.contains("<rect"), "no shaded fault window");
+
+    // The index links every file of the report, and only those; the bus logs name the
+    // in-process virtual bus each case ran on, not vcan0.
+    let links = assert_report_links_its_files(&report);
+    assert!(links.contains("roll-state-dropped.log"), "{links:?}");
+    for case in ["fig5-75-active", "roll-state-dropped"] {
+        let buses = candump_channels(&report.join(format!("{case}.log")));
+        assert_eq!(buses.len(), 1, "{case}: {buses:?}");
+        let bus = buses.iter().next().unwrap();
+        assert!(bus.starts_with("campaign-"), "{case}: {bus}");
+    }
+
+    // The windowed limit of the bar torque, `max_bar_torque_nm [1.08, 1.2] s <= 300`, is a line
+    // at +-300 N m over 1.08-1.2 s: it ends where the shaded fault window (1.0-1.2 s) of its
+    // panel ends, and is 0.12 / 0.2 of that window's width.
+    let plot = common::run_json(
+        "html_report.py",
+        &[
+            "limits",
+            report.join("roll-state-dropped.svg").to_str().unwrap(),
+        ],
+        &serde_json::Value::Null,
+    );
+    let limits = plot["limits"].as_array().unwrap();
+    let titles: Vec<&str> = limits
+        .iter()
+        .map(|l| l["title"].as_str().unwrap())
+        .collect();
+    println!("limit lines of roll-state-dropped: {titles:?}");
+    let torque: Vec<&serde_json::Value> = limits
+        .iter()
+        .filter(|l| {
+            let t = l["title"].as_str().unwrap();
+            t.starts_with("max_bar_torque_nm [1.08, 1.2] s <= 300")
+                || t.starts_with("-(max_bar_torque_nm [1.08, 1.2] s <= 300")
+        })
+        .collect();
+    assert_eq!(torque.len(), 2, "the line at +300 and at -300: {titles:?}");
+    let mut ys = Vec::new();
+    for line in torque {
+        assert_eq!(
+            (line["from_s"].as_f64(), line["to_s"].as_f64()),
+            (Some(1.08), Some(1.2))
+        );
+        let points = line["points"].as_array().unwrap();
+        let xy = |k: usize| {
+            (
+                points[k][0].as_f64().unwrap(),
+                points[k][1].as_f64().unwrap(),
+            )
+        };
+        let ((x0, y), (x1, y1)) = (xy(0), xy(points.len() - 1));
+        assert_eq!(y, y1, "horizontal: {line}");
+        ys.push(y);
+        let band = plot["rects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                let f = |k: &str| r[k].as_f64().unwrap();
+                let (x, y, w, h) = (f("x"), f("y"), f("width"), f("height"));
+                (
+                    x.min(x + w),
+                    y.min(y + h),
+                    w.abs(),
+                    h.abs(),
+                    r["fill"].clone(),
+                )
+            })
+            .find(|&(x, top, w, h, ref fill)| {
+                *fill == "#FFB450" && (top..=top + h).contains(&y) && x <= x0 && x1 <= x + w + 1.0
+            })
+            .unwrap_or_else(|| panic!("no fault window around the torque limit {line}"));
+        let (bx, _, bw, _, _) = band;
+        println!(
+            "torque limit x {x0}..{x1} px, fault window {bx}..{} px",
+            bx + bw
+        );
+        assert!(
+            (x1 - (bx + bw)).abs() <= 1.5,
+            "ends at 1.2 s with the window"
+        );
+        let ratio = (x1 - x0) / bw;
+        assert!(
+            (ratio - 0.6).abs() < 0.05,
+            "covers 0.12 s of the window's 0.2 s: {ratio}"
+        );
+    }
+    assert!(ys[0] != ys[1], "+300 and -300 are different lines: {ys:?}");
+}
+
+/// The report in `dir` links (relatively) every file it has besides `index.html`, and no file
+/// that is not there; returns what it links.
+fn assert_report_links_its_files(dir: &Path) -> std::collections::BTreeSet<String> {
+    let links = common::run_json(
+        "html_report.py",
+        &["links", dir.join("index.html").to_str().unwrap()],
+        &serde_json::Value::Null,
+    );
+    let mut linked = std::collections::BTreeSet::new();
+    for l in links.as_array().unwrap() {
+        let url = l["url"].as_str().unwrap();
+        assert!(
+            !url.contains(':') && !url.starts_with('/'),
+            "a relative link: {url}"
+        );
+        assert!(dir.join(url).is_file(), "{url} is linked but not written");
+        if l["tag"] == "a" {
+            linked.insert(url.to_owned());
+        }
+    }
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        if name != "index.html" {
+            assert!(
+                linked.contains(&name),
+                "{name} is written but not linked: {linked:?}"
+            );
+        }
+    }
+    println!("the index links {linked:?}");
+    linked
+}
+
+/// The buses a candump log's lines name, as python-can's `can.CanutilsLogReader` reads them.
+fn candump_channels(log: &Path) -> std::collections::BTreeSet<String> {
+    let frames = common::run_json(
+        "candump_python_can.py",
+        &["read", log.to_str().unwrap()],
+        &serde_json::Value::Null,
+    );
+    let frames = frames.as_array().unwrap();
+    assert!(
+        frames.len() > 100,
+        "{}: {} frames",
+        log.display(),
+        frames.len()
+    );
+    frames
+        .iter()
+        .map(|f| match &f["channel"] {
+            serde_json::Value::String(s) => s.clone(),
+            other => other.to_string(),
+        })
+        .collect()
+}
+
+/// A real-time campaign over udp_multicast with the ECU a process of its own (`rollplant ecu
+/// --role controller`): the report's index links every file the campaign wrote into its
+/// directory (the plant's CSV and candump log per case, the plot, the bus log, the ECU's output
+/// and the DBC it was given), and the candump logs name the multicast group the cases ran on.
+#[test]
+fn a_real_time_report_links_every_file_it_wrote_and_its_logs_name_the_bus() {
+    if !common::netns::enter(
+        "a_real_time_report_links_every_file_it_wrote_and_its_logs_name_the_bus",
+    ) {
+        return;
+    }
+    const GROUP: &str = "239.74.163.12";
+    let dir = scratch("links");
+    let no_rt = "--no-fifo --no-mlock --no-affinity --no-dma-latency";
+    let ecu = format!(
+        "{} ecu --role controller --interface udp_multicast --channel {GROUP} {no_rt}",
+        env!("CARGO_BIN_EXE_rollplant")
+    );
+    let mut args = vec![
+        "test",
+        "hil-config/tests/smoke.toml",
+        "--interface",
+        "udp_multicast",
+        "--channel",
+        GROUP,
+        "--ecu-cmd",
+        &ecu,
+        "--report",
+        dir.to_str().unwrap(),
+        "--json",
+    ];
+    args.extend(no_rt.split(' '));
+    let out = rollplant(&args);
+    let v = json_of(&out);
+    print_checks(&v);
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "the suite ran: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let linked = assert_report_links_its_files(&dir);
+    for case in ["fig5-75-passive", "fig5-75-active-roll-dropped"] {
+        for file in ["svg", "log", "plant.csv", "plant.log"] {
+            let name = format!("{case}.{file}");
+            assert!(linked.contains(&name), "{name}: {linked:?}");
+        }
+        for log in ["log", "plant.log"] {
+            let buses = candump_channels(&dir.join(format!("{case}.{log}")));
+            assert_eq!(
+                buses.into_iter().collect::<Vec<_>>(),
+                [GROUP],
+                "{case}.{log}"
+            );
+        }
+    }
+    assert!(
+        linked.contains("ecu-output.txt") && linked.contains("rollplant.dbc"),
+        "{linked:?}"
+    );
 }
 
 #[test]

@@ -184,6 +184,7 @@ pub fn run_case_external(
             driver_send_gaps: report.send_gaps.clone(),
             plant: None,
         }),
+        bus: setup.transport.log_name(),
     })
 }
 

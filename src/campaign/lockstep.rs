@@ -68,6 +68,9 @@ pub struct CaseRun {
     pub incomplete: Option<String>,
     /// The timing of the loops rollplant ran for the case (real time only).
     pub timing: Option<BenchTiming>,
+    /// The bus the case ran on, as a candump log's interface token names it (the virtual bus's
+    /// name, the udp_multicast group, the SocketCAN interface).
+    pub bus: String,
 }
 
 /// The timing of the loops rollplant ran for a real-time case, stalls included: what the bench's
@@ -273,5 +276,6 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
         frames,
         incomplete,
         timing: None,
+        bus: channel.to_owned(),
     })
 }

@@ -47,11 +47,7 @@ pub fn run_case_realtime(
     let profile = Arc::clone(&bus.profile);
     let plant = case_plant(case, bus)?;
     let plant_bus = setup.transport.open_reconnecting(&plant_filter(&profile))?;
-    let interface = setup
-        .transport
-        .channel
-        .clone()
-        .unwrap_or_else(|| setup.transport.interface.to_string());
+    let interface = setup.transport.log_name();
     let Recorder {
         record: mut theirs,
         failed,
@@ -144,5 +140,6 @@ pub fn run_case_realtime(
             driver_send_gaps: report.send_gaps.clone(),
             plant: Some(summary.timing.clone()),
         }),
+        bus: interface,
     })
 }

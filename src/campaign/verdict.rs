@@ -12,6 +12,13 @@ use super::suite::{Case, Expect};
 pub struct Check {
     /// The metric, with its window when it has one, e.g. `max_roll_deg [1.7, 3] s`.
     pub metric: String,
+    /// The metric's name alone, e.g. `max_roll_deg`.
+    pub name: String,
+    /// The window it was measured over, `[from, to]` in s, when the expectation gave one (an end
+    /// left out is the run's start or end).
+    pub window_s: Option<[f64; 2]>,
+    /// The case it was measured against (`against`), if any.
+    pub against: Option<String>,
     /// What was measured (`None`: see `not_measured`).
     pub measured: Option<Value>,
     /// Why nothing was measured, when nothing was: the window or the compared case had no
@@ -19,6 +26,11 @@ pub struct Check {
     pub not_measured: Option<String>,
     /// The bound, as text: `<= 6`, `>= 1000`, `= RR`, `<= 70 % of fig5-75-passive (8.41)`.
     pub limit: String,
+    /// The numeric lower bound the measured value is held to, if any.
+    pub min: Option<f64>,
+    /// The numeric upper bound the measured value is held to, if any (a relative bound as the
+    /// number it came to).
+    pub max: Option<f64>,
     /// Whether the bound held.
     pub passed: bool,
 }
@@ -60,9 +72,14 @@ fn check(
     let measured = run.measure(&e.metric, from, to, against);
     let mut check = Check {
         metric,
+        name: e.metric.clone(),
+        window_s: (e.from_s.is_some() || e.to_s.is_some()).then_some([from, to]),
+        against: e.against.clone(),
         measured: measured.clone().ok(),
         not_measured: measured.clone().err(),
         limit: String::new(),
+        min: None,
+        max: None,
         passed: false,
     };
     let measured = measured.ok();
@@ -85,6 +102,7 @@ fn check(
             ok &= number.is_some_and(|x| x <= max);
         }
         check.limit = parts.join(" and ");
+        (check.min, check.max) = (e.min, e.max);
         check.passed = ok;
     } else if let Some(want) = &e.equals {
         check.limit = format!("= {want}");
@@ -131,6 +149,7 @@ fn check(
                     Value::Number(r),
                     Value::Number(bound)
                 );
+                check.max = Some(bound);
                 check.passed = number.is_some_and(|x| x <= bound);
             }
             None => {
@@ -221,5 +240,22 @@ mod tests {
             "{}",
             checks[3].line()
         );
+        // What a plot draws: the bounds as numbers, over the window when there is one.
+        let bounds = |k: usize| {
+            (
+                checks[k].name.as_str(),
+                checks[k].window_s,
+                checks[k].min,
+                checks[k].max,
+            )
+        };
+        assert_eq!(bounds(0), ("max_roll_deg", None, None, Some(5.0)));
+        assert_eq!(bounds(3).3.map(|b| (b * 1e9).round()), Some(3.2e9));
+        assert_eq!(bounds(4), ("plant_faults", None, None, None));
+        assert_eq!(
+            bounds(8),
+            ("max_roll_deg", Some([0.6, 1.0]), None, Some(0.1))
+        );
+        assert_eq!(checks[7].against.as_deref(), Some("passive"));
     }
 }

@@ -162,11 +162,7 @@ pub fn run_ecu(
         .context("--maneuver is required (except with --role controller)")?;
     let (plan, case) = plan_from(maneuver, args.speed_kmh, &args.play)?;
     let profile = Arc::new(args.bus.load()?);
-    let channel = args
-        .transport
-        .channel
-        .clone()
-        .unwrap_or_else(|| args.transport.interface.to_string());
+    let channel = args.transport.endpoint().log_name();
     let mut transport = args
         .transport
         .endpoint()

@@ -130,11 +130,7 @@ pub fn run(
         .transport
         .endpoint()
         .open_reconnecting(&plant_filter(&profile))?;
-    let interface = args
-        .transport
-        .channel
-        .clone()
-        .unwrap_or_else(|| args.transport.interface.to_string());
+    let interface = args.transport.endpoint().log_name();
     let logs = RecorderSettings {
         csv: args.csv.clone(),
         candump: args.candump.clone(),

@@ -1,7 +1,7 @@
 //! `rollplant test`: a campaign of a suite's cases against an ECU, its arguments checked, the
 //! ECU under test started (`--ecu-cmd`), the plant's logs and viewers handed to each real-time
 //! case, and the reports written: text, JSON, JUnit XML ([`junit`]) and an HTML report with a
-//! plot and the bus's candump log per case ([`html`]). Exit status 0 when every case passes, 1
+//! plot and the bus's candump log per case, linking every file the campaign wrote ([`html`]). Exit status 0 when every case passes, 1
 //! when any fails, 2 when the suite could not run.
 
 pub mod html;
@@ -100,8 +100,16 @@ pub struct TestArgs {
     pub json: bool,
 }
 
+/// A campaign run: its results, and the files it wrote for the HTML report to link.
+pub struct Campaign {
+    /// The results.
+    pub report: CampaignReport,
+    /// The files written into `--report DIR` (the plant's logs per case, the ECU's output).
+    pub written: html::Written,
+}
+
 /// Loads the suite and runs its cases (those matching `--only`), then judges them.
-pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
+pub fn run_campaign(args: &TestArgs) -> anyhow::Result<Campaign> {
     let profile = Arc::new(args.bus.load()?);
     let settings = crate::config::load_plant(args.config.as_deref())?;
     let suite = load_suite(&args.suite, &profile, settings.dt)?;
@@ -150,6 +158,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
         dir: args.report.clone(),
         live: args.live.options(),
         open: None,
+        written: Vec::new(),
     };
     let results = run_cases(
         &suite,
@@ -180,12 +189,19 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
             return Err(e);
         }
     };
-    let ecu_output = ecu_process.map(|p| p.stop().output);
+    let mut written = html::Written {
+        campaign: Vec::new(),
+        cases: logs.written,
+    };
+    let ecu_output = ecu_process.map(|p| {
+        written.campaign.extend(p.written.clone());
+        p.stop().output
+    });
     if args.report.is_none() {
         let _ = std::fs::remove_dir_all(&work);
     }
     let passed = results.cases.iter().filter(|c| c.passed).count();
-    Ok(CampaignReport {
+    let report = CampaignReport {
         suite: suite.name,
         file: suite.file,
         ecu: ecu_text(args),
@@ -196,7 +212,8 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<CampaignReport> {
         simulated_s: results.simulated_s,
         wall_s: start.elapsed().as_secs_f64(),
         cases: results.cases,
-    })
+    };
+    Ok(Campaign { report, written })
 }
 
 /// Refuses option combinations that cannot run.
@@ -267,6 +284,8 @@ struct CaseLogs {
     dir: Option<PathBuf>,
     live: LiveOptions,
     open: Option<Arc<Mutex<PlantRecorder>>>,
+    /// The files created, by case: (case, what, path).
+    written: Vec<(String, String, PathBuf)>,
 }
 
 impl PlantLogs for CaseLogs {
@@ -289,6 +308,22 @@ impl PlantLogs for CaseLogs {
         let recorder = Arc::new(Mutex::new(PlantRecorder::start(
             &settings, plant, interface,
         )?));
+        let files = [
+            (
+                "the plant's state every tick (CSV)".to_owned(),
+                settings.csv,
+            ),
+            (
+                format!("every frame the plant read and sent, on {interface} (candump log)"),
+                settings.candump,
+            ),
+            ("the plant's MCAP recording".to_owned(), settings.live.mcap),
+        ];
+        self.written.extend(
+            files
+                .into_iter()
+                .filter_map(|(what, path)| Some((case.name.clone(), what, path?))),
+        );
         let hook = PlantRecorder::hook(&recorder);
         self.open = Some(recorder);
         Ok(hook)
@@ -352,6 +387,8 @@ pub fn report_text(report: &CampaignReport) -> String {
 struct EcuProcess {
     child: std::process::Child,
     output: PathBuf,
+    /// The files it was given or writes, with what they are: its output, the DBC written for it.
+    written: Vec<(String, PathBuf)>,
 }
 
 /// How long the ECU's process group has to end after SIGTERM before SIGKILL.
@@ -394,9 +431,14 @@ impl EcuProcess {
         work: &std::path::Path,
     ) -> anyhow::Result<Self> {
         use std::os::unix::process::CommandExt;
+        let mut written = Vec::new();
         let dbc = if profile.file() == crate::bus::profile::DEFAULT_PROFILE_PATH {
             let path = work.join("rollplant.dbc");
             std::fs::write(&path, crate::can::dbc::EMBEDDED_DBC)?;
+            written.push((
+                "the DBC given to the ECU as ROLLPLANT_DBC".to_owned(),
+                path.clone(),
+            ));
             path
         } else {
             PathBuf::from(profile.dbc_file())
@@ -418,7 +460,12 @@ impl EcuProcess {
             .stderr(log)
             .spawn()
             .with_context(|| format!("cannot start the ECU `{cmd}`"))?;
-        let mut p = Self { child, output };
+        written.push(("what the ECU process printed".to_owned(), output.clone()));
+        let mut p = Self {
+            child,
+            output,
+            written,
+        };
         std::thread::sleep(std::time::Duration::from_millis(500));
         if p.exited().is_some() {
             anyhow::bail!("the ECU `{cmd}` ended at start ({})", p.stop().reason());
@@ -477,7 +524,7 @@ fn tail_of(path: &std::path::Path, max: u64) -> String {
 /// `rollplant test`: the reports written, the results printed; exit status 1 when a case
 /// failed, 2 when the suite could not run.
 pub(super) fn command(a: TestArgs) -> anyhow::Result<()> {
-    let report = run_campaign(&a).map_err(|e| e.context(SuiteNotRun))?;
+    let Campaign { report, written } = run_campaign(&a).map_err(|e| e.context(SuiteNotRun))?;
     if let Some(path) = &a.junit {
         let xml = junit::junit_xml(&report)?;
         std::fs::write(path, xml)
@@ -485,7 +532,7 @@ pub(super) fn command(a: TestArgs) -> anyhow::Result<()> {
             .map_err(|e| e.context(SuiteNotRun))?;
     }
     if let Some(dir) = &a.report {
-        html::write_report(&report, dir).map_err(|e| e.context(SuiteNotRun))?;
+        html::write_report(&report, dir, &written).map_err(|e| e.context(SuiteNotRun))?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -211,6 +211,22 @@ impl Endpoint {
     pub fn open_reconnecting(&self, filter: &IdFilter) -> Result<Box<dyn Transport>, OpenError> {
         open_reconnecting(self.interface, self.channel.as_deref(), filter)
     }
+
+    /// This bus's name as the interface token of a candump log line (`vcan0`, `239.74.163.2`, a
+    /// virtual bus's name): the channel, else the transport's default (python-can's IPv6 group
+    /// for udp_multicast, `default` for the virtual bus), else the interface's name; whitespace
+    /// becomes `_`, so that the line still splits into its three fields.
+    pub fn log_name(&self) -> String {
+        let name = match (&self.channel, self.interface) {
+            (Some(c), _) if !c.trim().is_empty() => c.clone(),
+            (_, Interface::UdpMulticast) => DEFAULT_GROUP_V6.to_string(),
+            (_, Interface::Virtual) => virtual_bus::DEFAULT_CHANNEL.to_owned(),
+            (_, Interface::Socketcan) => self.interface.to_string(),
+        };
+        name.chars()
+            .map(|c| if c.is_whitespace() { '_' } else { c })
+            .collect()
+    }
 }
 
 #[cfg(test)]
@@ -228,6 +244,28 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("socketcan, udp_multicast, virtual"), "{err}");
+    }
+
+    #[test]
+    fn a_bus_is_named_in_a_log_by_its_channel_or_the_transport_default() {
+        let name = |interface, channel: Option<&str>| {
+            Endpoint {
+                interface,
+                channel: channel.map(str::to_owned),
+            }
+            .log_name()
+        };
+        assert_eq!(name(Interface::Socketcan, Some("vcan0")), "vcan0");
+        assert_eq!(
+            name(Interface::UdpMulticast, Some("239.74.163.2")),
+            "239.74.163.2"
+        );
+        assert_eq!(
+            name(Interface::UdpMulticast, None),
+            "ff15:7079:7468:6f6e:6465:6d6f:6d63:6173"
+        );
+        assert_eq!(name(Interface::Virtual, None), "default");
+        assert_eq!(name(Interface::Virtual, Some("my bus\t1")), "my_bus_1");
     }
 
     #[test]

@@ -24,7 +24,7 @@ use crate::can::Frame;
 /// Receive queue length of an endpoint opened with [`VirtualBus::open`]: one second of a busy
 /// 1 kHz bus, well beyond what one loop tick needs.
 pub const DEFAULT_QUEUE_LEN: usize = 1024;
-const DEFAULT_CHANNEL: &str = "default";
+pub(super) const DEFAULT_CHANNEL: &str = "default";
 
 struct Peer {
     id: u64,

@@ -1,33 +1,124 @@
 //! `--report DIR`: `index.html` with a table of the cases, their verdicts and each metric against
 //! its limit, and per case an SVG plot (roll, wheel loads, steering, bar torque over time, the
-//! fault windows shaded, the limits drawn) and the candump log of the bus.
+//! fault windows shaded, the limits drawn, a check's window as the stretch of time its limit
+//! covers) and the candump log of the bus; the index links every file of the report, those the
+//! campaign wrote into `DIR` too (the in-process plant's CSV and candump log per case, the ECU
+//! process's output and the DBC it was given).
 
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use crate::campaign::{CampaignReport, CaseResult};
+use crate::campaign::metrics::Value;
+use crate::campaign::{CampaignReport, CaseResult, Check};
 use crate::commands::recorder::CandumpFile;
 use crate::model::WHEEL_NAMES;
-use crate::report::{Panel, Series, plot_panels};
+use crate::report::{Limit, Panel, Series, plot_panels};
 
-/// Writes the report into `dir` (created if missing).
-pub fn write_report(report: &CampaignReport, dir: &Path) -> anyhow::Result<()> {
+/// The files a campaign wrote besides the report's own (which [`write_report`] adds), each with
+/// what it is: the index links those that exist.
+#[derive(Debug, Clone, Default)]
+pub struct Written {
+    /// The campaign's: `("what the ECU process printed", DIR/ecu-output.txt)`.
+    pub campaign: Vec<(String, PathBuf)>,
+    /// A case's, by case name: `("fig5-75-active", "the plant's state every tick (CSV)", DIR/fig5-75-active.plant.csv)`.
+    pub cases: Vec<(String, String, PathBuf)>,
+}
+
+/// Writes the report into `dir` (created if missing): a plot and the bus's candump log per case
+/// (its lines naming the bus the case ran on), and `index.html` linking them and the files of
+/// `written`.
+pub fn write_report(report: &CampaignReport, dir: &Path, written: &Written) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let mut files = Written {
+        campaign: written.campaign.clone(),
+        cases: Vec::new(),
+    };
     for case in &report.cases {
         let stem = file_stem(&case.name);
         if let Some(run) = &case.run {
-            plot_panels(&dir.join(format!("{stem}.svg")), &panels(case))?;
-            let mut w = CandumpFile::create(&dir.join(format!("{stem}.log")), "vcan0", 0)?;
+            let plot = dir.join(format!("{stem}.svg"));
+            plot_panels(&plot, &panels(case))?;
+            files
+                .cases
+                .push((case.name.clone(), "the plot (SVG)".into(), plot));
+            let log = dir.join(format!("{stem}.log"));
+            let mut w = CandumpFile::create(&log, &run.bus, 0)?;
             for (t, f) in &run.frames {
                 w.write(*t, *f, None)?;
             }
             w.finish()?;
+            files.cases.push((
+                case.name.clone(),
+                format!("the case's frames on the bus {} (candump log)", run.bus),
+                log,
+            ));
         }
     }
+    files.cases.extend(written.cases.iter().cloned());
     let path = dir.join("index.html");
-    std::fs::write(&path, index(report)).with_context(|| format!("cannot write {}", path.display()))
+    std::fs::write(&path, index(report, dir, &files))
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// `path` as a link from `dir`'s index (`/`-separated, relative), if it is a file below `dir`.
+fn link_from(dir: &Path, path: &Path) -> Option<String> {
+    if !path.is_file() {
+        return None;
+    }
+    let (dir, path) = (dir.canonicalize().ok()?, path.canonicalize().ok()?);
+    let rel = path.strip_prefix(&dir).ok()?;
+    let parts: Vec<String> = rel
+        .components()
+        .map(|c| c.as_os_str().to_str().map(percent_escape))
+        .collect::<Option<_>>()?;
+    Some(parts.join("/"))
+}
+
+/// A path segment for an `href`: characters that would end or change the link escaped.
+fn percent_escape(segment: &str) -> String {
+    let mut out = String::new();
+    for b in segment.bytes() {
+        if b.is_ascii_alphanumeric() || b"-_.~".contains(&b) {
+            out.push(b as char);
+        } else {
+            let _ = write!(out, "%{b:02X}");
+        }
+    }
+    out
+}
+
+/// A list of files: each linked when it is a file below `dir`, named with its path when it is
+/// elsewhere, left out when it was not written.
+fn file_list(id: &str, dir: &Path, files: &[(&str, &Path)]) -> String {
+    let mut items = String::new();
+    for (what, path) in files {
+        match link_from(dir, path) {
+            Some(href) => {
+                let name = path.file_name().unwrap_or_default().to_string_lossy();
+                let _ = writeln!(
+                    items,
+                    "<li><a href=\"{href}\">{}</a> &mdash; {}</li>",
+                    escape(&name),
+                    escape(what)
+                );
+            }
+            None if path.is_file() => {
+                let _ = writeln!(
+                    items,
+                    "<li>{}: <code>{}</code> (outside the report's directory)</li>",
+                    escape(what),
+                    escape(&path.display().to_string())
+                );
+            }
+            None => {}
+        }
+    }
+    if items.is_empty() {
+        return String::new();
+    }
+    format!("<ul class=\"files\" id=\"{id}\">\n{items}</ul>\n")
 }
 
 /// A file name for a case: its name with anything but letters, digits, `-` and `_` as `_`.
@@ -47,9 +138,10 @@ fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
-fn index(report: &CampaignReport) -> String {
+fn index(report: &CampaignReport, dir: &Path, files: &Written) -> String {
     let mut h = String::new();
     let _ = write!(
         h,
@@ -125,23 +217,59 @@ fn index(report: &CampaignReport) -> String {
         }
     }
     h += "</table>\n";
+    let campaign: Vec<(&str, &Path)> = files
+        .campaign
+        .iter()
+        .map(|(what, path)| (what.as_str(), path.as_path()))
+        .collect();
+    let list = file_list("campaign-files", dir, &campaign);
+    if !list.is_empty() {
+        h += "<h2>Files of the campaign</h2>\n";
+        h += &list;
+    }
+    if let Some(out) = report.ecu_output.as_ref().filter(|o| !o.is_empty()) {
+        let _ = writeln!(
+            h,
+            "<details id=\"ecu-output\"><summary>What the ECU process printed (the end of its \
+             output)</summary><pre>{}</pre></details>",
+            escape(out)
+        );
+    }
     for c in &report.cases {
         let stem = file_stem(&c.name);
         let _ = writeln!(
             h,
-            "<h2 id=\"{stem}\">{} &mdash; {}</h2>\n<p><a href=\"{stem}.log\">candump log</a></p>\n\
-             <img src=\"{stem}.svg\" alt=\"{} over time\">",
+            "<h2 id=\"{stem}\">{} &mdash; {}</h2>",
             escape(&c.name),
             if c.passed { "PASS" } else { "FAIL" },
-            escape(&c.name)
         );
+        let own: Vec<(&str, &Path)> = files
+            .cases
+            .iter()
+            .filter(|(case, _, _)| *case == c.name)
+            .map(|(_, what, path)| (what.as_str(), path.as_path()))
+            .collect();
+        h += &file_list(&format!("{stem}-files"), dir, &own);
+        let plot = dir.join(format!("{stem}.svg"));
+        if let Some(src) = own
+            .iter()
+            .find(|(_, p)| *p == plot.as_path())
+            .and_then(|(_, p)| link_from(dir, p))
+        {
+            let _ = writeln!(
+                h,
+                "<img src=\"{src}\" alt=\"{} over time\">",
+                escape(&c.name)
+            );
+        }
     }
     h += "</body></html>\n";
     h
 }
 
 /// Roll, wheel loads, road-wheel angle and bar torque over time, fault windows shaded, the
-/// limits of the case's roll and wheel-load expectations drawn.
+/// numeric limits of the case's expectations on those quantities drawn (over the window of each
+/// check that has one; both signs for a metric of magnitudes, as the max roll).
 fn panels(case: &CaseResult) -> Vec<Panel> {
     let Some(run) = &case.run else {
         return Vec::new();
@@ -153,22 +281,26 @@ fn panels(case: &CaseResult) -> Vec<Panel> {
         points: thin().map(|x| (x.time, f(x))).collect(),
     };
     let bands: Vec<(f64, f64)> = case.faults.iter().map(|f| (f.from_s, f.to_s)).collect();
-    let limits = |metric: &str, scale: f64| -> Vec<(String, f64)> {
-        case.checks
+    let limits = |metric: &str, both_signs: bool| -> Vec<Limit> {
+        let mut drawn: Vec<Limit> = case
+            .checks
             .iter()
-            .filter(|k| k.metric == metric)
-            .filter_map(|k| {
-                let bound: f64 = k.limit.rsplit(' ').next()?.parse().ok()?;
-                Some((format!("{metric} {}", k.limit), bound * scale))
-            })
-            .collect()
+            .filter(|k| k.name == metric && k.against.is_none())
+            .flat_map(limits_of)
+            .collect();
+        if both_signs {
+            let mirrored: Vec<Limit> = drawn
+                .iter()
+                .map(|l| Limit {
+                    label: format!("-({})", l.label),
+                    y: -l.y,
+                    window: l.window,
+                })
+                .collect();
+            drawn.extend(mirrored);
+        }
+        drawn
     };
-    let mut roll_limits = limits("max_roll_deg", 1.0);
-    roll_limits.extend(
-        limits("max_roll_deg", -1.0)
-            .into_iter()
-            .map(|(l, y)| (format!("-({l})"), y)),
-    );
     vec![
         Panel {
             title: format!("{}: roll angle", case.name),
@@ -176,7 +308,7 @@ fn panels(case: &CaseResult) -> Vec<Panel> {
             y_label: "roll (deg)".into(),
             series: vec![line("roll", &|x| x.out.roll.to_degrees())],
             bands: bands.clone(),
-            limits: roll_limits,
+            limits: limits("max_roll_deg", true),
         },
         Panel {
             title: "Vertical wheel loads".into(),
@@ -186,7 +318,7 @@ fn panels(case: &CaseResult) -> Vec<Panel> {
                 .map(|k| line(WHEEL_NAMES[k], &|x| x.out.wheel_load[k]))
                 .collect(),
             bands: bands.clone(),
-            limits: limits("min_wheel_load_n", 1.0),
+            limits: limits("min_wheel_load_n", false),
         },
         Panel {
             title: "Road-wheel angle".into(),
@@ -207,7 +339,29 @@ fn panels(case: &CaseResult) -> Vec<Panel> {
                 line("rear", &|x| x.out.bar_torque[1]),
             ],
             bands,
-            limits: limits("max_bar_torque_nm", 1.0),
+            limits: limits("max_bar_torque_nm", true),
         },
     ]
+}
+
+/// The lines of a check's numeric bounds, over its window if it has one: `max_bar_torque_nm
+/// [1.08, 1.2] s <= 300` is a line at 300 from 1.08 s to 1.2 s.
+fn limits_of(check: &Check) -> Vec<Limit> {
+    let window = check.window_s.map(|[a, b]| (a, b));
+    // One bound: its text says it all (`<= 70 % of fig5-75-passive (8.41) = 5.89`).
+    let one = check.min.is_none() || check.max.is_none();
+    let mut lines = Vec::new();
+    let mut line = |op: &str, y: Option<f64>| {
+        if let Some(y) = y.filter(|y| y.is_finite()) {
+            let label = if one {
+                format!("{} {}", check.metric, check.limit)
+            } else {
+                format!("{} {op} {}", check.metric, Value::Number(y))
+            };
+            lines.push(Limit { label, y, window });
+        }
+    };
+    line(">=", check.min);
+    line("<=", check.max);
+    lines
 }
