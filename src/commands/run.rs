@@ -173,12 +173,8 @@ pub fn run(
         stop,
         |setup| {
             on_setup(&format!(
-                "{setup}{live_setup}bus: {} {}",
-                args.transport.interface,
-                args.transport
-                    .channel
-                    .as_deref()
-                    .unwrap_or("(its default channel)")
+                "{setup}{live_setup}bus: {} {interface}",
+                args.transport.interface
             ))
         },
     )?;
