@@ -93,14 +93,18 @@ fn a_python_script_injects_a_fault_into_a_running_plant_only_when_allowed() {
     assert_eq!(n("outside_biased"), 0, "{seen}");
     assert_eq!(seen["injected_fault_seen"], true);
 
-    // The run's log replays bit for bit when the replay takes the FAULT_CTRL frames too, and
-    // not without them.
+    // The run's log replays bit for bit when the replay takes the FAULT_CTRL frames too (as
+    // the log's sidecar says it should), and not without them: a copy of the log without its
+    // sidecar, replayed without --allow-fault-injection.
+    let bare = candump_log(true).with_extension("bare.log");
+    std::fs::copy(candump_log(true), &bare).unwrap();
     let replay = |allow: bool| {
         let mut c = Command::new(env!("CARGO_BIN_EXE_rollplant"));
-        c.args(["replay", "--speed-kmh", "60", "--log"])
-            .arg(candump_log(true));
+        c.args(["replay", "--speed-kmh", "60", "--log"]);
         if allow {
-            c.arg("--allow-fault-injection");
+            c.arg(candump_log(true)).arg("--allow-fault-injection");
+        } else {
+            c.arg(&bare);
         }
         let out = c.output().unwrap();
         println!(
