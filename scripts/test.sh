@@ -5,7 +5,8 @@
 # 1. cargo-nextest, profile `ci` of .config/nextest.toml: every test in its own process, the
 #    `realtime` group one at a time with the machine to itself, the rest in parallel, a timeout
 #    per test, no retries, --no-fail-fast; JUnit at target/nextest/ci/junit.xml;
-# 2. the doc tests (nextest does not run them);
+# 2. the doc tests (nextest does not run them), then every README command that runs without
+#    kernel CAN, as written (scripts/readme-check.sh);
 # 3. the kernel-CAN tests (tests/kernel_can.rs) on a real kernel: this host's vcan0, else a QEMU
 #    VM; JUnit at target/kernel-can/junit.xml. They run whatever 1 and 2 gave.
 # Each failed test is named at the end with its reason; a part that could not run (the VM could
@@ -29,6 +30,9 @@ fi
 
 echo "== doc tests"
 cargo test --release --locked --doc || failed+=("doc tests")
+
+echo "== the README's commands, as written (scripts/readme-check.sh)"
+scripts/readme-check.sh || failed+=("README commands (scripts/readme-check.sh, above)")
 
 echo "== kernel CAN: tests/kernel_can.rs on a real kernel (this host's vcan0, else a QEMU VM)"
 mkdir -p target/kernel-can

@@ -51,7 +51,8 @@ pub struct BenchArgs {
     /// Vehicle parameter file (default: the shipped hil-config/vehicle.toml).
     #[arg(long, value_name = "FILE")]
     pub vehicle: Option<String>,
-    /// Write every frame the plant read (R) and sent (T) as a candump log.
+    /// Write every frame the plant read (R) and sent (T) as a candump log, and the run's start
+    /// settings beside it as FILE.replay.toml (what `rollplant replay` needs).
     #[arg(long, value_name = "FILE")]
     pub plant_candump: Option<PathBuf>,
     /// Write the plant's state of every tick as CSV.
@@ -166,14 +167,27 @@ pub fn choose_bus(args: &BenchArgs) -> (TransportArgs, String) {
     }
 }
 
-/// Runs the plant and the ECU together until the run is complete (or `stop`). `on_setup` gets
+/// How long a `bench --foxglove` run lasts without `--duration`, s of model time: a rule's own
+/// (8 s for paper-fig5) ends before a viewer is open.
+pub const FOXGLOVE_DURATION_S: f64 = 60.0;
+
+/// Runs the plant and the ECU together until the run is complete (or `stop`). With
+/// `--foxglove` and no `--duration` the run lasts [`FOXGLOVE_DURATION_S`]. `on_setup` gets
 /// each loop's set-up report.
 pub fn run_bench(
     args: &BenchArgs,
     stop: Arc<AtomicBool>,
     mut on_setup: impl FnMut(&str),
 ) -> anyhow::Result<BenchReport> {
-    let (plan, case) = plan_from(&args.maneuver, Some(args.speed_kmh), &args.play)?;
+    let mut play = args.play.clone();
+    if let (Some(addr), None) = (&args.live.foxglove, play.duration) {
+        play.duration = Some(FOXGLOVE_DURATION_S);
+        on_setup(&format!(
+            "bench: --foxglove without --duration: the run lasts {FOXGLOVE_DURATION_S} s, time to \
+             open ws://{addr} in Foxglove (--duration sets it)"
+        ));
+    }
+    let (plan, case) = plan_from(&args.maneuver, Some(args.speed_kmh), &play)?;
     let (transport, why) = choose_bus(args);
     let channel = transport
         .channel

@@ -41,12 +41,13 @@ pub struct RunArgs {
     /// Stop after this many seconds (default: run until Ctrl-C).
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
-    /// Write the state of every tick as CSV.
-    #[arg(long, value_name = "FILE")]
+    /// Write the state of every tick as CSV (the alias is `bench`'s name).
+    #[arg(long, value_name = "FILE", visible_alias = "plant-csv")]
     pub csv: Option<PathBuf>,
     /// Write every frame in (R) and out (T) as a candump log, and the run's start settings
-    /// beside it as FILE.replay.toml (what `rollplant replay` needs).
-    #[arg(long, value_name = "FILE")]
+    /// beside it as FILE.replay.toml (what `rollplant replay` needs; the alias is `bench`'s
+    /// name).
+    #[arg(long, value_name = "FILE", visible_alias = "plant-candump")]
     pub candump: Option<PathBuf>,
     /// Print the summary as JSON.
     #[arg(long)]

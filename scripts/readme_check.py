@@ -1,0 +1,195 @@
+#!/usr/bin/env python3
+"""Runs every command of the README's shell blocks that can run on a machine without kernel CAN,
+as written, and checks that each exits as a user would expect; lists the ones it cannot run, with
+why. The README cannot drift from the program without this failing.
+
+Usage: scripts/readme_check.py [README.md] [--rollplant target/release/rollplant]
+
+- `cargo run --release -- ARGS` runs the built binary with ARGS (scripts/readme-check.sh builds it).
+- rollplant runs in a scratch folder that links the repository's hil-config, dbc, examples,
+  scripts and .venv, so what it writes (out/, run.csv, bench.mcap) stays out of the checkout;
+  the repository's scripts (scripts/main.sh, scripts/python-env.sh) run in the checkout.
+- A command that runs until Ctrl-C (`run` without `--duration`) or for longer than a check needs
+  is shortened where the README says it may be (`--duration`, `jitter --seconds`), and says so.
+- A `run` followed in its block by the command that talks to it ("in two shells") runs in the
+  background until that command ends, then gets SIGINT, as Ctrl-C would.
+- A file of your own the README names (`my-rule.csv`, `my.toml`) is a copy of a shipped one.
+- Exit status 0 is expected; a real-time campaign may also exit 1 (a case failed: on a shared
+  machine a failed verdict can be a stall of the machine's, which tests/campaign.rs judges), but
+  it must print its verdicts.
+Exit status 1 if any command failed.
+"""
+
+import os
+import re
+import shlex
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+TIMEOUT_S = 300
+
+# Why a command cannot run here, by what it contains.
+CANNOT = [
+    (lambda a: "socketcan" in a or "can0" in a or "vcan0" in a,
+     "needs kernel CAN (can0/vcan0): tests/kernel_can.rs runs these paths in the QEMU VM"),
+    (lambda a: a[:1] == ["scripts/test.sh"],
+     "the whole test suite: CI runs it, and this check from it"),
+]
+
+
+def commands(readme: str):
+    """(line, block number, argv, comment) of each command in the README's sh blocks."""
+    out = []
+    for block, m in enumerate(re.finditer(r"```sh\n(.*?)```", readme, re.S)):
+        first = readme[: m.start()].count("\n") + 2
+        lines = m.group(1).split("\n")
+        k = 0
+        while k < len(lines):
+            start = k
+            text = lines[k]
+            while text.rstrip().endswith("\\") and k + 1 < len(lines):
+                k += 1
+                text = text.rstrip()[:-1] + " " + lines[k].strip()
+            k += 1
+            code, _, comment = text.partition(" #")
+            if text.lstrip().startswith("#") or not code.strip():
+                continue
+            argv = shlex.split(code)
+            # `[--json] [--svg hist.svg]`: optional parts, left out.
+            argv = [a for a in argv if not (a.startswith("[") or a.endswith("]"))]
+            out.append((first + start, block, argv, comment.strip()))
+    return out
+
+
+def rollplant_args(argv):
+    """The rollplant arguments of `cargo run --release -- ARGS`, else None."""
+    if argv[:4] == ["cargo", "run", "--release", "--"]:
+        return argv[4:]
+    return None
+
+
+def shortened(args):
+    """`args` with a run-forever or long command shortened, and what was changed."""
+    args = list(args)
+    notes = []
+    if args[:1] == ["run"] and "--duration" not in args:
+        args += ["--duration", "3"]
+        notes.append("--duration 3 (it runs until Ctrl-C)")
+    if args[:1] == ["bench"] and "--foxglove" in args and "--duration" not in args:
+        args += ["--duration", "3"]
+        notes.append("--duration 3 (60 s with --foxglove)")
+    if args[:1] == ["jitter"] and "--seconds" in args:
+        i = args.index("--seconds")
+        args[i + 1] = "1"
+        notes.append("--seconds 1")
+    return args, notes
+
+
+def scratch() -> Path:
+    d = Path(tempfile.mkdtemp(prefix="readme-check."))
+    for name in ["hil-config", "dbc", "examples", "scripts", ".venv"]:
+        if (REPO / name).exists():
+            (d / name).symlink_to(REPO / name)
+    (d / "my-rule.csv").write_text((REPO / "hil-config/maneuvers/step-steer.csv").read_text())
+    (d / "my.toml").write_text((REPO / "hil-config/vehicle.toml").read_text())
+    return d
+
+
+def tail(text: str, n: int = 8) -> str:
+    return "\n".join("      " + l for l in text.strip().splitlines()[-n:])
+
+
+def main() -> int:
+    argv = sys.argv[1:]
+    binary = REPO / "target/release/rollplant"
+    if "--rollplant" in argv:
+        i = argv.index("--rollplant")
+        binary = Path(argv[i + 1]).resolve()
+        del argv[i : i + 2]
+    readme = Path(argv[0]) if argv else REPO / "README.md"
+    cwd = scratch()
+    ran, failed, skipped = [], [], []
+    background = None  # (line, process) of a `run` waiting for its partner
+    found = commands(readme.read_text())
+    for n, (line, block, words, comment) in enumerate(found):
+        where = f"README.md:{line}"
+        why = next((w for test, w in CANNOT if test(words)), None)
+        if why:
+            skipped.append((where, " ".join(words), why))
+            continue
+        args = rollplant_args(words)
+        if args is not None and args[:1] == ["replay"] and "--log" in args:
+            log = args[args.index("--log") + 1]
+            if not (cwd / log).exists():
+                skipped.append((where, " ".join(words),
+                                f"replays {log}, which a command above that cannot run here writes"))
+                continue
+        notes = []
+        if args is not None:
+            args, notes = shortened(args)
+            cmd = [str(binary)] + args
+        else:
+            cmd = words
+        shown = " ".join(words) + (f"   [{'; '.join(notes)}]" if notes else "")
+        partner = (
+            args is not None
+            and args[:1] == ["run"]
+            and n + 1 < len(found)
+            and found[n + 1][1] == block
+            and "two shells" in readme.read_text().splitlines()[line - 2]
+        )
+        if partner:
+            # Serves the next command: it runs without --duration until that one ends.
+            cmd = [str(binary)] + rollplant_args(words)
+            shown = " ".join(words)
+            background = (where, shown, subprocess.Popen(
+                cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+            time.sleep(1.0)
+            continue
+        start = time.monotonic()
+        # The repository's own scripts run in the checkout, rollplant in the scratch folder.
+        here = cwd if args is not None else REPO
+        try:
+            p = subprocess.run(cmd, cwd=here, capture_output=True, text=True, timeout=TIMEOUT_S)
+            code, out = p.returncode, p.stdout + p.stderr
+        except subprocess.TimeoutExpired as e:
+            code, out = None, f"no end after {TIMEOUT_S} s\n{e.stdout or ''}"
+        except FileNotFoundError as e:
+            code, out = None, str(e)
+        took = time.monotonic() - start
+        ok = code == 0
+        realtime_campaign = args is not None and args[:1] == ["test"] and "--lockstep" not in args
+        if realtime_campaign and code == 1:
+            ok = "PASS" in out or "FAIL" in out
+            notes.append("exit 1: a case failed in real time (verdicts printed)")
+        (ran if ok else failed).append((where, shown, code, took, out))
+        if background:
+            bwhere, bshown, proc = background
+            background = None
+            proc.send_signal(signal.SIGINT)
+            try:
+                bout, _ = proc.communicate(timeout=10)
+                bok = proc.returncode == 0
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                bout, bok = "no end 10 s after SIGINT", False
+            (ran if bok else failed).append((bwhere, bshown + "   [until the next command ended, then SIGINT]",
+                                             proc.returncode, took, bout))
+    print(f"readme-check: {len(found)} commands in {readme}: {len(ran)} ran as written, "
+          f"{len(failed)} failed, {len(skipped)} cannot run here")
+    for where, shown, code, took, _ in ran:
+        print(f"  ok     {where}: {shown}  ({took:.1f} s)")
+    for where, shown, why in skipped:
+        print(f"  cannot {where}: {shown}\n         {why}")
+    for where, shown, code, took, out in failed:
+        print(f"  FAILED {where}: {shown}  (exit {code}, {took:.1f} s)\n{tail(out)}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
