@@ -657,6 +657,24 @@ impl Capture {
 }
 
 /// Starts `rollplant run` on vcan0 (no real-time set-up: the emulated VM cannot keep time anyway).
+/// Stops a test's sender threads (`stop`) when the test ends, and kills its plant (`pid`) when
+/// it ends in a panic, so neither goes on sending on vcan0 into the tests after it.
+struct Cleanup {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    pid: libc::pid_t,
+}
+
+impl Drop for Cleanup {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if std::thread::panicking() {
+            // SAFETY: kill(2) on the pid of a child the test started (it has not been reaped
+            // while the test was still running).
+            unsafe { libc::kill(self.pid, libc::SIGKILL) };
+        }
+    }
+}
+
 fn start_plant(extra: &[&str]) -> std::process::Child {
     Command::new(env!("CARGO_BIN_EXE_rollplant"))
         .args(["run", "--interface", "socketcan", "--channel", VCAN])
@@ -1233,9 +1251,27 @@ fn plant_on_vcan0_survives_down_up_delete_readd_and_bus_off() {
             times
         })
     };
-    // The plant is up once its frames show on the bus (under emulation it takes a while).
+    // A panic below stops the threads and the plant, so that they do not go on sending on
+    // vcan0 into the tests that run after this one (a red run of this test once failed three
+    // others with its STEER_CMD frames).
+    let _cleanup = Cleanup {
+        stop: std::sync::Arc::clone(&stop_ecu),
+        pid: plant.id() as libc::pid_t,
+    };
+    // The plant is up once its frames show on the bus. Under emulation its start-up takes a
+    // while: one loaded CI run measured 13.05 s from the ECU's first frame to the plant's first
+    // (the 10 s this wait had then failed it); 60 s is a guard against a hang, not a bound.
     let mut watch = SocketCan::open(VCAN, &only(&[0x200])).unwrap();
-    assert_eq!(recv_n(&mut watch, 1).len(), 1, "the plant publishes");
+    let started = Instant::now();
+    let mut first = Vec::new();
+    while first.is_empty() && started.elapsed() < Duration::from_secs(60) {
+        first = recv_n(&mut watch, 1);
+    }
+    assert_eq!(first.len(), 1, "the plant publishes");
+    println!(
+        "the plant's first ROLL_STATE {:.2} s after the wait began",
+        started.elapsed().as_secs_f64()
+    );
     drop(watch);
     let mut returns = Vec::new();
     std::thread::sleep(Duration::from_millis(500));

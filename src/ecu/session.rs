@@ -86,10 +86,11 @@ pub fn run_session(
     let complete = ecu.is_complete();
     let plant_lost_at_s = ecu.plant_lost_at_s();
     let lost_roll_frames = ecu.lost_roll_frames();
-    let steer_lag_ticks = ecu.steer_lag_ticks();
     let ambiguous_samples = ecu.ambiguous_samples();
     let not_on_bus = not_on_bus(ecu.profile());
     let steer_echo = ecu.measures_round_trips();
+    // Without the echo the ECU cannot tell which command a sample reflects: no lag is measured.
+    let steer_lag_ticks = ecu.steer_lag_ticks().filter(|_| steer_echo);
     let frames_sent = names(ecu.profile().inputs(), &counters.sent);
     let frames_received = names(ecu.profile().outputs(), &counters.received);
     let send_gaps = ecu
