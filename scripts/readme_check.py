@@ -23,6 +23,7 @@ Exit status 1 if any command failed.
 import os
 import re
 import shlex
+import shutil
 import signal
 import subprocess
 import sys
@@ -188,7 +189,11 @@ def main() -> int:
         print(f"  cannot {where}: {shown}\n         {why}")
     for where, shown, code, took, out in failed:
         print(f"  FAILED {where}: {shown}  (exit {code}, {took:.1f} s)\n{tail(out)}")
-    return 1 if failed else 0
+    if failed:
+        print(f"  what the commands wrote is kept in {cwd}")
+        return 1
+    shutil.rmtree(cwd)
+    return 0
 
 
 if __name__ == "__main__":
