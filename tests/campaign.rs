@@ -535,14 +535,7 @@ impl CaseStalls {
         let bench: BenchTiming = serde_json::from_value(case["bench"].clone())
             .unwrap_or_else(|e| panic!("a real-time case has its bench timing ({e}): {case}"));
         let [from, to] = bench.monotonic_s;
-        let sent = |message: &str| {
-            bench
-                .driver_send_gaps
-                .iter()
-                .find(|(m, _)| m == message)
-                .map(|(_, g)| g.clone())
-                .unwrap_or_default()
-        };
+        let sent = |message: &str| common::explain::send_gaps_of(&bench.driver_send_gaps, message);
         let abar_sender = match ecu_gaps {
             None => sent("ABAR_CMD"),
             Some(gaps) => {

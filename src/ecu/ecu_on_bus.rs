@@ -103,6 +103,8 @@ struct Sender {
     ctrl: bool,
     bar: bool,
     period_ticks: u64,
+    /// The period, ns: a gap of more than two is one of [`Sender::gaps`].
+    period_ns: u64,
     counter: u64,
     /// CLOCK_REALTIME of the last send, ns.
     last_send_ns: Option<u64>,
@@ -165,6 +167,8 @@ pub struct EcuOnBus {
     tick_s: f64,
     steer: usize,
     clock: usize,
+    /// The clock message carries the steering counter echo ([`Self::measures_round_trips`]).
+    round_trips: bool,
     senders: Vec<Sender>,
     command: InputValues,
     phase: Phase,
@@ -223,12 +227,14 @@ impl EcuOnBus {
             .iter()
             .map(|m| {
                 let carries = |q: Input| m.carries(q.index());
+                let period_ticks = ((m.period().as_secs_f64() / tick_s).round() as u64).max(1);
                 Sender {
                     ctrl: carries(Input::RunCommand)
                         || carries(Input::SpeedSetpoint)
                         || carries(Input::BarMode),
                     bar: carries(Input::BarTorqueFront) || carries(Input::BarTorqueRear),
-                    period_ticks: ((m.period().as_secs_f64() / tick_s).round() as u64).max(1),
+                    period_ticks,
+                    period_ns: (period_ticks as f64 * tick_s * 1e9) as u64,
                     // The first frame carries counter 0.
                     counter: u64::MAX,
                     last_send_ns: None,
@@ -256,6 +262,7 @@ impl EcuOnBus {
             tick_s,
             steer,
             clock,
+            round_trips: profile.outputs()[clock].carries(Output::SteerCounterEcho.index()),
             senders,
             command,
             phase: Phase::Listening,
@@ -326,7 +333,7 @@ impl EcuOnBus {
     /// Whether the clock message carries the steering counter echo: without it the ECU cannot
     /// tell which command a sample reflects, and measures neither round trips nor steering lag.
     pub fn measures_round_trips(&self) -> bool {
-        self.profile.outputs()[self.clock].carries(Output::SteerCounterEcho.index())
+        self.round_trips
     }
 
     /// The round-trip latency meter.
@@ -475,8 +482,7 @@ impl EcuOnBus {
             self.counters.send_errors += 1;
         }
         if let Some(last) = s.last_send_ns {
-            let period_ns = (s.period_ticks as f64 * self.tick_s * 1e9) as u64;
-            s.gaps.record(ts, ts.saturating_sub(last), period_ns);
+            s.gaps.record(ts, ts.saturating_sub(last), s.period_ns);
         }
         s.last_send_ns = Some(ts);
         self.counters.sent[k] += 1;
@@ -491,7 +497,7 @@ impl EcuOnBus {
         let map = &self.profile.inputs()[self.steer];
         let counter = self.senders[self.steer].counter % map.protected().map_or(16, |p| p.modulo);
         let seq = self.seq;
-        if self.measures_round_trips() {
+        if self.round_trips {
             self.latency.sent(seq, counter as u8, ts, angle, rule_tick);
         }
         self.last_sent = Some(Applied {

@@ -12,6 +12,15 @@ pub fn stalls_of(summary: &serde_json::Value) -> Stalls {
         .unwrap_or_else(|e| panic!("no loop stalls in the summary ({e}): {summary}"))
 }
 
+/// The send gaps of `message` among an ECU's `send_gaps` (none if it sent no such message).
+pub fn send_gaps_of(send_gaps: &[(String, Stalls)], message: &str) -> Stalls {
+    send_gaps
+        .iter()
+        .find(|(m, _)| m == message)
+        .map(|(_, g)| g.clone())
+        .unwrap_or_default()
+}
+
 /// CounterJumps the senders' stalls explain: a gap of more than 15 periods of a 4-bit counter
 /// is one by design (the counter may have wrapped), less 1 ms for where in its tick a send
 /// falls: STEER_CMD goes out every 1 ms (stalls over 14 ms), ABAR_CMD every 5 ms (over 74 ms).
@@ -43,15 +52,7 @@ pub fn assert_bench_consequences_explained(report: &BenchReport) {
             .sum::<u64>()
     };
     let stalls = &report.ecu.ecu_loop.stalls;
-    let sent = |message: &str| {
-        report
-            .ecu
-            .send_gaps
-            .iter()
-            .find(|(m, _)| m == message)
-            .map(|(_, g)| g.clone())
-            .unwrap_or_default()
-    };
+    let sent = |message: &str| send_gaps_of(&report.ecu.send_gaps, message);
     let (steer, abar) = (sent("STEER_CMD"), sent("ABAR_CMD"));
     let explained = counter_jumps_explained(&steer, &abar);
     let jumps = rejected("counter jump");
