@@ -215,3 +215,89 @@ fn a_conflicting_frame_that_arrived_during_a_stall_is_seen_by_the_step_it_preced
             .contains(FaultBits::BUS_CONFLICT)
     );
 }
+
+/// The steering stops after release `LAST_STEER`; the step 50 ms after the one that applied the
+/// last command wakes 400 ns late. The plant's clock reads whole microseconds, so that step is
+/// not yet a timeout (a gap of exactly 50 ms) and the next one is; the candump log of the run,
+/// with a wall-clock offset that is not a whole microsecond, replays bit for bit. Before the
+/// plant's times were whole microseconds the run timed out a step earlier than its log said (a
+/// loaded run of tests/python_ecu_vw_mlb.rs: 3 of 3979 frames differed after the ECU stopped,
+/// the steering ramping to zero from one step apart).
+#[test]
+fn a_timeout_that_hinges_on_less_than_a_microsecond_replays_from_the_log() {
+    use rollplant::can::candump::read_log;
+    use rollplant::commands::recorder::CandumpFile;
+    use rollplant::plant::{SteerFallback, replay};
+    const LAST_STEER: u64 = 100;
+    const LATE_WAKE: u64 = LAST_STEER + 1 + 50;
+    let bus = Bus::new();
+    let mut settings = load_plant(None).unwrap();
+    settings.steer_fallback = SteerFallback::RampToZero {
+        rate: 20f64.to_radians(),
+    };
+    let new_plant = || {
+        Plant::new(
+            Vehicle::new(VehicleParams::paper()),
+            Arc::clone(&bus.profile),
+            settings,
+        )
+    };
+    let config = LoopConfig {
+        releases: Some(200),
+        overrun: overrun_policy(settings.overrun, MS),
+        ..LoopConfig::default()
+    };
+    let mut runner = lockstep_runner(&config).unwrap();
+    let clock = runner.clock().clone();
+    let scripted = ScriptedBus {
+        clock: clock.clone(),
+        frames: (0..=LAST_STEER)
+            .map(|k| (k * MS + MS / 2, bus.steer(5.0, k % 16)))
+            .collect(),
+        next: 0,
+        counters: Counters::default(),
+    };
+    let mut on_bus = PlantOnBus::new(new_plant(), Box::new(scripted));
+    let path = std::env::temp_dir().join(format!("rollplant-sub-us-{}.log", std::process::id()));
+    // CLOCK_REALTIME minus CLOCK_MONOTONIC is any number of ns.
+    let mut log = CandumpFile::create(&path, "vcan0", 1_700_000_000_123_456_100).unwrap();
+    let mut ticks = Vec::new();
+    let (sink, logger) = rollplant::rt::spawn_logger(
+        4096,
+        std::time::Duration::from_micros(100),
+        move |r: LogRecord| match r {
+            LogRecord::FrameIn(ns, f) => log
+                .write(ns, f, Some(rollplant::can::candump::Direction::Received))
+                .unwrap(),
+            LogRecord::FrameOut(ns, f) => log
+                .write(ns, f, Some(rollplant::can::candump::Direction::Transmitted))
+                .unwrap(),
+            _ => {}
+        },
+    )
+    .unwrap();
+    let mut handler = |t: &TickInfo, log: &mut LogSink<LogRecord>| {
+        if t.release + 1 == LATE_WAKE {
+            clock.delay_next_wake(400);
+        }
+        let r = on_bus.step(t, log);
+        ticks.push((t.release, t.wake_ns, r.steer_timed_out));
+        Flow::Continue
+    };
+    let mut sink = sink;
+    runner.run(&mut handler, &mut sink, &AtomicBool::new(false));
+    assert_eq!(sink.dropped(), 0);
+    drop(sink);
+    logger.join().unwrap();
+    let lines = read_log(std::io::BufReader::new(std::fs::File::open(&path).unwrap())).unwrap();
+    std::fs::remove_file(&path).unwrap();
+    let report = replay(&mut new_plant(), &lines).unwrap();
+    assert_eq!(report.ticks, 200);
+    assert_eq!(report.mismatch_count, 0, "{:?}", report.mismatches);
+    // The late step woke 50 ms and 400 ns after the step that applied the last command; the
+    // timeout is the step after it.
+    let late = ticks.iter().find(|t| t.0 == LATE_WAKE).unwrap();
+    assert_eq!(late.1, LATE_WAKE * MS + 400, "{late:?}");
+    let first = ticks.iter().find(|t| t.2).unwrap();
+    assert_eq!(first.0, LATE_WAKE + 1, "the first timed-out step");
+}

@@ -28,13 +28,15 @@ pub struct CandumpFile {
 }
 
 impl CandumpFile {
-    /// Creates the log at `path`; its lines name `interface`, their times shifted by `offset_ns`.
+    /// Creates the log at `path`; its lines name `interface`, their times shifted by `offset_ns`
+    /// taken down to a whole microsecond (the log's resolution), so that the difference of two
+    /// logged times is the difference of the loop's (whole-microsecond) times.
     pub fn create(path: &Path, interface: &str, offset_ns: i128) -> anyhow::Result<Self> {
         Ok(Self {
             path: path.to_owned(),
             out: CandumpWriter::new(BufWriter::new(create(path)?)),
             interface: interface.to_owned(),
-            offset_ns,
+            offset_ns: offset_ns - offset_ns.rem_euclid(1_000),
         })
     }
 

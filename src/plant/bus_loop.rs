@@ -13,7 +13,8 @@
 //! its wake-up. Within a step frames apply in arrival order, so the newest valid command wins;
 //! the timeouts are checked at the step's time, counting from the step that applied the last
 //! valid frame, so a catch-up after a stall is not a timeout. The log records each frame with
-//! the time of the step that read it, so a lockstep replay sees the same steps and timeouts;
+//! the time of the step that read it, so a lockstep replay sees the same steps and timeouts
+//! (the plant's times are whole microseconds, the log's resolution);
 //! the rate and counter verdicts, made at arrival times the log does not keep, replay the same
 //! unless one hinged on less than a step (a sender pause within a step of 15 periods).
 
@@ -160,16 +161,16 @@ impl PlantOnBus {
     /// The time up to which tick `tick` reads arrivals (see the module doc), ns on the loop's
     /// clock.
     pub fn step_time(tick: &TickInfo) -> u64 {
-        if tick.backlog > 0 || tick.catch_up {
+        whole_us(if tick.backlog > 0 || tick.catch_up {
             tick.deadline_ns.min(tick.wake_ns)
         } else {
             tick.wake_ns
-        }
+        })
     }
 
     fn arrival_of(&self, r: &Received, step_ns: u64) -> u64 {
         match self.arrivals {
-            Arrivals::Transport => r.arrival_ns,
+            Arrivals::Transport => whole_us(r.arrival_ns),
             Arrivals::ReadTime => step_ns,
         }
     }
@@ -288,6 +289,13 @@ impl PlantOnBus {
         log.send(LogRecord::Tick(record));
         record
     }
+}
+
+/// `ns` down to a whole microsecond: the plant's clock reads in the candump log's resolution,
+/// so a timeout that a replay of the log judges at the logged times falls on the same step as
+/// in the run (a gap of 50 ms and 400 ns is a timeout; its log says 50 ms, which is not).
+fn whole_us(ns: u64) -> u64 {
+    ns - ns % 1_000
 }
 
 impl From<&TickInfo> for TickTiming {
