@@ -1193,9 +1193,12 @@ fn wall_s() -> f64 {
 
 /// `rollplant run` on vcan0, commanded by an ECU thread (STEER_CMD at 1 ms with counter and
 /// checksum, on the reconnecting transport too): vcan0 is set down and up, deleted and added
-/// again, and an error frame reports bus-off. The plant keeps its loop, counts three outages,
-/// the bus-side candump shows the gaps, and publishing resumes within 200 ms of the interface's
-/// return each time; steering timed out during each outage and was applied again after it.
+/// again, and an error frame reports bus-off. The plant keeps its loop; each disruption is one
+/// outage, whose wall-clock span (from the plant's JSON) begins after the disruption did and
+/// before the next, unless the outage before it was still going on when it began (then that
+/// span covers both, and says so); the bus-side candump shows the gaps, and publishing resumes
+/// within 200 ms of the interface's return, plus the longest stall the observer's own loop
+/// measured meanwhile; steering timed out during each outage.
 #[test]
 fn plant_on_vcan0_survives_down_up_delete_readd_and_bus_off() {
     let test = "plant_on_vcan0_survives_down_up_delete_readd_and_bus_off";
@@ -1250,8 +1253,16 @@ fn plant_on_vcan0_survives_down_up_delete_readd_and_bus_off() {
                 Duration::from_millis(2),
             )
             .unwrap();
-            let mut times = Vec::new();
+            // Its own loop's stalls (wall-clock end, length, s): what the machine did to a
+            // thread that only sleeps 0.5 ms at a time, as the plant's helper does 100 ms.
+            let (mut times, mut stalls) = (Vec::new(), Vec::new());
+            let mut last = wall_s();
             while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let now = wall_s();
+                if now - last > 0.005 {
+                    stalls.push((now, now - last));
+                }
+                last = now;
                 match t.recv() {
                     Ok(Some(r)) if matches!(r.event, Event::Frame(_)) => times.push(
                         r.timestamp
@@ -1264,7 +1275,7 @@ fn plant_on_vcan0_survives_down_up_delete_readd_and_bus_off() {
                     _ => std::thread::sleep(Duration::from_micros(500)),
                 }
             }
-            times
+            (times, stalls)
         })
     };
     // A panic below stops the threads and the plant, so that they do not go on sending on
@@ -1302,7 +1313,7 @@ fn plant_on_vcan0_survives_down_up_delete_readd_and_bus_off() {
     let out = plant.wait_with_output().unwrap();
     stop_ecu.store(true, std::sync::atomic::Ordering::Relaxed);
     let ecu_outages = ecu.join().unwrap();
-    let plant_frames = observer.join().unwrap();
+    let (plant_frames, observer_stalls) = observer.join().unwrap();
     let frames = capture.stop();
     let stderr = String::from_utf8_lossy(&out.stderr);
     eprintln!("rollplant run stderr:\n{stderr}");
@@ -1314,8 +1325,50 @@ fn plant_on_vcan0_survives_down_up_delete_readd_and_bus_off() {
     let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let o = &s["outages"];
     println!("plant outages: {o}\nECU outages: {ecu_outages:?}");
-    assert_eq!(o["count"].as_u64(), Some(3), "{s}");
     assert_eq!(o["ongoing"], false, "{o}");
+    // The outages' wall-clock spans, each matched to the disruption it began in.
+    let spans: Vec<(f64, f64, String)> = o["spans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| {
+            (
+                x["lost_at_s"].as_f64().unwrap(),
+                x["back_at_s"].as_f64().unwrap(),
+                x["cause"].as_str().unwrap().to_owned(),
+            )
+        })
+        .collect();
+    assert_eq!(spans.len() as u64, o["count"].as_u64().unwrap(), "{o}");
+    let starts: Vec<f64> = returns.iter().map(|r| r.1).collect();
+    let began_in = |t: f64| starts.iter().rposition(|&s| s <= t);
+    assert!(
+        spans.iter().all(|sp| began_in(sp.0).is_some()),
+        "an outage before the first disruption: {o}"
+    );
+    let mut back_of = Vec::new();
+    for (i, (what, lost_at, _)) in returns.iter().enumerate() {
+        let own: Vec<_> = spans
+            .iter()
+            .filter(|sp| began_in(sp.0) == Some(i))
+            .collect();
+        let back = match own[..] {
+            [sp] => sp.1,
+            [] => {
+                // No outage of its own: the one before it was still going on.
+                let covering = spans
+                    .iter()
+                    .find(|sp| sp.0 <= *lost_at && sp.1 > *lost_at)
+                    .unwrap_or_else(|| panic!("{what}: no outage began or was going on: {o}"));
+                println!(
+                    "{what}: the plant was still reopening after the previous outage ({covering:?})"
+                );
+                covering.1
+            }
+            _ => panic!("{what}: {} outages began, one expected: {o}", own.len()),
+        };
+        back_of.push(back);
+    }
     assert!(
         s["faults_seen"].as_str().unwrap().contains("BusLost"),
         "{s}"
@@ -1327,7 +1380,15 @@ fn plant_on_vcan0_survives_down_up_delete_readd_and_bus_off() {
     assert!(ticks as f64 >= wall * 1e3 * 0.99, "{s}");
     // Steering fell back on each outage (a timeout each) and came back after it.
     let timeouts = count(&s["timeouts"], "STEER_CMD");
-    assert!(timeouts >= 3, "{s}");
+    assert!(timeouts >= spans.len() as u64, "{s}");
+    // The longest stall of the observer's loop that overlapped [from, to].
+    let stalled = |from: f64, to: f64| {
+        observer_stalls
+            .iter()
+            .filter(|(end, gap)| *end >= from && end - gap <= to)
+            .map(|(_, gap)| *gap)
+            .fold(0.0, f64::max)
+    };
     // The plant's frames (0x200-0x206) as the bus-side candump saw them: the gaps.
     let logged: Vec<f64> = frames
         .iter()
@@ -1340,7 +1401,7 @@ fn plant_on_vcan0_survives_down_up_delete_readd_and_bus_off() {
         "{} plant frames",
         plant_frames.len()
     );
-    for (what, lost_at, back_at) in returns {
+    for ((what, lost_at, back_at), plant_back) in returns.into_iter().zip(back_of) {
         let last_before = plant_frames
             .iter()
             .copied()
@@ -1362,22 +1423,30 @@ fn plant_on_vcan0_survives_down_up_delete_readd_and_bus_off() {
         };
         let (gap, seen_gap) = (gap_in(&logged), gap_in(&plant_frames));
         let resumed_ms = (first_after - back_at) * 1e3;
+        let stall_ms = stalled(back_at, first_after) * 1e3;
         println!(
-            "{what}: lost at {lost_at:.3}, back at {back_at:.3} (wall clock s); bus gap {:.0} ms in the candump log ({:.0} ms seen by the observer), publishing resumed {resumed_ms:.1} ms after the interface's return (last frame {:.1} ms after the loss began)",
+            "{what}: lost at {lost_at:.3}, back at {back_at:.3} (wall clock s), the plant back at {plant_back:.3}; bus gap {:.0} ms in the candump log ({:.0} ms seen by the observer), publishing resumed {resumed_ms:.1} ms after the interface's return (last frame {:.1} ms after the loss began; the observer's loop stalled up to {stall_ms:.1} ms meanwhile)",
             gap * 1e3,
             seen_gap * 1e3,
             (last_before - lost_at) * 1e3
         );
         if what == "bus-off" {
-            // The interface never left: the silence is the one reopen period (with some slack
-            // for the emulated machine).
-            assert!((0.09..=0.3).contains(&seen_gap), "{what}: {seen_gap} s");
+            // The interface never left: the silence is the one reopen period, plus what the
+            // machine's stalls added to it (as the observer's loop measured them).
+            let slack = 0.2 + stalled(lost_at, first_after);
+            assert!(
+                (0.09..=0.1 + slack).contains(&seen_gap),
+                "{what}: {seen_gap} s (stalls explain up to {slack} s beyond the 100 ms reopen)"
+            );
             assert!(
                 gap >= 0.09,
                 "{what}: the candump log shows the gap ({gap} s)"
             );
         } else {
-            assert!(resumed_ms <= 200.0, "{what}: resumed after {resumed_ms} ms");
+            assert!(
+                resumed_ms <= 200.0 + stall_ms,
+                "{what}: resumed after {resumed_ms} ms (200 ms and the {stall_ms} ms the observer's loop stalled)"
+            );
             // The interface was away for at least the 500 ms between the two commands.
             assert!(
                 gap >= 0.45,

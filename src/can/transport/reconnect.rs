@@ -58,11 +58,30 @@ impl std::fmt::Display for Cause {
 
 type Dead = (Box<dyn Transport>, Cause);
 
+/// How many outages [`Outages::spans`] keeps: the first ones (every outage is counted).
+pub const SPANS_KEPT: usize = 8;
+
+/// One outage: when the loop found the bus lost and when it had it back, on the wall clock, so
+/// that a test or a bench log can match it to what happened to the interface.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct OutageSpan {
+    /// When a receive or send found the bus lost, s since the Unix epoch.
+    pub lost_at_s: f64,
+    /// When the loop took the reopened endpoint, s since the Unix epoch; `None` while lost.
+    pub back_at_s: Option<f64>,
+    /// Why: `bus-off`, or the errno (`ENODEV`, `ENXIO`, `ENETDOWN`, `ENETUNREACH`,
+    /// `EADDRNOTAVAIL`).
+    pub cause: &'static str,
+}
+
 /// The outages of a reconnecting transport.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Outages {
     /// Times the bus was lost (the last one may still be going on).
     pub count: u64,
+    /// The first [`SPANS_KEPT`] outages, in order (a list of the kept ones in JSON).
+    #[serde(serialize_with = "kept_spans")]
+    pub spans: [Option<OutageSpan>; SPANS_KEPT],
     /// Their total length, s (an ongoing one up to now).
     pub total_s: f64,
     /// The longest, s.
@@ -94,6 +113,34 @@ impl Outages {
     }
 }
 
+fn kept_spans<S: serde::Serializer>(
+    spans: &[Option<OutageSpan>; SPANS_KEPT],
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    s.collect_seq(spans.iter().flatten())
+}
+
+/// Seconds since the Unix epoch now (the loop reads the vDSO clock; nothing allocates).
+fn wall_clock_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+impl Cause {
+    fn name(self) -> &'static str {
+        match self {
+            Cause::BusOff => "bus-off",
+            Cause::Errno(libc::ENODEV) => "ENODEV",
+            Cause::Errno(libc::ENXIO) => "ENXIO",
+            Cause::Errno(libc::ENETDOWN) => "ENETDOWN",
+            Cause::Errno(libc::ENETUNREACH) => "ENETUNREACH",
+            Cause::Errno(libc::EADDRNOTAVAIL) => "EADDRNOTAVAIL",
+            Cause::Errno(_) => "other errno",
+        }
+    }
+}
+
 /// Whether an OS error means the interface is gone, down or unreachable (as opposed to a full
 /// queue or a bad frame).
 pub fn is_lost(e: &io::Error) -> bool {
@@ -121,6 +168,7 @@ pub struct Reconnecting {
     longest: Duration,
     frames_not_sent: u64,
     reopen_failures: Arc<AtomicU64>,
+    spans: [Option<OutageSpan>; SPANS_KEPT],
 }
 
 impl std::fmt::Debug for Reconnecting {
@@ -168,6 +216,7 @@ impl Reconnecting {
             longest: Duration::ZERO,
             frames_not_sent: 0,
             reopen_failures,
+            spans: [None; SPANS_KEPT],
         })
     }
 
@@ -178,6 +227,13 @@ impl Reconnecting {
         };
         add(&mut self.base, t.counters());
         self.lost_since = Some(Instant::now());
+        if let Some(span) = self.spans.get_mut(self.count as usize) {
+            *span = Some(OutageSpan {
+                lost_at_s: wall_clock_s(),
+                back_at_s: None,
+                cause: cause.name(),
+            });
+        }
         self.count += 1;
         if let Some(dead) = &self.dead {
             // Capacity 1 and at most one dead endpoint in flight (the next one can only die
@@ -197,6 +253,9 @@ impl Reconnecting {
                 let d = since.elapsed();
                 self.total += d;
                 self.longest = self.longest.max(d);
+            }
+            if let Some(Some(span)) = self.spans.get_mut(self.count as usize - 1) {
+                span.back_at_s = Some(wall_clock_s());
             }
             self.inner = Some(t);
         }
@@ -329,6 +388,7 @@ impl Transport for Reconnecting {
         let current = ongoing.unwrap_or(Duration::ZERO);
         Outages {
             count: self.count,
+            spans: self.spans,
             total_s: (self.total + current).as_secs_f64(),
             longest_s: self.longest.max(current).as_secs_f64(),
             ongoing: ongoing.is_some(),
@@ -587,6 +647,15 @@ mod tests {
         assert!(took >= retry * 3, "{took:?}");
         let o = w.outages();
         assert_eq!((o.count, o.ongoing, o.reopen_failures), (1, false, 3));
+        // Its span, on the wall clock, as long as the outage.
+        let span = o.spans[0].expect("the outage's span");
+        assert_eq!(span.cause, "ENODEV");
+        let back = span.back_at_s.expect("back");
+        assert!(
+            (back - span.lost_at_s - o.total_s).abs() < 0.005,
+            "{span:?} {o:?}"
+        );
+        assert!(o.spans[1].is_none());
         assert!(o.total_s >= (retry * 4).as_secs_f64() * 0.9, "{o:?}");
         assert_eq!(o.longest_s, o.total_s);
         assert!(o.frames_not_sent >= 1);
@@ -625,7 +694,17 @@ mod tests {
         // The new endpoint goes down at once: a second outage.
         assert!(w.send(&frame()).is_err());
         assert!(w.lost());
-        assert_eq!(w.outages().count, 2);
+        let o = w.outages();
+        assert_eq!(o.count, 2);
+        let [Some(a), Some(b)] = [o.spans[0], o.spans[1]] else {
+            panic!("two spans: {o:?}");
+        };
+        assert_eq!((a.cause, b.cause), ("ENETUNREACH", "ENETDOWN"));
+        assert!(a.back_at_s.is_some_and(|t| t <= b.lost_at_s) && b.back_at_s.is_none());
+        // In JSON, the kept spans only, the ongoing one with no return.
+        let json = serde_json::to_value(o).unwrap();
+        assert_eq!(json["spans"].as_array().unwrap().len(), 2, "{json}");
+        assert_eq!(json["spans"][1]["back_at_s"], serde_json::Value::Null);
         assert_eq!(w.counters().queue_full_drops, 1);
     }
 
@@ -645,6 +724,7 @@ mod tests {
         poll_until(&mut w, |w| !w.lost());
         assert_eq!(w.counters().errors_of(ErrorKind::BusOff), 1);
         assert_eq!(w.outages().reopen_failures, 1);
+        assert_eq!(w.outages().spans[0].map(|s| s.cause), Some("bus-off"));
     }
 
     #[test]
