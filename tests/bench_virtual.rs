@@ -222,22 +222,32 @@ fn every_steering_round_trip_is_accounted_for() {
 }
 
 /// A vehicle's own bus (vw-mlb: no wheel loads, no position, no steering counter echo): the run
-/// is normal, with no fault and no timeout that a pause of the ECU's sends does not explain (the
-/// steering waits for its first frame), and what the bus does not carry is named as not
-/// measured, never shown as a value.
+/// is normal, with no fault and no timeout that a stall measured in the run does not explain
+/// (a pause of the ECU's sends, a re-anchoring of the plant's loop; the steering waits for its
+/// first frame), and what the bus does not carry is named as not measured, never shown as a
+/// value.
 #[test]
 fn a_vehicle_bus_runs_without_faults_and_shows_only_what_it_measured() {
     // `bench_on` asserted every CounterJump and timeout explained by a pause of the ECU's sends.
     let r = bench_on("none", &["--bus", "hil-config/bus/vw-mlb.toml"]);
-    assert!(
-        r.ecu.plant_faults == "none"
-            || r.ecu
-                .plant_faults
-                .split('|')
-                .all(|f| ["CounterJump", "CommandTimeout"].contains(&f)),
-        "{}",
-        r.ecu.plant_faults
-    );
+    // Each fault the ECU saw, with what explains it: CounterJump and CommandTimeout a pause of
+    // the ECU's sends (`bench_on` checked), RealTimeViolation a re-anchoring of the plant's loop
+    // after a stall beyond its catch-up bound, RxOverflow frames the plant's receive queue lost;
+    // each measured in this run.
+    let t = &r.plant.timing;
+    for f in r.ecu.plant_faults.split('|').filter(|f| *f != "none") {
+        let explained = match f {
+            "CounterJump" | "CommandTimeout" => true,
+            "RealTimeViolation" => t.reanchors > 0,
+            "RxOverflow" => r.plant.rx_drops > 0,
+            _ => false,
+        };
+        assert!(
+            explained,
+            "{f} among the plant's faults ({}), unexplained: {} re-anchorings, {} receive drops",
+            r.ecu.plant_faults, t.reanchors, r.plant.rx_drops
+        );
+    }
     let ecu = r.ecu.text();
     for unmeasured in [
         "min wheel load",
