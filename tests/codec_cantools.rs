@@ -242,6 +242,18 @@ fn cantools_reads_every_dbc_as_rollplant_does() {
                 m.cycle_time().map(|d| d.as_secs_f64() * 1e3),
                 "{what} GenMsgCycleTime"
             );
+            // GenMsgSendType by its name (cantools resolves the enum index the same way).
+            assert_eq!(
+                t["send_type"].as_str(),
+                m.send().kind_name.as_deref(),
+                "{what} GenMsgSendType"
+            );
+            if let Some(kind) = t["send_type"].as_str() {
+                assert!(
+                    m.send().kind.is_some(),
+                    "{what}: send type {kind} is none rollplant knows"
+                );
+            }
             let sigs = t["signals"].as_array().unwrap();
             assert_eq!(sigs.len(), m.signals().len(), "{what} signal count");
             for s in m.signals() {

@@ -38,6 +38,7 @@ use serde::Deserialize;
 
 use super::message_map::{Affine, Binding, MessageMap, Protected};
 use super::quantity::{Input, InputValues, Kind, Output, OutputValues, Values};
+use crate::can::bus_load::{Bitrate, FrameBits, message_load};
 use crate::can::dbc::{Database, DbcError, EMBEDDED_DBC, MessageDef};
 use crate::can::e2e::{Profile, Protection};
 use crate::can::{ByteOrder, ValueKind};
@@ -404,6 +405,101 @@ impl BusProfile {
         t
     }
 }
+
+/// One message's share of the bus ([`BusProfile::loads`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MessageLoad {
+    /// An ECU command (`true`) or a plant output.
+    pub input: bool,
+    /// The message's name in the DBC.
+    pub name: String,
+    /// Its frame's bits at worst.
+    pub bits: FrameBits,
+    /// Time between its frames, s (its period over its multiplexor pages).
+    pub interval_s: f64,
+    /// The fraction of the bus's time it takes at worst.
+    pub load: f64,
+}
+
+impl BusProfile {
+    /// The worst-case bus load of every message the profile maps at `rate`: the ECU's
+    /// commands, then the plant's outputs (each page of a multiplexed message a frame of its own).
+    pub fn loads(&self, rate: &Bitrate) -> Vec<MessageLoad> {
+        let of = |input: bool, m: &MessageMap| {
+            let bits = FrameBits::worst_case(m.frame_len, m.id.is_extended(), m.fd, m.brs);
+            let interval_s = m.period.as_secs_f64() / m.pages() as f64;
+            MessageLoad {
+                input,
+                name: m.name.clone(),
+                bits,
+                interval_s,
+                load: message_load(bits, interval_s, rate),
+            }
+        };
+        self.inputs
+            .iter()
+            .map(|m| of(true, m))
+            .chain(self.outputs.iter().map(|m| of(false, m)))
+            .collect()
+    }
+
+    /// [`BusProfile::loads`] as `bus check --bitrate` prints it: one line per message, the
+    /// total, and a warning above [`LOAD_WARNING`].
+    pub fn load_report(&self, rate: &Bitrate) -> String {
+        use std::fmt::Write;
+        let kbit = |bps: f64| format!("{} kbit/s", bps / 1e3);
+        let mut t = format!(
+            "bus load at {}{}, worst-case bit stuffing (ISO 11898-1 frame lengths):\n",
+            kbit(rate.nominal_bps),
+            rate.data_bps
+                .map_or(String::new(), |d| format!(", FD data phase {}", kbit(d)))
+        );
+        let _ = writeln!(
+            t,
+            "{:<3} {:<24} {:>10} {:>5} {:<7} {:>9} {:>6} {:>8}",
+            "dir", "message", "id", "bytes", "format", "interval", "bits", "load"
+        );
+        let loads = self.loads(rate);
+        for (l, m) in loads.iter().zip(self.inputs.iter().chain(&self.outputs)) {
+            let id = if m.id.is_extended() {
+                format!("0x{:08X}x", m.id.raw())
+            } else {
+                format!("0x{:03X}", m.id.raw())
+            };
+            let format = match (m.fd, m.brs) {
+                (false, _) => "classic",
+                (true, false) => "FD",
+                (true, true) => "FD+BRS",
+            };
+            let _ = writeln!(
+                t,
+                "{:<3} {:<24} {id:>10} {:>5} {format:<7} {:>7}ms {:>6} {:>7.2}%",
+                if l.input { "in" } else { "out" },
+                l.name,
+                m.frame_len,
+                millis(Duration::from_secs_f64(l.interval_s)),
+                l.bits.nominal + l.bits.data,
+                l.load * 100.0
+            );
+        }
+        let total: f64 = loads.iter().map(|l| l.load).sum();
+        let _ = writeln!(t, "total {:.2} %", total * 100.0);
+        if total > LOAD_WARNING {
+            let _ = writeln!(
+                t,
+                "warning: the worst-case load {:.1} % is above {:.0} %: arbitration delays the \
+                 lower-priority messages",
+                total * 100.0,
+                LOAD_WARNING * 100.0
+            );
+        }
+        t
+    }
+}
+
+/// The worst-case load above which `bus check` warns, as a fraction: 70 %, the usual design
+/// limit for a CAN bus (above it the lowest-priority messages' response times grow fast).
+pub const LOAD_WARNING: f64 = 0.7;
 
 fn decode_by_id<const N: usize>(maps: &[MessageMap], frame: &Frame) -> Option<(usize, Values<N>)> {
     let k = maps.iter().position(|m| m.id() == frame.can_id())?;

@@ -19,6 +19,7 @@ use can_dbc::{
 };
 
 use super::frame::{CLASSIC_MAX_LEN, CanId, FD_LENGTHS, FD_MAX_LEN};
+use super::send_type::{self, SendKind, SendSpec};
 use super::signal::{ByteOrder, LayoutError, SignalLayout, ValueKind};
 
 /// The project's DBC, `dbc/rollplant.dbc`, as compiled into the binary.
@@ -26,6 +27,9 @@ pub const EMBEDDED_DBC: &str = include_str!("../../dbc/rollplant.dbc");
 
 /// Name of the message attribute that holds a message's period in milliseconds.
 pub const CYCLE_TIME_ATTRIBUTE: &str = "GenMsgCycleTime";
+
+/// Name of the message attribute that says how a message is sent ([`SendKind`], by name).
+pub const SEND_TYPE_ATTRIBUTE: &str = "GenMsgSendType";
 
 /// Name of the signal attribute that holds a signal's raw start value.
 pub const START_VALUE_ATTRIBUTE: &str = "GenSigStartValue";
@@ -160,6 +164,7 @@ pub struct MessageDef {
     fd: bool,
     brs: bool,
     cycle_time: Option<Duration>,
+    send: SendSpec,
     signals: Vec<SignalDef>,
 }
 
@@ -210,6 +215,11 @@ impl MessageDef {
     /// The `GenMsgCycleTime` period; `None` when the attribute is absent or 0.
     pub fn cycle_time(&self) -> Option<Duration> {
         self.cycle_time
+    }
+
+    /// How the DBC says the message is sent (`GenMsgSendType` and its timing attributes).
+    pub fn send(&self) -> &SendSpec {
+        &self.send
     }
 
     /// The signals in DBC order.
@@ -380,6 +390,7 @@ fn message_def(dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<MessageDef, D
     }
     .filter(|&ms| ms > 0.0)
     .map(|ms| Duration::from_secs_f64(ms / 1e3));
+    let send = send_spec(dbc, m)?;
 
     let mut signals = Vec::with_capacity(m.signals.len());
     for s in &m.signals {
@@ -394,7 +405,48 @@ fn message_def(dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<MessageDef, D
         fd,
         brs,
         cycle_time,
+        send,
         signals,
+    })
+}
+
+/// The message's send attributes ([`SendSpec`]); a timing attribute that is not a number of
+/// ms is an error naming it.
+fn send_spec(dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<SendSpec, DbcError> {
+    let kind_name = dbc
+        .resolved_message_attribute(m.id, SEND_TYPE_ATTRIBUTE)
+        .and_then(|v| enum_attribute(dbc, SEND_TYPE_ATTRIBUTE, v));
+    let ms = |name: &str| -> Result<Option<Duration>, DbcError> {
+        match dbc.resolved_message_attribute(m.id, name) {
+            None => Ok(None),
+            Some(v) => attribute_number(v)
+                .and_then(send_type::millis)
+                .map(Some)
+                .ok_or_else(|| {
+                    unusable(&m.name, "", format!("{name} {v:?} is not a number of ms"))
+                }),
+        }
+    };
+    let repetitions = match dbc.resolved_message_attribute(m.id, "GenMsgNrOfRepetition") {
+        None => 1,
+        Some(v) => match attribute_number(v) {
+            Some(n) if n.is_finite() && (0.0..=1e6).contains(&n) => (n as u32).max(1),
+            _ => {
+                return Err(unusable(
+                    &m.name,
+                    "",
+                    format!("GenMsgNrOfRepetition {v:?} is not a count"),
+                ));
+            }
+        },
+    };
+    Ok(SendSpec {
+        kind: kind_name.as_deref().and_then(SendKind::from_name),
+        kind_name,
+        cycle_fast: ms("GenMsgCycleTimeFast")?.filter(|d| !d.is_zero()),
+        start_delay: ms("GenMsgStartDelayTime")?.unwrap_or_default(),
+        min_gap: ms("GenMsgDelayTime")?.unwrap_or_default(),
+        repetitions,
     })
 }
 
@@ -721,5 +773,44 @@ mod tests {
             "DBC message X has no signal T"
         );
         assert_eq!(db.message("X").unwrap().cycle_time(), None);
+    }
+
+    #[test]
+    fn send_types_and_their_timing_come_from_the_attributes_or_their_defaults() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/dbc/opendbc/ford_lincoln_base_pt.dbc"
+        );
+        let db = Database::parse(&decode_text(&std::fs::read(path).unwrap())).unwrap();
+        let count = |k: SendKind| {
+            db.messages()
+                .iter()
+                .filter(|m| m.send().kind == Some(k))
+                .count()
+        };
+        // As cantools counts them (tests/codec_cantools.rs compares every message's name).
+        assert_eq!(count(SendKind::Cyclic), 104);
+        assert_eq!(count(SendKind::OnEvent), 90);
+        assert_eq!(count(SendKind::CyclicAndOnEvent), 46);
+        assert_eq!(count(SendKind::NotSent), 91);
+        // The defaults of BA_DEF_DEF_: 20 ms between event frames, one repetition.
+        let m = &db.messages()[0];
+        assert_eq!(m.send().min_gap, Duration::from_millis(20));
+        assert_eq!(m.send().repetitions, 1);
+        assert_eq!(m.send().start_delay, Duration::ZERO);
+        // 28 messages give their own 10 ms.
+        let ten = db
+            .messages()
+            .iter()
+            .filter(|m| m.send().min_gap == Duration::from_millis(10))
+            .count();
+        assert_eq!(ten, 28);
+        // The project's DBC says nothing about it.
+        let own = Database::embedded().unwrap();
+        assert!(
+            own.messages()
+                .iter()
+                .all(|m| m.send() == &SendSpec::default())
+        );
     }
 }

@@ -64,6 +64,7 @@ def describe(db):
                 "fd": m.is_fd,
                 "length": m.length,
                 "cycle_time_ms": m.cycle_time,
+                "send_type": m.send_type,
                 "signals": signals,
             }
         )
