@@ -227,3 +227,34 @@ fn doubling_the_road_s_amplitude_doubles_the_body_s_weighted_acceleration() {
     assert!((ratio - 2.0).abs() <= 0.1, "ratio {ratio}");
     assert!(c.rms_accel_wk_mps2 > 0.3, "{c:?}");
 }
+
+#[test]
+fn road_check_plots_the_profile_and_each_iso_section_s_psd_against_its_class() {
+    let svg = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("road-check-iso-c.svg");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_rollplant"))
+        .args(["road", "check", "hil-config/roads/iso-c.toml", "--plot"])
+        .arg(&svg)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("(class C)"), "{text}");
+    let drawn = std::fs::read_to_string(&svg).unwrap();
+    for label in [
+        "road profile",
+        "left track",
+        "class C line",
+        "class C lower bound",
+        "right track, measured",
+    ] {
+        assert!(drawn.contains(label), "the plot lacks {label}");
+    }
+    assert!(
+        drawn.matches("<polyline").count() >= 7,
+        "two profiles, three class lines, two PSDs"
+    );
+}

@@ -2,7 +2,7 @@
 
 use super::VehicleAnalysis;
 use crate::model::{BarMode, WHEEL_NAMES};
-use crate::report::{Panel, Series, plot_panels};
+use crate::report::{Dash, Panel, Series, plot_panels};
 use std::path::{Path, PathBuf};
 
 /// Writes `roll-vs-ay`, `handling-diagram` and `wheel-loads-vs-ay` into `dir` as SVG and PNG,
@@ -25,9 +25,12 @@ pub fn write_plots(analyses: &[VehicleAnalysis], dir: &Path) -> anyhow::Result<V
             let g = a.gravity_mps2;
             let pts = &c.sweep.points;
             let label = format!("{name}, {}", bar(c.bar));
+            // Each bar mode in its own pattern as well as colour.
+            let dash = Dash::nth(c.bar as usize);
             let series = |f: &dyn Fn(&super::steady_state::SteadyPoint) -> f64| Series {
                 label: label.clone(),
                 points: pts.iter().map(|p| (p.lateral_accel / g, f(p))).collect(),
+                dash,
             };
             roll.push(series(&|p| p.roll.to_degrees()));
             handling.push(series(&|p| p.road_wheel_angle.to_degrees()));
@@ -38,6 +41,7 @@ pub fn write_plots(analyses: &[VehicleAnalysis], dir: &Path) -> anyhow::Result<V
                         .iter()
                         .map(|p| (p.lateral_accel / g, p.wheel_load[k]))
                         .collect(),
+                    dash,
                 });
             }
         }

@@ -11,7 +11,7 @@ use super::driver::{
     RealTime, abar_times_s, drive, faults_in_run, incomplete, rolled_over_in_run, run_start_ns,
 };
 use super::lockstep::{BenchTiming, CampaignBus, CaseRun, push_sample};
-use super::metrics::RunRecord;
+use super::metrics::{RIDE_METRICS, RunRecord};
 use super::suite::Case;
 use crate::bus::FaultBits;
 use crate::bus::quantity::{Input, Output, OutputValues};
@@ -34,6 +34,15 @@ pub fn run_case_external(
     let dt = bus.dt();
     let period_ns = (dt * 1e9).round() as u64;
     let profile = Arc::clone(&bus.profile);
+    if let Some(road) = &case.road {
+        anyhow::bail!(
+            "the case drives on {}, but a plant in another process drives on the road it was \
+             started with: start it with `rollplant run --road {}`, and leave `road` out of \
+             the case",
+            road.file,
+            road.file
+        );
+    }
     if case.faults.len() > REMOTE_SLOTS {
         anyhow::bail!(
             "{} faults: a plant in another process takes at most {REMOTE_SLOTS}",
@@ -222,7 +231,7 @@ fn unmeasured_from_bus(profile: &crate::bus::BusProfile) -> Vec<(String, String)
         })
         .collect();
     // The ride needs the body's accelerations, which no bus quantity carries.
-    for m in ["rms_accel_wk_mps2", "vdv_wk", "rms_roll_accel_we"] {
+    for &m in &RIDE_METRICS[..3] {
         unmeasured.push((
             m.to_owned(),
             "the bus carries no body acceleration".to_owned(),
@@ -230,7 +239,7 @@ fn unmeasured_from_bus(profile: &crate::bus::BusProfile) -> Vec<(String, String)
     }
     if missing(&[WheelLoadFl, WheelLoadFr, WheelLoadRl, WheelLoadRr]).is_some() {
         unmeasured.push((
-            "dynamic_load_coefficient_max".to_owned(),
+            RIDE_METRICS[3].to_owned(),
             "the bus profile carries no wheel loads".to_owned(),
         ));
     }

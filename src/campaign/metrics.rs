@@ -21,6 +21,16 @@ pub enum MetricKind {
     Difference,
 }
 
+/// The ride metrics ([`crate::sim::Ride`]), in the order of its fields: Wk RMS, Wk VDV, We
+/// roll RMS, the largest dynamic load coefficient. The first three need the body's
+/// accelerations, the last the wheel loads.
+pub const RIDE_METRICS: [&str; 4] = [
+    "rms_accel_wk_mps2",
+    "vdv_wk",
+    "rms_roll_accel_we",
+    "dynamic_load_coefficient_max",
+];
+
 /// Every metric: name (with its unit), kind, what it is.
 pub const METRICS: [(&str, MetricKind, &str); 29] = [
     ("max_roll_deg", MetricKind::Number, "largest |roll angle|"),
@@ -319,18 +329,15 @@ impl RunRecord {
             "round_trip_p99_us" => n(self.round_trip_us.p99),
             "rolled_over" => n(if rolled_over_at.is_some() { 1.0 } else { 0.0 }),
             "rolled_over_at_s" => n(rolled_over_at.unwrap_or(f64::INFINITY)),
-            "rms_accel_wk_mps2"
-            | "vdv_wk"
-            | "rms_roll_accel_we"
-            | "dynamic_load_coefficient_max" => {
+            m if let Some(k) = RIDE_METRICS.iter().position(|r| *r == m) => {
                 let ride =
                     Ride::of(w, self.samples[0].out.wheel_load).map_err(|e| e.to_string())?;
-                n(match name {
-                    "rms_accel_wk_mps2" => ride.rms_accel_wk_mps2,
-                    "vdv_wk" => ride.vdv_wk,
-                    "rms_roll_accel_we" => ride.rms_roll_accel_we,
-                    _ => ride.dynamic_load_coefficient_max,
-                })
+                n([
+                    ride.rms_accel_wk_mps2,
+                    ride.vdv_wk,
+                    ride.rms_roll_accel_we,
+                    ride.dynamic_load_coefficient_max,
+                ][k])
             }
             "max_roll_diff_deg" => {
                 let other = against
@@ -409,14 +416,7 @@ mod tests {
         assert!(empty.contains("no sample in [5, 6] s"), "{empty}");
         for (name, _, _) in METRICS {
             let v = a.measure(name, 0.0, 0.4, Some(&b));
-            if [
-                "rms_accel_wk_mps2",
-                "vdv_wk",
-                "rms_roll_accel_we",
-                "dynamic_load_coefficient_max",
-            ]
-            .contains(&name)
-            {
+            if RIDE_METRICS.contains(&name) {
                 // A record at 10 Hz is too coarse for the ISO 2631-1 weightings, and says so.
                 let why = v.unwrap_err();
                 assert!(why.contains("Nyquist frequency of 5 Hz"), "{name}: {why}");

@@ -2,10 +2,12 @@
 //! profile measured against its class.
 
 use crate::config::{Road, load_road};
-use crate::road::iso8608::{self, DEFAULT_BAND, DEFAULT_WAVINESS};
+use crate::report::{Dash, Panel, Series, plot_panels};
+use crate::road::iso8608;
 use crate::road::psd;
 use clap::Subcommand;
 use std::fmt::Write;
+use std::path::PathBuf;
 
 /// The `rollplant road` commands.
 #[derive(Subcommand)]
@@ -16,20 +18,52 @@ pub enum RoadCommand {
     Check {
         /// The road (TOML, e.g. hil-config/roads/iso-c.toml, or a measured CSV).
         road: String,
+        /// Also draw the profile of both tracks and, for each ISO 8608 section, its measured
+        /// PSD against the class line and the class's band (.svg or .png).
+        #[arg(long, value_name = "FILE")]
+        plot: Option<PathBuf>,
     },
 }
 
 /// `rollplant road check`.
 pub(super) fn command(c: RoadCommand) -> anyhow::Result<()> {
     match c {
-        RoadCommand::Check { road } => print!("{}", report(&load_road(&road)?)?),
+        RoadCommand::Check { road, plot } => {
+            let (text, panels) = report(&load_road(&road)?)?;
+            print!("{text}");
+            if let Some(path) = plot {
+                if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(dir)
+                        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", dir.display()))?;
+                }
+                plot_panels(&path, &panels)?;
+                println!("plot: {}", path.display());
+            }
+        }
     }
     Ok(())
 }
 
-/// The check's text.
-fn report(road: &Road) -> anyhow::Result<String> {
+/// The check's text, and its plots: the profile, then each ISO 8608 section's PSD.
+fn report(road: &Road) -> anyhow::Result<(String, Vec<Panel>)> {
     let t = &road.table;
+    let samples = t.length_m() / t.step_m();
+    let every = (samples / 4000.0).ceil().max(1.0) as usize;
+    let profile = |side: usize| Series {
+        label: ["left track", "right track"][side].into(),
+        points: (0..=samples.round() as usize)
+            .step_by(every)
+            .map(|i| (i as f64 * t.step_m(), t.sample(i)[side] * 1e3))
+            .collect(),
+        dash: Dash::nth(side),
+    };
+    let mut panels = vec![Panel {
+        title: format!("{}: road profile", road.file),
+        x_label: "distance along the path (m)".into(),
+        y_label: "height (mm)".into(),
+        series: vec![profile(0), profile(1)],
+        ..Default::default()
+    }];
     let mut out = String::new();
     writeln!(
         out,
@@ -37,10 +71,11 @@ fn report(road: &Road) -> anyhow::Result<String> {
         road.file,
         road.spec.description,
         t.length_m(),
-        road.spans.len(),
+        road.sections.len(),
         t.step_m()
     )?;
-    for (k, (section, &(from, to))) in road.spec.sections.iter().zip(&road.spans).enumerate() {
+    for (k, (section, built)) in road.spec.sections.iter().zip(&road.sections).enumerate() {
+        let (from, to) = built.span_m;
         let (i0, i1) = (
             (from / t.step_m()).round() as usize,
             (to / t.step_m()).round() as usize,
@@ -80,26 +115,55 @@ fn report(road: &Road) -> anyhow::Result<String> {
             mu(0),
             mu(1)
         )?;
-        if section.surface == "iso8608" {
-            let band = section.band.map_or(DEFAULT_BAND, |b| (b[0], b[1]));
-            let waviness = section.waviness.unwrap_or(DEFAULT_WAVINESS);
-            let target = match (&section.class, section.gd_n0) {
-                (Some(c), _) => c
-                    .chars()
-                    .next()
-                    .and_then(iso8608::class_gd_n0)
-                    .unwrap_or(f64::NAN),
-                (None, Some(g)) => g,
-                (None, None) => f64::NAN,
-            };
+        if let Some(iso) = &built.iso8608 {
+            let (band, waviness, target) = (iso.band, iso.waviness, iso.gd_n0);
             // Segments long enough for four wavelengths of the band's lowest frequency, or
             // half the section.
             let want = (4.0 / (band.0 * t.step_m())).ceil() as usize;
             let segment = want.min(left.len() / 2).max(8);
             let fit_from = band.0.max(2.0 / (segment as f64 * t.step_m()));
             let mut measured = Vec::new();
+            let log = |n: f64, g: f64| (n.log10(), g.log10());
+            let line = |label: String, gd0: f64, dash: Dash| Series {
+                label,
+                points: [band.0, band.1]
+                    .map(|n| log(n, gd0 * (n / iso8608::N0).powf(-waviness)))
+                    .to_vec(),
+                dash,
+            };
+            let class = iso8608::class_of(target).map_or("?".into(), |c| c.to_string());
+            let mut psd_panel = Panel {
+                title: format!("section {}: displacement PSD (log10)", k + 1),
+                x_label: "log10 n (cycle/m)".into(),
+                y_label: "log10 Gd (m^3)".into(),
+                series: vec![
+                    line(format!("class {class} line"), target, Dash::Solid),
+                    line(
+                        format!("class {class} lower bound"),
+                        target / 2.0,
+                        Dash::Dotted,
+                    ),
+                    line(
+                        format!("class {class} upper bound"),
+                        target * 2.0,
+                        Dash::Dotted,
+                    ),
+                ],
+                ..Default::default()
+            };
             for (name, z) in [("left", &left), ("right", &right)] {
                 let spectrum = psd::welch(z, t.step_m(), segment)?;
+                psd_panel.series.push(Series {
+                    label: format!("{name} track, measured"),
+                    points: spectrum
+                        .n
+                        .iter()
+                        .zip(&spectrum.gd)
+                        .filter(|&(&n, &g)| n >= fit_from && n <= band.1 && g > 0.0)
+                        .map(|(&n, &g)| log(n, g))
+                        .collect(),
+                    dash: Dash::Dashed,
+                });
                 let gd = psd::fit_gd_n0(&spectrum, (fit_from, band.1), waviness)?;
                 let class = iso8608::class_of(gd).map_or("?".into(), |c| c.to_string());
                 let rms = (z.iter().map(|v| v * v).sum::<f64>() / z.len() as f64).sqrt();
@@ -114,12 +178,13 @@ fn report(road: &Road) -> anyhow::Result<String> {
                 "           target Gd(n0) {:.1}e-6 m^3 (class {}), w {waviness}; measured over \
                  {:.3}-{:.2} cycle/m: {}",
                 target * 1e6,
-                iso8608::class_of(target).map_or("?".into(), |c| c.to_string()),
+                class,
                 fit_from,
                 band.1,
                 measured.join("; ")
             )?;
+            panels.push(psd_panel);
         }
     }
-    Ok(out)
+    Ok((out, panels))
 }

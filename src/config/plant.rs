@@ -8,6 +8,7 @@ use crate::model::{Vehicle, VehicleParams};
 use crate::plant::Plant;
 use crate::plant::{DEFAULT_MAX_CATCH_UP_S, OverrunSetting, PlantSettings, SteerFallback};
 use serde::Deserialize;
+use std::path::Path;
 use std::sync::Arc;
 
 /// The plant settings file shipped with rollplant.
@@ -50,6 +51,9 @@ struct Start {
     speed_kmh: f64,
     bar: BarMode,
     hold_speed: bool,
+    /// The road file, relative to the settings file's folder (none: flat and dry).
+    #[serde(default)]
+    road: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -120,8 +124,34 @@ pub fn parse_plant(file: &str, text: &str) -> Result<PlantSettings, ConfigError>
     })
 }
 
+/// The road a settings file names in `[start] road` (`None`: the shipped file, which names
+/// none), as a path relative to the working folder: the file's `road` is relative to the
+/// settings file's own folder.
+pub fn plant_road(config: Option<&str>) -> Result<Option<String>, ConfigError> {
+    let Some(path) = config else {
+        let f: File = toml::from_str(PLANT_TOML).map_err(|source| ConfigError::Parse {
+            file: "hil-config/plant.toml".into(),
+            source,
+        })?;
+        return Ok(f
+            .start
+            .road
+            .map(|r| Path::new("hil-config").join(r).display().to_string()));
+    };
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        file: path.to_string(),
+        source,
+    })?;
+    let f: File = toml::from_str(&text).map_err(|source| ConfigError::Parse {
+        file: path.to_string(),
+        source,
+    })?;
+    let folder = Path::new(path).parent().unwrap_or(Path::new(""));
+    Ok(f.start.road.map(|r| folder.join(r).display().to_string()))
+}
+
 /// The plant of a settings file (`None`: the shipped one) and a vehicle file (`None`: the
-/// paper's car) on a road file (`None`: flat and dry), speaking `profile`, with the speed (km/h) and bar asked for on the command line
+/// paper's car) on a road file (`None`: the settings file's `[start] road`, else flat and dry), speaking `profile`, with the speed (km/h) and bar asked for on the command line
 /// in place of the file's.
 pub fn plant_from(
     profile: Arc<BusProfile>,
@@ -146,8 +176,12 @@ pub fn plant_from(
         None => VehicleParams::paper(),
     };
     let mut vehicle = Vehicle::new(params);
+    let road = match road {
+        Some(path) => Some(path.to_owned()),
+        None => plant_road(config)?,
+    };
     if let Some(path) = road {
-        vehicle = vehicle.with_road(super::load_road(path)?.table);
+        vehicle = vehicle.with_road(super::load_road(&path)?.table);
     }
     Ok(Plant::new(vehicle, profile, settings))
 }
@@ -215,5 +249,42 @@ mod tests {
         assert!(e.contains("commands.fallback.rate_dps"), "{e}");
         let text = PLANT_TOML.replace("bar = \"passive\"", "bar = \"soft\"");
         assert!(parse_plant("p.toml", &text).is_err());
+    }
+
+    #[test]
+    fn a_settings_file_can_name_the_road_relative_to_its_folder() {
+        assert_eq!(plant_road(None).unwrap(), None, "the shipped file: flat");
+        let dir = std::env::temp_dir().join(format!("rollplant-plant-road-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("roads")).unwrap();
+        std::fs::write(
+            dir.join("roads/bump.toml"),
+            "[[section]]\nsurface = \"bump\"\nlength_m = 0.5\nheight_m = 0.05\n",
+        )
+        .unwrap();
+        let with_road = PLANT_TOML.replace(
+            "hold_speed = true ",
+            "road = \"roads/bump.toml\"\nhold_speed = true ",
+        );
+        assert_ne!(with_road, PLANT_TOML);
+        let file = dir.join("plant.toml");
+        std::fs::write(&file, with_road).unwrap();
+        let file = file.to_str().unwrap();
+        let road = plant_road(Some(file)).unwrap().expect("the file's road");
+        assert_eq!(Path::new(&road), dir.join("roads/bump.toml"));
+        let profile = Arc::new(BusProfile::embedded().unwrap());
+        let on_it = plant_from(Arc::clone(&profile), Some(file), None, None, None, None).unwrap();
+        assert!(on_it.vehicle().road().is_some());
+        // The command line's road wins: the flat one is no road.
+        let flat = plant_from(
+            profile,
+            Some(file),
+            None,
+            Some("hil-config/roads/flat.toml"),
+            None,
+            None,
+        )
+        .unwrap();
+        assert!(flat.vehicle().road().is_none());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

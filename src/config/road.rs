@@ -1,7 +1,7 @@
 //! `hil-config/roads/*.toml` (and measured `*.csv` roads): the road under the wheels.
 
 use super::ConfigError;
-use crate::road::{Measured, RoadSpec, RoadTable};
+use crate::road::{Built, Measured, RoadSpec, RoadTable};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -17,8 +17,9 @@ pub struct Road {
     pub spec: RoadSpec,
     /// The sampled road.
     pub table: Arc<RoadTable>,
-    /// Where each section starts and ends along the path, m.
-    pub spans: Vec<(f64, f64)>,
+    /// Each section as built: where it lies along the path, and an ISO 8608 section's
+    /// generator with its defaults filled in.
+    pub sections: Vec<Built>,
 }
 
 /// Reads and builds a road file: TOML sections, or a CSV measured road
@@ -55,8 +56,8 @@ pub fn load_road(path: &str) -> Result<Road, ConfigError> {
         let text = std::fs::read_to_string(folder.join(file)).map_err(|e| e.to_string())?;
         Measured::parse_csv(&text)
     };
-    let (table, spans) = spec
-        .build_with_spans(&measured)
+    let (table, sections) = spec
+        .build_sections(&measured)
         .map_err(|e| ConfigError::Invalid {
             file: path.into(),
             reason: e.to_string(),
@@ -65,7 +66,7 @@ pub fn load_road(path: &str) -> Result<Road, ConfigError> {
         file: path.into(),
         spec,
         table: Arc::new(table),
-        spans,
+        sections,
     })
 }
 

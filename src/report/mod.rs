@@ -7,6 +7,6 @@ mod reproduce;
 mod text;
 
 pub use csv::{csv_header, parse_csv_row, write_csv, write_csv_row};
-pub use plot::{Limit, Panel, Series, plot_panels, run_panels};
+pub use plot::{Dash, Limit, Panel, Series, plot_panels, run_panels};
 pub use reproduce::{PAPER_CASES, PaperCase, ReproducedCase, reproduce, write_figures};
 pub use text::reproduce_table;

@@ -3,16 +3,39 @@
 use crate::model::WHEEL_NAMES;
 use crate::sim::Sample;
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use std::path::Path;
 
 /// One line on a panel.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Series {
     /// Legend text.
     pub label: String,
     /// (x, y) points.
     pub points: Vec<(f64, f64)>,
+    /// How the line is drawn besides its colour, so that a plot reads in black and white.
+    pub dash: Dash,
+}
+
+/// A line's pattern.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Dash {
+    /// A solid line.
+    #[default]
+    Solid,
+    /// Dashes of 10 pixels.
+    Dashed,
+    /// Dots.
+    Dotted,
+}
+
+impl Dash {
+    /// The pattern of the `k`-th of several runs drawn on one panel (solid, dashed, dotted,
+    /// then round again).
+    pub fn nth(k: usize) -> Self {
+        [Self::Solid, Self::Dashed, Self::Dotted][k % 3]
+    }
 }
 
 /// One chart.
@@ -59,20 +82,24 @@ fn thin(samples: &[Sample]) -> impl Iterator<Item = &Sample> {
 /// The standard panels of a run (roll, wheel loads, trajectory, steering), each with one line
 /// per labelled run (or per wheel for the loads).
 pub fn run_panels(runs: &[(&str, &[Sample])]) -> Vec<Panel> {
+    // Each run (a bar mode, in the paper's figures) in its own pattern as well as colour.
     let series = |f: &dyn Fn(&Sample) -> (f64, f64)| -> Vec<Series> {
         runs.iter()
-            .map(|(label, s)| Series {
+            .enumerate()
+            .map(|(r, (label, s))| Series {
                 label: label.to_string(),
                 points: thin(s).map(f).collect(),
+                dash: Dash::nth(r),
             })
             .collect()
     };
     let mut loads = Vec::new();
-    for (label, s) in runs {
+    for (r, (label, s)) in runs.iter().enumerate() {
         for (k, wheel) in WHEEL_NAMES.iter().enumerate() {
             loads.push(Series {
                 label: format!("{label} {wheel}"),
                 points: thin(s).map(|x| (x.time, x.out.wheel_load[k])).collect(),
+                dash: Dash::nth(r),
             });
         }
     }
@@ -247,16 +274,23 @@ where
             });
         }
         for (k, s) in panel.series.iter().enumerate() {
-            let color = Palette99::pick(k).to_rgba();
-            chart
-                .draw_series(LineSeries::new(
-                    s.points.iter().copied(),
-                    color.stroke_width(2),
-                ))?
+            let style = Palette99::pick(k).to_rgba().stroke_width(2);
+            let points = s.points.iter().copied();
+            let legend = move |(x, y): (i32, i32)| vec![(x, y), (x + 18, y)];
+            let drawn = match s.dash {
+                Dash::Solid => chart.draw_series(LineSeries::new(points, style))?,
+                Dash::Dashed => chart.draw_series(DashedLineSeries::new(points, 10, 6, style))?,
+                Dash::Dotted => chart.draw_series(DashedLineSeries::new(points, 2, 5, style))?,
+            };
+            // The legend's sample in the same pattern (a gap of 0: solid).
+            let (on, off) = match s.dash {
+                Dash::Solid => (18, 0),
+                Dash::Dashed => (5, 3),
+                Dash::Dotted => (2, 3),
+            };
+            drawn
                 .label(&s.label)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
-                });
+                .legend(move |p| DashedPathElement::new(legend(p), on, off, style));
         }
         chart
             .configure_series_labels()
@@ -280,6 +314,7 @@ mod tests {
             series: vec![Series {
                 label: "front".into(),
                 points: (0..=30).map(|k| (k as f64 * 0.1, k as f64)).collect(),
+                ..Default::default()
             }],
             limits: vec![
                 Limit {

@@ -8,5 +8,5 @@ pub mod psd;
 mod spec;
 mod table;
 
-pub use spec::{Measured, RoadError, RoadSpec, Section};
+pub use spec::{Built, Measured, RoadError, RoadSpec, Section};
 pub use table::{Contact, MIN_MU, RoadTable, TableError};

@@ -250,15 +250,14 @@ impl RoadSpec {
         &self,
         measured: &dyn Fn(&str) -> Result<Measured, String>,
     ) -> Result<RoadTable, RoadError> {
-        Ok(self.build_with_spans(measured)?.0)
+        Ok(self.build_sections(measured)?.0)
     }
 
-    /// [`RoadSpec::build`], and where each section starts and ends along the path, m (its
-    /// length rounded to whole sample steps).
-    pub fn build_with_spans(
+    /// [`RoadSpec::build`], and each section as built ([`Built`]).
+    pub fn build_sections(
         &self,
         measured: &dyn Fn(&str) -> Result<Measured, String>,
-    ) -> Result<(RoadTable, Vec<(f64, f64)>), RoadError> {
+    ) -> Result<(RoadTable, Vec<Built>), RoadError> {
         let step = self.sample_m;
         if !(step.is_finite() && (1e-3..=0.1).contains(&step)) {
             return Err(RoadError::Road(format!(
@@ -274,13 +273,16 @@ impl RoadSpec {
         let mut mu: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
         let mut base = [0.0; 2];
         let mut last_mu = [1.0; 2];
-        let mut spans = Vec::with_capacity(self.sections.len());
+        let mut built = Vec::with_capacity(self.sections.len());
         for (index, section) in self.sections.iter().enumerate() {
             let mut shape = Shape::of(index + 1, section, step, measured)?;
             let n = ((shape.length_m / step).round() as usize).max(1);
             shape.length_m = n as f64 * step;
             let start = height[0].len() as f64 * step;
-            spans.push((start, start + shape.length_m));
+            built.push(Built {
+                span_m: (start, start + shape.length_m),
+                iso8608: shape.iso8608.take(),
+            });
             for j in 0..n {
                 let v = shape.at(j as f64 * step);
                 for side in 0..2 {
@@ -296,14 +298,26 @@ impl RoadSpec {
             height[side].push(base[side]);
             mu[side].push(last_mu[side]);
         }
-        Ok((RoadTable::new(step, height, mu)?, spans))
+        Ok((RoadTable::new(step, height, mu)?, built))
     }
+}
+
+/// A section as built: where it lies, and what an ISO 8608 one was generated from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Built {
+    /// Where it starts and ends along the path, m (its length rounded to whole sample steps).
+    pub span_m: (f64, f64),
+    /// An `iso8608` section's generator with every default filled in (class resolved to its
+    /// Gd(n0)); `None` for the other surfaces.
+    pub iso8608: Option<Iso8608>,
 }
 
 /// A section made ready to sample: its length and its heights as a function of the distance
 /// into it.
 struct Shape {
     length_m: f64,
+    /// The generator of an `iso8608` section.
+    iso8608: Option<Iso8608>,
     /// The section's friction per track (a measured file's own friction is multiplied in
     /// [`Shape::at`]).
     mu: [f64; 2],
@@ -407,6 +421,7 @@ impl Shape {
         let default_length = data.as_ref().map(Measured::length_m);
         let length_m = ranged("length_m", s.length_m, default_length, step, 1e6)?;
         let edge = |max: f64| ranged("edge_m", s.edge_m, Some(0.02_f64.min(max)), step, max);
+        let mut iso = None;
         let kind = match s.surface.as_str() {
             "flat" => Kind::Flat,
             "bump" => Kind::Bump(sides(ranged("height_m", s.height_m, None, -0.5, 0.5)?)?),
@@ -495,10 +510,16 @@ impl Shape {
                 )?;
                 let tracks = iso8608::profile(&spec, length_m, step)
                     .map_err(|e| err("class", format!("cannot be generated: {e}")))?;
+                iso = Some(spec);
                 Kind::Profile(tracks, fade, step)
             }
         };
-        Ok(Self { length_m, mu, kind })
+        Ok(Self {
+            length_m,
+            iso8608: iso,
+            mu,
+            kind,
+        })
     }
 
     /// Left and right height (m, from the section's start level) and friction at `u` m into
@@ -536,10 +557,10 @@ impl Shape {
 mod tests {
     use super::*;
 
-    fn build(text: &str) -> Result<(RoadTable, Vec<(f64, f64)>), RoadError> {
+    fn build(text: &str) -> Result<(RoadTable, Vec<Built>), RoadError> {
         RoadSpec::parse(text)
             .unwrap()
-            .build_with_spans(&|_| Err("no files here".into()))
+            .build_sections(&|_| Err("no files here".into()))
     }
 
     #[test]
@@ -554,7 +575,8 @@ mod tests {
         )
         .unwrap();
         assert_eq!(spans.len(), 5);
-        assert!((spans[4].1 - 5.5).abs() < 1e-9 && (t.length_m() - 5.5).abs() < 1e-9);
+        assert!((spans[4].span_m.1 - 5.5).abs() < 1e-9 && (t.length_m() - 5.5).abs() < 1e-9);
+        assert!(spans.iter().all(|b| b.iso8608.is_none()));
         let at = |s: f64| t.at(s);
         // The bump's top, on the left track only.
         assert!((at(1.25)[0] - 0.04).abs() < 1e-12 && at(1.25)[1] == 0.0);
@@ -608,5 +630,18 @@ mod tests {
         assert!(e.contains("the header is `s,z`"), "{e}");
         let e = Measured::parse_csv("s_m,z_left_m,z_right_m\n0,0,x\n").unwrap_err();
         assert!(e.contains("line 2: `0,0,x` is not 3 finite numbers"), "{e}");
+    }
+
+    #[test]
+    fn an_iso_section_is_built_with_its_defaults_filled_in() {
+        let (_, built) =
+            build("[[section]]\nsurface = \"iso8608\"\nlength_m = 50.0\nclass = \"C\"\nseed = 3\n")
+                .unwrap();
+        let iso = built[0].iso8608.as_ref().expect("the generator");
+        assert_eq!(iso.gd_n0, iso8608::class_gd_n0('C').unwrap());
+        assert_eq!(iso.band, iso8608::DEFAULT_BAND);
+        assert_eq!(iso.waviness, iso8608::DEFAULT_WAVINESS);
+        assert_eq!(iso.seed, 3);
+        assert!(matches!(iso.tracks, Tracks::Coherent { track_width_m } if track_width_m == 1.5));
     }
 }
