@@ -17,7 +17,12 @@ Usage: scripts/readme_check.py [README.md] [--rollplant target/release/rollplant
 - Exit status 0 is expected; a real-time campaign may also exit 1 (a case failed: on a shared
   machine a failed verdict can be a stall of the machine's, which tests/campaign.rs judges), but
   it must print its verdicts.
-Exit status 1 if any command failed.
+- A table of figures whose lead paragraph names one command of a deterministic kind
+  (`reproduce`, `analyze`, `simulate`, `road check`, `test ... --lockstep`) is compared with that
+  command's output: each row verbatim where the command prints the same table, otherwise every
+  number of the table must be among the output's; tables of figures measured on a machine
+  (timings, jitter) are listed as not compared, with why.
+Exit status 1 if any command failed or any figure differs.
 """
 
 import os
@@ -65,6 +70,80 @@ def commands(readme: str):
             argv = [a for a in argv if not (a.startswith("[") or a.endswith("]"))]
             out.append((first + start, block, argv, comment.strip()))
     return out
+
+
+# The commands whose output does not depend on the machine: their figures are compared.
+DETERMINISTIC = [["reproduce"], ["analyze"], ["simulate"], ["road", "check"]]
+NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?![\w])")
+
+
+def tables(readme: str):
+    """(line, rows, lead paragraph) of each markdown table of the README, outside code blocks."""
+    lines = readme.split("\n")
+    fenced, out, k = False, [], 0
+    while k < len(lines):
+        if lines[k].startswith("```"):
+            fenced = not fenced
+        if fenced or not lines[k].startswith("|"):
+            k += 1
+            continue
+        start = k
+        while k < len(lines) and lines[k].startswith("|"):
+            k += 1
+        j = start - 1
+        while j > 0 and not lines[j].strip():
+            j -= 1
+        lead = []
+        while j >= 0 and lines[j].strip() and not lines[j].startswith("|"):
+            lead.insert(0, lines[j])
+            j -= 1
+        out.append((start + 1, lines[start:k], " ".join(lead)))
+    return out
+
+
+def table_source(lead: str):
+    """The deterministic rollplant command a table's lead paragraph names, else (None, why)."""
+    named = []
+    for code in re.findall(r"`([^`]+)`", lead):
+        words = shlex.split(code)
+        args = rollplant_args(words)
+        if args is None and words[:1] == ["rollplant"]:
+            args = words[1:]
+        if args is None and any(words[: len(d)] == d for d in DETERMINISTIC):
+            args = words
+        if args:
+            named.append(args)
+    if not lead.rstrip().endswith(":"):
+        return None, "no command introduces it (its lead paragraph does not end with ':')"
+    runnable = [a for a in named
+                if any(a[: len(d)] == d for d in DETERMINISTIC)
+                or (a[:1] == ["test"] and "--lockstep" in a)]
+    if len(runnable) == 1 and not any(re.fullmatch(r"[A-Z]", w) for w in runnable[0]):
+        return runnable[0], None
+    if any(re.fullmatch(r"[A-Z]", w) for a in runnable for w in a):
+        return None, "its command is a template (R, B, V: one run per row)"
+    if runnable:
+        return None, f"its lead names {len(runnable)} commands"
+    return None, "figures measured on a machine, or no command named"
+
+
+def compare_table(rows, out: str):
+    """What of a table's figures the output lacks (empty when all are there)."""
+    body = [r for r in rows[2:]]
+    printed = {l.strip() for l in out.splitlines()}
+    if rows[0].strip() in printed:
+        return [r for r in body if r.strip() not in printed]
+    have = [float(n) for n in NUMBER.findall(out)]
+
+    def shown(n: str) -> bool:
+        # The README rounds (10.31 for 10.313) and may change the prefix (41.8 ms for 0.0418 s).
+        places = len(n.partition(".")[2])
+        x = float(n)
+        # Within half a unit of its last digit (10.80 for a printed 10.795).
+        return any(abs(y * scale - x) <= 0.5 * 10 ** -places * (1 + 1e-9)
+                   for y in have for scale in (1, 1e3, 1e-3))
+    return [f"{n} (in {r.strip()[:60]}...)" for r in body
+            for n in NUMBER.findall(r) if not shown(n)]
 
 
 def rollplant_args(argv):
@@ -181,6 +260,17 @@ def main() -> int:
                 bout, bok = "no end 10 s after SIGINT", False
             (ran if bok else failed).append((bwhere, bshown + "   [until the next command ended, then SIGINT]",
                                              proc.returncode, took, bout))
+    checked, differ, unchecked = [], [], []
+    for line, rows, lead in tables(readme.read_text()):
+        where = f"README.md:{line}"
+        args, why = table_source(lead)
+        if args is None:
+            unchecked.append((where, why))
+            continue
+        p = subprocess.run([str(binary)] + args, cwd=cwd, capture_output=True, text=True,
+                           timeout=TIMEOUT_S)
+        missing = compare_table(rows, p.stdout) if p.returncode == 0 else [f"exit {p.returncode}"]
+        (differ if missing else checked).append((where, " ".join(args), len(rows) - 2, missing))
     print(f"readme-check: {len(found)} commands in {readme}: {len(ran)} ran as written, "
           f"{len(failed)} failed, {len(skipped)} cannot run here")
     for where, shown, code, took, _ in ran:
@@ -189,7 +279,17 @@ def main() -> int:
         print(f"  cannot {where}: {shown}\n         {why}")
     for where, shown, code, took, out in failed:
         print(f"  FAILED {where}: {shown}  (exit {code}, {took:.1f} s)\n{tail(out)}")
-    if failed:
+    print(f"readme-check: {len(checked) + len(differ) + len(unchecked)} tables: {len(checked)} "
+          f"match their command's output, {len(differ)} differ, {len(unchecked)} not compared")
+    for where, shown, n, _ in checked:
+        print(f"  same   {where}: {n} rows, from {shown}")
+    for where, why in unchecked:
+        print(f"  not    {where}: {why}")
+    for where, shown, n, missing in differ:
+        print(f"  DIFFER {where}: {n} rows, from {shown}; not in its output:")
+        for m in missing[:10]:
+            print(f"         {m}")
+    if failed or differ:
         print(f"  what the commands wrote is kept in {cwd}")
         return 1
     shutil.rmtree(cwd)

@@ -66,8 +66,9 @@ fn verdicts(v: &serde_json::Value) -> Vec<(String, bool)> {
 #[test]
 fn the_builtin_pid_passes_the_shipped_suite_with_junit_and_html_reports() {
     let dir = scratch("pass");
-    let junit = dir.join("out.xml");
     let report = dir.join("report");
+    // Inside the report's folder, which does not exist yet: the index links it.
+    let junit = report.join("junit.xml");
     let out = rollplant(&[
         "test",
         SUITE,
@@ -139,6 +140,7 @@ assert all(c.system_out and "ok" in c.system_out for c in cases)
     // in-process virtual bus each case ran on, not vcan0.
     let links = assert_report_links_its_files(&report);
     assert!(links.contains("roll-state-dropped.log"), "{links:?}");
+    assert!(links.contains("junit.xml"), "{links:?}");
     for case in ["fig5-75-active", "roll-state-dropped"] {
         let buses = candump_channels(&report.join(format!("{case}.log")));
         assert_eq!(buses.len(), 1, "{case}: {buses:?}");

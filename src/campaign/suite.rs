@@ -45,7 +45,7 @@ use crate::bus::BusProfile;
 use crate::bus::quantity::Output;
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
-use crate::model::limits::SPEED_KMH;
+use crate::model::limits::{CASE_DURATION_S, SPEED_KMH};
 use crate::plant::inject::{Fault, FaultError, FaultKind, Scheduled, Target, TargetKind};
 
 /// A suite that cannot be used: file, key, reason.
@@ -261,12 +261,9 @@ pub fn parse_suite(
             }
         };
         let duration_s = c.duration_s.unwrap_or(rule.duration_s);
-        if !(duration_s > 0.0 && duration_s <= 600.0) {
-            return Err(err(
-                at("duration_s"),
-                format!("{duration_s} is outside (0, 600] s"),
-            ));
-        }
+        CASE_DURATION_S
+            .check(duration_s)
+            .map_err(|e| err(at("duration_s"), e.to_string()))?;
         let mut faults = Vec::new();
         for (j, f) in c.faults.into_iter().enumerate() {
             let key = |k: &str| format!("case[{i}].fault[{j}].{k}");

@@ -4,14 +4,14 @@
 use std::path::PathBuf;
 
 use super::model::{DEFAULT_VEHICLE, PHYSICAL_VEHICLE, load_vehicle};
-use crate::model::limits::SPEED_KMH;
+use crate::model::limits::{MODEL_STEP_S, SPEED_KMH};
 use crate::model::{BarMode, Vehicle, VehicleParams};
 
 /// Options of `rollplant analyze`.
 #[derive(clap::Args)]
 pub struct AnalyzeArgs {
     /// Speed, km/h.
-    #[arg(long, default_value_t = 75.0, value_name = "V")]
+    #[arg(long, default_value_t = 75.0, value_name = "V", help = format!("Speed, {}", SPEED_KMH.text()))]
     pub speed_kmh: f64,
     /// Stabilizer bar (the cornering is also given without one).
     #[arg(long, value_enum, default_value = "passive")]
@@ -21,7 +21,8 @@ pub struct AnalyzeArgs {
     #[arg(long, value_name = "FILE")]
     pub vehicle: Vec<String>,
     /// Integration step the RK4 stability is judged at, s.
-    #[arg(long, default_value_t = 0.001, value_name = "S")]
+    #[arg(long, default_value_t = 0.001, value_name = "S",
+          help = format!("Integration step the RK4 stability is judged at, {}", MODEL_STEP_S.text()))]
     pub dt: f64,
     /// Print the analysis as JSON.
     #[arg(long)]

@@ -81,7 +81,7 @@ pub struct RtArgs {
     /// Do not pin to a CPU.
     #[arg(long)]
     pub no_affinity: bool,
-    /// SCHED_FIFO priority.
+    /// SCHED_FIFO priority, 1 to 99.
     #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(i32).range(1..=99))]
     pub priority: i32,
     /// Stay SCHED_OTHER instead of SCHED_FIFO.

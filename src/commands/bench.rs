@@ -17,6 +17,7 @@ use crate::ecu::{
     Controller, EcuOnBus, EcuReport, SessionBus, SessionCase, SessionPhase, ecu_rt_options,
 };
 use crate::maneuver::SteeringRule;
+use crate::model::limits::SPEED_KMH;
 use crate::model::{Vehicle, VehicleParams};
 use crate::rt::{Clock, MonotonicClock};
 use crate::sim::{Figure, SimSettings, Summary, simulate};
@@ -40,7 +41,7 @@ pub struct BenchArgs {
     #[arg(long, default_value = "paper-fig5", value_name = "NAME|FILE")]
     pub maneuver: String,
     /// Speed, km/h.
-    #[arg(long, default_value_t = 75.0, value_name = "V")]
+    #[arg(long, default_value_t = 75.0, value_name = "V", help = format!("Speed, {}", SPEED_KMH.text()))]
     pub speed_kmh: f64,
     /// What the ECU plays.
     #[command(flatten)]
@@ -71,10 +72,10 @@ pub struct BenchArgs {
     #[arg(long, value_name = "N")]
     pub ecu_cpu: Option<usize>,
     /// The ECU loop releases this many periods after the plant's (both run on one clock), so
-    /// the round trip is the same in every run.
+    /// the round trip is the same in every run; 0 to 1 (1 excluded).
     #[arg(long, value_name = "PERIODS", default_value = "0.5", value_parser = crate::ecu::parse_offset)]
     pub ecu_phase: f64,
-    /// SCHED_FIFO priority of the ECU loop (default: one below the plant's, so that when both
+    /// SCHED_FIFO priority of the ECU loop, 1 to 99 (default: one below the plant's, so that when both
     /// are due the plant runs first).
     #[arg(long, value_name = "P", value_parser = clap::value_parser!(i32).range(1..=99))]
     pub ecu_priority: Option<i32>,

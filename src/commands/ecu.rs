@@ -21,7 +21,7 @@ use crate::ecu::{
 };
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
-use crate::model::limits::SPEED_KMH;
+use crate::model::limits::{CONNECT_TIMEOUT_S, RUN_DURATION_S, SPEED_KMH};
 use crate::rt::{self, LoopConfig, RtOptions};
 
 /// What the ECU plays and records; shared by `rollplant ecu` and `rollplant bench`.
@@ -37,10 +37,12 @@ pub struct PlayArgs {
     #[arg(long, value_name = "FILE")]
     pub ecu_config: Option<String>,
     /// Model time of the run, s (default: the rule's).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S",
+          help = format!("Model time of the run, {} (default: the rule's)", RUN_DURATION_S.text()))]
     pub duration: Option<f64>,
     /// How long to wait for the plant, s.
-    #[arg(long, default_value_t = 5.0, value_name = "S")]
+    #[arg(long, default_value_t = 5.0, value_name = "S",
+          help = format!("How long to wait for the plant, {}", CONNECT_TIMEOUT_S.text()))]
     pub connect_timeout: f64,
     /// Record every frame the ECU sent (T) and received (R) as a candump log.
     #[arg(long, value_name = "FILE")]
@@ -82,7 +84,8 @@ pub struct EcuArgs {
     #[arg(long, value_name = "NAME|FILE", required_if_eq("role", "driver"))]
     pub maneuver: Option<String>,
     /// Speed set-point, km/h (default: the rule's, else 60).
-    #[arg(long, value_name = "V")]
+    #[arg(long, value_name = "V",
+          help = format!("Speed set-point, {} (default: the rule's, else 60)", SPEED_KMH.text()))]
     pub speed_kmh: Option<f64>,
     /// What to play.
     #[command(flatten)]
@@ -91,8 +94,8 @@ pub struct EcuArgs {
     #[command(flatten)]
     pub rt: RtArgs,
     /// Align the ECU loop to the plant: listen to its frames first, then release this many
-    /// periods after their arrivals (0.5 without a value), so that the round trip does not depend
-    /// on the random phase of two free-running loops.
+    /// periods after their arrivals (0 to 1, 1 excluded; 0.5 without a value), so that the round
+    /// trip does not depend on the random phase of two free-running loops.
     #[arg(long, value_name = "PERIODS", num_args = 0..=1, default_missing_value = "0.5",
           value_parser = crate::ecu::parse_offset)]
     pub align: Option<f64>,
@@ -117,15 +120,12 @@ pub fn plan_from(
         (Controller::None, b) => b.unwrap_or(BarMode::Passive),
     };
     let duration_s = play.duration.unwrap_or(rule.duration_s);
-    if !(duration_s > 0.0 && duration_s <= 3600.0) {
-        bail!("--duration {duration_s} s is outside (0, 3600] s");
-    }
-    if !(play.connect_timeout > 0.0 && play.connect_timeout <= 600.0) {
-        bail!(
-            "--connect-timeout {} s is outside (0, 600] s",
-            play.connect_timeout
-        );
-    }
+    RUN_DURATION_S
+        .check(duration_s)
+        .map_err(|e| anyhow::anyhow!("--duration {e}"))?;
+    CONNECT_TIMEOUT_S
+        .check(play.connect_timeout)
+        .map_err(|e| anyhow::anyhow!("--connect-timeout {e}"))?;
     let pid = match play.controller {
         Controller::Pid => Some(crate::config::load_ecu(play.ecu_config.as_deref())?),
         Controller::None => None,

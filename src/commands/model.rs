@@ -1,9 +1,8 @@
 //! The vehicle options the offline commands share (`simulate`, `reproduce`, `analyze`): the
 //! parameter file, its default, and the step RK4 must be able to take.
 
-use crate::model::limits::MODEL_STEP_S;
+use crate::model::limits::{MODEL_STEP_S, RUN_DURATION_S};
 use crate::model::{Vehicle, VehicleParams};
-use anyhow::bail;
 
 /// The vehicle and the step.
 #[derive(clap::Args)]
@@ -12,7 +11,8 @@ pub struct ModelArgs {
     #[arg(long, value_name = "FILE")]
     pub vehicle: Option<String>,
     /// Integration step, s.
-    #[arg(long, default_value_t = 0.001, value_name = "S")]
+    #[arg(long, default_value_t = 0.001, value_name = "S",
+          help = format!("Integration step, {}", MODEL_STEP_S.text()))]
     pub dt: f64,
 }
 
@@ -47,10 +47,9 @@ pub(super) fn load_vehicle(path: Option<&str>, dt: f64) -> anyhow::Result<Vehicl
     })
 }
 
-/// `d` if it is a run's duration rollplant takes: (0, 3600] s.
+/// `d` if it is a run's duration rollplant takes ([`RUN_DURATION_S`]).
 pub(super) fn check_duration(d: f64) -> anyhow::Result<f64> {
-    if !(d > 0.0 && d <= 3600.0) {
-        bail!("--duration {d} s is outside (0, 3600] s");
-    }
-    Ok(d)
+    RUN_DURATION_S
+        .check(d)
+        .map_err(|e| anyhow::anyhow!("--duration {e}"))
 }

@@ -13,6 +13,7 @@ use crate::bus::BusProfile;
 use crate::can::Frame;
 use crate::can::candump::{CandumpLine, CandumpReader};
 use crate::model::BarMode;
+use crate::model::limits::SPEED_KMH;
 use crate::plant::{
     Mismatch, Plant, ReplayError, ReplayReport, differing_signals, output_name, replay,
 };
@@ -34,7 +35,10 @@ pub struct ReplayArgs {
     #[arg(long, value_name = "FILE")]
     pub road: Option<String>,
     /// Start speed the run used, km/h (default: the sidecar's, else the plant settings').
-    #[arg(long, value_name = "V")]
+    #[arg(long, value_name = "V", help = format!(
+        "Start speed the run used, {} (default: the sidecar's, else the plant settings')",
+        SPEED_KMH.text()
+    ))]
     pub speed_kmh: Option<f64>,
     /// Bar mode the run started with (default: the sidecar's, else the plant settings').
     #[arg(long, value_enum)]

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use super::model::{DEFAULT_VEHICLE, ModelArgs, check_duration, load_vehicle};
 use crate::maneuver::SteeringRule;
 use crate::model::Vehicle;
+use crate::model::limits::RUN_DURATION_S;
 use crate::report;
 
 /// Options of `rollplant reproduce`.
@@ -18,7 +19,8 @@ pub struct ReproduceArgs {
     #[arg(long)]
     pub json: bool,
     /// Simulated time per case, s.
-    #[arg(long, default_value_t = 8.0, value_name = "S")]
+    #[arg(long, default_value_t = 8.0, value_name = "S",
+          help = format!("Simulated time per case, {}", RUN_DURATION_S.text()))]
     pub duration: f64,
     /// The vehicle and the step.
     #[command(flatten)]

@@ -10,6 +10,7 @@ use super::recorder::{PlantRecorder, RecorderSettings};
 use crate::config::plant_from;
 use crate::live::LiveSummary;
 use crate::model::BarMode;
+use crate::model::limits::SPEED_KMH;
 use crate::plant::{PlantSummary, RealTimeSettings, plant_filter, realtime};
 use anyhow::bail;
 use serde::Serialize;
@@ -36,7 +37,7 @@ pub struct RunArgs {
     #[command(flatten)]
     pub road: super::args::RoadArgs,
     /// Start speed, km/h (default: the config's).
-    #[arg(long, value_name = "V")]
+    #[arg(long, value_name = "V", help = format!("Start speed, {} (default: the config's)", SPEED_KMH.text()))]
     pub speed_kmh: Option<f64>,
     /// Bar mode at start (default: the config's).
     #[arg(long, value_enum)]

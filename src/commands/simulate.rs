@@ -11,7 +11,7 @@ use super::args::{BusArgs, RoadArgs};
 use super::model::{ModelArgs, check_duration};
 use super::recorder::CandumpFile;
 use crate::maneuver::SteeringRule;
-use crate::model::limits::SPEED_KMH;
+use crate::model::limits::{RUN_DURATION_S, SPEED_KMH};
 use crate::model::{BarMode, Vehicle};
 use crate::report;
 use crate::sim::{Ride, SimSettings, Summary, simulate};
@@ -24,13 +24,15 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "NAME|FILE")]
     pub maneuver: String,
     /// Speed, km/h (default: the rule's, else 60).
-    #[arg(long, value_name = "V")]
+    #[arg(long, value_name = "V",
+          help = format!("Speed, {} (default: the rule's, else 60)", SPEED_KMH.text()))]
     pub speed_kmh: Option<f64>,
     /// Stabilizer bar.
     #[arg(long, value_enum, default_value = "passive")]
     pub bar: BarMode,
     /// Simulated time, s (default: the rule's).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S",
+          help = format!("Simulated time, {} (default: the rule's)", RUN_DURATION_S.text()))]
     pub duration: Option<f64>,
     /// Let the car coast instead of holding its speed.
     #[arg(long)]

@@ -86,7 +86,7 @@ pub struct TestArgs {
     /// Vehicle parameter file (default: the paper's vehicle).
     #[arg(long, value_name = "FILE")]
     pub vehicle: Option<String>,
-    /// Write the verdicts as JUnit XML.
+    /// Write the verdicts as JUnit XML (its folder is created; the --report index links it).
     #[arg(long, value_name = "FILE")]
     pub junit: Option<PathBuf>,
     /// Write an HTML report (index.html, a plot and a candump log per case) into this folder.
@@ -526,12 +526,24 @@ fn tail_of(path: &std::path::Path, max: u64) -> String {
 /// `rollplant test`: the reports written, the results printed; exit status 1 when a case
 /// failed, 2 when the suite could not run.
 pub(super) fn command(a: TestArgs) -> anyhow::Result<()> {
-    let Campaign { report, written } = run_campaign(&a).map_err(|e| e.context(SuiteNotRun))?;
+    let Campaign {
+        report,
+        mut written,
+    } = run_campaign(&a).map_err(|e| e.context(SuiteNotRun))?;
     if let Some(path) = &a.junit {
         let xml = junit::junit_xml(&report)?;
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent)
+                .with_context(|| format!("cannot create {}", parent.display()))
+                .map_err(|e| e.context(SuiteNotRun))?;
+        }
         std::fs::write(path, xml)
             .with_context(|| format!("cannot write {}", path.display()))
             .map_err(|e| e.context(SuiteNotRun))?;
+        // The report's index links it (or names its path, outside the report's folder).
+        written
+            .campaign
+            .push(("the verdicts as JUnit XML (--junit)".into(), path.clone()));
     }
     if let Some(dir) = &a.report {
         html::write_report(&report, dir, &written).map_err(|e| e.context(SuiteNotRun))?;

@@ -27,6 +27,11 @@ pub struct OutOfLimit {
 }
 
 impl Limit {
+    /// The range as a help text reads it: `1 to 200 km/h`.
+    pub fn text(&self) -> String {
+        format!("{} to {} {}", self.min, self.max, self.unit)
+    }
+
     /// Whether `value` is finite and within the range.
     pub fn contains(&self, value: f64) -> bool {
         value.is_finite() && (self.min..=self.max).contains(&value)
@@ -70,6 +75,30 @@ pub const MODEL_STEP_S: Limit = Limit {
 pub const LOOP_PERIOD_S: Limit = Limit {
     min: 1e-4,
     max: MODEL_STEP_S.max,
+    unit: "s",
+};
+
+/// The length of an offline or ECU run on the command line (`simulate`, `reproduce`, `ecu`,
+/// `bench`), s: one 1 ms step to an hour \[ENG\] (the offline outputs are kept in memory: an
+/// hour at 1 ms is 3.6 million samples).
+pub const RUN_DURATION_S: Limit = Limit {
+    min: 0.001,
+    max: 3600.0,
+    unit: "s",
+};
+
+/// The length of one campaign case, s: one 1 ms step to 10 minutes \[ENG\] (a case's traces
+/// are kept for its report; standard manoeuvres last 5-30 s).
+pub const CASE_DURATION_S: Limit = Limit {
+    min: 0.001,
+    max: 600.0,
+    unit: "s",
+};
+
+/// How long an ECU waits for the plant's first frame, s \[ENG\]: above 0, up to 10 minutes.
+pub const CONNECT_TIMEOUT_S: Limit = Limit {
+    min: 0.001,
+    max: 600.0,
     unit: "s",
 };
 

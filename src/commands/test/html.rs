@@ -279,6 +279,7 @@ fn panels(case: &CaseResult) -> Vec<Panel> {
     let line = |label: &str, f: &dyn Fn(&crate::sim::Sample) -> f64| Series {
         label: label.into(),
         points: thin().map(|x| (x.time, f(x))).collect(),
+        ..Default::default()
     };
     let bands: Vec<(f64, f64)> = case.faults.iter().map(|f| (f.from_s, f.to_s)).collect();
     let limits = |metric: &str, both_signs: bool| -> Vec<Limit> {
