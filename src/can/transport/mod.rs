@@ -37,7 +37,8 @@ pub use self::counters::{BusError, Counters, ErrorKind};
 pub use self::error::{NoCanReason, OpenError, RecvError, SendError};
 pub use self::filter::IdFilter;
 pub use self::reconnect::{
-    Opener, Outages, RETRY as REOPEN_PERIOD, Reconnecting, is_lost, open_reconnecting,
+    Opener, OutageSpan, Outages, RETRY as REOPEN_PERIOD, Reconnecting, SPANS_KEPT, is_lost,
+    open_reconnecting,
 };
 pub use self::socketcan::SocketCan;
 pub use self::udp_multicast::{DEFAULT_GROUP_V4, DEFAULT_GROUP_V6, DEFAULT_PORT, UdpMulticast};
