@@ -10,6 +10,7 @@ pub mod closed_form;
 mod cornering;
 mod modes;
 mod plots;
+pub mod ride;
 pub mod steady_state;
 mod text;
 
@@ -41,6 +42,8 @@ pub struct VehicleAnalysis {
     pub single_track: closed_form::SingleTrack,
     /// Static stability factor T / (2 h), g.
     pub static_stability_factor_g: f64,
+    /// The ride at straight driving with the bar setting, then without a bar (if it has one).
+    pub ride: Vec<RideRow>,
     /// The vehicle's g, m/s^2 (for plotting in g).
     #[serde(skip)]
     pub gravity_mps2: f64,
@@ -98,6 +101,7 @@ pub fn analyze(
             })
         })
         .collect::<Result<Vec<_>, _>>()?;
+    let ride = bars.iter().map(|&b| RideRow::of(vehicle, speed, b)).collect();
     Ok(VehicleAnalysis {
         vehicle: name.to_string(),
         bar_travel: p.stabilizer_bar.travel,
@@ -108,8 +112,78 @@ pub fn analyze(
         cornering,
         single_track: closed_form::single_track(p, speed),
         static_stability_factor_g: closed_form::static_stability_factor(p),
+        ride,
         gravity_mps2: p.body.gravity_mps2,
     })
+}
+
+/// The ISO 8608 classes the ride is given for.
+pub const RIDE_CLASSES: [char; 5] = ['A', 'B', 'C', 'D', 'E'];
+
+/// The ride at straight driving with one bar setting, from the linear model with the road as
+/// its input ([`ride::RideModel`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct RideRow {
+    /// The bar setting.
+    pub bar: BarMode,
+    /// Where the body's vertical acceleration per m of road, all four wheels in phase (a
+    /// four-poster rig), peaks, Hz: the body's bounce.
+    pub heave_peak_hz: f64,
+    /// Where a wheel's dynamic load per m of road under it peaks, Hz: wheel hop, front and rear.
+    pub wheel_hop_peak_hz: [f64; 2],
+    /// The weighted RMS the linear model expects on each class of [`RIDE_CLASSES`] at the
+    /// analysis speed (the class mean, the default band and waviness, coherent tracks the
+    /// car's front track apart).
+    pub expected: Vec<ExpectedRide>,
+}
+
+/// The ride the linear model expects on one ISO 8608 class.
+#[derive(Debug, Clone, Serialize)]
+pub struct ExpectedRide {
+    /// The class.
+    pub class: char,
+    /// ISO 2631-1 Wk-weighted RMS vertical acceleration at the CG, m/s^2.
+    pub rms_accel_wk_mps2: f64,
+    /// We-weighted RMS roll acceleration, rad/s^2.
+    pub rms_roll_accel_we: f64,
+}
+
+impl RideRow {
+    fn of(vehicle: &Vehicle, speed: f64, bar: BarMode) -> Self {
+        use ride::{RideModel, RideOutput, peak_hz};
+        let m = RideModel::of(vehicle, speed, bar);
+        let in_phase = |f: f64| {
+            m.response(&[RideOutput::HeaveAccel], f)
+                .map_or(0.0, |h| h[0].iter().sum::<nalgebra::Complex<f64>>().norm())
+        };
+        let load = |k: usize| {
+            move |f: f64| {
+                m.response(&[RideOutput::WheelLoad(k)], f)
+                    .map_or(0.0, |h| h[0][k].norm())
+            }
+        };
+        let track_width_m = 2.0 * vehicle.params().front.half_track_m;
+        let expected = RIDE_CLASSES
+            .iter()
+            .map(|&class| {
+                let mut road = crate::road::iso8608::Iso8608::of_class(class, 1)
+                    .expect("a class of A..E");
+                road.tracks = crate::road::iso8608::Tracks::Coherent { track_width_m };
+                let rms = |o, w| m.expected_rms(o, &road, Some(w), 4000);
+                ExpectedRide {
+                    class,
+                    rms_accel_wk_mps2: rms(RideOutput::HeaveAccel, crate::sim::weighting::Weighting::Wk),
+                    rms_roll_accel_we: rms(RideOutput::RollAccel, crate::sim::weighting::Weighting::We),
+                }
+            })
+            .collect();
+        Self {
+            bar,
+            heave_peak_hz: peak_hz(in_phase, 0.5, 4.0, 400),
+            wheel_hop_peak_hz: [peak_hz(load(0), 4.0, 25.0, 400), peak_hz(load(2), 4.0, 25.0, 400)],
+            expected,
+        }
+    }
 }
 
 impl VehicleAnalysis {

@@ -101,7 +101,48 @@ understeer gradient {:.3} deg/g ({:.3} with aligning moments), yaw-rate gain {:.
     for c in &a.cornering {
         cornering(&mut t, c, a.static_stability_factor_g);
     }
+    ride(&mut t, a);
     t
+}
+
+fn ride(t: &mut String, a: &VehicleAnalysis) {
+    let _ = writeln!(
+        t,
+        "\nRide at {:.0} km/h (linear model, the road r_ij as its input; ISO 8608 class means, \
+         coherent tracks):",
+        a.speed_kmh
+    );
+    let classes: Vec<String> = super::RIDE_CLASSES.iter().map(char::to_string).collect();
+    let _ = writeln!(
+        t,
+        "| bar | body bounce peak (Hz) | wheel hop peak front / rear (Hz) | Wk RMS {} (m/s^2) | \
+         We RMS roll {} (rad/s^2) |",
+        classes.join(" / "),
+        classes.join(" / ")
+    );
+    let _ = writeln!(t, "|---|---|---|---|---|");
+    for r in &a.ride {
+        let wk: Vec<String> = r
+            .expected
+            .iter()
+            .map(|e| format!("{:.3}", e.rms_accel_wk_mps2))
+            .collect();
+        let we: Vec<String> = r
+            .expected
+            .iter()
+            .map(|e| format!("{:.4}", e.rms_roll_accel_we))
+            .collect();
+        let _ = writeln!(
+            t,
+            "| {} | {:.3} | {:.2} / {:.2} | {} | {} |",
+            bar_name(r.bar),
+            r.heave_peak_hz,
+            r.wheel_hop_peak_hz[0],
+            r.wheel_hop_peak_hz[1],
+            wk.join(" / "),
+            we.join(" / ")
+        );
+    }
 }
 
 fn cornering(t: &mut String, c: &Cornering, ssf: f64) {

@@ -1,0 +1,102 @@
+//! Out of sample: the linear model's ride (`analysis::ride`, the road r_ij as an input of the
+//! linearised model) against the nonlinear model in the time domain on the same road, and its
+//! wheel hop against the closed form of a wheel on its spring, damper and tire.
+
+use nalgebra::Complex;
+use rollplant::analysis::ride::{RideModel, RideOutput, peak_hz};
+use rollplant::config::load_road;
+use rollplant::maneuver::SteeringRule;
+use rollplant::model::{BarMode, Vehicle, VehicleParams};
+use rollplant::sim::weighting::Weighting;
+use rollplant::sim::{Ride, SimSettings, simulate};
+
+/// On the shipped class C road at 20 m/s, the Wk-weighted RMS body acceleration and the
+/// We-weighted RMS roll acceleration `simulate` measures over 1.7 km are within 5 % of what the
+/// linear model expects from the road's PSD, with and without the bar.
+#[test]
+fn on_a_class_c_road_the_time_domain_ride_is_the_linear_model_s() {
+    let road = load_road("hil-config/roads/iso-c.toml").unwrap();
+    let iso = road
+        .sections
+        .iter()
+        .find_map(|b| b.iso8608.clone())
+        .expect("an ISO 8608 section");
+    let start_m = road
+        .sections
+        .iter()
+        .find(|b| b.iso8608.is_some())
+        .unwrap()
+        .span_m
+        .0;
+    let paper = Vehicle::new(VehicleParams::paper());
+    let on_road = paper.clone().with_road(road.table.clone());
+    let speed = 20.0;
+    let rule = SteeringRule::load("straight").unwrap();
+    for bar in [BarMode::None, BarMode::Passive] {
+        let settings = SimSettings {
+            speed,
+            bar_mode: bar,
+            hold_speed: true,
+            dt: 1e-3,
+            duration: 90.0,
+        };
+        let (samples, _) = simulate(&on_road, &rule, &settings).unwrap();
+        // From 2 s after the section's 5 m fade-in: the rear wheels are on it, the start-up
+        // transient has died away.
+        let from = (((start_m + 5.0) / speed + 2.0) / settings.dt) as usize;
+        let ride = Ride::of(&samples[from..], paper.static_loads()).unwrap();
+        let model = RideModel::of(&paper, speed, bar);
+        let wk = model.expected_rms(RideOutput::HeaveAccel, &iso, Some(Weighting::Wk), 4000);
+        let we = model.expected_rms(RideOutput::RollAccel, &iso, Some(Weighting::We), 4000);
+        println!(
+            "{bar:?}: Wk RMS {:.4} m/s^2 in the time domain, {wk:.4} expected; We roll RMS \
+             {:.5} rad/s^2, {we:.5} expected",
+            ride.rms_accel_wk_mps2, ride.rms_roll_accel_we
+        );
+        assert!(
+            (ride.rms_accel_wk_mps2 / wk - 1.0).abs() <= 0.05,
+            "{bar:?}: Wk {} against {wk}",
+            ride.rms_accel_wk_mps2
+        );
+        assert!(
+            (ride.rms_roll_accel_we / we - 1.0).abs() <= 0.05,
+            "{bar:?}: We {} against {we}",
+            ride.rms_roll_accel_we
+        );
+    }
+}
+
+/// Without a bar, a wheel's load per m of road under it peaks where a wheel of mass m_u on
+/// its spring K and damper C (to a body that stands still at wheel-hop frequencies) and its
+/// tire KT says: |F/R| = KT |m_u w^2 - K - j w C| / |KT + K - m_u w^2 + j w C|, within 2 %.
+#[test]
+fn the_wheel_hop_peak_is_the_closed_form_s() {
+    let paper = Vehicle::new(VehicleParams::paper());
+    let model = RideModel::of(&paper, 20.0, BarMode::None);
+    for (axle, wheel) in [(0, 0), (1, 2)] {
+        let a = paper.params().axle(axle);
+        let (m, k, c, kt) = (
+            a.unsprung_mass_kg,
+            a.spring_npm,
+            a.damper_nspm,
+            a.tire_vertical_npm,
+        );
+        let closed = |f: f64| {
+            let w = 2.0 * std::f64::consts::PI * f;
+            let num = Complex::new(m * w * w - k, -w * c);
+            let den = Complex::new(kt + k - m * w * w, w * c);
+            kt * num.norm() / den.norm()
+        };
+        let linear = |f: f64| {
+            model
+                .response(&[RideOutput::WheelLoad(wheel)], f)
+                .map_or(0.0, |h| h[0][wheel].norm())
+        };
+        let (fc, fl) = (
+            peak_hz(closed, 4.0, 25.0, 2000),
+            peak_hz(linear, 4.0, 25.0, 2000),
+        );
+        println!("axle {axle}: wheel-load peak {fl:.3} Hz, closed form {fc:.3} Hz");
+        assert!((fl / fc - 1.0).abs() <= 0.02, "axle {axle}: {fl} against {fc}");
+    }
+}
