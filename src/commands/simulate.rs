@@ -89,7 +89,10 @@ pub(super) fn command(a: SimulateArgs) -> anyhow::Result<()> {
     // The ride on a road (on the flat road of the paper a straight run has none to speak of,
     // and the Figure 5 turn is judged by its roll).
     let ride = match vehicle.road() {
-        Some(_) => Some(Ride::of(&samples, vehicle.static_loads())?),
+        Some(_) => Some(
+            Ride::of(&samples, vehicle.static_loads())?
+                .at_seats(&samples, &vehicle.params().seats)?,
+        ),
         None => None,
     };
     if let Some(path) = &a.csv {

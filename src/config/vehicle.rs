@@ -234,6 +234,14 @@ pub fn validate_vehicle(file: &str, p: &VehicleParams) -> Result<(), ConfigError
             "N",
         )?;
     }
+    // Seats on the body: within a wheelbase and a track of the CG.
+    let (ahead, behind) = (b.cg_to_front_axle_m, b.cg_to_rear_axle_m);
+    let half = p.front.half_track_m.max(p.rear.half_track_m);
+    for (k, seat) in p.seats.iter().enumerate() {
+        let key = |what: &str| format!("seats[{k}].{what} (\"{}\")", seat.name);
+        check(&key("x_m"), seat.x_m, -behind, ahead, "m")?;
+        check(&key("y_m"), seat.y_m, -half, half, "m")?;
+    }
     Ok(())
 }
 

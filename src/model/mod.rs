@@ -24,7 +24,7 @@ pub use io::{BarMode, Drive, Inputs, Outputs};
 pub use linear::{INPUT_DIM, Linearization, Mode, ModeKind, RK4_STABLE_REAL, rk4_stable_step};
 pub use params::{
     ActiveBarParams, AxleParams, BarParams, BarTravel, BodyParams, PAPER_VEHICLE_TOML,
-    PHYSICAL_VEHICLE_TOML, SpeedHoldParams, TireParams, VehicleParams,
+    PHYSICAL_VEHICLE_TOML, Seat, SpeedHoldParams, TireParams, VehicleParams,
 };
 pub use stabilizer_bar::StabilizerBar;
 pub use state::{STATE_DIM, STATE_NAMES, State, WHEEL_NAMES};

@@ -24,6 +24,23 @@ pub struct VehicleParams {
     pub tire: TireParams,
     /// The ideal drive that holds the speed.
     pub speed_hold: SpeedHoldParams,
+    /// The seats ride comfort is judged at (ISO 2631-1 Wk at the seat), in the file's order;
+    /// none in a file without `[[seats]]`. The model's motion does not depend on them.
+    #[serde(default)]
+    pub seats: Vec<Seat>,
+}
+
+/// A seat: where on the body its occupant sits (the body's vertical acceleration there is
+/// heave + y roll + x pitch accelerations).
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Seat {
+    /// What the reports call it ("driver").
+    pub name: String,
+    /// Distance ahead of the CG, m (behind it negative).
+    pub x_m: f64,
+    /// Distance left of the CG, m (right negative).
+    pub y_m: f64,
 }
 
 /// The sprung body.

@@ -3,7 +3,7 @@
 
 use super::run::Sample;
 use super::weighting::{RideStats, Weighting, WeightingError, WeightingFilter};
-use crate::model::WHEEL_NAMES;
+use crate::model::{Seat, WHEEL_NAMES};
 use serde::Serialize;
 use std::fmt::Write;
 
@@ -30,6 +30,20 @@ pub struct Ride {
     pub dynamic_load_coefficient_max: f64,
     /// Per wheel: the time spent below [`UNLOADED_FRACTION`] of the static load, s.
     pub time_unloaded_s: [f64; 4],
+    /// The same vertical comfort at each seat of the vehicle file ([`Ride::at_seats`]); empty
+    /// until asked for.
+    pub seats: Vec<SeatRide>,
+}
+
+/// The vertical ride comfort at one seat.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SeatRide {
+    /// The seat's name in the vehicle file.
+    pub name: String,
+    /// Wk-weighted RMS vertical acceleration there, m/s^2.
+    pub rms_accel_wk_mps2: f64,
+    /// Wk-weighted vibration dose value there, m/s^1.75.
+    pub vdv_wk: f64,
 }
 
 impl Ride {
@@ -70,7 +84,33 @@ impl Ride {
             dynamic_load_coefficient: dlc,
             dynamic_load_coefficient_max: dlc.iter().copied().fold(0.0, f64::max),
             time_unloaded_s: unloaded,
+            seats: Vec::new(),
         })
+    }
+
+    /// The ride with the vertical comfort at `seats` too: the body's vertical acceleration at
+    /// a seat (x ahead of the CG, y left of it) is `heave + y roll + x pitch` accelerations.
+    pub fn at_seats(mut self, samples: &[Sample], seats: &[Seat]) -> Result<Self, WeightingError> {
+        let dt = match samples {
+            [a, b, ..] => b.time - a.time,
+            _ => return Err(WeightingError::BadStep { dt_s: 0.0 }),
+        };
+        for seat in seats {
+            let mut wk = WeightingFilter::new(Weighting::Wk, dt)?;
+            let mut stats = RideStats::new(dt)?;
+            for s in samples {
+                let o = &s.out;
+                stats.push(wk.filter(
+                    o.heave_accel + seat.y_m * o.roll_accel + seat.x_m * o.pitch_accel,
+                ));
+            }
+            self.seats.push(SeatRide {
+                name: seat.name.clone(),
+                rms_accel_wk_mps2: stats.rms(),
+                vdv_wk: stats.vdv(),
+            });
+        }
+        Ok(self)
     }
 
     /// The ride as a bench engineer reads it.
@@ -85,6 +125,13 @@ impl Ride {
              m/s^1.75; We RMS roll {:.4} rad/s^2",
             self.rms_accel_wk_mps2, self.vdv_wk, self.rms_roll_accel_we
         );
+        for s in &self.seats {
+            let _ = writeln!(
+                t,
+                "  at the {:<12}     Wk RMS {:.3} m/s^2, VDV {:.3} m/s^1.75",
+                s.name, s.rms_accel_wk_mps2, s.vdv_wk
+            );
+        }
         let per_wheel: Vec<String> = WHEEL_NAMES
             .iter()
             .zip(self.dynamic_load_coefficient)
@@ -98,5 +145,52 @@ impl Ride {
             UNLOADED_FRACTION * 100.0
         );
         t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Outputs;
+
+    /// 10 s at 1 ms of a body that heaves, rolls and pitches at 2, 1.5 and 3 Hz.
+    fn samples() -> Vec<Sample> {
+        (0..10_000)
+            .map(|k| {
+                let t = k as f64 * 1e-3;
+                let w = |f: f64| (2.0 * std::f64::consts::PI * f * t).sin();
+                Sample {
+                    time: t,
+                    out: Outputs {
+                        heave_accel: w(2.0),
+                        roll_accel: 0.5 * w(1.5),
+                        pitch_accel: 0.3 * w(3.0),
+                        wheel_load: [4000.0; 4],
+                        ..Default::default()
+                    },
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_seat_feels_the_heave_and_its_share_of_roll_and_pitch() {
+        let s = samples();
+        let seat = |name: &str, x_m: f64, y_m: f64| Seat {
+            name: name.into(),
+            x_m,
+            y_m,
+        };
+        let ride = Ride::of(&s, [4000.0; 4])
+            .unwrap()
+            .at_seats(&s, &[seat("at the CG", 0.0, 0.0), seat("rear left", -1.0, 0.4)])
+            .unwrap();
+        // At the CG the seat's figure is the CG's, bit for bit.
+        assert_eq!(ride.seats[0].rms_accel_wk_mps2, ride.rms_accel_wk_mps2);
+        assert_eq!(ride.seats[0].vdv_wk, ride.vdv_wk);
+        // Off it, the uncorrelated roll and pitch add to the heave's mean square.
+        assert!(ride.seats[1].rms_accel_wk_mps2 > ride.rms_accel_wk_mps2);
+        assert_eq!(ride.seats[1].name, "rear left");
+        assert!(ride.text().contains("at the rear left"));
     }
 }
