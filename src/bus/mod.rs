@@ -11,6 +11,7 @@ mod faults;
 mod message_map;
 pub mod profile;
 pub mod quantity;
+pub mod restbus;
 pub mod supervision;
 
 pub use faults::FaultBits;

@@ -165,6 +165,7 @@ pub struct MessageDef {
     brs: bool,
     cycle_time: Option<Duration>,
     send: SendSpec,
+    transmitter: Option<String>,
     signals: Vec<SignalDef>,
 }
 
@@ -222,6 +223,11 @@ impl MessageDef {
         &self.send
     }
 
+    /// The node that sends it (`BO_`'s transmitter; `None` for `Vector__XXX`).
+    pub fn transmitter(&self) -> Option<&str> {
+        self.transmitter.as_deref()
+    }
+
     /// The signals in DBC order.
     pub fn signals(&self) -> &[SignalDef] {
         &self.signals
@@ -267,6 +273,7 @@ impl MessageDef {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Database {
     messages: Vec<MessageDef>,
+    nodes: Vec<String>,
 }
 
 impl Database {
@@ -294,7 +301,13 @@ impl Database {
             }
             messages.push(def);
         }
-        Ok(Self { messages })
+        let nodes = dbc.nodes.iter().map(|n| n.0.clone()).collect();
+        Ok(Self { messages, nodes })
+    }
+
+    /// The nodes of the `BU_` line, in DBC order.
+    pub fn nodes(&self) -> &[String] {
+        &self.nodes
     }
 
     /// The messages in DBC order.
@@ -406,6 +419,7 @@ fn message_def(dbc: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<MessageDef, D
         brs,
         cycle_time,
         send,
+        transmitter: m.transmitter.clone(),
         signals,
     })
 }

@@ -1,0 +1,379 @@
+//! The rest of the vehicle on the bus: which of a DBC's messages a restbus sends for the nodes
+//! that are not at the bench, and when (the DBC's interaction-layer attributes, [`SendSpec`],
+//! with the profile's overrides).
+//!
+//! A profile's `[restbus]` names what to send: `nodes = [...]` (every message those nodes
+//! transmit) and `messages = [...]`, less `exclude = [...]`; or `ecu_node = "X"`: every message
+//! not sent by X. Either way a message the plant maps (its outputs, and the ECU's commands it
+//! reads) is never the restbus's. `[restbus.message."NAME"]` overrides `period_s`, `send`
+//! (`cyclic`, `on_event`, `cyclic_and_on_event`, `not_sent`) and `start_delay_s`.
+//!
+//! The schedule is by tick: a cyclic message goes out every `period` ticks from its start tick.
+//! A message with no `GenMsgStartDelayTime` starts at a phase spread over its period (the k-th
+//! message of a period at tick k, modulo the period), so that the 10 ms messages of a DBC do not
+//! all go out in one tick; the most frames any tick sends is [`Schedule::busiest_tick`].
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use serde::Deserialize;
+
+use crate::can::dbc::Database;
+use crate::can::{CanId, SendKind, SendSpec};
+
+/// `[restbus]` of a bus profile.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RestbusSpec {
+    /// Every message these DBC nodes transmit.
+    #[serde(default)]
+    pub nodes: Vec<String>,
+    /// These messages, by name.
+    #[serde(default)]
+    pub messages: Vec<String>,
+    /// Not these messages.
+    #[serde(default)]
+    pub exclude: Vec<String>,
+    /// The node at the bench: every message it does not send (instead of `nodes`/`messages`).
+    pub ecu_node: Option<String>,
+    /// Per message, by name: what the profile says instead of the DBC.
+    #[serde(default)]
+    pub message: BTreeMap<String, MessageOverride>,
+}
+
+/// `[restbus.message."NAME"]`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MessageOverride {
+    /// The period, s (instead of `GenMsgCycleTime`).
+    pub period_s: Option<f64>,
+    /// How it is sent (instead of `GenMsgSendType`).
+    pub send: Option<SendOverride>,
+    /// When it first goes out, s after the start (instead of `GenMsgStartDelayTime`).
+    pub start_delay_s: Option<f64>,
+}
+
+/// A send type a profile names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SendOverride {
+    /// [`SendKind::Cyclic`].
+    Cyclic,
+    /// [`SendKind::OnEvent`].
+    OnEvent,
+    /// [`SendKind::CyclicAndOnEvent`].
+    CyclicAndOnEvent,
+    /// [`SendKind::NotSent`].
+    NotSent,
+}
+
+impl From<SendOverride> for SendKind {
+    fn from(s: SendOverride) -> Self {
+        match s {
+            SendOverride::Cyclic => Self::Cyclic,
+            SendOverride::OnEvent => Self::OnEvent,
+            SendOverride::CyclicAndOnEvent => Self::CyclicAndOnEvent,
+            SendOverride::NotSent => Self::NotSent,
+        }
+    }
+}
+
+/// A restbus that cannot be built: the key and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("restbus.{key}: {reason}")]
+pub struct RestbusError {
+    /// The key under `[restbus]`.
+    pub key: String,
+    /// What is wrong.
+    pub reason: String,
+}
+
+/// One message the restbus sends.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Planned {
+    /// Its name in the DBC.
+    pub name: String,
+    /// Its identifier.
+    pub id: CanId,
+    /// How it is sent.
+    pub kind: SendKind,
+    /// Ticks between frames of a cyclic message (0 for an event-only one).
+    pub period_ticks: u64,
+    /// The tick of its first frame.
+    pub start_tick: u64,
+    /// The least ticks between two of its frames (`GenMsgDelayTime`).
+    pub min_gap_ticks: u64,
+    /// Frames an event sends (`GenMsgNrOfRepetition`).
+    pub repetitions: u32,
+}
+
+/// The restbus's messages and when each goes out.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Schedule {
+    /// The messages, in DBC order.
+    pub messages: Vec<Planned>,
+}
+
+fn ticks(d: Duration, tick: Duration) -> u64 {
+    (d.as_secs_f64() / tick.as_secs_f64()).round() as u64
+}
+
+impl Schedule {
+    /// The restbus `spec` asks for on `db`, leaving out the messages with the identifiers in
+    /// `mapped` (the plant's own and the ECU's commands), on a loop of period `tick`.
+    pub fn plan(
+        db: &Database,
+        spec: &RestbusSpec,
+        mapped: &[CanId],
+        tick: Duration,
+    ) -> Result<Self, RestbusError> {
+        let err = |key: &str, reason: String| RestbusError {
+            key: key.into(),
+            reason,
+        };
+        let known_node = |n: &str| db.nodes().iter().any(|k| k == n);
+        let known_message = |n: &str| db.messages().iter().any(|m| m.name() == n);
+        if spec.ecu_node.is_some() && !(spec.nodes.is_empty() && spec.messages.is_empty()) {
+            return Err(err(
+                "ecu_node",
+                "names the ECU's node: leave `nodes` and `messages` out (use `exclude`)".into(),
+            ));
+        }
+        for (key, names, known) in [
+            ("nodes", &spec.nodes, &known_node as &dyn Fn(&str) -> bool),
+            ("messages", &spec.messages, &known_message),
+            ("exclude", &spec.exclude, &known_message),
+        ] {
+            if let Some(n) = names.iter().find(|n| !known(n)) {
+                return Err(err(key, format!("the DBC has no {} \"{n}\"", &key[..key.len() - 1])));
+            }
+        }
+        if let Some(n) = spec.ecu_node.as_deref().filter(|n| !known_node(n)) {
+            return Err(err("ecu_node", format!("the DBC has no node \"{n}\"")));
+        }
+        if let Some(n) = spec.message.keys().find(|n| !known_message(n)) {
+            return Err(err(&format!("message.\"{n}\""), "the DBC has no such message".into()));
+        }
+        let wanted = |name: &str, sender: Option<&str>| match &spec.ecu_node {
+            Some(ecu) => sender != Some(ecu.as_str()),
+            None => {
+                spec.messages.iter().any(|m| m == name)
+                    || sender.is_some_and(|s| spec.nodes.iter().any(|n| n == s))
+            }
+        };
+        let mut messages = Vec::new();
+        // Messages that cannot be scheduled as the DBC stands, named together.
+        let mut unscheduled = Vec::new();
+        // The k-th message of each period starts at tick k (mod the period).
+        let mut of_period: BTreeMap<u64, u64> = BTreeMap::new();
+        for m in db.messages() {
+            if !wanted(m.name(), m.transmitter())
+                || spec.exclude.iter().any(|e| e == m.name())
+                || mapped.contains(&m.id())
+            {
+                continue;
+            }
+            let over = spec.message.get(m.name());
+            let key = format!("message.\"{}\"", m.name());
+            let kind = match (over.and_then(|o| o.send), m.send().kind) {
+                (Some(s), _) => SendKind::from(s),
+                (None, Some(k)) => k,
+                // No send type (or one of no known name) but a cycle time: cyclic.
+                (None, None) if m.cycle_time().is_some() => SendKind::Cyclic,
+                (None, None) => {
+                    unscheduled.push(format!(
+                        "{} ({})",
+                        m.name(),
+                        m.send().kind_name.as_deref().map_or(
+                            "no GenMsgSendType, no GenMsgCycleTime".to_string(),
+                            |n| format!("send type \"{n}\", which rollplant does not know")
+                        )
+                    ));
+                    continue;
+                }
+            };
+            if kind == SendKind::NotSent {
+                continue;
+            }
+            let period = match over.and_then(|o| o.period_s) {
+                Some(p) if p.is_finite() && p >= tick.as_secs_f64() && p <= 60.0 => {
+                    Some(Duration::from_secs_f64(p))
+                }
+                Some(p) => {
+                    return Err(err(
+                        &format!("{key}.period_s"),
+                        format!("{p} is outside [{}, 60] s", tick.as_secs_f64()),
+                    ));
+                }
+                None => m.cycle_time(),
+            };
+            let period_ticks = match (kind.is_cyclic(), period) {
+                (true, Some(p)) => ticks(p, tick).max(1),
+                (true, None) => {
+                    unscheduled.push(format!("{} (cyclic, no GenMsgCycleTime)", m.name()));
+                    continue;
+                }
+                (false, _) => 0,
+            };
+            let spec_send: &SendSpec = m.send();
+            let start_tick = match over.and_then(|o| o.start_delay_s) {
+                Some(s) if s.is_finite() && (0.0..=60.0).contains(&s) => {
+                    ticks(Duration::from_secs_f64(s), tick)
+                }
+                Some(s) => {
+                    return Err(err(
+                        &format!("{key}.start_delay_s"),
+                        format!("{s} is outside [0, 60] s"),
+                    ));
+                }
+                None if !spec_send.start_delay.is_zero() => ticks(spec_send.start_delay, tick),
+                None => {
+                    let k = of_period.entry(period_ticks).or_insert(0);
+                    let phase = if period_ticks > 0 { *k % period_ticks } else { 0 };
+                    *k += 1;
+                    phase
+                }
+            };
+            messages.push(Planned {
+                name: m.name().to_owned(),
+                id: m.id(),
+                kind,
+                period_ticks,
+                start_tick,
+                min_gap_ticks: ticks(spec_send.min_gap, tick),
+                repetitions: spec_send.repetitions,
+            });
+        }
+        if !unscheduled.is_empty() {
+            return Err(err(
+                "message",
+                format!(
+                    "{} messages cannot be scheduled from the DBC: {}; give each a \
+                     [restbus.message.\"NAME\"] with `send` and `period_s`, or `exclude` it",
+                    unscheduled.len(),
+                    unscheduled.join(", ")
+                ),
+            ));
+        }
+        Ok(Self { messages })
+    }
+
+    /// Whether message `k` is due at `tick` on its cycle.
+    pub fn cyclic_due(&self, k: usize, tick: u64) -> bool {
+        let m = &self.messages[k];
+        m.period_ticks > 0 && tick >= m.start_tick && (tick - m.start_tick) % m.period_ticks == 0
+    }
+
+    /// The most cyclic frames any tick sends (over the least common period, at most one
+    /// minute of ticks).
+    pub fn busiest_tick(&self) -> usize {
+        let horizon = self
+            .messages
+            .iter()
+            .map(|m| m.start_tick + m.period_ticks)
+            .max()
+            .unwrap_or(0)
+            .min(60_000);
+        (0..horizon.max(1))
+            .map(|t| {
+                (0..self.messages.len())
+                    .filter(|&k| self.cyclic_due(k, t))
+                    .count()
+            })
+            .max()
+            .unwrap_or(0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ford() -> Database {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/opendbc/ford_lincoln_base_pt.dbc");
+        Database::parse(&crate::can::dbc::decode_text(&std::fs::read(path).unwrap())).unwrap()
+    }
+
+    const MS: Duration = Duration::from_millis(1);
+
+    #[test]
+    fn every_node_but_the_ecu_s_sends_its_messages_on_their_cycles_spread_over_the_ticks() {
+        let db = ford();
+        let ecu = "PSCM";
+        let spec = RestbusSpec {
+            ecu_node: Some(ecu.into()),
+            ..Default::default()
+        };
+        let s = Schedule::plan(&db, &spec, &[], MS).unwrap();
+        assert!(!s.messages.is_empty());
+        for p in &s.messages {
+            let m = db.message(&p.name).unwrap();
+            assert_ne!(m.transmitter(), Some(ecu), "{}", p.name);
+            assert_ne!(m.send().kind, Some(SendKind::NotSent), "{}", p.name);
+            if let (true, Some(c)) = (p.kind.is_cyclic(), m.cycle_time()) {
+                assert_eq!(p.period_ticks, ticks(c, MS), "{}", p.name);
+            }
+        }
+        // The phases spread each period's messages over its ticks: a tick sends at most
+        // ceil(count / period) messages of each period, and perhaps each message the DBC gives
+        // a start delay of its own.
+        let mut count: BTreeMap<u64, u64> = BTreeMap::new();
+        for m in s.messages.iter().filter(|m| m.period_ticks > 0) {
+            *count.entry(m.period_ticks).or_default() += 1;
+        }
+        let delayed = s
+            .messages
+            .iter()
+            .filter(|m| !db.message(&m.name).unwrap().send().start_delay.is_zero())
+            .count() as u64;
+        let bound: u64 = count.iter().map(|(p, c)| c.div_ceil(*p)).sum::<u64>() + delayed;
+        let busiest = s.busiest_tick();
+        println!(
+            "{} messages, (period ticks, count) {count:?}, busiest tick {busiest} frames, bound {bound}",
+            s.messages.len()
+        );
+        assert!(busiest as u64 <= bound, "{busiest} > {bound}");
+    }
+
+    #[test]
+    fn names_the_profile_does_not_match_are_refused_by_key() {
+        let db = ford();
+        let bad = |spec: RestbusSpec| Schedule::plan(&db, &spec, &[], MS).unwrap_err().key;
+        assert_eq!(
+            bad(RestbusSpec {
+                nodes: vec!["NOPE".into()],
+                ..Default::default()
+            }),
+            "nodes"
+        );
+        assert_eq!(
+            bad(RestbusSpec {
+                exclude: vec!["NoSuchMessage".into()],
+                ..Default::default()
+            }),
+            "exclude"
+        );
+        assert_eq!(
+            bad(RestbusSpec {
+                ecu_node: Some("PSCM".into()),
+                messages: vec![db.messages()[0].name().into()],
+                ..Default::default()
+            }),
+            "ecu_node"
+        );
+    }
+
+    #[test]
+    fn a_mapped_or_excluded_message_is_not_the_restbus_s() {
+        let db = ford();
+        let first = &db.messages()[0];
+        let spec = RestbusSpec {
+            ecu_node: Some("PSCM".into()),
+            exclude: vec![db.messages()[1].name().into()],
+            ..Default::default()
+        };
+        let s = Schedule::plan(&db, &spec, &[first.id()], MS).unwrap();
+        assert!(!s.messages.iter().any(|m| m.name == first.name()));
+        assert!(!s.messages.iter().any(|m| m.name == db.messages()[1].name()));
+    }
+}
