@@ -18,7 +18,7 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
-use crate::can::dbc::Database;
+use crate::can::dbc::{Database, MessageDef};
 use crate::can::{CanId, SendKind, SendSpec};
 
 /// `[restbus]` of a bus profile.
@@ -39,6 +39,10 @@ pub struct RestbusSpec {
     /// Per message, by name: what the profile says instead of the DBC.
     #[serde(default)]
     pub message: BTreeMap<String, MessageOverride>,
+    /// Signal values instead of the DBC's start values, by `"Message.Signal"`: a number (the
+    /// physical value, in the DBC's unit) or the name of a `VAL_` table entry.
+    #[serde(default)]
+    pub values: BTreeMap<String, toml::Value>,
 }
 
 /// `[restbus.message."NAME"]`.
@@ -105,6 +109,69 @@ pub struct Planned {
     pub min_gap_ticks: u64,
     /// Frames an event sends (`GenMsgNrOfRepetition`).
     pub repetitions: u32,
+    /// The frame's data bytes: each signal at its value ([`RestbusSpec::values`]), else its
+    /// start value (`GenSigStartValue`), else 0; a multiplexed signal only where the
+    /// multiplexor's value selects it.
+    pub data: Vec<u8>,
+}
+
+/// `m`'s data bytes with the values of `values` and the DBC's start values.
+fn template(
+    m: &MessageDef,
+    values: &BTreeMap<String, toml::Value>,
+) -> Result<Vec<u8>, RestbusError> {
+    let mut data = vec![0u8; m.frame_len()];
+    let signals = m.signals();
+    // Multiplexors first: a multiplexed signal is written only where its page is selected.
+    let order = (0..signals.len())
+        .filter(|&k| signals[k].is_multiplexor())
+        .chain((0..signals.len()).filter(|&k| !signals[k].is_multiplexor()));
+    for k in order {
+        let s = &signals[k];
+        if !m.is_present(k, &data) {
+            continue;
+        }
+        let key = format!("{}.{}", m.name(), s.name());
+        let err = |reason: String| RestbusError {
+            key: format!("values.\"{key}\""),
+            reason,
+        };
+        let l = s.layout();
+        match values.get(&key) {
+            None => {
+                if let Some(raw) = s.start_raw() {
+                    l.put_bits(&mut data, raw as i64 as u64);
+                }
+            }
+            Some(v @ (toml::Value::Float(_) | toml::Value::Integer(_))) => {
+                let x = v.as_float().or_else(|| v.as_integer().map(|i| i as f64)).unwrap_or(0.0);
+                if let Some((lo, hi)) = l.range().filter(|&(lo, hi)| !(lo..=hi).contains(&x)) {
+                    return Err(err(format!(
+                        "{x} {} is outside the signal's [{lo}, {hi}]",
+                        s.unit()
+                    )));
+                }
+                l.put(&mut data, x);
+            }
+            Some(toml::Value::String(name)) => {
+                let Some(&(raw, _)) = s.value_names().iter().find(|(_, n)| n == name) else {
+                    let names: Vec<&str> = s.value_names().iter().map(|(_, n)| n.as_str()).collect();
+                    return Err(err(if names.is_empty() {
+                        format!("\"{name}\": the signal has no value table; give a number")
+                    } else {
+                        format!("\"{name}\" is none of {}", names.join(", "))
+                    }));
+                };
+                l.put_bits(&mut data, raw as u64);
+            }
+            Some(other) => {
+                return Err(err(format!(
+                    "{other} is neither a number nor a value's name"
+                )));
+            }
+        }
+    }
+    Ok(data)
 }
 
 /// The restbus's messages and when each goes out.
@@ -153,6 +220,18 @@ impl Schedule {
         }
         if let Some(n) = spec.message.keys().find(|n| !known_message(n)) {
             return Err(err(&format!("message.\"{n}\""), "the DBC has no such message".into()));
+        }
+        for key in spec.values.keys() {
+            let known = key
+                .split_once('.')
+                .and_then(|(m, s)| db.message(m).ok()?.signal(s).ok())
+                .is_some();
+            if !known {
+                return Err(err(
+                    &format!("values.\"{key}\""),
+                    "names no signal of the DBC (write \"Message.Signal\")".into(),
+                ));
+            }
         }
         let wanted = |name: &str, sender: Option<&str>| match &spec.ecu_node {
             Some(ecu) => sender != Some(ecu.as_str()),
@@ -242,6 +321,7 @@ impl Schedule {
                 start_tick,
                 min_gap_ticks: ticks(spec_send.min_gap, tick),
                 repetitions: spec_send.repetitions,
+                data: template(m, &spec.values)?,
             });
         }
         if !unscheduled.is_empty() {
@@ -375,5 +455,35 @@ mod tests {
         let s = Schedule::plan(&db, &spec, &[first.id()], MS).unwrap();
         assert!(!s.messages.iter().any(|m| m.name == first.name()));
         assert!(!s.messages.iter().any(|m| m.name == db.messages()[1].name()));
+    }
+
+    #[test]
+    fn a_signal_goes_out_at_its_start_value_or_the_profile_s_by_number_or_name() {
+        let db = ford();
+        let (msg, sig) = ("IPMA_Data4", "VehVActlAdas_D_Qf");
+        let layout = db.message(msg).unwrap().signal(sig).unwrap().layout();
+        let plan = |values: &[(&str, toml::Value)]| {
+            let spec = RestbusSpec {
+                messages: vec![msg.into()],
+                values: values
+                    .iter()
+                    .map(|(k, v)| ((*k).to_owned(), v.clone()))
+                    .collect(),
+                ..Default::default()
+            };
+            Schedule::plan(&db, &spec, &[], MS)
+        };
+        let key = format!("{msg}.{sig}");
+        // GenSigStartValue 1: "No_Data_Exists"; cantools reads the same raw_initial.
+        let start = plan(&[]).unwrap();
+        assert_eq!(layout.get_bits(&start.messages[0].data), 1);
+        let named = plan(&[(&key, toml::Value::String("OK".into()))]).unwrap();
+        assert_eq!(layout.get_bits(&named.messages[0].data), 3);
+        let number = plan(&[(&key, toml::Value::Integer(2))]).unwrap();
+        assert_eq!(layout.get_bits(&number.messages[0].data), 2);
+        let e = plan(&[(&key, toml::Value::String("Bogus".into()))]).unwrap_err();
+        assert!(e.reason.contains("is none of") && e.reason.contains("OK"), "{e}");
+        let e = plan(&[("IPMA_Data4.NoSuchSignal", toml::Value::Integer(0))]).unwrap_err();
+        assert!(e.key.starts_with("values."), "{e}");
     }
 }
