@@ -19,7 +19,7 @@ use std::time::Duration;
 use serde::Deserialize;
 
 use crate::can::dbc::{Database, MessageDef};
-use crate::can::{CanId, SendKind, SendSpec};
+use crate::can::{CanId, Frame, SendKind};
 
 /// `[restbus]` of a bus profile.
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -99,14 +99,16 @@ pub struct Planned {
     pub name: String,
     /// Its identifier.
     pub id: CanId,
+    /// Sent as CAN FD, and with the bit-rate switch.
+    pub fd: (bool, bool),
     /// How it is sent.
     pub kind: SendKind,
-    /// Ticks between frames of a cyclic message (0 for an event-only one).
-    pub period_ticks: u64,
-    /// The tick of its first frame.
-    pub start_tick: u64,
-    /// The least ticks between two of its frames (`GenMsgDelayTime`).
-    pub min_gap_ticks: u64,
+    /// Time between frames of a cyclic message (`None` for an event-only one).
+    pub period: Option<Duration>,
+    /// When its first frame goes out (`None`: at a phase the sender spreads over the period).
+    pub start_delay: Option<Duration>,
+    /// The least time between two of its frames (`GenMsgDelayTime`).
+    pub min_gap: Duration,
     /// Frames an event sends (`GenMsgNrOfRepetition`).
     pub repetitions: u32,
     /// The frame's data bytes: each signal at its value ([`RestbusSpec::values`]), else its
@@ -181,19 +183,11 @@ pub struct Schedule {
     pub messages: Vec<Planned>,
 }
 
-fn ticks(d: Duration, tick: Duration) -> u64 {
-    (d.as_secs_f64() / tick.as_secs_f64()).round() as u64
-}
-
 impl Schedule {
     /// The restbus `spec` asks for on `db`, leaving out the messages with the identifiers in
-    /// `mapped` (the plant's own and the ECU's commands), on a loop of period `tick`.
-    pub fn plan(
-        db: &Database,
-        spec: &RestbusSpec,
-        mapped: &[CanId],
-        tick: Duration,
-    ) -> Result<Self, RestbusError> {
+    /// `mapped` (the plant's own and the ECU's commands). Periods shorter than 0.1 ms (the
+    /// fastest loop) are refused.
+    pub fn plan(db: &Database, spec: &RestbusSpec, mapped: &[CanId]) -> Result<Self, RestbusError> {
         let err = |key: &str, reason: String| RestbusError {
             key: key.into(),
             reason,
@@ -243,8 +237,6 @@ impl Schedule {
         let mut messages = Vec::new();
         // Messages that cannot be scheduled as the DBC stands, named together.
         let mut unscheduled = Vec::new();
-        // The k-th message of each period starts at tick k (mod the period).
-        let mut of_period: BTreeMap<u64, u64> = BTreeMap::new();
         for m in db.messages() {
             if !wanted(m.name(), m.transmitter())
                 || spec.exclude.iter().any(|e| e == m.name())
@@ -275,29 +267,24 @@ impl Schedule {
                 continue;
             }
             let period = match over.and_then(|o| o.period_s) {
-                Some(p) if p.is_finite() && p >= tick.as_secs_f64() && p <= 60.0 => {
+                Some(p) if p.is_finite() && (1e-4..=60.0).contains(&p) => {
                     Some(Duration::from_secs_f64(p))
                 }
                 Some(p) => {
                     return Err(err(
                         &format!("{key}.period_s"),
-                        format!("{p} is outside [{}, 60] s", tick.as_secs_f64()),
+                        format!("{p} is outside [0.0001, 60] s"),
                     ));
                 }
                 None => m.cycle_time(),
             };
-            let period_ticks = match (kind.is_cyclic(), period) {
-                (true, Some(p)) => ticks(p, tick).max(1),
-                (true, None) => {
-                    unscheduled.push(format!("{} (cyclic, no GenMsgCycleTime)", m.name()));
-                    continue;
-                }
-                (false, _) => 0,
-            };
-            let spec_send: &SendSpec = m.send();
-            let start_tick = match over.and_then(|o| o.start_delay_s) {
+            if kind.is_cyclic() && period.is_none() {
+                unscheduled.push(format!("{} (cyclic, no GenMsgCycleTime)", m.name()));
+                continue;
+            }
+            let start_delay = match over.and_then(|o| o.start_delay_s) {
                 Some(s) if s.is_finite() && (0.0..=60.0).contains(&s) => {
-                    ticks(Duration::from_secs_f64(s), tick)
+                    Some(Duration::from_secs_f64(s))
                 }
                 Some(s) => {
                     return Err(err(
@@ -305,22 +292,17 @@ impl Schedule {
                         format!("{s} is outside [0, 60] s"),
                     ));
                 }
-                None if !spec_send.start_delay.is_zero() => ticks(spec_send.start_delay, tick),
-                None => {
-                    let k = of_period.entry(period_ticks).or_insert(0);
-                    let phase = if period_ticks > 0 { *k % period_ticks } else { 0 };
-                    *k += 1;
-                    phase
-                }
+                None => Some(m.send().start_delay).filter(|d| !d.is_zero()),
             };
             messages.push(Planned {
                 name: m.name().to_owned(),
                 id: m.id(),
+                fd: (m.is_fd(), m.bitrate_switch()),
                 kind,
-                period_ticks,
-                start_tick,
-                min_gap_ticks: ticks(spec_send.min_gap, tick),
-                repetitions: spec_send.repetitions,
+                period: period.filter(|_| kind.is_cyclic()),
+                start_delay,
+                min_gap: m.send().min_gap,
+                repetitions: m.send().repetitions,
                 data: template(m, &spec.values)?,
             });
         }
@@ -338,28 +320,107 @@ impl Schedule {
         Ok(Self { messages })
     }
 
-    /// Whether message `k` is due at `tick` on its cycle.
-    pub fn cyclic_due(&self, k: usize, tick: u64) -> bool {
-        let m = &self.messages[k];
-        m.period_ticks > 0 && tick >= m.start_tick && (tick - m.start_tick) % m.period_ticks == 0
-    }
+}
 
-    /// The most cyclic frames any tick sends (over the least common period, at most one
-    /// minute of ticks).
-    pub fn busiest_tick(&self) -> usize {
-        let horizon = self
+/// The restbus on a loop of period `tick`: each message's cycle in ticks, its counter of frames
+/// sent. Nothing allocates after [`Sender::new`].
+#[derive(Debug, Clone)]
+pub struct Sender {
+    frames: Vec<Frame>,
+    /// Per message: ticks between frames (0: not cyclic), first tick.
+    cycle: Vec<(u64, u64)>,
+    /// Per message: frames of its start event still to send, and the tick the next may go.
+    event: Vec<(u32, u64)>,
+    min_gap: Vec<u64>,
+    sent: Vec<u64>,
+}
+
+impl Sender {
+    /// The schedule's messages on a loop of period `tick`. A message with no start delay of its
+    /// own starts at a phase spread over its period: the k-th message of a period at tick k
+    /// (modulo the period), so that no tick sends every message of one period.
+    pub fn new(schedule: &Schedule, tick: Duration) -> Self {
+        let ticks = |d: Duration| (d.as_secs_f64() / tick.as_secs_f64()).round() as u64;
+        let mut of_period: BTreeMap<u64, u64> = BTreeMap::new();
+        let mut cycle = Vec::with_capacity(schedule.messages.len());
+        let mut event = Vec::with_capacity(schedule.messages.len());
+        for m in &schedule.messages {
+            let period = m.period.map_or(0, |p| ticks(p).max(1));
+            let start = match m.start_delay {
+                Some(d) => ticks(d),
+                None => {
+                    let k = of_period.entry(period).or_insert(0);
+                    let phase = if period > 0 { *k % period } else { 0 };
+                    *k += 1;
+                    phase
+                }
+            };
+            cycle.push((period, start));
+            // An event message sends its start values once (with its repetitions) at its
+            // start; a cyclic one's cycle does that.
+            let repeats = if m.kind.is_cyclic() { 0 } else { m.repetitions };
+            event.push((repeats, start));
+        }
+        let frames = schedule
             .messages
             .iter()
-            .map(|m| m.start_tick + m.period_ticks)
+            .map(|m| {
+                let (fd, brs) = m.fd;
+                if fd {
+                    Frame::fd(m.id, &m.data, brs)
+                } else {
+                    Frame::classic(m.id, &m.data)
+                }
+                .expect("a DBC message's length fits its frame")
+            })
+            .collect();
+        Self {
+            frames,
+            cycle,
+            event,
+            min_gap: schedule.messages.iter().map(|m| ticks(m.min_gap)).collect(),
+            sent: vec![0; schedule.messages.len()],
+        }
+    }
+
+    /// Whether message `k` is due on its cycle at `tick`.
+    fn cyclic_due(&self, k: usize, tick: u64) -> bool {
+        let (period, start) = self.cycle[k];
+        period > 0 && tick >= start && (tick - start).is_multiple_of(period)
+    }
+
+    /// Hands every frame due at `tick` to `send`, in the schedule's order.
+    pub fn send_due(&mut self, tick: u64, send: &mut impl FnMut(&Frame)) {
+        for k in 0..self.frames.len() {
+            let (left, next) = self.event[k];
+            let event = left > 0 && tick >= next;
+            if self.cyclic_due(k, tick) || event {
+                if event {
+                    self.event[k] = (left - 1, tick + self.min_gap[k].max(1));
+                }
+                send(&self.frames[k]);
+                self.sent[k] += 1;
+            }
+        }
+    }
+
+    /// Frames sent so far, per message in the schedule's order.
+    pub fn sent(&self) -> &[u64] {
+        &self.sent
+    }
+
+    /// The most cyclic frames any tick sends (over the longest period plus its phase, at most
+    /// one minute of ticks at 1 ms).
+    pub fn busiest_tick(&self) -> usize {
+        let horizon = self
+            .cycle
+            .iter()
+            .map(|(p, s)| s + p)
             .max()
             .unwrap_or(0)
             .min(60_000);
         (0..horizon.max(1))
-            .map(|t| {
-                (0..self.messages.len())
-                    .filter(|&k| self.cyclic_due(k, t))
-                    .count()
-            })
+            .map(|t| (0..self.cycle.len()).filter(|&k| self.cyclic_due(k, t)).count())
             .max()
             .unwrap_or(0)
     }
@@ -384,41 +445,79 @@ mod tests {
             ecu_node: Some(ecu.into()),
             ..Default::default()
         };
-        let s = Schedule::plan(&db, &spec, &[], MS).unwrap();
+        let s = Schedule::plan(&db, &spec, &[]).unwrap();
         assert!(!s.messages.is_empty());
         for p in &s.messages {
             let m = db.message(&p.name).unwrap();
             assert_ne!(m.transmitter(), Some(ecu), "{}", p.name);
             assert_ne!(m.send().kind, Some(SendKind::NotSent), "{}", p.name);
-            if let (true, Some(c)) = (p.kind.is_cyclic(), m.cycle_time()) {
-                assert_eq!(p.period_ticks, ticks(c, MS), "{}", p.name);
+            if p.kind.is_cyclic() {
+                assert_eq!(p.period, m.cycle_time(), "{}", p.name);
             }
         }
         // The phases spread each period's messages over its ticks: a tick sends at most
-        // ceil(count / period) messages of each period, and perhaps each message the DBC gives
-        // a start delay of its own.
+        // ceil(count / period) messages of each period, and perhaps each message with a start
+        // delay of its own.
+        let sender = Sender::new(&s, MS);
         let mut count: BTreeMap<u64, u64> = BTreeMap::new();
-        for m in s.messages.iter().filter(|m| m.period_ticks > 0) {
-            *count.entry(m.period_ticks).or_default() += 1;
+        for m in &s.messages {
+            if let Some(p) = m.period {
+                *count.entry(p.as_millis() as u64).or_default() += 1;
+            }
         }
-        let delayed = s
-            .messages
-            .iter()
-            .filter(|m| !db.message(&m.name).unwrap().send().start_delay.is_zero())
-            .count() as u64;
+        let delayed = s.messages.iter().filter(|m| m.start_delay.is_some()).count() as u64;
         let bound: u64 = count.iter().map(|(p, c)| c.div_ceil(*p)).sum::<u64>() + delayed;
-        let busiest = s.busiest_tick();
+        let busiest = sender.busiest_tick();
         println!(
-            "{} messages, (period ticks, count) {count:?}, busiest tick {busiest} frames, bound {bound}",
+            "{} messages, (period ms, count) {count:?}, busiest tick {busiest} frames, bound {bound}",
             s.messages.len()
         );
         assert!(busiest as u64 <= bound, "{busiest} > {bound}");
     }
 
     #[test]
+    fn each_message_goes_out_at_its_period_and_an_event_one_once_at_the_start() {
+        let db = ford();
+        let s = Schedule::plan(
+            &db,
+            &RestbusSpec {
+                ecu_node: Some("PSCM".into()),
+                ..Default::default()
+            },
+            &[],
+        )
+        .unwrap();
+        let mut sender = Sender::new(&s, MS);
+        let mut frames = Vec::new();
+        for tick in 0..10_000 {
+            sender.send_due(tick, &mut |f| frames.push((tick, *f)));
+        }
+        for (k, m) in s.messages.iter().enumerate() {
+            let n = sender.sent()[k];
+            match m.period {
+                // 10 s of ticks: every period's count, give or take the one the phase cuts.
+                Some(p) => {
+                    let expected = 10_000 / p.as_millis() as u64;
+                    assert!(n.abs_diff(expected) <= 1, "{}: {n} frames, {expected} expected", m.name);
+                }
+                None => assert_eq!(n, u64::from(m.repetitions), "{}", m.name),
+            }
+            // Every frame carries the template.
+            assert!(
+                frames
+                    .iter()
+                    .filter(|(_, f)| f.can_id() == m.id)
+                    .all(|(_, f)| f.data() == m.data.as_slice()),
+                "{}",
+                m.name
+            );
+        }
+    }
+
+    #[test]
     fn names_the_profile_does_not_match_are_refused_by_key() {
         let db = ford();
-        let bad = |spec: RestbusSpec| Schedule::plan(&db, &spec, &[], MS).unwrap_err().key;
+        let bad = |spec: RestbusSpec| Schedule::plan(&db, &spec, &[]).unwrap_err().key;
         assert_eq!(
             bad(RestbusSpec {
                 nodes: vec!["NOPE".into()],
@@ -452,7 +551,7 @@ mod tests {
             exclude: vec![db.messages()[1].name().into()],
             ..Default::default()
         };
-        let s = Schedule::plan(&db, &spec, &[first.id()], MS).unwrap();
+        let s = Schedule::plan(&db, &spec, &[first.id()]).unwrap();
         assert!(!s.messages.iter().any(|m| m.name == first.name()));
         assert!(!s.messages.iter().any(|m| m.name == db.messages()[1].name()));
     }
@@ -471,7 +570,7 @@ mod tests {
                     .collect(),
                 ..Default::default()
             };
-            Schedule::plan(&db, &spec, &[], MS)
+            Schedule::plan(&db, &spec, &[])
         };
         let key = format!("{msg}.{sig}");
         // GenSigStartValue 1: "No_Data_Exists"; cantools reads the same raw_initial.
