@@ -38,6 +38,7 @@ use serde::Deserialize;
 
 use super::message_map::{Affine, Binding, MessageMap, Protected};
 use super::quantity::{Input, InputValues, Kind, Output, OutputValues, Values};
+use super::restbus::{RestbusSpec, Schedule};
 use crate::can::bus_load::{Bitrate, FrameBits, message_load};
 use crate::can::dbc::{Database, DbcError, EMBEDDED_DBC, MessageDef};
 use crate::can::e2e::{Profile, Protection};
@@ -118,6 +119,8 @@ struct File {
     e2e: BTreeMap<String, E2eFile>,
     #[serde(default)]
     messages: BTreeMap<String, MessageFile>,
+    #[serde(default)]
+    restbus: Option<RestbusSpec>,
 }
 
 #[derive(Deserialize)]
@@ -201,6 +204,7 @@ pub struct BusProfile {
     steering_ratio: f64,
     mappings: Vec<(bool, MappingInfo)>,
     warnings: Vec<String>,
+    restbus: Schedule,
 }
 
 /// The steering ratio used when a profile gives none: 16:1, the ratio the shipped steering
@@ -259,6 +263,12 @@ impl BusProfile {
     /// The profile file's name.
     pub fn file(&self) -> &str {
         &self.file
+    }
+
+    /// The restbus (`[restbus]`): the DBC's messages the plant sends for the nodes that are
+    /// not at the bench; empty without the table.
+    pub fn restbus(&self) -> &Schedule {
+        &self.restbus
     }
 
     /// The DBC file's name.
@@ -1023,6 +1033,7 @@ impl<'a> Builder<'a> {
     }
 
     fn build(mut self, f: File, dbc_file: &str) -> Result<BusProfile, ProfileError> {
+        let restbus_spec = f.restbus.clone();
         let mut pending = Vec::new();
         for (name, maps) in &f.inputs {
             let q = Input::from_name(name).ok_or_else(|| {
@@ -1154,6 +1165,13 @@ impl<'a> Builder<'a> {
             }
             mappings.push((p.input, MappingInfo { period, ..p.info }));
         }
+        // The rest of the vehicle: every message the plant does not map, as `[restbus]` says.
+        let mapped: Vec<CanId> = inputs.iter().chain(&outputs).map(|m| m.id).collect();
+        let restbus = match &restbus_spec {
+            None => Schedule::default(),
+            Some(spec) => Schedule::plan(self.db, spec, &mapped)
+                .map_err(|e| self.err(&format!("restbus.{}", e.key), e.reason))?,
+        };
         Ok(BusProfile {
             file: self.file.to_owned(),
             dbc_file: dbc_file.to_owned(),
@@ -1164,6 +1182,7 @@ impl<'a> Builder<'a> {
             steering_ratio,
             mappings,
             warnings: self.warnings,
+            restbus,
         })
     }
 }

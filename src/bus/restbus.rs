@@ -389,6 +389,14 @@ impl Sender {
         period > 0 && tick >= start && (tick - start).is_multiple_of(period)
     }
 
+    /// Whether any frame is due at `tick`.
+    pub fn any_due(&self, tick: u64) -> bool {
+        (0..self.frames.len()).any(|k| {
+            let (left, next) = self.event[k];
+            self.cyclic_due(k, tick) || (left > 0 && tick >= next)
+        })
+    }
+
     /// Hands every frame due at `tick` to `send`, in the schedule's order.
     pub fn send_due(&mut self, tick: u64, send: &mut impl FnMut(&Frame)) {
         for k in 0..self.frames.len() {

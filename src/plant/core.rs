@@ -128,6 +128,8 @@ pub struct Plant {
     routes: InputRoutes,
     rx: RxSupervisor,
     publisher: Publisher,
+    /// The rest of the vehicle's messages (the profile's `[restbus]`), after the plant's own.
+    restbus: crate::bus::restbus::Sender,
     settings: PlantSettings,
     state: State,
     inputs: Inputs,
@@ -177,6 +179,10 @@ impl Plant {
         let fault_ctrl_id = fault_ctrl::fault_ctrl_free(&profile).then(fault_ctrl::fault_ctrl_id);
         let mut plant = Self {
             publisher: Publisher::new(&profile, settings.dt),
+            restbus: crate::bus::restbus::Sender::new(
+                profile.restbus(),
+                std::time::Duration::from_secs_f64(settings.dt),
+            ),
             vehicle,
             routes,
             rx,
@@ -241,7 +247,7 @@ impl Plant {
 
     /// Whether the plant publishes at least one frame in tick `tick`.
     pub fn publishes_at(&self, tick: u64) -> bool {
-        self.publisher.any_due(tick)
+        self.publisher.any_due(tick) || self.restbus.any_due(tick)
     }
 
     /// Cumulative counters.
@@ -539,6 +545,7 @@ impl Plant {
         }
         self.publisher
             .publish(&self.profile, tick, &values, &mut self.inject, send);
+        self.restbus.send_due(tick, send);
         if status_due {
             self.faults_seen |= faults;
             self.window_overruns = 0;
