@@ -1100,12 +1100,25 @@ impl<'a> Builder<'a> {
                 ));
             }
         }
+        // The rest of the vehicle: every message the plant does not map, as `[restbus]` says.
+        let mapped: Vec<CanId> = pending.iter().map(|p| p.info.id).collect();
+        let mut restbus = match &restbus_spec {
+            None => Schedule::default(),
+            Some(spec) => Schedule::plan(self.db, spec, &mapped)
+                .map_err(|e| self.err(&format!("restbus.{}", e.key), e.reason))?,
+        };
+        // A restbus message's counter and checksum, from its `[e2e]` entry.
+        for planned in &mut restbus.messages {
+            let (_, def) = self.message(&format!("restbus: {}", planned.name), &planned.name)?;
+            planned.protected = self.protection(&f, def)?;
+        }
         for name in f.e2e.keys() {
-            if !pending.iter().any(|p| &p.info.message == name) {
+            let restbus_sends = restbus.messages.iter().any(|m| &m.name == name);
+            if !restbus_sends && !pending.iter().any(|p| &p.info.message == name) {
                 self.message(&format!("e2e.\"{name}\""), name)?;
                 return Err(self.err(
                     &format!("e2e.\"{name}\""),
-                    format!("no quantity is mapped in message {name}"),
+                    format!("no quantity is mapped in message {name}, and the restbus does not send it"),
                 ));
             }
         }
@@ -1165,13 +1178,6 @@ impl<'a> Builder<'a> {
             }
             mappings.push((p.input, MappingInfo { period, ..p.info }));
         }
-        // The rest of the vehicle: every message the plant does not map, as `[restbus]` says.
-        let mapped: Vec<CanId> = inputs.iter().chain(&outputs).map(|m| m.id).collect();
-        let restbus = match &restbus_spec {
-            None => Schedule::default(),
-            Some(spec) => Schedule::plan(self.db, spec, &mapped)
-                .map_err(|e| self.err(&format!("restbus.{}", e.key), e.reason))?,
-        };
         Ok(BusProfile {
             file: self.file.to_owned(),
             dbc_file: dbc_file.to_owned(),

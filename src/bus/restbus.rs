@@ -18,8 +18,9 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
+use super::message_map::Protected;
 use crate::can::dbc::{Database, MessageDef};
-use crate::can::{CanId, Frame, SendKind};
+use crate::can::{CanId, FD_MAX_LEN, Frame, SendKind};
 
 /// `[restbus]` of a bus profile.
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -115,6 +116,9 @@ pub struct Planned {
     /// start value (`GenSigStartValue`), else 0; a multiplexed signal only where the
     /// multiplexor's value selects it.
     pub data: Vec<u8>,
+    /// Its alive counter and checksum, from the profile's `[e2e]` entry for it (the profile
+    /// fills this in after planning).
+    pub protected: Option<Protected>,
 }
 
 /// `m`'s data bytes with the values of `values` and the DBC's start values.
@@ -304,6 +308,7 @@ impl Schedule {
                 min_gap: m.send().min_gap,
                 repetitions: m.send().repetitions,
                 data: template(m, &spec.values)?,
+                protected: None,
             });
         }
         if !unscheduled.is_empty() {
@@ -333,6 +338,8 @@ pub struct Sender {
     event: Vec<(u32, u64)>,
     min_gap: Vec<u64>,
     sent: Vec<u64>,
+    /// Per message: its counter and checksum, if protected.
+    protected: Vec<Option<Protected>>,
 }
 
 impl Sender {
@@ -380,6 +387,7 @@ impl Sender {
             event,
             min_gap: schedule.messages.iter().map(|m| ticks(m.min_gap)).collect(),
             sent: vec![0; schedule.messages.len()],
+            protected: schedule.messages.iter().map(|m| m.protected).collect(),
         }
     }
 
@@ -406,7 +414,25 @@ impl Sender {
                 if event {
                     self.event[k] = (left - 1, tick + self.min_gap[k].max(1));
                 }
-                send(&self.frames[k]);
+                match &self.protected[k] {
+                    None => send(&self.frames[k]),
+                    Some(p) => {
+                        // The template with this frame's counter, sealed; on the stack.
+                        let template = &self.frames[k];
+                        let n = template.len();
+                        let mut buf = [0u8; FD_MAX_LEN];
+                        buf[..n].copy_from_slice(template.data());
+                        let c = self.sent[k] % p.modulo.max(1);
+                        p.counter.put_bits(&mut buf[..n], c);
+                        p.protection.seal(&mut buf[..n], c);
+                        let frame = if template.is_fd() {
+                            Frame::fd(template.can_id(), &buf[..n], template.bitrate_switch())
+                        } else {
+                            Frame::classic(template.can_id(), &buf[..n])
+                        };
+                        send(&frame.unwrap_or(*template));
+                    }
+                }
                 self.sent[k] += 1;
             }
         }
