@@ -51,7 +51,7 @@ fn the_computed_load_of_the_outputs_is_what_a_run_puts_on_the_bus() {
         let computed: f64 = profile
             .loads(&RATE)
             .iter()
-            .filter(|l| !l.input)
+            .filter(|l| l.dir == "out")
             .map(|l| l.load)
             .sum();
         let logged = logged_load(file.as_deref().and_then(Path::to_str), name);
@@ -89,7 +89,7 @@ fn bus_check_prints_the_load_and_refuses_a_rate_out_of_range() {
     assert!(text.contains("bus load at 500 kbit/s"), "{text}");
     assert!(
         text.lines()
-            .any(|l| l.starts_with("out ROLL_STATE") && l.contains("%")),
+            .any(|l| l.starts_with("out  ROLL_STATE") && l.contains("%")),
         "{text}"
     );
     assert!(text.contains("total "), "{text}");

@@ -409,6 +409,25 @@ impl BusProfile {
                 );
             }
         }
+        if !self.restbus.messages.is_empty() {
+            let _ = writeln!(
+                t,
+                "restbus: {} messages for the nodes not at the bench",
+                self.restbus.messages.len()
+            );
+            for m in &self.restbus.messages {
+                let _ = writeln!(
+                    t,
+                    "rest {:<24} {:>10} {:<20} {:>9} {}",
+                    m.name,
+                    format!("0x{:03X}", m.id.raw()),
+                    format!("{:?}", m.kind),
+                    m.period.map_or("-".to_owned(), |p| format!("{}ms", millis(p))),
+                    m.protected
+                        .map_or(String::new(), |p| format!("e2e {}", p.protection.profile.name()))
+                );
+            }
+        }
         for w in &self.warnings {
             let _ = writeln!(t, "warning: {w}");
         }
@@ -419,10 +438,17 @@ impl BusProfile {
 /// One message's share of the bus ([`BusProfile::loads`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MessageLoad {
-    /// An ECU command (`true`) or a plant output.
-    pub input: bool,
+    /// Who sends it: `in` (the ECU's command), `out` (the plant's output) or `rest` (the
+    /// restbus).
+    pub dir: &'static str,
     /// The message's name in the DBC.
     pub name: String,
+    /// Its identifier.
+    pub id: CanId,
+    /// Data bytes on the wire.
+    pub bytes: usize,
+    /// `classic`, `FD` or `FD+BRS`.
+    pub format: &'static str,
     /// Its frame's bits at worst.
     pub bits: FrameBits,
     /// Time between its frames, s (its period over its multiplexor pages).
@@ -435,21 +461,37 @@ impl BusProfile {
     /// The worst-case bus load of every message the profile maps at `rate`: the ECU's
     /// commands, then the plant's outputs (each page of a multiplexed message a frame of its own).
     pub fn loads(&self, rate: &Bitrate) -> Vec<MessageLoad> {
-        let of = |input: bool, m: &MessageMap| {
-            let bits = FrameBits::worst_case(m.frame_len, m.id.is_extended(), m.fd, m.brs);
-            let interval_s = m.period.as_secs_f64() / m.pages() as f64;
+        let format = |fd: bool, brs: bool| match (fd, brs) {
+            (false, _) => "classic",
+            (true, false) => "FD",
+            (true, true) => "FD+BRS",
+        };
+        let load = |dir, name: &str, id: CanId, bytes: usize, fd: (bool, bool), interval_s: f64| {
+            let bits = FrameBits::worst_case(bytes, id.is_extended(), fd.0, fd.1);
             MessageLoad {
-                input,
-                name: m.name.clone(),
+                dir,
+                name: name.to_owned(),
+                id,
+                bytes,
+                format: format(fd.0, fd.1),
                 bits,
                 interval_s,
                 load: message_load(bits, interval_s, rate),
             }
         };
+        let mapped = |dir, m: &MessageMap| {
+            let interval_s = m.period.as_secs_f64() / m.pages() as f64;
+            load(dir, &m.name, m.id, m.frame_len, (m.fd, m.brs), interval_s)
+        };
+        let rest = self.restbus.messages.iter().filter_map(|m| {
+            let period = m.period?.as_secs_f64();
+            Some(load("rest", &m.name, m.id, m.data.len(), m.fd, period))
+        });
         self.inputs
             .iter()
-            .map(|m| of(true, m))
-            .chain(self.outputs.iter().map(|m| of(false, m)))
+            .map(|m| mapped("in", m))
+            .chain(self.outputs.iter().map(|m| mapped("out", m)))
+            .chain(rest)
             .collect()
     }
 
@@ -466,27 +508,23 @@ impl BusProfile {
         );
         let _ = writeln!(
             t,
-            "{:<3} {:<24} {:>10} {:>5} {:<7} {:>9} {:>6} {:>8}",
+            "{:<4} {:<24} {:>10} {:>5} {:<7} {:>9} {:>6} {:>8}",
             "dir", "message", "id", "bytes", "format", "interval", "bits", "load"
         );
         let loads = self.loads(rate);
-        for (l, m) in loads.iter().zip(self.inputs.iter().chain(&self.outputs)) {
-            let id = if m.id.is_extended() {
-                format!("0x{:08X}x", m.id.raw())
+        for l in &loads {
+            let id = if l.id.is_extended() {
+                format!("0x{:08X}x", l.id.raw())
             } else {
-                format!("0x{:03X}", m.id.raw())
-            };
-            let format = match (m.fd, m.brs) {
-                (false, _) => "classic",
-                (true, false) => "FD",
-                (true, true) => "FD+BRS",
+                format!("0x{:03X}", l.id.raw())
             };
             let _ = writeln!(
                 t,
-                "{:<3} {:<24} {id:>10} {:>5} {format:<7} {:>7}ms {:>6} {:>7.2}%",
-                if l.input { "in" } else { "out" },
+                "{:<4} {:<24} {id:>10} {:>5} {:<7} {:>7}ms {:>6} {:>7.2}%",
+                l.dir,
                 l.name,
-                m.frame_len,
+                l.bytes,
+                l.format,
                 millis(Duration::from_secs_f64(l.interval_s)),
                 l.bits.nominal + l.bits.data,
                 l.load * 100.0
