@@ -204,13 +204,13 @@ impl Schedule {
                 "names the ECU's node: leave `nodes` and `messages` out (use `exclude`)".into(),
             ));
         }
-        for (key, names, known) in [
-            ("nodes", &spec.nodes, &known_node as &dyn Fn(&str) -> bool),
-            ("messages", &spec.messages, &known_message),
-            ("exclude", &spec.exclude, &known_message),
+        for (key, what, names, known) in [
+            ("nodes", "node", &spec.nodes, &known_node as &dyn Fn(&str) -> bool),
+            ("messages", "message", &spec.messages, &known_message),
+            ("exclude", "message", &spec.exclude, &known_message),
         ] {
             if let Some(n) = names.iter().find(|n| !known(n)) {
-                return Err(err(key, format!("the DBC has no {} \"{n}\"", &key[..key.len() - 1])));
+                return Err(err(key, format!("the DBC has no {what} \"{n}\"")));
             }
         }
         if let Some(n) = spec.ecu_node.as_deref().filter(|n| !known_node(n)) {
