@@ -151,7 +151,8 @@ pub struct ExpectedRide {
 impl RideRow {
     fn of(vehicle: &Vehicle, speed: f64, bar: BarMode) -> Self {
         use ride::{RideModel, RideOutput, peak_hz};
-        let m = RideModel::of(vehicle, speed, bar);
+        let model = RideModel::of(vehicle, speed, bar);
+        let m = &model;
         let in_phase = |f: f64| {
             m.response(&[RideOutput::HeaveAccel], f)
                 .map_or(0.0, |h| h[0].iter().sum::<nalgebra::Complex<f64>>().norm())
