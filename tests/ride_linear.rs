@@ -97,6 +97,9 @@ fn the_wheel_hop_peak_is_the_closed_form_s() {
             peak_hz(linear, 4.0, 25.0, 2000),
         );
         println!("axle {axle}: wheel-load peak {fl:.3} Hz, closed form {fc:.3} Hz");
-        assert!((fl / fc - 1.0).abs() <= 0.02, "axle {axle}: {fl} against {fc}");
+        assert!(
+            (fl / fc - 1.0).abs() <= 0.02,
+            "axle {axle}: {fl} against {fc}"
+        );
     }
 }

@@ -101,7 +101,10 @@ pub fn analyze(
             })
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let ride = bars.iter().map(|&b| RideRow::of(vehicle, speed, b)).collect();
+    let ride = bars
+        .iter()
+        .map(|&b| RideRow::of(vehicle, speed, b))
+        .collect();
     Ok(VehicleAnalysis {
         vehicle: name.to_string(),
         bar_travel: p.stabilizer_bar.travel,
@@ -167,21 +170,30 @@ impl RideRow {
         let expected = RIDE_CLASSES
             .iter()
             .map(|&class| {
-                let mut road = crate::road::iso8608::Iso8608::of_class(class, 1)
-                    .expect("a class of A..E");
+                let mut road =
+                    crate::road::iso8608::Iso8608::of_class(class, 1).expect("a class of A..E");
                 road.tracks = crate::road::iso8608::Tracks::Coherent { track_width_m };
                 let rms = |o, w| m.expected_rms(o, &road, Some(w), 4000);
                 ExpectedRide {
                     class,
-                    rms_accel_wk_mps2: rms(RideOutput::HeaveAccel, crate::sim::weighting::Weighting::Wk),
-                    rms_roll_accel_we: rms(RideOutput::RollAccel, crate::sim::weighting::Weighting::We),
+                    rms_accel_wk_mps2: rms(
+                        RideOutput::HeaveAccel,
+                        crate::sim::weighting::Weighting::Wk,
+                    ),
+                    rms_roll_accel_we: rms(
+                        RideOutput::RollAccel,
+                        crate::sim::weighting::Weighting::We,
+                    ),
                 }
             })
             .collect();
         Self {
             bar,
             heave_peak_hz: peak_hz(in_phase, 0.5, 4.0, 400),
-            wheel_hop_peak_hz: [peak_hz(load(0), 4.0, 25.0, 400), peak_hz(load(2), 4.0, 25.0, 400)],
+            wheel_hop_peak_hz: [
+                peak_hz(load(0), 4.0, 25.0, 400),
+                peak_hz(load(2), 4.0, 25.0, 400),
+            ],
             expected,
         }
     }

@@ -422,9 +422,12 @@ impl BusProfile {
                     m.name,
                     format!("0x{:03X}", m.id.raw()),
                     format!("{:?}", m.kind),
-                    m.period.map_or("-".to_owned(), |p| format!("{}ms", millis(p))),
-                    m.protected
-                        .map_or(String::new(), |p| format!("e2e {}", p.protection.profile.name()))
+                    m.period
+                        .map_or("-".to_owned(), |p| format!("{}ms", millis(p))),
+                    m.protected.map_or(String::new(), |p| format!(
+                        "e2e {}",
+                        p.protection.profile.name()
+                    ))
                 );
             }
         }
@@ -1156,7 +1159,9 @@ impl<'a> Builder<'a> {
                 self.message(&format!("e2e.\"{name}\""), name)?;
                 return Err(self.err(
                     &format!("e2e.\"{name}\""),
-                    format!("no quantity is mapped in message {name}, and the restbus does not send it"),
+                    format!(
+                        "no quantity is mapped in message {name}, and the restbus does not send it"
+                    ),
                 ));
             }
         }

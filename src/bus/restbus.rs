@@ -1,5 +1,5 @@
 //! The rest of the vehicle on the bus: which of a DBC's messages a restbus sends for the nodes
-//! that are not at the bench, and when (the DBC's interaction-layer attributes, [`SendSpec`],
+//! that are not at the bench, and when (the DBC's interaction-layer attributes, [`crate::can::SendSpec`],
 //! with the profile's overrides).
 //!
 //! A profile's `[restbus]` names what to send: `nodes = [...]` (every message those nodes
@@ -8,10 +8,11 @@
 //! reads) is never the restbus's. `[restbus.message."NAME"]` overrides `period_s`, `send`
 //! (`cyclic`, `on_event`, `cyclic_and_on_event`, `not_sent`) and `start_delay_s`.
 //!
-//! The schedule is by tick: a cyclic message goes out every `period` ticks from its start tick.
-//! A message with no `GenMsgStartDelayTime` starts at a phase spread over its period (the k-th
-//! message of a period at tick k, modulo the period), so that the 10 ms messages of a DBC do not
-//! all go out in one tick; the most frames any tick sends is [`Schedule::busiest_tick`].
+//! [`Schedule::plan`] checks it all at load, in durations; [`Sender`] runs it on the loop's
+//! ticks: a cyclic message goes out every period from its start tick, and a message with no
+//! `GenMsgStartDelayTime` starts at a phase spread over its period (the k-th message of a period
+//! at tick k, modulo the period), so that the 10 ms messages of a DBC do not all go out in one
+//! tick; the most frames any tick sends is [`Sender::busiest_tick`].
 
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -150,7 +151,10 @@ fn template(
                 }
             }
             Some(v @ (toml::Value::Float(_) | toml::Value::Integer(_))) => {
-                let x = v.as_float().or_else(|| v.as_integer().map(|i| i as f64)).unwrap_or(0.0);
+                let x = v
+                    .as_float()
+                    .or_else(|| v.as_integer().map(|i| i as f64))
+                    .unwrap_or(0.0);
                 if let Some((lo, hi)) = l.range().filter(|&(lo, hi)| !(lo..=hi).contains(&x)) {
                     return Err(err(format!(
                         "{x} {} is outside the signal's [{lo}, {hi}]",
@@ -161,7 +165,8 @@ fn template(
             }
             Some(toml::Value::String(name)) => {
                 let Some(&(raw, _)) = s.value_names().iter().find(|(_, n)| n == name) else {
-                    let names: Vec<&str> = s.value_names().iter().map(|(_, n)| n.as_str()).collect();
+                    let names: Vec<&str> =
+                        s.value_names().iter().map(|(_, n)| n.as_str()).collect();
                     return Err(err(if names.is_empty() {
                         format!("\"{name}\": the signal has no value table; give a number")
                     } else {
@@ -205,7 +210,12 @@ impl Schedule {
             ));
         }
         for (key, what, names, known) in [
-            ("nodes", "node", &spec.nodes, &known_node as &dyn Fn(&str) -> bool),
+            (
+                "nodes",
+                "node",
+                &spec.nodes,
+                &known_node as &dyn Fn(&str) -> bool,
+            ),
             ("messages", "message", &spec.messages, &known_message),
             ("exclude", "message", &spec.exclude, &known_message),
         ] {
@@ -217,7 +227,10 @@ impl Schedule {
             return Err(err("ecu_node", format!("the DBC has no node \"{n}\"")));
         }
         if let Some(n) = spec.message.keys().find(|n| !known_message(n)) {
-            return Err(err(&format!("message.\"{n}\""), "the DBC has no such message".into()));
+            return Err(err(
+                &format!("message.\"{n}\""),
+                "the DBC has no such message".into(),
+            ));
         }
         for key in spec.values.keys() {
             let known = key
@@ -324,7 +337,6 @@ impl Schedule {
         }
         Ok(Self { messages })
     }
-
 }
 
 /// The restbus on a loop of period `tick`: each message's cycle in ticks, its counter of frames
@@ -454,7 +466,11 @@ impl Sender {
             .unwrap_or(0)
             .min(60_000);
         (0..horizon.max(1))
-            .map(|t| (0..self.cycle.len()).filter(|&k| self.cyclic_due(k, t)).count())
+            .map(|t| {
+                (0..self.cycle.len())
+                    .filter(|&k| self.cyclic_due(k, t))
+                    .count()
+            })
             .max()
             .unwrap_or(0)
     }
@@ -465,7 +481,10 @@ mod tests {
     use super::*;
 
     fn ford() -> Database {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/opendbc/ford_lincoln_base_pt.dbc");
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/dbc/opendbc/ford_lincoln_base_pt.dbc"
+        );
         Database::parse(&crate::can::dbc::decode_text(&std::fs::read(path).unwrap())).unwrap()
     }
 
@@ -499,7 +518,11 @@ mod tests {
                 *count.entry(p.as_millis() as u64).or_default() += 1;
             }
         }
-        let delayed = s.messages.iter().filter(|m| m.start_delay.is_some()).count() as u64;
+        let delayed = s
+            .messages
+            .iter()
+            .filter(|m| m.start_delay.is_some())
+            .count() as u64;
         let bound: u64 = count.iter().map(|(p, c)| c.div_ceil(*p)).sum::<u64>() + delayed;
         let busiest = sender.busiest_tick();
         println!(
@@ -532,7 +555,11 @@ mod tests {
                 // 10 s of ticks: every period's count, give or take the one the phase cuts.
                 Some(p) => {
                     let expected = 10_000 / p.as_millis() as u64;
-                    assert!(n.abs_diff(expected) <= 1, "{}: {n} frames, {expected} expected", m.name);
+                    assert!(
+                        n.abs_diff(expected) <= 1,
+                        "{}: {n} frames, {expected} expected",
+                        m.name
+                    );
                 }
                 None => assert_eq!(n, u64::from(m.repetitions), "{}", m.name),
             }
@@ -615,7 +642,10 @@ mod tests {
         let number = plan(&[(&key, toml::Value::Integer(2))]).unwrap();
         assert_eq!(layout.get_bits(&number.messages[0].data), 2);
         let e = plan(&[(&key, toml::Value::String("Bogus".into()))]).unwrap_err();
-        assert!(e.reason.contains("is none of") && e.reason.contains("OK"), "{e}");
+        assert!(
+            e.reason.contains("is none of") && e.reason.contains("OK"),
+            "{e}"
+        );
         let e = plan(&[("IPMA_Data4.NoSuchSignal", toml::Value::Integer(0))]).unwrap_err();
         assert!(e.key.starts_with("values."), "{e}");
     }

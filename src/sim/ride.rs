@@ -100,9 +100,9 @@ impl Ride {
             let mut stats = RideStats::new(dt)?;
             for s in samples {
                 let o = &s.out;
-                stats.push(wk.filter(
-                    o.heave_accel + seat.y_m * o.roll_accel + seat.x_m * o.pitch_accel,
-                ));
+                stats.push(
+                    wk.filter(o.heave_accel + seat.y_m * o.roll_accel + seat.x_m * o.pitch_accel),
+                );
             }
             self.seats.push(SeatRide {
                 name: seat.name.clone(),
@@ -183,7 +183,10 @@ mod tests {
         };
         let ride = Ride::of(&s, [4000.0; 4])
             .unwrap()
-            .at_seats(&s, &[seat("at the CG", 0.0, 0.0), seat("rear left", -1.0, 0.4)])
+            .at_seats(
+                &s,
+                &[seat("at the CG", 0.0, 0.0), seat("rear left", -1.0, 0.4)],
+            )
             .unwrap();
         // At the CG the seat's figure is the CG's, bit for bit.
         assert_eq!(ride.seats[0].rms_accel_wk_mps2, ride.rms_accel_wk_mps2);
