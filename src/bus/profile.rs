@@ -358,11 +358,7 @@ impl BusProfile {
             "timeout"
         );
         for (input, m) in &self.mappings {
-            let id = if m.id.is_extended() {
-                format!("0x{:08X}x", m.id.raw())
-            } else {
-                format!("0x{:03X}", m.id.raw())
-            };
+            let id = id_text(m.id);
             let order = match m.byte_order {
                 ByteOrder::Intel => "Intel",
                 ByteOrder::Motorola => "Moto",
@@ -420,7 +416,7 @@ impl BusProfile {
                     t,
                     "rest {:<24} {:>10} {:<20} {:>9} {}",
                     m.name,
-                    format!("0x{:03X}", m.id.raw()),
+                    id_text(m.id),
                     format!("{:?}", m.kind),
                     m.period
                         .map_or("-".to_owned(), |p| format!("{}ms", millis(p))),
@@ -516,11 +512,7 @@ impl BusProfile {
         );
         let loads = self.loads(rate);
         for l in &loads {
-            let id = if l.id.is_extended() {
-                format!("0x{:08X}x", l.id.raw())
-            } else {
-                format!("0x{:03X}", l.id.raw())
-            };
+            let id = id_text(l.id);
             let _ = writeln!(
                 t,
                 "{:<4} {:<24} {id:>10} {:>5} {:<7} {:>7}ms {:>6} {:>7.2}%",
@@ -1233,6 +1225,15 @@ impl<'a> Builder<'a> {
             warnings: self.warnings,
             restbus,
         })
+    }
+}
+
+/// An identifier as `bus check` prints it: `0x123`, or `0x18DAF110x` for a 29-bit one.
+fn id_text(id: CanId) -> String {
+    if id.is_extended() {
+        format!("0x{:08X}x", id.raw())
+    } else {
+        format!("0x{:03X}", id.raw())
     }
 }
 
