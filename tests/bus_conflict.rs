@@ -2,7 +2,8 @@
 //! plant did not send raises BusConflict in PLANT_HEALTH, is counted per output message and warned
 //! about once per ID; a plant alone never raises it (the transports never return the plant's own
 //! frames). Two plants on one virtual bus (lockstep, in process) and two `rollplant run` on one
-//! udp_multicast group (in a private network namespace, see common/netns.rs).
+//! udp_multicast group (in a private network namespace, see common/netns.rs), whose candump logs
+//! hold the conflicting frames they read and replay bit for bit.
 
 mod common;
 
@@ -170,25 +171,43 @@ fn start_run(candump: &Path, duration: &str) -> std::process::Child {
         .expect("start rollplant run")
 }
 
-/// Wall-clock times, ns, of the plant's first sent frame and of its first PLANT_HEALTH with
-/// BusConflict, from its own candump log.
-fn first_frame_and_conflict(bus: &Bus, log: &Path) -> (u64, Option<u64>) {
+/// What a plant's own candump log says about a conflict, wall-clock ns: its first sent frame,
+/// the tick that first read the other plant's frame (a conflicting frame is logged as read, at
+/// the time of the tick that read it), and its PLANT_HEALTH frames with whether each carries
+/// BusConflict.
+struct ConflictLog {
+    first_sent: u64,
+    first_read: u64,
+    health: Vec<(u64, bool)>,
+}
+
+fn conflict_log(bus: &Bus, log: &Path) -> ConflictLog {
     let records = read_log(std::io::BufReader::new(std::fs::File::open(log).unwrap())).unwrap();
-    let sent: Vec<_> = records
-        .iter()
-        .filter(|r| r.direction == Some(Direction::Transmitted))
-        .collect();
-    let first = sent.first().expect("the plant sent frames").timestamp_ns;
-    let conflict = sent
-        .iter()
-        .find(|r| health_conflict(bus, &r.frame) == Some(true))
-        .map(|r| r.timestamp_ns);
-    (first, conflict)
+    let sent =
+        |r: &&rollplant::can::candump::CandumpLine| r.direction == Some(Direction::Transmitted);
+    ConflictLog {
+        first_sent: records
+            .iter()
+            .find(sent)
+            .expect("the plant sent frames")
+            .timestamp_ns,
+        first_read: records
+            .iter()
+            .find(|r| r.direction == Some(Direction::Received))
+            .expect("the plant read the other plant's frames")
+            .timestamp_ns,
+        health: records
+            .iter()
+            .filter(sent)
+            .filter_map(|r| Some((r.timestamp_ns, health_conflict(bus, &r.frame)?)))
+            .collect(),
+    }
 }
 
 #[test]
-fn two_rollplant_runs_on_one_udp_group_both_raise_bus_conflict_within_100_ms() {
-    let test = "two_rollplant_runs_on_one_udp_group_both_raise_bus_conflict_within_100_ms";
+fn two_rollplant_runs_on_one_udp_group_both_raise_bus_conflict_at_the_next_plant_health() {
+    let test =
+        "two_rollplant_runs_on_one_udp_group_both_raise_bus_conflict_at_the_next_plant_health";
     if !netns::enter(test) {
         return;
     }
@@ -200,7 +219,7 @@ fn two_rollplant_runs_on_one_udp_group_both_raise_bus_conflict_within_100_ms() {
     std::thread::sleep(std::time::Duration::from_millis(1000));
     let b = start_run(&log_b, "1.5");
     let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
-    let mut dropped = Vec::new();
+    let mut longest_stall_ms = Vec::new();
     for (out, who) in [(&a, "A"), (&b, "B")] {
         let stderr = String::from_utf8_lossy(&out.stderr);
         eprintln!("plant {who} stderr:\n{stderr}");
@@ -234,27 +253,92 @@ fn two_rollplant_runs_on_one_udp_group_both_raise_bus_conflict_within_100_ms() {
             "plant {who}: log records dropped {}, max model lag {} s, stalls {}",
             s["log_dropped"], s["max_model_lag_s"], s["stalls"]
         );
-        dropped.push(s["log_dropped"].as_u64().unwrap());
+        // A log that dropped records may lack the first frames this test reads.
+        assert_eq!(s["log_dropped"], 0, "plant {who}'s log dropped records");
+        let longest = s["stalls"]["longest"].as_array().unwrap().iter();
+        longest_stall_ms.push(
+            longest
+                .map(|g| g["gap_ms"].as_f64().unwrap())
+                .fold(0.0, f64::max),
+        );
     }
-    let (a_start, a_conflict) = first_frame_and_conflict(&bus, &log_a);
-    let (b_start, b_conflict) = first_frame_and_conflict(&bus, &log_b);
-    let (a_conflict, b_conflict) = (a_conflict.expect("A raised it"), b_conflict.expect("B"));
-    // B's first frame is its log's first: only a log that dropped records (printed above) may
-    // lack B's true first frames.
-    assert!(
-        a_conflict > b_start || dropped[1] > 0,
-        "A raised BusConflict {:.3} ms before B's first logged frame, and B's log dropped nothing",
-        (b_start - a_conflict) as f64 * 1e-6
-    );
+    let (a_log, b_log) = (conflict_log(&bus, &log_a), conflict_log(&bus, &log_b));
     let ms = |ns: u64| ns as f64 * 1e-6;
-    let (a_lat, b_lat) = (ms(a_conflict - b_start), ms(b_conflict - b_start));
-    println!(
-        "BusConflict in PLANT_HEALTH after the second plant's first frame: A {a_lat:.1} ms, B {b_lat:.1} ms (A alone for {:.0} ms before)",
-        ms(b_start - a_start)
-    );
+    let b_start = b_log.first_sent;
+    // The latency from B's first frame has three parts, each checked on its own: (1) A reads
+    // B's first frame at its first tick after the frame arrived; (2) the first PLANT_HEALTH of
+    // each plant from that tick on carries BusConflict; (3) PLANT_HEALTH goes out every 100 ms
+    // (100 ticks). So each plant raises it within 100 ms of the tick that read the other's first
+    // frame, and A's within 100 ms plus the delivery and the wait for A's next tick (which a
+    // bound of 100 ms from B's first frame, as this test had, did not leave room for: A at
+    // 100.093 ms, a CI run of 0e09688).
+    //
+    // (1): B sends its first frames after its first tick's step and A reads them at its next
+    // wake-up: within 2 periods (the stall threshold) unless a plant stalled (a gap of more
+    // than 2 periods between wake-ups), by at least the excess.
+    let read_ms = ms(a_log.first_read.saturating_sub(b_start));
     assert!(
-        a_lat <= 100.0 && b_lat <= 100.0,
-        "A {a_lat} ms, B {b_lat} ms"
+        a_log.first_read >= b_start,
+        "A read a conflicting frame {:.3} ms before B's first frame",
+        ms(b_start - a_log.first_read)
+    );
+    let stalled = longest_stall_ms.iter().copied().fold(0.0, f64::max);
+    assert!(
+        read_ms <= 2.0 || stalled >= read_ms - 1.0,
+        "A read B's first frame {read_ms:.3} ms after B sent it, and neither plant stalled for \
+         {:.3} ms (longest stalls A {:.3}, B {:.3} ms)",
+        read_ms - 1.0,
+        longest_stall_ms[0],
+        longest_stall_ms[1]
+    );
+    let mut lat = Vec::new();
+    for (log, who) in [(&a_log, "A"), (&b_log, "B")] {
+        // (2): the first PLANT_HEALTH at or after the reading tick carries it, none before.
+        let first_after = log.health.iter().find(|(t, _)| *t >= log.first_read);
+        let &(raised, conflict) = first_after.expect("a PLANT_HEALTH after the conflict");
+        assert!(
+            conflict,
+            "plant {who}'s first PLANT_HEALTH after the conflict lacks it"
+        );
+        let early = log
+            .health
+            .iter()
+            .filter(|(t, c)| *c && *t < log.first_read)
+            .count();
+        assert_eq!(
+            early, 0,
+            "plant {who} raised BusConflict before reading a conflict"
+        );
+        // (3): within one PLANT_HEALTH period of the reading tick, plus the 2 periods a tick
+        // may wake late without being a stall; a longer delay only with a measured stall.
+        let health_ms = ms(raised - log.first_read);
+        assert!(
+            health_ms <= 102.0 || stalled >= health_ms - 100.0,
+            "plant {who} raised BusConflict {health_ms:.3} ms after the tick that read the \
+             conflict (longest stall {stalled:.3} ms)"
+        );
+        lat.push((ms(raised.saturating_sub(b_start)), health_ms));
+    }
+    // The logs hold the conflicting frames the plants read: a replay raises BusConflict at the
+    // same ticks and reproduces every output.
+    for log in [&log_a, &log_b] {
+        let out = Command::new(env!("CARGO_BIN_EXE_rollplant"))
+            .args(["replay", "--log"])
+            .arg(log)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout) + String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "replay of {}: {text}", log.display());
+        assert!(text.contains(" 0 differ"), "{text}");
+    }
+    println!(
+        "BusConflict in PLANT_HEALTH after the second plant's first frame: A {:.1} ms (A read it \
+         {read_ms:.3} ms after it was sent, then {:.1} ms to its next PLANT_HEALTH), B {:.1} ms \
+         (A alone for {:.0} ms before)",
+        lat[0].0,
+        lat[0].1,
+        lat[1].0,
+        ms(b_start - a_log.first_sent)
     );
 }
 

@@ -229,7 +229,6 @@ impl PlantRecorder {
     fn consume(&mut self, record: LogRecord) {
         if let LogRecord::Conflict(_, frame) = record {
             self.warn_conflict(&frame);
-            return;
         }
         if let LogRecord::FaultCtrlRejected(_, why) = record {
             self.warn_fault_ctrl(why);
@@ -251,12 +250,14 @@ impl PlantRecorder {
                     }
                 }
             }
-            LogRecord::FrameIn(ns, frame) | LogRecord::FrameOut(ns, frame) => {
+            LogRecord::FrameIn(ns, frame)
+            | LogRecord::Conflict(ns, frame)
+            | LogRecord::FrameOut(ns, frame) => {
                 if let Some(w) = &mut self.candump {
-                    let direction = if matches!(record, LogRecord::FrameIn(..)) {
-                        Direction::Received
-                    } else {
+                    let direction = if matches!(record, LogRecord::FrameOut(..)) {
                         Direction::Transmitted
+                    } else {
+                        Direction::Received
                     };
                     if let Err(e) = w.write(ns, frame, Some(direction)) {
                         let w = self.candump.take().expect("candump log");
@@ -264,7 +265,7 @@ impl PlantRecorder {
                     }
                 }
             }
-            LogRecord::Conflict(..) | LogRecord::FaultCtrlRejected(..) => {}
+            LogRecord::FaultCtrlRejected(..) => {}
         }
     }
 

@@ -50,7 +50,8 @@ pub enum LogRecord {
     /// A frame the plant sent, with the loop's time, ns.
     FrameOut(u64, Frame),
     /// A frame with one of the plant's own output IDs that the plant did not send (another node
-    /// publishes on it), with the loop's time, ns: the logging thread warns once per ID.
+    /// publishes on it), with the loop's time, ns: the logging thread warns once per ID and logs
+    /// it as read (R), so that a replay of the log raises BusConflict at the same tick.
     Conflict(u64, Frame),
     /// A FAULT_CTRL frame the plant did not take, and why: the logging thread warns.
     FaultCtrlRejected(u64, super::FaultCtrlRejected),

@@ -25,7 +25,8 @@
 //! it ([`ReplayError::EcuSide`]). A difference names its log record ([`Mismatch::record`]) and
 //! [`differing_signals`] decodes both frames; FAULT_CTRL frames in the log are counted
 //! ([`ReplayReport::fault_ctrl_frames`]), since a plant that does not allow fault injection
-//! refuses them.
+//! refuses them. A frame read on one of the plant's own output IDs (another node sent it) raises
+//! BusConflict at its tick, as it did in the run.
 
 use super::core::{Plant, TickTiming};
 use super::fault_ctrl::{fault_ctrl_free, fault_ctrl_id};
@@ -353,6 +354,7 @@ pub fn replay(plant: &mut Plant, log: &[CandumpLine]) -> Result<ReplayReport, Re
             .count() as u64,
     };
     let period_ns = (plant.settings().dt * 1e9).round() as u64;
+    let outputs: Vec<CanId> = plant.profile().outputs().iter().map(|m| m.id()).collect();
     // The log's ticks: runs of records with one time, each with the index of its first record.
     let mut groups: Vec<(u64, usize, &[CandumpLine])> = Vec::new();
     let (mut rest, mut start) = (log, 0);
@@ -417,7 +419,13 @@ pub fn replay(plant: &mut Plant, log: &[CandumpLine]) -> Result<ReplayReport, Re
             .iter()
             .filter(|r| r.direction == Some(Direction::Received))
         {
-            plant.receive(&r.frame, t);
+            // A frame read on one of the plant's own output IDs was another node's (the run
+            // raised BusConflict on it and did not apply it).
+            if outputs.contains(&r.frame.can_id()) {
+                plant.raise(FaultBits::BUS_CONFLICT);
+            } else {
+                plant.receive(&r.frame, t);
+            }
             report.inputs += 1;
         }
         step(plant, t, tick, &recorded, after, &mut report);
