@@ -1,8 +1,9 @@
 //! Out of sample: the linear model's ride (`analysis::ride`, the road r_ij as an input of the
-//! linearised model) against the nonlinear model in the time domain on the same road, and its
-//! wheel hop against the closed form of a wheel on its spring, damper and tire.
+//! linearised model) against the nonlinear model in the time domain on the same road, its
+//! wheel hop against the closed form of a wheel on its spring, damper and tire, and its body
+//! bounce against the closed form of the half car (heave, pitch and the two axles' wheels).
 
-use nalgebra::Complex;
+use nalgebra::{Complex, Matrix4, Vector4};
 use rollplant::analysis::ride::{RideModel, RideOutput, peak_hz};
 use rollplant::config::load_road;
 use rollplant::maneuver::SteeringRule;
@@ -100,6 +101,69 @@ fn the_wheel_hop_peak_is_the_closed_form_s() {
         assert!(
             (fl / fc - 1.0).abs() <= 0.02,
             "axle {axle}: {fl} against {fc}"
+        );
+    }
+}
+
+/// Four wheels moved in phase by 1 m (a four-poster rig, no wheelbase delay) leave roll and the
+/// bar out: the body's vertical acceleration at the CG per m of road is the half car's, whose
+/// four degrees of freedom (heave z, pitch theta about the pitch axis, each axle's two wheels
+/// as one) solve (K - w^2 M + j w C) X = F by hand here, from the parameters alone: the body
+/// point at axle i (x_i = +l1, -l2 from the CG) moves by z + x_i theta, its suspension (2 K_i,
+/// 2 C_i) acts between that point and the wheels (2 m_u), the tires (2 KT_i) between the
+/// wheels and the road. Its peak is where `analyze` puts the body bounce, within 2 %.
+#[test]
+fn the_body_bounce_peak_is_the_half_car_s() {
+    let paper = Vehicle::new(VehicleParams::paper());
+    let p = paper.params();
+    for bar in [BarMode::None, BarMode::Passive] {
+        let model = RideModel::of(&paper, 20.0, bar);
+        let b = &p.body;
+        let x = [b.cg_to_front_axle_m, -b.cg_to_rear_axle_m];
+        let pitch_inertia = b.pitch_inertia_kgm2 + b.sprung_mass_kg * b.cg_to_pitch_axis_m.powi(2);
+        let closed = |f: f64| {
+            let w = 2.0 * std::f64::consts::PI * f;
+            let mut dyn_k = Matrix4::<Complex<f64>>::zeros();
+            let mut force = Vector4::<Complex<f64>>::zeros();
+            dyn_k[(0, 0)] -= Complex::from(w * w * b.sprung_mass_kg);
+            dyn_k[(1, 1)] -= Complex::from(w * w * pitch_inertia);
+            for (i, xi) in x.into_iter().enumerate() {
+                let a = p.axle(i);
+                let s = Complex::new(2.0 * a.spring_npm, w * 2.0 * a.damper_nspm);
+                let kt = 2.0 * a.tire_vertical_npm;
+                // The suspension's deflection z + x_i theta - z_u, as a row over (z, theta, z_u).
+                let (dofs, gains) = ([0, 1, 2 + i], [1.0, xi, -1.0]);
+                for (r, gr) in dofs.iter().zip(gains) {
+                    for (c, gc) in dofs.iter().zip(gains) {
+                        dyn_k[(*r, *c)] += s * (gr * gc);
+                    }
+                }
+                dyn_k[(2 + i, 2 + i)] += Complex::from(kt - w * w * 2.0 * a.unsprung_mass_kg);
+                force[2 + i] = Complex::from(kt);
+            }
+            let z = dyn_k
+                .lu()
+                .solve(&force)
+                .expect("regular away from resonance")[0];
+            (z * w * w).norm()
+        };
+        let linear = |f: f64| {
+            model
+                .response(&[RideOutput::HeaveAccel], f)
+                .map_or(0.0, |h| h[0].iter().sum::<Complex<f64>>().norm())
+        };
+        let (fc, fl) = (
+            peak_hz(closed, 0.5, 4.0, 2000),
+            peak_hz(linear, 0.5, 4.0, 2000),
+        );
+        let (hc, hl) = (closed(fc), linear(fl));
+        println!(
+            "{bar:?}: body bounce peak {fl:.3} Hz ({hl:.2} m/s^2 per m), half car {fc:.3} Hz ({hc:.2})"
+        );
+        assert!((fl / fc - 1.0).abs() <= 0.02, "{bar:?}: {fl} against {fc}");
+        assert!(
+            (hl / hc - 1.0).abs() <= 0.02,
+            "{bar:?}: peak gain {hl} against {hc}"
         );
     }
 }
