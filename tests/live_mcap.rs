@@ -3,7 +3,9 @@
 //!   topic with its JSON schema, `/vehicle/state` one message per sample at `--foxglove-rate` for
 //!   every tick of the run, `/can/frames` the candump log's frames one for one (ID, data,
 //!   direction, time), roll equal to the CSV's;
-//! - `simulate`'s offline recording against the offline CSV writer.
+//! - `simulate`'s offline recording against the offline CSV writer;
+//! - on a one-sided bump, the road under each wheel in `/vehicle/wheels` and the road ribbon
+//!   and the wheels on it in `/vehicle/scene` (none on the flat road).
 
 mod common;
 
@@ -116,6 +118,10 @@ fn check_scene(topics: &BTreeMap<String, Vec<(u64, Value)>>) {
         assert_eq!(wheels["cylinders"].as_array().unwrap().len(), 4);
         assert_eq!(wheels["arrows"].as_array().unwrap().len(), 4);
         assert!(entities.iter().any(|e| e["id"] == "body"));
+        assert!(
+            entities.iter().all(|e| e["id"] != "road"),
+            "a flat, dry road draws no ribbon"
+        );
     }
     let tracks = topics["/vehicle/scene"]
         .iter()
@@ -316,6 +322,111 @@ fn simulate_recording_matches_its_csv() {
             samples[10 * k].out.roll.to_degrees()
         );
     }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// 30 m of flat road, then a 5 cm bump under the left wheels (`hil-config/roads/bump-left.toml`)
+/// at 36 km/h: `/vehicle/wheels` carries each wheel's road height and friction as the samples
+/// have them, the wheels stand on the road, and the ribbon under the front wheels rises to the
+/// bump on the left track only, coloured as the tire data's own surface (mu 1).
+#[test]
+fn the_road_under_the_wheels_is_recorded_and_drawn() {
+    use rollplant::maneuver::SteeringRule;
+    use rollplant::model::{BarMode, Inputs, Vehicle, VehicleParams};
+    use rollplant::sim::{SimSettings, simulate};
+    let dir = std::env::temp_dir().join(format!("rollplant-live-road-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("bump.mcap");
+    let road = rollplant::config::load_road(&format!(
+        "{}/hil-config/roads/bump-left.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+    .table;
+    let vehicle = Vehicle::new(VehicleParams::paper()).with_road(road);
+    let settings = SimSettings {
+        speed: 10.0,
+        bar_mode: BarMode::Passive,
+        hold_speed: true,
+        dt: 1e-3,
+        duration: 5.0,
+    };
+    let rule = SteeringRule::load("straight").unwrap();
+    let (samples, _) = simulate(&vehicle, &rule, &settings).unwrap();
+    let profile = Arc::new(rollplant::bus::BusProfile::embedded().unwrap());
+    rollplant::live::write_offline_mcap(
+        &path,
+        &profile,
+        (100.0, settings.dt),
+        vehicle.params(),
+        &samples,
+        Inputs::new(settings.bar_mode, settings.speed),
+        &[],
+    )
+    .unwrap();
+    let topics = read_mcap(&path);
+    let keys = ["road_fl_m", "road_fr_m", "road_rl_m", "road_rr_m"];
+    let mus = ["mu_fl", "mu_fr", "mu_rl", "mu_rr"];
+    let mut highest = [0.0f64; 4];
+    for (k, (_, w)) in topics["/vehicle/wheels"].iter().enumerate() {
+        let out = &samples[10 * k].out;
+        for j in 0..4 {
+            assert_eq!(w[keys[j]].as_f64().unwrap(), out.road_height[j]);
+            assert_eq!(w[mus[j]].as_f64().unwrap(), out.road_mu[j]);
+            highest[j] = highest[j].max(out.road_height[j]);
+        }
+    }
+    // At 10 m/s and 100 samples/s the 0.6 m bump is sampled at least once under each left wheel.
+    assert!(highest[0] > 0.02 && highest[2] > 0.02, "{highest:?}");
+    assert_eq!((highest[1], highest[3]), (0.0, 0.0));
+    let (mut ribbons, mut top) = (0, [0.0f64; 2]);
+    for ((_, w), (_, scene)) in topics["/vehicle/wheels"]
+        .iter()
+        .zip(&topics["/vehicle/scene"])
+    {
+        let entities = scene["entities"].as_array().unwrap();
+        let wheels = entities.iter().find(|e| e["id"] == "wheels").unwrap();
+        for (j, c) in wheels["cylinders"].as_array().unwrap().iter().enumerate() {
+            let z = c["pose"]["position"]["z"].as_f64().unwrap();
+            let base = wheels["arrows"][j]["pose"]["position"]["z"]
+                .as_f64()
+                .unwrap();
+            assert_eq!(
+                base,
+                w[keys[j]].as_f64().unwrap(),
+                "the load arrow starts on the road"
+            );
+            assert!(
+                (z - base - 0.32).abs() < 1e-12,
+                "the wheel stands on the road"
+            );
+        }
+        if let Some(road) = entities.iter().find(|e| e["id"] == "road") {
+            ribbons += 1;
+            let lines = road["lines"].as_array().unwrap();
+            assert_eq!(lines.len(), 2, "a band per track");
+            for (k, line) in lines.iter().enumerate() {
+                let points = line["points"].as_array().unwrap();
+                assert!(points.len() <= 600);
+                assert_eq!(line["colors"].as_array().unwrap().len(), points.len());
+                for p in points {
+                    top[k] = top[k].max(p["z"].as_f64().unwrap());
+                }
+                for c in line["colors"].as_array().unwrap() {
+                    assert_eq!(c["r"], 0.45, "mu 1 all along");
+                }
+            }
+        }
+    }
+    // 50 m driven: re-sent every 2.5 m from where the road is first seen not to be flat (30 m).
+    assert!((6..=9).contains(&ribbons), "{ribbons} ribbons");
+    // A point every 0.1 m: the nearest one is at most 5 cm from the top of the 0.6 m cosine
+    // bump, where its height is 0.05 (1 + cos(2 pi 0.05 / 0.6)) / 2.
+    let bound = 0.05 * (1.0 + (2.0 * std::f64::consts::PI * 0.05 / 0.6).cos()) / 2.0;
+    assert!(
+        top[0] >= bound - 1e-9 && top[1] == 0.0,
+        "ribbon tops {top:?}, bound {bound}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

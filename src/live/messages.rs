@@ -46,6 +46,8 @@ pub struct VehicleState {
     pub x_m: f64,
     /// Ground position Y, m.
     pub y_m: f64,
+    /// Distance the CG has travelled along its path, m (where the road is read).
+    pub distance_m: f64,
 }
 
 /// `/vehicle/wheels`: wheel loads, load transfer and lift-off.
@@ -77,6 +79,22 @@ pub struct VehicleWheels {
     pub bar_force_front_n: f64,
     /// Passive bar force at the wheel, rear, N.
     pub bar_force_rear_n: f64,
+    /// Road height under the front left wheel, m, up from the road's start level.
+    pub road_fl_m: f64,
+    /// Road height under the front right wheel, m.
+    pub road_fr_m: f64,
+    /// Road height under the rear left wheel, m.
+    pub road_rl_m: f64,
+    /// Road height under the rear right wheel, m.
+    pub road_rr_m: f64,
+    /// Friction under the front left wheel, a fraction of the tire data's own surface.
+    pub mu_fl: f64,
+    /// Friction under the front right wheel.
+    pub mu_fr: f64,
+    /// Friction under the rear left wheel.
+    pub mu_rl: f64,
+    /// Friction under the rear right wheel.
+    pub mu_rr: f64,
 }
 
 /// `/vehicle/inputs`: what the model was driven with.
@@ -294,6 +312,7 @@ impl SampleMessages {
                 yaw_deg: o.yaw.to_degrees(),
                 x_m: o.x,
                 y_m: o.y,
+                distance_m: o.distance,
             },
             wheels: VehicleWheels {
                 time_s: s.time_s,
@@ -309,6 +328,14 @@ impl SampleMessages {
                 lifted_rr: lifted[3],
                 bar_force_front_n: o.bar_force[0],
                 bar_force_rear_n: o.bar_force[1],
+                road_fl_m: o.road_height[0],
+                road_fr_m: o.road_height[1],
+                road_rl_m: o.road_height[2],
+                road_rr_m: o.road_height[3],
+                mu_fl: o.road_mu[0],
+                mu_fr: o.road_mu[1],
+                mu_rl: o.road_mu[2],
+                mu_rr: o.road_mu[3],
             },
             inputs: VehicleInputs {
                 time_s: s.time_s,

@@ -11,6 +11,11 @@
 //! road with an arrow up from each contact patch whose length is proportional to the wheel's
 //! load (0.2 m per kN), and the trajectory so far as a line strip on the road, one point per
 //! 0.1 s of model time (halved when it reaches 2000 points), re-sent every 0.5 s of model time.
+//! On a road that is not flat and dry, the wheels stand on the road height under them, and the
+//! road the front wheels have driven over is drawn under them as a ribbon, one band per track
+//! at the road's height, coloured by its friction (grey at the tire data's own surface, blue
+//! towards ice): a point per sample (at least 5 cm apart) over the last 30 m, re-sent every
+//! 2.5 m. Its resolution is the distance between two samples (0.1 m at 36 km/h and 100 Hz).
 //! Sizes other than the axle positions and tracks are a drawing, not the model's.
 
 use super::LiveSample;
@@ -34,6 +39,16 @@ const TRAJECTORY_STEP_S: f64 = 0.1;
 const TRAJECTORY_MAX_POINTS: usize = 2000;
 /// Model time between two re-sends of the trajectory, s.
 const TRAJECTORY_PUBLISH_S: f64 = 0.5;
+/// Least distance between two points of the road ribbon, m (a car at a standstill adds none).
+const RIBBON_STEP_M: f64 = 0.05;
+/// Length of the road ribbon behind the front wheels, m.
+const RIBBON_LENGTH_M: f64 = 30.0;
+/// Most points of the road ribbon per track (30 m at the least step).
+const RIBBON_POINTS: usize = 600;
+/// Distance between two re-sends of the road ribbon, m.
+const RIBBON_PUBLISH_M: f64 = 2.5;
+/// Width of each track of the ribbon, m (a tire's contact patch and some).
+const RIBBON_WIDTH_M: f64 = 0.3;
 
 /// A time (`time` in Foxglove's schemas).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
@@ -365,6 +380,32 @@ const TRACK: Color = Color {
     a: 1.0,
 };
 
+/// The ribbon's colour at friction `mu` (a fraction of the tire data's surface): grey at 1,
+/// blue at 0.
+fn road_color(mu: f64) -> Color {
+    let m = mu.clamp(0.0, 1.0);
+    Color {
+        r: 0.45 * m,
+        g: 0.45 * m + 0.35 * (1.0 - m),
+        b: 0.45 * m + 0.95 * (1.0 - m),
+        a: 1.0,
+    }
+}
+
+/// The road the front wheels have driven over: per track (left, right) its points at the
+/// road's height and their colours, oldest first.
+#[derive(Default)]
+struct Ribbon {
+    tracks: [Vec<Point3>; 2],
+    colors: [Vec<Color>; 2],
+    /// The distance of each point, m.
+    distance: Vec<f64>,
+    next_point_m: f64,
+    next_publish_m: f64,
+    /// A road that is not flat and dry has been seen (a flat, dry road draws no ribbon).
+    seen: bool,
+}
+
 /// Builds the scene of each sample; keeps the trajectory.
 pub struct Scene {
     geometry: Geometry,
@@ -372,6 +413,7 @@ pub struct Scene {
     stride: f64,
     next_point_s: f64,
     next_publish_s: f64,
+    ribbon: Ribbon,
 }
 
 impl Scene {
@@ -383,6 +425,11 @@ impl Scene {
             stride: TRAJECTORY_STEP_S,
             next_point_s: f64::NEG_INFINITY,
             next_publish_s: f64::NEG_INFINITY,
+            ribbon: Ribbon {
+                next_point_m: f64::NEG_INFINITY,
+                next_publish_m: f64::NEG_INFINITY,
+                ..Ribbon::default()
+            },
         }
     }
 
@@ -448,14 +495,17 @@ impl Scene {
         let axle = Quaternion::from_zyx(o.yaw, 0.0, std::f64::consts::FRAC_PI_2);
         // An arrow points along its x: pitched to point up.
         let up = Quaternion::from_zyx(0.0, -std::f64::consts::FRAC_PI_2, 0.0);
-        for (k, (wx, wy)) in g.wheels().into_iter().enumerate() {
-            let (x, y) = (o.x + wx * cos - wy * sin, o.y + wx * sin + wy * cos);
+        let contacts = g
+            .wheels()
+            .map(|(wx, wy)| (o.x + wx * cos - wy * sin, o.y + wx * sin + wy * cos));
+        for (k, (x, y)) in contacts.into_iter().enumerate() {
+            let road = o.road_height[k];
             wheels.cylinders.push(CylinderPrimitive {
                 pose: Pose {
                     position: Vector3 {
                         x,
                         y,
-                        z: WHEEL_RADIUS_M,
+                        z: road + WHEEL_RADIUS_M,
                     },
                     orientation: axle,
                 },
@@ -470,7 +520,7 @@ impl Scene {
             });
             wheels.arrows.push(ArrowPrimitive {
                 pose: Pose {
-                    position: Vector3 { x, y, z: 0.0 },
+                    position: Vector3 { x, y, z: road },
                     orientation: up,
                 },
                 shaft_length: o.wheel_load[k].max(0.0) * ARROW_M_PER_N,
@@ -504,6 +554,9 @@ impl Scene {
             });
             entities.push(track);
         }
+        if let Some(ribbon) = self.ribbon.update(o, &contacts, t) {
+            entities.push(ribbon);
+        }
         (
             SceneUpdate {
                 deletions: Vec::new(),
@@ -511,6 +564,69 @@ impl Scene {
             },
             tf,
         )
+    }
+}
+
+impl Ribbon {
+    /// Adds the front wheels' contact points (`contacts`, FL and FR first) when the car has
+    /// moved on by a step; the ribbon entity when it is due.
+    fn update(
+        &mut self,
+        o: &crate::model::Outputs,
+        contacts: &[(f64, f64); 4],
+        t: Time,
+    ) -> Option<SceneEntity> {
+        self.seen |= o.road_height.iter().any(|&h| h != 0.0) || o.road_mu.iter().any(|&m| m != 1.0);
+        if !self.seen {
+            return None;
+        }
+        if o.distance >= self.next_point_m {
+            let old = self
+                .distance
+                .iter()
+                .take_while(|&&d| d < o.distance - RIBBON_LENGTH_M)
+                .count()
+                .max((self.distance.len() + 1).saturating_sub(RIBBON_POINTS));
+            self.distance.drain(..old);
+            self.distance.push(o.distance);
+            for k in 0..2 {
+                self.tracks[k].drain(..old);
+                self.colors[k].drain(..old);
+                let (x, y) = contacts[k];
+                self.tracks[k].push(Vector3 {
+                    x,
+                    y,
+                    z: o.road_height[k],
+                });
+                self.colors[k].push(road_color(o.road_mu[k]));
+            }
+            self.next_point_m = o.distance + RIBBON_STEP_M;
+        }
+        if o.distance < self.next_publish_m {
+            return None;
+        }
+        self.next_publish_m = o.distance + RIBBON_PUBLISH_M;
+        let mut road = SceneEntity::new(t, "world", "road");
+        for k in 0..2 {
+            road.lines.push(LinePrimitive {
+                kind: 0,
+                pose: Pose {
+                    position: Vector3 {
+                        x: 0.0,
+                        y: 0.0,
+                        z: 0.0,
+                    },
+                    orientation: Quaternion::IDENTITY,
+                },
+                thickness: RIBBON_WIDTH_M,
+                scale_invariant: false,
+                points: self.tracks[k].clone(),
+                color: road_color(1.0),
+                colors: self.colors[k].clone(),
+                indices: Vec::new(),
+            });
+        }
+        Some(road)
     }
 }
 
