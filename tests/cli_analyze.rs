@@ -89,6 +89,8 @@ fn analyze_text_and_plots() {
         "roll-vs-ay.svg",
         "handling-diagram.svg",
         "wheel-loads-vs-ay.svg",
+        "ride-bode.svg",
+        "ride-bode.png",
     ] {
         assert!(std::fs::metadata(dir.join(f)).unwrap().len() > 1000, "{f}");
     }

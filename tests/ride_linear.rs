@@ -167,3 +167,41 @@ fn the_body_bounce_peak_is_the_half_car_s() {
         );
     }
 }
+
+/// The curves `analyze --plot` draws in `ride-bode` are the table's: the heave curve peaks at
+/// the body bounce and the wheel-load curve at the front wheel hop the table gives (within the
+/// curve's log spacing of 1.9 %), with the bar and without.
+#[test]
+fn the_bode_curves_peak_where_the_ride_table_says() {
+    use rollplant::analysis::{BODE_HZ, BODE_POINTS, analyze};
+    let paper = Vehicle::new(VehicleParams::paper());
+    let a = analyze("paper", &paper, 75.0, BarMode::Passive, 1e-3).unwrap();
+    let spacing = (BODE_HZ.1 / BODE_HZ.0).ln() / (BODE_POINTS - 1) as f64;
+    for r in &a.ride {
+        let peak = |line: &[(f64, f64)], from: f64, to: f64| {
+            line.iter()
+                .filter(|(f, _)| (from..=to).contains(f))
+                .fold(
+                    (0.0, 0.0),
+                    |best, &(f, h)| if h > best.1 { (f, h) } else { best },
+                )
+                .0
+        };
+        let heave = peak(&r.bode[0], 0.5, 4.0);
+        let hop = peak(&r.bode[3], 4.0, 25.0);
+        println!(
+            "{:?}: Bode heave peak {heave:.3} Hz (table {:.3}), wheel load {hop:.2} Hz (table {:.2})",
+            r.bar, r.heave_peak_hz, r.wheel_hop_peak_hz[0]
+        );
+        assert!(
+            (heave / r.heave_peak_hz).ln().abs() <= spacing,
+            "{:?}",
+            r.bar
+        );
+        assert!(
+            (hop / r.wheel_hop_peak_hz[0]).ln().abs() <= spacing,
+            "{:?}",
+            r.bar
+        );
+    }
+}

@@ -138,7 +138,38 @@ pub struct RideRow {
     /// analysis speed (the class mean, the default band and waviness, coherent tracks the
     /// car's front track apart).
     pub expected: Vec<ExpectedRide>,
+    /// The frequency responses of [`BODE_LINES`] on [`BODE_POINTS`] frequencies spaced
+    /// evenly in log from [`BODE_HZ`]`.0` to `.1`: (f in Hz, |H|), for the plot.
+    #[serde(skip)]
+    pub bode: Vec<Vec<(f64, f64)>>,
 }
+
+/// What the ride's Bode plot draws (the road inputs of a four-poster rig, no wheelbase delay):
+/// title, unit of |H|.
+pub const BODE_LINES: [(&str, &str); 4] = [
+    (
+        "Body heave acceleration, four wheels in phase",
+        "(m/s^2) per m",
+    ),
+    (
+        "Body roll acceleration, left wheels up and right wheels down by half",
+        "(rad/s^2) per m",
+    ),
+    (
+        "Front left suspension travel, the front left wheel's road alone",
+        "m per m",
+    ),
+    (
+        "Front left wheel load, the front left wheel's road alone",
+        "N per m",
+    ),
+];
+
+/// The Bode plot's band, Hz.
+pub const BODE_HZ: (f64, f64) = (0.3, 30.0);
+
+/// The Bode plot's frequencies.
+pub const BODE_POINTS: usize = 240;
 
 /// The ride the linear model expects on one ISO 8608 class.
 #[derive(Debug, Clone, Serialize)]
@@ -187,8 +218,38 @@ impl RideRow {
                 }
             })
             .collect();
+        let bode = {
+            use nalgebra::Complex;
+            let outputs = [
+                RideOutput::HeaveAccel,
+                RideOutput::RollAccel,
+                RideOutput::SuspensionTravel(0),
+                RideOutput::WheelLoad(0),
+            ];
+            // Per output, the weights of the four road inputs (FL, FR, RL, RR).
+            let inputs = [
+                [1.0, 1.0, 1.0, 1.0],
+                [0.5, -0.5, 0.5, -0.5],
+                [1.0, 0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0, 0.0],
+            ];
+            let (lo, hi) = (BODE_HZ.0.ln(), BODE_HZ.1.ln());
+            let mut lines = vec![Vec::with_capacity(BODE_POINTS); outputs.len()];
+            for k in 0..BODE_POINTS {
+                let f = (lo + (hi - lo) * k as f64 / (BODE_POINTS - 1) as f64).exp();
+                let Some(h) = m.response(&outputs, f) else {
+                    continue;
+                };
+                for (line, (row, weights)) in lines.iter_mut().zip(h.iter().zip(&inputs)) {
+                    let sum: Complex<f64> = row.iter().zip(weights).map(|(x, w)| x * *w).sum();
+                    line.push((f, sum.norm()));
+                }
+            }
+            lines
+        };
         Self {
             bar,
+            bode,
             heave_peak_hz: peak_hz(in_phase, 0.5, 4.0, 400),
             wheel_hop_peak_hz: [
                 peak_hz(load(0), 4.0, 25.0, 400),

@@ -1,12 +1,14 @@
-//! The analysis's plots: roll against lateral acceleration, the handling diagram, wheel loads.
+//! The analysis's plots: roll against lateral acceleration, the handling diagram, wheel loads,
+//! and the ride's frequency responses (a Bode plot of magnitudes).
 
-use super::VehicleAnalysis;
+use super::{BODE_LINES, VehicleAnalysis};
 use crate::model::{BarMode, WHEEL_NAMES};
 use crate::report::{Dash, Panel, Series, plot_panels};
 use std::path::{Path, PathBuf};
 
-/// Writes `roll-vs-ay`, `handling-diagram` and `wheel-loads-vs-ay` into `dir` as SVG and PNG,
-/// one line per vehicle and bar setting (wheel loads: per wheel too); returns the files.
+/// Writes `roll-vs-ay`, `handling-diagram`, `wheel-loads-vs-ay` and `ride-bode` into `dir` as
+/// SVG and PNG, one line per vehicle and bar setting (wheel loads: per wheel too); returns the
+/// files.
 pub fn write_plots(analyses: &[VehicleAnalysis], dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)?;
     let bar = |b: BarMode| match b {
@@ -17,6 +19,7 @@ pub fn write_plots(analyses: &[VehicleAnalysis], dir: &Path) -> anyhow::Result<V
     let mut roll = Vec::new();
     let mut handling = Vec::new();
     let mut loads = Vec::new();
+    let mut bode: Vec<Vec<Series>> = vec![Vec::new(); BODE_LINES.len()];
     for a in analyses {
         let name = Path::new(&a.vehicle)
             .file_stem()
@@ -45,6 +48,18 @@ pub fn write_plots(analyses: &[VehicleAnalysis], dir: &Path) -> anyhow::Result<V
                 });
             }
         }
+        for r in &a.ride {
+            for (panel, line) in bode.iter_mut().zip(&r.bode) {
+                panel.push(Series {
+                    label: format!("{name}, {}", bar(r.bar)),
+                    points: line
+                        .iter()
+                        .map(|&(f, h)| (f.log10(), 20.0 * h.log10()))
+                        .collect(),
+                    dash: Dash::nth(r.bar as usize),
+                });
+            }
+        }
     }
     let speed = analyses.first().map_or(0.0, |a| a.speed_kmh);
     let panel = |title: &str, y: &str, series| Panel {
@@ -54,7 +69,23 @@ pub fn write_plots(analyses: &[VehicleAnalysis], dir: &Path) -> anyhow::Result<V
         series,
         ..Default::default()
     };
+    let bode: Vec<Panel> = BODE_LINES
+        .iter()
+        .zip(bode)
+        .map(|(&(title, unit), series)| Panel {
+            title: format!("{title} ({speed:.0} km/h)"),
+            x_label: "log10 f (Hz)".into(),
+            y_label: format!("|H| (dB re 1 {unit})"),
+            series,
+            ..Default::default()
+        })
+        .collect();
     let mut written = Vec::new();
+    for ext in ["svg", "png"] {
+        let path = dir.join(format!("ride-bode.{ext}"));
+        plot_panels(&path, &bode)?;
+        written.push(path);
+    }
     for (file, p) in [
         ("roll-vs-ay", panel("Roll angle", "roll (deg)", roll)),
         (

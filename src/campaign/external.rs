@@ -181,6 +181,7 @@ pub fn run_case_external(
             rejected,
             round_trip_us: report.latency_us,
             rollover_roll_rad: bus.vehicle.body.rollover_roll_rad,
+            seats: bus.vehicle.seats.clone(),
             rolled_over_at_s: rolled_over_in_run(inputs, &profile, start_ns),
             timeouts: Vec::new(),
             unmeasured,
@@ -231,7 +232,7 @@ fn unmeasured_from_bus(profile: &crate::bus::BusProfile) -> Vec<(String, String)
         })
         .collect();
     // The ride needs the body's accelerations, which no bus quantity carries.
-    for &m in &RIDE_METRICS[..3] {
+    for &m in RIDE_METRICS.iter().filter(|&&m| m != "dynamic_load_coefficient_max") {
         unmeasured.push((
             m.to_owned(),
             "the bus carries no body acceleration".to_owned(),
@@ -239,7 +240,7 @@ fn unmeasured_from_bus(profile: &crate::bus::BusProfile) -> Vec<(String, String)
     }
     if missing(&[WheelLoadFl, WheelLoadFr, WheelLoadRl, WheelLoadRr]).is_some() {
         unmeasured.push((
-            RIDE_METRICS[3].to_owned(),
+            "dynamic_load_coefficient_max".to_owned(),
             "the bus profile carries no wheel loads".to_owned(),
         ));
     }

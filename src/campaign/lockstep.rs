@@ -181,6 +181,7 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
     let plant = case_plant(case, bus)?;
     let dt = plant.settings().dt;
     let rollover_roll_rad = plant.vehicle().params().body.rollover_roll_rad;
+    let seats = plant.vehicle().params().seats.clone();
     let plant_bus = VirtualBus::open(Some(channel), &command_filter(&profile));
     let mut plant = PlantOnBus::timed_at_read(plant, Box::new(plant_bus));
     let mut monitor = VirtualBus::open(Some(channel), &IdFilter::all());
@@ -262,6 +263,7 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
             rejected,
             round_trip_us,
             rollover_roll_rad,
+            seats,
             rolled_over_at_s,
             timeouts: plant
                 .plant

@@ -5,6 +5,7 @@
 use serde::Serialize;
 
 use crate::bus::FaultBits;
+use crate::model::Seat;
 use crate::rt::Percentiles;
 use crate::sim::{Ride, Sample, Summary};
 
@@ -22,17 +23,19 @@ pub enum MetricKind {
 }
 
 /// The ride metrics ([`crate::sim::Ride`]), in the order of its fields: Wk RMS, Wk VDV, We
-/// roll RMS, the largest dynamic load coefficient. The first three need the body's
-/// accelerations, the last the wheel loads.
-pub const RIDE_METRICS: [&str; 4] = [
+/// roll RMS, the largest dynamic load coefficient, then the largest Wk RMS at the vehicle
+/// file's seats. All but the dynamic load coefficient need the body's accelerations, that one
+/// the wheel loads.
+pub const RIDE_METRICS: [&str; 5] = [
     "rms_accel_wk_mps2",
     "vdv_wk",
     "rms_roll_accel_we",
     "dynamic_load_coefficient_max",
+    "max_seat_rms_accel_wk_mps2",
 ];
 
 /// Every metric: name (with its unit), kind, what it is.
-pub const METRICS: [(&str, MetricKind, &str); 29] = [
+pub const METRICS: [(&str, MetricKind, &str); 30] = [
     ("max_roll_deg", MetricKind::Number, "largest |roll angle|"),
     (
         "max_roll_rate_dps",
@@ -170,6 +173,11 @@ pub const METRICS: [(&str, MetricKind, &str); 29] = [
         "largest wheel's std of vertical load over its static load (at the run's start), the road holding",
     ),
     (
+        "max_seat_rms_accel_wk_mps2",
+        MetricKind::Number,
+        "largest Wk-weighted RMS vertical acceleration at the vehicle file's [[seats]], m/s^2",
+    ),
+    (
         "max_roll_diff_deg",
         MetricKind::Difference,
         "largest |roll - roll of `against`| at equal times",
@@ -199,6 +207,8 @@ pub struct RunRecord {
     pub round_trip_us: Percentiles,
     /// The vehicle's rollover roll angle, rad.
     pub rollover_roll_rad: f64,
+    /// The vehicle file's seats (for the seat ride metric).
+    pub seats: Vec<Seat>,
     /// When the plant raised Rollover, model time s: its own check on every step, which the
     /// samples can miss (the step that rolls over freezes the plant; a recording at a lower rate
     /// falls between). From the bus, the time of the first status frame that carried it.
@@ -330,13 +340,23 @@ impl RunRecord {
             "rolled_over" => n(if rolled_over_at.is_some() { 1.0 } else { 0.0 }),
             "rolled_over_at_s" => n(rolled_over_at.unwrap_or(f64::INFINITY)),
             m if let Some(k) = RIDE_METRICS.iter().position(|r| *r == m) => {
-                let ride =
-                    Ride::of(w, self.samples[0].out.wheel_load).map_err(|e| e.to_string())?;
+                if k == 4 && self.seats.is_empty() {
+                    return Err("the vehicle file has no [[seats]]".into());
+                }
+                let ride = Ride::of(w, self.samples[0].out.wheel_load)
+                    .and_then(|r| r.at_seats(w, &self.seats))
+                    .map_err(|e| e.to_string())?;
+                let seat = ride
+                    .seats
+                    .iter()
+                    .map(|s| s.rms_accel_wk_mps2)
+                    .fold(0.0, f64::max);
                 n([
                     ride.rms_accel_wk_mps2,
                     ride.vdv_wk,
                     ride.rms_roll_accel_we,
                     ride.dynamic_load_coefficient_max,
+                    seat,
                 ][k])
             }
             "max_roll_diff_deg" => {
@@ -381,6 +401,11 @@ mod tests {
             rejected: vec![("Flood".into(), 2), ("CounterJump".into(), 1)],
             round_trip_us: Percentiles::default(),
             rollover_roll_rad: 30f64.to_radians(),
+            seats: vec![Seat {
+                name: "driver".into(),
+                x_m: 0.0,
+                y_m: 0.4,
+            }],
             rolled_over_at_s: None,
             timeouts: Vec::new(),
             unmeasured: Vec::new(),

@@ -128,6 +128,7 @@ pub fn run_case_realtime(
             rejected,
             round_trip_us: report.latency_us,
             rollover_roll_rad: bus.vehicle.body.rollover_roll_rad,
+            seats: bus.vehicle.seats.clone(),
             rolled_over_at_s,
             timeouts: summary.timeouts.clone(),
             unmeasured: Vec::new(),

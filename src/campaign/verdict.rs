@@ -189,6 +189,7 @@ mod tests {
             rejected: Vec::new(),
             round_trip_us: Percentiles::default(),
             rollover_roll_rad: 0.5,
+            seats: Vec::new(),
             rolled_over_at_s: None,
             timeouts: Vec::new(),
             unmeasured: Vec::new(),
