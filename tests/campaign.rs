@@ -88,7 +88,7 @@ fn the_builtin_pid_passes_the_shipped_suite_with_junit_and_html_reports() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(text.contains("11 passed, 0 failed"), "{text}");
+    assert!(text.contains("17 passed, 0 failed;"), "{text}");
 
     // A standard JUnit parser reads the counts.
     let check = r#"
@@ -100,8 +100,8 @@ assert len(suites) == 1, suites
 s = suites[0]
 print(s.name, s.tests, s.failures, s.errors, s.skipped)
 cases = list(s)
-assert s.tests == 11 and s.failures == 0 and s.errors == 0, (s.tests, s.failures)
-assert len(cases) == 11 and all(c.is_passed for c in cases)
+assert s.tests == 17 and s.failures == 0 and s.errors == 0, (s.tests, s.failures)
+assert len(cases) == 17 and all(c.is_passed for c in cases)
 assert all(c.system_out and "ok" in c.system_out for c in cases)
 "#;
     let py = Command::new(common::python())
@@ -117,7 +117,7 @@ assert all(c.system_out and "ok" in c.system_out for c in cases)
 
     let index = std::fs::read_to_string(report.join("index.html")).unwrap();
     assert!(index.contains("<table id=\"cases\">"));
-    assert!(index.contains("11 passed, 0 failed"));
+    assert!(index.contains("17 passed, 0 failed</b>"));
     for case in ["fig5-75-active", "roll-state-dropped", "steering-lost"] {
         assert!(
             index.contains(&format!("<img src=\"{case}.svg\"")),
@@ -975,9 +975,40 @@ fn the_suite_runs_against_a_plant_in_another_process() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    // Per case every slot cleared, then two frames per fault (five fault cases, one each).
-    let cases = v["cases"].as_array().unwrap().len() as u64;
-    assert_eq!(summary["fault_ctrl"]["applied"], 8 * cases + 2 * 5);
+    // The cases on a road are not run, each saying why (the plant drives on its own road).
+    let not_run: Vec<&str> = v["cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c["not_run"].is_string())
+        .map(|c| {
+            let why = c["not_run"].as_str().unwrap();
+            assert!(
+                why.contains("drives on the road it was started with"),
+                "{why}"
+            );
+            c["name"].as_str().unwrap()
+        })
+        .collect();
+    let suite: toml::Value = toml::from_str(
+        &std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(SUITE)).unwrap(),
+    )
+    .unwrap();
+    let on_roads: Vec<&str> = suite["case"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c.get("road").is_some())
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        not_run, on_roads,
+        "the road cases and only they are not run"
+    );
+    assert_eq!(v["not_run"], on_roads.len());
+    // Per case run every slot cleared, then two frames per fault (five fault cases, one each).
+    let cases = v["cases"].as_array().unwrap().len() - not_run.len();
+    assert_eq!(summary["fault_ctrl"]["applied"], 8 * cases as u64 + 2 * 5);
     assert_eq!(summary["fault_ctrl"]["invalid"], 0);
 
     assert_max_roll_as_in_lockstep(&v, "from the bus", None, Some(&summary));

@@ -22,6 +22,18 @@ use crate::plant::fault_ctrl::FaultCtrl;
 use crate::plant::inject::REMOTE_SLOTS;
 use crate::rt::{Clock, MonotonicClock};
 
+/// Why a plant in another process cannot run `case`, if it cannot: the case drives on a road of
+/// its own, and that plant drives on the road it was started with (which the bus does not say).
+pub fn cannot_run(case: &Case) -> Option<String> {
+    let road = case.road.as_ref()?;
+    Some(format!(
+        "the case drives on {}, but a plant in another process drives on the road it was \
+         started with (the bus does not say which): run the case with an in-process plant, or \
+         start the plant with `rollplant run --road {}` and leave `road` out of the case",
+        road.file, road.file
+    ))
+}
+
 /// Runs `case` against a plant another process runs: sends the case's faults as FAULT_CTRL
 /// (every slot cleared first), drives the run, and measures it from what a monitor on the bus
 /// saw (the plant's outputs held from frame to frame, one sample per plant step, on the
@@ -34,14 +46,8 @@ pub fn run_case_external(
     let dt = bus.dt();
     let period_ns = (dt * 1e9).round() as u64;
     let profile = Arc::clone(&bus.profile);
-    if let Some(road) = &case.road {
-        anyhow::bail!(
-            "the case drives on {}, but a plant in another process drives on the road it was \
-             started with: start it with `rollplant run --road {}`, and leave `road` out of \
-             the case",
-            road.file,
-            road.file
-        );
+    if let Some(why) = cannot_run(case) {
+        anyhow::bail!("{why}");
     }
     if case.faults.len() > REMOTE_SLOTS {
         anyhow::bail!(
@@ -232,7 +238,10 @@ fn unmeasured_from_bus(profile: &crate::bus::BusProfile) -> Vec<(String, String)
         })
         .collect();
     // The ride needs the body's accelerations, which no bus quantity carries.
-    for &m in RIDE_METRICS.iter().filter(|&&m| m != "dynamic_load_coefficient_max") {
+    for &m in RIDE_METRICS
+        .iter()
+        .filter(|&&m| m != "dynamic_load_coefficient_max")
+    {
         unmeasured.push((
             m.to_owned(),
             "the bus carries no body acceleration".to_owned(),

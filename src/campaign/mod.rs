@@ -35,6 +35,9 @@ pub struct CaseResult {
     pub name: String,
     /// Whether every expectation held and the run completed.
     pub passed: bool,
+    /// Why the case was not run, if it was not (a case the plant under test cannot run: a road
+    /// case against a plant in another process): neither passed nor failed.
+    pub not_run: Option<String>,
     /// Why the run did not complete, if it did not.
     pub incomplete: Option<String>,
     /// Each expectation's outcome.
@@ -78,6 +81,8 @@ pub struct CampaignReport {
     pub passed: usize,
     /// Cases that failed.
     pub failed: usize,
+    /// Cases that were not run (each says why: [`CaseResult::not_run`]).
+    pub not_run: usize,
     /// Model time of all cases, s.
     pub simulated_s: f64,
     /// Wall time of the campaign, s.
@@ -113,6 +118,25 @@ impl PlantLogs for () {
     }
 }
 
+/// A case that was not run, and why.
+fn not_run(case: &Case, why: String) -> CaseResult {
+    CaseResult {
+        name: case.name.clone(),
+        passed: false,
+        not_run: Some(why),
+        incomplete: None,
+        checks: Vec::new(),
+        faults_seen: Vec::new(),
+        rejected: Vec::new(),
+        timeouts: Vec::new(),
+        bench: None,
+        faults: case.faults.iter().map(|(f, _)| f.clone()).collect(),
+        duration_s: case.duration_s,
+        wall_s: 0.0,
+        run: None,
+    }
+}
+
 /// A run judged against `records` (the runs of the cases it names).
 fn result(
     case: &Case,
@@ -125,6 +149,7 @@ fn result(
     CaseResult {
         name: case.name.clone(),
         passed: run.incomplete.is_none() && checks.iter().all(|c| c.passed),
+        not_run: None,
         incomplete: run.incomplete.clone(),
         checks,
         faults_seen: run.record.faults.names(),
@@ -161,7 +186,9 @@ fn references(case: &Case) -> impl Iterator<Item = &str> {
 /// bounded by one case's trace: a case's record is kept only while another case still needs it,
 /// and its trace (`CaseResult::run`, for plots) only with `keep_runs`. `after_case` is called
 /// after each case's run (an error there ends the campaign: an ECU process that ended, say); an
-/// error of a case's run ends it too, with the case's name.
+/// error of a case's run ends it too, with the case's name. A case the plant under test cannot
+/// run ([`external::cannot_run`]) is not run, and says why; a case measured against it then
+/// fails its relative bounds, as against any case that did not run.
 pub fn run_cases(
     suite: &Suite,
     selected: &[&Case],
@@ -184,6 +211,13 @@ pub fn run_cases(
     let mut judged: HashMap<String, CaseResult> = HashMap::new();
     for (k, case) in needed.iter().enumerate() {
         let t0 = Instant::now();
+        if let Mode::RealTime(setup) = mode
+            && setup.external_plant
+            && let Some(why) = external::cannot_run(case)
+        {
+            judged.insert(case.name.clone(), not_run(case, why));
+            continue;
+        }
         let run = match mode {
             Mode::Lockstep => {
                 let channel = format!("campaign-{}-{k}", std::process::id());

@@ -201,14 +201,16 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<Campaign> {
         let _ = std::fs::remove_dir_all(&work);
     }
     let passed = results.cases.iter().filter(|c| c.passed).count();
+    let not_run = results.cases.iter().filter(|c| c.not_run.is_some()).count();
     let report = CampaignReport {
         suite: suite.name,
         file: suite.file,
         ecu: ecu_text(args),
         mode: mode_text(args),
         ecu_output,
-        failed: results.cases.len() - passed,
+        failed: results.cases.len() - passed - not_run,
         passed,
+        not_run,
         simulated_s: results.simulated_s,
         wall_s: start.elapsed().as_secs_f64(),
         cases: results.cases,
@@ -357,6 +359,10 @@ pub fn report_text(report: &CampaignReport) -> String {
             r.suite, r.file, r.ecu, r.mode
         );
         for c in &r.cases {
+            if let Some(why) = &c.not_run {
+                t += &format!("NOT RUN {}\n     {why}\n", c.name);
+                continue;
+            }
             t += &format!(
                 "{} {:<28} {} check{}, {:.1} s in {:.2} s\n",
                 if c.passed { "PASS" } else { "FAIL" },
@@ -376,8 +382,12 @@ pub fn report_text(report: &CampaignReport) -> String {
                 t += &format!("     {}\n", b.line());
             }
         }
+        let not_run = match r.not_run {
+            0 => String::new(),
+            n => format!(", {n} not run"),
+        };
         t += &format!(
-            "{} passed, {} failed; {:.1} s simulated in {:.2} s wall time\n",
+            "{} passed, {} failed{not_run}; {:.1} s simulated in {:.2} s wall time\n",
             r.passed, r.failed, r.simulated_s, r.wall_s
         );
         t

@@ -149,10 +149,10 @@ fn index(report: &CampaignReport, dir: &Path, files: &Written) -> String {
          <title>rollplant test {suite}</title>\n<style>\
          body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse;margin-bottom:1em}} \
          td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}} \
-         .pass{{background:#d8f5d8}} .fail{{background:#f8d0d0}} img{{max-width:100%}}\
+         .pass{{background:#d8f5d8}} .fail{{background:#f8d0d0}} .notrun{{background:#eee}} img{{max-width:100%}}\
          </style></head><body>\n<h1>rollplant test: {suite}</h1>\n\
          <p>{file} &mdash; ECU under test: {ecu} &mdash; {mode}</p>\n\
-         <p id=\"totals\"><b>{passed} passed, {failed} failed</b>; {sim:.1} s simulated in {wall:.2} s.</p>\n\
+         <p id=\"totals\"><b>{passed} passed, {failed} failed{not_run}</b>; {sim:.1} s simulated in {wall:.2} s.</p>\n\
          <table id=\"cases\"><tr><th>case</th><th>verdict</th><th>faults injected</th><th>metric</th>\
          <th>measured</th><th>limit</th></tr>\n",
         suite = escape(&report.suite),
@@ -161,12 +161,20 @@ fn index(report: &CampaignReport, dir: &Path, files: &Written) -> String {
         mode = escape(&report.mode),
         passed = report.passed,
         failed = report.failed,
+        not_run = match report.not_run {
+            0 => String::new(),
+            n => format!(", {n} not run"),
+        },
         sim = report.simulated_s,
         wall = report.wall_s,
     );
     for c in &report.cases {
         let rows = c.checks.len().max(1);
-        let verdict = if c.passed { "pass" } else { "fail" };
+        let verdict = match (c.passed, &c.not_run) {
+            (true, _) => "pass",
+            (false, Some(_)) => "notrun",
+            (false, None) => "fail",
+        };
         let faults = c
             .faults
             .iter()
@@ -187,16 +195,25 @@ fn index(report: &CampaignReport, dir: &Path, files: &Written) -> String {
              <td rowspan=\"{rows}\">{v}{why}</td><td rowspan=\"{rows}\">{faults}</td>",
             stem = file_stem(&c.name),
             name = escape(&c.name),
-            v = verdict.to_uppercase(),
+            v = if c.not_run.is_some() {
+                "NOT RUN".into()
+            } else {
+                verdict.to_uppercase()
+            },
             why = c
                 .incomplete
                 .as_ref()
                 .map(|w| format!("<br>incomplete: {}", escape(w)))
+                .or(c.not_run.as_ref().map(|w| format!("<br>{}", escape(w))))
                 .unwrap_or_default(),
             faults = escape(&faults).replace("&lt;br&gt;", "<br>"),
         );
         if c.checks.is_empty() {
-            h += "<td colspan=\"3\">no expectation</td></tr>\n";
+            h += if c.not_run.is_some() {
+                "<td colspan=\"3\">not run</td></tr>\n"
+            } else {
+                "<td colspan=\"3\">no expectation</td></tr>\n"
+            };
         }
         for (k, check) in c.checks.iter().enumerate() {
             if k > 0 {

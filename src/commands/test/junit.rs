@@ -1,6 +1,7 @@
 //! The verdicts as JUnit XML (the `quick-junit` crate, as cargo-nextest writes them): one
 //! `testsuite`, one `testcase` per case, a `failure` listing each unmet expectation as
-//! `metric = measured, limit`, times in seconds.
+//! `metric = measured, limit`, `skipped` with why for a case that was not run, times in
+//! seconds.
 
 use std::time::Duration;
 
@@ -14,6 +15,10 @@ pub fn junit_xml(report: &CampaignReport) -> anyhow::Result<String> {
     for c in &report.cases {
         let status = if c.passed {
             TestCaseStatus::success()
+        } else if let Some(why) = &c.not_run {
+            let mut s = TestCaseStatus::skipped();
+            s.set_message(why.as_str());
+            s
         } else {
             let mut lines: Vec<String> = c
                 .incomplete
