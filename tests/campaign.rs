@@ -719,7 +719,9 @@ fn assert_failures_explained(
     let mut unexplained = Vec::new();
     let mut explained = Vec::new();
     for case in v["cases"].as_array().unwrap() {
-        if case["passed"] == true {
+        // A case that was not run (a road case against a plant in another process) has no
+        // verdict to explain: its callers check which cases those are.
+        if case["passed"] == true || case["not_run"].is_string() {
             continue;
         }
         let name = case["name"].as_str().unwrap();
