@@ -16,10 +16,12 @@ pub mod config;
 pub mod ecu;
 pub mod live;
 pub mod maneuver;
-pub mod model;
 pub mod plant;
 pub mod report;
-pub mod road;
 pub mod rt;
 pub mod sim;
 pub mod tools;
+
+/// The vehicle model and the road, from the `rollplant-model` crate (re-exported so that
+/// `rollplant::model::...` and `crate::model::...` paths stay as they were).
+pub use rollplant_model::{model, road};

@@ -1,4 +1,5 @@
-//! The house's rules, read off the source: each room (a folder or file of `src/`) imports only the
+//! The house's rules, read off the source: each room (a folder or file of `src/`, or of the model
+//! crate's `crates/rollplant-model/src/`) imports only the
 //! rooms below it, no two files import each other, and only the commands' room knows clap.
 //!
 //! Imports are the `crate::ROOM` paths (and `super::` / `crate::ROOM::FILE` for files of one room)
@@ -105,10 +106,14 @@ fn after<'a>(code: &'a str, prefix: &str) -> Vec<&'a str> {
         .collect()
 }
 
+/// The files of `src/` and of the model crate's `src/` (its rooms `model` and `road` are the two
+/// lowest: `src/lib.rs` re-exports them, so they are `crate::model` and `crate::road` in both).
 fn all_sources() -> Vec<Source> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut out = Vec::new();
-    sources(&root, &root, &mut out);
+    for root in [repo.join("src"), repo.join("crates/rollplant-model/src")] {
+        sources(&root, &root, &mut out);
+    }
     assert!(out.len() > 50, "read {} files under src/", out.len());
     out
 }
@@ -151,7 +156,10 @@ fn every_room_imports_only_rooms_below_it() {
         wrong.join("\n")
     );
     let listed: BTreeSet<String> = LAYERS.iter().map(|(r, _)| r.to_string()).collect();
-    assert_eq!(seen_rooms, listed, "LAYERS lists exactly the rooms of src/");
+    assert_eq!(
+        seen_rooms, listed,
+        "LAYERS lists exactly the rooms of src/ and the model crate"
+    );
 }
 
 #[test]

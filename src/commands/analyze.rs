@@ -14,7 +14,7 @@ pub struct AnalyzeArgs {
     #[arg(long, default_value_t = 75.0, value_name = "V", help = format!("Speed, {}", SPEED_KMH.text()))]
     pub speed_kmh: f64,
     /// Stabilizer bar (the cornering is also given without one).
-    #[arg(long, value_enum, default_value = "passive")]
+    #[arg(long, value_parser = super::values::bar_mode(), default_value = "passive")]
     pub bar: BarMode,
     /// Vehicle parameter file; repeat for several (default: the two shipped files,
     /// hil-config/vehicle.toml and hil-config/vehicle-physical.toml).

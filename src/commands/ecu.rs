@@ -28,7 +28,7 @@ use crate::rt::{self, LoopConfig, RtOptions};
 #[derive(Debug, Clone, clap::Args)]
 pub struct PlayArgs {
     /// Stabilizer bar asked for in PLANT_CTRL (default: passive; active with --controller pid).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = super::values::bar_mode())]
     pub bar: Option<BarMode>,
     /// ECU control law: none (steering only) or pid (active stabilizer bar from ROLL_STATE).
     #[arg(long, value_enum, default_value = "none")]

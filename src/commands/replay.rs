@@ -41,7 +41,7 @@ pub struct ReplayArgs {
     ))]
     pub speed_kmh: Option<f64>,
     /// Bar mode the run started with (default: the sidecar's, else the plant settings').
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = super::values::bar_mode())]
     pub bar: Option<BarMode>,
     /// The run took faults over the bus (`run --allow-fault-injection`): replay its
     /// FAULT_CTRL frames too (default: the sidecar's, else off).

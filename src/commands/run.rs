@@ -40,7 +40,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "V", help = format!("Start speed, {} (default: the config's)", SPEED_KMH.text()))]
     pub speed_kmh: Option<f64>,
     /// Bar mode at start (default: the config's).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = super::values::bar_mode())]
     pub bar: Option<BarMode>,
     /// Stop after this many seconds (default: run until Ctrl-C).
     #[arg(long, value_name = "S")]

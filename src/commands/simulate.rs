@@ -28,7 +28,7 @@ pub struct SimulateArgs {
           help = format!("Speed, {} (default: the rule's, else 60)", SPEED_KMH.text()))]
     pub speed_kmh: Option<f64>,
     /// Stabilizer bar.
-    #[arg(long, value_enum, default_value = "passive")]
+    #[arg(long, value_parser = super::values::bar_mode(), default_value = "passive")]
     pub bar: BarMode,
     /// Simulated time, s (default: the rule's).
     #[arg(long, value_name = "S",

@@ -31,13 +31,32 @@ value_enum!(Interface {
         "An in-process bus: endpoints on the same channel name hear each other",
 });
 
-value_enum!(BarMode {
-    BarMode::None => "none": "No stabilizer bar",
-    BarMode::Passive => "passive": "The passive bar of eq. (3)",
-    BarMode::Active => "active":
+/// The command line's `--bar` choices, each with its `--help` line. [`BarMode`] lives in the
+/// model crate, where `impl clap::ValueEnum` cannot be written (and the model knows no clap): a
+/// value parser instead, used as `#[arg(value_parser = bar_mode())]`.
+const BAR_MODES: [(BarMode, &str, &str); 3] = [
+    (BarMode::None, "none", "No stabilizer bar"),
+    (BarMode::Passive, "passive", "The passive bar of eq. (3)"),
+    (
+        BarMode::Active,
+        "active",
         "The passive bar plus the active actuator's commanded torque (a rotary actuator between \
          the bar halves: locked it is the passive bar, driven it adds torque)",
-});
+    ),
+];
+
+/// The value parser of `--bar`: the names of [`BAR_MODES`], shown with their help lines.
+pub fn bar_mode() -> impl clap::builder::TypedValueParser<Value = BarMode> {
+    use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+    PossibleValuesParser::new(BAR_MODES.map(|(_, name, help)| PossibleValue::new(name).help(help)))
+        .map(|name: String| {
+            BAR_MODES
+                .iter()
+                .find(|(_, n, _)| *n == name)
+                .map(|(b, _, _)| *b)
+                .expect("PossibleValuesParser passes only the names it lists")
+        })
+}
 
 value_enum!(Controller {
     Controller::None => "none":
@@ -68,8 +87,7 @@ mod tests {
             assert_eq!(name, i.name());
             assert_eq!(name.parse::<Interface>().unwrap(), *i);
         }
-        for b in BarMode::value_variants() {
-            let name = b.to_possible_value().unwrap().get_name().to_owned();
+        for (b, name, _) in BAR_MODES {
             assert_eq!(serde_json::to_value(b).unwrap(), name);
         }
         for c in Controller::value_variants() {

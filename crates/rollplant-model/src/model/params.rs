@@ -2,7 +2,7 @@
 //!
 //! The single source of the numbers is `hil-config/vehicle.toml` (embedded as the default, see
 //! [`VehicleParams::paper`]); each value's source is written beside it there. Field names carry
-//! their unit, as the TOML keys do. Loading and range checks live in [`crate::config`].
+//! their unit, as the TOML keys do. Loading and range checks live in the main crate's `rollplant::config`.
 
 use serde::Deserialize;
 
@@ -182,11 +182,12 @@ pub struct TireParams {
 }
 
 /// The parameter file shipped with rollplant (`hil-config/vehicle.toml`): the paper's model.
-pub const PAPER_VEHICLE_TOML: &str = include_str!("../../hil-config/vehicle.toml");
+pub const PAPER_VEHICLE_TOML: &str = include_str!("../../../../hil-config/vehicle.toml");
 
 /// The same car with sourced springs and a physical passive bar
 /// (`hil-config/vehicle-physical.toml`).
-pub const PHYSICAL_VEHICLE_TOML: &str = include_str!("../../hil-config/vehicle-physical.toml");
+pub const PHYSICAL_VEHICLE_TOML: &str =
+    include_str!("../../../../hil-config/vehicle-physical.toml");
 
 impl VehicleParams {
     /// The paper's car as calibrated in `hil-config/vehicle.toml`.

@@ -29,3 +29,7 @@ pub use params::{
 pub use stabilizer_bar::StabilizerBar;
 pub use state::{STATE_DIM, STATE_NAMES, State, WHEEL_NAMES};
 pub use vehicle::Vehicle;
+/// The reference right-hand side (feature `reference`): not part of the model's interface.
+#[cfg(any(test, feature = "reference"))]
+#[doc(hidden)]
+pub use vehicle::reference;

@@ -218,7 +218,7 @@ pub fn longitudinal(p: &TireParams, fz: f64, slip: f64) -> f64 {
 }
 
 /// The tire as first written, on `std`'s libm: the reference the fast path is tested against.
-#[cfg(test)]
+#[cfg(any(test, feature = "reference"))]
 pub(super) mod reference {
     use super::{LateralForces, TireParams};
 
@@ -273,6 +273,7 @@ pub(super) mod reference {
     }
 
     /// [`super::longitudinal`] with `std`'s libm.
+    #[cfg_attr(not(test), allow(dead_code))]
     pub fn longitudinal(p: &TireParams, fz: f64, slip: f64) -> f64 {
         if fz <= 0.0 {
             return 0.0;

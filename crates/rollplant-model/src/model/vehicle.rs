@@ -12,9 +12,9 @@ use super::tire_table::TireTable;
 use crate::road::{Contact, RoadTable};
 use std::sync::Arc;
 
-#[cfg(test)]
+#[cfg(any(test, feature = "reference"))]
 #[path = "vehicle_reference.rs"]
-mod reference;
+pub mod reference;
 
 /// +1 for a left wheel, -1 for a right one: the paper's (-1)^(j-1).
 const SIDE: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
@@ -102,7 +102,7 @@ pub(super) struct Intermediate {
 
 impl Vehicle {
     /// Prepares the model for stepping. The parameters are taken as valid (see
-    /// [`crate::config`] for the checks made when they are loaded).
+    /// `rollplant::config` for the checks made when they are loaded).
     pub fn new(params: VehicleParams) -> Self {
         let b = &params.body;
         let per_wheel = |f: &dyn Fn(usize) -> f64| std::array::from_fn(|k| f(k / 2));

@@ -191,7 +191,7 @@ impl ForceTable {
 }
 
 /// The inverse as first written, Newton on `std`'s tan: the reference for the tests.
-#[cfg(test)]
+#[cfg(any(test, feature = "reference"))]
 impl StabilizerBar {
     pub(super) fn end_force_reference(&self, deflection: f64) -> f64 {
         self.newton_force(deflection, f64::tan)
