@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# Installs what rollplant needs on a fresh Debian machine, idempotently. Usage:
+# Installs what rollplant needs on a fresh Debian machine, idempotently (zip: scripts/build-fmu.sh
+# packs the FMU with it). Usage:
 #   scripts/install-deps.sh            # build + plots (the main job)
 #   scripts/install-deps.sh --test     # also the test suite's tools
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core)
+packages=(pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core zip)
 if [[ "${1:-}" == "--test" ]]; then
   # can-utils: log2asc in tests/candump_tools.rs; chromium: the screenshot of `rollplant test`'s
   # HTML report in tests/campaign.rs; stress-ng: the load of scripts/stress-tests.sh

@@ -5,7 +5,8 @@
 //! received command by the receive pass ([`super::supervision::Commands`]), an output when the
 //! plant fills a [`Values`] array; everything inside stays SI and radians.
 
-use crate::model::limits::{BAR_TORQUE_NM, SPEED_KMH};
+use crate::model::limits::{BAR_TORQUE_NM, ROAD_WHEEL_ANGLE_DEG, SPEED_KMH};
+use crate::model::quantities::Physical;
 
 /// How a quantity is written to its signal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,7 +70,7 @@ catalogue! {
     Input {
         /// Mean road-wheel angle, deg, positive to the left (map a steering-wheel angle with
         /// `factor` = 1 / steering ratio).
-        RoadWheelAngle = "road_wheel_angle_deg", "deg", Value, -40.0, 40.0;
+        RoadWheelAngle = "road_wheel_angle_deg", "deg", Value, ROAD_WHEEL_ANGLE_DEG.min, ROAD_WHEEL_ANGLE_DEG.max;
         /// Front active-bar actuator torque, N m.
         BarTorqueFront = "bar_torque_front_nm", "N m", Value, BAR_TORQUE_NM.min, BAR_TORQUE_NM.max;
         /// Rear active-bar actuator torque, N m.
@@ -200,7 +201,68 @@ catalogue! {
     }
 }
 
+/// How an output's edge unit is had from its SI value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Edge {
+    /// The same unit (m, N, m/s^2, ratios).
+    Same,
+    /// Radians to degrees (and rad/s to deg/s).
+    Degrees,
+    /// m/s to km/h.
+    Kmh,
+}
+
+impl Edge {
+    /// The edge value of the SI value `x`.
+    pub fn from_si(self, x: f64) -> f64 {
+        match self {
+            Self::Same => x,
+            Self::Degrees => x.to_degrees(),
+            Self::Kmh => x * 3.6,
+        }
+    }
+}
+
 impl Output {
+    /// The model's physical quantity this output publishes, and how its edge unit is had from
+    /// SI; `None` for the plant's status, counters and fault bits, and for the steering-wheel
+    /// angle (the road-wheel angle times the bus profile's `steering_ratio`, a bus-side scaling).
+    pub fn physical(self) -> Option<(Physical, Edge)> {
+        use Edge::{Degrees, Kmh, Same};
+        use Physical as P;
+        Some(match self {
+            Self::RollAngle => (P::Roll, Degrees),
+            Self::RollRate => (P::RollRate, Degrees),
+            Self::LateralAccel => (P::LateralAccel, Same),
+            Self::LongitudinalAccel => (P::LongitudinalAccel, Same),
+            Self::YawRate => (P::YawRate, Degrees),
+            Self::YawAngle => (P::Yaw, Degrees),
+            Self::Sideslip => (P::Sideslip, Degrees),
+            Self::Speed => (P::Speed, Kmh),
+            Self::PitchAngle => (P::Pitch, Degrees),
+            Self::PitchRate => (P::PitchRate, Degrees),
+            Self::Heave => (P::Heave, Same),
+            Self::WheelLoadFl => (P::WheelLoadFl, Same),
+            Self::WheelLoadFr => (P::WheelLoadFr, Same),
+            Self::WheelLoadRl => (P::WheelLoadRl, Same),
+            Self::WheelLoadRr => (P::WheelLoadRr, Same),
+            Self::WheelSpeedFl => (P::WheelSpeedFl, Kmh),
+            Self::WheelSpeedFr => (P::WheelSpeedFr, Kmh),
+            Self::WheelSpeedRl => (P::WheelSpeedRl, Kmh),
+            Self::WheelSpeedRr => (P::WheelSpeedRr, Kmh),
+            Self::RoadWheelAngle => (P::RoadWheelAngle, Degrees),
+            Self::PositionX => (P::PositionX, Same),
+            Self::PositionY => (P::PositionY, Same),
+            Self::BarForceFront => (P::BarForceFront, Same),
+            Self::BarForceRear => (P::BarForceRear, Same),
+            Self::BarTorqueFront => (P::BarTorqueFront, Same),
+            Self::BarTorqueRear => (P::BarTorqueRear, Same),
+            Self::LoadTransferFront => (P::LoadTransferFront, Same),
+            Self::LoadTransferRear => (P::LoadTransferRear, Same),
+            _ => return None,
+        })
+    }
+
     /// The fault-bit outputs in the order of [`crate::bus::FaultBits::NAMED`].
     pub const FAULTS: [Self; 18] = [
         Self::FaultCommandTimeout,

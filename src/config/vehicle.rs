@@ -2,7 +2,7 @@
 
 use super::{ConfigError, check_range};
 use crate::model::limits::SPEED_KMH;
-use crate::model::{AxleParams, BarMode, Inputs, State, Vehicle, VehicleParams};
+use crate::model::{BarMode, Inputs, State, Vehicle, VehicleParams};
 
 /// Reads, parses and validates a vehicle parameter file.
 pub fn load_vehicle(path: &str) -> Result<VehicleParams, ConfigError> {
@@ -89,137 +89,13 @@ pub fn validate_vehicle(file: &str, p: &VehicleParams) -> Result<(), ConfigError
     let check = |key: &str, value: f64, min: f64, max: f64, unit: &'static str| {
         check_range(file, key, value, (min, max), unit).map(|_| ())
     };
-    let b = &p.body;
-    check(
-        "body.sprung_mass_kg",
-        b.sprung_mass_kg,
-        100.0,
-        50_000.0,
-        "kg",
-    )?;
-    check(
-        "body.roll_inertia_kgm2",
-        b.roll_inertia_kgm2,
-        10.0,
-        1e6,
-        "kg m^2",
-    )?;
-    check(
-        "body.pitch_inertia_kgm2",
-        b.pitch_inertia_kgm2,
-        10.0,
-        1e6,
-        "kg m^2",
-    )?;
-    check(
-        "body.yaw_inertia_kgm2",
-        b.yaw_inertia_kgm2,
-        10.0,
-        1e6,
-        "kg m^2",
-    )?;
-    check(
-        "body.cg_to_front_axle_m",
-        b.cg_to_front_axle_m,
-        0.1,
-        10.0,
-        "m",
-    )?;
-    check(
-        "body.cg_to_rear_axle_m",
-        b.cg_to_rear_axle_m,
-        0.1,
-        10.0,
-        "m",
-    )?;
-    check("body.cg_to_roll_axis_m", b.cg_to_roll_axis_m, 0.0, 3.0, "m")?;
-    check(
-        "body.cg_to_pitch_axis_m",
-        b.cg_to_pitch_axis_m,
-        0.0,
-        3.0,
-        "m",
-    )?;
-    check("body.gravity_mps2", b.gravity_mps2, 9.7, 9.9, "m/s^2")?;
-    check(
-        "body.rollover_roll_deg",
-        b.rollover_roll_rad.to_degrees(),
-        5.0,
-        90.0,
-        "deg",
-    )?;
-    for (name, a) in [("front", &p.front), ("rear", &p.rear)] {
-        check_axle(&check, name, a)?;
+    // Every numeric value against its range, from the model's one table of keys, units and
+    // ranges (the FMU declares its parameters from the same table).
+    for param in crate::model::param_table::all() {
+        check(param.key, (param.get)(p), param.min, param.max, param.unit)?;
     }
-    let s = &p.stabilizer_bar;
-    for (key, v) in [
-        ("a_m", s.a_m),
-        ("b_m", s.b_m),
-        ("c_m", s.c_m),
-        ("d_m", s.d_m),
-    ] {
-        check(&format!("stabilizer_bar.{key}"), v, 0.01, 2.0, "m")?;
-    }
-    check(
-        "stabilizer_bar.torsional_stiffness_nm2",
-        s.torsional_stiffness_nm2,
-        10.0,
-        1e7,
-        "N m^2",
-    )?;
-    check(
-        "stabilizer_bar.bending_stiffness_nm2",
-        s.bending_stiffness_nm2,
-        10.0,
-        1e7,
-        "N m^2",
-    )?;
-    check("stabilizer_bar.motion_ratio", s.motion_ratio, 0.05, 1.0, "")?;
-    check(
-        "active_bar.torque_limit_nm",
-        p.active_bar.torque_limit_nm,
-        0.0,
-        20_000.0,
-        "N m",
-    )?;
-    check(
-        "active_bar.time_constant_s",
-        p.active_bar.time_constant_s,
-        0.002,
-        1.0,
-        "s",
-    )?;
-    check(
-        "speed_hold.time_constant_s",
-        p.speed_hold.time_constant_s,
-        0.01,
-        100.0,
-        "s",
-    )?;
-    check(
-        "speed_hold.max_accel_mps2",
-        p.speed_hold.max_accel_mps2,
-        0.0,
-        20.0,
-        "m/s^2",
-    )?;
     let t = &p.tire;
-    check("tire.lateral_c", t.lateral_c, 0.5, 3.0, "")?;
-    check("tire.aligning_c", t.aligning_c, 0.5, 3.0, "")?;
-    check("tire.longitudinal_c", t.longitudinal_c, 0.5, 3.0, "")?;
-    let coeffs = t
-        .lateral_a
-        .iter()
-        .map(|v| ("tire.lateral_a", *v))
-        .chain(
-            t.aligning_c_coeffs
-                .iter()
-                .map(|v| ("tire.aligning_c_coeffs", *v)),
-        )
-        .chain(t.longitudinal_b.iter().map(|v| ("tire.longitudinal_b", *v)));
-    for (key, v) in coeffs {
-        check(key, v, -1e5, 1e5, "")?;
-    }
+    let b = &p.body;
     // The peak lateral force must be positive over the loads the car sees (up to 3x static).
     for fz_kn in [
         0.5,
@@ -243,31 +119,6 @@ pub fn validate_vehicle(file: &str, p: &VehicleParams) -> Result<(), ConfigError
         check(&key("y_m"), seat.y_m, -half, half, "m")?;
     }
     Ok(())
-}
-
-fn check_axle(
-    check: &impl Fn(&str, f64, f64, f64, &'static str) -> Result<(), ConfigError>,
-    name: &str,
-    a: &AxleParams,
-) -> Result<(), ConfigError> {
-    let key = |k: &str| format!("{name}.{k}");
-    check(&key("half_track_m"), a.half_track_m, 0.2, 2.0, "m")?;
-    check(
-        &key("unsprung_mass_kg"),
-        a.unsprung_mass_kg,
-        1.0,
-        1000.0,
-        "kg",
-    )?;
-    check(&key("spring_npm"), a.spring_npm, 1e3, 1e7, "N/m")?;
-    check(&key("damper_nspm"), a.damper_nspm, 0.0, 1e6, "N s/m")?;
-    check(
-        &key("tire_vertical_npm"),
-        a.tire_vertical_npm,
-        1e4,
-        1e7,
-        "N/m",
-    )
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@ use super::mode::{NO_STEER_YET, PlantMode};
 use crate::bus::quantity::{Output, OutputValues};
 use crate::bus::{BusProfile, FaultBits};
 use crate::can::Frame;
+use crate::model::quantities::PhysicalValues;
 use crate::model::{Outputs, Vehicle};
 
 /// Period of the status window when no output message carries status quantities, s.
@@ -41,49 +42,17 @@ pub fn output_values(
 ) -> OutputValues {
     use Output as O;
     let mut v = OutputValues::default();
-    v.set(O::RollAngle, out.roll.to_degrees());
-    v.set(O::RollRate, out.roll_rate.to_degrees());
-    v.set(O::LateralAccel, out.lateral_accel);
-    v.set(O::LongitudinalAccel, out.longitudinal_accel);
-    v.set(O::YawRate, out.yaw_rate.to_degrees());
-    v.set(O::YawAngle, out.yaw.to_degrees());
-    v.set(O::Sideslip, out.sideslip.to_degrees());
-    v.set(O::Speed, out.speed * 3.6);
-    v.set(O::PitchAngle, out.pitch.to_degrees());
-    v.set(O::PitchRate, out.pitch_rate.to_degrees());
-    v.set(O::Heave, out.heave);
-    for k in 0..4 {
-        v.set(O::WHEEL_LOADS[k], out.wheel_load[k]);
+    // The physical quantities from the model's one catalogue, in the bus's edge units.
+    let si = PhysicalValues::of(vehicle, out);
+    for &q in O::ALL {
+        if let Some((p, edge)) = q.physical() {
+            v.set(q, edge.from_si(si.get(p)));
+        }
     }
-    // Wheel-centre speeds from the body's planar motion: v_i = v_cg + r x p_i.
-    let p = vehicle.params();
-    let (vx, vy) = (
-        out.speed * out.sideslip.cos(),
-        out.speed * out.sideslip.sin(),
-    );
-    let corners = [
-        (p.body.cg_to_front_axle_m, p.front.half_track_m),
-        (p.body.cg_to_front_axle_m, -p.front.half_track_m),
-        (-p.body.cg_to_rear_axle_m, p.rear.half_track_m),
-        (-p.body.cg_to_rear_axle_m, -p.rear.half_track_m),
-    ];
-    for (k, (cx, cy)) in corners.into_iter().enumerate() {
-        let speed = (vx - out.yaw_rate * cy).hypot(vy + out.yaw_rate * cx);
-        v.set(O::WHEEL_SPEEDS[k], speed * 3.6);
-    }
-    v.set(O::RoadWheelAngle, out.road_wheel_angle.to_degrees());
     v.set(
         O::SteeringWheelAngle,
         out.road_wheel_angle.to_degrees() * profile.steering_ratio(),
     );
-    v.set(O::PositionX, out.x);
-    v.set(O::PositionY, out.y);
-    v.set(O::BarForceFront, out.bar_force[0]);
-    v.set(O::BarForceRear, out.bar_force[1]);
-    v.set(O::BarTorqueFront, out.bar_torque[0]);
-    v.set(O::BarTorqueRear, out.bar_torque[1]);
-    v.set(O::LoadTransferFront, out.load_transfer_ratio[0]);
-    v.set(O::LoadTransferRear, out.load_transfer_ratio[1]);
     v.set(O::TickCounter, status.tick as f64);
     v.set(O::SteerCounterEcho, status.steer_echo as f64);
     v.set(O::Mode, f64::from(status.mode.code()));

@@ -111,6 +111,14 @@ pub const BAR_TORQUE_NM: Limit = Limit {
     unit: "N m",
 };
 
+/// A road-wheel angle command, deg: +-40 deg \[ENG\], past any passenger car's steering lock
+/// (about 35 deg at the inner wheel) and the DBC's RoadWheelAngle range.
+pub const ROAD_WHEEL_ANGLE_DEG: Limit = Limit {
+    min: -40.0,
+    max: 40.0,
+    unit: "deg",
+};
+
 #[cfg(test)]
 mod tests {
     use super::*;
