@@ -260,7 +260,7 @@ impl Instance {
             ));
         }
         let n = (h / dt).round();
-        if !(h > 0.0) || n < 1.0 || (n * dt - h).abs() > tolerance {
+        if h.is_nan() || h <= 0.0 || n < 1.0 || (n * dt - h).abs() > tolerance {
             return self.error(&format!(
                 "communication step {h} s is not a whole multiple of internal_step = {dt} s: refused"
             ));
