@@ -23,13 +23,13 @@ junit=()
 start=$(date +%s)
 
 echo "== cargo nextest (profile ci: release build, the realtime group alone and one at a time)"
-if ! cargo nextest run --profile ci --release --locked --all-targets --no-fail-fast; then
+if ! cargo nextest run --profile ci --release --locked --workspace --all-targets --no-fail-fast; then
     failed+=("cargo nextest (the tests are named below)")
 fi
 [ -f target/nextest/ci/junit.xml ] && junit+=(target/nextest/ci/junit.xml)
 
 echo "== doc tests"
-cargo test --release --locked --doc || failed+=("doc tests")
+cargo test --release --locked --workspace --doc || failed+=("doc tests")
 
 echo "== the README's commands, as written (scripts/readme-check.sh)"
 scripts/readme-check.sh || failed+=("README commands (scripts/readme-check.sh, above)")

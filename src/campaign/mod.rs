@@ -187,7 +187,7 @@ fn references(case: &Case) -> impl Iterator<Item = &str> {
 /// and its trace (`CaseResult::run`, for plots) only with `keep_runs`. `after_case` is called
 /// after each case's run (an error there ends the campaign: an ECU process that ended, say); an
 /// error of a case's run ends it too, with the case's name. A case the plant under test cannot
-/// run ([`external::cannot_run`]) is not run, and says why; a case measured against it then
+/// run (a road case against a plant in another process) is not run, and says why; a case measured against it then
 /// fails its relative bounds, as against any case that did not run.
 pub fn run_cases(
     suite: &Suite,

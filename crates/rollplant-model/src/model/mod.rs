@@ -12,7 +12,9 @@ mod io;
 pub mod limits;
 mod linear;
 mod low_speed;
+pub mod param_table;
 mod params;
+pub mod quantities;
 mod stabilizer_bar;
 mod state;
 pub mod tire;
@@ -29,3 +31,7 @@ pub use params::{
 pub use stabilizer_bar::StabilizerBar;
 pub use state::{STATE_DIM, STATE_NAMES, State, WHEEL_NAMES};
 pub use vehicle::Vehicle;
+/// The reference right-hand side (feature `reference`): not part of the model's interface.
+#[cfg(any(test, feature = "reference"))]
+#[doc(hidden)]
+pub use vehicle::reference;
