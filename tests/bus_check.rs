@@ -27,6 +27,10 @@ fn the_shipped_profiles_check() {
             "out roll_angle_deg             ESP11",
         ),
         ("vw-mlb.toml", "e2e LWI_01: autosar_p2"),
+        (
+            "ford-pscm.toml",
+            "restbus: 232 messages for the nodes not at the bench",
+        ),
     ] {
         let (ok, out, err) = check(&common::repo().join("hil-config/bus").join(name));
         assert!(ok, "{name}: {err}");

@@ -406,9 +406,13 @@ impl BusProfile {
             }
         }
         if !self.restbus.messages.is_empty() {
+            let busiest =
+                super::restbus::Sender::new(&self.restbus, std::time::Duration::from_millis(1))
+                    .busiest_tick();
             let _ = writeln!(
                 t,
-                "restbus: {} messages for the nodes not at the bench",
+                "restbus: {} messages for the nodes not at the bench (at 1 ms ticks, the busiest \
+                 tick sends {busiest} of their frames)",
                 self.restbus.messages.len()
             );
             for m in &self.restbus.messages {
