@@ -161,6 +161,14 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
         .map(|i| if faults { fault_frames(i) } else { vec![] })
         .collect();
     let mut sent = 0u64;
+    let mut restbus_ids: Vec<u32> = profile
+        .restbus()
+        .messages
+        .iter()
+        .map(|m| m.id.raw())
+        .collect();
+    restbus_ids.sort_unstable();
+    let mut restbus_frames = 0u64;
     let before = allocations();
     for i in 0..3_000u64 {
         for f in &fault_frames[i as usize] {
@@ -178,7 +186,8 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
             }
         }
         plant.tick(i * 1_000_000, TickTiming::default(), &mut |f| {
-            sent += f.len() as u64
+            sent += f.len() as u64;
+            restbus_frames += u64::from(restbus_ids.binary_search(&f.can_id().raw()).is_ok());
         });
     }
     let during = allocations() - before;
@@ -189,13 +198,32 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
         profile.file()
     );
     assert!(sent > 0);
+    // Every cyclic restbus message fast enough for 3 s went out.
+    let want = profile
+        .restbus()
+        .messages
+        .iter()
+        .filter(|m| m.period.is_some_and(|p| p.as_secs_f64() <= 2.0))
+        .count() as u64;
+    assert!(
+        restbus_frames >= want,
+        "{restbus_frames} restbus frames, {want} messages"
+    );
     let steer_every = profile.inputs()[0].period().as_millis() as u64;
     let rx = plant.counters().rx;
     // The first steering frame is held until the second shows its counter advancing.
     assert_eq!(rx.accepted(0), 3_000 / steer_every - 1, "{rx:?}");
     assert_eq!(rx.rejected_total(), 0, "{rx:?}");
     if faults {
-        assert_eq!(plant.counters().fault_ctrl.applied, 7);
+        // The roll bias's two frames name an output this profile may not carry.
+        let roll = profile
+            .outputs()
+            .iter()
+            .any(|m| m.carries(Output::RollAngle.index()));
+        assert_eq!(
+            plant.counters().fault_ctrl.applied,
+            if roll { 7 } else { 5 }
+        );
     }
     assert!(
         plant.state().roll.abs() > 0.01,
@@ -212,7 +240,8 @@ fn the_plant_tick_does_not_allocate_on_the_default_bus() {
 
 #[test]
 fn the_plant_tick_does_not_allocate_on_a_vehicle_database() {
-    for name in ["vw-mlb.toml", "hyundai-2015-ccan.toml"] {
+    // ford-pscm: with its restbus of 232 messages, five of them carrying plant quantities.
+    for name in ["vw-mlb.toml", "hyundai-2015-ccan.toml", "ford-pscm.toml"] {
         let path = common::repo().join("hil-config/bus").join(name);
         plant_ticks_do_not_allocate(Arc::new(BusProfile::load(Some(&path)).unwrap()));
     }

@@ -8,6 +8,14 @@
 //! reads) is never the restbus's. `[restbus.message."NAME"]` overrides `period_s`, `send`
 //! (`cyclic`, `on_event`, `cyclic_and_on_event`, `not_sent`) and `start_delay_s`.
 //!
+//! A signal's value is its `GenSigStartValue` unless `[restbus.values]` gives a constant
+//! (physical, or a value-table name) or a plant quantity, `{ quantity = "speed_kmh", factor,
+//! offset }` (signal = factor * quantity + offset, in the quantity's edge unit): a wheel-speed or
+//! engine-speed message of the car that follows the plant. Such a message is written afresh at
+//! every frame; one sent on event (or cyclic and on event) goes out when its bytes change:
+//! at once, or `GenMsgDelayTime` after its previous frame if that is later, and then
+//! `GenMsgNrOfRepetition` more times at that gap.
+//!
 //! [`Schedule::plan`] checks it all at load, in durations; [`Sender`] runs it on the loop's
 //! ticks: a cyclic message goes out every period from its start tick, and a message with no
 //! `GenMsgStartDelayTime` starts at a phase spread over its period (the k-th message of a period
@@ -20,6 +28,8 @@ use std::time::Duration;
 use serde::Deserialize;
 
 use super::message_map::Protected;
+use super::quantity::{Output, OutputValues};
+use crate::can::SignalLayout;
 use crate::can::dbc::{Database, MessageDef};
 use crate::can::{CanId, FD_MAX_LEN, Frame, SendKind};
 
@@ -42,7 +52,9 @@ pub struct RestbusSpec {
     #[serde(default)]
     pub message: BTreeMap<String, MessageOverride>,
     /// Signal values instead of the DBC's start values, by `"Message.Signal"`: a number (the
-    /// physical value, in the DBC's unit) or the name of a `VAL_` table entry.
+    /// physical value, in the DBC's unit), the name of a `VAL_` table entry, or a plant quantity
+    /// `{ quantity = "NAME", factor = F, offset = O }` (signal = F * quantity + O; F 1 and O 0
+    /// by default).
     #[serde(default)]
     pub values: BTreeMap<String, toml::Value>,
 }
@@ -120,14 +132,76 @@ pub struct Planned {
     /// Its alive counter and checksum, from the profile's `[e2e]` entry for it (the profile
     /// fills this in after planning).
     pub protected: Option<Protected>,
+    /// Its signals that carry plant quantities, written at every frame.
+    pub live: Vec<Live>,
 }
 
-/// `m`'s data bytes with the values of `values` and the DBC's start values.
+/// A restbus signal that carries a plant quantity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Live {
+    /// Where the signal is in the frame.
+    pub layout: SignalLayout,
+    /// The quantity.
+    pub quantity: Output,
+    /// signal = factor * quantity + offset.
+    pub factor: f64,
+    /// See `factor`, in the signal's unit.
+    pub offset: f64,
+}
+
+/// A `{ quantity = ..., factor = ..., offset = ... }` value.
+fn live(
+    t: &toml::Table,
+    layout: SignalLayout,
+    err: &dyn Fn(String) -> RestbusError,
+) -> Result<Live, RestbusError> {
+    if let Some(k) = t
+        .keys()
+        .find(|k| !["quantity", "factor", "offset"].contains(&k.as_str()))
+    {
+        return Err(err(format!(
+            "unknown key `{k}` (a plant quantity takes quantity, factor, offset)"
+        )));
+    }
+    let name = t
+        .get("quantity")
+        .and_then(toml::Value::as_str)
+        .ok_or_else(|| err("a table value needs `quantity = \"NAME\"`".into()))?;
+    let quantity = Output::from_name(name).ok_or_else(|| {
+        err(format!(
+            "`{name}` is no plant output quantity (`rollplant bus quantities` lists them)"
+        ))
+    })?;
+    let number = |key: &str, default: f64| match t.get(key) {
+        None => Ok(default),
+        Some(v) => v
+            .as_float()
+            .or_else(|| v.as_integer().map(|i| i as f64))
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| err(format!("`{key}` must be a finite number"))),
+    };
+    let factor = number("factor", 1.0)?;
+    if factor == 0.0 {
+        return Err(err(
+            "`factor` 0 would send a constant: give the value instead".into(),
+        ));
+    }
+    Ok(Live {
+        layout,
+        quantity,
+        factor,
+        offset: number("offset", 0.0)?,
+    })
+}
+
+/// `m`'s data bytes with the values of `values` and the DBC's start values, and its signals
+/// that carry plant quantities (at their start values in the bytes).
 fn template(
     m: &MessageDef,
     values: &BTreeMap<String, toml::Value>,
-) -> Result<Vec<u8>, RestbusError> {
+) -> Result<(Vec<u8>, Vec<Live>), RestbusError> {
     let mut data = vec![0u8; m.frame_len()];
+    let mut lives = Vec::new();
     let signals = m.signals();
     // Multiplexors first: a multiplexed signal is written only where its page is selected.
     let order = (0..signals.len())
@@ -145,6 +219,16 @@ fn template(
         };
         let l = s.layout();
         match values.get(&key) {
+            Some(toml::Value::Table(t)) if s.is_multiplexor() => {
+                let _ = t;
+                return Err(err("a multiplexor cannot carry a plant quantity".into()));
+            }
+            Some(toml::Value::Table(t)) => {
+                lives.push(live(t, l, &err)?);
+                if let Some(raw) = s.start_raw() {
+                    l.put_bits(&mut data, raw as i64 as u64);
+                }
+            }
             None => {
                 if let Some(raw) = s.start_raw() {
                     l.put_bits(&mut data, raw as i64 as u64);
@@ -177,12 +261,12 @@ fn template(
             }
             Some(other) => {
                 return Err(err(format!(
-                    "{other} is neither a number nor a value's name"
+                    "{other} is neither a number, a value's name nor a plant quantity"
                 )));
             }
         }
     }
-    Ok(data)
+    Ok((data, lives))
 }
 
 /// The restbus's messages and when each goes out.
@@ -311,6 +395,7 @@ impl Schedule {
                 }
                 None => Some(m.send().start_delay).filter(|d| !d.is_zero()),
             };
+            let (data, live) = template(m, &spec.values)?;
             messages.push(Planned {
                 name: m.name().to_owned(),
                 id: m.id(),
@@ -320,8 +405,9 @@ impl Schedule {
                 start_delay,
                 min_gap: m.send().min_gap,
                 repetitions: m.send().repetitions,
-                data: template(m, &spec.values)?,
+                data,
                 protected: None,
+                live,
             });
         }
         if !unscheduled.is_empty() {
@@ -339,6 +425,16 @@ impl Schedule {
     }
 }
 
+/// `frame` with `data` (of its length) instead of its bytes.
+fn with_data(frame: &Frame, data: &[u8]) -> Frame {
+    if frame.is_fd() {
+        Frame::fd(frame.can_id(), data, frame.bitrate_switch())
+    } else {
+        Frame::classic(frame.can_id(), data)
+    }
+    .unwrap_or(*frame)
+}
+
 /// The restbus on a loop of period `tick`: each message's cycle in ticks, its counter of frames
 /// sent. Nothing allocates after [`Sender::new`].
 #[derive(Debug, Clone)]
@@ -352,6 +448,16 @@ pub struct Sender {
     sent: Vec<u64>,
     /// Per message: its counter and checksum, if protected.
     protected: Vec<Option<Protected>>,
+    /// The signals that carry plant quantities, all messages', and per message its range.
+    live: Vec<Live>,
+    live_of: Vec<(usize, usize)>,
+    /// Per message: sent on event when its bytes change (it has live signals and an event
+    /// send type), its repetitions, its bytes as last sent (before counter and checksum) and
+    /// the tick of its last frame.
+    on_change: Vec<bool>,
+    repetitions: Vec<u32>,
+    last: Vec<Frame>,
+    last_tick: Vec<Option<u64>>,
 }
 
 impl Sender {
@@ -380,7 +486,7 @@ impl Sender {
             let repeats = if m.kind.is_cyclic() { 0 } else { m.repetitions };
             event.push((repeats, start));
         }
-        let frames = schedule
+        let frames: Vec<Frame> = schedule
             .messages
             .iter()
             .map(|m| {
@@ -393,14 +499,49 @@ impl Sender {
                 .expect("a DBC message's length fits its frame")
             })
             .collect();
+        let mut live = Vec::new();
+        let mut live_of = Vec::with_capacity(schedule.messages.len());
+        for m in &schedule.messages {
+            live_of.push((live.len(), live.len() + m.live.len()));
+            live.extend_from_slice(&m.live);
+        }
         Self {
+            last: frames.clone(),
             frames,
             cycle,
             event,
             min_gap: schedule.messages.iter().map(|m| ticks(m.min_gap)).collect(),
             sent: vec![0; schedule.messages.len()],
             protected: schedule.messages.iter().map(|m| m.protected).collect(),
+            live,
+            live_of,
+            on_change: schedule
+                .messages
+                .iter()
+                .map(|m| !m.live.is_empty() && m.kind.on_event())
+                .collect(),
+            repetitions: schedule.messages.iter().map(|m| m.repetitions).collect(),
+            last_tick: vec![None; schedule.messages.len()],
         }
+    }
+
+    /// Message `k`'s template with its live signals at `values`, before counter and checksum.
+    fn payload(&self, k: usize, values: &OutputValues) -> Frame {
+        let template = self.frames[k];
+        let (from, to) = self.live_of[k];
+        if from == to {
+            return template;
+        }
+        let n = template.len();
+        let mut buf = [0u8; FD_MAX_LEN];
+        buf[..n].copy_from_slice(template.data());
+        for l in &self.live[from..to] {
+            let v = values.get(l.quantity);
+            if v.is_finite() {
+                l.layout.put(&mut buf[..n], l.factor * v + l.offset);
+            }
+        }
+        with_data(&template, &buf[..n])
     }
 
     /// Whether message `k` is due on its cycle at `tick`.
@@ -417,36 +558,41 @@ impl Sender {
         })
     }
 
-    /// Hands every frame due at `tick` to `send`, in the schedule's order.
-    pub fn send_due(&mut self, tick: u64, send: &mut impl FnMut(&Frame)) {
+    /// Hands every frame due at `tick` to `send`, in the schedule's order, with the plant's
+    /// output quantities `values` in the signals that carry them. A message sent on event
+    /// whose bytes changed starts an event: a frame now, or its minimum gap after its last one,
+    /// and its repetitions at that gap.
+    pub fn send_due(&mut self, tick: u64, values: &OutputValues, send: &mut impl FnMut(&Frame)) {
         for k in 0..self.frames.len() {
+            let payload = self.payload(k, values);
+            if self.on_change[k] && payload.data() != self.last[k].data() {
+                let earliest = self.last_tick[k].map_or(tick, |t| t + self.min_gap[k].max(1));
+                self.event[k] = (self.repetitions[k] + 1, earliest.max(tick));
+            }
             let (left, next) = self.event[k];
             let event = left > 0 && tick >= next;
-            if self.cyclic_due(k, tick) || event {
-                if event {
-                    self.event[k] = (left - 1, tick + self.min_gap[k].max(1));
-                }
-                match &self.protected[k] {
-                    None => send(&self.frames[k]),
-                    Some(p) => {
-                        // The template with this frame's counter, sealed; on the stack.
-                        let template = &self.frames[k];
-                        let n = template.len();
-                        let mut buf = [0u8; FD_MAX_LEN];
-                        buf[..n].copy_from_slice(template.data());
-                        let c = self.sent[k] % p.modulo.max(1);
-                        p.counter.put_bits(&mut buf[..n], c);
-                        p.protection.seal(&mut buf[..n], c);
-                        let frame = if template.is_fd() {
-                            Frame::fd(template.can_id(), &buf[..n], template.bitrate_switch())
-                        } else {
-                            Frame::classic(template.can_id(), &buf[..n])
-                        };
-                        send(&frame.unwrap_or(*template));
-                    }
-                }
-                self.sent[k] += 1;
+            if !(self.cyclic_due(k, tick) || event) {
+                continue;
             }
+            if event {
+                self.event[k] = (left - 1, tick + self.min_gap[k].max(1));
+            }
+            self.last[k] = payload;
+            self.last_tick[k] = Some(tick);
+            match &self.protected[k] {
+                None => send(&payload),
+                Some(p) => {
+                    // The payload with this frame's counter, sealed; on the stack.
+                    let n = payload.len();
+                    let mut buf = [0u8; FD_MAX_LEN];
+                    buf[..n].copy_from_slice(payload.data());
+                    let c = self.sent[k] % p.modulo.max(1);
+                    p.counter.put_bits(&mut buf[..n], c);
+                    p.protection.seal(&mut buf[..n], c);
+                    send(&with_data(&payload, &buf[..n]));
+                }
+            }
+            self.sent[k] += 1;
         }
     }
 
@@ -547,7 +693,9 @@ mod tests {
         let mut sender = Sender::new(&s, MS);
         let mut frames = Vec::new();
         for tick in 0..10_000 {
-            sender.send_due(tick, &mut |f| frames.push((tick, *f)));
+            sender.send_due(tick, &OutputValues::default(), &mut |f| {
+                frames.push((tick, *f))
+            });
         }
         for (k, m) in s.messages.iter().enumerate() {
             let n = sender.sent()[k];
@@ -648,5 +796,121 @@ mod tests {
         );
         let e = plan(&[("IPMA_Data4.NoSuchSignal", toml::Value::Integer(0))]).unwrap_err();
         assert!(e.key.starts_with("values."), "{e}");
+    }
+
+    /// A small DBC: one cyclic message and one on-event message with a 30 ms minimum gap and
+    /// two repetitions, both carrying the plant's speed.
+    fn speed_db() -> Database {
+        Database::parse(
+            "VERSION \"\"\nBU_: ENG ECU\n\
+             BO_ 256 Cyc: 8 ENG\n SG_ Speed : 0|16@1+ (0.01,0) [0|655.35] \"km/h\" ECU\n \
+             SG_ Other : 16|8@1+ (1,0) [0|255] \"\" ECU\n\
+             BO_ 257 Evt: 8 ENG\n SG_ SpeedE : 0|16@1+ (0.01,0) [0|655.35] \"km/h\" ECU\n\
+             BA_DEF_ BO_ \"GenMsgCycleTime\" INT 0 65535;\n\
+             BA_DEF_ BO_ \"GenMsgSendType\" ENUM \"Cyclic\",\"OnEvent\";\n\
+             BA_DEF_ BO_ \"GenMsgDelayTime\" INT 0 65535;\n\
+             BA_DEF_ BO_ \"GenMsgNrOfRepetition\" INT 0 255;\n\
+             BA_DEF_ SG_ \"GenSigStartValue\" INT 0 65535;\n\
+             BA_ \"GenMsgCycleTime\" BO_ 256 10;\n\
+             BA_ \"GenMsgSendType\" BO_ 256 0;\n\
+             BA_ \"GenMsgSendType\" BO_ 257 1;\n\
+             BA_ \"GenMsgDelayTime\" BO_ 257 30;\n\
+             BA_ \"GenMsgNrOfRepetition\" BO_ 257 2;\n\
+             BA_ \"GenSigStartValue\" SG_ 256 Other 7;\n",
+        )
+        .unwrap()
+    }
+
+    fn speed_spec(values: &str) -> RestbusSpec {
+        RestbusSpec {
+            nodes: vec!["ENG".into()],
+            values: toml::from_str(values).unwrap(),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_signal_carries_a_plant_quantity_and_an_event_message_sends_when_it_changes() {
+        let db = speed_db();
+        let spec = speed_spec(
+            "\"Cyc.Speed\" = { quantity = \"speed_kmh\", factor = 0.5, offset = 1.0 }\n\
+             \"Evt.SpeedE\" = { quantity = \"speed_kmh\" }",
+        );
+        let s = Schedule::plan(&db, &spec, &[]).unwrap();
+        let mut sender = Sender::new(&s, MS);
+        let layout = |m: &str, sig: &str| db.message(m).unwrap().signal(sig).unwrap().layout();
+        let (speed, other, speed_e) = (
+            layout("Cyc", "Speed"),
+            layout("Cyc", "Other"),
+            layout("Evt", "SpeedE"),
+        );
+        let mut values = OutputValues::default();
+        let mut sent: Vec<(u64, Frame)> = Vec::new();
+        // 50 km/h for 100 ms, then 60 km/h from tick 100 (and a second change at tick 110,
+        // inside the minimum gap), for 300 ms.
+        for tick in 0..300u64 {
+            let v = match tick {
+                0..100 => 50.0,
+                100..110 => 60.0,
+                _ => 70.0,
+            };
+            values.set(Output::Speed, v);
+            sender.send_due(tick, &values, &mut |f| sent.push((tick, *f)));
+        }
+        let cyc: Vec<&(u64, Frame)> = sent
+            .iter()
+            .filter(|(_, f)| f.can_id().raw() == 256)
+            .collect();
+        assert_eq!(cyc.len(), 30, "every 10 ms");
+        for (tick, f) in &cyc {
+            let v = if *tick < 100 {
+                50.0
+            } else if *tick < 110 {
+                60.0
+            } else {
+                70.0
+            };
+            assert!(
+                (speed.get(f.data()) - (0.5 * v + 1.0)).abs() < 0.006,
+                "tick {tick}"
+            );
+            assert_eq!(other.get(f.data()), 7.0, "the start value stays");
+        }
+        let evt: Vec<(u64, f64)> = sent
+            .iter()
+            .filter(|(_, f)| f.can_id().raw() == 257)
+            .map(|(t, f)| (*t, speed_e.get(f.data())))
+            .collect();
+        let ticks: Vec<u64> = evt.iter().map(|e| e.0).collect();
+        // The start (50 km/h differs from the start value 0): at tick 0 and two repetitions
+        // 30 ms apart. The change to 60 at tick 100 goes out at once (the last frame was at 60);
+        // the change to 70 at tick 110 waits for the 30 ms gap (tick 130), then repeats twice.
+        assert_eq!(ticks, [0, 30, 60, 100, 130, 160, 190], "{evt:?}");
+        let values: Vec<f64> = evt.iter().map(|e| (e.1 * 100.0).round() / 100.0).collect();
+        assert_eq!(values, [50.0, 50.0, 50.0, 60.0, 70.0, 70.0, 70.0]);
+    }
+
+    #[test]
+    fn a_bad_quantity_value_names_its_key() {
+        let db = speed_db();
+        for (values, reason) in [
+            (
+                "\"Cyc.Speed\" = { quantity = \"warp\" }",
+                "no plant output quantity",
+            ),
+            (
+                "\"Cyc.Speed\" = { quantity = \"speed_kmh\", gain = 2 }",
+                "unknown key `gain`",
+            ),
+            (
+                "\"Cyc.Speed\" = { quantity = \"speed_kmh\", factor = 0 }",
+                "factor",
+            ),
+            ("\"Cyc.Speed\" = { factor = 2 }", "needs `quantity"),
+        ] {
+            let e = Schedule::plan(&db, &speed_spec(values), &[]).unwrap_err();
+            assert_eq!(e.key, "values.\"Cyc.Speed\"", "{values}");
+            assert!(e.reason.contains(reason), "{values}: {}", e.reason);
+        }
     }
 }

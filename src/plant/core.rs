@@ -545,7 +545,7 @@ impl Plant {
         }
         self.publisher
             .publish(&self.profile, tick, &values, &mut self.inject, send);
-        self.restbus.send_due(tick, send);
+        self.restbus.send_due(tick, &values, send);
         if status_due {
             self.faults_seen |= faults;
             self.window_overruns = 0;

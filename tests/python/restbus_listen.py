@@ -4,10 +4,12 @@ expected message with cantools against the DBC and prints one JSON object.
 
 Usage: restbus_listen.py DBC GROUP SECONDS EXPECTED.json
 
-EXPECTED.json: [{"name": ..., "id": ..., "period_s": ...}, ...] (the cyclic restbus messages).
-For each: the frames seen, the median gap between them (python-can's receive times), and every
-signal cantools decodes (raw) that differs from its GenSigStartValue (cantools' `raw_initial`,
-0 without one), with decode errors. Frames of IDs not expected are counted by ID.
+EXPECTED.json: [{"name": ..., "id": ..., "period_s": ..., "live": {SIGNAL: VALUE}}, ...] (the
+cyclic restbus messages, with the physical value each signal that carries a plant quantity
+should have). For each: the frames seen, the median gap between them (python-can's receive
+times), every other signal cantools decodes (raw) that differs from its GenSigStartValue
+(cantools' `raw_initial`, 0 without one), each live signal further from its value than two of
+its steps, and decode errors. Frames of IDs not expected are counted by ID.
 """
 
 import json
@@ -52,9 +54,14 @@ def main() -> int:
             except Exception as x:  # cantools raises several kinds
                 r["errors"].append(str(x))
                 continue
+            physical = msg.decode(data, decode_choices=False, scaling=True)
+            for name, want in e.get("live", {}).items():
+                step = msg.get_signal_by_name(name).scale
+                if abs(physical[name] - want) > 2 * abs(step):
+                    r["differ"].append(f"{name}: {physical[name]} (the plant's {want})")
             for s in msg.signals:
-                if s.name not in raw:
-                    continue  # a multiplexed signal of another page
+                if s.name not in raw or s.name in e.get("live", {}):
+                    continue  # a multiplexed signal of another page, or a live one
                 want = s.raw_initial if s.raw_initial is not None else 0
                 if raw[s.name] != want:
                     r["differ"].append(f"{s.name}: {raw[s.name]} (start value {want})")
