@@ -550,7 +550,10 @@ impl Sender {
         period > 0 && tick >= start && (tick - start).is_multiple_of(period)
     }
 
-    /// Whether any frame is due at `tick`.
+    /// Whether any frame is due at `tick` on a cycle or a pending event. An event a change of a
+    /// live signal starts at `tick` itself is not foreseen (it depends on that tick's values), so
+    /// `Plant::publishes_at`, with which a replay counts the silent ticks between two logged
+    /// ones, does not see it ahead.
     pub fn any_due(&self, tick: u64) -> bool {
         (0..self.frames.len()).any(|k| {
             let (left, next) = self.event[k];
