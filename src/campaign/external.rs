@@ -25,6 +25,13 @@ use crate::rt::{Clock, MonotonicClock};
 /// Why a plant in another process cannot run `case`, if it cannot: the case drives on a road of
 /// its own, and that plant drives on the road it was started with (which the bus does not say).
 pub fn cannot_run(case: &Case) -> Option<String> {
+    if let Some((p, _)) = case.vehicle.first() {
+        return Some(format!(
+            "the case sets the vehicle's {}, but a plant in another process runs the vehicle it \
+             was started with: run the case with an in-process plant",
+            p.key
+        ));
+    }
     let road = case.road.as_ref()?;
     Some(format!(
         "the case drives on {}, but a plant in another process drives on the road it was \

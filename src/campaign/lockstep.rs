@@ -163,7 +163,15 @@ pub(super) fn case_plant(case: &Case, bus: &CampaignBus) -> anyhow::Result<Plant
         bar_mode: case.bar,
         ..bus.settings
     };
-    let mut vehicle = Vehicle::new(bus.vehicle.clone());
+    let mut params = bus.vehicle.clone();
+    for (p, x) in &case.vehicle {
+        (p.set)(&mut params, *x);
+    }
+    if !case.vehicle.is_empty() {
+        // Each value is in its range (the suite checked it); the combination is checked here.
+        crate::config::validate_vehicle(&format!("the vehicle of case {}", case.name), &params)?;
+    }
+    let mut vehicle = Vehicle::new(params);
     if let Some(road) = &case.road {
         vehicle = vehicle.with_road(Arc::clone(&road.table));
     }

@@ -14,6 +14,7 @@ pub mod lockstep;
 pub mod metrics;
 mod realtime;
 pub mod suite;
+pub mod vary;
 pub mod verdict;
 
 use std::collections::{HashMap, HashSet};
@@ -57,6 +58,8 @@ pub struct CaseResult {
     pub duration_s: f64,
     /// Wall time the case took, s.
     pub wall_s: f64,
+    /// The variant this case is, with its varied values, if it is one.
+    pub variant: Option<vary::Variant>,
     /// The run's record, for plots (kept only when asked: see [`run_cases`]).
     #[serde(skip)]
     pub run: Option<CaseRun>,
@@ -77,6 +80,8 @@ pub struct CampaignReport {
     pub ecu_output: Option<String>,
     /// Every case, in suite order.
     pub cases: Vec<CaseResult>,
+    /// Each varied case's verdicts summed up: pass rate and worst variant ([`vary::summarize`]).
+    pub varied: Vec<vary::VariedSummary>,
     /// Cases that passed.
     pub passed: usize,
     /// Cases that failed.
@@ -93,8 +98,12 @@ pub struct CampaignReport {
 #[derive(Debug, Clone)]
 pub enum Mode {
     /// Plant and a built-in ECU stepped together on a manual clock over the in-process virtual
-    /// bus: deterministic, as fast as the model allows.
-    Lockstep,
+    /// bus: deterministic, as fast as the model allows; `jobs` cases at a time on as many
+    /// threads (the results are those of one at a time).
+    Lockstep {
+        /// Cases run at once (1: one after another).
+        jobs: usize,
+    },
     /// In real time on a bus.
     RealTime(RealTime),
 }
@@ -133,6 +142,7 @@ fn not_run(case: &Case, why: String) -> CaseResult {
         faults: case.faults.iter().map(|(f, _)| f.clone()).collect(),
         duration_s: case.duration_s,
         wall_s: 0.0,
+        variant: case.variant.clone(),
         run: None,
     }
 }
@@ -159,6 +169,7 @@ fn result(
         faults: case.faults.iter().map(|(f, _)| f.clone()).collect(),
         duration_s: case.duration_s,
         wall_s,
+        variant: case.variant.clone(),
         run: keep_runs.then_some(run),
     }
 }
@@ -209,49 +220,47 @@ pub fn run_cases(
     let mut records: HashMap<String, metrics::RunRecord> = HashMap::new();
     let mut waiting: Vec<(&Case, CaseRun, f64)> = Vec::new();
     let mut judged: HashMap<String, CaseResult> = HashMap::new();
-    for (k, case) in needed.iter().enumerate() {
-        let t0 = Instant::now();
-        if let Mode::RealTime(setup) = mode
-            && setup.external_plant
-            && let Some(why) = external::cannot_run(case)
-        {
-            judged.insert(case.name.clone(), not_run(case, why));
-            continue;
-        }
-        let run = match mode {
-            Mode::Lockstep => {
-                let channel = format!("campaign-{}-{k}", std::process::id());
-                run_case(case, bus, &channel)
-            }
-            Mode::RealTime(setup) => {
-                let mut setup = setup.clone();
-                let transport = &mut setup.transport;
-                if transport.interface == crate::can::transport::Interface::Virtual
-                    && transport.channel.is_none()
-                {
-                    transport.channel = Some(format!("campaign-{}-{k}", std::process::id()));
-                }
-                if setup.external_plant {
-                    external::run_case_external(case, bus, &setup)
-                } else {
-                    realtime::run_case_realtime(case, bus, &setup, logs)
-                }
-            }
+    // Lockstep cases run `jobs` at a time, a few chunks' worth ahead at most (memory stays a
+    // few traces per job); their results are taken in suite order, as one at a time would.
+    let jobs = match mode {
+        Mode::Lockstep { jobs } => (*jobs).max(1),
+        Mode::RealTime(_) => 1,
+    };
+    let chunk = if jobs == 1 { 1 } else { jobs * 4 };
+    for (c0, part) in needed.chunks(chunk).enumerate() {
+        let first = c0 * chunk;
+        let runs: Vec<Option<anyhow::Result<(CaseRun, f64)>>> = if jobs == 1 {
+            part.iter()
+                .enumerate()
+                .map(|(j, case)| run_one(case, first + j, bus, mode, logs))
+                .collect()
+        } else {
+            parallel(part, jobs, |j, case| {
+                run_one(case, first + j, bus, mode, &mut ())
+            })
         };
-        let run = run.map_err(|e| e.context(format!("case {}", case.name)))?;
-        after_case(case)?;
-        if referenced.contains(case.name.as_str()) {
-            records.insert(case.name.clone(), run.record.clone());
-        }
-        if is_selected(case) {
-            waiting.push((case, run, t0.elapsed().as_secs_f64()));
-        }
-        let (ready, still): (Vec<_>, Vec<_>) = waiting
-            .into_iter()
-            .partition(|(c, _, _)| references(c).all(|r| records.contains_key(r)));
-        waiting = still;
-        for (c, run, wall_s) in ready {
-            judged.insert(c.name.clone(), result(c, run, wall_s, &records, keep_runs));
+        for (case, run) in part.iter().zip(runs) {
+            let Some(run) = run else {
+                if let Some(why) = external::cannot_run(case) {
+                    judged.insert(case.name.clone(), not_run(case, why));
+                }
+                continue;
+            };
+            let (run, wall_s) = run.map_err(|e| e.context(format!("case {}", case.name)))?;
+            after_case(case)?;
+            if referenced.contains(case.name.as_str()) {
+                records.insert(case.name.clone(), run.record.clone());
+            }
+            if is_selected(case) {
+                waiting.push((case, run, wall_s));
+            }
+            let (ready, still): (Vec<_>, Vec<_>) = waiting
+                .into_iter()
+                .partition(|(c, _, _)| references(c).all(|r| records.contains_key(r)));
+            waiting = still;
+            for (c, run, wall_s) in ready {
+                judged.insert(c.name.clone(), result(c, run, wall_s, &records, keep_runs));
+            }
         }
     }
     // A reference to a case that did not run is judged as such.
@@ -266,4 +275,67 @@ pub fn run_cases(
         cases,
         simulated_s: needed.iter().map(|c| c.duration_s).sum(),
     })
+}
+
+/// Runs `case` (the `k`-th of the campaign): its run and wall time, `None` when the plant under
+/// test cannot run it ([`external::cannot_run`]).
+fn run_one(
+    case: &Case,
+    k: usize,
+    bus: &CampaignBus,
+    mode: &Mode,
+    logs: &mut dyn PlantLogs,
+) -> Option<anyhow::Result<(CaseRun, f64)>> {
+    let t0 = Instant::now();
+    let channel = format!("campaign-{}-{k}", std::process::id());
+    let run = match mode {
+        Mode::Lockstep { .. } => run_case(case, bus, &channel),
+        Mode::RealTime(setup) => {
+            if setup.external_plant && external::cannot_run(case).is_some() {
+                return None;
+            }
+            let mut setup = setup.clone();
+            let transport = &mut setup.transport;
+            if transport.interface == crate::can::transport::Interface::Virtual
+                && transport.channel.is_none()
+            {
+                transport.channel = Some(channel);
+            }
+            if setup.external_plant {
+                external::run_case_external(case, bus, &setup)
+            } else {
+                realtime::run_case_realtime(case, bus, &setup, logs)
+            }
+        }
+    };
+    Some(run.map(|r| (r, t0.elapsed().as_secs_f64())))
+}
+
+/// `f` over `items` on `jobs` threads, each taking the next item; the results in `items`' order.
+fn parallel<T: Sync, R: Send>(
+    items: &[T],
+    jobs: usize,
+    f: impl Fn(usize, &T) -> R + Sync,
+) -> Vec<R> {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let next = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
+    std::thread::scope(|s| {
+        for _ in 0..jobs.min(items.len()) {
+            s.spawn(|| {
+                loop {
+                    let j = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(item) = items.get(j) else { break };
+                    let r = f(j, item);
+                    out.lock().expect("results lock")[j] = Some(r);
+                }
+            });
+        }
+    });
+    out.into_inner()
+        .expect("results lock")
+        .into_iter()
+        .map(|r| r.expect("every item ran"))
+        .collect()
 }

@@ -41,11 +41,13 @@ use std::path::Path;
 use serde::Deserialize;
 
 use super::metrics::{self, MetricKind};
+use super::vary::{self, MAX_VARIANTS, Plan, Variant};
 use crate::bus::BusProfile;
 use crate::bus::quantity::Output;
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
 use crate::model::limits::{CASE_DURATION_S, SPEED_KMH};
+use crate::model::param_table::Parameter;
 use crate::plant::inject::{Fault, FaultError, FaultKind, Scheduled, Target, TargetKind};
 
 /// A suite that cannot be used: file, key, reason.
@@ -92,6 +94,11 @@ pub struct Case {
     pub faults: Vec<(FaultSpec, Scheduled)>,
     /// Expectations.
     pub expect: Vec<Expect>,
+    /// Vehicle-file numbers this case sets over the campaign's vehicle (a variant's), each in
+    /// its file unit and inside its range.
+    pub vehicle: Vec<(&'static Parameter, f64)>,
+    /// The variant this case is, if it is one of a varied case's (`[case.vary]`).
+    pub variant: Option<Variant>,
 }
 
 /// A fault as the suite writes it.
@@ -170,6 +177,8 @@ struct RawCase {
     /// Missing is an error (a case that checks nothing would count as a pass); `expect = []`
     /// runs a case unchecked on purpose.
     expect: Option<Vec<Expect>>,
+    /// Variants of the case (see [`vary`]).
+    vary: Option<toml::Table>,
 }
 
 /// Reads and checks a suite file; rules named by a relative CSV path are read from the suite's
@@ -231,7 +240,7 @@ pub fn parse_suite(
             ));
         }
     }
-    let mut cases = Vec::new();
+    let mut cases: Vec<(Case, Option<Plan>)> = Vec::new();
     for (i, c) in raw.cases.into_iter().enumerate() {
         let at = |k: &str| format!("case[{i}].{k}");
         let rule = load_rule(&c.maneuver, dir).map_err(|e| err(at("maneuver"), e))?;
@@ -267,22 +276,8 @@ pub fn parse_suite(
         let mut faults = Vec::new();
         for (j, f) in c.faults.into_iter().enumerate() {
             let key = |k: &str| format!("case[{i}].fault[{j}].{k}");
-            if !(0.0 <= f.from_s && f.from_s < f.to_s && f.to_s <= duration_s) {
-                return Err(err(
-                    key("from_s"),
-                    format!(
-                        "the window [{}, {}] s is not inside the run [0, {duration_s}] s",
-                        f.from_s, f.to_s
-                    ),
-                ));
-            }
-            let fault = fault_of(&f, profile, dt).map_err(|(k, r)| err(key(k), r))?;
-            let step = |s: f64| (s / dt).round() as u64;
-            let scheduled = Scheduled {
-                fault,
-                from_step: step(f.from_s),
-                to_step: step(f.to_s),
-            };
+            let scheduled =
+                schedule(&f, duration_s, profile, dt).map_err(|(k, r)| err(key(k), r))?;
             faults.push((f, scheduled));
         }
         let Some(expect) = c.expect else {
@@ -297,7 +292,7 @@ pub fn parse_suite(
             check_expect(e, &names, duration_s)
                 .map_err(|(k, r)| err(format!("case[{i}].expect[{j}].{k}"), r))?;
         }
-        cases.push(Case {
+        let case = Case {
             name: c.name,
             rule,
             speed_kmh,
@@ -307,13 +302,158 @@ pub fn parse_suite(
             seed: c.seed,
             faults,
             expect,
-        });
+            vehicle: Vec::new(),
+            variant: None,
+        };
+        let plan = match &c.vary {
+            None => None,
+            Some(table) => Some(Plan::parse(table, &case, dt).map_err(|(k, r)| {
+                err(
+                    if k.is_empty() {
+                        at("vary")
+                    } else {
+                        format!("case[{i}].vary.{k}")
+                    },
+                    r,
+                )
+            })?),
+        };
+        cases.push((case, plan));
+    }
+    let mut total = 0usize;
+    for (i, (_, plan)) in cases.iter().enumerate() {
+        let n = plan.as_ref().map_or(Some(1), Plan::count);
+        total = n.and_then(|n| total.checked_add(n)).unwrap_or(usize::MAX);
+        if total > MAX_VARIANTS {
+            return Err(err(
+                format!("case[{i}].vary"),
+                format!(
+                    "the suite expands to more than {MAX_VARIANTS} cases: vary fewer keys or \
+                     values, or split the suite"
+                ),
+            ));
+        }
+    }
+    let cases = expand(cases, profile, dt).map_err(|(k, r)| err(k, r))?;
+    let mut names = HashSet::new();
+    for c in &cases {
+        if !names.insert(c.name.as_str()) {
+            return Err(err(
+                "case".into(),
+                format!("two cases are named `{}` once expanded: rename one", c.name),
+            ));
+        }
     }
     Ok(Suite {
         name: raw.name,
         file: file.to_owned(),
         cases,
     })
+}
+
+/// The window and the fault of `f` in a run of `duration_s`, scheduled in steps of `dt`.
+fn schedule(
+    f: &FaultSpec,
+    duration_s: f64,
+    profile: &BusProfile,
+    dt: f64,
+) -> Result<Scheduled, KeyError> {
+    if !(0.0 <= f.from_s && f.from_s < f.to_s && f.to_s <= duration_s) {
+        return Err((
+            "from_s",
+            format!(
+                "the window [{}, {}] s is not inside the run [0, {duration_s}] s",
+                f.from_s, f.to_s
+            ),
+        ));
+    }
+    let fault = fault_of(f, profile, dt)?;
+    let step = |s: f64| (s / dt).round() as u64;
+    Ok(Scheduled {
+        fault,
+        from_step: step(f.from_s),
+        to_step: step(f.to_s),
+    })
+}
+
+/// Each varied case replaced by its variants, in place; a variant's relative bounds name the
+/// variant of the named case with the same values when that case is varied the same way.
+fn expand(
+    cases: Vec<(Case, Option<Plan>)>,
+    profile: &BusProfile,
+    dt: f64,
+) -> Result<Vec<Case>, (String, String)> {
+    let plans: std::collections::HashMap<String, Option<Plan>> = cases
+        .iter()
+        .map(|(c, p)| (c.name.clone(), p.clone()))
+        .collect();
+    let mut out = Vec::new();
+    for (i, (case, plan)) in cases.into_iter().enumerate() {
+        // A case measured against a varied case must be varied the same way.
+        for (j, e) in case.expect.iter().enumerate() {
+            for (key, other) in [
+                ("below_case", &e.below_case),
+                ("not_above_case", &e.not_above_case),
+                ("against", &e.against),
+            ] {
+                let Some(other) = other else { continue };
+                if let Some(Some(theirs)) = plans.get(other)
+                    && !plan.as_ref().is_some_and(|p| p.same_as(theirs))
+                {
+                    return Err((
+                        format!("case[{i}].expect[{j}].{key}"),
+                        format!(
+                            "`{other}` is varied and this case is not varied the same way: give \
+                             it the same [case.vary], or name a case that is not varied"
+                        ),
+                    ));
+                }
+            }
+        }
+        let Some(plan) = plan else {
+            out.push(case);
+            continue;
+        };
+        let keys = plan.names();
+        for (index, (suffix, values)) in plan.variants(&case, dt).into_iter().enumerate() {
+            let mut v = case.clone();
+            v.name = format!("{}{suffix}", case.name);
+            let rebuild = |c: &mut Case, n: usize| {
+                c.faults[n].1 = schedule(&c.faults[n].0, c.duration_s, profile, dt)
+                    .map_err(|(k, r)| format!("fault {n} {k}: {r}"))?;
+                Ok(())
+            };
+            for (name, (key, value)) in keys.iter().zip(&values) {
+                vary::apply(&mut v, *key, value, dt, &rebuild).map_err(|r| {
+                    (
+                        format!("case[{i}].vary.{name}"),
+                        format!("variant {}: {r}", v.name),
+                    )
+                })?;
+            }
+            for e in &mut v.expect {
+                for other in [&mut e.below_case, &mut e.not_above_case, &mut e.against]
+                    .into_iter()
+                    .flatten()
+                {
+                    if matches!(plans.get(other.as_str()), Some(Some(_))) {
+                        *other = format!("{other}{suffix}");
+                    }
+                }
+            }
+            v.variant = Some(Variant {
+                of: case.name.clone(),
+                index,
+                values: keys
+                    .iter()
+                    .cloned()
+                    .zip(values.into_iter().map(|(_, s)| s))
+                    .collect(),
+            });
+            out.push(v);
+        }
+    }
+    Ok(out)
 }
 
 fn load_rule(maneuver: &str, dir: Option<&Path>) -> Result<SteeringRule, String> {

@@ -211,6 +211,8 @@ mod tests {
             seed: 0,
             faults: Vec::new(),
             expect,
+            vehicle: Vec::new(),
+            variant: None,
         }
     }
 

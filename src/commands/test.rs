@@ -66,6 +66,10 @@ pub struct TestArgs {
     /// the model allows, identical run to run.
     #[arg(long)]
     pub lockstep: bool,
+    /// With --lockstep: run this many cases at once, on as many threads (default: the number of
+    /// cores); the verdicts are those of `--jobs 1`. Real-time runs take one case at a time.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    pub jobs: Option<u16>,
     /// The bus for real-time runs (default: the in-process virtual bus).
     #[command(flatten)]
     pub transport: TransportArgs,
@@ -213,6 +217,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<Campaign> {
         not_run,
         simulated_s: results.simulated_s,
         wall_s: start.elapsed().as_secs_f64(),
+        varied: crate::campaign::vary::summarize(&results.cases),
         cases: results.cases,
     };
     Ok(Campaign { report, written })
@@ -220,6 +225,12 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<Campaign> {
 
 /// Refuses option combinations that cannot run.
 fn check_options(args: &TestArgs) -> anyhow::Result<()> {
+    if !args.lockstep && args.jobs.is_some_and(|n| n > 1) {
+        anyhow::bail!(
+            "--jobs runs lockstep cases at once: add --lockstep (real-time cases run one at a \
+             time)"
+        );
+    }
     if args.lockstep && args.transport.interface != Interface::Virtual {
         anyhow::bail!("--lockstep runs on the in-process virtual bus: drop --interface");
     }
@@ -241,7 +252,12 @@ fn check_options(args: &TestArgs) -> anyhow::Result<()> {
 /// How the cases run: lockstep, or in real time on the bus the options name.
 fn mode_of(args: &TestArgs) -> Mode {
     if args.lockstep {
-        Mode::Lockstep
+        Mode::Lockstep {
+            jobs: args.jobs.map_or_else(
+                || std::thread::available_parallelism().map_or(1, |n| n.get()),
+                usize::from,
+            ),
+        }
     } else {
         Mode::RealTime(RealTime {
             transport: args.transport.endpoint(),
@@ -382,6 +398,9 @@ pub fn report_text(report: &CampaignReport) -> String {
                 t += &format!("     {}\n", b.line());
             }
         }
+        for v in &r.varied {
+            t += &varied_line(v);
+        }
         let not_run = match r.not_run {
             0 => String::new(),
             n => format!(", {n} not run"),
@@ -392,6 +411,31 @@ pub fn report_text(report: &CampaignReport) -> String {
         );
         t
     }
+}
+
+/// A varied case's summary: its pass rate and its worst variant, with its values.
+pub fn varied_line(v: &crate::campaign::vary::VariedSummary) -> String {
+    let mut t = format!(
+        "VARIED {}: {} of {} variants passed ({:.1} %) over {}\n",
+        v.case,
+        v.passed,
+        v.variants,
+        v.pass_rate * 100.0,
+        v.keys.join(", ")
+    );
+    if let Some(w) = &v.worst {
+        let values: Vec<String> = w.values.iter().map(|(k, x)| format!("{k}={x}")).collect();
+        t += &format!(
+            "     worst {} ({}): {}{}\n",
+            w.name,
+            values.join(", "),
+            w.check,
+            w.margin
+                .map(|m| format!(" (margin {:+.1} % of the bound)", m * 100.0))
+                .unwrap_or_default()
+        );
+    }
+    t
 }
 
 /// The ECU under test as a child process (`--ecu-cmd`): `sh -c CMD` in a process group of its

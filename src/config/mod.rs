@@ -11,7 +11,7 @@ mod vehicle;
 
 pub use ecu::{ECU_TOML, load_ecu, parse_ecu};
 pub use plant::{PLANT_TOML, load_plant, parse_plant, plant_from, plant_road};
-pub use road::{FLAT_ROAD_TOML, Road, load_road};
+pub use road::{FLAT_ROAD_TOML, Road, load_road, road_with_seed};
 pub use vehicle::{
     check_steppable, load_vehicle, load_vehicle_for_step, parse_vehicle, validate_vehicle,
 };

@@ -70,6 +70,32 @@ pub fn load_road(path: &str) -> Result<Road, ConfigError> {
     })
 }
 
+/// `road` with every ISO 8608 section seeded `seed` (a variant's road), rebuilt; a measured
+/// section is read again from the road file's folder.
+pub fn road_with_seed(road: &Road, seed: u64) -> Result<Road, ConfigError> {
+    let mut spec = road.spec.clone();
+    for s in spec.sections.iter_mut().filter(|s| s.surface == "iso8608") {
+        s.seed = Some(seed);
+    }
+    let folder = Path::new(&road.file).parent().unwrap_or(Path::new("."));
+    let measured = |file: &str| {
+        let text = std::fs::read_to_string(folder.join(file)).map_err(|e| e.to_string())?;
+        Measured::parse_csv(&text)
+    };
+    let (table, sections) = spec
+        .build_sections(&measured)
+        .map_err(|e| ConfigError::Invalid {
+            file: road.file.clone(),
+            reason: e.to_string(),
+        })?;
+    Ok(Road {
+        file: road.file.clone(),
+        spec,
+        table: Arc::new(table),
+        sections,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

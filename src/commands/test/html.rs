@@ -141,6 +141,55 @@ fn escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// One row per varied case: its pass rate and worst variant (the variants are rows of the
+/// cases' table below).
+fn varied_table(report: &CampaignReport) -> String {
+    if report.varied.is_empty() {
+        return String::new();
+    }
+    let mut h = "<table id=\"varied\"><tr><th>varied case</th><th>keys</th><th>passed</th>\
+                 <th>pass rate</th><th>worst variant</th><th>its values</th><th>its tightest \
+                 check</th></tr>\n"
+        .to_owned();
+    for v in &report.varied {
+        let cls = if v.passed == v.variants {
+            "pass"
+        } else {
+            "fail"
+        };
+        let (worst, values, check) = match &v.worst {
+            Some(w) => (
+                format!(
+                    "<a href=\"#{}\">{}</a>",
+                    file_stem(&w.name),
+                    escape(&w.name)
+                ),
+                escape(
+                    &w.values
+                        .iter()
+                        .map(|(k, x)| format!("{k}={x}"))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                ),
+                escape(&w.check),
+            ),
+            None => Default::default(),
+        };
+        let _ = writeln!(
+            h,
+            "<tr class=\"{cls}\"><td>{}</td><td>{}</td><td>{} of {}</td><td>{:.1} %</td>\
+             <td>{worst}</td><td>{values}</td><td>{check}</td></tr>",
+            escape(&v.case),
+            escape(&v.keys.join(", ")),
+            v.passed,
+            v.variants,
+            v.pass_rate * 100.0
+        );
+    }
+    h += "</table>\n";
+    h
+}
+
 fn index(report: &CampaignReport, dir: &Path, files: &Written) -> String {
     let mut h = String::new();
     let _ = write!(
@@ -153,7 +202,7 @@ fn index(report: &CampaignReport, dir: &Path, files: &Written) -> String {
          </style></head><body>\n<h1>rollplant test: {suite}</h1>\n\
          <p>{file} &mdash; ECU under test: {ecu} &mdash; {mode}</p>\n\
          <p id=\"totals\"><b>{passed} passed, {failed} failed{not_run}</b>; {sim:.1} s simulated in {wall:.2} s.</p>\n\
-         <table id=\"cases\"><tr><th>case</th><th>verdict</th><th>faults injected</th><th>metric</th>\
+         {varied}<table id=\"cases\"><tr><th>case</th><th>verdict</th><th>faults injected</th><th>metric</th>\
          <th>measured</th><th>limit</th></tr>\n",
         suite = escape(&report.suite),
         file = escape(&report.file),
@@ -167,6 +216,7 @@ fn index(report: &CampaignReport, dir: &Path, files: &Written) -> String {
         },
         sim = report.simulated_s,
         wall = report.wall_s,
+        varied = varied_table(report),
     );
     for c in &report.cases {
         let rows = c.checks.len().max(1);
