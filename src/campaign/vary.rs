@@ -174,7 +174,11 @@ pub(super) type VaryError = (String, String);
 impl Plan {
     /// Parses `table` for `case` (the case as written, before variation).
     pub(super) fn parse(table: &toml::Table, case: &Case, dt: f64) -> Result<Plan, VaryError> {
-        let sorted: BTreeMap<&String, &toml::Value> = table.iter().collect();
+        // Dotted keys written bare (`vehicle.body.sprung_mass_kg = [..]`) are nested tables.
+        let mut flat = BTreeMap::new();
+        flatten("", table, &mut flat);
+        let sorted: BTreeMap<&String, &toml::Value> = flat.iter().collect();
+        let table = &flat;
         let number = |k: &str, v: &toml::Value| match v {
             toml::Value::Integer(i) => Ok(*i as f64),
             toml::Value::Float(x) if x.is_finite() => Ok(*x),
@@ -359,6 +363,26 @@ impl Plan {
         match self {
             Plan::Grid(keys) => keys.iter().map(|(n, _, _)| n.clone()).collect(),
             Plan::Samples { keys, .. } => keys.iter().map(|(n, _, _)| n.clone()).collect(),
+        }
+    }
+}
+
+/// `table`'s values by their dotted keys, a distribution (`{ uniform = .. }`, `{ normal = .. }`)
+/// taken as a value.
+fn flatten(prefix: &str, table: &toml::Table, out: &mut BTreeMap<String, toml::Value>) {
+    for (k, v) in table {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match v {
+            toml::Value::Table(t) if !t.keys().any(|k| k == "uniform" || k == "normal") => {
+                flatten(&key, t, out)
+            }
+            _ => {
+                out.insert(key, v.clone());
+            }
         }
     }
 }

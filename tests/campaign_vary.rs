@@ -1,0 +1,283 @@
+//! Varied cases (`[case.vary]`) in lockstep: variant names, grid sizes, samples, the suite's
+//! errors on a bad vary, relative bounds per variant, `--jobs` against `--jobs 1`, JUnit.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use rollplant::bus::BusProfile;
+use rollplant::campaign::suite::{Suite, SuiteError, load_suite, parse_suite};
+use rollplant::campaign::vary::Setting;
+
+const SWEEP: &str = "hil-config/tests/sweep.toml";
+const DT: f64 = 0.001;
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn rollplant(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rollplant"))
+        .current_dir(repo())
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn json_of(out: &Output) -> serde_json::Value {
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "{e}: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+fn sweep() -> Suite {
+    load_suite(&repo().join(SWEEP), &BusProfile::embedded().unwrap(), DT).unwrap()
+}
+
+fn parse(text: &str) -> Result<Suite, SuiteError> {
+    parse_suite(
+        text,
+        "vary.toml",
+        Some(Path::new(".")),
+        &BusProfile::embedded().unwrap(),
+        DT,
+    )
+}
+
+fn number(s: &Setting) -> f64 {
+    match s {
+        Setting::Number(x) => *x,
+        Setting::Text(t) => panic!("{t} is not a number"),
+    }
+}
+
+#[test]
+fn grid_variants_are_the_product_with_stable_unique_names() {
+    let suite = sweep();
+    let of = |base: &str| {
+        suite
+            .cases
+            .iter()
+            .filter(|c| c.variant.as_ref().is_some_and(|v| v.of == base))
+            .collect::<Vec<_>>()
+    };
+    let grid = of("fig5-grid-active");
+    assert_eq!(grid.len(), 4 * 3);
+    assert_eq!(of("fig5-mc-active").len(), 200);
+    assert_eq!(suite.cases.len(), 2 * 12 + 2 * 200);
+    let mut names: Vec<&str> = suite.cases.iter().map(|c| c.name.as_str()).collect();
+    names.sort_unstable();
+    names.dedup();
+    assert_eq!(names.len(), suite.cases.len(), "names are unique");
+    // Row-major, in the keys' sorted order; the values set on the case itself.
+    assert_eq!(
+        grid[0].name,
+        "fig5-grid-active[speed_kmh=50,vehicle.body.sprung_mass_kg=1500]"
+    );
+    let c = grid
+        .iter()
+        .find(|c| c.name == "fig5-grid-active[speed_kmh=60,vehicle.body.sprung_mass_kg=2200]")
+        .expect("the variant by its name");
+    assert_eq!(c.speed_kmh, 60.0);
+    assert_eq!(c.vehicle.len(), 1);
+    assert_eq!(c.vehicle[0].0.key, "body.sprung_mass_kg");
+    assert_eq!(c.vehicle[0].1, 2200.0);
+    assert_eq!(c.variant.as_ref().unwrap().index, 5);
+    assert_eq!(of("fig5-mc-active")[17].name, "fig5-mc-active#17");
+}
+
+#[test]
+fn samples_are_deterministic_and_inside_the_keys_ranges() {
+    let values = |s: &Suite| {
+        s.cases
+            .iter()
+            .filter_map(|c| c.variant.clone())
+            .filter(|v| v.of == "fig5-mc-active")
+            .map(|v| v.values)
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (values(&sweep()), values(&sweep()));
+    assert_eq!(a, b);
+    // The same on every machine: ChaCha8 from the seed (pinned values, 6 significant digits).
+    let first: Vec<(String, f64)> = a[0].iter().map(|(k, v)| (k.clone(), number(v))).collect();
+    assert_eq!(
+        first,
+        [
+            ("vehicle.active_bar.time_constant_s".to_owned(), 0.0388798),
+            ("vehicle.body.cg_to_roll_axis_m".to_owned(), 0.549644),
+            ("vehicle.body.sprung_mass_kg".to_owned(), 1997.12),
+            ("vehicle.tire.lateral_a[1]".to_owned(), 925.519),
+        ]
+    );
+    for v in &a {
+        let x = |k: &str| number(&v.iter().find(|(n, _)| n == k).unwrap().1);
+        assert!((1500.0..=2200.0).contains(&x("vehicle.body.sprung_mass_kg")));
+        assert!((0.01..=0.05).contains(&x("vehicle.active_bar.time_constant_s")));
+    }
+    // A wide normal is clipped to the vehicle file's range [0.002, 1] s, and reaches it.
+    let suite = parse(
+        "name = \"s\"\n[[case]]\nname = \"a\"\nmaneuver = \"paper-fig5\"\nbar = \"active\"\n\
+         duration_s = 1.0\nexpect = []\n[case.vary]\nsamples = 300\nseed = 1\n\
+         \"vehicle.active_bar.time_constant_s\" = { normal = [0.02, 0.5] }\n",
+    )
+    .unwrap();
+    let taus: Vec<f64> = suite.cases.iter().map(|c| c.vehicle[0].1).collect();
+    assert_eq!(taus.len(), 300);
+    assert!(taus.iter().all(|t| (0.002..=1.0).contains(t)), "{taus:?}");
+    assert!(taus.contains(&0.002) && taus.contains(&1.0), "{taus:?}");
+    let other_seed = parse(
+        "name = \"s\"\n[[case]]\nname = \"a\"\nmaneuver = \"paper-fig5\"\nbar = \"active\"\n\
+         duration_s = 1.0\nexpect = []\n[case.vary]\nsamples = 300\nseed = 2\n\
+         \"vehicle.active_bar.time_constant_s\" = { normal = [0.02, 0.5] }\n",
+    )
+    .unwrap();
+    assert_ne!(other_seed.cases[0].vehicle[0].1, taus[0]);
+}
+
+const CASE: &str = "name = \"s\"\n[[case]]\nname = \"a\"\nmaneuver = \"paper-fig5\"\nbar = \"active\"\nduration_s = 2.0\nexpect = []\n";
+
+fn refused(vary: &str) -> SuiteError {
+    parse(&format!("{CASE}{vary}")).expect_err(vary)
+}
+
+#[test]
+fn a_bad_vary_is_refused_with_file_key_and_reason() {
+    let e = refused("[case.vary]\n\"vehicle.body.no_such_kg\" = [1, 2]\n");
+    assert_eq!(
+        (e.file.as_str(), e.key.as_str()),
+        ("vary.toml", "case[0].vary.vehicle.body.no_such_kg")
+    );
+    assert!(e.reason.contains("not a number of the vehicle file"), "{e}");
+    let e = refused("[case.vary]\n\"vehicle.body.sprung_mass_kg\" = [1650, 20]\n");
+    assert_eq!(e.key, "case[0].vary.vehicle.body.sprung_mass_kg");
+    assert!(
+        e.reason.contains("a[vehicle.body.sprung_mass_kg=20]")
+            && e.reason.contains("outside [100, 50000]"),
+        "{e}"
+    );
+    let e = refused("[case.vary]\nspeed_kmh = [60, 500]\n");
+    assert!(
+        e.key == "case[0].vary.speed_kmh" && e.reason.contains("500"),
+        "{e}"
+    );
+    let e = refused("[case.vary]\ncolour = [1]\n");
+    assert!(
+        e.key == "case[0].vary.colour" && e.reason.contains("not a key"),
+        "{e}"
+    );
+    let e = refused(
+        "[case.vary]\nsamples = 10\n\"vehicle.body.sprung_mass_kg\" = { uniform = [1, 2] }\n",
+    );
+    assert!(e.key == "case[0].vary.seed", "{e}");
+    let e = refused("[case.vary]\nfault.0.from_s = [0.5]\n");
+    assert!(e.reason.contains("the case has 0 faults"), "{e}");
+    // 11^5 = 161,051 variants.
+    let list = "[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]";
+    let e = refused(&format!(
+        "[case.vary]\nseed = {list}\n\"vehicle.body.roll_inertia_kgm2\" = {list}\n\
+         \"vehicle.body.yaw_inertia_kgm2\" = {list}\n\"vehicle.body.pitch_inertia_kgm2\" = \
+         {list}\n\"vehicle.front.damper_nspm\" = {list}\n"
+    ));
+    assert!(
+        e.key == "case[0].vary" && e.reason.contains("more than 100000"),
+        "{e}"
+    );
+    // Measured against a varied case, a case must be varied the same way.
+    let e = parse(&format!(
+        "{CASE}[case.vary]\nspeed_kmh = [50, 60]\n[[case]]\nname = \"b\"\nmaneuver = \
+         \"paper-fig5\"\nbar = \"active\"\nduration_s = 2.0\n[case.vary]\nspeed_kmh = [50, 70]\n\
+         [[case.expect]]\nmetric = \"max_roll_deg\"\nbelow_case = \"a\"\nby_percent = 10\n"
+    ))
+    .unwrap_err();
+    assert_eq!(e.key, "case[1].expect[0].below_case", "{e}");
+}
+
+/// The JSON of the sweep, wall times removed (they differ run to run).
+fn sweep_json(jobs: &str, junit: Option<&Path>) -> serde_json::Value {
+    let mut args = vec!["test", SWEEP, "--lockstep", "--json", "--jobs", jobs];
+    if let Some(j) = junit {
+        args.extend(["--junit", j.to_str().unwrap()]);
+    }
+    let out = rollplant(&args);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut v = json_of(&out);
+    fn strip(v: &mut serde_json::Value) {
+        match v {
+            serde_json::Value::Object(m) => {
+                m.remove("wall_s");
+                m.values_mut().for_each(strip);
+            }
+            serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
+            _ => {}
+        }
+    }
+    strip(&mut v);
+    v
+}
+
+#[test]
+fn the_sweep_gives_the_same_results_on_two_jobs_and_resolves_bounds_per_variant() {
+    let dir = std::env::temp_dir().join(format!("rollplant-vary-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let junit = dir.join("sweep.xml");
+    let one = sweep_json("1", Some(&junit));
+    let two = sweep_json("2", None);
+    assert_eq!(one, two, "--jobs 2 gives what --jobs 1 gives");
+    let cases = one["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 424);
+    // Each active grid variant against the passive variant with the same values: 12 bounds, as
+    // many reference values.
+    let mut limits = Vec::new();
+    for c in cases
+        .iter()
+        .filter(|c| c["variant"]["of"] == "fig5-grid-active")
+    {
+        let name = c["name"].as_str().unwrap();
+        let suffix = &name["fig5-grid-active".len()..];
+        let limit = c["checks"][0]["limit"].as_str().unwrap();
+        assert!(
+            limit.contains(&format!("of fig5-grid-passive{suffix} (")),
+            "{name}: {limit}"
+        );
+        limits.push(c["checks"][0]["max"].as_f64().unwrap());
+    }
+    assert_eq!(limits.len(), 12);
+    limits.sort_by(f64::total_cmp);
+    limits.dedup();
+    assert_eq!(limits.len(), 12, "every variant has a bound of its own");
+    // The summaries: one per varied case, the pass rate its variants' verdicts.
+    let varied = one["varied"].as_array().unwrap();
+    assert_eq!(varied.len(), 4);
+    for s in varied {
+        let of = s["case"].as_str().unwrap();
+        let mine: Vec<_> = cases.iter().filter(|c| c["variant"]["of"] == of).collect();
+        let passed = mine.iter().filter(|c| c["passed"] == true).count();
+        assert_eq!(s["variants"].as_u64(), Some(mine.len() as u64));
+        assert_eq!(s["passed"].as_u64(), Some(passed as u64));
+        let worst = s["worst"]["name"].as_str().unwrap();
+        assert!(mine.iter().any(|c| c["name"] == worst), "{worst}");
+    }
+    // JUnit: one testcase per variant, by its name.
+    let xml = std::fs::read_to_string(&junit).unwrap();
+    assert_eq!(xml.matches("<testcase ").count(), 424);
+    assert!(
+        xml.contains("name=\"fig5-grid-active[speed_kmh=90,vehicle.body.sprung_mass_kg=2200]\"")
+    );
+    assert!(xml.contains("name=\"fig5-mc-active#199\""));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn jobs_without_lockstep_is_refused() {
+    let out = rollplant(&["test", SWEEP, "--jobs", "2"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--lockstep"));
+}
