@@ -212,11 +212,62 @@ pub fn run_cases(
     let is_selected = |c: &Case| selected.iter().any(|s| s.name == c.name);
     let referenced: HashSet<&str> = selected.iter().flat_map(|c| references(c)).collect();
     // Relative bounds need the cases they name: run those too, even if not selected.
-    let needed: Vec<&Case> = suite
+    // Each case's references run just before it (in suite order otherwise): a record is then
+    // held only until the cases measured against it are judged, whatever the suite's order (a
+    // varied case against its varied reference: variant k after the reference's variant k).
+    let by_name: HashMap<&str, &Case> = suite.cases.iter().map(|c| (c.name.as_str(), c)).collect();
+    let position: HashMap<&str, usize> = suite
         .cases
         .iter()
-        .filter(|c| is_selected(c) || referenced.contains(c.name.as_str()))
+        .enumerate()
+        .map(|(k, c)| (c.name.as_str(), k))
         .collect();
+    // The suite position of each referenced case's first reader.
+    let mut first_reader: HashMap<&str, usize> = HashMap::new();
+    for c in selected {
+        for r in references(c) {
+            let k = position.get(c.name.as_str()).copied().unwrap_or(0);
+            let e = first_reader.entry(r).or_insert(k);
+            *e = (*e).min(k);
+        }
+    }
+    let mut needed: Vec<&Case> = Vec::new();
+    let mut placed: HashSet<&str> = HashSet::new();
+    fn place<'a>(
+        c: &'a Case,
+        by_name: &HashMap<&str, &'a Case>,
+        placed: &mut HashSet<&'a str>,
+        needed: &mut Vec<&'a Case>,
+    ) {
+        if !placed.insert(c.name.as_str()) {
+            return;
+        }
+        for r in references(c) {
+            if let Some(case) = by_name.get(r) {
+                place(case, by_name, placed, needed);
+            }
+        }
+        needed.push(c);
+    }
+    for (k, c) in suite.cases.iter().enumerate() {
+        let deferred = first_reader.get(c.name.as_str()).is_some_and(|&r| r > k);
+        if is_selected(c) && !deferred {
+            place(c, &by_name, &mut placed, &mut needed);
+        }
+    }
+    // A reference whose readers are all placed already (none should be left).
+    for c in &suite.cases {
+        if referenced.contains(c.name.as_str()) {
+            place(c, &by_name, &mut placed, &mut needed);
+        }
+    }
+    // How many selected cases still wait for each reference's record.
+    let mut readers: HashMap<&str, usize> = HashMap::new();
+    for c in selected {
+        for r in references(c).collect::<HashSet<_>>() {
+            *readers.entry(r).or_default() += 1;
+        }
+    }
     let mut records: HashMap<String, metrics::RunRecord> = HashMap::new();
     let mut waiting: Vec<(&Case, CaseRun, f64)> = Vec::new();
     let mut judged: HashMap<String, CaseResult> = HashMap::new();
@@ -260,6 +311,14 @@ pub fn run_cases(
             waiting = still;
             for (c, run, wall_s) in ready {
                 judged.insert(c.name.clone(), result(c, run, wall_s, &records, keep_runs));
+                for r in references(c).collect::<HashSet<_>>() {
+                    if let Some(n) = readers.get_mut(r) {
+                        *n -= 1;
+                        if *n == 0 {
+                            records.remove(r);
+                        }
+                    }
+                }
             }
         }
     }
