@@ -41,7 +41,13 @@ use std::path::Path;
 use serde::Deserialize;
 
 use super::metrics::{self, MetricKind};
-use super::vary::{self, MAX_VARIANTS, Plan, Variant};
+use std::collections::BTreeMap;
+
+use rand::SeedableRng;
+use rand::distr::Distribution;
+use rand_chacha::ChaCha8Rng;
+
+use super::vary::{MAX_VARIANTS, Setting, Variant};
 use crate::bus::BusProfile;
 use crate::bus::quantity::Output;
 use crate::maneuver::SteeringRule;
@@ -177,7 +183,7 @@ struct RawCase {
     /// Missing is an error (a case that checks nothing would count as a pass); `expect = []`
     /// runs a case unchecked on purpose.
     expect: Option<Vec<Expect>>,
-    /// Variants of the case (see [`vary`]).
+    /// Variants of the case (see [`super::vary`]).
     vary: Option<toml::Table>,
 }
 
@@ -424,7 +430,7 @@ fn expand(
                 Ok(())
             };
             for (name, (key, value)) in keys.iter().zip(&values) {
-                vary::apply(&mut v, *key, value, dt, &rebuild).map_err(|r| {
+                apply(&mut v, *key, value, dt, &rebuild).map_err(|r| {
                     (
                         format!("case[{i}].vary.{name}"),
                         format!("variant {}: {r}", v.name),
@@ -606,6 +612,388 @@ fn check_expect(e: &Expect, cases: &HashSet<String>, duration_s: f64) -> Result<
             "from_s",
             format!("the window [{from}, {to}] s is not inside the run [0, {duration_s}] s"),
         ));
+    }
+    Ok(())
+}
+
+// `[case.vary]`: its keys, its plan and each variant's values set on a case (see
+// [`super::vary`]).
+
+/// What a key varies.
+#[derive(Debug, Clone, Copy)]
+enum Key {
+    Speed,
+    Bar,
+    Seed,
+    RoadSeed,
+    FaultFrom(usize),
+    FaultValue(usize),
+    Vehicle(&'static Parameter),
+}
+
+impl Key {
+    fn parse(name: &str, case: &Case) -> Result<Key, String> {
+        let key = match name {
+            "speed_kmh" => Key::Speed,
+            "bar" => Key::Bar,
+            "seed" => Key::Seed,
+            "road.seed" => {
+                let Some(road) = &case.road else {
+                    return Err("the case has no road".into());
+                };
+                if !road.spec.sections.iter().any(|s| s.surface == "iso8608") {
+                    return Err(format!("{} has no iso8608 section to seed", road.file));
+                }
+                Key::RoadSeed
+            }
+            _ => {
+                if let Some(rest) = name.strip_prefix("vehicle.") {
+                    return Parameter::find(rest).map(Key::Vehicle).ok_or_else(|| {
+                        format!(
+                            "`{rest}` is not a number of the vehicle file (see \
+                             docs or param_table: e.g. body.sprung_mass_kg)"
+                        )
+                    });
+                }
+                let fault = name.strip_prefix("fault.").and_then(|r| r.split_once('.'));
+                match fault {
+                    Some((n, field)) if n.parse::<usize>().is_ok() => {
+                        let n: usize = n.parse().unwrap_or(0);
+                        if n >= case.faults.len() {
+                            return Err(format!(
+                                "the case has {} fault{}",
+                                case.faults.len(),
+                                if case.faults.len() == 1 { "" } else { "s" }
+                            ));
+                        }
+                        match field {
+                            "from_s" => Key::FaultFrom(n),
+                            "value" => Key::FaultValue(n),
+                            _ => return Err("a fault varies by from_s or value".into()),
+                        }
+                    }
+                    _ => {
+                        return Err("not a key that varies (speed_kmh, bar, seed, road.seed, \
+                             fault.N.from_s, fault.N.value, vehicle.KEY)"
+                            .into());
+                    }
+                }
+            }
+        };
+        Ok(key)
+    }
+
+    /// The range a value is held to (a sample is clipped to it), if the key has one.
+    fn range(self, case: &Case, dt: f64) -> Option<(f64, f64)> {
+        match self {
+            Key::Speed => Some((SPEED_KMH.min, SPEED_KMH.max)),
+            Key::Seed | Key::RoadSeed => Some((0.0, u32::MAX as f64)),
+            Key::FaultFrom(n) => Some((0.0, case.faults[n].0.to_s - dt)),
+            Key::Vehicle(p) => Some((p.min, p.max)),
+            Key::Bar | Key::FaultValue(_) => None,
+        }
+    }
+
+    /// Whether the key takes whole numbers (seeds).
+    fn whole(self) -> bool {
+        matches!(self, Key::Seed | Key::RoadSeed)
+    }
+}
+
+/// A distribution of a sampled key.
+#[derive(Debug, Clone, Copy)]
+enum Spread {
+    Uniform(f64, f64),
+    Normal(f64, f64),
+}
+
+/// A case's `[case.vary]`, parsed.
+#[derive(Debug, Clone)]
+enum Plan {
+    Grid(Vec<(String, Key, Vec<Setting>)>),
+    Samples {
+        count: usize,
+        seed: u64,
+        keys: Vec<(String, Key, Spread)>,
+    },
+}
+
+/// A bad `[case.vary]`: the key under `vary` (empty for the table itself) and why.
+type VaryError = (String, String);
+
+impl Plan {
+    /// Parses `table` for `case` (the case as written, before variation).
+    fn parse(table: &toml::Table, case: &Case, dt: f64) -> Result<Plan, VaryError> {
+        // Dotted keys written bare (`vehicle.body.sprung_mass_kg = [..]`) are nested tables.
+        let mut flat = BTreeMap::new();
+        flatten("", table, &mut flat);
+        let sorted: BTreeMap<&String, &toml::Value> = flat.iter().collect();
+        let table = &flat;
+        let number = |k: &str, v: &toml::Value| match v {
+            toml::Value::Integer(i) => Ok(*i as f64),
+            toml::Value::Float(x) if x.is_finite() => Ok(*x),
+            _ => Err((k.to_owned(), format!("`{v}` is not a number"))),
+        };
+        if let Some(samples) = table.get("samples") {
+            let count = match samples {
+                toml::Value::Integer(n) if *n >= 1 => *n as usize,
+                _ => return Err(("samples".into(), "give a whole number >= 1".into())),
+            };
+            let seed = match table.get("seed") {
+                Some(toml::Value::Integer(s)) if *s >= 0 => *s as u64,
+                _ => {
+                    return Err((
+                        "seed".into(),
+                        "a sampled vary needs `seed`, a whole number >= 0 (the same seed \
+                         gives the same variants)"
+                            .into(),
+                    ));
+                }
+            };
+            let mut keys = Vec::new();
+            for (name, value) in sorted {
+                if name == "samples" || name == "seed" {
+                    continue;
+                }
+                let key = Key::parse(name, case).map_err(|r| (name.clone(), r))?;
+                if matches!(key, Key::Bar) {
+                    return Err((name.clone(), "bar is a name: vary it in a grid".into()));
+                }
+                let bad = || {
+                    (
+                        name.clone(),
+                        "give a distribution: { uniform = [lo, hi] } or \
+                         { normal = [mean, sigma] }"
+                            .to_owned(),
+                    )
+                };
+                let toml::Value::Table(t) = value else {
+                    return Err(bad());
+                };
+                let (kind, pair) = t.iter().next().filter(|_| t.len() == 1).ok_or_else(bad)?;
+                let pair = match pair {
+                    toml::Value::Array(a) if a.len() == 2 => {
+                        [number(name, &a[0])?, number(name, &a[1])?]
+                    }
+                    _ => return Err(bad()),
+                };
+                let spread = match kind.as_str() {
+                    "uniform" if pair[0] <= pair[1] => Spread::Uniform(pair[0], pair[1]),
+                    "uniform" => return Err((name.clone(), "uniform needs lo <= hi".into())),
+                    "normal" if pair[1] >= 0.0 => Spread::Normal(pair[0], pair[1]),
+                    "normal" => return Err((name.clone(), "normal needs sigma >= 0".into())),
+                    _ => return Err(bad()),
+                };
+                if let (Some((lo, hi)), Spread::Uniform(a, b)) = (key.range(case, dt), spread)
+                    && (b < lo || a > hi)
+                {
+                    return Err((
+                        name.clone(),
+                        format!("[{a}, {b}] lies outside the key's range [{lo}, {hi}]"),
+                    ));
+                }
+                keys.push((name.clone(), key, spread));
+            }
+            if keys.is_empty() {
+                return Err((String::new(), "a sampled vary needs a key to vary".into()));
+            }
+            return Ok(Plan::Samples { count, seed, keys });
+        }
+        let mut keys = Vec::new();
+        for (name, value) in sorted {
+            let key = Key::parse(name, case).map_err(|r| (name.clone(), r))?;
+            let toml::Value::Array(list) = value else {
+                return Err((
+                    name.clone(),
+                    "a grid gives a list of values (or write `samples = N` for a sample)".into(),
+                ));
+            };
+            if list.is_empty() {
+                return Err((name.clone(), "the list is empty".into()));
+            }
+            let mut values = Vec::new();
+            for v in list {
+                let s = match (key, v) {
+                    (Key::Bar, toml::Value::String(t)) => Setting::Text(t.clone()),
+                    (Key::Bar, _) => {
+                        return Err((name.clone(), format!("`{v}` is not a bar mode name")));
+                    }
+                    _ => Setting::Number(number(name, v)?),
+                };
+                if values.contains(&s) {
+                    return Err((name.clone(), format!("{s} is listed twice")));
+                }
+                values.push(s);
+            }
+            keys.push((name.clone(), key, values));
+        }
+        if keys.is_empty() {
+            return Err((String::new(), "[case.vary] varies nothing".into()));
+        }
+        Ok(Plan::Grid(keys))
+    }
+
+    /// How many variants the plan makes (`None`: more than `usize` holds).
+    fn count(&self) -> Option<usize> {
+        match self {
+            Plan::Grid(keys) => keys
+                .iter()
+                .try_fold(1usize, |n, (_, _, v)| n.checked_mul(v.len())),
+            Plan::Samples { count, .. } => Some(*count),
+        }
+    }
+
+    /// Whether `other` varies a case the same way (same keys, same values, same sample).
+    fn same_as(&self, other: &Plan) -> bool {
+        format!("{self:?}") == format!("{other:?}")
+    }
+
+    /// The variants' values, in order, and each variant's name suffix.
+    fn variants(&self, case: &Case, dt: f64) -> Vec<(String, Vec<(Key, Setting)>)> {
+        match self {
+            Plan::Grid(keys) => {
+                let n = self.count().unwrap_or(0);
+                (0..n)
+                    .map(|mut k| {
+                        // The first key varies slowest (row-major).
+                        let mut picks = vec![0; keys.len()];
+                        for (j, (_, _, values)) in keys.iter().enumerate().rev() {
+                            picks[j] = k % values.len();
+                            k /= values.len();
+                        }
+                        let values: Vec<(Key, Setting)> = keys
+                            .iter()
+                            .zip(&picks)
+                            .map(|((_, key, values), &p)| (*key, values[p].clone()))
+                            .collect();
+                        let suffix = keys
+                            .iter()
+                            .zip(&values)
+                            .map(|((name, _, _), (_, s))| format!("{name}={s}"))
+                            .collect::<Vec<_>>()
+                            .join(",");
+                        (format!("[{suffix}]"), values)
+                    })
+                    .collect()
+            }
+            Plan::Samples { count, seed, keys } => {
+                let mut rng = ChaCha8Rng::seed_from_u64(*seed);
+                (0..*count)
+                    .map(|k| {
+                        let values = keys
+                            .iter()
+                            .map(|(_, key, spread)| {
+                                let x = match *spread {
+                                    Spread::Uniform(a, b) => {
+                                        let u: f64 = rand::distr::StandardUniform.sample(&mut rng);
+                                        a + (b - a) * u
+                                    }
+                                    Spread::Normal(m, s) => {
+                                        let z: f64 = rand_distr::StandardNormal.sample(&mut rng);
+                                        m + s * z
+                                    }
+                                };
+                                let x = match key.range(case, dt) {
+                                    Some((lo, hi)) => x.clamp(lo, hi.max(lo)),
+                                    None => x,
+                                };
+                                let x = if key.whole() { x.round() } else { round_sig(x) };
+                                (*key, Setting::Number(x))
+                            })
+                            .collect();
+                        (format!("#{k}"), values)
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    /// The varied keys' names, in the order of a variant's values.
+    fn names(&self) -> Vec<String> {
+        match self {
+            Plan::Grid(keys) => keys.iter().map(|(n, _, _)| n.clone()).collect(),
+            Plan::Samples { keys, .. } => keys.iter().map(|(n, _, _)| n.clone()).collect(),
+        }
+    }
+}
+
+/// `table`'s values by their dotted keys, a distribution (`{ uniform = .. }`, `{ normal = .. }`)
+/// taken as a value.
+fn flatten(prefix: &str, table: &toml::Table, out: &mut BTreeMap<String, toml::Value>) {
+    for (k, v) in table {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match v {
+            toml::Value::Table(t) if !t.keys().any(|k| k == "uniform" || k == "normal") => {
+                flatten(&key, t, out)
+            }
+            _ => {
+                out.insert(key, v.clone());
+            }
+        }
+    }
+}
+
+/// `x` to 6 significant digits: a sampled value prints short and reads back the same.
+fn round_sig(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    format!("{x:.5e}").parse().unwrap_or(x)
+}
+
+/// Sets `key` to `value` on `case`; `rebuild` re-makes the case's scheduled fault `n` from its
+/// spec (the suite's fault checks). Errors say why the value cannot be used.
+fn apply(
+    case: &mut Case,
+    key: Key,
+    value: &Setting,
+    dt: f64,
+    rebuild: &dyn Fn(&mut Case, usize) -> Result<(), String>,
+) -> Result<(), String> {
+    let x = match value {
+        Setting::Number(x) => *x,
+        Setting::Text(_) => f64::NAN,
+    };
+    if let Some((lo, hi)) = key.range(case, dt)
+        && !(lo..=hi).contains(&x)
+    {
+        return Err(format!("{value} is outside [{lo}, {hi}]"));
+    }
+    if key.whole() && x.fract() != 0.0 {
+        return Err(format!("{value} is not a whole number"));
+    }
+    match key {
+        Key::Speed => case.speed_kmh = x,
+        Key::Bar => {
+            case.bar = match value.to_string().as_str() {
+                "none" => BarMode::None,
+                "passive" => BarMode::Passive,
+                "active" => BarMode::Active,
+                other => return Err(format!("`{other}` is not one of none, passive, active")),
+            }
+        }
+        Key::Seed => case.seed = x as u64,
+        Key::RoadSeed => {
+            let road = case.road.as_ref().ok_or("the case has no road")?;
+            case.road =
+                Some(crate::config::road_with_seed(road, x as u64).map_err(|e| e.to_string())?);
+        }
+        Key::FaultFrom(n) => {
+            case.faults[n].0.from_s = x;
+            rebuild(case, n)?;
+        }
+        Key::FaultValue(n) => {
+            case.faults[n].0.value = Some(x);
+            rebuild(case, n)?;
+        }
+        Key::Vehicle(p) => {
+            case.vehicle.retain(|(q, _)| q.key != p.key);
+            case.vehicle.push((p, x));
+        }
     }
     Ok(())
 }
