@@ -1,0 +1,172 @@
+//! Variants of a case (`[case.vary]`): a grid (the product of a list of values per key) or a
+//! Monte Carlo sample (`samples = N`, `seed`, a distribution per key), each variant a case of
+//! its own with a stable name, and the summary of a varied case's verdicts.
+//!
+//! ```toml
+//! [case.vary]                      # a grid: 3 x 2 = 6 variants
+//! speed_kmh = [40, 60, 80]
+//! "vehicle.body.sprung_mass_kg" = [1400, 1650]
+//! # -> fig5-active[speed_kmh=40,vehicle.body.sprung_mass_kg=1400], ...
+//!
+//! [case.vary]                      # a sample: 200 variants, fig5-active#0 .. #199
+//! samples = 200
+//! seed = 7
+//! "vehicle.body.sprung_mass_kg" = { uniform = [1300, 1900] }
+//! "vehicle.active_bar.time_constant_s" = { normal = [0.02, 0.005] }
+//! ```
+//!
+//! Keys: `speed_kmh`, `bar` (a grid of names), `seed` (the faults' noise seed), `road.seed`
+//! (every ISO 8608 section of the case's road), `fault.N.from_s` and `fault.N.value` (the
+//! case's N-th fault, 0-based), and `vehicle.KEY` for any number of the vehicle file
+//! (`rollplant_model::model::param_table`), held to its range. A sampled value is clipped to
+//! its key's range; a grid value outside it is refused. The sample is drawn from ChaCha8 seeded
+//! with `seed`, sample by sample, key by key in the keys' sorted order: the same variants on
+//! every machine.
+
+use std::fmt;
+
+use serde::Serialize;
+
+/// Most variants a suite may expand to.
+pub const MAX_VARIANTS: usize = 100_000;
+
+/// A varied value, as the variant's name and the report give it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Setting {
+    /// A number (in the key's unit).
+    Number(f64),
+    /// A name (`bar`).
+    Text(String),
+}
+
+impl fmt::Display for Setting {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Setting::Number(x) => write!(f, "{x}"),
+            Setting::Text(t) => f.write_str(t),
+        }
+    }
+}
+
+/// Where a variant came from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Variant {
+    /// The varied case's name in the suite.
+    pub of: String,
+    /// The variant's index among the case's variants (grid order, or the sample's number).
+    pub index: usize,
+    /// The varied keys and their values, in the keys' sorted order.
+    pub values: Vec<(String, Setting)>,
+}
+
+/// One varied case's verdicts, summed up.
+#[derive(Debug, Clone, Serialize)]
+pub struct VariedSummary {
+    /// The varied case's name in the suite.
+    pub case: String,
+    /// The keys it varies.
+    pub keys: Vec<String>,
+    /// Its variants that ran (not those that were not run).
+    pub variants: usize,
+    /// Those that passed.
+    pub passed: usize,
+    /// `passed / variants` (0 when none ran).
+    pub pass_rate: f64,
+    /// The worst variant: the one whose failing or tightest check has the least margin.
+    pub worst: Option<Worst>,
+}
+
+/// The worst variant of a varied case.
+#[derive(Debug, Clone, Serialize)]
+pub struct Worst {
+    /// Its name.
+    pub name: String,
+    /// Its varied values.
+    pub values: Vec<(String, Setting)>,
+    /// Whether it passed.
+    pub passed: bool,
+    /// Its least-margin check, as `metric = measured, limit` (or why the run did not complete).
+    pub check: String,
+    /// That check's margin as a fraction of its bound: positive inside, negative outside (`None`
+    /// for a check with no numeric bound, which counts as the worst when it fails).
+    pub margin: Option<f64>,
+}
+
+/// A check's margin to its numeric bound, as a fraction of the bound (`None`: no numeric bound
+/// or nothing measured).
+pub fn margin(check: &super::Check) -> Option<f64> {
+    let x = match &check.measured {
+        Some(super::metrics::Value::Number(x)) if x.is_finite() => *x,
+        _ => return None,
+    };
+    let rel = |d: f64, bound: f64| d / bound.abs().max(1e-9);
+    let above = check.min.map(|m| rel(x - m, m));
+    let below = check.max.map(|m| rel(m - x, m));
+    match (above, below) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}
+
+/// Sums up each varied case of `cases` (the results in suite order), in the order the varied
+/// cases first appear.
+pub fn summarize(cases: &[super::CaseResult]) -> Vec<VariedSummary> {
+    let mut out: Vec<VariedSummary> = Vec::new();
+    // (score, name) of each summary's worst so far: the least margin, a failure without one
+    // below every number.
+    let mut worst_score: Vec<f64> = Vec::new();
+    for c in cases {
+        let Some(v) = &c.variant else { continue };
+        if c.not_run.is_some() {
+            continue;
+        }
+        let k = match out.iter().position(|s| s.case == v.of) {
+            Some(k) => k,
+            None => {
+                out.push(VariedSummary {
+                    case: v.of.clone(),
+                    keys: v.values.iter().map(|(k, _)| k.clone()).collect(),
+                    variants: 0,
+                    passed: 0,
+                    pass_rate: 0.0,
+                    worst: None,
+                });
+                worst_score.push(f64::INFINITY);
+                out.len() - 1
+            }
+        };
+        let s = &mut out[k];
+        s.variants += 1;
+        s.passed += usize::from(c.passed);
+        s.pass_rate = s.passed as f64 / s.variants as f64;
+        let (score, check, m) = match &c.incomplete {
+            Some(why) => (f64::NEG_INFINITY, format!("incomplete: {why}"), None),
+            None => c
+                .checks
+                .iter()
+                .map(|k| {
+                    let m = margin(k);
+                    let score = match (m, k.passed) {
+                        (Some(m), _) => m,
+                        (None, true) => f64::INFINITY,
+                        (None, false) => f64::NEG_INFINITY,
+                    };
+                    (score, k.line(), m)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .unwrap_or((f64::INFINITY, String::new(), None)),
+        };
+        if s.worst.is_none() || score < worst_score[k] {
+            worst_score[k] = score;
+            s.worst = Some(Worst {
+                name: c.name.clone(),
+                values: v.values.clone(),
+                passed: c.passed,
+                check,
+                margin: m,
+            });
+        }
+    }
+    out
+}
