@@ -219,8 +219,7 @@ fn template(
         };
         let l = s.layout();
         match values.get(&key) {
-            Some(toml::Value::Table(t)) if s.is_multiplexor() => {
-                let _ = t;
+            Some(toml::Value::Table(_)) if s.is_multiplexor() => {
                 return Err(err("a multiplexor cannot carry a plant quantity".into()));
             }
             Some(toml::Value::Table(t)) => {
