@@ -1,6 +1,7 @@
 //! The bus load `bus check --bitrate` computes from a profile's periods against the load of the
 //! frames a 10 s run really sent (the candump log of `simulate --candump`, each frame at its
-//! worst-case length): the plant's outputs on the default bus and on vw-mlb, within 2 %.
+//! worst-case length): the plant's outputs on the default bus and on vw-mlb, and the outputs
+//! with the 232-message restbus of ford-pscm, within 2 %.
 
 use std::path::Path;
 use std::process::Command;
@@ -46,12 +47,13 @@ fn the_computed_load_of_the_outputs_is_what_a_run_puts_on_the_bus() {
     for (name, file) in [
         ("rollplant", None),
         ("vw-mlb", Some(repo.join("hil-config/bus/vw-mlb.toml"))),
+        ("ford-pscm", Some(repo.join("hil-config/bus/ford-pscm.toml"))),
     ] {
         let profile = BusProfile::load(file.as_deref()).unwrap();
         let computed: f64 = profile
             .loads(&RATE)
             .iter()
-            .filter(|l| l.dir == "out")
+            .filter(|l| l.dir == "out" || l.dir == "rest")
             .map(|l| l.load)
             .sum();
         let logged = logged_load(file.as_deref().and_then(Path::to_str), name);

@@ -235,6 +235,7 @@ impl Publisher {
 /// running status, and no steering command read (the steering came from the rule, not the bus).
 /// Tick `k` at `k * dt` publishes `samples[k + 1]`, the outputs after its step (see
 /// [`crate::sim::simulate`]); `samples[0]`, the state before the first step, is not published.
+/// The profile's restbus goes out after the plant's own frames of each tick, as in the loop.
 pub fn offline_frames(
     vehicle: &Vehicle,
     profile: &BusProfile,
@@ -242,6 +243,8 @@ pub fn offline_frames(
     dt: f64,
 ) -> Vec<(u64, Frame)> {
     let mut publisher = Publisher::new(profile, dt);
+    let mut restbus =
+        crate::bus::restbus::Sender::new(profile.restbus(), std::time::Duration::from_secs_f64(dt));
     let mut no_faults = Injector::default();
     let mut frames = Vec::new();
     for (tick, s) in samples.iter().skip(1).enumerate() {
@@ -264,9 +267,9 @@ pub fn offline_frames(
         };
         let time_ns = (tick as f64 * dt * 1e9).round() as u64;
         let values = output_values(vehicle, profile, &s.out, &status);
-        publisher.publish(profile, tick as u64, &values, &mut no_faults, &mut |f| {
-            frames.push((time_ns, *f))
-        });
+        let mut push = |f: &Frame| frames.push((time_ns, *f));
+        publisher.publish(profile, tick as u64, &values, &mut no_faults, &mut push);
+        restbus.send_due(tick as u64, &values, &mut push);
     }
     frames
 }
