@@ -47,7 +47,10 @@ fn the_computed_load_of_the_outputs_is_what_a_run_puts_on_the_bus() {
     for (name, file) in [
         ("rollplant", None),
         ("vw-mlb", Some(repo.join("hil-config/bus/vw-mlb.toml"))),
-        ("ford-pscm", Some(repo.join("hil-config/bus/ford-pscm.toml"))),
+        (
+            "ford-pscm",
+            Some(repo.join("hil-config/bus/ford-pscm.toml")),
+        ),
     ] {
         let profile = BusProfile::load(file.as_deref()).unwrap();
         let computed: f64 = profile
