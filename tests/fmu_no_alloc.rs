@@ -4,44 +4,15 @@
 //! Figure 5 turn. The FMU is called through its C entry points, as an importer calls them (from
 //! the rlib, not through dlopen).
 
+#[path = "common/alloc_count.rs"]
+mod alloc_count;
+
 use rollplant::model::quantities::Physical;
 use rollplant_fmu as fmu;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::ffi::c_void;
 
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-// SAFETY: forwards every call to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|a| a.set(a.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.with(|a| a.set(a.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations() -> u64 {
-    ALLOCATIONS.with(Cell::get)
-}
+static ALLOC: alloc_count::Counting = alloc_count::Counting;
 
 #[test]
 fn do_step_set_and_get_do_not_allocate() {
@@ -57,27 +28,26 @@ fn do_step_set_and_get_do_not_allocate() {
     // live buffer of the length passed with it.
     unsafe {
         let token = std::ffi::CString::new(fmu::INSTANTIATION_TOKEN).unwrap();
-        let at_start = allocations();
-        let inst = fmu::fmi3InstantiateCoSimulation(
-            c"no-alloc".as_ptr(),
-            token.as_ptr(),
-            std::ptr::null(),
-            false,
-            false,
-            false,
-            false,
-            std::ptr::null(),
-            0,
-            std::ptr::null_mut(),
-            None,
-            std::ptr::null(),
-        );
+        let mut inst = std::ptr::null_mut();
+        let made = alloc_count::allocations_in(|| {
+            inst = fmu::fmi3InstantiateCoSimulation(
+                c"no-alloc".as_ptr(),
+                token.as_ptr(),
+                std::ptr::null(),
+                false,
+                false,
+                false,
+                false,
+                std::ptr::null(),
+                0,
+                std::ptr::null_mut(),
+                None,
+                std::ptr::null(),
+            );
+        });
         assert!(!inst.is_null());
         // The counter sees the FMU's allocations: instantiation makes the instance.
-        assert!(
-            allocations() > at_start,
-            "the count missed the instance's allocation"
-        );
+        assert!(made > 0, "the count missed the instance's allocation");
         let speed = 75.0 / 3.6;
         assert_eq!(
             fmu::fmi3EnterInitializationMode(inst, false, 0.0, 0.0, false, 0.0),
@@ -93,27 +63,27 @@ fn do_step_set_and_get_do_not_allocate() {
             let mut last = 0.0;
             fmu::fmi3DoStep(inst, t, 0.01, true, &mut a, &mut b, &mut c, &mut last)
         };
-        let before = allocations();
         let mut t = 0.0f64;
-        for k in 0..1000 {
-            // The paper's ramp: 0 to 3.81 deg from 0.5 s to 1.08 s, then held.
-            let angle = (3.81f64 * ((t - 0.5) / 0.58).clamp(0.0, 1.0)).to_radians();
-            assert_eq!(
-                fmu::fmi3SetFloat64(inst, &fmu::VR_INPUT, 1, &angle, 1),
-                fmu::OK
-            );
-            assert_eq!(step(inst, t), fmu::OK, "step {k}");
-            let s = fmu::fmi3GetFloat64(
-                inst,
-                vrs.as_ptr(),
-                vrs.len(),
-                values.as_mut_ptr(),
-                values.len(),
-            );
-            assert_eq!(s, fmu::OK);
-            t += 0.01;
-        }
-        let during = allocations() - before;
+        let during = alloc_count::allocations_in(|| {
+            for k in 0..1000 {
+                // The paper's ramp: 0 to 3.81 deg from 0.5 s to 1.08 s, then held.
+                let angle = (3.81f64 * ((t - 0.5) / 0.58).clamp(0.0, 1.0)).to_radians();
+                assert_eq!(
+                    fmu::fmi3SetFloat64(inst, &fmu::VR_INPUT, 1, &angle, 1),
+                    fmu::OK
+                );
+                assert_eq!(step(inst, t), fmu::OK, "step {k}");
+                let s = fmu::fmi3GetFloat64(
+                    inst,
+                    vrs.as_ptr(),
+                    vrs.len(),
+                    values.as_mut_ptr(),
+                    values.len(),
+                );
+                assert_eq!(s, fmu::OK);
+                t += 0.01;
+            }
+        });
         assert!(values.iter().all(|v| v.is_finite()), "{values:?}");
         fmu::fmi3FreeInstance(inst);
         assert_eq!(
