@@ -252,3 +252,59 @@ fn the_same_frames_by_tick_give_bit_identical_outputs() {
     };
     assert_eq!(once(), once());
 }
+
+/// A campaign's in-process plant (`stop_at_pause`) ends its loop at the tick it reads the Pause
+/// that ends the case, so the driver winding down after its last command (its thread ending, a
+/// loaded machine descheduling it) costs no STEER_CMD timeout; a plant that runs on after the
+/// Pause counts one once the steering has been silent for its 50 ms.
+#[test]
+fn a_campaign_plant_stops_at_the_pause_that_ends_its_case() {
+    use rollplant::can::transport::{IdFilter, Transport, VirtualBus};
+    use rollplant::plant::{LogRecord, PlantOnBus, command_filter};
+    use rollplant::rt::{LogSink, LoopConfig, TickHandler, TickInfo, lockstep_runner};
+    use std::sync::atomic::AtomicBool;
+
+    const PAUSE_AT: u64 = 200;
+    let run = |stop_at_pause: bool| {
+        let channel = format!("stop-at-pause-{}-{stop_at_pause}", std::process::id());
+        let bus = Bus::new();
+        let p = plant(SteerFallback::HoldLast);
+        let plant_end = VirtualBus::open(Some(&channel), &command_filter(&bus.profile));
+        let mut driver = VirtualBus::open(Some(&channel), &IdFilter::only(&[]));
+        let mut on_bus = PlantOnBus::timed_at_read(p, Box::new(plant_end));
+        on_bus.stop_at_pause = stop_at_pause;
+        let mut ecu = Ecu::new();
+        let mut runner = lockstep_runner(&LoopConfig {
+            releases: Some(1000),
+            period_ns: MS,
+            ..LoopConfig::default()
+        })
+        .unwrap();
+        let mut handler = |t: &TickInfo, log: &mut LogSink<LogRecord>| {
+            // The driver: RUN, steering every tick, and the Pause that ends the case; then
+            // nothing (it winds down).
+            if t.release == 0 {
+                driver.send(&bus.ctrl(run_command::RUN, 60.0, 1.0)).unwrap();
+            }
+            if t.release < PAUSE_AT {
+                driver.send(&ecu.steer(1.0)).unwrap();
+            } else if t.release == PAUSE_AT {
+                driver
+                    .send(&bus.ctrl(run_command::PAUSE, 60.0, 1.0))
+                    .unwrap();
+            }
+            on_bus.tick(t, log)
+        };
+        runner.run(&mut handler, &mut LogSink::none(), &AtomicBool::new(false));
+        let steer = bus
+            .profile
+            .input_message(rollplant::bus::quantity::Input::RoadWheelAngle);
+        (
+            runner.into_stats().ticks,
+            on_bus.plant.counters().rx.timeouts(steer.unwrap()),
+        )
+    };
+    assert_eq!(run(true), (PAUSE_AT + 1, 0), "(ticks, STEER_CMD timeouts)");
+    let (ticks, timeouts) = run(false);
+    assert_eq!((ticks, timeouts), (1000, 1), "without stop_at_pause");
+}

@@ -1,7 +1,8 @@
 //! Running one case: the plant with the case's faults, rollplant's driver (PLANT_CTRL and the
 //! steering along the rule) and the ECU under test, in lockstep over the in-process virtual bus
 //! (one thread, ticks back to back on a manual clock: deterministic, as fast as the model
-//! allows). A bus monitor records every frame for the candump log and the ABAR_CMD metrics.
+//! allows). A bus monitor records every frame for the candump log when the campaign keeps the
+//! runs (`--report`); without it no endpoint listens beside the plant and the ECU.
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -183,8 +184,14 @@ pub(super) fn case_plant(case: &Case, bus: &CampaignBus) -> anyhow::Result<Plant
     Ok(plant)
 }
 
-/// Runs `case` in lockstep.
-pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result<CaseRun> {
+/// Runs `case` in lockstep; with `record_frames`, every frame on the bus is in the run (for the
+/// candump log of a report), else the run's frames are empty.
+pub fn run_case(
+    case: &Case,
+    bus: &CampaignBus,
+    channel: &str,
+    record_frames: bool,
+) -> anyhow::Result<CaseRun> {
     let profile = Arc::clone(&bus.profile);
     let plant = case_plant(case, bus)?;
     let dt = plant.settings().dt;
@@ -192,15 +199,14 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
     let seats = plant.vehicle().params().seats.clone();
     let plant_bus = VirtualBus::open(Some(channel), &command_filter(&profile));
     let mut plant = PlantOnBus::timed_at_read(plant, Box::new(plant_bus));
-    let mut monitor = VirtualBus::open(Some(channel), &IdFilter::all());
+    let mut monitor = record_frames.then(|| VirtualBus::open(Some(channel), &IdFilter::all()));
 
     let plan = driver_plan(case, Some(bus.ecu), 1.0)?;
     let ecu_bus = VirtualBus::open(Some(channel), &EcuOnBus::filter(&profile));
     let mut ecu = EcuOnBus::new(plan, Arc::clone(&profile), Box::new(ecu_bus))?;
     let every = ((ecu.tick_s() / dt).round() as u64).max(1);
-    let abar_id = profile
-        .input_message(crate::bus::quantity::Input::BarTorqueFront)
-        .map(|k| profile.inputs()[k].id());
+    // ABAR_CMD's times: the ticks the ECU sent it in (the plant reads it in the same tick).
+    let abar = profile.input_message(crate::bus::quantity::Input::BarTorqueFront);
 
     let releases = (case.duration_s / dt).ceil() as u64 + SETUP_TICKS;
     let mut runner = lockstep_runner(&LoopConfig {
@@ -213,6 +219,7 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
     let mut abar_times_s = Vec::new();
     let mut last_faults = crate::bus::FaultBits::NONE;
     let mut rolled_over_at_s = None;
+    let mut abar_sent_before = 0;
     let (mut plant_log, mut ecu_log) = (LogSink::none(), LogSink::none());
     let mut handler = |t: &TickInfo, _: &mut LogSink<()>| {
         let mut flow = Flow::Continue;
@@ -225,6 +232,7 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
             };
             flow = ecu.tick(&ecu_tick, &mut ecu_log);
         }
+        let abar_sent = abar.map_or(0, |k| ecu.sent(k));
         let record = plant.step(t, &mut plant_log);
         last_faults = record.faults;
         // Every step the model ran: the running ones and the one that rolled over (it leaves
@@ -238,11 +246,12 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
         if rolled_over_at_s.is_none() && record.faults.contains(crate::bus::FaultBits::ROLLOVER) {
             rolled_over_at_s = Some(record.model_time_s);
         }
-        while let Ok(Some(r)) = monitor.recv() {
+        for _ in abar_sent_before..abar_sent {
+            abar_times_s.push(record.model_time_s);
+        }
+        abar_sent_before = abar_sent;
+        while let Some(Ok(Some(r))) = monitor.as_mut().map(|m| m.recv()) {
             if let Event::Frame(f) = r.event {
-                if Some(f.can_id()) == abar_id {
-                    abar_times_s.push(record.model_time_s);
-                }
                 frames.push((t.wake_ns, f));
             }
         }

@@ -283,11 +283,11 @@ pub fn run_cases(
         let runs: Vec<Option<anyhow::Result<(CaseRun, f64)>>> = if jobs == 1 {
             part.iter()
                 .enumerate()
-                .map(|(j, case)| run_one(case, first + j, bus, mode, logs))
+                .map(|(j, case)| run_one(case, first + j, bus, mode, logs, keep_runs))
                 .collect()
         } else {
             parallel(part, jobs, |j, case| {
-                run_one(case, first + j, bus, mode, &mut ())
+                run_one(case, first + j, bus, mode, &mut (), keep_runs)
             })
         };
         for (case, run) in part.iter().zip(runs) {
@@ -337,18 +337,20 @@ pub fn run_cases(
 }
 
 /// Runs `case` (the `k`-th of the campaign): its run and wall time, `None` when the plant under
-/// test cannot run it ([`external::cannot_run`]).
+/// test cannot run it ([`external::cannot_run`]). A lockstep run records its frames only when
+/// the runs are kept (`keep_runs`: a report's candump logs).
 fn run_one(
     case: &Case,
     k: usize,
     bus: &CampaignBus,
     mode: &Mode,
     logs: &mut dyn PlantLogs,
+    keep_runs: bool,
 ) -> Option<anyhow::Result<(CaseRun, f64)>> {
     let t0 = Instant::now();
     let channel = format!("campaign-{}-{k}", std::process::id());
     let run = match mode {
-        Mode::Lockstep { .. } => run_case(case, bus, &channel),
+        Mode::Lockstep { .. } => run_case(case, bus, &channel, keep_runs),
         Mode::RealTime(setup) => {
             if setup.external_plant && external::cannot_run(case).is_some() {
                 return None;

@@ -83,6 +83,7 @@ pub fn run_case_realtime(
         clock: setup.clock,
         releases: None,
         phase_anchor_ns: Some(anchor_ns),
+        stop_at_pause: true,
     };
     let plant_stop = Arc::new(AtomicBool::new(false));
     let (_, plant) = realtime::spawn(

@@ -3,8 +3,9 @@
 //! Any signal a DBC can describe: Intel (little-endian, `@1`) or Motorola (big-endian, `@0`)
 //! byte order, 1-64 bits, unsigned, signed (two's complement) or IEEE float/double
 //! (`SIG_VALTYPE_`), anywhere in a frame of up to 64 bytes. Where the bits sit is resolved once,
-//! when the layout is built, to a run of at most 9 bytes and a shift, so reading and writing is a
-//! handful of byte operations: no allocation, no panics (a buffer too short for the signal reads
+//! when the layout is built, to a run of at most 9 bytes and a shift, and (for a run of at most 8
+//! bytes in a frame of 8 or more) to an 8-byte window read as one integer, so reading and writing
+//! is a load, a shift and a mask: no allocation, no panics (a buffer too short for the signal reads
 //! as 0 and is left alone on write).
 
 /// How a signal's bits are ordered (the DBC's `@1` / `@0`).
@@ -46,6 +47,10 @@ pub struct SignalLayout {
     n_bytes: u8,
     /// Shift of the signal's least significant bit within the run read as one integer.
     shift: u8,
+    /// The fast path: an 8-byte window of the frame that holds the whole run (its first byte,
+    /// and the shift of the signal's least significant bit in the window read as one `u64` in
+    /// the signal's byte order), when the frame has 8 bytes or more and the run at most 8.
+    window: Option<(u8, u8)>,
 }
 
 /// Why a layout could not be built.
@@ -124,6 +129,15 @@ impl SignalLayout {
             return Err(outside);
         }
         let range = range.filter(|(lo, hi)| lo.is_finite() && hi.is_finite() && lo <= hi);
+        let n = last - first + 1;
+        let window = (frame_len >= 8 && n <= 8).then(|| {
+            let w = first.min(frame_len - 8);
+            let shift_in_window = match order {
+                ByteOrder::Intel => 8 * (first - w) + shift,
+                ByteOrder::Motorola => 8 * (w + 8 - (last + 1)) + shift,
+            };
+            (w as u8, shift_in_window as u8)
+        });
         Ok(Self {
             start_bit,
             bits: bits as u8,
@@ -133,8 +147,9 @@ impl SignalLayout {
             offset,
             range,
             first_byte: first as u8,
-            n_bytes: (last - first + 1) as u8,
+            n_bytes: n as u8,
             shift: shift as u8,
+            window,
         })
     }
 
@@ -220,8 +235,23 @@ impl SignalLayout {
         })
     }
 
+    /// The window's 8 bytes as one integer in the signal's byte order, when `data` holds them.
+    fn window_of(&self, data: &[u8]) -> Option<(usize, u64, u32)> {
+        let (w, shift) = self.window?;
+        let w = usize::from(w);
+        let bytes: [u8; 8] = data.get(w..w + 8)?.try_into().ok()?;
+        let word = match self.order {
+            ByteOrder::Intel => u64::from_le_bytes(bytes),
+            ByteOrder::Motorola => u64::from_be_bytes(bytes),
+        };
+        Some((w, word, u32::from(shift)))
+    }
+
     /// The signal's raw bits, right-aligned (0 if `data` is too short).
     pub fn get_bits(&self, data: &[u8]) -> u64 {
+        if let Some((_, word, shift)) = self.window_of(data) {
+            return (word >> shift) & self.mask();
+        }
         self.run(data)
             .map_or(0, |run| ((run >> self.shift) as u64) & self.mask())
     }
@@ -229,6 +259,16 @@ impl SignalLayout {
     /// Writes the low `bits` bits of `raw` into the signal's place; other bits are kept.
     /// Values that do not fit wrap (that is what counters want).
     pub fn put_bits(&self, data: &mut [u8], raw: u64) {
+        if let Some((w, word, shift)) = self.window_of(data) {
+            let mask = self.mask() << shift;
+            let word = (word & !mask) | ((raw << shift) & mask);
+            let bytes = match self.order {
+                ByteOrder::Intel => word.to_le_bytes(),
+                ByteOrder::Motorola => word.to_be_bytes(),
+            };
+            data[w..w + 8].copy_from_slice(&bytes);
+            return;
+        }
         let Some(run) = self.run(data) else {
             return;
         };
@@ -248,7 +288,11 @@ impl SignalLayout {
 
     /// The raw integer (sign-extended when signed). For floats, the bits as an integer.
     pub fn get_raw(&self, data: &[u8]) -> i64 {
-        let field = self.get_bits(data);
+        self.sign_extend(self.get_bits(data))
+    }
+
+    /// `field` (the signal's bits) as the raw integer: sign-extended when signed.
+    fn sign_extend(&self, field: u64) -> i64 {
         if self.kind == ValueKind::Signed && self.bits < 64 {
             let shift = 64 - u32::from(self.bits);
             ((field << shift) as i64) >> shift
@@ -307,7 +351,7 @@ impl SignalLayout {
     pub fn get(&self, data: &[u8]) -> f64 {
         let bits = self.get_bits(data);
         match self.kind {
-            ValueKind::Unsigned | ValueKind::Signed => self.raw_to_physical(self.get_raw(data)),
+            ValueKind::Unsigned | ValueKind::Signed => self.raw_to_physical(self.sign_extend(bits)),
             ValueKind::Float32 => {
                 f64::from(f32::from_bits(bits as u32)) * self.factor + self.offset
             }
@@ -470,6 +514,56 @@ mod tests {
         let u = intel(0, 8, ValueKind::Unsigned, 1.0);
         u.put(&mut d, -3.0);
         assert_eq!(u.get_raw(&d), 0);
+    }
+
+    #[test]
+    fn the_window_reads_and_writes_what_the_byte_run_does() {
+        // Every place a signal can sit in frames of 8, 12 and 64 bytes, both byte orders: the
+        // 8-byte window (the fast path) and the byte run give the same bits, and write the same
+        // frame, on a frame of arbitrary bytes.
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let mut windowed = 0;
+        for len in [8usize, 12, 64] {
+            for order in [ByteOrder::Intel, ByteOrder::Motorola] {
+                for start in 0..(8 * len) as u16 {
+                    for bits in 1..=64u16 {
+                        let Ok(fast) = SignalLayout::new(
+                            (start, bits),
+                            order,
+                            ValueKind::Unsigned,
+                            (1.0, 0.0),
+                            None,
+                            len,
+                        ) else {
+                            continue;
+                        };
+                        let slow = SignalLayout {
+                            window: None,
+                            ..fast
+                        };
+                        windowed += usize::from(fast.window.is_some());
+                        let data: Vec<u8> = (0..len).map(|_| next() as u8).collect();
+                        assert_eq!(
+                            fast.get_bits(&data),
+                            slow.get_bits(&data),
+                            "{order:?} start {start} bits {bits} in {len} bytes"
+                        );
+                        let raw = next();
+                        let (mut a, mut b) = (data.clone(), data);
+                        fast.put_bits(&mut a, raw);
+                        slow.put_bits(&mut b, raw);
+                        assert_eq!(a, b, "{order:?} start {start} bits {bits} in {len} bytes");
+                    }
+                }
+            }
+        }
+        assert!(windowed > 50_000, "only {windowed} layouts took the window");
     }
 
     #[test]

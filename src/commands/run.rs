@@ -171,6 +171,7 @@ pub fn run(
         clock: args.rt.clock(),
         releases,
         phase_anchor_ns: args.phase_anchor_ns,
+        stop_at_pause: false,
     };
     let plant = realtime::run(
         plant,

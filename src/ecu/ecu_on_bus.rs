@@ -341,6 +341,12 @@ impl EcuOnBus {
         &self.latency
     }
 
+    /// Frames sent so far of the profile's input message `k` (0 for no such message); what
+    /// [`counters`](Self::counters) says, without copying them.
+    pub fn sent(&self, k: usize) -> u64 {
+        self.counters.sent.get(k).copied().unwrap_or(0)
+    }
+
     /// Frame and fault counts.
     pub fn counters(&self) -> EcuCounters {
         self.counters.clone()
@@ -490,6 +496,22 @@ impl EcuOnBus {
         ts
     }
 
+    /// At the end of the run, before the Pause that ends the plant's need for them: the gap of
+    /// each message that the Pause does not carry, from its last send to now, as one between
+    /// sends. What the plant saw of a stall in the last ticks (a timeout the plant counts before
+    /// the Pause) is then in the send gaps too.
+    fn close_send_gaps(&mut self) {
+        let ts = realtime_ns(SystemTime::now());
+        for (k, s) in self.senders.iter_mut().enumerate() {
+            if s.ctrl && k != self.steer {
+                continue;
+            }
+            if let Some(last) = s.last_send_ns {
+                s.gaps.record(ts, ts.saturating_sub(last), s.period_ns);
+            }
+        }
+    }
+
     fn send_steer(&mut self, rule_tick: u64, log: &mut LogSink<EcuLog>) -> u64 {
         let angle = self.plan.rule.angle_at(rule_tick as f64 * self.tick_s);
         self.command.set(Input::RoadWheelAngle, angle.to_degrees());
@@ -626,6 +648,7 @@ impl EcuOnBus {
         }
         if let Phase::Running { start } = self.phase {
             if self.observer.is_complete() {
+                self.close_send_gaps();
                 self.send_ctrl(run_command::PAUSE, log);
                 self.phase = Phase::Finished;
                 return Flow::Stop;
@@ -641,6 +664,7 @@ impl EcuOnBus {
             if self.timed_out(self.progress.1, release) {
                 // The plant stopped answering: the run ends incomplete, and says when.
                 self.lost_at_s = Some((self.progress.1 - start) as f64 * self.tick_s);
+                self.close_send_gaps();
                 self.send_ctrl(run_command::PAUSE, log);
                 self.phase = Phase::Finished;
                 return Flow::Stop;

@@ -22,6 +22,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::core::{Plant, TickRecord, TickTiming};
+use super::mode::PlantMode;
 use crate::bus::FaultBits;
 use crate::can::Frame;
 use crate::can::transport::{Event, IdFilter, Received, Transport};
@@ -97,6 +98,9 @@ pub struct PlantOnBus {
     outputs: IdFilter,
     /// Conflicting frames by output message (the profile's order).
     conflicts: Vec<u64>,
+    /// End the loop at the tick a PLANT_CTRL Pause stops a running plant: a campaign's
+    /// in-process plant, whose run ends there (see [`super::RealTimeSettings::stop_at_pause`]).
+    pub stop_at_pause: bool,
 }
 
 impl PlantOnBus {
@@ -116,6 +120,7 @@ impl PlantOnBus {
             drops_seen: 0,
             ignored_seen: 0,
             log_failed: Arc::new(AtomicBool::new(false)),
+            stop_at_pause: false,
         }
     }
 
@@ -312,7 +317,11 @@ impl From<&TickInfo> for TickTiming {
 
 impl TickHandler<LogRecord> for PlantOnBus {
     fn tick(&mut self, tick: &TickInfo, log: &mut LogSink<LogRecord>) -> Flow {
-        self.step(tick, log);
+        let before = self.plant.mode();
+        let record = self.step(tick, log);
+        if self.stop_at_pause && before == PlantMode::Running && record.mode == PlantMode::Paused {
+            return Flow::Stop;
+        }
         Flow::Continue
     }
 }

@@ -220,6 +220,11 @@ impl Plant {
         &self.profile
     }
 
+    /// The run state (Idle, Running, Paused, ...).
+    pub fn mode(&self) -> PlantMode {
+        self.mode
+    }
+
     /// The settings the plant runs with.
     pub fn settings(&self) -> &PlantSettings {
         &self.settings

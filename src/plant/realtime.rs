@@ -214,6 +214,11 @@ pub struct RealTimeSettings {
     /// Puts the loop's releases on a phase grid of CLOCK_MONOTONIC (see
     /// [`LoopConfig::phase_anchor_ns`]).
     pub phase_anchor_ns: Option<u64>,
+    /// Stop at the tick a PLANT_CTRL Pause stops the running plant, as well as on the stop flag:
+    /// a campaign's in-process plant, whose case ends there. Its supervision then counts no
+    /// command timeout for the time the driver takes to wind down after its last command (a
+    /// STEER_CMD timeout the bench itself caused, after the case, on a loaded machine).
+    pub stop_at_pause: bool,
 }
 
 /// Runs `plant` on `bus` (opened on [`super::plant_filter`], best with reconnection) in real
@@ -241,6 +246,7 @@ pub fn run(
     };
     let mut handler = PlantOnBus::new(plant, bus);
     handler.log_failed = failed;
+    handler.stop_at_pause = settings.stop_at_pause;
     let (setup, join) = rt::spawn_loop(settings.rt, settings.clock, config, handler, sink, stop)?;
     on_setup(&setup.to_string());
     let outcome = join
