@@ -17,28 +17,12 @@
 
 mod common;
 
+use common::{json_of, rollplant};
+
 use rollplant::campaign::BenchTiming;
 use rollplant::rt::{LoopTiming, Stall, Stalls};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn rollplant(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rollplant"))
-        .current_dir(common::repo())
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn json_of(out: &Output) -> serde_json::Value {
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "{e}: {}{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        )
-    })
-}
+use std::process::Command;
 
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("rollplant-campaign-{}-{name}", std::process::id()));

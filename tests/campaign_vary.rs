@@ -1,8 +1,10 @@
 //! Varied cases (`[case.vary]`) in lockstep: variant names, grid sizes, samples, the suite's
 //! errors on a bad vary, relative bounds per variant, `--jobs` against `--jobs 1`, JUnit.
 
+mod common;
+
+use common::{json_of, rollplant};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use rollplant::bus::BusProfile;
 use rollplant::campaign::suite::{Suite, SuiteError, load_suite, parse_suite};
@@ -13,24 +15,6 @@ const DT: f64 = 0.001;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn rollplant(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rollplant"))
-        .current_dir(repo())
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn json_of(out: &Output) -> serde_json::Value {
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "{e}: {}{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        )
-    })
 }
 
 fn sweep() -> Suite {

@@ -2,7 +2,7 @@
 //! vehicle as it really moved, not as a faulted sensor reported it), the frames on the bus, and
 //! the ECU's round trips. Each can be taken over a window of model time.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::bus::FaultBits;
 use crate::model::Seat;
@@ -228,7 +228,7 @@ pub const REJECTED: [(&str, &str); 5] = [
 ];
 
 /// A measured value.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum Value {
     /// A number.

@@ -11,8 +11,10 @@
 mod driver;
 mod external;
 pub mod lockstep;
+pub mod merge;
 pub mod metrics;
 mod realtime;
+pub mod shard;
 pub mod suite;
 pub mod vary;
 pub mod verdict;
@@ -20,7 +22,7 @@ pub mod verdict;
 use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 pub use driver::RealTime;
 pub use lockstep::{BenchTiming, BuiltinEcu, CampaignBus, CaseRun, run_case};
@@ -30,7 +32,7 @@ pub use verdict::{Check, judge};
 use crate::plant::{Plant, Recorder};
 
 /// One case's result.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CaseResult {
     /// The case's name.
     pub name: String,
@@ -65,8 +67,8 @@ pub struct CaseResult {
     pub run: Option<CaseRun>,
 }
 
-/// A campaign's results.
-#[derive(Debug, Clone, Serialize)]
+/// A campaign's results (read back by [`merge::read_report`]).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CampaignReport {
     /// The suite's name.
     pub suite: String,
@@ -78,6 +80,11 @@ pub struct CampaignReport {
     pub mode: String,
     /// What the ECU process (`--ecu-cmd`) printed, if one ran.
     pub ecu_output: Option<String>,
+    /// The suite file, the case list and the rollplant version the campaign ran: what the
+    /// shards of one campaign share ([`merge::merge`] checks it).
+    pub identity: shard::SuiteIdentity,
+    /// Which shard of the campaign this report is (`--shard K/N`), if it is one.
+    pub shard: Option<shard::ShardInfo>,
     /// Every case, in suite order.
     pub cases: Vec<CaseResult>,
     /// Each varied case's verdicts summed up: pass rate and worst variant ([`vary::summarize`]).
@@ -183,14 +190,7 @@ pub struct CaseResults {
     pub simulated_s: f64,
 }
 
-/// The other cases `case`'s expectations are measured against.
-fn references(case: &Case) -> impl Iterator<Item = &str> {
-    case.expect.iter().flat_map(|e| {
-        [&e.below_case, &e.not_above_case, &e.against]
-            .into_iter()
-            .filter_map(|r| r.as_deref())
-    })
-}
+use shard::references;
 
 /// Runs the `selected` cases of `suite` (and those their relative bounds name) one after
 /// another, judging each as soon as the cases it is measured against have run. Memory stays

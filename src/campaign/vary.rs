@@ -25,13 +25,13 @@
 
 use std::fmt;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Most variants a suite may expand to.
 pub const MAX_VARIANTS: usize = 100_000;
 
 /// A varied value, as the variant's name and the report give it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum Setting {
     /// A number (in the key's unit).
@@ -50,7 +50,7 @@ impl fmt::Display for Setting {
 }
 
 /// Where a variant came from.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Variant {
     /// The varied case's name in the suite.
     pub of: String,
@@ -61,7 +61,7 @@ pub struct Variant {
 }
 
 /// One varied case's verdicts, summed up.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct VariedSummary {
     /// The varied case's name in the suite.
     pub case: String,
@@ -78,7 +78,7 @@ pub struct VariedSummary {
 }
 
 /// The worst variant of a varied case.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Worst {
     /// Its name.
     pub name: String,

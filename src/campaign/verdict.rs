@@ -2,13 +2,13 @@
 
 use std::collections::HashMap;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::metrics::{RunRecord, Value};
 use super::suite::{Case, Expect};
 
 /// One expectation's outcome.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Check {
     /// The metric, with its window when it has one, e.g. `max_roll_deg [1.7, 3] s`.
     pub metric: String,

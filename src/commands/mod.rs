@@ -64,7 +64,8 @@ pub enum Command {
     Road(road::RoadCommand),
     /// Run a test campaign against an ECU: the suite's cases with their injected faults, each
     /// judged on its expectations. Exit status 0 when every case passes, 1 when any fails, 2
-    /// when the suite could not run.
+    /// when the suite could not run. `rollplant test merge` merges the reports of a campaign's
+    /// shards (`--shard K/N`).
     Test(test::TestArgs),
 }
 
@@ -113,7 +114,12 @@ struct CasesFailed(usize, usize);
 #[error("the suite could not run")]
 struct SuiteNotRun;
 
-/// The exit status of a campaign that could not run.
+/// Shards' reports that could not be merged (`rollplant test merge`): exit status 2.
+#[derive(Debug, thiserror::Error)]
+#[error("the shards could not be merged")]
+struct ShardsNotMerged;
+
+/// The exit status of a campaign that could not run (or whose shards could not be merged).
 const EXIT_SUITE_NOT_RUN: u8 = 2;
 
 /// The process's exit status for a command's outcome; an error is printed to stderr first.
@@ -126,7 +132,9 @@ pub fn exit_code(outcome: anyhow::Result<()>) -> ExitCode {
                 ExitCode::from(EXIT_ROLLED_OVER)
             } else if e.downcast_ref::<LogIncomplete>().is_some() {
                 ExitCode::from(EXIT_LOG_INCOMPLETE)
-            } else if e.downcast_ref::<SuiteNotRun>().is_some() {
+            } else if e.downcast_ref::<SuiteNotRun>().is_some()
+                || e.downcast_ref::<ShardsNotMerged>().is_some()
+            {
                 ExitCode::from(EXIT_SUITE_NOT_RUN)
             } else {
                 ExitCode::FAILURE

@@ -6,6 +6,10 @@
 
 pub mod html;
 pub mod junit;
+pub mod merge;
+mod output;
+
+pub use output::{report_text, varied_line};
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -13,11 +17,12 @@ use std::time::Instant;
 
 use anyhow::Context;
 
+use super::SuiteNotRun;
 use super::args::BusArgs;
 use super::args::LiveArgs;
 use super::args::TransportArgs;
 use super::recorder::{PlantRecorder, RecorderSettings};
-use super::{CasesFailed, SuiteNotRun};
+use crate::campaign::shard::{self, Shard, ShardInfo, SuiteIdentity};
 use crate::campaign::{
     BuiltinEcu, CampaignBus, CampaignReport, Case, Mode, PlantLogs, RealTime, load_suite, run_cases,
 };
@@ -34,12 +39,45 @@ pub enum PlantSide {
     External,
 }
 
+/// Which shard of the campaign to run (`--shard`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShardChoice {
+    /// This one.
+    Given(Shard),
+    /// The one the environment names ([`Shard::from_env`]).
+    Env,
+}
+
+/// `K/N` or `env`, for clap.
+fn parse_shard(s: &str) -> Result<ShardChoice, String> {
+    if s == "env" {
+        return Ok(ShardChoice::Env);
+    }
+    s.parse().map(ShardChoice::Given).map_err(|e| e.to_string())
+}
+
+/// What `rollplant test` does besides running a suite.
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum TestCommand {
+    /// Merge the JSON reports of a campaign's shards (`rollplant test SUITE --shard K/N
+    /// --json-out FILE`) into one report, the one an unsharded run gives apart from wall times:
+    /// text (or --json), --json-out, --junit, --report. Checks that they are shards of one
+    /// campaign (suite file, case list, rollplant version, ECU, mode) and that every shard 1..N
+    /// and every case is there exactly once; otherwise an error naming the shard (exit status
+    /// 2). Exit status 0 when every case passed, 1 when any failed, as `rollplant test`.
+    Merge(merge::MergeArgs),
+}
+
 /// Options of `rollplant test`.
 #[derive(Debug, Clone, clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct TestArgs {
     /// The suite file (TOML; see hil-config/tests/).
-    #[arg(value_name = "SUITE.toml")]
-    pub suite: PathBuf,
+    #[arg(value_name = "SUITE.toml", required = true)]
+    pub suite: Option<PathBuf>,
+    /// `merge`: the shards' reports merged.
+    #[command(subcommand)]
+    pub command: Option<TestCommand>,
     /// The ECU under test, played by rollplant (ignored with --ecu-cmd or --external-ecu).
     #[arg(long, value_enum, default_value = "builtin-pid")]
     pub ecu: BuiltinEcu,
@@ -99,9 +137,24 @@ pub struct TestArgs {
     /// Run only the cases whose name contains this text.
     #[arg(long, value_name = "NAME")]
     pub only: Option<String>,
+    /// Run only shard K of N (1-based) of the cases (of those --only names), for a campaign
+    /// spread over machines that never talk: cases measured against each other (below_case,
+    /// not_above_case, against) stay in one shard, and the groups are dealt to the shards in the
+    /// order of a SHA-256 of their first case's name, each to the shard with the fewest
+    /// simulated seconds so far, so every shard computes the same slices. `env` reads K/N from
+    /// ROLLPLANT_SHARD=K/N, GitLab's CI_NODE_INDEX and CI_NODE_TOTAL (1-based), or a Kubernetes
+    /// Indexed Job's JOB_COMPLETION_INDEX (0-based) with ROLLPLANT_SHARDS=N; missing,
+    /// contradictory or out of range is an error (exit status 2). Merge the shards' --json-out
+    /// files with `rollplant test merge`.
+    #[arg(long, value_name = "K/N|env", value_parser = parse_shard)]
+    pub shard: Option<ShardChoice>,
     /// Print the results as one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Write the results as one JSON object to this file too (its folder is created), the text
+    /// still printed: what `rollplant test merge` reads of a shard.
+    #[arg(long, value_name = "FILE")]
+    pub json_out: Option<PathBuf>,
 }
 
 /// A campaign run: its results, and the files it wrote for the HTML report to link.
@@ -114,9 +167,19 @@ pub struct Campaign {
 
 /// Loads the suite and runs its cases (those matching `--only`), then judges them.
 pub fn run_campaign(args: &TestArgs) -> anyhow::Result<Campaign> {
+    let Some(suite_path) = &args.suite else {
+        anyhow::bail!("no suite file given (rollplant test SUITE.toml)");
+    };
+    let shard = match args.shard {
+        Some(ShardChoice::Given(s)) => Some(s),
+        Some(ShardChoice::Env) => Some(Shard::from_env(|name| std::env::var(name).ok())?),
+        None => None,
+    };
     let profile = Arc::new(args.bus.load()?);
     let settings = crate::config::load_plant(args.config.as_deref())?;
-    let suite = load_suite(&args.suite, &profile, settings.dt)?;
+    let suite = load_suite(suite_path, &profile, settings.dt)?;
+    let suite_bytes = std::fs::read(suite_path)
+        .with_context(|| format!("cannot read {}", suite_path.display()))?;
     // Read and checked once: the stability check takes a few milliseconds per vehicle.
     let vehicle = match &args.vehicle {
         Some(path) => crate::config::load_vehicle_for_step(path, settings.dt)?,
@@ -142,6 +205,19 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<Campaign> {
             suite.file
         );
     }
+    let identity = SuiteIdentity::of(&suite_bytes, &selected);
+    let (selected, shard) = match shard {
+        Some(s) => {
+            let (owned, positions) = shard::slice(&suite, &selected, s);
+            let info = ShardInfo {
+                index: s.index,
+                total: s.total,
+                positions,
+            };
+            (owned, Some(info))
+        }
+        None => (selected, None),
+    };
     let work = match &args.report {
         Some(dir) => dir.clone(),
         None => std::env::temp_dir().join(format!("rollplant-test-{}", std::process::id())),
@@ -212,6 +288,8 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<Campaign> {
         ecu: ecu_text(args),
         mode: mode_text(args),
         ecu_output,
+        identity,
+        shard,
         failed: results.cases.len() - passed - not_run,
         passed,
         not_run,
@@ -366,78 +444,6 @@ fn per_case(path: &Path, stem: &str) -> PathBuf {
     path.with_file_name(name)
 }
 
-/// The report as text: a line per case, and each failed check.
-pub fn report_text(report: &CampaignReport) -> String {
-    let r = report;
-    {
-        let mut t = format!(
-            "suite {} ({}), ECU {}, {}\n",
-            r.suite, r.file, r.ecu, r.mode
-        );
-        for c in &r.cases {
-            if let Some(why) = &c.not_run {
-                t += &format!("NOT RUN {}\n     {why}\n", c.name);
-                continue;
-            }
-            t += &format!(
-                "{} {:<28} {} check{}, {:.1} s in {:.2} s\n",
-                if c.passed { "PASS" } else { "FAIL" },
-                c.name,
-                c.checks.len(),
-                if c.checks.len() == 1 { "" } else { "s" },
-                c.duration_s,
-                c.wall_s
-            );
-            if let Some(why) = &c.incomplete {
-                t += &format!("     incomplete: {why}\n");
-            }
-            for k in c.checks.iter().filter(|k| !k.passed) {
-                t += &format!("     {}\n", k.line());
-            }
-            if let Some(b) = c.bench.as_ref().filter(|_| !c.passed) {
-                t += &format!("     {}\n", b.line());
-            }
-        }
-        for v in &r.varied {
-            t += &varied_line(v);
-        }
-        let not_run = match r.not_run {
-            0 => String::new(),
-            n => format!(", {n} not run"),
-        };
-        t += &format!(
-            "{} passed, {} failed{not_run}; {:.1} s simulated in {:.2} s wall time\n",
-            r.passed, r.failed, r.simulated_s, r.wall_s
-        );
-        t
-    }
-}
-
-/// A varied case's summary: its pass rate and its worst variant, with its values.
-pub fn varied_line(v: &crate::campaign::vary::VariedSummary) -> String {
-    let mut t = format!(
-        "VARIED {}: {} of {} variants passed ({:.1} %) over {}\n",
-        v.case,
-        v.passed,
-        v.variants,
-        v.pass_rate * 100.0,
-        v.keys.join(", ")
-    );
-    if let Some(w) = &v.worst {
-        let values: Vec<String> = w.values.iter().map(|(k, x)| format!("{k}={x}")).collect();
-        t += &format!(
-            "     worst {} ({}): {}{}\n",
-            w.name,
-            values.join(", "),
-            w.check,
-            w.margin
-                .map(|m| format!(" (margin {:+.1} % of the bound)", m * 100.0))
-                .unwrap_or_default()
-        );
-    }
-    t
-}
-
 /// The ECU under test as a child process (`--ecu-cmd`): `sh -c CMD` in a process group of its
 /// own, its output collected into a file.
 struct EcuProcess {
@@ -580,35 +586,24 @@ fn tail_of(path: &std::path::Path, max: u64) -> String {
 /// `rollplant test`: the reports written, the results printed; exit status 1 when a case
 /// failed, 2 when the suite could not run.
 pub(super) fn command(a: TestArgs) -> anyhow::Result<()> {
+    if let Some(TestCommand::Merge(m)) = a.command {
+        return merge::command(m);
+    }
     let Campaign {
         report,
         mut written,
     } = run_campaign(&a).map_err(|e| e.context(SuiteNotRun))?;
     if let Some(path) = &a.junit {
-        let xml = junit::junit_xml(&report)?;
-        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent)
-                .with_context(|| format!("cannot create {}", parent.display()))
-                .map_err(|e| e.context(SuiteNotRun))?;
-        }
-        std::fs::write(path, xml)
-            .with_context(|| format!("cannot write {}", path.display()))
-            .map_err(|e| e.context(SuiteNotRun))?;
         // The report's index links it (or names its path, outside the report's folder).
         written
             .campaign
             .push(("the verdicts as JUnit XML (--junit)".into(), path.clone()));
     }
-    if let Some(dir) = &a.report {
-        html::write_report(&report, dir, &written).map_err(|e| e.context(SuiteNotRun))?;
-    }
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print!("{}", report_text(&report));
-    }
-    if report.failed > 0 {
-        return Err(CasesFailed(report.failed, report.cases.len()).into());
-    }
-    Ok(())
+    let to = output::Outputs {
+        junit: a.junit.as_deref(),
+        html: a.report.as_deref(),
+        json_out: a.json_out.as_deref(),
+        json: a.json,
+    };
+    output::publish(&report, &to, &written)
 }

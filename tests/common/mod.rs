@@ -18,6 +18,26 @@ pub fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// Runs the rollplant binary with `args` in the repo's root; its output.
+pub fn rollplant(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_rollplant"))
+        .current_dir(repo())
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// The JSON a rollplant command printed (panicking with its output when it is none).
+pub fn json_of(out: &std::process::Output) -> serde_json::Value {
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "{e}: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
 pub fn dbc_path() -> PathBuf {
     repo().join("dbc/rollplant.dbc")
 }
