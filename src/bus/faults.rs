@@ -1,4 +1,4 @@
-//! The fault bits of `PLANT_STATUS`.
+//! The fault bits of `PLANT_STATUS` and `PLANT_HEALTH`.
 
 use std::fmt;
 use std::ops::{BitOr, BitOrAssign};
@@ -50,9 +50,13 @@ impl FaultBits {
     pub const RX_OVERFLOW: Self = Self(1 << 16);
     /// A fault injected on purpose (a test campaign's schedule) was active.
     pub const INJECTED_FAULT: Self = Self(1 << 17);
+    /// One of the ECU's own messages (`[ecu]` of the bus profile) was missing for its timeout.
+    pub const ECU_MESSAGE_MISSING: Self = Self(1 << 18);
+    /// A frame of one of the ECU's own messages was rejected (length, checksum, counter, flood).
+    pub const ECU_MESSAGE_INVALID: Self = Self(1 << 19);
 
     /// Every fault with the name of its `PLANT_STATUS` signal.
-    pub const NAMED: [(Self, &'static str); 18] = [
+    pub const NAMED: [(Self, &'static str); 20] = [
         (Self::COMMAND_TIMEOUT, "CommandTimeout"),
         (Self::BAD_CHECKSUM, "BadChecksum"),
         (Self::COUNTER_JUMP, "CounterJump"),
@@ -71,6 +75,8 @@ impl FaultBits {
         (Self::BUS_LOST, "BusLost"),
         (Self::RX_OVERFLOW, "RxOverflow"),
         (Self::INJECTED_FAULT, "InjectedFault"),
+        (Self::ECU_MESSAGE_MISSING, "EcuMessageMissing"),
+        (Self::ECU_MESSAGE_INVALID, "EcuMessageInvalid"),
     ];
 
     /// Every bit that names a fault.
@@ -159,10 +165,10 @@ mod tests {
         assert!(f.contains(FaultBits::FLOOD | FaultBits::ROLLOVER));
         assert!(!f.contains(FaultBits::BAD_DLC));
         assert_eq!(format!("{f:?}"), "Flood|Rollover");
-        assert_eq!(FaultBits::from_bits(u32::MAX).bits(), 0x3_FFFF);
+        assert_eq!(FaultBits::from_bits(u32::MAX).bits(), 0xF_FFFF);
         let all = FaultBits::NAMED
             .iter()
             .fold(FaultBits::NONE, |a, (b, _)| a | *b);
-        assert_eq!(all.bits(), 0x3_FFFF);
+        assert_eq!(all.bits(), 0xF_FFFF);
     }
 }

@@ -7,6 +7,7 @@
 //! and [`FaultBits`] are the faults the plant reports. The generic CAN machinery underneath
 //! (frames, DBC parsing, signal layouts, E2E checksums, logs, transports) is [`crate::can`].
 
+pub mod ecu_messages;
 mod faults;
 mod message_map;
 pub mod profile;

@@ -36,9 +36,10 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
+use super::ecu_messages::{self, EcuMessages, EcuSpec, Watched};
 use super::message_map::{Affine, Binding, MessageMap, Protected};
 use super::quantity::{Input, InputValues, Kind, Output, OutputValues, Values};
-use super::restbus::{RestbusSpec, Schedule};
+use super::restbus::{MessageOverride, RestbusSpec, Schedule, SendOverride};
 use crate::can::bus_load::{Bitrate, FrameBits, message_load};
 use crate::can::dbc::{Database, DbcError, EMBEDDED_DBC, MessageDef};
 use crate::can::e2e::{Profile, Protection};
@@ -121,6 +122,8 @@ struct File {
     messages: BTreeMap<String, MessageFile>,
     #[serde(default)]
     restbus: Option<RestbusSpec>,
+    #[serde(default)]
+    ecu: Option<EcuSpec>,
 }
 
 #[derive(Deserialize)]
@@ -205,6 +208,7 @@ pub struct BusProfile {
     mappings: Vec<(bool, MappingInfo)>,
     warnings: Vec<String>,
     restbus: Schedule,
+    ecu: EcuMessages,
 }
 
 /// The steering ratio used when a profile gives none: 16:1, the ratio the shipped steering
@@ -269,6 +273,12 @@ impl BusProfile {
     /// not at the bench; empty without the table.
     pub fn restbus(&self) -> &Schedule {
         &self.restbus
+    }
+
+    /// The ECU's own messages the plant supervises (`[ecu]`) besides the commands it reads;
+    /// empty without the table.
+    pub fn ecu(&self) -> &EcuMessages {
+        &self.ecu
     }
 
     /// The DBC file's name.
@@ -431,6 +441,37 @@ impl BusProfile {
                 );
             }
         }
+        if !self.ecu.is_empty() {
+            let _ = writeln!(
+                t,
+                "ecu: {} messages of the ECU{} supervised besides its commands",
+                self.ecu.messages.len(),
+                self.ecu
+                    .node
+                    .as_deref()
+                    .map_or(String::new(), |n| format!(" (node {n})"))
+            );
+            for w in &self.ecu.messages {
+                let m = &w.map;
+                let _ = writeln!(
+                    t,
+                    "ecu  {:<24} {:>10} {:>9} {:>9} {}",
+                    m.name,
+                    id_text(m.id),
+                    if m.period.is_zero() {
+                        "-".to_owned()
+                    } else {
+                        format!("{}ms", millis(m.period))
+                    },
+                    w.timeout
+                        .map_or("-".to_owned(), |d| format!("{}ms", millis(d))),
+                    m.protected.map_or(String::new(), |p| format!(
+                        "e2e {}",
+                        p.protection.profile.name()
+                    ))
+                );
+            }
+        }
         for w in &self.warnings {
             let _ = writeln!(t, "warning: {w}");
         }
@@ -441,8 +482,8 @@ impl BusProfile {
 /// One message's share of the bus ([`BusProfile::loads`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MessageLoad {
-    /// Who sends it: `in` (the ECU's command), `out` (the plant's output) or `rest` (the
-    /// restbus).
+    /// Who sends it: `in` (the ECU's command), `out` (the plant's output), `rest` (the
+    /// restbus) or `ecu` (the ECU's other messages, `[ecu]`, those with a period).
     pub dir: &'static str,
     /// The message's name in the DBC.
     pub name: String,
@@ -490,11 +531,18 @@ impl BusProfile {
             let period = m.period?.as_secs_f64();
             Some(load("rest", &m.name, m.id, m.data.len(), m.fd, period))
         });
+        let ecu = self
+            .ecu
+            .messages
+            .iter()
+            .filter(|w| !w.map.period.is_zero())
+            .map(|w| mapped("ecu", &w.map));
         self.inputs
             .iter()
             .map(|m| mapped("in", m))
             .chain(self.outputs.iter().map(|m| mapped("out", m)))
             .chain(rest)
+            .chain(ecu)
             .collect()
     }
 
@@ -1149,14 +1197,31 @@ impl<'a> Builder<'a> {
             let (_, def) = self.message(&format!("restbus: {}", planned.name), &planned.name)?;
             planned.protected = self.protection(&f, def)?;
         }
+        // The ECU's own messages, supervised though the plant reads no signal of them.
+        let ecu = match &f.ecu {
+            None => EcuMessages::default(),
+            Some(spec) => {
+                let names = |input: bool| -> Vec<&str> {
+                    pending
+                        .iter()
+                        .filter(|p| p.input == input)
+                        .map(|p| p.info.message.as_str())
+                        .collect()
+                };
+                let rest: Vec<&str> = restbus.messages.iter().map(|m| m.name.as_str()).collect();
+                self.ecu_messages(&f, spec, &names(true), &names(false), &rest)?
+            }
+        };
         for name in f.e2e.keys() {
             let restbus_sends = restbus.messages.iter().any(|m| &m.name == name);
-            if !restbus_sends && !pending.iter().any(|p| &p.info.message == name) {
+            let ecu_sends = ecu.messages.iter().any(|m| &m.map.name == name);
+            if !restbus_sends && !ecu_sends && !pending.iter().any(|p| &p.info.message == name) {
                 self.message(&format!("e2e.\"{name}\""), name)?;
                 return Err(self.err(
                     &format!("e2e.\"{name}\""),
                     format!(
-                        "no quantity is mapped in message {name}, and the restbus does not send it"
+                        "no quantity is mapped in message {name}, the restbus does not send it \
+                         and [ecu] does not supervise it"
                     ),
                 ));
             }
@@ -1228,6 +1293,88 @@ impl<'a> Builder<'a> {
             mappings,
             warnings: self.warnings,
             restbus,
+            ecu,
+        })
+    }
+
+    /// A message's period if it has one: the profile's `[messages."X"] period_s`, else the DBC's
+    /// `GenMsgCycleTime`.
+    fn optional_period(&self, f: &File, m: &MessageDef) -> Result<Option<Duration>, ProfileError> {
+        let given = f.messages.get(m.name()).and_then(|x| x.period_s).is_some();
+        if given || m.cycle_time().is_some() {
+            self.period(f, m).map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+
+    /// `[ecu]`: the ECU's messages the plant supervises, with their codecs, timeouts and the
+    /// schedule a sender of them plays.
+    fn ecu_messages(
+        &self,
+        f: &File,
+        spec: &EcuSpec,
+        inputs: &[&str],
+        outputs: &[&str],
+        restbus: &[&str],
+    ) -> Result<EcuMessages, ProfileError> {
+        let key_err = |e: ecu_messages::EcuError| self.err(&format!("ecu.{}", e.key), e.reason);
+        let chosen =
+            ecu_messages::select(self.db, spec, inputs, outputs, restbus).map_err(key_err)?;
+        let mut messages = Vec::with_capacity(chosen.len());
+        let mut sending = RestbusSpec::default();
+        for k in chosen {
+            let def = &self.db.messages()[k];
+            let period = self.optional_period(f, def)?;
+            let timeout = ecu_messages::timeout(spec, def, period).map_err(key_err)?;
+            let protected = self.protection(f, def)?;
+            sending.messages.push(def.name().to_owned());
+            let send = match (def.send().kind, period) {
+                (Some(_), _) => None,
+                (None, Some(_)) => Some(SendOverride::Cyclic),
+                (None, None) => Some(SendOverride::OnEvent),
+            };
+            sending.message.insert(
+                def.name().to_owned(),
+                MessageOverride {
+                    period_s: period.map(|p| p.as_secs_f64()),
+                    send,
+                    start_delay_s: None,
+                },
+            );
+            messages.push(Watched {
+                map: MessageMap {
+                    name: def.name().to_owned(),
+                    id: def.id(),
+                    frame_len: def.frame_len(),
+                    fd: def.is_fd(),
+                    brs: def.bitrate_switch(),
+                    period: period.unwrap_or(Duration::ZERO),
+                    bindings: Vec::new(),
+                    template: [0u8; FD_MAX_LEN],
+                    protected,
+                    switch: None,
+                    pages: Vec::new(),
+                },
+                timeout,
+            });
+        }
+        let mut schedule = if messages.is_empty() {
+            Schedule::default()
+        } else {
+            Schedule::plan(self.db, &sending, &[])
+                .map_err(|e| self.err("ecu", format!("as a sender plays them: {e}")))?
+        };
+        for planned in &mut schedule.messages {
+            planned.protected = messages
+                .iter()
+                .find(|m| m.map.name == planned.name)
+                .and_then(|m| m.map.protected);
+        }
+        Ok(EcuMessages {
+            node: spec.node.clone(),
+            messages,
+            schedule,
         })
     }
 }

@@ -157,7 +157,7 @@ catalogue! {
         /// Worst wake-up lateness of the status window, us.
         WorstLatenessUs = "worst_lateness_us", "us", Value, 0.0, 65535.0;
         /// Every fault bit of the window as one word (bit k as in the fault list below).
-        FaultBits = "fault_bits", "", Code, 0.0, 262143.0;
+        FaultBits = "fault_bits", "", Code, 0.0, 1048575.0;
         /// Fault: a required command timed out.
         FaultCommandTimeout = "fault_command_timeout", "", Code, 0.0, 1.0;
         /// Fault: a protected command had a wrong checksum.
@@ -194,6 +194,10 @@ catalogue! {
         FaultRxOverflow = "fault_rx_overflow", "", Code, 0.0, 1.0;
         /// Fault: a fault injected on purpose was active.
         FaultInjectedFault = "fault_injected_fault", "", Code, 0.0, 1.0;
+        /// Fault: one of the ECU's own messages (`[ecu]`) was missing for its timeout.
+        FaultEcuMessageMissing = "fault_ecu_message_missing", "", Code, 0.0, 1.0;
+        /// Fault: a frame of one of the ECU's own messages was rejected.
+        FaultEcuMessageInvalid = "fault_ecu_message_invalid", "", Code, 0.0, 1.0;
         /// Steps of the status window run back to back to catch up with wall time.
         CaughtUpSteps = "caught_up_steps", "", Value, 0.0, 65535.0;
         /// Frames the kernel dropped in the status window (receive queue full).
@@ -264,7 +268,7 @@ impl Output {
     }
 
     /// The fault-bit outputs in the order of [`crate::bus::FaultBits::NAMED`].
-    pub const FAULTS: [Self; 18] = [
+    pub const FAULTS: [Self; 20] = [
         Self::FaultCommandTimeout,
         Self::FaultBadChecksum,
         Self::FaultCounterJump,
@@ -283,6 +287,8 @@ impl Output {
         Self::FaultBusLost,
         Self::FaultRxOverflow,
         Self::FaultInjectedFault,
+        Self::FaultEcuMessageMissing,
+        Self::FaultEcuMessageInvalid,
     ];
 
     /// The four wheel loads, FL FR RL RR.

@@ -184,6 +184,20 @@ pub enum Rejection {
 }
 
 impl Rejection {
+    /// The index of the message rejected (`None` for an unknown identifier).
+    pub fn message(&self) -> Option<usize> {
+        match *self {
+            Self::UnknownId { .. } => None,
+            Self::Flood { message }
+            | Self::WrongDlc { message, .. }
+            | Self::BadChecksum { message, .. }
+            | Self::CounterJump { message, .. }
+            | Self::CounterFrozen { message, .. }
+            | Self::Synchronising { message, .. }
+            | Self::OutOfRange { message, .. } => Some(message),
+        }
+    }
+
     /// The kind, for counting.
     pub fn kind(&self) -> RejectKind {
         match self {
@@ -269,6 +283,7 @@ pub struct RxCounts {
     accepted: Vec<u64>,
     timeouts: Vec<u64>,
     rejected: [u64; 7],
+    rejected_by_message: Vec<[u64; 7]>,
     synchronising: u64,
     error_frames: u64,
 }
@@ -284,6 +299,18 @@ impl RxCounts {
         match kind {
             RejectKind::Synchronising => self.synchronising,
             k => self.rejected[k.index()],
+        }
+    }
+
+    /// Frames of message `message` rejected as `kind` (0 for [`RejectKind::Synchronising`]
+    /// and [`RejectKind::UnknownId`], which are not counted per message).
+    pub fn rejected_of(&self, message: usize, kind: RejectKind) -> u64 {
+        match kind {
+            RejectKind::Synchronising => 0,
+            k => self
+                .rejected_by_message
+                .get(message)
+                .map_or(0, |r| r[k.index()]),
         }
     }
 
@@ -332,19 +359,29 @@ struct Channel {
 }
 
 impl Channel {
-    fn new(map: &MessageMap, profile: &BusProfile, config: &RxConfig) -> Self {
-        let period_ns = u64::try_from(map.period().as_nanos()).unwrap_or(u64::MAX);
-        let emission_ns = (period_ns / u64::from(config.flood_rate_factor.max(1))).max(1);
+    /// The channel of a command message: its timeout is the least of its quantities'.
+    fn command(map: &MessageMap, profile: &BusProfile, config: &RxConfig) -> Self {
         let supervised: Vec<usize> = Input::ALL
             .iter()
             .filter(|q| map.carries(q.index()) && profile.input_timeout(**q).is_some())
             .map(|q| q.index())
             .collect();
-        let timeout_ns = supervised
+        let timeout = supervised
             .iter()
             .filter_map(|&q| profile.input_timeout(Input::ALL[q]))
-            .map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
             .min();
+        Self::new(map, timeout, supervised, config)
+    }
+
+    fn new(
+        map: &MessageMap,
+        timeout: Option<std::time::Duration>,
+        supervised: Vec<usize>,
+        config: &RxConfig,
+    ) -> Self {
+        let period_ns = u64::try_from(map.period().as_nanos()).unwrap_or(u64::MAX);
+        let emission_ns = (period_ns / u64::from(config.flood_rate_factor.max(1))).max(1);
+        let timeout_ns = timeout.map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
         let wrap_gap_ns = map
             .protected()
             .filter(|_| period_ns > 0)
@@ -378,12 +415,25 @@ impl Channel {
     }
 }
 
-/// Supervises the commands the plant receives. See the module doc for the checks.
+/// What a supervisor's messages are, which decides the fault bits its verdicts raise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    /// The commands the plant reads: each rejection raises its kind's bit, a required
+    /// message's timeout CommandTimeout.
+    Commands,
+    /// The ECU's other messages (`[ecu]`): any rejection raises EcuMessageInvalid, a timeout
+    /// EcuMessageMissing.
+    EcuMessages,
+}
+
+/// Supervises the commands the plant receives (or the ECU's other messages,
+/// [`RxSupervisor::ecu_messages`]). See the module doc for the checks.
 #[derive(Debug, Clone)]
 pub struct RxSupervisor {
     channels: Vec<Channel>,
     counts: RxCounts,
     window: FaultBits,
+    role: Role,
 }
 
 impl RxSupervisor {
@@ -393,17 +443,63 @@ impl RxSupervisor {
         let channels: Vec<Channel> = profile
             .inputs()
             .iter()
-            .map(|m| Channel::new(m, profile, &config))
+            .map(|m| Channel::command(m, profile, &config))
             .collect();
+        Self::of(channels, Role::Commands)
+    }
+
+    /// A supervisor for the ECU's own messages of `profile` (`[ecu]`,
+    /// [`BusProfile::ecu`]), indexed like them: the same checks as the commands' but the value
+    /// ranges (no signal of them is mapped), each message timed out after its own timeout; a
+    /// rejection raises [`FaultBits::ECU_MESSAGE_INVALID`] and a required message that is
+    /// missing [`FaultBits::ECU_MESSAGE_MISSING`]. The plant requires them all from the ECU's
+    /// first frame ([`require_all`](Self::require_all)).
+    pub fn ecu_messages(profile: &BusProfile, config: RxConfig) -> Self {
+        let channels: Vec<Channel> = profile
+            .ecu()
+            .messages
+            .iter()
+            .map(|w| Channel::new(&w.map, w.timeout, Vec::new(), &config))
+            .collect();
+        Self::of(channels, Role::EcuMessages)
+    }
+
+    fn of(channels: Vec<Channel>, role: Role) -> Self {
         let n = channels.len();
         Self {
             channels,
             counts: RxCounts {
                 accepted: vec![0; n],
                 timeouts: vec![0; n],
+                rejected_by_message: vec![[0; 7]; n],
                 ..RxCounts::default()
             },
             window: FaultBits::NONE,
+            role,
+        }
+    }
+
+    /// Whether `id` is one of this supervisor's messages (no allocation: a scan of the
+    /// profile's messages).
+    pub fn knows(&self, id: CanId) -> bool {
+        self.channels.iter().any(|c| c.map.id() == id)
+    }
+
+    /// Number of messages supervised.
+    pub fn len(&self) -> usize {
+        self.channels.len()
+    }
+
+    /// Whether no message is supervised.
+    pub fn is_empty(&self) -> bool {
+        self.channels.is_empty()
+    }
+
+    /// Marks every message required from `now_ns` on (see [`set_required`](Self::set_required));
+    /// a message already required keeps its time.
+    pub fn require_all(&mut self, now_ns: u64) {
+        for k in 0..self.channels.len() {
+            self.set_required(k, true, now_ns);
         }
     }
 
@@ -433,7 +529,16 @@ impl RxSupervisor {
             Err(r) => {
                 let kind = r.kind();
                 self.counts.rejected[kind.index()] += 1;
-                self.window |= kind.fault();
+                if let Some(per) = r
+                    .message()
+                    .and_then(|k| self.counts.rejected_by_message.get_mut(k))
+                {
+                    per[kind.index()] += 1;
+                }
+                self.window |= match self.role {
+                    Role::Commands => kind.fault(),
+                    Role::EcuMessages => FaultBits::ECU_MESSAGE_INVALID,
+                };
             }
         }
         result
@@ -584,7 +689,10 @@ impl RxSupervisor {
                 self.counts.timeouts[k] += 1;
             }
             if ch.required_since_ns.is_some() {
-                self.window |= FaultBits::COMMAND_TIMEOUT;
+                self.window |= match self.role {
+                    Role::Commands => FaultBits::COMMAND_TIMEOUT,
+                    Role::EcuMessages => FaultBits::ECU_MESSAGE_MISSING,
+                };
             }
             timed_out(k);
         }
@@ -1062,5 +1170,131 @@ mod tests {
             let _ = accept(&mut sup, &steer(&p, 0.0, 3 + i as u64), *t);
             sup.check_timeouts(t / 2, |_| {});
         }
+    }
+
+    /// A DBC whose node E sends CMD (read by the plant) and STATUS (20 ms, counter and
+    /// CRC-8, no signal read) and DIAG (on event), with `[ecu] node = "E"`.
+    fn ecu_profile() -> BusProfile {
+        let dbc = "VERSION \"\"\nNS_ :\nBS_:\nBU_: E P\n\
+            BO_ 256 CMD: 8 E\n SG_ Angle : 0|16@1- (0.01,0) [-40|40] \"deg\" P\n\n\
+            BO_ 272 STATUS: 8 E\n SG_ State : 0|8@1+ (1,0) [0|255] \"\" P\n \
+            SG_ Counter : 48|4@1+ (1,0) [0|15] \"\" P\n SG_ Crc : 56|8@1+ (1,0) [0|255] \"\" P\n\n\
+            BO_ 273 DIAG: 8 E\n SG_ Byte : 0|8@1+ (1,0) [0|255] \"\" P\n\n\
+            BA_DEF_ BO_ \"GenMsgCycleTime\" INT 0 10000;\n\
+            BA_DEF_ BO_ \"GenMsgSendType\" ENUM \"Cyclic\",\"Event\";\n\
+            BA_DEF_DEF_ \"GenMsgCycleTime\" 0;\nBA_DEF_DEF_ \"GenMsgSendType\" \"Cyclic\";\n\
+            BA_ \"GenMsgCycleTime\" BO_ 256 10;\nBA_ \"GenMsgCycleTime\" BO_ 272 20;\n\
+            BA_ \"GenMsgSendType\" BO_ 273 1;\n";
+        let toml = "dbc = \"x.dbc\"\n[inputs.road_wheel_angle_deg]\nsignal = \"CMD.Angle\"\n\
+            timeout_s = 0.05\n[ecu]\nnode = \"E\"\n\
+            [e2e.STATUS]\nprofile = \"crc8_sae_j1850\"\ncounter = \"Counter\"\nchecksum = \"Crc\"\n";
+        BusProfile::from_parts("p.toml", toml, "x.dbc", dbc).unwrap()
+    }
+
+    /// STATUS with counter `c`, sealed as the ECU seals it.
+    fn status(p: &BusProfile, c: u64) -> Frame {
+        p.ecu().messages[0].map.encode(&[], c, 0)
+    }
+
+    #[test]
+    fn the_ecu_node_s_unmapped_messages_are_supervised_with_timeouts_from_their_periods() {
+        let p = ecu_profile();
+        let names: Vec<&str> = p.ecu().messages.iter().map(|w| w.map.name()).collect();
+        // CMD is a command (supervised as one), not among the ECU's other messages.
+        assert_eq!(names, ["STATUS", "DIAG"]);
+        // Five periods of 20 ms; an event message has none.
+        assert_eq!(
+            p.ecu().messages[0].timeout,
+            Some(std::time::Duration::from_millis(100))
+        );
+        assert_eq!(p.ecu().messages[1].timeout, None);
+        let sup = RxSupervisor::ecu_messages(&p, RxConfig::default());
+        assert!(sup.knows(CanId::standard(272).unwrap()));
+        assert!(!sup.knows(CanId::standard(256).unwrap()));
+    }
+
+    #[test]
+    fn an_ecu_message_that_stops_is_missing_after_its_timeout_and_not_before() {
+        let p = ecu_profile();
+        let mut sup = RxSupervisor::ecu_messages(&p, RxConfig::default());
+        sup.require_all(0);
+        let missing = |sup: &mut RxSupervisor, t: u64| {
+            let mut v = Vec::new();
+            sup.check_timeouts(t, |k| v.push(k));
+            v
+        };
+        // Every 20 ms up to 1 s, then silence.
+        for k in 0..=50u64 {
+            let r = sup.accept(&status(&p, k), k * 20 * MS);
+            assert!(r.is_ok() || k == 0, "{k}: {r:?}");
+            assert!(missing(&mut sup, k * 20 * MS).is_empty(), "{k}");
+        }
+        sup.take_window_faults();
+        let last = 1_000 * MS;
+        for t in (last..=last + 100 * MS).step_by(MS as usize) {
+            assert!(missing(&mut sup, t).is_empty(), "missing at {} ms", t / MS);
+        }
+        assert!(sup.take_window_faults().is_empty());
+        assert_eq!(missing(&mut sup, last + 101 * MS), [0]);
+        assert_eq!(sup.counts().timeouts(0), 1);
+        assert_eq!(sup.counts().accepted(0), 50);
+        // Its own bit, not the commands' CommandTimeout.
+        assert_eq!(sup.take_window_faults(), FaultBits::ECU_MESSAGE_MISSING);
+        // The event message DIAG never times out.
+        assert_eq!(sup.counts().timeouts(1), 0);
+        // Back: held, then accepted, and fresh again.
+        assert!(sup.accept(&status(&p, 3), last + 200 * MS).is_err());
+        assert!(sup.accept(&status(&p, 4), last + 220 * MS).is_ok());
+        assert!(missing(&mut sup, last + 230 * MS).is_empty());
+    }
+
+    #[test]
+    fn a_message_the_ecu_never_sends_is_missing_once_the_ecu_is_alive() {
+        let p = ecu_profile();
+        let mut sup = RxSupervisor::ecu_messages(&p, RxConfig::default());
+        let mut out = false;
+        // Not required yet: the ECU has not said a word.
+        sup.check_timeouts(10_000 * MS, |_| out = true);
+        assert!(!out);
+        sup.require_all(10_000 * MS);
+        sup.check_timeouts(10_100 * MS, |_| out = true);
+        assert!(!out, "missing before its timeout");
+        sup.check_timeouts(10_101 * MS, |_| out = true);
+        assert!(out);
+        assert_eq!(sup.counts().timeouts(0), 1);
+    }
+
+    #[test]
+    fn a_counter_jump_and_a_bad_checksum_on_an_unmapped_ecu_message_are_counted_by_kind() {
+        let p = ecu_profile();
+        let mut sup = RxSupervisor::ecu_messages(&p, RxConfig::default());
+        let mut t = 0;
+        let mut at = |sup: &mut RxSupervisor, f: &Frame| {
+            t += 20 * MS;
+            sup.accept(f, t).map(|a| a.message).map_err(|r| r.kind())
+        };
+        assert_eq!(at(&mut sup, &status(&p, 0)), Err(RejectKind::Synchronising));
+        assert_eq!(at(&mut sup, &status(&p, 1)), Ok(0));
+        assert_eq!(at(&mut sup, &status(&p, 5)), Err(RejectKind::CounterJump));
+        assert_eq!(at(&mut sup, &status(&p, 6)), Ok(0));
+        let mut bad = [0u8; 8];
+        bad.copy_from_slice(status(&p, 7).data());
+        bad[7] ^= 0x5A;
+        let bad = Frame::new(272, &bad).unwrap();
+        assert_eq!(at(&mut sup, &bad), Err(RejectKind::BadChecksum));
+        assert_eq!(at(&mut sup, &status(&p, 7)), Ok(0));
+        assert_eq!(at(&mut sup, &status(&p, 7)), Err(RejectKind::CounterFrozen));
+        let short = Frame::new(273, &[1, 2]).unwrap();
+        assert_eq!(at(&mut sup, &short), Err(RejectKind::WrongDlc));
+        let c = sup.counts();
+        assert_eq!(c.rejected_of(0, RejectKind::CounterJump), 1);
+        assert_eq!(c.rejected_of(0, RejectKind::BadChecksum), 1);
+        assert_eq!(c.rejected_of(0, RejectKind::CounterFrozen), 1);
+        assert_eq!(c.rejected_of(0, RejectKind::WrongDlc), 0);
+        assert_eq!(c.rejected_of(1, RejectKind::WrongDlc), 1);
+        assert_eq!(c.accepted(0), 3);
+        assert_eq!(c.rejected_total(), 4);
+        // One bit for them all, none of the commands' bits.
+        assert_eq!(sup.take_window_faults(), FaultBits::ECU_MESSAGE_INVALID);
     }
 }

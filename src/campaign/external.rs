@@ -181,6 +181,32 @@ pub fn run_case_external(
             rejected.push((k.name().to_owned(), 0));
         }
     }
+    // The ECU's own messages: PLANT_HEALTH carries a bit for each, not the counts.
+    for (bit, metrics) in [
+        (
+            FaultBits::ECU_MESSAGE_MISSING,
+            &["ecu_message_timeouts"][..],
+        ),
+        (
+            FaultBits::ECU_MESSAGE_INVALID,
+            &[
+                "ecu_message_rejected",
+                "ecu_message_rejected_flood",
+                "ecu_message_rejected_wrong_dlc",
+                "ecu_message_rejected_bad_checksum",
+                "ecu_message_rejected_counter_jump",
+                "ecu_message_rejected_counter_frozen",
+            ][..],
+        ),
+    ] {
+        if faults.contains(bit) {
+            let why = format!(
+                "the plant raised {:?} and the bus carries no count of it",
+                bit
+            );
+            unmeasured.extend(metrics.iter().map(|m| ((*m).to_owned(), why.clone())));
+        }
+    }
     let incomplete = incomplete(&report).or_else(|| {
         (!case.faults.is_empty() && !faults.contains(FaultBits::INJECTED_FAULT)).then(|| {
             "the plant never showed InjectedFault: start it with --allow-fault-injection".to_owned()
@@ -192,6 +218,9 @@ pub fn run_case_external(
             abar_times_s,
             faults,
             rejected,
+            // A bit that never came up: none (otherwise unmeasured, above).
+            ecu_timeouts: 0,
+            ecu_rejected: Vec::new(),
             round_trip_us: report.latency_us,
             rollover_roll_rad: bus.vehicle.body.rollover_roll_rad,
             seats: bus.vehicle.seats.clone(),

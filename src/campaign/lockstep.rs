@@ -269,6 +269,13 @@ pub fn run_case(case: &Case, bus: &CampaignBus, channel: &str) -> anyhow::Result
             abar_times_s,
             faults: counters.faults_seen | last_faults,
             rejected,
+            ecu_timeouts: (0..profile.ecu().messages.len())
+                .map(|k| counters.ecu.timeouts(k))
+                .sum(),
+            ecu_rejected: RejectKind::ALL
+                .iter()
+                .map(|k| (k.name().to_owned(), counters.ecu.rejected(*k)))
+                .collect(),
             round_trip_us,
             rollover_roll_rad,
             seats,

@@ -35,7 +35,7 @@ pub const RIDE_METRICS: [&str; 5] = [
 ];
 
 /// Every metric: name (with its unit), kind, what it is.
-pub const METRICS: [(&str, MetricKind, &str); 30] = [
+pub const METRICS: [(&str, MetricKind, &str); 37] = [
     ("max_roll_deg", MetricKind::Number, "largest |roll angle|"),
     (
         "max_roll_rate_dps",
@@ -133,6 +133,41 @@ pub const METRICS: [(&str, MetricKind, &str); 30] = [
         "frames rejected as OutOfRange",
     ),
     (
+        "ecu_message_timeouts",
+        MetricKind::Number,
+        "times one of the ECU's own messages ([ecu] of the bus profile) went missing for its timeout",
+    ),
+    (
+        "ecu_message_rejected",
+        MetricKind::Number,
+        "frames of the ECU's own messages the plant rejected, all kinds",
+    ),
+    (
+        "ecu_message_rejected_flood",
+        MetricKind::Number,
+        "frames of the ECU's own messages rejected as Flood",
+    ),
+    (
+        "ecu_message_rejected_wrong_dlc",
+        MetricKind::Number,
+        "frames of the ECU's own messages rejected as WrongDlc",
+    ),
+    (
+        "ecu_message_rejected_bad_checksum",
+        MetricKind::Number,
+        "frames of the ECU's own messages rejected as BadChecksum",
+    ),
+    (
+        "ecu_message_rejected_counter_jump",
+        MetricKind::Number,
+        "frames of the ECU's own messages rejected as CounterJump",
+    ),
+    (
+        "ecu_message_rejected_counter_frozen",
+        MetricKind::Number,
+        "frames of the ECU's own messages rejected as CounterFrozen",
+    ),
+    (
         "round_trip_p50_us",
         MetricKind::Number,
         "STEER_CMD round trip, median",
@@ -203,6 +238,10 @@ pub struct RunRecord {
     /// Timeouts per supervised input message, by name (from the bus: none, as the status
     /// frames do not say which message timed out).
     pub timeouts: Vec<(String, u64)>,
+    /// Times one of the ECU's own messages (`[ecu]`) went missing, all of them together.
+    pub ecu_timeouts: u64,
+    /// Frames of the ECU's own messages rejected, by kind name (`RejectKind::name`).
+    pub ecu_rejected: Vec<(String, u64)>,
     /// The ECU's STEER_CMD round trips, us.
     pub round_trip_us: Percentiles,
     /// The vehicle's rollover roll angle, rad.
@@ -225,6 +264,16 @@ pub const REJECTED: [(&str, &str); 5] = [
     ("rejected_counter_jump", "CounterJump"),
     ("rejected_counter_frozen", "CounterFrozen"),
     ("rejected_out_of_range", "OutOfRange"),
+];
+
+/// The `ecu_message_rejected_<kind>` metrics and the rejection kind (`RejectKind::name`) each
+/// counts.
+pub const ECU_REJECTED: [(&str, &str); 5] = [
+    ("ecu_message_rejected_flood", "Flood"),
+    ("ecu_message_rejected_wrong_dlc", "WrongDlc"),
+    ("ecu_message_rejected_bad_checksum", "BadChecksum"),
+    ("ecu_message_rejected_counter_jump", "CounterJump"),
+    ("ecu_message_rejected_counter_frozen", "CounterFrozen"),
 ];
 
 /// A measured value.
@@ -305,6 +354,13 @@ impl RunRecord {
                 .map(|(_, n)| *n as f64)
                 .sum::<f64>()
         };
+        let ecu_rejected = |kind: &str| {
+            self.ecu_rejected
+                .iter()
+                .filter(|(k, _)| kind.is_empty() || k == kind)
+                .map(|(_, n)| *n as f64)
+                .sum::<f64>()
+        };
         // A rolled-over plant stays frozen: a rollover before the window's end is one in it.
         let from_plant = self.rolled_over_at_s.filter(|&t| t <= to_s + 1e-9);
         let rolled_over_at = match (from_plant, s.rolled_over_at_s) {
@@ -335,6 +391,11 @@ impl RunRecord {
             "plant_faults" => Value::Faults(self.faults.names()),
             "rejected_frames" => n(rejected("")),
             m if let Some((_, kind)) = REJECTED.iter().find(|(r, _)| *r == m) => n(rejected(kind)),
+            "ecu_message_timeouts" => n(self.ecu_timeouts as f64),
+            "ecu_message_rejected" => n(ecu_rejected("")),
+            m if let Some((_, kind)) = ECU_REJECTED.iter().find(|(r, _)| *r == m) => {
+                n(ecu_rejected(kind))
+            }
             "round_trip_p50_us" => n(self.round_trip_us.p50),
             "round_trip_p99_us" => n(self.round_trip_us.p99),
             "rolled_over" => n(if rolled_over_at.is_some() { 1.0 } else { 0.0 }),
@@ -399,6 +460,8 @@ mod tests {
             abar_times_s: vec![0.05, 0.15, 0.25],
             faults: FaultBits::COMMAND_TIMEOUT | FaultBits::INJECTED_FAULT,
             rejected: vec![("Flood".into(), 2), ("CounterJump".into(), 1)],
+            ecu_timeouts: 2,
+            ecu_rejected: vec![("BadChecksum".into(), 3), ("CounterJump".into(), 4)],
             round_trip_us: Percentiles::default(),
             rollover_roll_rad: 30f64.to_radians(),
             seats: vec![Seat {
@@ -426,6 +489,22 @@ mod tests {
         assert!((num(a.measure("max_roll_diff_deg", 0.3, 0.4, Some(&b))) - 0.5).abs() < 1e-9);
         assert!((num(a.measure("abar_cmd_rate_hz", 0.0, 0.2, None)) - 10.0).abs() < 1e-9);
         assert_eq!(num(a.measure("rejected_frames", 0.0, 0.4, None)), 3.0);
+        // The ECU's own messages are counted apart from the commands.
+        assert_eq!(num(a.measure("ecu_message_timeouts", 0.0, 0.4, None)), 2.0);
+        assert_eq!(num(a.measure("ecu_message_rejected", 0.0, 0.4, None)), 7.0);
+        assert_eq!(
+            num(a.measure("ecu_message_rejected_bad_checksum", 0.0, 0.4, None)),
+            3.0
+        );
+        assert_eq!(
+            num(a.measure("ecu_message_rejected_counter_jump", 0.0, 0.4, None)),
+            4.0
+        );
+        assert_eq!(
+            num(a.measure("ecu_message_rejected_flood", 0.0, 0.4, None)),
+            0.0
+        );
+        assert_eq!(num(a.measure("rejected_counter_jump", 0.0, 0.4, None)), 1.0);
         assert_eq!(
             a.measure("plant_faults", 0.0, 0.4, None),
             Ok(Value::Faults(vec![

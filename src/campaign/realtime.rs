@@ -126,6 +126,12 @@ pub fn run_case_realtime(
             abar_times_s,
             faults,
             rejected,
+            ecu_timeouts: summary.ecu_messages.iter().map(|m| m.timeouts).sum(),
+            ecu_rejected: RejectKind::ALL
+                .iter()
+                .zip(&summary.ecu_rejected)
+                .map(|(k, (_, n))| (k.name().to_owned(), *n))
+                .collect(),
             round_trip_us: report.latency_us,
             rollover_roll_rad: bus.vehicle.body.rollover_roll_rad,
             seats: bus.vehicle.seats.clone(),

@@ -187,6 +187,8 @@ mod tests {
             abar_times_s: Vec::new(),
             faults: FaultBits::COMMAND_TIMEOUT,
             rejected: Vec::new(),
+            ecu_timeouts: 0,
+            ecu_rejected: Vec::new(),
             round_trip_us: Percentiles::default(),
             rollover_roll_rad: 0.5,
             seats: Vec::new(),

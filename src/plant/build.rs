@@ -5,23 +5,29 @@ use crate::bus::BusProfile;
 use crate::can::transport::IdFilter;
 use crate::rt::OverrunPolicy;
 
-/// The IDs the plant reads: its profile's input messages, and FAULT_CTRL unless the profile
-/// uses its identifier.
+/// The IDs the plant reads: its profile's input messages, the ECU's own messages it supervises
+/// (`[ecu]`), and FAULT_CTRL unless the profile uses its identifier.
 pub fn command_filter(profile: &BusProfile) -> IdFilter {
     let ids: Vec<_> = profile
         .inputs()
         .iter()
         .map(|m| m.id())
+        .chain(ecu_ids(profile))
         .chain(fault_ctrl(profile))
         .collect();
     IdFilter::only(&ids)
+}
+
+fn ecu_ids(profile: &BusProfile) -> impl Iterator<Item = crate::can::CanId> + '_ {
+    profile.ecu().messages.iter().map(|w| w.map.id())
 }
 
 fn fault_ctrl(profile: &BusProfile) -> Option<crate::can::CanId> {
     super::fault_ctrl::fault_ctrl_free(profile).then(super::fault_ctrl::fault_ctrl_id)
 }
 
-/// The plant's filter: its input IDs (the commands it reads) and its output IDs (a frame on one
+/// The plant's filter: its input IDs (the commands it reads, the ECU's own messages it
+/// supervises) and its output IDs (a frame on one
 /// of those that the plant did not send is a bus conflict; the transports never return the
 /// plant's own frames).
 pub fn plant_filter(profile: &BusProfile) -> IdFilter {
@@ -30,6 +36,7 @@ pub fn plant_filter(profile: &BusProfile) -> IdFilter {
         .iter()
         .chain(profile.outputs())
         .map(|m| m.id())
+        .chain(ecu_ids(profile))
         .chain(fault_ctrl(profile))
         .collect();
     IdFilter::only(&ids)

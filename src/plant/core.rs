@@ -8,7 +8,7 @@ use super::mode::{NO_STEER_YET, PlantMode};
 use super::publish::{Publisher, Status, output_values};
 use super::settings::{PlantSettings, SteerFallback};
 use crate::bus::quantity::Input;
-use crate::bus::supervision::{Accepted, RejectKind, RxConfig, RxCounts, RxSupervisor};
+use crate::bus::supervision::{Accepted, RejectKind, Rejection, RxConfig, RxCounts, RxSupervisor};
 use crate::bus::{BusProfile, FaultBits};
 use crate::can::{CanId, Frame};
 use crate::model::{BarMode, Drive, Inputs, Outputs, State, Vehicle, rk4_step};
@@ -89,6 +89,9 @@ pub struct TickRecord {
 pub struct PlantCounters {
     /// Frames received by message, rejections by kind, error frames, timeouts.
     pub rx: RxCounts,
+    /// The same for the ECU's own messages (`[ecu]` of the profile, indexed like
+    /// `BusProfile::ecu().messages`): accepted, timeouts, rejections by kind per message.
+    pub ecu: RxCounts,
     /// Frames published per output message, with its name.
     pub sent: Vec<(String, u64)>,
     /// Every fault bit raised during the run.
@@ -127,6 +130,12 @@ pub struct Plant {
     profile: Arc<BusProfile>,
     routes: InputRoutes,
     rx: RxSupervisor,
+    /// The ECU's own messages (`[ecu]`), supervised though the plant reads none of them.
+    ecu: RxSupervisor,
+    /// Per input message: the ECU's node sends it (its first frame shows the ECU alive).
+    ecu_inputs: Vec<bool>,
+    /// The ECU has sent a frame: from then on all its messages are required.
+    ecu_alive: bool,
     publisher: Publisher,
     /// The rest of the vehicle's messages (the profile's `[restbus]`), after the plant's own.
     restbus: crate::bus::restbus::Sender,
@@ -176,6 +185,20 @@ impl Plant {
             bar_rear: profile.input_message(Input::BarTorqueRear),
         };
         let rx = RxSupervisor::new(&profile, RxConfig::default());
+        let ecu = RxSupervisor::ecu_messages(&profile, RxConfig::default());
+        let node = profile.ecu().node.as_deref();
+        let ecu_inputs = profile
+            .inputs()
+            .iter()
+            .map(|m| {
+                node.is_some()
+                    && profile
+                        .database()
+                        .message_by_id(m.id())
+                        .and_then(|d| d.transmitter())
+                        == node
+            })
+            .collect();
         let fault_ctrl_id = fault_ctrl::fault_ctrl_free(&profile).then(fault_ctrl::fault_ctrl_id);
         let mut plant = Self {
             publisher: Publisher::new(&profile, settings.dt),
@@ -186,6 +209,9 @@ impl Plant {
             vehicle,
             routes,
             rx,
+            ecu,
+            ecu_inputs,
+            ecu_alive: false,
             profile,
             settings,
             state: State::straight(settings.speed),
@@ -254,6 +280,7 @@ impl Plant {
     pub fn counters(&self) -> PlantCounters {
         PlantCounters {
             rx: self.rx.counts().clone(),
+            ecu: self.ecu.counts().clone(),
             sent: self.publisher.sent(&self.profile),
             faults_seen: self.faults_seen | self.window_faults,
             ticks: self.tick,
@@ -302,6 +329,13 @@ impl Plant {
         if self.inject.steering_lost() && self.routes.steer_id == Some(frame.can_id()) {
             return;
         }
+        if self.ecu.knows(frame.can_id()) {
+            let r = self.ecu.accept_arrived(frame, arrival_ns, now_ns);
+            if matches!(r, Ok(_) | Err(Rejection::Synchronising { .. })) {
+                self.ecu_alive_at(arrival_ns);
+            }
+            return;
+        }
         let Ok(Accepted {
             message,
             counter,
@@ -310,6 +344,9 @@ impl Plant {
         else {
             return;
         };
+        if self.ecu_inputs.get(message).copied().unwrap_or(false) {
+            self.ecu_alive_at(arrival_ns);
+        }
         // A command is waiting until its first frame, not timed out: it is required from then
         // on (the bar torques also from the PLANT_CTRL that asks for the active bar).
         let bar = [self.routes.bar_front, self.routes.bar_rear].contains(&Some(message));
@@ -346,6 +383,15 @@ impl Plant {
                 (run_command::PAUSE, PlantMode::Running) => self.mode = PlantMode::Paused,
                 _ => {}
             }
+        }
+    }
+
+    /// The ECU's first frame (of its own messages, or a command its node sends): from `now_ns`
+    /// on every one of its own messages is required, so one it never sends is missing too.
+    fn ecu_alive_at(&mut self, now_ns: u64) {
+        if !self.ecu_alive {
+            self.ecu_alive = true;
+            self.ecu.require_all(now_ns);
         }
     }
 
@@ -468,6 +514,7 @@ impl Plant {
                 ramped
             }
         };
+        self.ecu.check_timeouts(now_ns, |_| {});
         for (axle, z) in zero.into_iter().enumerate() {
             if z {
                 self.inputs.bar_torque_cmd[axle] = 0.0;
@@ -525,7 +572,7 @@ impl Plant {
         let tick = self.tick;
         let status_due = self.publisher.status_due(tick);
         let faults = if status_due {
-            self.rx.take_window_faults() | self.window_faults
+            self.rx.take_window_faults() | self.ecu.take_window_faults() | self.window_faults
         } else {
             FaultBits::NONE
         };

@@ -28,7 +28,7 @@ pub use mode::{NO_STEER_YET, PlantMode};
 pub use publish::{
     Publisher, Status, faults_from_values, offline_frames, output_values, outputs_from_values,
 };
-pub use realtime::{PlantSummary, RealTimeSettings, Recorder};
+pub use realtime::{EcuMessageCount, PlantSummary, RealTimeSettings, Recorder};
 pub use replay::{
     Mismatch, ReplayError, ReplayReport, SignalDiff, differing_signals, output_name, replay,
 };

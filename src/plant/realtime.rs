@@ -31,7 +31,10 @@ const LOG_CAPACITY: usize = 32_768;
 /// receive queue), `rx_buffer_bytes`, ...), the loop's transport call errors under `bus_errors`
 /// (`send`, `recv`), `log_dropped`, `bus_conflicts` as `[message, count]` pairs, `outages`
 /// (`count`, `total_s`, `longest_s`, `ongoing`, `frames_not_sent`, `reopen_failures`),
-/// and `fault_ctrl` (`applied`, `refused`, `invalid`: the FAULT_CTRL frames read).
+/// `fault_ctrl` (`applied`, `refused`, `invalid`: the FAULT_CTRL frames read), and
+/// `ecu_messages`: per message of the ECU's own that the profile's `[ecu]` supervises, `name`,
+/// `accepted`, `timeouts` and `rejected` (`[kind, count]` pairs, the kinds that occurred), and
+/// `ecu_rejected`, their rejections per kind over all of them.
 #[derive(Debug, Clone, Serialize)]
 pub struct PlantSummary {
     /// The loop's timing (its fields sit at the top level of the JSON).
@@ -67,6 +70,57 @@ pub struct PlantSummary {
     pub outages: Outages,
     /// What became of the FAULT_CTRL frames read (refused without `--allow-fault-injection`).
     pub fault_ctrl: super::FaultCtrlCounts,
+    /// The ECU's own messages the profile's `[ecu]` supervises, one entry each.
+    pub ecu_messages: Vec<EcuMessageCount>,
+    /// Frames of the ECU's own messages rejected per kind, all messages together.
+    pub ecu_rejected: Vec<(&'static str, u64)>,
+}
+
+/// What the plant counted of one of the ECU's own messages (`[ecu]`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct EcuMessageCount {
+    /// The message's name in the DBC.
+    pub name: String,
+    /// Frames accepted.
+    pub accepted: u64,
+    /// Times it went missing for its timeout.
+    pub timeouts: u64,
+    /// Frames rejected, by kind (only the kinds that occurred).
+    pub rejected: Vec<(&'static str, u64)>,
+}
+
+impl EcuMessageCount {
+    /// Per message of `profile.ecu()`, from the plant's counts of them.
+    pub fn of(profile: &BusProfile, counts: &crate::bus::supervision::RxCounts) -> Vec<Self> {
+        profile
+            .ecu()
+            .messages
+            .iter()
+            .enumerate()
+            .map(|(k, w)| Self {
+                name: w.map.name().to_owned(),
+                accepted: counts.accepted(k),
+                timeouts: counts.timeouts(k),
+                rejected: RejectKind::ALL
+                    .iter()
+                    .map(|&kind| (reject_name(kind), counts.rejected_of(k, kind)))
+                    .filter(|(_, n)| *n > 0)
+                    .collect(),
+            })
+            .collect()
+    }
+
+    /// `NAME accepted N, timeouts N[, KIND N...]`.
+    pub fn text(&self) -> String {
+        let mut t = format!(
+            "{} accepted {}, timeouts {}",
+            self.name, self.accepted, self.timeouts
+        );
+        for (kind, n) in &self.rejected {
+            t += &format!(", {kind} {n}");
+        }
+        t
+    }
 }
 
 impl PlantSummary {
@@ -105,6 +159,11 @@ impl PlantSummary {
             bus_conflicts: Vec::new(),
             outages: Outages::default(),
             fault_ctrl: c.fault_ctrl,
+            ecu_messages: EcuMessageCount::of(profile, &c.ecu),
+            ecu_rejected: RejectKind::ALL
+                .iter()
+                .map(|&k| (reject_name(k), c.ecu.rejected(k)))
+                .collect(),
         }
     }
 
@@ -131,7 +190,7 @@ impl PlantSummary {
              rx drops      {} (the kernel's full receive queue, receive buffer {} bytes; {} virtual-queue overruns): the plant's losses, not the ECU's\n\
              rejected      {}\nframes out    {} (bus: {} out, {} queue-full drops, {} send errors)\n\
              error frames  {}\ntimeouts      {}\nfaults seen   {}\nbus conflicts {} (frames from another node on the plant's output IDs)\n\
-             bus outages   {}\nfault control {} applied, {} refused (the plant takes them with --allow-fault-injection), {} invalid\nlog records dropped {}\n",
+             bus outages   {}\nfault control {} applied, {} refused (the plant takes them with --allow-fault-injection), {} invalid\nlog records dropped {}\n{}",
             self.timing.ticks,
             self.timing.overruns,
             self.timing.caught_up_steps,
@@ -165,6 +224,18 @@ impl PlantSummary {
             self.fault_ctrl.refused,
             self.fault_ctrl.invalid,
             self.log_dropped,
+            if self.ecu_messages.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    "ecu messages  {}\n",
+                    self.ecu_messages
+                        .iter()
+                        .map(EcuMessageCount::text)
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                )
+            },
         )
     }
 }
