@@ -169,11 +169,18 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
         .collect();
     restbus_ids.sort_unstable();
     let mut restbus_frames = 0u64;
+    // The ECU's own messages ([ecu]), as the DBC schedules them: supervised on every tick.
+    let mut ecu_sender = rollplant::bus::restbus::Sender::new(
+        &profile.ecu().schedule,
+        std::time::Duration::from_millis(1),
+    );
+    let no_values = OutputValues::default();
     let before = allocations();
     for i in 0..3_000u64 {
         for f in &fault_frames[i as usize] {
             plant.receive(f, i * 1_000_000);
         }
+        ecu_sender.send_due(i, &no_values, &mut |f| plant.receive(f, i * 1_000_000));
         values.set(
             Input::RoadWheelAngle,
             rule.angle_at(i as f64 * 1e-3).to_degrees(),
@@ -209,6 +216,15 @@ fn plant_ticks_do_not_allocate(profile: Arc<BusProfile>) {
         restbus_frames >= want,
         "{restbus_frames} restbus frames, {want} messages"
     );
+    // Every cyclic message of the ECU's was accepted, none rejected, none missing.
+    let ecu = plant.counters().ecu;
+    for (k, w) in profile.ecu().messages.iter().enumerate() {
+        if !w.map.period().is_zero() && w.map.period().as_secs_f64() <= 2.0 {
+            assert!(ecu.accepted(k) > 0, "{} never accepted", w.map.name());
+        }
+        assert_eq!(ecu.timeouts(k), 0, "{} missing", w.map.name());
+    }
+    assert_eq!(ecu.rejected_total(), 0, "{ecu:?}");
     let steer_every = profile.inputs()[0].period().as_millis() as u64;
     let rx = plant.counters().rx;
     // The first steering frame is held until the second shows its counter advancing.
@@ -240,7 +256,8 @@ fn the_plant_tick_does_not_allocate_on_the_default_bus() {
 
 #[test]
 fn the_plant_tick_does_not_allocate_on_a_vehicle_database() {
-    // ford-pscm: with its restbus of 232 messages, five of them carrying plant quantities.
+    // ford-pscm: with its restbus of 232 messages, five of them carrying plant quantities, and
+    // the PSCM's 6 other messages supervised ([ecu] node).
     for name in ["vw-mlb.toml", "hyundai-2015-ccan.toml", "ford-pscm.toml"] {
         let path = common::repo().join("hil-config/bus").join(name);
         plant_ticks_do_not_allocate(Arc::new(BusProfile::load(Some(&path)).unwrap()));
