@@ -21,12 +21,12 @@ fn campaign(suite: &str) -> (Suite, CampaignBus) {
     let profile = Arc::new(BusProfile::embedded().unwrap());
     let settings = rollplant::config::load_plant(None).unwrap();
     let suite = load_suite(&repo.join(suite), &profile, settings.dt).unwrap();
-    let bus = CampaignBus {
+    let bus = CampaignBus::new(
         profile,
         settings,
-        vehicle: VehicleParams::paper(),
-        ecu: BuiltinEcu::BuiltinPid,
-    };
+        VehicleParams::paper(),
+        BuiltinEcu::BuiltinPid,
+    );
     (suite, bus)
 }
 

@@ -48,9 +48,29 @@ pub struct CampaignBus {
     pub vehicle: VehicleParams,
     /// The ECU under test.
     pub ecu: BuiltinEcu,
+    /// The vehicle model of `vehicle`, built once: a case that varies no vehicle parameter
+    /// clones it instead of building the model's tables again (a few million instructions a
+    /// case, 6 % of the instructions of the shipped suite's lockstep run).
+    nominal: Vehicle,
 }
 
 impl CampaignBus {
+    /// The campaign's settings: `vehicle` is read and checked already.
+    pub fn new(
+        profile: Arc<BusProfile>,
+        settings: PlantSettings,
+        vehicle: VehicleParams,
+        ecu: BuiltinEcu,
+    ) -> Self {
+        Self {
+            nominal: Vehicle::new(vehicle.clone()),
+            profile,
+            settings,
+            vehicle,
+            ecu,
+        }
+    }
+
     /// The plant's step, s.
     pub fn dt(&self) -> f64 {
         self.settings.dt
@@ -164,15 +184,17 @@ pub(super) fn case_plant(case: &Case, bus: &CampaignBus) -> anyhow::Result<Plant
         bar_mode: case.bar,
         ..bus.settings
     };
-    let mut params = bus.vehicle.clone();
-    for (p, x) in &case.vehicle {
-        (p.set)(&mut params, *x);
-    }
-    if !case.vehicle.is_empty() {
+    let mut vehicle = if case.vehicle.is_empty() {
+        bus.nominal.clone()
+    } else {
+        let mut params = bus.vehicle.clone();
+        for (p, x) in &case.vehicle {
+            (p.set)(&mut params, *x);
+        }
         // Each value is in its range (the suite checked it); the combination is checked here.
         crate::config::validate_vehicle(&format!("the vehicle of case {}", case.name), &params)?;
-    }
-    let mut vehicle = Vehicle::new(params);
+        Vehicle::new(params)
+    };
     if let Some(road) = &case.road {
         vehicle = vehicle.with_road(Arc::clone(&road.table));
     }

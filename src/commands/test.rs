@@ -185,12 +185,7 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<Campaign> {
         Some(path) => crate::config::load_vehicle_for_step(path, settings.dt)?,
         None => crate::model::VehicleParams::paper(),
     };
-    let bus = CampaignBus {
-        profile,
-        settings,
-        vehicle,
-        ecu: args.ecu,
-    };
+    let bus = CampaignBus::new(profile, settings, vehicle, args.ecu);
     check_options(args)?;
     let start = Instant::now();
     let selected: Vec<&Case> = suite
