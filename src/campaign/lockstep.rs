@@ -219,12 +219,14 @@ pub fn run_case(
     let dt = plant.settings().dt;
     let rollover_roll_rad = plant.vehicle().params().body.rollover_roll_rad;
     let seats = plant.vehicle().params().seats.clone();
-    let plant_bus = VirtualBus::open(Some(channel), &command_filter(&profile));
+    // On the manual clock the plant times frames at the step that reads them and the ECU at its
+    // read: the bus carries no wall-clock times.
+    let plant_bus = VirtualBus::open(Some(channel), &command_filter(&profile)).untimed();
     let mut plant = PlantOnBus::timed_at_read(plant, Box::new(plant_bus));
     let mut monitor = record_frames.then(|| VirtualBus::open(Some(channel), &IdFilter::all()));
 
     let plan = driver_plan(case, Some(bus.ecu), 1.0)?;
-    let ecu_bus = VirtualBus::open(Some(channel), &EcuOnBus::filter(&profile));
+    let ecu_bus = VirtualBus::open(Some(channel), &EcuOnBus::filter(&profile)).untimed();
     let mut ecu = EcuOnBus::new(plan, Arc::clone(&profile), Box::new(ecu_bus))?;
     let every = ((ecu.tick_s() / dt).round() as u64).max(1);
     // ABAR_CMD's times: the ticks the ECU sent it in (the plant reads it in the same tick).

@@ -60,6 +60,8 @@ pub struct VirtualBus {
     queue: Receiver<Received>,
     overruns: Arc<AtomicU64>,
     counters: Counters,
+    /// Frames sent from here carry the wall clock's times (see [`VirtualBus::untimed`]).
+    timed: bool,
 }
 
 impl std::fmt::Debug for VirtualBus {
@@ -107,7 +109,17 @@ impl VirtualBus {
             queue: rx,
             overruns,
             counters: Counters::default(),
+            timed: true,
         }
+    }
+
+    /// This endpoint's frames go out without times (no receive timestamp, arrival 0): for a
+    /// loop on a manual clock (lockstep), where a receiver times a frame by its own tick and
+    /// the wall clock means nothing. Reading the clock twice per frame was a few per cent of a
+    /// lockstep campaign's time.
+    pub fn untimed(mut self) -> Self {
+        self.timed = false;
+        self
     }
 }
 
@@ -134,8 +146,8 @@ impl Transport for VirtualBus {
         // Timed when sent: the virtual bus delivers at once, so that is its arrival time.
         let item = Received {
             event: Event::Frame(*frame),
-            timestamp: Some(SystemTime::now()),
-            arrival_ns: monotonic_ns(),
+            timestamp: self.timed.then(SystemTime::now),
+            arrival_ns: if self.timed { monotonic_ns() } else { 0 },
         };
         for p in self.bus.peers().iter() {
             if p.id == self.id || !p.filter.contains(frame.can_id()) {
