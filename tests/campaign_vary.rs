@@ -265,3 +265,69 @@ fn jobs_without_lockstep_is_refused() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--lockstep"));
 }
+
+/// The shipped 1,000-variant Monte Carlo (`hil-config/tests/monte-carlo.toml`) in lockstep: 500
+/// cars each with the passive and the active bar. The passive runs all pass (no rollover); of
+/// the active ones some fail, and only on the 5 deg comfort bound, never on the relative bound,
+/// the wheel load or a fault; the failing region is the heavy, high, fast corner of the space:
+/// the failing cars are on average heavier, with a higher CG and faster than the passing ones.
+#[test]
+fn the_monte_carlo_suite_shows_its_pass_rate_and_where_the_ecu_runs_out_of_authority() {
+    let out = rollplant(&[
+        "test",
+        "hil-config/tests/monte-carlo.toml",
+        "--lockstep",
+        "--jobs",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(out.status.code(), Some(1), "some active variants fail");
+    let v = json_of(&out);
+    let cases = v["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 1000);
+    let varied = v["varied"].as_array().unwrap();
+    let rate = |name: &str| {
+        let r = varied.iter().find(|r| r["case"] == name).unwrap();
+        r["pass_rate"].as_f64().unwrap()
+    };
+    assert_eq!(rate("fig5-mc-passive"), 1.0);
+    let active = rate("fig5-mc-active");
+    assert!(0.5 < active && active < 1.0, "active pass rate {active}");
+    println!("active pass rate {:.1} %", active * 100.0);
+    let value = |case: &serde_json::Value, key: &str| {
+        case["variant"]["values"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|kv| kv[0] == key)
+            .unwrap()[1]
+            .as_f64()
+            .unwrap()
+    };
+    let (failed, passed): (Vec<_>, Vec<_>) = cases
+        .iter()
+        .filter(|c| c["variant"]["of"] == "fig5-mc-active")
+        .partition(|c| c["passed"] == false);
+    for c in &failed {
+        let failing: Vec<_> = c["checks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|k| k["passed"] == false)
+            .map(|k| (k["metric"].as_str().unwrap(), k["limit"].as_str().unwrap()))
+            .collect();
+        assert_eq!(failing, [("max_roll_deg", "<= 5")], "{}", c["name"]);
+    }
+    let mean = |cs: &[&serde_json::Value], key: &str| {
+        cs.iter().map(|c| value(c, key)).sum::<f64>() / cs.len() as f64
+    };
+    for key in [
+        "vehicle.body.sprung_mass_kg",
+        "vehicle.body.cg_to_roll_axis_m",
+        "speed_kmh",
+    ] {
+        let (f, p) = (mean(&failed, key), mean(&passed, key));
+        println!("{key}: failing {f:.4}, passing {p:.4}");
+        assert!(f > p, "{key}: failing {f} against passing {p}");
+    }
+}
