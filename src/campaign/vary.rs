@@ -94,15 +94,16 @@ pub struct Worst {
 }
 
 /// A check's margin to its numeric bound, as a fraction of the bound (`None`: no numeric bound
-/// or nothing measured).
+/// other than zero, or nothing measured). A bound of zero (`rolled_over <= 0`) has no fraction:
+/// such a check is only passed or failed.
 pub fn margin(check: &super::Check) -> Option<f64> {
     let x = match &check.measured {
         Some(super::metrics::Value::Number(x)) if x.is_finite() => *x,
         _ => return None,
     };
-    let rel = |d: f64, bound: f64| d / bound.abs().max(1e-9);
-    let above = check.min.map(|m| rel(x - m, m));
-    let below = check.max.map(|m| rel(m - x, m));
+    let rel = |d: f64, bound: f64| (bound != 0.0).then(|| d / bound.abs());
+    let above = check.min.and_then(|m| rel(x - m, m));
+    let below = check.max.and_then(|m| rel(m - x, m));
     match (above, below) {
         (Some(a), Some(b)) => Some(a.min(b)),
         (a, b) => a.or(b),
@@ -169,4 +170,40 @@ pub fn summarize(cases: &[super::CaseResult]) -> Vec<VariedSummary> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::margin;
+    use crate::campaign::Check;
+    use crate::campaign::metrics::Value;
+
+    fn check(measured: f64, min: Option<f64>, max: Option<f64>) -> Check {
+        Check {
+            metric: "m".into(),
+            name: "m".into(),
+            window_s: None,
+            against: None,
+            measured: Some(Value::Number(measured)),
+            not_measured: None,
+            limit: String::new(),
+            min,
+            max,
+            passed: true,
+        }
+    }
+
+    #[test]
+    fn a_margin_is_a_fraction_of_a_nonzero_bound_and_none_of_a_zero_one() {
+        assert_eq!(
+            margin(&check(6.9, None, Some(5.0))),
+            Some(-0.38000000000000006)
+        );
+        assert_eq!(margin(&check(1500.0, Some(1000.0), None)), Some(0.5));
+        // The tighter side of a range.
+        assert_eq!(margin(&check(9.0, Some(8.0), Some(10.0))), Some(0.1));
+        // `rolled_over <= 0`: passed or failed, no fraction (it printed "+0.0 % of the bound").
+        assert_eq!(margin(&check(0.0, None, Some(0.0))), None);
+        assert_eq!(margin(&check(1.0, None, Some(0.0))), None);
+    }
 }
