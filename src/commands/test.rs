@@ -584,21 +584,12 @@ pub(super) fn command(a: TestArgs) -> anyhow::Result<()> {
     if let Some(TestCommand::Merge(m)) = a.command {
         return merge::command(m);
     }
-    let Campaign {
-        report,
-        mut written,
-    } = run_campaign(&a).map_err(|e| e.context(SuiteNotRun))?;
-    if let Some(path) = &a.junit {
-        // The report's index links it (or names its path, outside the report's folder).
-        written
-            .campaign
-            .push(("the verdicts as JUnit XML (--junit)".into(), path.clone()));
-    }
+    let Campaign { report, written } = run_campaign(&a).map_err(|e| e.context(SuiteNotRun))?;
     let to = output::Outputs {
         junit: a.junit.as_deref(),
         html: a.report.as_deref(),
         json_out: a.json_out.as_deref(),
         json: a.json,
     };
-    output::publish(&report, &to, &written)
+    output::publish(&report, &to, written)
 }

@@ -87,20 +87,11 @@ fn merged(a: &MergeArgs) -> anyhow::Result<crate::campaign::CampaignReport> {
 /// shards cannot be merged.
 pub(super) fn command(a: MergeArgs) -> anyhow::Result<()> {
     let report = merged(&a).map_err(|e| e.context(ShardsNotMerged))?;
-    let mut written = html::Written {
-        campaign: Vec::new(),
-        cases: Vec::new(),
-    };
-    if let Some(path) = &a.junit {
-        written
-            .campaign
-            .push(("the verdicts as JUnit XML (--junit)".into(), path.clone()));
-    }
     let to = output::Outputs {
         junit: a.junit.as_deref(),
         html: a.report.as_deref(),
         json_out: a.json_out.as_deref(),
         json: a.json,
     };
-    output::publish(&report, &to, &written)
+    output::publish(&report, &to, html::Written::default())
 }

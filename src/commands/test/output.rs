@@ -30,15 +30,20 @@ fn write_file(path: &Path, text: &str) -> anyhow::Result<()> {
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Writes `report` to `to`'s files (the HTML report linking `written`), prints it as JSON
-/// (`to.json`) or text; an error (exit status 1) when a case failed, one of [`SuiteNotRun`]
-/// (2) when a file could not be written.
+/// Writes `report` to `to`'s files (the HTML report linking `written` and the JUnit file),
+/// prints it as JSON (`to.json`) or text; an error (exit status 1) when a case failed, one of
+/// [`SuiteNotRun`] (2) when a file could not be written.
 pub fn publish(
     report: &CampaignReport,
     to: &Outputs,
-    written: &html::Written,
+    mut written: html::Written,
 ) -> anyhow::Result<()> {
     if let Some(path) = to.junit {
+        // The report's index links it (or names its path, outside the report's folder).
+        written.campaign.push((
+            "the verdicts as JUnit XML (--junit)".into(),
+            path.to_owned(),
+        ));
         let xml = junit::junit_xml(report)?;
         write_file(path, &xml).map_err(|e| e.context(SuiteNotRun))?;
     }
@@ -47,7 +52,7 @@ pub fn publish(
         write_file(path, &json).map_err(|e| e.context(SuiteNotRun))?;
     }
     if let Some(dir) = to.html {
-        html::write_report(report, dir, written).map_err(|e| e.context(SuiteNotRun))?;
+        html::write_report(report, dir, &written).map_err(|e| e.context(SuiteNotRun))?;
     }
     if to.json {
         println!("{}", serde_json::to_string_pretty(report)?);
