@@ -17,6 +17,7 @@
 
 mod common;
 
+use common::report::assert_report_links_its_files;
 use common::{json_of, rollplant};
 
 use rollplant::campaign::BenchTiming;
@@ -209,39 +210,6 @@ assert all(c.system_out and "ok" in c.system_out for c in cases)
         );
     }
     assert!(ys[0] != ys[1], "+300 and -300 are different lines: {ys:?}");
-}
-
-/// The report in `dir` links (relatively) every file it has besides `index.html`, and no file
-/// that is not there; returns what it links.
-fn assert_report_links_its_files(dir: &Path) -> std::collections::BTreeSet<String> {
-    let links = common::run_json(
-        "html_report.py",
-        &["links", dir.join("index.html").to_str().unwrap()],
-        &serde_json::Value::Null,
-    );
-    let mut linked = std::collections::BTreeSet::new();
-    for l in links.as_array().unwrap() {
-        let url = l["url"].as_str().unwrap();
-        assert!(
-            !url.contains(':') && !url.starts_with('/'),
-            "a relative link: {url}"
-        );
-        assert!(dir.join(url).is_file(), "{url} is linked but not written");
-        if l["tag"] == "a" {
-            linked.insert(url.to_owned());
-        }
-    }
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let name = entry.unwrap().file_name().into_string().unwrap();
-        if name != "index.html" {
-            assert!(
-                linked.contains(&name),
-                "{name} is written but not linked: {linked:?}"
-            );
-        }
-    }
-    println!("the index links {linked:?}");
-    linked
 }
 
 /// The buses a candump log's lines name, as python-can's `can.CanutilsLogReader` reads them.

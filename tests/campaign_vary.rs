@@ -273,6 +273,8 @@ fn jobs_without_lockstep_is_refused() {
 /// the failing cars are on average heavier, with a higher CG and faster than the passing ones.
 #[test]
 fn the_monte_carlo_suite_shows_its_pass_rate_and_where_the_ecu_runs_out_of_authority() {
+    let dir = std::env::temp_dir().join(format!("rollplant-mc-{}", std::process::id()));
+    let report = dir.join("report");
     let out = rollplant(&[
         "test",
         "hil-config/tests/monte-carlo.toml",
@@ -280,6 +282,8 @@ fn the_monte_carlo_suite_shows_its_pass_rate_and_where_the_ecu_runs_out_of_autho
         "--jobs",
         "2",
         "--json",
+        "--report",
+        report.to_str().unwrap(),
     ]);
     assert_eq!(out.status.code(), Some(1), "some active variants fail");
     let v = json_of(&out);
@@ -330,4 +334,134 @@ fn the_monte_carlo_suite_shows_its_pass_rate_and_where_the_ecu_runs_out_of_autho
         println!("{key}: failing {f:.4}, passing {p:.4}");
         assert!(f > p, "{key}: failing {f} against passing {p}");
     }
+    the_report_shows_the_spread_and_the_failing_region(&v, &report, &failed, &passed);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The Monte Carlo's results as the JSON and the HTML report give them: each metric's spread
+/// over the active variants (its quantiles those of the variants' own values), the max roll
+/// against each of the five keys with every variant a point and the failing ones marked, a
+/// section and a plot for each failing variant and none for one that passed.
+fn the_report_shows_the_spread_and_the_failing_region(
+    v: &serde_json::Value,
+    report: &Path,
+    failed: &[&serde_json::Value],
+    passed: &[&serde_json::Value],
+) {
+    let summary = v["varied"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["case"] == "fig5-mc-active")
+        .unwrap();
+    assert_eq!(summary["worst"]["metric"], "max_roll_deg");
+    let spreads = summary["spreads"].as_array().unwrap();
+    let metrics: Vec<&str> = spreads
+        .iter()
+        .map(|s| s["metric"].as_str().unwrap())
+        .collect();
+    assert_eq!(metrics, ["max_roll_deg", "min_wheel_load_n"]);
+    let roll = &spreads[0];
+    let mut xs: Vec<f64> = failed
+        .iter()
+        .chain(passed)
+        .map(|c| c["checks"][0]["measured"].as_f64().unwrap())
+        .collect();
+    xs.sort_by(f64::total_cmp);
+    // numpy's default quantile, computed here from the variants' values.
+    let q = |p: f64| {
+        let h = (xs.len() - 1) as f64 * p;
+        let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+        xs[lo] + (h - lo as f64) * (xs[hi] - xs[lo])
+    };
+    assert_eq!(roll["measured"].as_u64(), Some(500));
+    assert_eq!(roll["failed"].as_u64(), Some(failed.len() as u64));
+    for (field, want) in [
+        ("min", xs[0]),
+        ("p5", q(0.05)),
+        ("median", q(0.5)),
+        ("p95", q(0.95)),
+        ("max", xs[499]),
+    ] {
+        assert_eq!(roll[field].as_f64(), Some(want), "{field}");
+    }
+    println!(
+        "max_roll_deg over the active cars: median {:.3}, 95 % {:.3}, max {:.3} deg",
+        q(0.5),
+        q(0.95),
+        xs[499]
+    );
+    common::report::assert_report_links_its_files(report);
+    common::report::assert_report_anchors_resolve(report);
+    let index = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert!(index.contains("id=\"spread-fig5-mc-active\""));
+    let points = common::report::plotted_runs(&report.join("fig5-mc-active.max_roll_deg.svg"));
+    assert_eq!(
+        points.len(),
+        5 * 500,
+        "every variant against each of the 5 keys"
+    );
+    for c in failed.iter().chain(passed) {
+        let name = c["name"].as_str().unwrap();
+        let marked: Vec<bool> = points
+            .iter()
+            .filter(|(_, title)| title.split(':').next() == Some(name))
+            .map(|(fail, _)| *fail)
+            .collect();
+        let fails = c["passed"] == false;
+        assert_eq!(marked, [fails; 5], "{name}");
+        // Only a failing variant's trace is kept and plotted.
+        let plot = report.join(format!("{}.svg", name.replace('#', "_")));
+        assert_eq!(plot.is_file(), fails, "{}", plot.display());
+    }
+}
+
+/// `maneuver.scale` multiplies the steering rule: a grid over it steers the same Figure 5
+/// manoeuvre half as far and as far again, and the car's lateral acceleration and roll follow
+/// in order; a scale that would steer past the command's +-40 deg is refused.
+#[test]
+fn the_manoeuvre_scale_sizes_the_steering_and_is_held_to_the_command_range() {
+    let dir = std::env::temp_dir().join(format!("rollplant-scale-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let suite = dir.join("scale.toml");
+    std::fs::write(
+        &suite,
+        "name = \"scale\"\n[[case]]\nname = \"fig5\"\nmaneuver = \"paper-fig5\"\nbar = \
+         \"passive\"\nspeed_kmh = 60\nduration_s = 3.0\n[case.vary]\nmaneuver.scale = [0.25, \
+         0.5, 1.0]\n[[case.expect]]\nmetric = \"max_lateral_accel_mps2\"\nmin = 0\n\
+         [[case.expect]]\nmetric = \"max_roll_deg\"\nmin = 0\n",
+    )
+    .unwrap();
+    let out = rollplant(&["test", suite.to_str().unwrap(), "--lockstep", "--json"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = json_of(&out);
+    let cases = v["cases"].as_array().unwrap();
+    let names: Vec<&str> = cases.iter().map(|c| c["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "fig5[maneuver.scale=0.25]",
+            "fig5[maneuver.scale=0.5]",
+            "fig5[maneuver.scale=1]"
+        ]
+    );
+    let measured = |k: usize, c: &serde_json::Value| c["checks"][k]["measured"].as_f64().unwrap();
+    let accel: Vec<f64> = cases.iter().map(|c| measured(0, c)).collect();
+    let roll: Vec<f64> = cases.iter().map(|c| measured(1, c)).collect();
+    println!("lateral acceleration {accel:?} m/s2, roll {roll:?} deg at scales 0.25, 0.5, 1");
+    assert!(accel[0] < accel[1] && accel[1] < accel[2], "{accel:?}");
+    assert!(roll[0] < roll[1] && roll[1] < roll[2], "{roll:?}");
+    // Small steering is the tyres' linear range: half the steering, half the acceleration.
+    let linear = accel[1] / accel[0];
+    assert!((1.8..2.2).contains(&linear), "0.5 against 0.25: {linear}");
+    // The Figure 5 rule peaks at its largest angle; 40 deg over it is the largest scale.
+    let e = refused("[case.vary]\nmaneuver.scale = [1, 1000]\n");
+    assert_eq!(e.key, "case[0].vary.maneuver.scale", "{e}");
+    assert!(e.reason.contains("outside [-"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

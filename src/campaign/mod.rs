@@ -163,9 +163,13 @@ fn result(
     keep_runs: bool,
 ) -> CaseResult {
     let checks = judge(case, &run.record, records);
+    let passed = run.incomplete.is_none() && checks.iter().all(|c| c.passed);
+    // A variant's trace is kept only when it failed: a report plots the failing ones, and
+    // memory stays flat in the number of variants that pass.
+    let keep = keep_runs && (case.variant.is_none() || !passed);
     CaseResult {
         name: case.name.clone(),
-        passed: run.incomplete.is_none() && checks.iter().all(|c| c.passed),
+        passed,
         not_run: None,
         incomplete: run.incomplete.clone(),
         checks,
@@ -177,7 +181,7 @@ fn result(
         duration_s: case.duration_s,
         wall_s,
         variant: case.variant.clone(),
-        run: keep_runs.then_some(run),
+        run: keep.then_some(run),
     }
 }
 
@@ -195,7 +199,8 @@ use shard::references;
 /// Runs the `selected` cases of `suite` (and those their relative bounds name) one after
 /// another, judging each as soon as the cases it is measured against have run. Memory stays
 /// bounded by one case's trace: a case's record is kept only while another case still needs it,
-/// and its trace (`CaseResult::run`, for plots) only with `keep_runs`. `after_case` is called
+/// and its trace (`CaseResult::run`, for plots) only with `keep_runs`, and of a variant only
+/// when it failed. `after_case` is called
 /// after each case's run (an error there ends the campaign: an ECU process that ended, say); an
 /// error of a case's run ends it too, with the case's name. A case the plant under test cannot
 /// run (a road case against a plant in another process) is not run, and says why; a case measured against it then
@@ -271,54 +276,53 @@ pub fn run_cases(
     let mut records: HashMap<String, metrics::RunRecord> = HashMap::new();
     let mut waiting: Vec<(&Case, CaseRun, f64)> = Vec::new();
     let mut judged: HashMap<String, CaseResult> = HashMap::new();
-    // Lockstep cases run `jobs` at a time, a few chunks' worth ahead at most (memory stays a
-    // few traces per job); their results are taken in suite order, as one at a time would.
-    let jobs = match mode {
-        Mode::Lockstep { jobs } => (*jobs).max(1),
-        Mode::RealTime(_) => 1,
-    };
-    let chunk = if jobs == 1 { 1 } else { jobs * 4 };
-    for (c0, part) in needed.chunks(chunk).enumerate() {
-        let first = c0 * chunk;
-        let runs: Vec<Option<anyhow::Result<(CaseRun, f64)>>> = if jobs == 1 {
-            part.iter()
-                .enumerate()
-                .map(|(j, case)| run_one(case, first + j, bus, mode, logs, keep_runs))
-                .collect()
-        } else {
-            parallel(part, jobs, |j, case| {
-                run_one(case, first + j, bus, mode, &mut (), keep_runs)
-            })
+    let mut take = |k: usize, run: Option<anyhow::Result<(CaseRun, f64)>>| -> anyhow::Result<()> {
+        let case = needed[k];
+        let Some(run) = run else {
+            if let Some(why) = external::cannot_run(case) {
+                judged.insert(case.name.clone(), not_run(case, why));
+            }
+            return Ok(());
         };
-        for (case, run) in part.iter().zip(runs) {
-            let Some(run) = run else {
-                if let Some(why) = external::cannot_run(case) {
-                    judged.insert(case.name.clone(), not_run(case, why));
-                }
-                continue;
-            };
-            let (run, wall_s) = run.map_err(|e| e.context(format!("case {}", case.name)))?;
-            after_case(case)?;
-            if referenced.contains(case.name.as_str()) {
-                records.insert(case.name.clone(), run.record.clone());
-            }
-            if is_selected(case) {
-                waiting.push((case, run, wall_s));
-            }
-            let (ready, still): (Vec<_>, Vec<_>) = waiting
-                .into_iter()
-                .partition(|(c, _, _)| references(c).all(|r| records.contains_key(r)));
-            waiting = still;
-            for (c, run, wall_s) in ready {
-                judged.insert(c.name.clone(), result(c, run, wall_s, &records, keep_runs));
-                for r in references(c).collect::<HashSet<_>>() {
-                    if let Some(n) = readers.get_mut(r) {
-                        *n -= 1;
-                        if *n == 0 {
-                            records.remove(r);
-                        }
+        let (run, wall_s) = run.map_err(|e| e.context(format!("case {}", case.name)))?;
+        after_case(case)?;
+        if referenced.contains(case.name.as_str()) {
+            records.insert(case.name.clone(), run.record.clone());
+        }
+        if is_selected(case) {
+            waiting.push((case, run, wall_s));
+        }
+        let (ready, still): (Vec<_>, Vec<_>) = std::mem::take(&mut waiting)
+            .into_iter()
+            .partition(|(c, _, _)| references(c).all(|r| records.contains_key(r)));
+        waiting = still;
+        for (c, run, wall_s) in ready {
+            judged.insert(c.name.clone(), result(c, run, wall_s, &records, keep_runs));
+            for r in references(c).collect::<HashSet<_>>() {
+                if let Some(n) = readers.get_mut(r) {
+                    *n -= 1;
+                    if *n == 0 {
+                        records.remove(r);
                     }
                 }
+            }
+        }
+        Ok(())
+    };
+    // Lockstep cases run `jobs` at a time, at most a few per job ahead of the one taken next
+    // (memory stays a few traces per job); their results are taken in suite order, as one at a
+    // time would.
+    match mode {
+        Mode::Lockstep { jobs } if *jobs > 1 => in_order(
+            &needed,
+            *jobs,
+            *jobs * 4,
+            |k, case| run_one(case, k, bus, mode, &mut (), keep_runs),
+            &mut take,
+        )?,
+        _ => {
+            for (k, case) in needed.iter().enumerate() {
+                take(k, run_one(case, k, bus, mode, logs, keep_runs))?;
             }
         }
     }
@@ -372,31 +376,135 @@ fn run_one(
     Some(run.map(|r| (r, t0.elapsed().as_secs_f64())))
 }
 
-/// `f` over `items` on `jobs` threads, each taking the next item; the results in `items`' order.
-fn parallel<T: Sync, R: Send>(
+/// `f` over `items` on `jobs` threads, each taking the next item, and `take` of each result in
+/// `items`' order, as soon as it and those before it are done; at most `ahead` items are run
+/// or waiting to be taken at once. An error of `take` stops the run (the items running finish,
+/// no more start) and is returned.
+fn in_order<T: Sync, R: Send>(
     items: &[T],
     jobs: usize,
+    ahead: usize,
     f: impl Fn(usize, &T) -> R + Sync,
-) -> Vec<R> {
-    use std::sync::Mutex;
-    use std::sync::atomic::{AtomicUsize, Ordering};
-    let next = AtomicUsize::new(0);
-    let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
+    take: &mut dyn FnMut(usize, R) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let (todo_tx, todo_rx) = crossbeam_channel::unbounded::<usize>();
+    let (done_tx, done_rx) = crossbeam_channel::unbounded::<(usize, std::thread::Result<R>)>();
+    let stop = AtomicBool::new(false);
+    let ahead = ahead.max(jobs);
     std::thread::scope(|s| {
+        // Dropped when this closure returns (an error, a panic resumed): the workers then end.
+        let todo_tx = todo_tx;
         for _ in 0..jobs.min(items.len()) {
-            s.spawn(|| {
-                loop {
-                    let j = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(item) = items.get(j) else { break };
-                    let r = f(j, item);
-                    out.lock().expect("results lock")[j] = Some(r);
+            let (todo_rx, done_tx, f, stop) = (todo_rx.clone(), done_tx.clone(), &f, &stop);
+            s.spawn(move || {
+                for k in todo_rx {
+                    if stop.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    let r = catch_unwind(AssertUnwindSafe(|| f(k, &items[k])));
+                    if done_tx.send((k, r)).is_err() {
+                        break;
+                    }
                 }
             });
         }
-    });
-    out.into_inner()
-        .expect("results lock")
-        .into_iter()
-        .map(|r| r.expect("every item ran"))
-        .collect()
+        drop(done_tx);
+        let mut issued = 0;
+        let issue = |issued: &mut usize| {
+            if *issued < items.len() {
+                let _ = todo_tx.send(*issued);
+                *issued += 1;
+            }
+        };
+        for _ in 0..ahead {
+            issue(&mut issued);
+        }
+        let mut done: std::collections::BTreeMap<usize, std::thread::Result<R>> =
+            Default::default();
+        for next in 0..items.len() {
+            let r = loop {
+                if let Some(r) = done.remove(&next) {
+                    break r.unwrap_or_else(|panic| resume_unwind(panic));
+                }
+                // Every issued item's result comes back, a panic's too.
+                let (k, r) = done_rx
+                    .recv()
+                    .expect("the workers outlive the issued items");
+                done.insert(k, r);
+            };
+            if let Err(e) = take(next, r) {
+                stop.store(true, Ordering::Relaxed);
+                return Err(e);
+            }
+            issue(&mut issued);
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::in_order;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    #[test]
+    fn results_are_taken_in_order_and_an_error_stops_the_items_not_yet_issued() {
+        // Item k takes longer the smaller k is: they finish out of order.
+        let items: Vec<u64> = (0..40).collect();
+        let slow = |k: usize, x: &u64| {
+            std::thread::sleep(std::time::Duration::from_micros(200 * (40 - k as u64)));
+            x * 10
+        };
+        let mut seen = Vec::new();
+        in_order(&items, 3, 6, slow, &mut |k, r| {
+            seen.push((k, r));
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(
+            seen,
+            (0..40).map(|k| (k, k as u64 * 10)).collect::<Vec<_>>()
+        );
+
+        let ran = AtomicUsize::new(0);
+        let e = in_order(
+            &items,
+            2,
+            4,
+            |_, x| {
+                ran.fetch_add(1, Ordering::Relaxed);
+                *x
+            },
+            &mut |k, _| {
+                if k == 5 {
+                    anyhow::bail!("stop at 5")
+                } else {
+                    Ok(())
+                }
+            },
+        )
+        .unwrap_err();
+        assert_eq!(e.to_string(), "stop at 5");
+        // Items 0-5 were taken, at most 4 more were issued before the error.
+        let ran = ran.load(Ordering::Relaxed);
+        assert!((6..=10).contains(&ran), "{ran} items ran");
+    }
+
+    #[test]
+    #[should_panic(expected = "item 3 panicked")]
+    fn a_panic_of_an_item_reaches_the_caller() {
+        let items: Vec<usize> = (0..10).collect();
+        let _ = in_order(
+            &items,
+            2,
+            4,
+            |_, &x| {
+                assert!(x != 3, "item 3 panicked");
+                x
+            },
+            &mut |_, _| Ok(()),
+        );
+    }
 }

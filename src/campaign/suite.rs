@@ -52,7 +52,7 @@ use crate::bus::BusProfile;
 use crate::bus::quantity::Output;
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
-use crate::model::limits::{CASE_DURATION_S, SPEED_KMH};
+use crate::model::limits::{CASE_DURATION_S, ROAD_WHEEL_ANGLE_DEG, SPEED_KMH};
 use crate::model::param_table::Parameter;
 use crate::plant::inject::{Fault, FaultError, FaultKind, Scheduled, Target, TargetKind};
 
@@ -624,6 +624,7 @@ fn check_expect(e: &Expect, cases: &HashSet<String>, duration_s: f64) -> Result<
 enum Key {
     Speed,
     Bar,
+    ManeuverScale,
     Seed,
     RoadSeed,
     FaultFrom(usize),
@@ -636,6 +637,7 @@ impl Key {
         let key = match name {
             "speed_kmh" => Key::Speed,
             "bar" => Key::Bar,
+            "maneuver.scale" => Key::ManeuverScale,
             "seed" => Key::Seed,
             "road.seed" => {
                 let Some(road) = &case.road else {
@@ -673,9 +675,11 @@ impl Key {
                         }
                     }
                     _ => {
-                        return Err("not a key that varies (speed_kmh, bar, seed, road.seed, \
-                             fault.N.from_s, fault.N.value, vehicle.KEY)"
-                            .into());
+                        return Err(
+                            "not a key that varies (speed_kmh, bar, maneuver.scale, seed, \
+                             road.seed, fault.N.from_s, fault.N.value, vehicle.KEY)"
+                                .into(),
+                        );
                     }
                 }
             }
@@ -687,6 +691,12 @@ impl Key {
     fn range(self, case: &Case, dt: f64) -> Option<(f64, f64)> {
         match self {
             Key::Speed => Some((SPEED_KMH.min, SPEED_KMH.max)),
+            // As far as the steering command's range lets the rule's largest angle go.
+            Key::ManeuverScale => {
+                let peak = case.rule.peak_angle().to_degrees();
+                let most = ROAD_WHEEL_ANGLE_DEG.max / peak;
+                (peak > 0.0).then_some((-most, most))
+            }
             Key::Seed | Key::RoadSeed => Some((0.0, u32::MAX as f64)),
             Key::FaultFrom(n) => Some((0.0, case.faults[n].0.to_s - dt)),
             Key::Vehicle(p) => Some((p.min, p.max)),
@@ -976,6 +986,7 @@ fn apply(
                 other => return Err(format!("`{other}` is not one of none, passive, active")),
             }
         }
+        Key::ManeuverScale => case.rule = case.rule.scaled(x),
         Key::Seed => case.seed = x as u64,
         Key::RoadSeed => {
             let road = case.road.as_ref().ok_or("the case has no road")?;

@@ -15,7 +15,8 @@
 //! "vehicle.active_bar.time_constant_s" = { normal = [0.02, 0.005] }
 //! ```
 //!
-//! Keys: `speed_kmh`, `bar` (a grid of names), `seed` (the faults' noise seed), `road.seed`
+//! Keys: `speed_kmh`, `bar` (a grid of names), `maneuver.scale` (the steering rule's angles
+//! multiplied, held to the steering command's range), `seed` (the faults' noise seed), `road.seed`
 //! (every ISO 8608 section of the case's road), `fault.N.from_s` and `fault.N.value` (the
 //! case's N-th fault, 0-based), and `vehicle.KEY` for any number of the vehicle file
 //! (`rollplant_model::model::param_table`), held to its range. A sampled value is clipped to
@@ -75,6 +76,59 @@ pub struct VariedSummary {
     pub pass_rate: f64,
     /// The worst variant: the one whose failing or tightest check has the least margin.
     pub worst: Option<Worst>,
+    /// Each numeric metric the variants' checks measured, spread over the variants, in the
+    /// order the case's checks name them.
+    #[serde(default)]
+    pub spreads: Vec<MetricSpread>,
+}
+
+/// One metric's values over a varied case's variants (those that measured it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MetricSpread {
+    /// The metric, with its window when it has one, as its checks name it (`max_roll_deg`).
+    pub metric: String,
+    /// Variants that measured it.
+    pub measured: usize,
+    /// Variants that failed a check of it.
+    pub failed: usize,
+    /// Smallest value.
+    pub min: f64,
+    /// 5th percentile (linear between the sorted values).
+    pub p5: f64,
+    /// Median.
+    pub median: f64,
+    /// 95th percentile.
+    pub p95: f64,
+    /// Largest value.
+    pub max: f64,
+    /// Mean.
+    pub mean: f64,
+}
+
+impl MetricSpread {
+    /// The spread of `values` (finite; at least one), `failed` of whose variants failed.
+    fn of(metric: &str, values: &mut [f64], failed: usize) -> Self {
+        values.sort_by(f64::total_cmp);
+        Self {
+            metric: metric.to_owned(),
+            measured: values.len(),
+            failed,
+            min: values[0],
+            p5: quantile(values, 0.05),
+            median: quantile(values, 0.5),
+            p95: quantile(values, 0.95),
+            max: values[values.len() - 1],
+            mean: values.iter().sum::<f64>() / values.len() as f64,
+        }
+    }
+}
+
+/// The `q` quantile of `sorted` (not empty), linear between the two nearest ranks (Hyndman and
+/// Fan's type 7, numpy's default).
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let h = (sorted.len() - 1) as f64 * q.clamp(0.0, 1.0);
+    let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+    sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
 }
 
 /// The worst variant of a varied case.
@@ -88,6 +142,9 @@ pub struct Worst {
     pub passed: bool,
     /// Its least-margin check, as `metric = measured, limit` (or why the run did not complete).
     pub check: String,
+    /// That check's metric, with its window (empty when the run did not complete).
+    #[serde(default)]
+    pub metric: String,
     /// That check's margin as a fraction of its bound: positive inside, negative outside (`None`
     /// for a check with no numeric bound, which counts as the worst when it fails).
     pub margin: Option<f64>,
@@ -117,6 +174,8 @@ pub fn summarize(cases: &[super::CaseResult]) -> Vec<VariedSummary> {
     // (score, name) of each summary's worst so far: the least margin, a failure without one
     // below every number.
     let mut worst_score: Vec<f64> = Vec::new();
+    // Per summary, each metric's values and how many of them failed a check.
+    let mut values: Vec<Vec<(String, Vec<f64>, usize)>> = Vec::new();
     for c in cases {
         let Some(v) = &c.variant else { continue };
         if c.not_run.is_some() {
@@ -132,17 +191,46 @@ pub fn summarize(cases: &[super::CaseResult]) -> Vec<VariedSummary> {
                     passed: 0,
                     pass_rate: 0.0,
                     worst: None,
+                    spreads: Vec::new(),
                 });
                 worst_score.push(f64::INFINITY);
+                values.push(Vec::new());
                 out.len() - 1
             }
         };
+        for (j, check) in c.checks.iter().enumerate() {
+            // A metric two checks bound (an absolute and a relative bound) counts once.
+            let counted = c.checks[..j].iter().any(|o| o.metric == check.metric);
+            let Some(super::metrics::Value::Number(x)) = check.measured else {
+                continue;
+            };
+            if counted || !x.is_finite() {
+                continue;
+            }
+            let failing = c
+                .checks
+                .iter()
+                .any(|o| o.metric == check.metric && !o.passed);
+            let metrics = &mut values[k];
+            match metrics.iter_mut().find(|(m, _, _)| *m == check.metric) {
+                Some((_, xs, failed)) => {
+                    xs.push(x);
+                    *failed += usize::from(failing);
+                }
+                None => metrics.push((check.metric.clone(), vec![x], usize::from(failing))),
+            }
+        }
         let s = &mut out[k];
         s.variants += 1;
         s.passed += usize::from(c.passed);
         s.pass_rate = s.passed as f64 / s.variants as f64;
-        let (score, check, m) = match &c.incomplete {
-            Some(why) => (f64::NEG_INFINITY, format!("incomplete: {why}"), None),
+        let (score, check, metric, m) = match &c.incomplete {
+            Some(why) => (
+                f64::NEG_INFINITY,
+                format!("incomplete: {why}"),
+                String::new(),
+                None,
+            ),
             None => c
                 .checks
                 .iter()
@@ -153,10 +241,10 @@ pub fn summarize(cases: &[super::CaseResult]) -> Vec<VariedSummary> {
                         (None, true) => f64::INFINITY,
                         (None, false) => f64::NEG_INFINITY,
                     };
-                    (score, k.line(), m)
+                    (score, k.line(), k.metric.clone(), m)
                 })
                 .min_by(|a, b| a.0.total_cmp(&b.0))
-                .unwrap_or((f64::INFINITY, String::new(), None)),
+                .unwrap_or((f64::INFINITY, String::new(), String::new(), None)),
         };
         if s.worst.is_none() || score < worst_score[k] {
             worst_score[k] = score;
@@ -165,9 +253,16 @@ pub fn summarize(cases: &[super::CaseResult]) -> Vec<VariedSummary> {
                 values: v.values.clone(),
                 passed: c.passed,
                 check,
+                metric,
                 margin: m,
             });
         }
+    }
+    for (s, metrics) in out.iter_mut().zip(values) {
+        s.spreads = metrics
+            .into_iter()
+            .map(|(m, mut xs, failed)| MetricSpread::of(&m, &mut xs, failed))
+            .collect();
     }
     out
 }

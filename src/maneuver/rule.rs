@@ -250,6 +250,21 @@ impl SteeringRule {
         a0 + (a1 - a0) * (t - t0) / (t1 - t0)
     }
 
+    /// The rule with every angle multiplied by `factor` (the manoeuvre's size: 0.5 steers half
+    /// as far, -1 the other way), its timing and name unchanged.
+    pub fn scaled(&self, factor: f64) -> Self {
+        Self {
+            label: format!("{}, scaled by {factor}", self.label),
+            angles: self.angles.iter().map(|a| a * factor).collect(),
+            ..self.clone()
+        }
+    }
+
+    /// The largest road-wheel angle of the rule, in magnitude, rad.
+    pub fn peak_angle(&self) -> f64 {
+        self.angles.iter().fold(0.0, |m, a| m.max(a.abs()))
+    }
+
     /// The breakpoints as (time s, angle rad).
     pub fn breakpoints(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
         self.times.iter().copied().zip(self.angles.iter().copied())
@@ -259,6 +274,16 @@ impl SteeringRule {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_scaled_rule_steers_in_proportion_at_the_same_times() {
+        let r = SteeringRule::parse("t", "time_s,road_wheel_angle_deg\n0,0\n1,4\n2,-2\n").unwrap();
+        let half = r.scaled(-0.5);
+        assert_eq!(half.duration_s, r.duration_s);
+        assert!((half.angle_at(1.5) + 0.5 * r.angle_at(1.5)).abs() < 1e-15);
+        assert!((r.peak_angle() - 4f64.to_radians()).abs() < 1e-15);
+        assert!((half.peak_angle() - 2f64.to_radians()).abs() < 1e-15);
+    }
 
     #[test]
     fn interpolates_linearly_and_holds_after_the_last_row() {

@@ -9,6 +9,7 @@
 pub mod bus;
 pub mod explain;
 pub mod netns;
+pub mod report;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -7,6 +7,10 @@ Usage: html_report.py links INDEX.html  -> JSON list of {"tag", "url"}: every <a
                                            "points": [[x, y], ...]}], "rects": [{"x", "y",
                                            "width", "height", "fill"}]}: the limit lines
                                            (<g class="limit">) and the filled rectangles
+       html_report.py anchors INDEX.html -> JSON {"ids": [...], "fragments": [...]}: the
+                                           page's element ids and its in-page "#..." links
+       html_report.py runs PLOT.svg     -> JSON list of {"verdict", "title"}: the runs' points
+                                           of a plot over variants (<g class="run pass|fail">)
 """
 
 import json
@@ -25,6 +29,39 @@ class Links(HTMLParser):
         url = attrs.get("href") if tag == "a" else attrs.get("src") if tag == "img" else None
         if url is not None and not url.startswith("#"):
             self.links.append({"tag": tag, "url": url})
+
+
+class Anchors(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.ids, self.fragments = [], []
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        if "id" in attrs:
+            self.ids.append(attrs["id"])
+        href = attrs.get("href") if tag == "a" else None
+        if href is not None and href.startswith("#"):
+            self.fragments.append(href[1:])
+
+
+def anchors(path):
+    parser = Anchors()
+    with open(path, encoding="utf-8") as f:
+        parser.feed(f.read())
+    parser.close()
+    return {"ids": parser.ids, "fragments": parser.fragments}
+
+
+def runs(path):
+    root = ET.parse(path).getroot()
+    found = []
+    for g in root.iter(SVG + "g"):
+        classes = g.get("class", "").split()
+        if "run" in classes:
+            verdict = "fail" if "fail" in classes else "pass"
+            found.append({"verdict": verdict, "title": g.findtext(SVG + "title")})
+    return found
 
 
 def links(path):
@@ -78,6 +115,10 @@ def main():
         json.dump(links(path), sys.stdout)
     elif mode == "limits":
         json.dump(limits(path), sys.stdout)
+    elif mode == "anchors":
+        json.dump(anchors(path), sys.stdout)
+    elif mode == "runs":
+        json.dump(runs(path), sys.stdout)
     else:
         raise SystemExit(f"unknown mode {mode!r}")
 

@@ -11,10 +11,13 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use crate::campaign::metrics::Value;
+use crate::campaign::vary::{Setting, VariedSummary};
 use crate::campaign::{CampaignReport, CaseResult, Check};
 use crate::commands::recorder::CandumpFile;
 use crate::model::WHEEL_NAMES;
-use crate::report::{Limit, Panel, Series, plot_panels};
+use crate::report::{
+    Histogram, Limit, Panel, Point, Scatter, Series, plot_histograms, plot_panels, plot_scatters,
+};
 
 /// The files a campaign wrote besides the report's own (which [`write_report`] adds), each with
 /// what it is: the index links those that exist.
@@ -55,6 +58,9 @@ pub fn write_report(report: &CampaignReport, dir: &Path, written: &Written) -> a
                 log,
             ));
         }
+    }
+    for v in &report.varied {
+        files.cases.extend(write_varied_plots(report, v, dir)?);
     }
     files.cases.extend(written.cases.iter().cloned());
     let path = dir.join("index.html");
@@ -158,12 +164,17 @@ fn varied_table(report: &CampaignReport) -> String {
             "fail"
         };
         let (worst, values, check) = match &v.worst {
+            // A variant that passed has no section of its own (see `has_section`).
             Some(w) => (
-                format!(
-                    "<a href=\"#{}\">{}</a>",
-                    file_stem(&w.name),
+                if w.passed {
                     escape(&w.name)
-                ),
+                } else {
+                    format!(
+                        "<a href=\"#{}\">{}</a>",
+                        file_stem(&w.name),
+                        escape(&w.name)
+                    )
+                },
                 escape(
                     &w.values
                         .iter()
@@ -177,8 +188,9 @@ fn varied_table(report: &CampaignReport) -> String {
         };
         let _ = writeln!(
             h,
-            "<tr class=\"{cls}\"><td>{}</td><td>{}</td><td>{} of {}</td><td>{:.1} %</td>\
-             <td>{worst}</td><td>{values}</td><td>{check}</td></tr>",
+            "<tr class=\"{cls}\"><td><a href=\"#varied-{}\">{}</a></td><td>{}</td><td>{} of {}</td>\
+             <td>{:.1} %</td><td>{worst}</td><td>{values}</td><td>{check}</td></tr>",
+            file_stem(&v.case),
             escape(&v.case),
             escape(&v.keys.join(", ")),
             v.passed,
@@ -188,6 +200,217 @@ fn varied_table(report: &CampaignReport) -> String {
     }
     h += "</table>\n";
     h
+}
+
+/// The variants of the varied case `v` that ran.
+fn variants_of<'a>(report: &'a CampaignReport, v: &VariedSummary) -> Vec<&'a CaseResult> {
+    report
+        .cases
+        .iter()
+        .filter(|c| c.not_run.is_none() && c.variant.as_ref().is_some_and(|x| x.of == v.case))
+        .collect()
+}
+
+/// `c`'s value of `metric` (the first check of it), if it measured a finite number.
+fn measured(c: &CaseResult, metric: &str) -> Option<f64> {
+    match c.checks.iter().find(|k| k.metric == metric)?.measured {
+        Some(Value::Number(x)) if x.is_finite() => Some(x),
+        _ => None,
+    }
+}
+
+/// The bounds every variant holds `metric` to alike (the absolute ones; a relative bound is a
+/// number of its own per variant), as (label, value).
+fn common_bounds(variants: &[&CaseResult], metric: &str) -> Vec<(String, f64)> {
+    let Some(first) = variants.first() else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for k in first
+        .checks
+        .iter()
+        .filter(|k| k.metric == metric && k.against.is_none())
+    {
+        for bound in [k.min, k.max].into_iter().flatten() {
+            let alike = variants.iter().all(|c| {
+                c.checks
+                    .iter()
+                    .any(|o| o.metric == metric && o.against.is_none() && o.limit == k.limit)
+            });
+            if alike {
+                out.push((format!("limit {}", k.limit), bound));
+            }
+        }
+    }
+    out
+}
+
+/// The metrics plotted against the varied keys: the worst variant's (the tightest check's)
+/// first, then the others the variants measured.
+fn plotted_metrics(v: &VariedSummary) -> Vec<&str> {
+    let mut out: Vec<&str> = Vec::new();
+    if let Some(w) = &v.worst
+        && v.spreads.iter().any(|s| s.metric == w.metric)
+    {
+        out.push(&w.metric);
+    }
+    for s in &v.spreads {
+        if !out.contains(&s.metric.as_str()) {
+            out.push(&s.metric);
+        }
+    }
+    out
+}
+
+/// The varied case `v`'s plots into `dir`: each metric's histogram over the variants (one
+/// file), and each metric against every varied key (a file per metric), the failing variants
+/// marked; as (varied case, what, path) for the index.
+fn write_varied_plots(
+    report: &CampaignReport,
+    v: &VariedSummary,
+    dir: &Path,
+) -> anyhow::Result<Vec<(String, String, PathBuf)>> {
+    let variants = variants_of(report, v);
+    let stem = file_stem(&v.case);
+    let mut out = Vec::new();
+    let histograms: Vec<Histogram> = v
+        .spreads
+        .iter()
+        .map(|s| Histogram {
+            title: format!("{} over {} variants", s.metric, s.measured),
+            x_label: s.metric.clone(),
+            values: variants
+                .iter()
+                .filter_map(|c| measured(c, &s.metric).map(|x| (x, !c.passed)))
+                .collect(),
+            limits: common_bounds(&variants, &s.metric),
+        })
+        .collect();
+    if !histograms.is_empty() {
+        let path = dir.join(format!("{stem}.spread.svg"));
+        plot_histograms(&path, &histograms)?;
+        out.push((
+            v.case.clone(),
+            "each metric's distribution over the variants (SVG)".into(),
+            path,
+        ));
+    }
+    for metric in plotted_metrics(v) {
+        let bounds = common_bounds(&variants, metric);
+        let charts: Vec<Scatter> = v
+            .keys
+            .iter()
+            .enumerate()
+            .map(|(j, key)| {
+                let mut names: Vec<String> = Vec::new();
+                let points = variants
+                    .iter()
+                    .filter_map(|c| {
+                        let y = measured(c, metric)?;
+                        let (_, setting) = c.variant.as_ref()?.values.get(j)?;
+                        let x = match setting {
+                            Setting::Number(x) => *x,
+                            Setting::Text(t) => match names.iter().position(|n| n == t) {
+                                Some(k) => k as f64,
+                                None => {
+                                    names.push(t.clone());
+                                    (names.len() - 1) as f64
+                                }
+                            },
+                        };
+                        Some(Point {
+                            x,
+                            y,
+                            failed: !c.passed,
+                            label: format!(
+                                "{}: {metric} = {y:.4}{}",
+                                c.name,
+                                if c.passed { "" } else { " (failed)" }
+                            ),
+                        })
+                    })
+                    .collect();
+                Scatter {
+                    title: format!("{metric} against {key}"),
+                    x_label: key.clone(),
+                    y_label: metric.to_owned(),
+                    points,
+                    x_names: names,
+                    limits: bounds.clone(),
+                }
+            })
+            .collect();
+        let path = dir.join(format!("{stem}.{}.svg", file_stem(metric)));
+        plot_scatters(&path, &charts)?;
+        out.push((
+            v.case.clone(),
+            format!("{metric} against each varied key, the failing variants marked (SVG)"),
+            path,
+        ));
+    }
+    Ok(out)
+}
+
+/// A section per varied case: each metric's distribution (a table and its histograms) and the
+/// plots of the metrics against the varied keys, with the files they are in.
+fn varied_sections(report: &CampaignReport, dir: &Path, files: &Written) -> String {
+    let mut h = String::new();
+    for v in &report.varied {
+        let stem = file_stem(&v.case);
+        let _ = writeln!(
+            h,
+            "<h2 id=\"varied-{stem}\">{}: {} of {} variants passed ({:.1} %)</h2>",
+            escape(&v.case),
+            v.passed,
+            v.variants,
+            v.pass_rate * 100.0
+        );
+        if !v.spreads.is_empty() {
+            let _ = writeln!(
+                h,
+                "<table class=\"spread\" id=\"spread-{stem}\"><tr><th>metric</th><th>variants \
+                 measured</th><th>failed a check of it</th><th>min</th><th>5 %</th><th>median</th>\
+                 <th>95 %</th><th>max</th><th>mean</th></tr>"
+            );
+            for s in &v.spreads {
+                let cls = if s.failed == 0 { "pass" } else { "fail" };
+                let _ = writeln!(
+                    h,
+                    "<tr class=\"{cls}\"><td>{}</td><td>{}</td><td>{}</td><td>{:.4}</td><td>{:.4}</td>\
+                     <td>{:.4}</td><td>{:.4}</td><td>{:.4}</td><td>{:.4}</td></tr>",
+                    escape(&s.metric),
+                    s.measured,
+                    s.failed,
+                    s.min,
+                    s.p5,
+                    s.median,
+                    s.p95,
+                    s.max,
+                    s.mean
+                );
+            }
+            h += "</table>\n";
+        }
+        let own: Vec<(&str, &Path)> = files
+            .cases
+            .iter()
+            .filter(|(case, _, _)| *case == v.case)
+            .map(|(_, what, path)| (what.as_str(), path.as_path()))
+            .collect();
+        h += &file_list(&format!("varied-{stem}-files"), dir, &own);
+        for (what, path) in &own {
+            if let Some(src) = link_from(dir, path) {
+                let _ = writeln!(h, "<img src=\"{src}\" alt=\"{}\">", escape(what));
+            }
+        }
+    }
+    h
+}
+
+/// Whether `c` has a section of its own below the table: every case but a variant that
+/// passed (its trace was not kept: see [`crate::campaign::run_cases`]).
+fn has_section(c: &CaseResult) -> bool {
+    c.variant.is_none() || !c.passed
 }
 
 fn index(report: &CampaignReport, dir: &Path, files: &Written) -> String {
@@ -202,7 +425,7 @@ fn index(report: &CampaignReport, dir: &Path, files: &Written) -> String {
          </style></head><body>\n<h1>rollplant test: {suite}</h1>\n\
          <p>{file} &mdash; ECU under test: {ecu} &mdash; {mode}</p>\n\
          <p id=\"totals\"><b>{passed} passed, {failed} failed{not_run}</b>; {sim:.1} s simulated in {wall:.2} s.</p>\n\
-         {varied}<table id=\"cases\"><tr><th>case</th><th>verdict</th><th>faults injected</th><th>metric</th>\
+         {varied}{sections}<table id=\"cases\"><tr><th>case</th><th>verdict</th><th>faults injected</th><th>metric</th>\
          <th>measured</th><th>limit</th></tr>\n",
         suite = escape(&report.suite),
         file = escape(&report.file),
@@ -217,6 +440,7 @@ fn index(report: &CampaignReport, dir: &Path, files: &Written) -> String {
         sim = report.simulated_s,
         wall = report.wall_s,
         varied = varied_table(report),
+        sections = varied_sections(report, dir, files),
     );
     for c in &report.cases {
         let rows = c.checks.len().max(1);
@@ -241,10 +465,17 @@ fn index(report: &CampaignReport, dir: &Path, files: &Written) -> String {
             .join("<br>");
         let _ = write!(
             h,
-            "<tr class=\"{verdict}\"><td rowspan=\"{rows}\"><a href=\"#{stem}\">{name}</a></td>\
+            "<tr class=\"{verdict}\"><td rowspan=\"{rows}\">{name}</td>\
              <td rowspan=\"{rows}\">{v}{why}</td><td rowspan=\"{rows}\">{faults}</td>",
-            stem = file_stem(&c.name),
-            name = escape(&c.name),
+            name = if has_section(c) {
+                format!(
+                    "<a href=\"#{}\">{}</a>",
+                    file_stem(&c.name),
+                    escape(&c.name)
+                )
+            } else {
+                escape(&c.name)
+            },
             v = if c.not_run.is_some() {
                 "NOT RUN".into()
             } else {
@@ -302,7 +533,7 @@ fn index(report: &CampaignReport, dir: &Path, files: &Written) -> String {
             escape(out)
         );
     }
-    for c in &report.cases {
+    for c in report.cases.iter().filter(|c| has_section(c)) {
         let stem = file_stem(&c.name);
         let _ = writeln!(
             h,

@@ -122,7 +122,8 @@ pub fn report_text(report: &CampaignReport) -> String {
     }
 }
 
-/// A varied case's summary: its pass rate and its worst variant, with its values.
+/// A varied case's summary: its pass rate, its worst variant with its values, and each
+/// metric's spread over the variants.
 pub fn varied_line(v: &crate::campaign::vary::VariedSummary) -> String {
     let mut t = format!(
         "VARIED {}: {} of {} variants passed ({:.1} %) over {}\n",
@@ -142,6 +143,21 @@ pub fn varied_line(v: &crate::campaign::vary::VariedSummary) -> String {
             w.margin
                 .map(|m| format!(" (margin {:+.1} % of the bound)", m * 100.0))
                 .unwrap_or_default()
+        );
+    }
+    for s in &v.spreads {
+        t += &format!(
+            "     {} over {} variants: min {:.4}, median {:.4}, 95 % {:.4}, max {:.4}{}\n",
+            s.metric,
+            s.measured,
+            s.min,
+            s.median,
+            s.p95,
+            s.max,
+            match s.failed {
+                0 => String::new(),
+                n => format!(" ({n} failed a check of it)"),
+            }
         );
     }
     t
