@@ -442,6 +442,37 @@ fn a_missing_duplicated_or_foreign_shard_is_an_error_naming_it() {
         stderr(&out)
     );
 
+    // A shard of another car (a vehicle file given to it alone).
+    let other_car = rollplant(&[
+        "test",
+        SWEEP,
+        "--lockstep",
+        "--only",
+        "fig5-grid",
+        "--ecu",
+        "silent",
+        "--vehicle",
+        "hil-config/vehicle.toml",
+        "--shard",
+        "3/3",
+        "--json",
+    ]);
+    assert!(
+        matches!(status(&other_car), Some(0 | 1)),
+        "{}",
+        stderr(&other_car)
+    );
+    put("other-car", 1, &shards[0]);
+    put("other-car", 2, &shards[1]);
+    put("other-car", 3, &other_car.stdout);
+    let out = merge(&[&sub("other-car")]);
+    assert_eq!(status(&out), Some(2));
+    assert!(
+        stderr(&out).contains("shard-3.json (shard 3/3): set-up (the plant config, vehicle"),
+        "{}",
+        stderr(&out)
+    );
+
     // Not a shard's report, not a report at all.
     put("unsharded", 1, &whole.stdout);
     let out = merge(&[&sub("unsharded")]);

@@ -80,6 +80,13 @@ pub fn merge(reports: Vec<(String, CampaignReport)>) -> Result<CampaignReport, M
         if a.version != b.version {
             return Err(differs("rollplant version", &a.version, &b.version));
         }
+        if a.setup_sha256 != b.setup_sha256 {
+            return Err(differs(
+                "set-up (the plant config, vehicle, bus profile, DBC or roads; sha256)",
+                &a.setup_sha256,
+                &b.setup_sha256,
+            ));
+        }
         if first.ecu != r.ecu {
             return Err(differs("ECU", &first.ecu, &r.ecu));
         }
@@ -260,6 +267,7 @@ mod tests {
                 cases_sha256: names_sha256(NAMES),
                 cases: NAMES.len(),
                 version: "0.1.0".into(),
+                setup_sha256: String::new(),
             },
             shard: Some(ShardInfo {
                 index,

@@ -297,6 +297,33 @@ pub struct SuiteIdentity {
     pub cases: usize,
     /// The version of rollplant that ran it.
     pub version: String,
+    /// SHA-256 of the other files the campaign read ([`setup_sha256`]: the plant config, the
+    /// vehicle file, the bus profile and its DBC, the cases' roads), hex: shards that ran
+    /// another car or bus are not one campaign.
+    #[serde(default)]
+    pub setup_sha256: String,
+}
+
+/// SHA-256 of `files`, each a name saying what it is and its bytes (`None`: the built-in one,
+/// as when no `--vehicle` is given), in the given order, hex: each name, then a 0 for a
+/// built-in file or a 1 and the bytes, each part its length as 8 bytes little-endian first.
+pub fn setup_sha256(files: &[(&str, Option<&[u8]>)]) -> String {
+    let mut h = Sha256::new();
+    let mut part = |bytes: &[u8]| {
+        h.update((bytes.len() as u64).to_le_bytes());
+        h.update(bytes);
+    };
+    for (name, bytes) in files {
+        part(name.as_bytes());
+        match bytes {
+            None => part(&[0]),
+            Some(b) => {
+                part(&[1]);
+                part(b);
+            }
+        }
+    }
+    hex(&h.finalize())
 }
 
 /// Lowercase hex of `bytes`.
@@ -323,6 +350,7 @@ impl SuiteIdentity {
             cases_sha256: names_sha256(selected.iter().map(|c| c.name.as_str())),
             cases: selected.len(),
             version: env!("CARGO_PKG_VERSION").to_owned(),
+            setup_sha256: String::new(),
         }
     }
 }
@@ -610,5 +638,18 @@ mod tests {
         );
         // The names' boundaries count: ["ab", "c"] is not ["a", "bc"].
         assert_ne!(names_sha256(["ab", "c"]), names_sha256(["a", "bc"]));
+        // A built-in file is not an empty one, and a file's name counts.
+        let v: &[u8] = b"mass = 1";
+        let base = setup_sha256(&[("vehicle", Some(v)), ("DBC", None)]);
+        assert_eq!(base, setup_sha256(&[("vehicle", Some(v)), ("DBC", None)]));
+        assert_ne!(
+            base,
+            setup_sha256(&[("vehicle", Some(v)), ("DBC", Some(&[]))])
+        );
+        assert_ne!(
+            base,
+            setup_sha256(&[("vehicle", Some(b"mass = 2")), ("DBC", None)])
+        );
+        assert_ne!(base, setup_sha256(&[("vehicl", Some(v)), ("DBC", None)]));
     }
 }

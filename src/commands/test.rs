@@ -165,6 +165,54 @@ pub struct Campaign {
     pub written: html::Written,
 }
 
+/// The hash of the files besides the suite that decide the campaign's verdicts (see
+/// [`SuiteIdentity::setup_sha256`]): the plant config, the vehicle file, the bus profile and
+/// its DBC (none of them given: the built-in ones), and each road file the cases read.
+fn setup_sha256(
+    args: &TestArgs,
+    profile: &crate::bus::BusProfile,
+    cases: &[&Case],
+) -> anyhow::Result<String> {
+    let read = |path: &str| std::fs::read(path).with_context(|| format!("cannot read {path}"));
+    let given = |path: Option<&str>| path.map(read).transpose();
+    let builtin_profile =
+        profile.file() == crate::bus::profile::DEFAULT_PROFILE_PATH && args.bus.profile.is_none();
+    let mut files: Vec<(String, Option<Vec<u8>>)> = vec![
+        ("plant config".into(), given(args.config.as_deref())?),
+        ("vehicle".into(), given(args.vehicle.as_deref())?),
+        (
+            "bus profile".into(),
+            given((!builtin_profile).then_some(profile.file()))?,
+        ),
+        (
+            "DBC".into(),
+            given((!builtin_profile).then_some(profile.dbc_file()))?,
+        ),
+    ];
+    let mut paths: Vec<&str> = cases
+        .iter()
+        .filter_map(|c| c.road.as_ref().map(|r| r.file.as_str()))
+        .collect();
+    paths.sort_unstable();
+    paths.dedup();
+    // A road by its file's name (its folder differs from machine to machine) and bytes.
+    let mut roads = Vec::new();
+    for path in paths {
+        let name = Path::new(path).file_name().unwrap_or_default();
+        roads.push((
+            format!("road {}", name.to_string_lossy()),
+            Some(read(path)?),
+        ));
+    }
+    roads.sort();
+    files.extend(roads);
+    let files: Vec<(&str, Option<&[u8]>)> = files
+        .iter()
+        .map(|(n, b)| (n.as_str(), b.as_deref()))
+        .collect();
+    Ok(crate::campaign::shard::setup_sha256(&files))
+}
+
 /// Loads the suite and runs its cases (those matching `--only`), then judges them.
 pub fn run_campaign(args: &TestArgs) -> anyhow::Result<Campaign> {
     let Some(suite_path) = &args.suite else {
@@ -200,7 +248,10 @@ pub fn run_campaign(args: &TestArgs) -> anyhow::Result<Campaign> {
             suite.file
         );
     }
-    let identity = SuiteIdentity::of(&suite_bytes, &selected);
+    let identity = SuiteIdentity {
+        setup_sha256: setup_sha256(args, &bus.profile, &selected)?,
+        ..SuiteIdentity::of(&suite_bytes, &selected)
+    };
     let (selected, shard) = match shard {
         Some(s) => {
             let (owned, positions) = shard::slice(&suite, &selected, s);
