@@ -17,8 +17,8 @@ use rollplant::rt::{Flow, LogSink, LoopConfig, TickHandler, TickInfo, lockstep_r
 use rollplant::sim::{Sample, SimSettings, simulate};
 use std::sync::Arc;
 
-#[path = "common/alloc_count.rs"]
-mod alloc_count;
+mod common;
+use common::alloc_count;
 
 #[global_allocator]
 static ALLOC: alloc_count::Counting = alloc_count::Counting;

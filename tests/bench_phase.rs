@@ -21,18 +21,13 @@
 //! after the runs and printed beside the loops' lateness, for the reader; nothing is judged
 //! against it (it runs outside the runs' seconds, so it cannot speak for them).
 
-use clap::Parser;
+mod common;
+
 use rollplant::commands::bench::{BenchArgs, run_bench};
 use rollplant::rt::CpuPin;
 use rollplant::tools::CyclictestSettings;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
-
-#[derive(Parser)]
-struct Cli {
-    #[command(flatten)]
-    bench: BenchArgs,
-}
 
 const PERIOD_US: f64 = 1000.0;
 const RUNS: usize = 5;
@@ -62,7 +57,7 @@ fn round_trip_is_half_a_period_in_every_run() {
     let mut failures = Vec::new();
     for k in 0..RUNS {
         let channel = format!("bench-phase-{}-{k}", std::process::id());
-        let args = Cli::parse_from([
+        let args = common::args_of::<BenchArgs>([
             "bench",
             "--interface",
             "virtual",
@@ -70,8 +65,7 @@ fn round_trip_is_half_a_period_in_every_run() {
             &channel,
             "--duration",
             "2",
-        ])
-        .bench;
+        ]);
         let report = run_bench(&args, Arc::new(AtomicBool::new(false)), |_| {}).unwrap();
         assert!(report.ecu.complete, "{}", report.text());
         assert_eq!(report.ecu.phase.offset_periods, Some(0.5));

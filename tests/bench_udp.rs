@@ -5,24 +5,17 @@
 
 mod common;
 
-use clap::Parser;
 use common::netns;
 use rollplant::commands::bench::{BenchArgs, run_bench};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
-
-#[derive(Parser)]
-struct Cli {
-    #[command(flatten)]
-    bench: BenchArgs,
-}
 
 #[test]
 fn bench_over_udp_multicast() {
     if !netns::enter("bench_over_udp_multicast") {
         return;
     }
-    let args = Cli::parse_from([
+    let args = common::args_of::<BenchArgs>([
         "bench",
         "--interface",
         "udp_multicast",
@@ -30,8 +23,7 @@ fn bench_over_udp_multicast() {
         "239.74.163.2",
         "--duration",
         "3",
-    ])
-    .bench;
+    ]);
     let r = run_bench(&args, Arc::new(AtomicBool::new(false)), |s| {
         eprintln!("{s}")
     })

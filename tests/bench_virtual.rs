@@ -13,7 +13,6 @@
 
 mod common;
 
-use clap::Parser;
 use rollplant::commands::bench::{BenchArgs, BenchReport, run_bench};
 use rollplant::maneuver::SteeringRule;
 use rollplant::model::{BarMode, Vehicle, VehicleParams};
@@ -23,12 +22,6 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 /// 3 s of paper-fig5 hold its max roll (2.17 s) and its minimum wheel load (2.13 s).
 const DURATION: &str = "3";
-
-#[derive(Parser)]
-struct Cli {
-    #[command(flatten)]
-    bench: BenchArgs,
-}
 
 fn bench(controller: &str) -> BenchReport {
     bench_on(controller, &[])
@@ -50,7 +43,7 @@ fn bench_on(controller: &str, more: &[&str]) -> BenchReport {
         controller,
     ];
     args.extend(more);
-    let args = Cli::parse_from(args).bench;
+    let args = common::args_of::<BenchArgs>(args);
     let report = run_bench(&args, Arc::new(AtomicBool::new(false)), |s| {
         eprintln!("{s}")
     })
@@ -166,13 +159,8 @@ fn the_active_bar_pid_rolls_less_than_the_passive_bar() {
 
 #[test]
 fn an_ecu_with_no_plant_on_its_bus_says_so() {
-    #[derive(Parser)]
-    struct EcuCli {
-        #[command(flatten)]
-        ecu: rollplant::commands::ecu::EcuArgs,
-    }
     let channel = format!("bench-test-{}-empty", std::process::id());
-    let args = EcuCli::parse_from([
+    let args = common::args_of::<rollplant::commands::ecu::EcuArgs>([
         "ecu",
         "--interface",
         "virtual",
@@ -186,8 +174,7 @@ fn an_ecu_with_no_plant_on_its_bus_says_so() {
         "--no-mlock",
         "--no-affinity",
         "--no-dma-latency",
-    ])
-    .ecu;
+    ]);
     let e = rollplant::commands::ecu::run_ecu(&args, Arc::new(AtomicBool::new(false)), |_| {})
         .unwrap_err();
     let e = format!("{e:#}");

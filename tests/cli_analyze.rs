@@ -1,15 +1,9 @@
 //! The command line as a user meets it: `analyze --json` on the shipped files, `reproduce
 //! --vehicle` beside the paper reading, and a vehicle file that RK4 cannot step.
 
-use std::process::Command;
+mod common;
 
-fn rollplant(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_rollplant"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the binary runs")
-}
+use common::rollplant;
 
 #[test]
 fn analyze_json_gives_modes_and_cornering_figures_for_both_shipped_files() {

@@ -7,15 +7,9 @@ mod common;
 
 use std::process::{Command, Stdio};
 
-use common::netns;
+use common::{NO_RT, netns};
 
 const GROUP: &str = "239.74.163.2";
-const NO_RT: [&str; 4] = [
-    "--no-fifo",
-    "--no-mlock",
-    "--no-affinity",
-    "--no-dma-latency",
-];
 
 /// The ECU's `--json` report and the plant's `run --json` summary of one aligned run.
 fn aligned_run(bin: &str) -> (serde_json::Value, serde_json::Value) {

@@ -7,15 +7,9 @@ mod common;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::netns;
+use common::{NO_RT, netns};
 
 const GROUP: &str = "239.74.163.2";
-const NO_RT: [&str; 4] = [
-    "--no-fifo",
-    "--no-mlock",
-    "--no-affinity",
-    "--no-dma-latency",
-];
 
 #[test]
 fn an_ecu_that_loses_its_plant_says_when_and_fails() {

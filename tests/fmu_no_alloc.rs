@@ -4,8 +4,8 @@
 //! Figure 5 turn. The FMU is called through its C entry points, as an importer calls them (from
 //! the rlib, not through dlopen).
 
-#[path = "common/alloc_count.rs"]
-mod alloc_count;
+mod common;
+use common::alloc_count;
 
 use rollplant::model::quantities::Physical;
 use rollplant_fmu as fmu;

@@ -18,11 +18,10 @@ use rollplant::can::transport::{
 };
 use rollplant::can::{CanId, Frame};
 
-/// A filter of these standard IDs.
-fn only(ids: &[u16]) -> IdFilter {
-    let ids: Vec<CanId> = ids.iter().map(|&i| CanId::standard(i).unwrap()).collect();
-    IdFilter::only(&ids)
-}
+#[path = "common/transport.rs"]
+#[allow(dead_code)]
+mod transport;
+use transport::{frame, frames, only, recv_within};
 
 #[path = "common/alloc_count.rs"]
 mod alloc_count;
@@ -81,10 +80,6 @@ fn in_vm() -> bool {
     std::env::var("ROLLPLANT_IN_VM").as_deref() == Ok("1")
 }
 
-fn frame(id: u32, data: &[u8]) -> Frame {
-    Frame::new(id, data).unwrap()
-}
-
 fn run(cmd: &str, args: &[&str]) {
     let status = Command::new(cmd)
         .args(args)
@@ -95,15 +90,7 @@ fn run(cmd: &str, args: &[&str]) {
 
 /// Polls until `n` items arrived or 10 s passed (a liveness bound, not a timing check).
 fn recv_n(t: &mut dyn Transport, n: usize) -> Vec<Received> {
-    let mut out = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while out.len() < n && Instant::now() < deadline {
-        match t.recv().unwrap() {
-            Some(r) => out.push(r),
-            None => std::thread::sleep(Duration::from_millis(1)),
-        }
-    }
-    out
+    recv_within(t, n, Duration::from_secs(10))
 }
 
 /// Waits for a plant started with `start_plant` to publish its first ROLL_STATE on vcan0 and
@@ -122,15 +109,6 @@ fn wait_until_the_plant_publishes(what: &str) {
         "{what}: the plant's first ROLL_STATE {:.2} s after the wait began",
         started.elapsed().as_secs_f64()
     );
-}
-
-fn frames(rs: &[Received]) -> Vec<Frame> {
-    rs.iter()
-        .map(|r| match r.event {
-            Event::Frame(f) => f,
-            Event::Error(e) => panic!("unexpected error frame {e:?}"),
-        })
-        .collect()
 }
 
 /// Where candump logs go for the host-side `cantools decode` step.

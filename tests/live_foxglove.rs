@@ -9,7 +9,6 @@
 
 mod common;
 
-use clap::Parser;
 use rollplant::commands::bench::{BenchArgs, BenchReport, run_bench};
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -28,12 +27,6 @@ const TOPICS: [(&str, &str); 7] = [
     ("/tf", "foxglove.FrameTransform"),
 ];
 
-#[derive(Parser)]
-struct Cli {
-    #[command(flatten)]
-    bench: BenchArgs,
-}
-
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
@@ -45,7 +38,7 @@ fn free_port() -> u16 {
 fn bench(channel: &str, extra: &[&str]) -> BenchReport {
     let mut argv = vec!["bench", "--interface", "virtual", "--channel", channel];
     argv.extend_from_slice(extra);
-    let args = Cli::parse_from(argv).bench;
+    let args = common::args_of::<BenchArgs>(argv);
     run_bench(&args, Arc::new(AtomicBool::new(false)), |s| {
         eprintln!("{s}")
     })

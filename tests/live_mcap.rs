@@ -9,7 +9,6 @@
 
 mod common;
 
-use clap::Parser;
 use rollplant::can::candump::{Direction, read_log};
 use rollplant::commands::bench::{BenchArgs, run_bench};
 use serde_json::Value;
@@ -26,12 +25,6 @@ const TOPICS: [&str; 7] = [
     "/vehicle/scene",
     "/tf",
 ];
-
-#[derive(Parser)]
-struct Cli {
-    #[command(flatten)]
-    bench: BenchArgs,
-}
 
 /// The messages of each topic (log time, JSON), after checking each channel's schema.
 fn read_mcap(path: &std::path::Path) -> BTreeMap<String, Vec<(u64, Value)>> {
@@ -159,7 +152,7 @@ fn bench_recording_holds_every_sample_and_frame() {
         dir.join("run.log"),
     );
     let channel = format!("live-mcap-{}", std::process::id());
-    let args = Cli::parse_from([
+    let args = common::args_of::<BenchArgs>([
         "bench",
         "--interface",
         "virtual",
@@ -175,8 +168,7 @@ fn bench_recording_holds_every_sample_and_frame() {
         csv.to_str().unwrap(),
         "--plant-candump",
         log.to_str().unwrap(),
-    ])
-    .bench;
+    ]);
     let report = run_bench(&args, Arc::new(AtomicBool::new(false)), |s| {
         eprintln!("{s}")
     })

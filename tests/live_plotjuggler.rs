@@ -2,19 +2,14 @@
 //! the fields PlotJuggler's JSON parser would plot, one per sample at `--foxglove-rate` for every
 //! tick of the run, time-stamped on the model's time grid.
 
-use clap::Parser;
+mod common;
+
 use rollplant::commands::run::RunArgs;
 use serde_json::Value;
 use std::net::UdpSocket;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
-
-#[derive(Parser)]
-struct Cli {
-    #[command(flatten)]
-    run: RunArgs,
-}
 
 #[test]
 fn one_datagram_per_sample_with_the_plant_values() {
@@ -27,7 +22,7 @@ fn one_datagram_per_sample_with_the_plant_values() {
         .unwrap();
     let addr = socket.local_addr().unwrap().to_string();
     let channel = format!("live-pj-{}", std::process::id());
-    let args = Cli::parse_from([
+    let args = common::args_of::<RunArgs>([
         "run",
         "--interface",
         "virtual",
@@ -41,8 +36,7 @@ fn one_datagram_per_sample_with_the_plant_values() {
         "50",
         "--plotjuggler",
         &addr,
-    ])
-    .run;
+    ]);
     let plant = std::thread::spawn(move || {
         rollplant::commands::run::run(&args, Arc::new(AtomicBool::new(false)), |_| {}).unwrap()
     });

@@ -2,13 +2,11 @@
 //! what the 1 kHz loop does is counted by a global allocator that tallies this thread's
 //! allocations.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 mod common;
 
 use std::sync::Arc;
 
+use common::alloc_count::allocations;
 use common::bus::Bus;
 use rollplant::bus::BusProfile;
 use rollplant::bus::quantity::{Input, InputValues, Output, OutputValues};
@@ -18,38 +16,8 @@ use rollplant::config::load_plant;
 use rollplant::model::{Vehicle, VehicleParams};
 use rollplant::plant::{Plant, TickTiming};
 
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-// SAFETY: forwards every call to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|a| a.set(a.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.with(|a| a.set(a.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations() -> u64 {
-    ALLOCATIONS.with(Cell::get)
-}
+static GLOBAL: common::alloc_count::Counting = common::alloc_count::Counting;
 
 /// One loop tick's worth of codec work at tick `i` on the default bus; returns a value so
 /// nothing is optimised out.

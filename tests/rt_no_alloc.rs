@@ -1,45 +1,20 @@
 //! The loop path does not allocate: a counting global allocator watches the loop thread while the
 //! runner, the statistics and the log hand-off work through thousands of ticks.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+mod common;
+
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
+use common::alloc_count::allocations;
 use rollplant::rt::{
     CpuPin, Flow, LogSink, LoopConfig, ManualClock, MonotonicClock, RtOptions, TickInfo,
     lockstep_runner, spawn_logger, spawn_loop,
 };
 
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-struct CountingAllocator;
-
-// SAFETY: forwards every call to the system allocator unchanged; the thread-local counter is a
-// const-initialised Cell, which never allocates.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: CountingAllocator = CountingAllocator;
-
-fn allocations() -> u64 {
-    ALLOCATIONS.with(Cell::get)
-}
+static GLOBAL: common::alloc_count::Counting = common::alloc_count::Counting;
 
 /// A handler that notes the loop thread's allocation count at its first and last tick, and varies
 /// lateness so that overruns, skips and clamped histogram values are all exercised.

@@ -2,6 +2,9 @@
 //! machines are shared and noisy, so only gross failures (a stalled or drifting loop, a panic,
 //! empty metrics, malformed output) may fail these tests.
 
+mod common;
+
+use common::rollplant;
 use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -60,13 +63,6 @@ fn half_a_second_at_1khz_on_the_real_clock() {
     assert_eq!(s.step.len(), s.ticks);
     assert_eq!(outcome.log_sent + outcome.log_dropped, s.ticks);
     assert_eq!(consumed, outcome.log_sent);
-}
-
-fn rollplant(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_rollplant"))
-        .args(args)
-        .output()
-        .unwrap()
 }
 
 /// The keys of a JSON object, sorted (serde_json's map does not keep their order).

@@ -7,7 +7,6 @@
 
 mod common;
 
-use clap::Parser;
 use common::bus::Bus;
 use rollplant::can::candump::Direction;
 use rollplant::can::transport::{IdFilter, Transport, VirtualBus};
@@ -17,12 +16,6 @@ use rollplant::plant::replay;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
-
-#[derive(Parser)]
-struct Cli {
-    #[command(flatten)]
-    run: RunArgs,
-}
 
 const MS: u64 = 1_000_000;
 
@@ -52,7 +45,7 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
     std::fs::create_dir_all(&dir).unwrap();
     let log = dir.join("run.log");
     let channel = format!("replay-test-{}", std::process::id());
-    let args = Cli::parse_from([
+    let args = common::args_of::<RunArgs>([
         "run",
         "--interface",
         "virtual",
@@ -69,8 +62,7 @@ fn a_real_time_run_is_reproduced_by_its_lockstep_replay() {
         "--no-mlock",
         "--no-affinity",
         "--no-dma-latency",
-    ])
-    .run;
+    ]);
     let done = Arc::new(AtomicBool::new(false));
     let ecu_done = Arc::clone(&done);
     let ecu_channel = channel.clone();
@@ -273,7 +265,7 @@ fn record_run(
         "--no-dma-latency",
     ];
     cli.extend(args);
-    let run_args = Cli::parse_from(cli).run;
+    let run_args = common::args_of::<RunArgs>(cli);
     let sender_channel = channel.clone();
     let sender = std::thread::spawn(move || {
         let mut bus = VirtualBus::open(Some(&sender_channel), &IdFilter::all());
@@ -508,16 +500,11 @@ fn a_tampered_log_fails_naming_the_line_and_the_message() {
 
 #[test]
 fn an_ecu_side_recording_is_refused_as_one() {
-    #[derive(Parser)]
-    struct BenchCli {
-        #[command(flatten)]
-        bench: rollplant::commands::bench::BenchArgs,
-    }
     let dir = scratch("ecu-side");
     std::fs::create_dir_all(&dir).unwrap();
     let (ecu_log, plant_log) = (dir.join("ecu.log"), dir.join("plant.log"));
     let channel = format!("replay-ecu-{}", std::process::id());
-    let args = BenchCli::parse_from([
+    let args = common::args_of::<rollplant::commands::bench::BenchArgs>([
         "bench",
         "--interface",
         "virtual",
@@ -533,8 +520,7 @@ fn an_ecu_side_recording_is_refused_as_one() {
         "--no-mlock",
         "--no-affinity",
         "--no-dma-latency",
-    ])
-    .bench;
+    ]);
     rollplant::commands::bench::run_bench(&args, Arc::new(AtomicBool::new(false)), |_| {}).unwrap();
     assert!(
         dir.join("plant.log.replay.toml").exists(),

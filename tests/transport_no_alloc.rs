@@ -1,14 +1,12 @@
 //! The receive and send paths allocate nothing once a transport is open (virtual and
 //! udp_multicast here; socketcan in tests/kernel_can.rs).
 
-#[path = "common/alloc_count.rs"]
-mod alloc_count;
 mod common;
 
 #[global_allocator]
-static ALLOC: alloc_count::Counting = alloc_count::Counting;
+static ALLOC: common::alloc_count::Counting = common::alloc_count::Counting;
 
-use alloc_count::allocations_in;
+use common::alloc_count::allocations_in;
 use common::netns;
 use rollplant::can::transport::{
     Counters, IdFilter, Interface, Opener, Received, Reconnecting, RecvError, SendError, Transport,

@@ -4,35 +4,18 @@
 mod common;
 
 use std::net::UdpSocket;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use common::netns;
+use common::transport::{frame, frames, only, recv_within};
 use rollplant::can::transport::{
     ErrorKind, Event, IdFilter, Interface, Received, Transport, UdpMulticast, open,
 };
 use rollplant::can::{CanId, Frame};
 
-/// A filter of these standard IDs.
-fn only(ids: &[u16]) -> IdFilter {
-    let ids: Vec<CanId> = ids.iter().map(|&i| CanId::standard(i).unwrap()).collect();
-    IdFilter::only(&ids)
-}
-
-fn frame(id: u32, data: &[u8]) -> Frame {
-    Frame::new(id, data).unwrap()
-}
-
 /// Polls until `n` items arrived or 5 s passed (a liveness bound, not a timing check).
 fn recv_n(t: &mut dyn Transport, n: usize) -> Vec<Received> {
-    let mut out = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while out.len() < n && Instant::now() < deadline {
-        match t.recv().unwrap() {
-            Some(r) => out.push(r),
-            None => std::thread::sleep(Duration::from_millis(1)),
-        }
-    }
-    out
+    recv_within(t, n, Duration::from_secs(5))
 }
 
 /// Reads whatever is waiting after a short settle time.
@@ -43,15 +26,6 @@ fn drain(t: &mut dyn Transport) -> Vec<Received> {
         out.push(r);
     }
     out
-}
-
-fn frames(rs: &[Received]) -> Vec<Frame> {
-    rs.iter()
-        .map(|r| match r.event {
-            Event::Frame(f) => f,
-            Event::Error(e) => panic!("unexpected error frame {e:?}"),
-        })
-        .collect()
 }
 
 fn three_endpoints(channel: Option<&str>) {

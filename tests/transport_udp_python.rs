@@ -11,14 +11,9 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use common::netns;
+use common::transport::only;
 use rollplant::can::transport::{ErrorKind, Event, IdFilter, Transport, UdpMulticast};
 use rollplant::can::{CanId, Frame};
-
-/// A filter of these standard IDs.
-fn only(ids: &[u16]) -> IdFilter {
-    let ids: Vec<CanId> = ids.iter().map(|&i| CanId::standard(i).unwrap()).collect();
-    IdFilter::only(&ids)
-}
 
 const PEER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/udp_peer.py");
 

@@ -1,17 +1,10 @@
 //! The in-process `virtual` bus: many endpoints on a named channel, bounded queues.
 
+mod common;
+
+use common::transport::{frame, only};
 use rollplant::can::transport::{Event, IdFilter, Interface, Transport, VirtualBus, open};
 use rollplant::can::{CanId, Frame};
-
-/// A filter of these standard IDs.
-fn only(ids: &[u16]) -> IdFilter {
-    let ids: Vec<CanId> = ids.iter().map(|&i| CanId::standard(i).unwrap()).collect();
-    IdFilter::only(&ids)
-}
-
-fn frame(id: u32, data: &[u8]) -> Frame {
-    Frame::new(id, data).unwrap()
-}
 
 fn drain(t: &mut dyn Transport) -> Vec<Frame> {
     let mut out = Vec::new();

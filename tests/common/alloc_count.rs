@@ -1,5 +1,7 @@
-//! A global allocator that counts the allocations of one thread while counting is on, to check
-//! that the transports' receive and send paths do not allocate after open.
+//! A global allocator that counts each thread's allocations (reallocations included), for the
+//! tests that check a path does not allocate: the plant's tick, the real-time loop, the
+//! transports, the lockstep bench and the FMU. A test binary installs it with
+//! `#[global_allocator] static ALLOC: common::alloc_count::Counting = common::alloc_count::Counting;`.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -7,17 +9,15 @@ use std::cell::Cell;
 pub struct Counting;
 
 thread_local! {
-    static ON: Cell<bool> = const { Cell::new(false) };
     static COUNT: Cell<u64> = const { Cell::new(0) };
 }
 
-// SAFETY: forwards to System; the thread-locals are const-initialised Cells, so touching them
-// does not allocate (no recursion into the allocator).
+// SAFETY: forwards every call to System unchanged; the thread-local is a const-initialised Cell
+// with no destructor, so touching it does not allocate (no recursion into the allocator) and
+// works during thread teardown too.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ON.with(Cell::get) {
-            COUNT.with(|c| c.set(c.get() + 1));
-        }
+        COUNT.with(|c| c.set(c.get() + 1));
         // SAFETY: same contract as ours.
         unsafe { System.alloc(layout) }
     }
@@ -28,19 +28,20 @@ unsafe impl GlobalAlloc for Counting {
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if ON.with(Cell::get) {
-            COUNT.with(|c| c.set(c.get() + 1));
-        }
+        COUNT.with(|c| c.set(c.get() + 1));
         // SAFETY: same contract as ours.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
 
+/// How many allocations the calling thread has made so far.
+pub fn allocations() -> u64 {
+    COUNT.with(Cell::get)
+}
+
 /// Runs `f` and returns how many allocations this thread made meanwhile.
 pub fn allocations_in(f: impl FnOnce()) -> u64 {
-    COUNT.with(|c| c.set(0));
-    ON.with(|o| o.set(true));
+    let before = allocations();
     f();
-    ON.with(|o| o.set(false));
-    COUNT.with(Cell::get)
+    allocations() - before
 }

@@ -6,10 +6,13 @@
 
 #![allow(dead_code)]
 
+pub mod alloc_count;
 pub mod bus;
 pub mod explain;
 pub mod netns;
+pub mod transport;
 
+use std::ffi::OsString;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -26,6 +29,23 @@ pub fn rollplant(args: &[&str]) -> std::process::Output {
         .output()
         .unwrap()
 }
+
+/// The arguments of one rollplant command (`BenchArgs`, `RunArgs`, `EcuArgs`, ...) parsed from
+/// `argv` as its command line would be (`argv[0]` is the command's name); exits with clap's
+/// message when they do not parse, as the binary would.
+pub fn args_of<A: clap::Args>(argv: impl IntoIterator<Item = impl Into<OsString> + Clone>) -> A {
+    let command = A::augment_args(clap::Command::new("rollplant"));
+    A::from_arg_matches(&command.get_matches_from(argv)).unwrap_or_else(|e| e.exit())
+}
+
+/// The flags that run a plant or an ECU without real-time set-up (no SCHED_FIFO, no mlock, no
+/// CPU pinning, no DMA latency request), for tests on shared machines.
+pub const NO_RT: [&str; 4] = [
+    "--no-fifo",
+    "--no-mlock",
+    "--no-affinity",
+    "--no-dma-latency",
+];
 
 /// The JSON a rollplant command printed (panicking with its output when it is none).
 pub fn json_of(out: &std::process::Output) -> serde_json::Value {
