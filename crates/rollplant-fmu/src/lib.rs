@@ -332,19 +332,94 @@ pub extern "C" fn fmi3GetVersion() -> *const c_char {
     c"3.0".as_ptr()
 }
 
-/// `fmi3SetDebugLogging`: all categories on or off (the two categories are not told apart).
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3SetDebugLogging(
-    instance: *mut c_void,
-    logging_on: bool,
-    _n_categories: usize,
-    _categories: *const *const c_char,
+/// An FMI entry point on an instance: `#[unsafe(no_mangle)] pub unsafe extern "C" fn $name(instance:
+/// *mut c_void, ...) -> Status` whose body runs on the instance (`ERROR` for a null one, `FATAL`
+/// for a panic, see [`with`]); with `in Phase | ...`, a call in any other phase is refused with a
+/// logged error first. The body is a closure outside any `unsafe` block: what it does with the
+/// importer's pointers it says in its own.
+macro_rules! entry {
+    ($(#[$doc:meta])* fn $name:ident($i:ident $(, $arg:ident: $ty:ty)* $(,)?) $(in $($phase:ident)|+)? $body:block) => {
+        $(#[$doc])*
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $name(instance: *mut c_void $(, $arg: $ty)*) -> Status {
+            let body = |$i: &mut Instance| -> Status {
+                $(
+                    if let Err(s) = $i.in_phase(stringify!($name), &[$(Phase::$phase),+]) {
+                        return s;
+                    }
+                )?
+                $body
+            };
+            // SAFETY: `instance` is the importer's, as `with` requires.
+            unsafe { with(instance, body) }
+        }
+    };
+}
+
+/// The getters' loop: each value reference's value, by `get`, into `values` in order (the first
+/// error returns it); a reference without room in `values` (`n_values` short of `nvr`) is refused
+/// as "no {kind} variable with value reference {vr}".
+///
+/// # Safety
+/// `vrs` and `values` are the importer's arrays of `nvr` and `n_values` elements (or null).
+unsafe fn get_each<T>(
+    i: &mut Instance,
+    kind: &str,
+    (vrs, nvr): (*const u32, usize),
+    (values, n_values): (*mut T, usize),
+    mut get: impl FnMut(&mut Instance, u32) -> Result<T, Status>,
 ) -> Status {
-    unsafe {
-        with(instance, |i| {
-            i.logging_on = logging_on;
-            OK
-        })
+    // SAFETY: as this function's contract.
+    let (vrs, out) = unsafe { (slice(vrs, nvr), slice_mut(values, n_values.min(nvr))) };
+    for (k, &vr) in vrs.iter().enumerate() {
+        if k >= out.len() {
+            return i.error(&format!("no {kind} variable with value reference {vr}"));
+        }
+        match get(i, vr) {
+            Ok(x) => out[k] = x,
+            Err(s) => return s,
+        }
+    }
+    OK
+}
+
+/// The setters' loop: `set` of each value reference and its value, in order (the first status
+/// that is not `OK` returns it); a reference without a value (`n_values` short of `nvr`) is
+/// refused as "no {kind} variable with value reference {vr}".
+///
+/// # Safety
+/// As [`get_each`].
+unsafe fn set_each<T: Copy>(
+    i: &mut Instance,
+    kind: &str,
+    (vrs, nvr): (*const u32, usize),
+    (values, n_values): (*const T, usize),
+    mut set: impl FnMut(&mut Instance, u32, T) -> Status,
+) -> Status {
+    // SAFETY: as this function's contract.
+    let (vrs, v) = unsafe { (slice(vrs, nvr), slice(values, n_values.min(nvr))) };
+    for (k, &vr) in vrs.iter().enumerate() {
+        if k >= v.len() {
+            return i.error(&format!("no {kind} variable with value reference {vr}"));
+        }
+        let s = set(i, vr, v[k]);
+        if s != OK {
+            return s;
+        }
+    }
+    OK
+}
+
+entry! {
+    /// `fmi3SetDebugLogging`: all categories on or off (the two categories are not told apart).
+    fn fmi3SetDebugLogging(
+        i,
+        logging_on: bool,
+        _n_categories: usize,
+        _categories: *const *const c_char,
+    ) {
+        i.logging_on = logging_on;
+        OK
     }
 }
 
@@ -449,303 +524,216 @@ pub unsafe extern "C" fn fmi3FreeInstance(instance: *mut c_void) {
     }
 }
 
-/// `fmi3EnterInitializationMode`: the start time is taken; tolerance and stop time are ignored.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3EnterInitializationMode(
-    instance: *mut c_void,
-    _tolerance_defined: bool,
-    _tolerance: f64,
-    start_time: f64,
-    _stop_time_defined: bool,
-    _stop_time: f64,
-) -> Status {
-    unsafe {
-        with(instance, |i| {
-            if let Err(s) = i.in_phase("fmi3EnterInitializationMode", &[Phase::Instantiated]) {
-                return s;
-            }
-            if !start_time.is_finite() {
-                return i.error(&format!("start time {start_time} is not finite"));
-            }
-            i.data.phase = Phase::Initialization;
-            i.data.start_time = start_time;
-            i.data.time = start_time;
-            OK
-        })
+entry! {
+    /// `fmi3EnterInitializationMode`: the start time is taken; tolerance and stop time are ignored.
+    fn fmi3EnterInitializationMode(
+        i,
+        _tolerance_defined: bool,
+        _tolerance: f64,
+        start_time: f64,
+        _stop_time_defined: bool,
+        _stop_time: f64,
+    ) in Instantiated {
+        if !start_time.is_finite() {
+            return i.error(&format!("start time {start_time} is not finite"));
+        }
+        i.data.phase = Phase::Initialization;
+        i.data.start_time = start_time;
+        i.data.time = start_time;
+        OK
     }
 }
 
-/// `fmi3ExitInitializationMode`: builds the vehicle and starts it in straight-line equilibrium
-/// at the speed set-point.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3ExitInitializationMode(instance: *mut c_void) -> Status {
-    unsafe {
-        with(instance, |i| {
-            if let Err(s) = i.in_phase("fmi3ExitInitializationMode", &[Phase::Initialization]) {
-                return s;
-            }
-            i.ensure_initial();
-            i.data.steps = 0;
-            i.data.phase = Phase::Step;
-            OK
-        })
+entry! {
+    /// `fmi3ExitInitializationMode`: builds the vehicle and starts it in straight-line equilibrium
+    /// at the speed set-point.
+    fn fmi3ExitInitializationMode(i) in Initialization {
+        i.ensure_initial();
+        i.data.steps = 0;
+        i.data.phase = Phase::Step;
+        OK
     }
 }
 
-/// `fmi3EnterEventMode`: no event mode.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3EnterEventMode(instance: *mut c_void) -> Status {
-    unsafe {
-        with(instance, |i| {
-            i.error("fmi3EnterEventMode: the FMU has no event mode")
-        })
+entry! {
+    /// `fmi3EnterEventMode`: no event mode.
+    fn fmi3EnterEventMode(i) {
+        i.error("fmi3EnterEventMode: the FMU has no event mode")
     }
 }
 
-/// `fmi3Terminate`.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3Terminate(instance: *mut c_void) -> Status {
-    unsafe {
-        with(instance, |i| {
-            if let Err(s) = i.in_phase("fmi3Terminate", &[Phase::Step]) {
-                return s;
-            }
-            i.data.phase = Phase::Terminated;
-            OK
-        })
+entry! {
+    /// `fmi3Terminate`.
+    fn fmi3Terminate(i) in Step {
+        i.data.phase = Phase::Terminated;
+        OK
     }
 }
 
-/// `fmi3Reset`: back to the state right after instantiation (defaults for every variable).
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3Reset(instance: *mut c_void) -> Status {
-    unsafe {
-        with(instance, |i| {
-            i.data = Data::new();
-            OK
-        })
+entry! {
+    /// `fmi3Reset`: back to the state right after instantiation (defaults for every variable).
+    fn fmi3Reset(i) {
+        i.data = Data::new();
+        OK
     }
 }
 
-/// `fmi3GetFloat64`.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3GetFloat64(
-    instance: *mut c_void,
-    vrs: *const u32,
-    nvr: usize,
-    values: *mut f64,
-    n_values: usize,
-) -> Status {
-    unsafe {
-        with(instance, |i| {
-            if nvr != n_values {
-                return i.error("fmi3GetFloat64: nValues differs from nValueReferences");
-            }
-            let out = slice_mut(values, n_values);
-            for (k, &vr) in slice(vrs, nvr).iter().enumerate() {
-                match i.get_float64(vr) {
-                    Ok(x) => out[k] = x,
-                    Err(s) => return s,
-                }
-            }
-            OK
-        })
+entry! {
+    /// `fmi3GetFloat64`.
+    fn fmi3GetFloat64(i, vrs: *const u32, nvr: usize, values: *mut f64, n_values: usize) {
+        if nvr != n_values {
+            return i.error("fmi3GetFloat64: nValues differs from nValueReferences");
+        }
+        // SAFETY: the importer's arrays of `nvr` and `n_values` elements.
+        unsafe { get_each(i, "Float64", (vrs, nvr), (values, n_values), Instance::get_float64) }
     }
 }
 
-/// `fmi3SetFloat64`: a value out of its range (or not finite) is refused with a logged error.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3SetFloat64(
-    instance: *mut c_void,
-    vrs: *const u32,
-    nvr: usize,
-    values: *const f64,
-    n_values: usize,
-) -> Status {
-    unsafe {
-        with(instance, |i| {
-            if nvr != n_values {
-                return i.error("fmi3SetFloat64: nValues differs from nValueReferences");
-            }
-            let v = slice(values, n_values);
-            for (k, &vr) in slice(vrs, nvr).iter().enumerate() {
-                let s = i.set_float64(vr, v[k]);
-                if s != OK {
-                    return s;
-                }
-            }
-            OK
-        })
+entry! {
+    /// `fmi3SetFloat64`: a value out of its range (or not finite) is refused with a logged error.
+    fn fmi3SetFloat64(i, vrs: *const u32, nvr: usize, values: *const f64, n_values: usize) {
+        if nvr != n_values {
+            return i.error("fmi3SetFloat64: nValues differs from nValueReferences");
+        }
+        // SAFETY: the importer's arrays of `nvr` and `n_values` elements.
+        unsafe { set_each(i, "Float64", (vrs, nvr), (values, n_values), Instance::set_float64) }
     }
 }
 
-/// `fmi3GetInt64`: the bar mode (an enumeration: 0 none, 1 passive, 2 active).
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3GetInt64(
-    instance: *mut c_void,
-    vrs: *const u32,
-    nvr: usize,
-    values: *mut i64,
-    n_values: usize,
-) -> Status {
-    unsafe {
-        with(instance, |i| {
-            let out = slice_mut(values, n_values.min(nvr));
-            for (k, &vr) in slice(vrs, nvr).iter().enumerate() {
-                if vr != VR_BAR_MODE || k >= out.len() {
-                    return i.error(&format!("no Int64 variable with value reference {vr}"));
-                }
-                out[k] = match i.data.bar_mode {
-                    BarMode::None => 0,
-                    BarMode::Passive => 1,
-                    BarMode::Active => 2,
-                };
+entry! {
+    /// `fmi3GetInt64`: the bar mode (an enumeration: 0 none, 1 passive, 2 active).
+    fn fmi3GetInt64(i, vrs: *const u32, nvr: usize, values: *mut i64, n_values: usize) {
+        let get = |i: &mut Instance, vr: u32| {
+            if vr != VR_BAR_MODE {
+                return Err(i.error(&format!("no Int64 variable with value reference {vr}")));
             }
-            OK
-        })
+            Ok(match i.data.bar_mode {
+                BarMode::None => 0,
+                BarMode::Passive => 1,
+                BarMode::Active => 2,
+            })
+        };
+        // SAFETY: the importer's arrays of `nvr` and `n_values` elements.
+        unsafe { get_each(i, "Int64", (vrs, nvr), (values, n_values), get) }
     }
 }
 
-/// `fmi3SetInt64`: the bar mode, before initialization ends.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3SetInt64(
-    instance: *mut c_void,
-    vrs: *const u32,
-    nvr: usize,
-    values: *const i64,
-    n_values: usize,
-) -> Status {
-    unsafe {
-        with(instance, |i| {
-            let v = slice(values, n_values.min(nvr));
-            for (k, &vr) in slice(vrs, nvr).iter().enumerate() {
-                if vr != VR_BAR_MODE || k >= v.len() {
-                    return i.error(&format!("no Int64 variable with value reference {vr}"));
-                }
-                if !matches!(i.data.phase, Phase::Instantiated | Phase::Initialization) {
+entry! {
+    /// `fmi3SetInt64`: the bar mode, before initialization ends.
+    fn fmi3SetInt64(i, vrs: *const u32, nvr: usize, values: *const i64, n_values: usize) {
+        let set = |i: &mut Instance, vr: u32, x: i64| {
+            if vr != VR_BAR_MODE {
+                return i.error(&format!("no Int64 variable with value reference {vr}"));
+            }
+            if !matches!(i.data.phase, Phase::Instantiated | Phase::Initialization) {
+                return i.error(&format!(
+                    "bar_mode is a fixed parameter: it cannot be set in the {:?} state",
+                    i.data.phase
+                ));
+            }
+            i.data.bar_mode = match x {
+                0 => BarMode::None,
+                1 => BarMode::Passive,
+                2 => BarMode::Active,
+                x => {
                     return i.error(&format!(
-                        "bar_mode is a fixed parameter: it cannot be set in the {:?} state",
-                        i.data.phase
+                        "bar_mode = {x} is not one of 0 (none), 1 (passive), 2 (active): refused"
                     ));
                 }
-                i.data.bar_mode = match v[k] {
-                    0 => BarMode::None,
-                    1 => BarMode::Passive,
-                    2 => BarMode::Active,
-                    x => {
-                        return i.error(&format!(
-                            "bar_mode = {x} is not one of 0 (none), 1 (passive), 2 (active): refused"
-                        ));
-                    }
-                };
-            }
+            };
             OK
-        })
+        };
+        // SAFETY: the importer's arrays of `nvr` and `n_values` elements.
+        unsafe { set_each(i, "Int64", (vrs, nvr), (values, n_values), set) }
     }
 }
 
-/// `fmi3GetBoolean`: the lift-off and rollover flags.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3GetBoolean(
-    instance: *mut c_void,
-    vrs: *const u32,
-    nvr: usize,
-    values: *mut bool,
-    n_values: usize,
-) -> Status {
-    unsafe {
-        with(instance, |i| {
-            let out = slice_mut(values, n_values.min(nvr));
-            for (k, &vr) in slice(vrs, nvr).iter().enumerate() {
-                let idx = vr.wrapping_sub(VR_OUTPUT) as usize;
-                if idx >= Physical::COUNT || !is_flag(Physical::ALL[idx]) || k >= out.len() {
-                    return i.error(&format!("no Boolean variable with value reference {vr}"));
-                }
-                if matches!(i.data.phase, Phase::Instantiated | Phase::Initialization) {
-                    i.ensure_initial();
-                }
-                out[k] = i.data.out.0[idx] != 0.0;
+entry! {
+    /// `fmi3GetBoolean`: the lift-off and rollover flags.
+    fn fmi3GetBoolean(i, vrs: *const u32, nvr: usize, values: *mut bool, n_values: usize) {
+        let get = |i: &mut Instance, vr: u32| {
+            let idx = vr.wrapping_sub(VR_OUTPUT) as usize;
+            if idx >= Physical::COUNT || !is_flag(Physical::ALL[idx]) {
+                return Err(i.error(&format!("no Boolean variable with value reference {vr}")));
             }
-            OK
-        })
+            if matches!(i.data.phase, Phase::Instantiated | Phase::Initialization) {
+                i.ensure_initial();
+            }
+            Ok(i.data.out.0[idx] != 0.0)
+        };
+        // SAFETY: the importer's arrays of `nvr` and `n_values` elements.
+        unsafe { get_each(i, "Boolean", (vrs, nvr), (values, n_values), get) }
     }
 }
 
-/// `fmi3GetFMUState`: a copy of everything the instance holds (reused when `*state` is one).
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3GetFMUState(instance: *mut c_void, state: *mut *mut c_void) -> Status {
-    unsafe {
-        with(instance, |i| {
-            if state.is_null() {
-                return i.error("fmi3GetFMUState: null FMUState pointer");
-            }
+entry! {
+    /// `fmi3GetFMUState`: a copy of everything the instance holds (reused when `*state` is one).
+    fn fmi3GetFMUState(i, state: *mut *mut c_void) {
+        if state.is_null() {
+            return i.error("fmi3GetFMUState: null FMUState pointer");
+        }
+        // SAFETY: `state` is the importer's (non-null) pointer to a state slot, which holds null
+        // or a state `fmi3GetFMUState` made.
+        unsafe {
             if (*state).is_null() {
                 *state = Box::into_raw(Box::new(i.data.clone())) as *mut c_void;
             } else {
                 *(*state as *mut Data) = i.data.clone();
             }
-            OK
-        })
+        }
+        OK
     }
 }
 
-/// `fmi3SetFMUState`: the instance becomes what it was when the state was taken.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3SetFMUState(instance: *mut c_void, state: *mut c_void) -> Status {
-    unsafe {
-        with(instance, |i| {
-            if state.is_null() {
-                return i.error("fmi3SetFMUState: null FMUState");
-            }
-            i.data = (*(state as *const Data)).clone();
-            OK
-        })
+entry! {
+    /// `fmi3SetFMUState`: the instance becomes what it was when the state was taken.
+    fn fmi3SetFMUState(i, state: *mut c_void) {
+        if state.is_null() {
+            return i.error("fmi3SetFMUState: null FMUState");
+        }
+        // SAFETY: a non-null state is one `fmi3GetFMUState` made and the importer has not freed.
+        i.data = unsafe { (*(state as *const Data)).clone() };
+        OK
     }
 }
 
-/// `fmi3FreeFMUState`.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3FreeFMUState(
-    instance: *mut c_void,
-    state: *mut *mut c_void,
-) -> Status {
-    unsafe {
-        with(instance, |_| {
+entry! {
+    /// `fmi3FreeFMUState`.
+    fn fmi3FreeFMUState(_i, state: *mut *mut c_void) {
+        // SAFETY: as `fmi3GetFMUState`'s slot; the state is freed once (the slot is nulled).
+        unsafe {
             if !state.is_null() && !(*state).is_null() {
                 drop(Box::from_raw(*state as *mut Data));
                 *state = std::ptr::null_mut();
             }
-            OK
-        })
+        }
+        OK
     }
 }
 
-/// `fmi3EnterStepMode`: the FMU is in step mode after initialization already (no event mode).
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3EnterStepMode(instance: *mut c_void) -> Status {
-    unsafe {
-        with(instance, |i| {
-            i.error("fmi3EnterStepMode: the FMU has no event mode")
-        })
+entry! {
+    /// `fmi3EnterStepMode`: the FMU is in step mode after initialization already (no event mode).
+    fn fmi3EnterStepMode(i) {
+        i.error("fmi3EnterStepMode: the FMU has no event mode")
     }
 }
 
-/// `fmi3DoStep`: `communicationStepSize / internal_step` RK4 steps with the inputs held; a step
-/// that is not a whole multiple, or a call out of order, is refused with a logged error.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3DoStep(
-    instance: *mut c_void,
-    current_communication_point: f64,
-    communication_step_size: f64,
-    _no_set_fmu_state_prior: bool,
-    event_handling_needed: *mut bool,
-    terminate_simulation: *mut bool,
-    early_return: *mut bool,
-    last_successful_time: *mut f64,
-) -> Status {
-    unsafe {
-        with(instance, |i| {
-            let s = i.do_step(current_communication_point, communication_step_size);
+entry! {
+    /// `fmi3DoStep`: `communicationStepSize / internal_step` RK4 steps with the inputs held; a step
+    /// that is not a whole multiple, or a call out of order, is refused with a logged error.
+    fn fmi3DoStep(
+        i,
+        current_communication_point: f64,
+        communication_step_size: f64,
+        _no_set_fmu_state_prior: bool,
+        event_handling_needed: *mut bool,
+        terminate_simulation: *mut bool,
+        early_return: *mut bool,
+        last_successful_time: *mut f64,
+    ) {
+        let s = i.do_step(current_communication_point, communication_step_size);
+        // SAFETY: each out-pointer is the importer's, null or writable.
+        unsafe {
             for p in [event_handling_needed, terminate_simulation, early_return] {
                 if !p.is_null() {
                     *p = false;
@@ -754,8 +742,8 @@ pub unsafe extern "C" fn fmi3DoStep(
             if !last_successful_time.is_null() {
                 *last_successful_time = i.data.time;
             }
-            s
-        })
+        }
+        s
     }
 }
 
@@ -763,11 +751,12 @@ pub unsafe extern "C" fn fmi3DoStep(
 /// derivatives, clocks, model exchange): each logs and returns `fmi3Error`.
 macro_rules! not_offered {
     ($($name:ident($($arg:ident: $ty:ty),*);)*) => {$(
-        #[doc = concat!("`", stringify!($name), "`: not offered by this FMU (logged error).")]
-        #[unsafe(no_mangle)]
-        pub unsafe extern "C" fn $name(instance: *mut c_void, $($arg: $ty),*) -> Status {
-            $(let _ = $arg;)*
-            unsafe { with(instance, |i| i.error(concat!(stringify!($name), " is not offered by this FMU"))) }
+        entry! {
+            #[doc = concat!("`", stringify!($name), "`: not offered by this FMU (logged error).")]
+            fn $name(i $(, $arg: $ty)*) {
+                $(let _ = $arg;)*
+                i.error(concat!(stringify!($name), " is not offered by this FMU"))
+            }
         }
     )*};
 }
@@ -775,10 +764,15 @@ macro_rules! not_offered {
 /// Getters and setters of variable types the FMU has none of: fine for zero variables.
 macro_rules! no_variables_of_type {
     ($($name:ident($ty:ty);)*) => {$(
-        #[doc = concat!("`", stringify!($name), "`: the FMU has no variable of this type.")]
-        #[unsafe(no_mangle)]
-        pub unsafe extern "C" fn $name(instance: *mut c_void, _vrs: *const u32, nvr: usize, _values: $ty, _n_values: usize) -> Status {
-            unsafe { with(instance, |i| if nvr == 0 { OK } else { i.error(concat!(stringify!($name), ": the FMU has no variable of this type")) }) }
+        entry! {
+            #[doc = concat!("`", stringify!($name), "`: the FMU has no variable of this type.")]
+            fn $name(i, _vrs: *const u32, nvr: usize, _values: $ty, _n_values: usize) {
+                if nvr == 0 {
+                    OK
+                } else {
+                    i.error(concat!(stringify!($name), ": the FMU has no variable of this type"))
+                }
+            }
         }
     )*};
 }
