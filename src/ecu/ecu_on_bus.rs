@@ -2,21 +2,20 @@
 //! [`crate::plant::PlantOnBus`]).
 
 use std::sync::Arc;
-use std::time::{SystemTime, UNIX_EPOCH};
 
 use super::controller::{GuardedPid, PidSettings};
-use super::latency::{Applied, LatencyMeter};
+use super::inbox::{Inbox, ReadContext};
+use super::latency::LatencyMeter;
 use super::observer::Observer;
-use crate::bus::quantity::{Input, InputValues, Output, OutputValues};
-use crate::bus::{BusProfile, FaultBits};
-use crate::can::Frame;
-use crate::can::transport::{Event, IdFilter, Transport};
+use super::outbox::Outbox;
+use super::records::{EcuCounters, EcuLog};
+use crate::bus::BusProfile;
+use crate::bus::quantity::{Input, Output};
+use crate::can::transport::{IdFilter, Transport};
 use crate::maneuver::SteeringRule;
 use crate::model::BarMode;
-use crate::plant::{
-    MAX_FRAMES_PER_TICK, NO_STEER_YET, PlantMode, bar_mode_code, faults_from_values, run_command,
-};
-use crate::rt::{Flow, LogSink, StallLog, Stalls, TickHandler, TickInfo};
+use crate::plant::run_command;
+use crate::rt::{Flow, LogSink, Stalls, TickHandler, TickInfo};
 
 /// What the ECU plays.
 #[derive(Debug, Clone)]
@@ -58,36 +57,6 @@ pub enum EcuError {
     NoReset(u64),
 }
 
-/// What the ECU logs: every frame with its CLOCK_REALTIME time, ns.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum EcuLog {
-    /// A frame the ECU received (its receive timestamp).
-    In(u64, Frame),
-    /// A frame the ECU sent (the time just before sending).
-    Out(u64, Frame),
-}
-
-/// Frame and fault counts of a session.
-#[derive(Debug, Clone, PartialEq, Eq, Default)]
-pub struct EcuCounters {
-    /// Frames sent per input message of the profile.
-    pub sent: Vec<u64>,
-    /// Frames received and decoded per output message of the profile.
-    pub received: Vec<u64>,
-    /// Frames that did not decode (bad checksum, length, range) or had an unknown identifier.
-    pub bad_frames: u64,
-    /// `send` calls that failed (a full queue among them).
-    pub send_errors: u64,
-    /// `recv` calls that failed.
-    pub recv_errors: u64,
-    /// Error frames the bus reported.
-    pub error_frames: u64,
-    /// Fault bits in the status frames received during the run.
-    pub plant_faults: FaultBits,
-    /// Overruns the plant reported in its status frames during the run.
-    pub plant_overruns: u64,
-}
-
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Phase {
     Listening,
@@ -95,27 +64,6 @@ enum Phase {
     Running { start: u64 },
     Finished,
     Failed(EcuError),
-}
-
-/// What each input message carries, its schedule in ECU ticks, and the gaps between its sends.
-#[derive(Debug, Clone, Copy)]
-struct Sender {
-    ctrl: bool,
-    bar: bool,
-    period_ticks: u64,
-    /// The period, ns: a gap of more than two is one of [`Sender::gaps`].
-    period_ns: u64,
-    counter: u64,
-    /// CLOCK_REALTIME of the last send, ns.
-    last_send_ns: Option<u64>,
-    /// Gaps between consecutive sends of more than two periods: what a receiver sees of the
-    /// ECU's stalls (a late wake-up, and a send late within its tick).
-    gaps: StallLog,
-}
-
-fn realtime_ns(t: SystemTime) -> u64 {
-    t.duration_since(UNIX_EPOCH)
-        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
 /// The ECU and its bus.
@@ -165,31 +113,14 @@ pub struct EcuOnBus {
     profile: Arc<BusProfile>,
     bus: Box<dyn Transport>,
     tick_s: f64,
-    steer: usize,
-    clock: usize,
-    /// The clock message carries the steering counter echo ([`Self::measures_round_trips`]).
-    round_trips: bool,
-    senders: Vec<Sender>,
-    command: InputValues,
     phase: Phase,
     pid: Option<GuardedPid>,
-    latency: LatencyMeter,
-    observer: Observer,
-    counters: EcuCounters,
-    /// Output message k has arrived.
-    seen: Vec<bool>,
-    last_echo: Option<u8>,
-    idle_seen: bool,
-    applied: Option<Applied>,
+    /// What it sends and when.
+    outbox: Outbox,
+    /// What it reads and judges, and the run's samples.
+    inbox: Inbox,
     /// Sequence number of the run's first steering command.
     run_seq: Option<u64>,
-    /// The newest steering command sent, taken as applied when the clock message carries no
-    /// echo.
-    last_sent: Option<Applied>,
-    seq: u64,
-    next_ctrl: u64,
-    next_abar: u64,
-    last_abar: Option<u64>,
     /// The latest sample index of the run and the release it arrived at.
     progress: (Option<u64>, u64),
     /// Run time at which the plant's last new frame arrived, when it then fell silent, s.
@@ -222,68 +153,25 @@ impl EcuOnBus {
         // Sample k is the state after the run's k-th step, at (k + 1) * dt: the last is at the
         // run's duration.
         let last_index = ((plan.duration_s / sample_dt).round() as u64).saturating_sub(1);
-        let senders = profile
-            .inputs()
-            .iter()
-            .map(|m| {
-                let carries = |q: Input| m.carries(q.index());
-                let period_ticks = ((m.period().as_secs_f64() / tick_s).round() as u64).max(1);
-                Sender {
-                    ctrl: carries(Input::RunCommand)
-                        || carries(Input::SpeedSetpoint)
-                        || carries(Input::BarMode),
-                    bar: carries(Input::BarTorqueFront) || carries(Input::BarTorqueRear),
-                    period_ticks,
-                    period_ns: (period_ticks as f64 * tick_s * 1e9) as u64,
-                    // The first frame carries counter 0.
-                    counter: u64::MAX,
-                    last_send_ns: None,
-                    gaps: StallLog::default(),
-                }
-            })
-            .collect::<Vec<_>>();
-        let mut command = InputValues::default();
-        command.set(Input::SpeedSetpoint, plan.speed * 3.6);
-        command.set(Input::BarMode, bar_mode_code(plan.bar));
-        command.set(Input::BarTorqueFront, 0.0);
-        command.set(Input::BarTorqueRear, 0.0);
-        command.set(Input::RunCommand, run_command::RESET);
-        let mut senders = senders;
-        senders[steer].counter = u64::from(NO_STEER_YET);
-        let (n_in, n_out) = (profile.inputs().len(), profile.outputs().len());
         // A bus without a run command or a mode output (a vehicle's own database) cannot reset
         // the plant: the run starts from the state it is in.
         let can_reset = profile.input_message(Input::RunCommand).is_some()
             && profile.output_message(Output::Mode).is_some();
         Ok(Self {
             pid: plan.pid.map(|s| GuardedPid::new(s, plan.roll_timeout_s)),
+            outbox: Outbox::new(Arc::clone(&profile), steer, tick_s, plan.speed, plan.bar),
+            inbox: Inbox::new(
+                Arc::clone(&profile),
+                clock,
+                Observer::new(sample_dt, last_index),
+                can_reset,
+            ),
             plan,
             bus,
             tick_s,
-            steer,
-            clock,
-            round_trips: profile.outputs()[clock].carries(Output::SteerCounterEcho.index()),
-            senders,
-            command,
             phase: Phase::Listening,
-            latency: LatencyMeter::new(),
-            observer: Observer::new(sample_dt, last_index),
-            counters: EcuCounters {
-                sent: vec![0; n_in],
-                received: vec![0; n_out],
-                ..EcuCounters::default()
-            },
-            seen: vec![false; n_out],
             profile,
-            last_echo: None,
-            idle_seen: !can_reset,
-            applied: None,
             run_seq: None,
-            last_sent: None,
-            seq: 0,
-            next_ctrl: 0,
-            next_abar: 0,
-            last_abar: None,
             progress: (None, 0),
             lost_at_s: None,
         })
@@ -321,55 +209,66 @@ impl EcuOnBus {
 
     /// Whether the run reached its duration.
     pub fn is_complete(&self) -> bool {
-        self.observer.is_complete()
+        self.inbox.observer().is_complete()
     }
 
     /// Per input message, its gaps between consecutive sends of more than two periods (their
     /// ends on CLOCK_REALTIME, s).
     pub fn send_gaps(&self) -> Vec<Stalls> {
-        self.senders.iter().map(|s| Stalls::of(&s.gaps)).collect()
+        self.outbox.send_gaps()
     }
 
     /// Whether the clock message carries the steering counter echo: without it the ECU cannot
     /// tell which command a sample reflects, and measures neither round trips nor steering lag.
     pub fn measures_round_trips(&self) -> bool {
-        self.round_trips
+        self.inbox.measures_round_trips()
     }
 
     /// The round-trip latency meter.
     pub fn latency(&self) -> &LatencyMeter {
-        &self.latency
+        self.inbox.latency()
     }
 
     /// Frames sent so far of the profile's input message `k` (0 for no such message); what
     /// [`counters`](Self::counters) says, without copying them.
     pub fn sent(&self, k: usize) -> u64 {
-        self.counters.sent.get(k).copied().unwrap_or(0)
+        self.outbox.sent(k)
     }
 
     /// Frame and fault counts.
     pub fn counters(&self) -> EcuCounters {
-        self.counters.clone()
+        let (sent, send_errors) = self.outbox.counts();
+        let r = self.inbox.counts();
+        EcuCounters {
+            sent,
+            received: r.received.clone(),
+            bad_frames: r.bad_frames,
+            send_errors,
+            recv_errors: r.recv_errors,
+            error_frames: r.error_frames,
+            plant_faults: r.plant_faults,
+            plant_overruns: r.plant_overruns,
+        }
     }
 
     /// Samples a complete run has (one per plant tick from 0 to the duration).
     pub fn expected_samples(&self) -> u64 {
-        self.observer.last_index() + 1
+        self.inbox.observer().last_index() + 1
     }
 
     /// The least and the most ticks by which the steering lagged the rule during the run.
     pub fn steer_lag_ticks(&self) -> Option<(i64, i64)> {
-        self.observer.steer_lag_ticks()
+        self.inbox.observer().steer_lag_ticks()
     }
 
     /// Samples whose applied command came from an ambiguous echo.
     pub fn ambiguous_samples(&self) -> u64 {
-        self.observer.ambiguous()
+        self.inbox.observer().ambiguous()
     }
 
     /// Clock frames (ROLL_STATE) lost during the run.
     pub fn lost_roll_frames(&self) -> u64 {
-        self.observer.lost()
+        self.inbox.observer().lost()
     }
 
     /// The transport.
@@ -384,208 +283,51 @@ impl EcuOnBus {
 
     /// Ends the session: the run's samples, one per plant tick.
     pub fn into_samples(self) -> Vec<crate::sim::Sample> {
-        self.observer.finish()
+        self.inbox.into_observer().finish()
     }
 
     fn drain(&mut self, log: &mut LogSink<EcuLog>) {
-        for _ in 0..MAX_FRAMES_PER_TICK {
-            let received = match self.bus.recv() {
-                Ok(Some(r)) => r,
-                Ok(None) => break,
-                Err(_) => {
-                    self.counters.recv_errors += 1;
-                    break;
-                }
-            };
-            let ts = realtime_ns(received.timestamp.unwrap_or_else(SystemTime::now));
-            match received.event {
-                Event::Frame(frame) => {
-                    log.send(EcuLog::In(ts, frame));
-                    self.read(&frame, ts);
-                }
-                Event::Error(_) => self.counters.error_frames += 1,
-            }
-        }
-    }
-
-    fn read(&mut self, frame: &Frame, ts: u64) {
-        let id = frame.can_id();
-        let Some(k) = self.profile.outputs().iter().position(|m| m.id() == id) else {
-            self.counters.bad_frames += 1;
-            return;
+        let reset_ns = match self.phase {
+            Phase::Resetting { reset_ns, .. } => reset_ns,
+            _ => None,
         };
-        let mut values = OutputValues::default();
-        let profile = Arc::clone(&self.profile);
-        let map = &profile.outputs()[k];
-        if map.decode(frame, &mut values.0).is_err() {
-            self.counters.bad_frames += 1;
-            return;
-        }
-        self.seen[k] = true;
-        self.counters.received[k] += 1;
-        if map.carries(Output::Mode.index()) {
-            self.on_status(&values, ts);
-        }
-        if k == self.clock {
-            let counter = map
-                .protected()
-                .map(|p| (map.counter_of(frame).unwrap_or(0), p.modulo));
-            self.on_roll(&values, counter, ts);
-        } else {
-            self.observer.hold(&values);
-        }
+        let ctx = ReadContext {
+            reset_ns,
+            run_seq: self.run_seq,
+        };
+        self.inbox
+            .drain(self.bus.as_mut(), ctx, self.pid.as_mut(), log);
     }
 
-    fn on_roll(&mut self, v: &OutputValues, counter: Option<(u64, u64)>, ts: u64) {
-        let echo = v.get(Output::SteerCounterEcho);
-        if let Some(pid) = &mut self.pid {
-            pid.roll(
-                v.get(Output::RollAngle).to_radians(),
-                v.get(Output::RollRate).to_radians(),
-            );
-        }
-        if echo.is_nan() {
-            self.applied = self.last_sent;
-        } else {
-            let echo = echo as u64 as u8;
-            self.last_echo = Some(echo);
-            if let Some(a) = self.latency.echo(echo, ts) {
-                self.applied = Some(a);
-            }
-        }
-        if let (Some(run), Some(applied)) = (self.run_seq, self.applied)
-            && applied.seq >= run
-        {
-            self.observer.clock(v, counter, &applied);
-        }
-    }
-
-    fn on_status(&mut self, v: &OutputValues, ts: u64) {
-        if let Phase::Resetting {
-            reset_ns: Some(reset_ns),
-            ..
-        } = self.phase
-            && PlantMode::from_code(v.get(Output::Mode)) == Some(PlantMode::Idle)
-            && ts >= reset_ns
-        {
-            self.idle_seen = true;
-        }
-        if self.observer.has_started() && !self.observer.is_complete() {
-            self.counters.plant_faults |= faults_from_values(v);
-            let overruns = v.get(Output::OverrunCount);
-            if overruns.is_finite() && overruns > 0.0 {
-                self.counters.plant_overruns += overruns as u64;
-            }
-        }
-    }
-
-    fn send(&mut self, k: usize, log: &mut LogSink<EcuLog>) -> u64 {
-        let s = &mut self.senders[k];
-        s.counter = s.counter.wrapping_add(1);
-        let frame = self.profile.inputs()[k].encode(&self.command.0, s.counter, 0);
-        let ts = realtime_ns(SystemTime::now());
-        if self.bus.send(&frame).is_err() {
-            self.counters.send_errors += 1;
-        }
-        if let Some(last) = s.last_send_ns {
-            s.gaps.record(ts, ts.saturating_sub(last), s.period_ns);
-        }
-        s.last_send_ns = Some(ts);
-        self.counters.sent[k] += 1;
-        log.send(EcuLog::Out(ts, frame));
-        ts
-    }
-
-    /// At the end of the run, before the Pause that ends the plant's need for them: the gap of
-    /// each message that the Pause does not carry, from its last send to now, as one between
-    /// sends. What the plant saw of a stall in the last ticks (a timeout the plant counts before
-    /// the Pause) is then in the send gaps too.
-    fn close_send_gaps(&mut self) {
-        let ts = realtime_ns(SystemTime::now());
-        for (k, s) in self.senders.iter_mut().enumerate() {
-            if s.ctrl && k != self.steer {
-                continue;
-            }
-            if let Some(last) = s.last_send_ns {
-                s.gaps.record(ts, ts.saturating_sub(last), s.period_ns);
-            }
-        }
-    }
-
+    /// Sends the rule's angle at `rule_tick`; returns the command's sequence number.
     fn send_steer(&mut self, rule_tick: u64, log: &mut LogSink<EcuLog>) -> u64 {
         let angle = self.plan.rule.angle_at(rule_tick as f64 * self.tick_s);
-        self.command.set(Input::RoadWheelAngle, angle.to_degrees());
-        let ts = self.send(self.steer, log);
-        let map = &self.profile.inputs()[self.steer];
-        let counter = self.senders[self.steer].counter % map.protected().map_or(16, |p| p.modulo);
-        let seq = self.seq;
-        if self.round_trips {
-            self.latency.sent(seq, counter as u8, ts, angle, rule_tick);
-        }
-        self.last_sent = Some(Applied {
-            seq,
-            angle,
-            rule_tick,
-            ambiguous: false,
-        });
-        self.seq += 1;
-        seq
+        let sent = self
+            .outbox
+            .send_steer(angle.to_degrees(), self.bus.as_mut(), log);
+        self.inbox.steer_sent(sent, angle, rule_tick);
+        sent.seq
     }
 
-    /// Sends every control message (run command, speed, bar mode) with `run`; returns the time
-    /// of the last send.
-    fn send_ctrl(&mut self, run: f64, log: &mut LogSink<EcuLog>) -> u64 {
-        self.command.set(Input::RunCommand, run);
-        let mut ts = realtime_ns(SystemTime::now());
-        for k in 0..self.senders.len() {
-            if self.senders[k].ctrl && k != self.steer {
-                ts = self.send(k, log);
-            }
-        }
-        ts
+    fn send_ctrl(&mut self, run: f64, release: u64, log: &mut LogSink<EcuLog>) -> u64 {
+        self.outbox.send_ctrl(run, release, self.bus.as_mut(), log)
     }
 
     fn send_abar(&mut self, release: u64, log: &mut LogSink<EcuLog>) {
-        if self.plan.bar != BarMode::Active || release < self.next_abar {
+        if self.plan.bar != BarMode::Active || !self.plan.send_abar {
             return;
         }
-        let period = self
-            .senders
-            .iter()
-            .enumerate()
-            .filter(|(k, s)| s.bar && *k != self.steer)
-            .map(|(_, s)| s.period_ticks)
-            .min();
-        let Some(period) = period else {
+        let Some(ticks) = self.outbox.bar_due(release) else {
             return;
         };
-        if !self.plan.send_abar {
-            return;
-        }
         let running = matches!(self.phase, Phase::Running { .. });
-        let dt = self.last_abar.map_or(period, |last| release - last) as f64 * self.tick_s;
+        let dt = ticks as f64 * self.tick_s;
         let torque = match &mut self.pid {
             Some(pid) => pid.torque(dt, running),
             None => [0.0; 2],
         };
-        self.command.set(Input::BarTorqueFront, torque[0]);
-        self.command.set(Input::BarTorqueRear, torque[1]);
-        for k in 0..self.senders.len() {
-            if self.senders[k].bar && k != self.steer {
-                self.send(k, log);
-            }
-        }
-        self.last_abar = Some(release);
-        self.next_abar = release + period;
-    }
-
-    fn ctrl_period(&self) -> u64 {
-        self.senders
-            .iter()
-            .filter(|s| s.ctrl)
-            .map(|s| s.period_ticks)
-            .min()
-            .unwrap_or(100)
+        self.outbox
+            .send_bar(torque, release, self.bus.as_mut(), log);
     }
 
     fn timed_out(&self, since: u64, release: u64) -> bool {
@@ -596,36 +338,42 @@ impl EcuOnBus {
         (self.plan.connect_timeout_s * 1e3).round() as u64
     }
 
+    /// Ends the run: the last send gaps closed, then the Pause.
+    fn finish(&mut self, release: u64, log: &mut LogSink<EcuLog>) -> Flow {
+        self.outbox.close_send_gaps();
+        self.send_ctrl(run_command::PAUSE, release, log);
+        self.phase = Phase::Finished;
+        Flow::Stop
+    }
+
     fn step(&mut self, release: u64, log: &mut LogSink<EcuLog>) -> Flow {
         if self.phase == Phase::Listening {
-            if let (Some(echo), 0) = (self.last_echo, self.seq) {
-                self.senders[self.steer].counter = u64::from(echo);
+            if let (Some(echo), 0) = (self.inbox.last_echo(), self.outbox.steers_sent()) {
+                self.outbox.continue_steer_counter(echo);
             }
-            if self.seen.iter().all(|&s| s) {
+            if self.inbox.all_seen() {
                 // Resetting sends this tick's frames.
                 self.phase = Phase::Resetting {
                     since: release,
                     reset_ns: None,
                 };
-                self.next_ctrl = release;
-                self.next_abar = release;
+                self.outbox.schedule_from(release);
             } else if self.timed_out(0, release) {
                 self.phase = Phase::Failed(EcuError::NoPlant(self.timeout_ms()));
                 return Flow::Stop;
             } else {
-                if self.seen[self.clock] {
+                if self.inbox.clock_seen() {
                     self.send_steer(0, log);
                 }
                 return Flow::Continue;
             }
         }
         if let Phase::Resetting { since, reset_ns } = self.phase {
-            if self.idle_seen {
+            if self.inbox.idle_seen() {
                 self.phase = Phase::Running { start: release };
                 self.progress = (None, release);
-                self.send_ctrl(run_command::RUN, log);
-                self.next_ctrl = release + self.ctrl_period();
-                self.next_abar = release;
+                self.outbox.schedule_from(release);
+                self.send_ctrl(run_command::RUN, release, log);
                 self.run_seq = Some(self.send_steer(0, log));
                 self.send_abar(release, log);
                 return Flow::Continue;
@@ -634,44 +382,36 @@ impl EcuOnBus {
                 self.phase = Phase::Failed(EcuError::NoReset(self.timeout_ms()));
                 return Flow::Stop;
             }
-            if release >= self.next_ctrl {
-                let ts = self.send_ctrl(run_command::RESET, log);
+            if self.outbox.ctrl_due(release) {
+                let ts = self.send_ctrl(run_command::RESET, release, log);
                 self.phase = Phase::Resetting {
                     since,
                     reset_ns: reset_ns.or(Some(ts)),
                 };
-                self.next_ctrl = release + self.ctrl_period();
             }
             self.send_steer(0, log);
             self.send_abar(release, log);
             return Flow::Continue;
         }
         if let Phase::Running { start } = self.phase {
-            if self.observer.is_complete() {
-                self.close_send_gaps();
-                self.send_ctrl(run_command::PAUSE, log);
-                self.phase = Phase::Finished;
-                return Flow::Stop;
+            if self.inbox.observer().is_complete() {
+                return self.finish(release, log);
             }
             let elapsed = release - start;
             // A plant whose loop skips releases runs behind the ECU's wall-clock releases, so
             // the end is when the last sample arrives, however late; only a plant that stops
             // answering ends the run early.
-            let index = self.observer.latest_index();
+            let index = self.inbox.observer().latest_index();
             if index != self.progress.0 {
                 self.progress = (index, release);
             }
             if self.timed_out(self.progress.1, release) {
                 // The plant stopped answering: the run ends incomplete, and says when.
                 self.lost_at_s = Some((self.progress.1 - start) as f64 * self.tick_s);
-                self.close_send_gaps();
-                self.send_ctrl(run_command::PAUSE, log);
-                self.phase = Phase::Finished;
-                return Flow::Stop;
+                return self.finish(release, log);
             }
-            if release >= self.next_ctrl {
-                self.send_ctrl(run_command::RUN, log);
-                self.next_ctrl = release + self.ctrl_period();
+            if self.outbox.ctrl_due(release) {
+                self.send_ctrl(run_command::RUN, release, log);
             }
             self.send_steer(elapsed, log);
             self.send_abar(release, log);

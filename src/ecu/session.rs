@@ -5,9 +5,10 @@
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-use super::ecu_on_bus::{EcuLog, EcuOnBus, EcuPlan};
+use super::ecu_on_bus::{EcuOnBus, EcuPlan};
 use super::ecu_report::{EcuReport, SessionCase};
 use super::phase::SessionPhase;
+use super::records::EcuLog;
 use crate::bus::BusProfile;
 use crate::can::transport::Transport;
 use crate::rt::LoopTiming;
