@@ -23,6 +23,18 @@ impl BusArgs {
     }
 }
 
+/// The `--config FILE` and `--vehicle FILE` options of the commands that run the plant on a bus
+/// (`run`, `bench`), each defaulting to its shipped file.
+#[derive(Debug, Clone, Default, PartialEq, Eq, clap::Args)]
+pub struct PlantFilesArgs {
+    /// Plant settings file (default: the shipped hil-config/plant.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<String>,
+    /// Vehicle parameter file (default: the shipped hil-config/vehicle.toml).
+    #[arg(long, value_name = "FILE")]
+    pub vehicle: Option<String>,
+}
+
 /// The `--road FILE` option of every command that drives the car.
 #[derive(Debug, Clone, Default, PartialEq, Eq, clap::Args)]
 pub struct RoadArgs {

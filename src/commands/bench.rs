@@ -46,12 +46,9 @@ pub struct BenchArgs {
     /// What the ECU plays.
     #[command(flatten)]
     pub play: PlayArgs,
-    /// Plant settings file (default: the shipped hil-config/plant.toml).
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<String>,
-    /// Vehicle parameter file (default: the shipped hil-config/vehicle.toml).
-    #[arg(long, value_name = "FILE")]
-    pub vehicle: Option<String>,
+    /// The plant's settings and vehicle files.
+    #[command(flatten)]
+    pub files: super::args::PlantFilesArgs,
     /// The road.
     #[command(flatten)]
     pub road: super::args::RoadArgs,
@@ -202,13 +199,13 @@ pub fn run_bench(
     // Both loops' releases go on one grid of this process's CLOCK_MONOTONIC: the plant's at the
     // anchor, the ECU's `ecu_phase` periods later.
     let anchor_ns = MonotonicClock::new().now_ns();
-    let period_ns = (crate::config::load_plant(args.config.as_deref())?.dt * 1e9).round() as u64;
+    let period_ns =
+        (crate::config::load_plant(args.files.config.as_deref())?.dt * 1e9).round() as u64;
 
     let run_args = RunArgs {
         transport: transport.clone(),
         bus: args.bus.clone(),
-        config: args.config.clone(),
-        vehicle: args.vehicle.clone(),
+        files: args.files.clone(),
         road: args.road.clone(),
         speed_kmh: Some(case.speed_kmh),
         bar: Some(case.bar),
@@ -266,8 +263,8 @@ pub fn run_bench(
 
 /// The same case offline, as `rollplant simulate` runs it.
 fn offline(args: &BenchArgs, case: &SessionCase, rule: SteeringRule) -> anyhow::Result<Summary> {
-    let settings = crate::config::load_plant(args.config.as_deref())?;
-    let params = match &args.vehicle {
+    let settings = crate::config::load_plant(args.files.config.as_deref())?;
+    let params = match &args.files.vehicle {
         Some(path) => crate::config::load_vehicle_for_step(path, settings.dt)?,
         None => VehicleParams::paper(),
     };

@@ -27,12 +27,9 @@ pub struct RunArgs {
     /// The bus profile.
     #[command(flatten)]
     pub bus: BusArgs,
-    /// Plant settings file (default: the shipped hil-config/plant.toml).
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<String>,
-    /// Vehicle parameter file (default: the shipped hil-config/vehicle.toml).
-    #[arg(long, value_name = "FILE")]
-    pub vehicle: Option<String>,
+    /// The plant's settings and vehicle files.
+    #[command(flatten)]
+    pub files: super::args::PlantFilesArgs,
     /// The road.
     #[command(flatten)]
     pub road: super::args::RoadArgs,
@@ -118,8 +115,8 @@ pub fn run(
     let profile = Arc::new(args.bus.load()?);
     let mut plant = plant_from(
         Arc::clone(&profile),
-        args.config.as_deref(),
-        args.vehicle.as_deref(),
+        args.files.config.as_deref(),
+        args.files.vehicle.as_deref(),
         args.road.road.as_deref(),
         args.speed_kmh,
         args.bar,
@@ -151,8 +148,8 @@ pub fn run(
         && let Err(e) = super::replay::StartSettings::of(
             &plant,
             args.bus.profile.as_deref(),
-            args.config.as_deref(),
-            args.vehicle.as_deref(),
+            args.files.config.as_deref(),
+            args.files.vehicle.as_deref(),
             args.road.road.as_deref(),
             args.speed_kmh,
             args.allow_fault_injection,
