@@ -15,6 +15,7 @@ pub mod replay;
 pub mod reproduce;
 pub mod road;
 pub mod run;
+pub mod sidecar;
 pub mod simulate;
 pub mod test;
 mod values;

@@ -145,7 +145,7 @@ pub fn run(
     // file (not beside /dev/stdout); without it the log still replays, given the options.
     if let Some(log) = &args.candump
         && std::fs::metadata(log).is_ok_and(|m| m.is_file())
-        && let Err(e) = super::replay::StartSettings::of(
+        && let Err(e) = super::sidecar::StartSettings::of(
             &plant,
             args.bus.profile.as_deref(),
             args.files.config.as_deref(),
