@@ -234,6 +234,93 @@ fn only_the_commands_know_clap() {
     assert!(wrong.is_empty(), "clap outside the commands: {wrong:?}");
 }
 
+/// The README's "Layout" section: each folder's entry (its first line and the indented lines
+/// after it) by the folder's path (`src/plant/`; the model crate's rooms as `src/model/`).
+fn readme_layout_entries() -> BTreeMap<String, String> {
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let start = readme
+        .find("\n## Layout\n")
+        .expect("README has a Layout section");
+    let section = &readme[start + 1..];
+    let section = &section[..section[1..].find("\n## ").map_or(section.len(), |i| i + 1)];
+    let mut entries = BTreeMap::new();
+    let mut current: Option<(String, String)> = None;
+    for line in section.lines() {
+        let continued = line.starts_with("               ");
+        if continued {
+            if let Some((_, text)) = &mut current {
+                text.push(' ');
+                text.push_str(line.trim());
+            }
+            continue;
+        }
+        if let Some((key, text)) = current.take() {
+            entries.insert(key, text);
+        }
+        let trimmed = line.trim_start();
+        if let Some((key, text)) = trimmed.split_once(' ')
+            && key.ends_with('/')
+        {
+            current = Some((key.to_owned(), text.trim().to_owned()));
+        }
+    }
+    if let Some((key, text)) = current {
+        entries.insert(key, text);
+    }
+    entries
+}
+
+#[test]
+fn the_readme_layout_names_what_each_room_imports() {
+    let mut imports: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for s in all_sources() {
+        let room = room_of(&s.rel);
+        if room == "lib" || room == "main" {
+            continue;
+        }
+        let entry = imports.entry(room.clone()).or_default();
+        for other in after(&s.code, "crate::") {
+            if other != room {
+                entry.insert(other.to_owned());
+            }
+        }
+    }
+    let entries = readme_layout_entries();
+    assert!(entries.len() > 20, "read {} Layout entries", entries.len());
+    let mut wrong = Vec::new();
+    for (room, actual) in &imports {
+        let key = format!("src/{room}/");
+        let Some(text) = entries.get(&key) else {
+            wrong.push(format!("{key}: no line in the README's Layout"));
+            continue;
+        };
+        let Some(i) = text.rfind("imports ") else {
+            wrong.push(format!("{key}: its line does not say what it imports"));
+            continue;
+        };
+        let clause = text[i + "imports ".len()..].split(';').next().unwrap();
+        let clause = clause.trim().trim_end_matches('.');
+        let said: BTreeSet<String> = if clause == "every room" {
+            imports.keys().filter(|r| *r != room).cloned().collect()
+        } else if clause.starts_with("nothing") {
+            BTreeSet::new()
+        } else {
+            clause.split(", ").map(str::to_owned).collect()
+        };
+        if &said != actual {
+            wrong.push(format!(
+                "{key}: the README says it imports {said:?}, it imports {actual:?}"
+            ));
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "the README's Layout:\n{}",
+        wrong.join("\n")
+    );
+}
+
 #[test]
 fn the_rules_read_what_they_claim_to() {
     // The scanner itself: a path in a comment or a test module is not an import, one in code is.
