@@ -27,12 +27,9 @@ pub struct RunArgs {
     /// The bus profile.
     #[command(flatten)]
     pub bus: BusArgs,
-    /// Plant settings file (default: the shipped hil-config/plant.toml).
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<String>,
-    /// Vehicle parameter file (default: the shipped hil-config/vehicle.toml).
-    #[arg(long, value_name = "FILE")]
-    pub vehicle: Option<String>,
+    /// The plant's settings and vehicle files.
+    #[command(flatten)]
+    pub files: super::args::PlantFilesArgs,
     /// The road.
     #[command(flatten)]
     pub road: super::args::RoadArgs,
@@ -118,8 +115,8 @@ pub fn run(
     let profile = Arc::new(args.bus.load()?);
     let mut plant = plant_from(
         Arc::clone(&profile),
-        args.config.as_deref(),
-        args.vehicle.as_deref(),
+        args.files.config.as_deref(),
+        args.files.vehicle.as_deref(),
         args.road.road.as_deref(),
         args.speed_kmh,
         args.bar,
@@ -148,11 +145,11 @@ pub fn run(
     // file (not beside /dev/stdout); without it the log still replays, given the options.
     if let Some(log) = &args.candump
         && std::fs::metadata(log).is_ok_and(|m| m.is_file())
-        && let Err(e) = super::replay::StartSettings::of(
+        && let Err(e) = super::sidecar::StartSettings::of(
             &plant,
             args.bus.profile.as_deref(),
-            args.config.as_deref(),
-            args.vehicle.as_deref(),
+            args.files.config.as_deref(),
+            args.files.vehicle.as_deref(),
             args.road.road.as_deref(),
             args.speed_kmh,
             args.allow_fault_injection,
