@@ -72,6 +72,9 @@ def commands(readme: str):
     return out
 
 
+# What joins two commands on one line of a code block (run by a shell when present).
+SHELL_OPERATORS = {"&&", "||", ";", "|"}
+
 # The commands whose output does not depend on the machine: their figures are compared.
 DETERMINISTIC = [["reproduce"], ["analyze"], ["simulate"], ["road", "check"]]
 NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?![\w])")
@@ -213,6 +216,11 @@ def main() -> int:
         if args is not None:
             args, notes = shortened(args)
             cmd = [str(binary)] + args
+        elif any(w in SHELL_OPERATORS for w in words):
+            # `scripts/build-fmu.sh && python ...`: a shell runs it, or the script would take
+            # `&&` for its argument.
+            cmd = ["bash", "-c", " ".join(w if w in SHELL_OPERATORS else shlex.quote(w)
+                                          for w in words)]
         else:
             cmd = words
         shown = " ".join(words) + (f"   [{'; '.join(notes)}]" if notes else "")
