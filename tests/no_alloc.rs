@@ -263,3 +263,123 @@ fn the_plant_tick_does_not_allocate_on_a_vehicle_database() {
         plant_ticks_do_not_allocate(Arc::new(BusProfile::load(Some(&path)).unwrap()));
     }
 }
+
+/// Disturbances on restbus messages (vw-mlb's restbus): every message fault kind, set over
+/// FAULT_CTRL mid-run (a checksum fault with a frame count) and scheduled as a suite does, and
+/// the restbus frames they disturb: no allocation in 3,000 ticks, and the faults did act.
+#[test]
+fn restbus_disturbances_do_not_allocate() {
+    use rollplant::plant::fault_ctrl::FaultCtrl;
+    use rollplant::plant::inject::{ChecksumFault, Fault, FaultKind, Injector, Scheduled};
+    let path = common::repo().join("hil-config/bus/vw-mlb.toml");
+    let profile = Arc::new(BusProfile::load(Some(&path)).unwrap());
+    let mut plant = Plant::new(
+        Vehicle::new(VehicleParams::paper()),
+        Arc::clone(&profile),
+        load_plant(None).unwrap(),
+    );
+    let k = |name: &str| profile.sent_message_named(name).unwrap();
+    let id = |name: &str| profile.sent_message(k(name)).unwrap().id.raw() as u16;
+    // Scheduled from the start, as a suite's: one of each kind the slots do not cover.
+    let window = |fault, from_step, to_step| Scheduled {
+        fault,
+        from_step,
+        to_step,
+    };
+    plant.inject(Injector::new(
+        vec![
+            window(Fault::Freeze(k("Motor_03"), true), 100, 400),
+            window(
+                Fault::Checksum(k("ESP_05"), ChecksumFault::Freeze, 0),
+                100,
+                400,
+            ),
+            window(
+                Fault::Checksum(k("Klemmen_Status_01"), ChecksumFault::Value(3), 0),
+                0,
+                3_000,
+            ),
+            window(
+                Fault::Counter(
+                    k("Getriebe_03"),
+                    rollplant::plant::inject::CounterFault::Jump(2),
+                ),
+                500,
+                900,
+            ),
+        ],
+        1,
+    ));
+    plant.allow_fault_injection().unwrap();
+    let set = |slot, kind, target, value| FaultCtrl::Set {
+        slot,
+        kind,
+        target,
+        value,
+    };
+    let when = |slot, start_ms, duration_ms| FaultCtrl::Schedule {
+        slot,
+        start_ms,
+        duration_ms,
+    };
+    let fault_frames: Vec<Vec<Frame>> = (0..3_000u64)
+        .map(|i| {
+            match i {
+                200 => vec![
+                    set(0, FaultKind::Drop, id("Airbag_01"), 0.0),
+                    when(0, 300, 200),
+                    set(1, FaultKind::PeriodScale, id("Motor_03"), 0.5),
+                    when(1, 600, 300),
+                ],
+                1000 => vec![
+                    set(2, FaultKind::ChecksumRandom, id("ESP_05"), 0.0),
+                    FaultCtrl::ScheduleCounted {
+                        slot: 2,
+                        start_ms: 1000,
+                        duration_ms: 500,
+                        count: 5,
+                    },
+                    set(3, FaultKind::ChecksumOffset, id("ESP_05"), 9.0),
+                    when(3, 1600, 200),
+                    set(4, FaultKind::CounterFrozen, id("Airbag_01"), 0.0),
+                    when(4, 1600, 200),
+                    set(5, FaultKind::WrongChecksum, id("Klemmen_Status_01"), 0.0),
+                    when(5, 2000, 0),
+                ],
+                2500 => vec![FaultCtrl::Clear { slot: 5 }],
+                _ => vec![],
+            }
+            .iter()
+            .map(FaultCtrl::encode)
+            .collect()
+        })
+        .collect();
+    let esp05 = profile.sent_message(k("ESP_05")).unwrap();
+    let p = esp05.protected.copied().unwrap();
+    let mut bad_esp05 = 0u64;
+    let mut frames = 0u64;
+    let before = allocations();
+    for i in 0..3_000u64 {
+        for f in &fault_frames[i as usize] {
+            plant.receive(f, i * 1_000_000);
+        }
+        plant.tick(i * 1_000_000, TickTiming::default(), &mut |f| {
+            frames += 1;
+            if f.can_id() == esp05.id {
+                let c = p.counter.get_bits(f.data());
+                bad_esp05 += u64::from(p.protection.verify(f.data(), c).is_err());
+            }
+        });
+    }
+    let during = allocations() - before;
+    assert_eq!(
+        during, 0,
+        "{during} allocations in 3000 ticks with restbus faults"
+    );
+    assert_eq!(plant.counters().fault_ctrl.applied, 13);
+    assert_eq!(plant.counters().fault_ctrl.invalid, 0);
+    // ESP_05: the held checksum wrong in 14 of the 15 frames of [100, 400), the random one in
+    // its 5 counted frames, the offset in the 10 frames of [1600, 1800).
+    assert_eq!(bad_esp05, 14 + 5 + 10);
+    assert!(frames > 0);
+}

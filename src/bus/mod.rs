@@ -17,4 +17,4 @@ pub mod supervision;
 
 pub use faults::FaultBits;
 pub use message_map::{DecodeError, MessageMap, Protected};
-pub use profile::{BusProfile, LOAD_WARNING, MessageLoad};
+pub use profile::{BusProfile, LOAD_WARNING, MessageLoad, SentMessage};

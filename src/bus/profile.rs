@@ -195,6 +195,19 @@ pub struct MappingInfo {
     pub timeout: Option<Duration>,
 }
 
+/// A message the plant sends, as a fault names it ([`BusProfile::sent_message`]).
+#[derive(Debug, Clone, Copy)]
+pub struct SentMessage<'a> {
+    /// Its name in the DBC.
+    pub name: &'a str,
+    /// Its identifier.
+    pub id: CanId,
+    /// Its counter and checksum, if protected.
+    pub protected: Option<&'a Protected>,
+    /// Whether it is one of the restbus's (else one of the plant's outputs).
+    pub restbus: bool,
+}
+
 /// A loaded, checked bus profile.
 #[derive(Debug, Clone)]
 pub struct BusProfile {
@@ -299,6 +312,55 @@ impl BusProfile {
     /// Messages that carry outputs (the plant publishes them, the ECU reads them).
     pub fn outputs(&self) -> &[MessageMap] {
         &self.outputs
+    }
+
+    /// Message `k` the plant sends, as faults name it: output `k` for `k` below the number of
+    /// outputs, then the restbus's messages in its order.
+    pub fn sent_message(&self, k: usize) -> Option<SentMessage<'_>> {
+        match self.outputs.get(k) {
+            Some(m) => Some(SentMessage {
+                name: m.name(),
+                id: m.id(),
+                protected: m.protected(),
+                restbus: false,
+            }),
+            None => self
+                .restbus
+                .messages
+                .get(k - self.outputs.len())
+                .map(|m| SentMessage {
+                    name: &m.name,
+                    id: m.id,
+                    protected: m.protected.as_ref(),
+                    restbus: true,
+                }),
+        }
+    }
+
+    /// The index [`sent_message`](Self::sent_message) gives the message named `name` (an
+    /// output, else a restbus message).
+    pub fn sent_message_named(&self, name: &str) -> Option<usize> {
+        self.outputs
+            .iter()
+            .position(|m| m.name() == name)
+            .or_else(|| {
+                self.restbus
+                    .messages
+                    .iter()
+                    .position(|m| m.name == name)
+                    .map(|k| k + self.outputs.len())
+            })
+    }
+
+    /// The index [`sent_message`](Self::sent_message) gives the message with identifier `id`.
+    pub fn sent_message_with_id(&self, id: CanId) -> Option<usize> {
+        self.outputs.iter().position(|m| m.id() == id).or_else(|| {
+            self.restbus
+                .messages
+                .iter()
+                .position(|m| m.id == id)
+                .map(|k| k + self.outputs.len())
+        })
     }
 
     /// The timeout of an input, if supervised.

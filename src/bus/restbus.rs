@@ -424,6 +424,42 @@ impl Schedule {
     }
 }
 
+/// What disturbs the restbus's frames (the plant's fault injector does); `k` is the message's
+/// index in the [`Schedule`]. Every method must allocate nothing (the loop calls them).
+pub trait Disturb {
+    /// What message `k`'s live signals are written from: `values`, or the values held by a
+    /// freeze.
+    fn values_for<'a>(&'a mut self, k: usize, values: &'a OutputValues) -> &'a OutputValues;
+    /// The factor message `k`'s period is scaled by now, if it is.
+    fn period_scale(&self, k: usize) -> Option<f64>;
+    /// Whether message `k`'s due frame goes out.
+    fn sends(&self, k: usize) -> bool;
+    /// The counter value message `k`'s frame carries, for its own next value `next`.
+    fn counter(&mut self, k: usize, next: u64) -> u64;
+    /// Damages message `k`'s sealed frame (its checksum, byte `checksum_byte`).
+    fn damage(&mut self, k: usize, frame: &mut Frame, checksum_byte: Option<usize>);
+}
+
+/// No disturbance.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Undisturbed;
+
+impl Disturb for Undisturbed {
+    fn values_for<'a>(&'a mut self, _: usize, values: &'a OutputValues) -> &'a OutputValues {
+        values
+    }
+    fn period_scale(&self, _: usize) -> Option<f64> {
+        None
+    }
+    fn sends(&self, _: usize) -> bool {
+        true
+    }
+    fn counter(&mut self, _: usize, next: u64) -> u64 {
+        next
+    }
+    fn damage(&mut self, _: usize, _: &mut Frame, _: Option<usize>) {}
+}
+
 /// `frame` with `data` (of its length) instead of its bytes.
 fn with_data(frame: &Frame, data: &[u8]) -> Frame {
     if frame.is_fd() {
@@ -445,6 +481,9 @@ pub struct Sender {
     event: Vec<(u32, u64)>,
     min_gap: Vec<u64>,
     sent: Vec<u64>,
+    /// Per message: frames due so far (its counter's source: a dropped frame's counter value is
+    /// lost with it, as on a real bus).
+    due: Vec<u64>,
     /// Per message: its counter and checksum, if protected.
     protected: Vec<Option<Protected>>,
     /// The signals that carry plant quantities, all messages', and per message its range.
@@ -511,6 +550,7 @@ impl Sender {
             event,
             min_gap: schedule.messages.iter().map(|m| ticks(m.min_gap)).collect(),
             sent: vec![0; schedule.messages.len()],
+            due: vec![0; schedule.messages.len()],
             protected: schedule.messages.iter().map(|m| m.protected).collect(),
             live,
             live_of,
@@ -564,16 +604,43 @@ impl Sender {
     /// output quantities `values` in the signals that carry them. A message sent on event
     /// whose bytes changed starts an event: a frame now, or its minimum gap after its last one,
     /// and its repetitions at that gap.
+    ///
+    /// Allocates nothing.
     pub fn send_due(&mut self, tick: u64, values: &OutputValues, send: &mut impl FnMut(&Frame)) {
+        self.send_disturbed(tick, values, &mut Undisturbed, send);
+    }
+
+    /// [`send_due`](Self::send_due) with the frames disturbed as `inject` says (drop, freeze,
+    /// counter, checksum, period; the plant's fault injector, for the restbus's message `k`
+    /// under its own number). A dropped frame's counter value is lost with it. Allocates
+    /// nothing.
+    pub fn send_disturbed(
+        &mut self,
+        tick: u64,
+        values: &OutputValues,
+        inject: &mut impl Disturb,
+        send: &mut impl FnMut(&Frame),
+    ) {
         for k in 0..self.frames.len() {
-            let payload = self.payload(k, values);
+            let f = k;
+            let payload = self.payload(k, inject.values_for(f, values));
             if self.on_change[k] && payload.data() != self.last[k].data() {
                 let earliest = self.last_tick[k].map_or(tick, |t| t + self.min_gap[k].max(1));
                 self.event[k] = (self.repetitions[k] + 1, earliest.max(tick));
             }
             let (left, next) = self.event[k];
             let event = left > 0 && tick >= next;
-            if !(self.cyclic_due(k, tick) || event) {
+            let cyclic = match inject.period_scale(f) {
+                None => self.cyclic_due(k, tick),
+                Some(factor) => {
+                    let (period, start) = self.cycle[k];
+                    let scaled = ((period as f64 * factor).round() as u64).max(1);
+                    period > 0
+                        && tick >= start
+                        && self.last_tick[k].is_none_or(|t| tick >= t + scaled)
+                }
+            };
+            if !(cyclic || event) {
                 continue;
             }
             if event {
@@ -581,19 +648,26 @@ impl Sender {
             }
             self.last[k] = payload;
             self.last_tick[k] = Some(tick);
-            match &self.protected[k] {
-                None => send(&payload),
-                Some(p) => {
-                    // The payload with this frame's counter, sealed; on the stack.
-                    let n = payload.len();
-                    let mut buf = [0u8; FD_MAX_LEN];
-                    buf[..n].copy_from_slice(payload.data());
-                    let c = self.sent[k] % p.modulo.max(1);
-                    p.counter.put_bits(&mut buf[..n], c);
-                    p.protection.seal(&mut buf[..n], c);
-                    send(&with_data(&payload, &buf[..n]));
-                }
+            let due = self.due[k];
+            self.due[k] += 1;
+            if !inject.sends(f) {
+                continue;
             }
+            let mut frame = payload;
+            let mut checksum_byte = None;
+            if let Some(p) = &self.protected[k] {
+                // The payload with this frame's counter, sealed; on the stack.
+                let n = payload.len();
+                let mut buf = [0u8; FD_MAX_LEN];
+                buf[..n].copy_from_slice(payload.data());
+                let c = inject.counter(f, due) % p.modulo.max(1);
+                p.counter.put_bits(&mut buf[..n], c);
+                p.protection.seal(&mut buf[..n], c);
+                frame = with_data(&payload, &buf[..n]);
+                checksum_byte = p.protection.checksum_byte;
+            }
+            inject.damage(f, &mut frame, checksum_byte);
+            send(&frame);
             self.sent[k] += 1;
         }
     }

@@ -114,15 +114,22 @@ pub struct FaultSpec {
     /// `drop`, `freeze`, `freeze_counter` (the counter freezes too), `bias`, `scale`, `stuck`,
     /// `noise`, `latency`, `wrong_checksum`, `counter_frozen`, `counter_jump`,
     /// `torque_stuck`, `torque_limit`, `torque_reversed`, `torque_lag`, `bus_off`,
-    /// `steering_lost` (see [`FaultKind`]).
+    /// `steering_lost`, `period_scale`, `checksum_value`, `checksum_freeze`,
+    /// `checksum_random`, `checksum_offset` (see [`FaultKind`]).
     pub kind: String,
-    /// Output message (drop, freeze, wrong_checksum, counter_*).
+    /// The message (drop, freeze, freeze_counter, period_scale, wrong_checksum, counter_*,
+    /// checksum_*): one the plant sends, or one of the profile's restbus.
     pub message: Option<String>,
     /// Output quantity (bias, scale, stuck, noise), e.g. `roll_angle_deg`.
     pub signal: Option<String>,
     /// The fault's value: bias, factor, stuck value, noise sigma (the signal's bus unit),
-    /// latency (ms), counter jump, torque limit (N m), actuator time constant (s).
+    /// latency (ms), counter jump, torque limit (N m), actuator time constant (s), period
+    /// factor, checksum value or offset (0-255).
     pub value: Option<f64>,
+    /// The checksum_* kinds: how many frames of the window are corrupted (1-255; default
+    /// every frame of the window).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub count: Option<i64>,
     /// Start, s of model time.
     pub from_s: f64,
     /// End, s of model time.
@@ -484,22 +491,21 @@ fn fault_of(f: &FaultSpec, profile: &BusProfile, dt: f64) -> Result<Fault, KeyEr
     let target = match kind.target() {
         TargetKind::Message | TargetKind::ProtectedMessage => match f.message.as_deref() {
             None => Target::Nothing,
-            Some(name) => Target::Message(
-                profile
-                    .outputs()
-                    .iter()
-                    .position(|m| m.name() == name)
-                    .ok_or_else(|| {
-                        let known: Vec<_> = profile.outputs().iter().map(|m| m.name()).collect();
-                        (
-                            "message",
-                            format!(
-                                "`{name}` is not a message the plant sends ({})",
-                                known.join(", ")
-                            ),
-                        )
-                    })?,
-            ),
+            Some(name) => Target::Message(profile.sent_message_named(name).ok_or_else(|| {
+                let known: Vec<_> = profile.outputs().iter().map(|m| m.name()).collect();
+                let rest = match profile.restbus().messages.len() {
+                    0 => "the profile has no restbus".to_owned(),
+                    n => format!("its {n} messages are listed by `rollplant bus check`"),
+                };
+                (
+                    "message",
+                    format!(
+                        "`{name}` is not a message the plant sends ({}), nor a restbus \
+                         message of the profile ({rest})",
+                        known.join(", ")
+                    ),
+                )
+            })?),
         },
         TargetKind::Signal => match f.signal.as_deref() {
             None => Target::Nothing,
@@ -512,7 +518,27 @@ fn fault_of(f: &FaultSpec, profile: &BusProfile, dt: f64) -> Result<Fault, KeyEr
         },
         TargetKind::Nothing => Target::Nothing,
     };
+    let count = match f.count {
+        None => 0,
+        Some(_) if !kind.takes_count() => {
+            return Err((
+                "count",
+                format!(
+                    "`{}` takes no count (only the checksum_* kinds do)",
+                    kind.name()
+                ),
+            ));
+        }
+        Some(n) if (1..=255).contains(&n) => n as u8,
+        Some(n) => {
+            return Err((
+                "count",
+                format!("a frame count must be in [1, 255], not {n}"),
+            ));
+        }
+    };
     kind.build(target, f.value.unwrap_or(f64::NAN), profile, dt)
+        .and_then(|fault| fault.with_count(count))
         .map_err(|e| {
             let named = match (e, &f.message, &f.signal) {
                 (FaultError::NotProtected, Some(m), _) => format!("`{m}`: {e}"),

@@ -450,6 +450,22 @@ impl Plant {
                     0 => u64::MAX,
                     d => from + step(d).max(1),
                 };
+                // A When frame without a Count: every frame (of a checksum fault).
+                self.inject.count_slot(slot, 0)?;
+                Ok(self.inject.schedule_slot(slot, from, to)?)
+            }
+            FaultCtrl::ScheduleCounted {
+                slot,
+                start_ms,
+                duration_ms,
+                count,
+            } => {
+                let from = step(start_ms);
+                let to = match duration_ms {
+                    0 => u64::MAX,
+                    d => from + step(d).max(1),
+                };
+                self.inject.count_slot(slot, count)?;
                 Ok(self.inject.schedule_slot(slot, from, to)?)
             }
         });
@@ -597,7 +613,16 @@ impl Plant {
         }
         self.publisher
             .publish(&self.profile, tick, &values, &mut self.inject, send);
-        self.restbus.send_due(tick, &values, send);
+        if self.inject.is_empty() {
+            self.restbus.send_due(tick, &values, send);
+        } else {
+            let mut on_restbus = super::inject::OnRestbus {
+                inject: &mut self.inject,
+                base: self.profile.outputs().len(),
+            };
+            self.restbus
+                .send_disturbed(tick, &values, &mut on_restbus, send);
+        }
         if status_due {
             self.faults_seen |= faults;
             self.window_overruns = 0;

@@ -9,10 +9,13 @@
 //! whatever the bus delays, and sent before PLANT_CTRL's Run it applies from the run's first
 //! step. A reset restarts model time and keeps the slots.
 //!
-//! `Target` is the CAN identifier of an output message (11-bit) for the message faults, the
+//! `Target` is the CAN identifier (11-bit) of an output message or of one of the profile's
+//! restbus messages (the outputs first if both had it) for the message faults, the
 //! output quantity's number ([`Output::index`], the catalogue order of `rollplant bus
 //! quantities`) for the signal faults, and 0 otherwise. `Value` (IEEE float32) is in the unit
-//! a suite file gives it: the signal's bus unit, ms, N m or s.
+//! a suite file gives it: the signal's bus unit, ms, N m, s, a factor or a checksum byte. The
+//! When page's `Count` (byte 7) is a checksum fault's frame count (0: every frame of the
+//! window); a When frame with a Count for another kind of fault is refused.
 
 use super::inject::{Fault, FaultError, FaultKind, REMOTE_SLOTS, Scheduled, Target, TargetKind};
 use crate::bus::BusProfile;
@@ -60,7 +63,7 @@ pub enum FaultCtrl {
         /// Its value.
         value: f32,
     },
-    /// Schedules a slot's fault (page When).
+    /// Schedules a slot's fault (page When, Count 0).
     Schedule {
         /// The slot.
         slot: usize,
@@ -68,6 +71,18 @@ pub enum FaultCtrl {
         start_ms: u32,
         /// Length, ms (0: until cleared).
         duration_ms: u32,
+    },
+    /// Schedules a slot's checksum fault for its first `count` frames (page When, Count
+    /// 1-255).
+    ScheduleCounted {
+        /// The slot.
+        slot: usize,
+        /// Start, ms of model time.
+        start_ms: u32,
+        /// Length, ms (0: until cleared).
+        duration_ms: u32,
+        /// Frames corrupted (1-255).
+        count: u8,
     },
 }
 
@@ -120,10 +135,19 @@ impl FaultCtrl {
                 },
             }
         } else {
-            Self::Schedule {
-                slot,
-                start_ms: u24(&d[1..4]),
-                duration_ms: u24(&d[4..7]),
+            let (start_ms, duration_ms) = (u24(&d[1..4]), u24(&d[4..7]));
+            match d[7] {
+                0 => Self::Schedule {
+                    slot,
+                    start_ms,
+                    duration_ms,
+                },
+                count => Self::ScheduleCounted {
+                    slot,
+                    start_ms,
+                    duration_ms,
+                    count,
+                },
             }
         })
     }
@@ -153,6 +177,17 @@ impl FaultCtrl {
                 d[1..4].copy_from_slice(&start_ms.min(MAX_TIME_MS).to_le_bytes()[..3]);
                 d[4..7].copy_from_slice(&duration_ms.min(MAX_TIME_MS).to_le_bytes()[..3]);
             }
+            Self::ScheduleCounted {
+                slot,
+                start_ms,
+                duration_ms,
+                count,
+            } => {
+                d[0] = slot as u8 & 0x07 | 0x08;
+                d[1..4].copy_from_slice(&start_ms.min(MAX_TIME_MS).to_le_bytes()[..3]);
+                d[4..7].copy_from_slice(&duration_ms.min(MAX_TIME_MS).to_le_bytes()[..3]);
+                d[7] = count;
+            }
         }
         Frame::classic(fault_ctrl_id(), &d).expect("8 bytes make a classic frame")
     }
@@ -168,14 +203,24 @@ impl FaultCtrl {
         let (kind, target, value) = s.fault.parts();
         let target = match target {
             Target::Message(k) => {
-                let id = profile.outputs()[k].id();
-                if id.is_extended() {
+                let m = profile
+                    .sent_message(k)
+                    .ok_or_else(|| anyhow::anyhow!("the plant sends no message {k}"))?;
+                if m.id.is_extended() {
                     anyhow::bail!(
-                        "FAULT_CTRL cannot name {}: its identifier {id} is extended",
-                        profile.outputs()[k].name()
+                        "FAULT_CTRL cannot name {}: its identifier {} is extended",
+                        m.name,
+                        m.id
                     );
                 }
-                id.raw() as u16
+                if profile.sent_message_with_id(m.id) != Some(k) {
+                    anyhow::bail!(
+                        "FAULT_CTRL cannot name {}: its identifier {} is an output's too",
+                        m.name,
+                        m.id
+                    );
+                }
+                m.id.raw() as u16
             }
             Target::Signal(q) => q.index() as u16,
             Target::Nothing => 0,
@@ -189,10 +234,18 @@ impl FaultCtrl {
                 target,
                 value: if value.is_nan() { 0.0 } else { value as f32 },
             },
-            Self::Schedule {
-                slot,
-                start_ms: ms(s.from_step),
-                duration_ms: ms(s.to_step - s.from_step).max(1),
+            match s.fault.count() {
+                0 => Self::Schedule {
+                    slot,
+                    start_ms: ms(s.from_step),
+                    duration_ms: ms(s.to_step - s.from_step).max(1),
+                },
+                count => Self::ScheduleCounted {
+                    slot,
+                    start_ms: ms(s.from_step),
+                    duration_ms: ms(s.to_step - s.from_step).max(1),
+                    count,
+                },
             },
         ])
     }
@@ -210,13 +263,7 @@ impl FaultCtrl {
         let resolved = match kind.target() {
             TargetKind::Message | TargetKind::ProtectedMessage => {
                 let id = CanId::standard(target).ok_or(unknown)?;
-                Target::Message(
-                    profile
-                        .outputs()
-                        .iter()
-                        .position(|m| m.id() == id)
-                        .ok_or(unknown)?,
-                )
+                Target::Message(profile.sent_message_with_id(id).ok_or(unknown)?)
             }
             TargetKind::Signal => {
                 Target::Signal(*Output::ALL.get(usize::from(target)).ok_or(unknown)?)
@@ -244,8 +291,10 @@ pub fn catalogue_text() -> String {
     t += "fault kinds (FAULT_CTRL's Kind; 0 clears a slot)\n";
     for k in FaultKind::ALL {
         let target = match k.target() {
-            TargetKind::Message => "an output message (Target: its CAN ID)",
-            TargetKind::ProtectedMessage => "a protected output message (Target: its CAN ID)",
+            TargetKind::Message => "an output or restbus message (Target: its CAN ID)",
+            TargetKind::ProtectedMessage => {
+                "a protected output or restbus message (Target: its CAN ID)"
+            }
             TargetKind::Signal => "an output quantity (Target: its number)",
             TargetKind::Nothing => "the plant (Target: 0)",
         };

@@ -38,6 +38,20 @@ pub enum CounterFault {
     Jump(u64),
 }
 
+/// What a checksum fault writes into a protected message's checksum byte (CANoe's checksum
+/// disturbances), after the frame is sealed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChecksumFault {
+    /// This value.
+    Value(u8),
+    /// The checksum of the fault's first frame, held.
+    Freeze,
+    /// A value drawn from the case's seeded generator, never the right one.
+    Random,
+    /// The right checksum plus this (modulo 256).
+    Offset(u8),
+}
+
 /// What an actuator fault does to the bar torque the model receives (both axles).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TorqueFault {
@@ -52,7 +66,8 @@ pub enum TorqueFault {
     Lag(f64),
 }
 
-/// One fault.
+/// One fault. A message is named by its index among the messages the plant sends
+/// ([`crate::bus::BusProfile::sent_message`]): the profile's outputs, then its restbus's.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Fault {
     /// An output message (index into the profile's outputs) is not sent.
@@ -68,6 +83,11 @@ pub enum Fault {
     WrongChecksum(usize),
     /// A protected output message's counter misbehaves.
     Counter(usize, CounterFault),
+    /// A protected message's checksum byte is replaced, in its first `count` frames of the
+    /// window (0: every frame).
+    Checksum(usize, ChecksumFault, u8),
+    /// A cyclic message goes out every `factor` times its period (from its last frame).
+    PeriodScale(usize, f64),
     /// The bar actuators misbehave.
     Torque(TorqueFault),
     /// No plant frame at all.
@@ -155,14 +175,24 @@ fault_kinds! {
     BusOff = 16, "bus_off", Nothing;
     /// The plant ignores the steering frames.
     SteeringLost = 17, "steering_lost", Nothing;
+    /// A cyclic message goes out every `value` times its period (0.1 to 100).
+    PeriodScale = 18, "period_scale", Message;
+    /// A protected message's checksum byte reads `value` (0 to 255).
+    ChecksumValue = 19, "checksum_value", ProtectedMessage;
+    /// A protected message's checksum byte holds the value of the window's first frame.
+    ChecksumFreeze = 20, "checksum_freeze", ProtectedMessage;
+    /// A protected message's checksum byte is random (seeded; never the right value).
+    ChecksumRandom = 21, "checksum_random", ProtectedMessage;
+    /// A protected message's checksum byte is the right one plus `value` (1 to 255).
+    ChecksumOffset = 22, "checksum_offset", ProtectedMessage;
 }
 
 /// What a kind of fault acts on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TargetKind {
-    /// An output message.
+    /// A message the plant sends (an output or a restbus message).
     Message,
-    /// An output message with a counter and checksum.
+    /// A message the plant sends with a counter and checksum.
     ProtectedMessage,
     /// An output quantity.
     Signal,
@@ -173,7 +203,9 @@ pub enum TargetKind {
 /// What a fault acts on, resolved against the profile.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Target {
-    /// Output message `k` of the profile.
+    /// Message `k` the plant sends: output `k` of the profile, or for `k` from the number of
+    /// outputs on, the restbus's message `k - outputs` (see
+    /// [`crate::bus::BusProfile::sent_message`]).
     Message(usize),
     /// An output quantity.
     Signal(Output),
@@ -196,6 +228,9 @@ pub enum FaultError {
     /// The profile does not carry the quantity.
     #[error("the signal is not carried by this bus profile")]
     NotCarried,
+    /// A frame count on a kind that has none.
+    #[error("`{0}` takes no count (only the checksum_* kinds do)")]
+    NoCount(&'static str),
     /// The kind needs a finite value.
     #[error("`{0}` needs a finite value")]
     NeedsValue(&'static str),
@@ -232,6 +267,7 @@ impl FaultError {
             Self::NeedsMessage(_) | Self::NotProtected => "message",
             Self::NeedsSignal(_) | Self::NotCarried => "signal",
             Self::NeedsValue(_) | Self::OutOfRange { .. } | Self::LagBelowStep { .. } => "value",
+            Self::NoCount(_) => "count",
         }
     }
 }
@@ -265,7 +301,9 @@ impl FaultKind {
     ) -> Result<Fault, FaultError> {
         let message = || match (self.target(), target) {
             (TargetKind::ProtectedMessage, Target::Message(k))
-                if profile.outputs()[k].protected().is_none() =>
+                if profile
+                    .sent_message(k)
+                    .is_none_or(|m| m.protected.is_none()) =>
             {
                 Err(FaultError::NotProtected)
             }
@@ -334,7 +372,46 @@ impl FaultKind {
             }
             Self::BusOff => Fault::BusOff,
             Self::SteeringLost => Fault::SteeringLost,
+            Self::PeriodScale => Fault::PeriodScale(
+                message()?,
+                within("a period factor", "(0.1, 100]", 0.1 - 1e-12, 100.0)?,
+            ),
+            Self::ChecksumValue => {
+                let v = within("a checksum value", "[0, 255]", -0.5, 255.0)?;
+                if v.fract() != 0.0 {
+                    return Err(FaultError::OutOfRange {
+                        what: "a checksum value (a whole number)",
+                        range: "[0, 255]",
+                        value: v,
+                    });
+                }
+                Fault::Checksum(message()?, ChecksumFault::Value(v as u8), 0)
+            }
+            Self::ChecksumFreeze => Fault::Checksum(message()?, ChecksumFault::Freeze, 0),
+            Self::ChecksumRandom => Fault::Checksum(message()?, ChecksumFault::Random, 0),
+            Self::ChecksumOffset => {
+                let v = within("a checksum offset", "[1, 255]", 0.5, 255.0)?;
+                if v.fract() != 0.0 {
+                    return Err(FaultError::OutOfRange {
+                        what: "a checksum offset (a whole number)",
+                        range: "[1, 255]",
+                        value: v,
+                    });
+                }
+                Fault::Checksum(message()?, ChecksumFault::Offset(v as u8), 0)
+            }
         })
+    }
+
+    /// Whether the kind takes a frame count (`count` in a suite, FAULT_CTRL's `Count`).
+    pub fn takes_count(self) -> bool {
+        matches!(
+            self,
+            Self::ChecksumValue
+                | Self::ChecksumFreeze
+                | Self::ChecksumRandom
+                | Self::ChecksumOffset
+        )
     }
 }
 
@@ -372,6 +449,33 @@ impl Fault {
             Self::Torque(TorqueFault::Lag(v)) => (FaultKind::TorqueLag, Target::Nothing, v),
             Self::BusOff => (FaultKind::BusOff, Target::Nothing, nan),
             Self::SteeringLost => (FaultKind::SteeringLost, Target::Nothing, nan),
+            Self::PeriodScale(k, f) => (FaultKind::PeriodScale, Target::Message(k), f),
+            Self::Checksum(k, c, _) => {
+                let (kind, v) = match c {
+                    ChecksumFault::Value(v) => (FaultKind::ChecksumValue, f64::from(v)),
+                    ChecksumFault::Freeze => (FaultKind::ChecksumFreeze, nan),
+                    ChecksumFault::Random => (FaultKind::ChecksumRandom, nan),
+                    ChecksumFault::Offset(v) => (FaultKind::ChecksumOffset, f64::from(v)),
+                };
+                (kind, Target::Message(k), v)
+            }
+        }
+    }
+
+    /// Its frame count (0: every frame of the window; only checksum faults have one).
+    pub fn count(&self) -> u8 {
+        match *self {
+            Self::Checksum(_, _, n) => n,
+            _ => 0,
+        }
+    }
+
+    /// The fault with frame count `count` (0: every frame), for the kinds that take one.
+    pub fn with_count(self, count: u8) -> Result<Self, FaultError> {
+        match self {
+            Self::Checksum(k, c, _) => Ok(Self::Checksum(k, c, count)),
+            _ if count == 0 => Ok(self),
+            other => Err(FaultError::NoCount(other.parts().0.name())),
         }
     }
 }
@@ -403,6 +507,9 @@ struct Active {
     held: Option<OutputValues>,
     torque: Option<[f64; 2]>,
     counter: Option<u64>,
+    /// A checksum fault's frames corrupted so far and its held byte.
+    frames: u32,
+    byte: Option<u8>,
     on: bool,
 }
 
@@ -414,6 +521,8 @@ impl Active {
             held: None,
             torque: None,
             counter: None,
+            frames: 0,
+            byte: None,
             on: false,
         }
     }
@@ -428,6 +537,9 @@ pub enum SlotError {
     /// The slot was scheduled before a fault was set in it.
     #[error("fault slot {0} has no fault to schedule")]
     Empty(usize),
+    /// A frame count for a slot whose fault takes none.
+    #[error("fault slot {0}'s fault takes no frame count (only the checksum_* kinds do)")]
+    NoCount(usize),
     /// The injector does not take faults over the bus.
     #[error("the plant takes no faults over the bus")]
     NotAccepted,
@@ -549,6 +661,7 @@ impl Injector {
             if on != a.on {
                 a.on = on;
                 (a.held, a.torque, a.counter) = (None, None, None);
+                (a.frames, a.byte) = (0, None);
             }
             any |= on;
         }
@@ -657,31 +770,114 @@ impl Injector {
         c
     }
 
-    /// Damages an encoded frame of output message `k` (a wrong checksum).
-    pub fn damage(&self, k: usize, frame: &mut Frame, checksum_byte: Option<usize>) {
-        let wrong = self
-            .active()
-            .any(|a| matches!(a.s.fault, Fault::WrongChecksum(m) if m == k));
-        if let (true, Some(b)) = (wrong, checksum_byte) {
-            let mut data = [0u8; 64];
-            let n = frame.data().len();
-            data[..n].copy_from_slice(frame.data());
-            if b < n {
-                data[b] ^= 0x5A;
-                let damaged = if frame.is_fd() {
-                    Frame::fd(frame.can_id(), &data[..n], frame.bitrate_switch())
-                } else {
-                    Frame::classic(frame.can_id(), &data[..n])
-                };
-                if let Ok(f) = damaged {
-                    *frame = f;
+    /// Damages an encoded frame of message `k` (a wrong checksum, a checksum fault) whose
+    /// checksum is byte `checksum_byte`. Allocates nothing.
+    pub fn damage(&mut self, k: usize, frame: &mut Frame, checksum_byte: Option<usize>) {
+        let Some(b) = checksum_byte.filter(|&b| b < frame.data().len()) else {
+            return;
+        };
+        let right = frame.data()[b];
+        let mut byte = right;
+        let mut changed = false;
+        for a in self.faults.iter_mut().filter(|a| a.on) {
+            match a.s.fault {
+                Fault::WrongChecksum(m) if m == k => {
+                    byte ^= 0x5A;
+                    changed = true;
                 }
+                Fault::Checksum(m, c, count) if m == k => {
+                    if count > 0 && a.frames >= u32::from(count) {
+                        continue;
+                    }
+                    a.frames += 1;
+                    changed = true;
+                    byte = match c {
+                        ChecksumFault::Value(v) => v,
+                        ChecksumFault::Freeze => *a.byte.get_or_insert(right),
+                        ChecksumFault::Random => {
+                            let r: u8 = rand::Rng::random(&mut self.rng);
+                            if r == right { r.wrapping_add(1) } else { r }
+                        }
+                        ChecksumFault::Offset(o) => right.wrapping_add(o),
+                    };
+                }
+                _ => {}
             }
         }
+        if !changed {
+            return;
+        }
+        let mut data = [0u8; 64];
+        let n = frame.data().len();
+        data[..n].copy_from_slice(frame.data());
+        data[b] = byte;
+        let damaged = if frame.is_fd() {
+            Frame::fd(frame.can_id(), &data[..n], frame.bitrate_switch())
+        } else {
+            Frame::classic(frame.can_id(), &data[..n])
+        };
+        if let Ok(f) = damaged {
+            *frame = f;
+        }
+    }
+
+    /// The factor an active period fault scales message `k`'s period by.
+    pub fn period_scale(&self, k: usize) -> Option<f64> {
+        self.active().find_map(|a| match a.s.fault {
+            Fault::PeriodScale(m, f) if m == k => Some(f),
+            _ => None,
+        })
+    }
+
+    /// Sets the frame count of remote slot `slot`'s fault (a checksum fault's; 0: every frame),
+    /// scheduled or not.
+    pub fn count_slot(&mut self, slot: usize, count: u8) -> Result<(), SlotError> {
+        let fault = self
+            .remote
+            .get(slot)
+            .ok_or(SlotError::NoSuchSlot(slot))?
+            .ok_or(SlotError::Empty(slot))?;
+        let counted = fault
+            .with_count(count)
+            .map_err(|_| SlotError::NoCount(slot))?;
+        self.remote[slot] = Some(counted);
+        for a in self.faults.iter_mut().filter(|a| a.slot == Some(slot)) {
+            a.s.fault = counted;
+        }
+        Ok(())
     }
 
     fn active(&self) -> impl Iterator<Item = &Active> {
         self.faults.iter().filter(|a| a.on)
+    }
+}
+
+/// The injector on the restbus's messages: the restbus's message `k` is the injector's message
+/// `base + k` (`base` the number of the profile's outputs, see
+/// [`crate::bus::BusProfile::sent_message`]).
+#[derive(Debug)]
+pub struct OnRestbus<'a> {
+    /// The injector.
+    pub inject: &'a mut Injector,
+    /// The number of the profile's outputs.
+    pub base: usize,
+}
+
+impl crate::bus::restbus::Disturb for OnRestbus<'_> {
+    fn values_for<'a>(&'a mut self, k: usize, values: &'a OutputValues) -> &'a OutputValues {
+        self.inject.values_for(self.base + k, values)
+    }
+    fn period_scale(&self, k: usize) -> Option<f64> {
+        self.inject.period_scale(self.base + k)
+    }
+    fn sends(&self, k: usize) -> bool {
+        self.inject.sends(self.base + k)
+    }
+    fn counter(&mut self, k: usize, next: u64) -> u64 {
+        self.inject.counter(self.base + k, next)
+    }
+    fn damage(&mut self, k: usize, frame: &mut Frame, checksum_byte: Option<usize>) {
+        self.inject.damage(self.base + k, frame, checksum_byte);
     }
 }
 

@@ -144,6 +144,8 @@ pub struct Publisher {
     counters: Vec<u64>,
     /// Frames sent per message.
     sent: Vec<u64>,
+    /// The tick each message was last due in (for a period fault).
+    last: Vec<Option<u64>>,
     status_ticks: u64,
 }
 
@@ -171,6 +173,7 @@ impl Publisher {
             period_ticks,
             counters: vec![0; n],
             sent: vec![0; n],
+            last: vec![None; n],
             status_ticks,
         }
     }
@@ -198,8 +201,8 @@ impl Publisher {
     /// Encodes every message due at `tick` (each page of a multiplexed one) and hands each
     /// frame to `send`, in identifier order.
     ///
-    /// `inject` may drop, freeze or damage frames (see [`Injector`]); the message's own counter
-    /// runs on regardless.
+    /// `inject` may drop, freeze or damage frames or scale a message's period (see
+    /// [`Injector`]); the message's own counter runs on regardless.
     pub fn publish(
         &mut self,
         profile: &BusProfile,
@@ -209,9 +212,18 @@ impl Publisher {
         send: &mut impl FnMut(&Frame),
     ) {
         for (k, m) in profile.outputs().iter().enumerate() {
-            if !tick.is_multiple_of(self.period_ticks[k]) {
+            let period = self.period_ticks[k];
+            let due = match inject.period_scale(k) {
+                None => tick.is_multiple_of(period),
+                Some(f) => {
+                    let scaled = ((period as f64 * f).round() as u64).max(1);
+                    self.last[k].is_none_or(|t| tick >= t + scaled)
+                }
+            };
+            if !due {
                 continue;
             }
+            self.last[k] = Some(tick);
             for page in 0..m.pages() {
                 let counter = inject.counter(k, self.counters[k]);
                 let mut frame = m.encode(&inject.values_for(k, values).0, counter, page);
