@@ -130,11 +130,20 @@ pub(super) fn rolled_over_in_run<'a>(
 }
 
 /// When the run started, on the frames' clock: the first Run command after the driver's last
-/// Reset (0 if there is none).
+/// Reset (0 if there is none). On a bus with no run command (a vehicle's database: the plant
+/// runs from its start settings, its first tick publishing its outputs) the first frame of one
+/// of the plant's outputs.
 pub(super) fn run_start_ns<'a>(
-    frames: impl Iterator<Item = (u64, &'a Frame)>,
+    frames: impl Iterator<Item = (u64, &'a Frame)> + Clone,
     profile: &crate::bus::BusProfile,
 ) -> u64 {
+    if profile.input_message(Input::RunCommand).is_none() {
+        return frames
+            .filter(|(_, f)| profile.outputs().iter().any(|m| m.id() == f.can_id()))
+            .map(|(t, _)| t)
+            .next()
+            .unwrap_or(0);
+    }
     let mut start = 0;
     let mut reset = false;
     for (t, f) in frames {
