@@ -39,7 +39,9 @@ fn profile() -> Arc<BusProfile> {
             "\"Motor_03.MO_Drehzahl_01\" = { quantity = \"tick_counter\", factor = 0.25 }",
         );
     assert_ne!(text, shipped);
-    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("vw-mlb-restbus-faults.toml");
+    // One file per test process: nextest runs the tests of this binary side by side.
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("vw-mlb-restbus-faults-{}.toml", std::process::id()));
     std::fs::write(&path, text).unwrap();
     Arc::new(BusProfile::load(Some(&path)).unwrap())
 }
@@ -348,7 +350,7 @@ fn suites_and_fault_ctrl_name_restbus_messages() {
             "name = \"restbus-faults\"\n[[case]]\nname = \"a\"\nmaneuver = \"paper-fig5\"\nbar = \"passive\"\nspeed_kmh = 75\n\
              duration_s = 1.0\nexpect = []\n[[case.fault]]\n{fault}\nfrom_s = 0.2\nto_s = 0.4\n"
         );
-        let path = dir.join("restbus-faults.toml");
+        let path = dir.join(format!("restbus-faults-{}.toml", std::process::id()));
         std::fs::write(&path, text).unwrap();
         load_suite(&path, &p, 0.001)
     };

@@ -13,9 +13,10 @@
 //! restbus messages (the outputs first if both had it) for the message faults, the
 //! output quantity's number ([`Output::index`], the catalogue order of `rollplant bus
 //! quantities`) for the signal faults, and 0 otherwise. `Value` (IEEE float32) is in the unit
-//! a suite file gives it: the signal's bus unit, ms, N m, s, a factor or a checksum byte. The
-//! When page's `Count` (byte 7) is a checksum fault's frame count (0: every frame of the
-//! window); a When frame with a Count for another kind of fault is refused.
+//! a suite file gives it: the signal's bus unit, ms, N m, s, a factor or a checksum byte. Byte 7
+//! of a When frame is a checksum fault's frame count (0: every frame of the window); a nonzero
+//! count for another kind of fault is refused. It is no signal of the DBC, so that a When frame
+//! encodes as before (cantools wants every signal of a page) with it 0.
 
 use super::inject::{Fault, FaultError, FaultKind, REMOTE_SLOTS, Scheduled, Target, TargetKind};
 use crate::bus::BusProfile;
