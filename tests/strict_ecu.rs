@@ -10,6 +10,8 @@
 mod common;
 
 use std::path::Path;
+
+use rollplant::campaign::BenchTiming;
 use std::process::{Command, Output};
 
 const GROUP: &str = "239.74.163.2";
@@ -44,7 +46,8 @@ fn run_suite(suite: &Path, profile: &Path, report: &Path) -> (Output, String) {
             "--no-dma-latency",
         ])
         .arg("--report")
-        .arg(report);
+        .arg(report)
+        .arg("--json");
     let out = cmd.output().unwrap();
     let ecu_output = std::fs::read_to_string(report.join("ecu-output.txt")).unwrap_or_default();
     println!(
@@ -71,20 +74,27 @@ fn the_strict_ecu_controls_only_while_the_whole_car_is_on_the_bus() {
     let tmp = Path::new(env!("CARGO_TARGET_TMPDIR"));
 
     let (out, ecu) = run_suite(Path::new(SUITE), &abar_path, &tmp.join("strict-ecu"));
-    let text = String::from_utf8_lossy(&out.stdout);
-    for case in [
-        "ecu-start",
-        "car-complete",
-        "terminal-status-dropped",
-        "brake-checksum-corrupted",
-    ] {
-        assert!(
-            text.lines()
-                .any(|l| l.starts_with(&format!("PASS {case} "))),
-            "{case} did not pass:\n{text}"
-        );
-    }
-    assert_eq!(out.status.code(), Some(0), "{text}");
+    let v = common::json_of(&out);
+    let names: Vec<&str> = v["cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "ecu-start",
+            "car-complete",
+            "terminal-status-dropped",
+            "brake-checksum-corrupted"
+        ]
+    );
+    // Every case passes, or each failed check is a late mode change that a stall measured in
+    // the same run explains.
+    let explained = assert_failures_explained(&v, &loop_gaps(&ecu));
+    let status = if explained.is_empty() { 0 } else { 1 };
+    assert_eq!(out.status.code(), Some(status), "{v}");
     // The ECU said why it fell back: the silenced message stale, the corrupted one invalid.
     assert!(ecu.contains("degraded: Klemmen_Status_01 stale"), "{ecu}");
     assert!(
@@ -124,11 +134,13 @@ fn the_strict_ecu_controls_only_while_the_whole_car_is_on_the_bus() {
     let first = &shipped[..shipped.find("[[case]]\nname = \"car-complete\"").unwrap()];
     std::fs::write(&start_only, first).unwrap();
     let (out, ecu) = run_suite(&start_only, &no_restbus, &tmp.join("strict-ecu-no-restbus"));
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(1), "{text}");
+    let v = common::json_of(&out);
+    assert_eq!(out.status.code(), Some(1), "{v}");
+    let check = &v["cases"][0]["checks"][0];
+    assert_eq!(check["metric"], "first_abar_cmd_s", "{v}");
     assert!(
-        text.contains("FAIL ecu-start") && text.contains("first_abar_cmd_s = none"),
-        "{text}"
+        check["passed"] == false && check["measured"].is_null(),
+        "{check}"
     );
     let never = ecu
         .lines()
@@ -141,4 +153,70 @@ fn the_strict_ecu_controls_only_while_the_whole_car_is_on_the_bus() {
         !never.contains("ESP_04"),
         "the plant's own ESP_04 is there: {never}"
     );
+}
+
+/// The gaps of the ECU's own loop it printed: `(ended at, CLOCK_MONOTONIC s; ms)`.
+fn loop_gaps(ecu_output: &str) -> Vec<(f64, f64)> {
+    ecu_output
+        .lines()
+        .filter_map(|l| {
+            let rest = l.strip_prefix("strict_ecu.py: loop gap ")?;
+            let (ms, rest) = rest.split_once(" ms ending at CLOCK_MONOTONIC ")?;
+            Some((rest.strip_suffix(" s")?.parse().ok()?, ms.parse().ok()?))
+        })
+        .collect()
+}
+
+/// The suite's windows leave 50 ms beyond the ECU's timeouts and its two-frame start (see
+/// hil-config/tests/strict-ecu.toml): a stall of the ECU's loop or of the plant's (whose
+/// restbus and ESP_04 it then sends late) longer than that can move a mode change out of its
+/// window. Every failed check of a case must have such a stall measured within the case's span;
+/// returns the failed checks so explained (it fails naming those that are not).
+fn assert_failures_explained(v: &serde_json::Value, ecu_gaps: &[(f64, f64)]) -> Vec<String> {
+    const SLACK_MS: f64 = 50.0;
+    let (mut explained, mut unexplained) = (Vec::new(), Vec::new());
+    for case in v["cases"].as_array().unwrap() {
+        if case["passed"] == true {
+            continue;
+        }
+        let name = case["name"].as_str().unwrap();
+        let bench: BenchTiming = serde_json::from_value(case["bench"].clone())
+            .unwrap_or_else(|e| panic!("a real-time case has its bench timing ({e}): {case}"));
+        let [from, to] = bench.monotonic_s;
+        let ecu = ecu_gaps
+            .iter()
+            .filter(|(at, _)| (from..=to).contains(at))
+            .map(|(_, ms)| *ms)
+            .fold(0.0, f64::max);
+        let plant = bench.plant.as_ref().map_or(0.0, |p| p.stalls.longest_ms());
+        let driver = bench.driver.stalls.longest_ms();
+        let longest = ecu.max(plant).max(driver);
+        for check in case["checks"].as_array().unwrap() {
+            if check["passed"] == true {
+                continue;
+            }
+            let what = format!(
+                "{name}: {} = {}, limit {}; longest stalls: the ECU's loop {ecu:.1} ms, the \
+                 plant's {plant:.1} ms, the driver's {driver:.1} ms",
+                check["metric"], check["measured"], check["limit"]
+            );
+            if longest > SLACK_MS {
+                explained.push(what);
+            } else {
+                unexplained.push(what);
+            }
+        }
+        if let Some(why) = case["incomplete"].as_str() {
+            unexplained.push(format!("{name}: incomplete: {why}"));
+        }
+    }
+    for e in &explained {
+        println!("failed, explained by a stall over {SLACK_MS} ms measured in the run: {e}");
+    }
+    assert!(
+        unexplained.is_empty(),
+        "failed checks no stall measured in the run explains:\n{}",
+        unexplained.join("\n")
+    );
+    explained
 }

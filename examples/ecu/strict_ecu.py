@@ -24,7 +24,9 @@ its timeout) holds the bar passive, and its status (SCU_02.SCU_Warnungen) reads 
 Stoerung". With every message good it runs the PID of hil-config/ecu.toml on the roll angle
 (rate by difference) and sends SCU_01 every 10 ms with its counter, and SCU_02 reads 0. It
 prints each change of mode with the messages that caused it, and at the end every message's
-frames and rejections and, if it never left degraded mode, which messages it still lacked.
+frames and rejections, each gap of its own loop over 14 ms (on CLOCK_MONOTONIC, for a test to
+match against a late mode change) and, if it never left degraded mode, which messages it still
+lacked.
 
 The bus comes from the environment `rollplant test --ecu-cmd` sets (ROLLPLANT_INTERFACE,
 ROLLPLANT_CHANNEL) or the options; the profile (--profile, or ROLLPLANT_BUS) gives the DBC, the
@@ -58,6 +60,7 @@ TIMEOUT_PERIODS = 5       # a message is stale after 5 of its cycle times withou
 MIN_TIMEOUT_S = 0.1       # and never sooner than 100 ms
 COMMAND_PERIOD_S = 0.010  # SCU_01 (the bar command)
 STATUS_PERIOD_S = 0.020   # SCU_02 (the status)
+GAP_REPORTED_S = 0.014    # loop gaps longer than this (a period and 4 ms) are listed at the end
 
 
 def crc8_h2f_table():
@@ -233,10 +236,17 @@ def main() -> int:
     counter = 0
     commands = statuses = 0
     next_cmd = next_status = start
+    # The loop's own stalls (the time between two passes), for a test to tell a late mode change
+    # that a stall of this process explains from one that none does.
+    gaps, last_pass = [], start
     print(f"strict_ecu.py: {args.interface} {args.channel}, profile {args.profile}; listening to "
           + ", ".join(f"{w.msg.name} ({1e3 * w.timeout_s:.0f} ms)" for w in watched.values()),
           flush=True)
     while not stop:
+        now = time.monotonic()
+        if now - last_pass > GAP_REPORTED_S:
+            gaps.append((now - last_pass, now))
+        last_pass = now
         while (msg := bus.recv(timeout=0)) is not None:
             w = watched.get(msg.arbitration_id)
             if w is None or msg.is_error_frame:
@@ -294,6 +304,9 @@ def main() -> int:
     print(f"strict_ecu.py: {commands} {cmd_msg.name} sent, {statuses} {status_msg.name} sent, "
           f"{sum(1 for t in transitions if t[1] == 'active')} times active, "
           f"{sum(1 for t in transitions if t[1] == 'degraded')} times degraded again")
+    for gap, at in gaps:
+        print(f"strict_ecu.py: loop gap {gap * 1e3:.1f} ms ending at CLOCK_MONOTONIC {at:.6f} s")
+    print(f"strict_ecu.py: {len(gaps)} loop gaps over {GAP_REPORTED_S * 1e3:.0f} ms")
     if not any(t[1] == "active" for t in transitions):
         print("strict_ecu.py: never left degraded mode: " + "; ".join(reasons or ["?"]))
     return 0
