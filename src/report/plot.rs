@@ -169,7 +169,8 @@ pub fn plot_panels(path: &Path, panels: &[Panel]) -> anyhow::Result<()> {
     }
 }
 
-fn xml_escape(s: &str) -> String {
+/// `s` with the characters XML gives a meaning escaped (for text and attribute values).
+pub(super) fn xml_escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

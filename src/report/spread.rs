@@ -4,6 +4,7 @@
 //! pass">` or `<g class="run fail">` with the run's name as its `<title>` (a tooltip in a
 //! browser), so that a reader or a test finds it.
 
+use super::plot::xml_escape;
 use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -154,13 +155,6 @@ fn marks_svg(marks: &[Mark]) -> String {
         }
     }
     out
-}
-
-fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
 }
 
 /// `[lo, hi]` padded by 5 % (or by 1 around a single value).
